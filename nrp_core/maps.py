@@ -1,0 +1,100 @@
+"""The :class:`Map`: a dense vertex map in the ``.npz`` map-file contract.
+
+Keys (see docs/contracts.md): ``map`` int64 (n_source,), target vertex or -1;
+``confidence`` float32 (n_source,) in [0, 1], 0 where ``map`` is -1; optional
+``topk_index`` int64 (n_source, k) and ``topk_prob`` float32 (n_source, k); ``source``
+and ``target`` str; ``meta`` str (JSON). Always in the user's original vertex indices.
+Files are written atomically and read with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.fileio import atomic_path
+
+
+@dataclass
+class Map:
+    target: np.ndarray
+    confidence: np.ndarray
+    source_name: str = ""
+    target_name: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+    topk_index: np.ndarray | None = None
+    topk_prob: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.target = np.asarray(self.target, dtype=np.int64).reshape(-1)
+        conf = np.clip(np.nan_to_num(np.asarray(self.confidence, dtype=np.float32).reshape(-1)), 0.0, 1.0)
+        if conf.shape != self.target.shape:
+            raise ValueError(f"confidence has shape {conf.shape}, map has {self.target.shape}")
+        conf[self.target < 0] = 0.0
+        self.confidence = conf
+        if (self.topk_index is None) != (self.topk_prob is None):
+            raise ValueError("topk_index and topk_prob go together")
+        if self.topk_index is not None:
+            self.topk_index = np.asarray(self.topk_index, dtype=np.int64)
+            self.topk_prob = np.asarray(self.topk_prob, dtype=np.float32)
+
+    @property
+    def n_source(self) -> int:
+        return int(self.target.shape[0])
+
+    @property
+    def matched_fraction(self) -> float:
+        return float((self.target >= 0).mean()) if self.n_source else 0.0
+
+    @property
+    def mean_confidence(self) -> float:
+        ok = self.target >= 0
+        return float(self.confidence[ok].mean()) if ok.any() else 0.0
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the map file atomically."""
+        arrays: dict[str, np.ndarray] = {
+            "map": self.target,
+            "confidence": self.confidence,
+            "source": np.array(str(self.source_name)),
+            "target": np.array(str(self.target_name)),
+            "meta": np.array(json.dumps(self.meta, default=str)),
+        }
+        if self.topk_index is not None:
+            arrays["topk_index"] = self.topk_index
+            arrays["topk_prob"] = self.topk_prob
+        with atomic_path(path, suffix=".npz") as tmp:
+            np.savez_compressed(tmp, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Map":
+        """Read a map file; a corrupt or foreign file is one clear :class:`NRPInputError`."""
+        p = Path(path)
+        if not p.is_file():
+            raise NRPInputError(f"cannot read map '{p}': no such file. Fix: check the path (maps are written by 'nrp match').")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                files = set(z.files)
+                missing = {"map", "confidence"} - files
+                if missing:
+                    raise NRPInputError(f"'{p}' is not an nrp map file: missing {sorted(missing)}. Fix: pass a file written by 'nrp match'.")
+                target = np.array(z["map"])
+                conf = np.array(z["confidence"])
+                meta = json.loads(str(z["meta"])) if "meta" in files else {}
+                topk_i = np.array(z["topk_index"]) if "topk_index" in files else None
+                topk_p = np.array(z["topk_prob"]) if "topk_prob" in files else None
+                src = str(z["source"]) if "source" in files else ""
+                tgt = str(z["target"]) if "target" in files else ""
+        except NRPInputError:
+            raise
+        except Exception as exc:
+            raise NRPInputError(f"cannot read map '{p}': the file is corrupt ({type(exc).__name__}: {exc}). Fix: write it again with 'nrp match'.") from None
+        if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
+            raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. Fix: write it again with 'nrp match'.")
+        return cls(target, conf, src, tgt, meta, topk_i, topk_p)

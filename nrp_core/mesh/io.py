@@ -1,0 +1,90 @@
+"""Read meshes from files without reordering vertices.
+
+OBJ, PLY, OFF, STL and glTF/GLB go through trimesh with ``process=False`` and
+``maintain_order=True`` so that vertex ``i`` of the file is vertex ``i`` of the
+arrays: index-based ground truth and user attributes stay valid. Anything trimesh
+cannot parse becomes one :class:`NRPInputError` naming the file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.mesh.shape import Shape
+from nrp_core.mesh.validate import MAX_VERTICES, make_shape
+
+SUPPORTED_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
+
+
+def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(vertices (n, 3) float64, faces (m, 3) int64)`` in file order.
+
+    Point clouds come back with ``faces`` of shape ``(0, 3)``. Several meshes in one
+    glTF scene are concatenated in the scene's order, with node transforms applied.
+    """
+    import trimesh  # local: keeps `import nrp_core` light
+
+    p = Path(path)
+    if not p.is_file():
+        raise NRPInputError(f"cannot read '{p}': no such file. Fix: check the path.")
+    suffix = p.suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise NRPInputError(
+            f"cannot read '{p}': unsupported format '{suffix or '(none)'}'. "
+            f"Fix: convert it to one of {', '.join(SUPPORTED_SUFFIXES)}."
+        )
+    if p.stat().st_size == 0:
+        raise NRPInputError(f"cannot read '{p}': the file is empty. Fix: export the mesh again.")
+    try:
+        loaded = trimesh.load(str(p), process=False, maintain_order=True)
+    except Exception as exc:  # trimesh raises many types on malformed files
+        raise NRPInputError(
+            f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or malformed ({type(exc).__name__}: {exc}). "
+            "Fix: re-export it, or open it in Blender or MeshLab to repair it."
+        ) from None
+    if isinstance(loaded, trimesh.Scene):
+        parts = []
+        for node in loaded.graph.nodes_geometry:
+            transform, geom_name = loaded.graph[node]
+            g = loaded.geometry[geom_name]
+            verts = np.asarray(g.vertices, dtype=np.float64)
+            verts = verts @ transform[:3, :3].T + transform[:3, 3]
+            faces = np.asarray(getattr(g, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+            parts.append((verts, faces))
+        if not parts:
+            raise NRPInputError(f"cannot read '{p}': the scene holds no mesh. Fix: export a mesh object.")
+        offset = 0
+        vs, fs = [], []
+        for verts, faces in parts:
+            vs.append(verts)
+            fs.append(faces + offset)
+            offset += len(verts)
+        return np.concatenate(vs), np.concatenate(fs)
+    verts = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    faces = getattr(loaded, "faces", None)
+    faces = np.zeros((0, 3), dtype=np.int64) if faces is None else np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    return verts, faces
+
+
+def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices: int = MAX_VERTICES) -> Shape:
+    """Read, validate and repair a mesh file; see :func:`nrp_core.mesh.validate.make_shape`."""
+    v, f = read_mesh_arrays(path)
+    return make_shape(v, f, name=name or Path(path).name, max_vertices=max_vertices)
+
+
+def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None) -> None:
+    """Write a mesh atomically in the format given by the suffix, keeping vertex order."""
+    import trimesh
+
+    from nrp_core.fileio import atomic_path
+
+    mesh = trimesh.Trimesh(vertices=np.asarray(vertices), faces=np.asarray(faces), process=False)
+    if vertex_colors is not None:
+        mesh.visual.vertex_colors = np.asarray(vertex_colors)
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        mesh.export(str(tmp), file_type=p.suffix.lower().lstrip("."))

@@ -1,0 +1,157 @@
+"""The :class:`Shape`: a validated triangle mesh plus the map back to the user's vertices.
+
+A Shape is what every nrp method consumes. It is built only by
+:func:`nrp_core.mesh.validate.make_shape` (or :func:`nrp_core.mesh.io.load_shape`),
+which checks and repairs the input, so methods can rely on:
+
+- ``vertices``: ``(n, 3) float64``, finite, no duplicates;
+- ``faces``: ``(m, 3) int64`` triangles with positive area, indices in ``[0, n)``,
+  or ``(0, 3)`` for a point cloud;
+- ``internal_to_original``: ``(n,) int64``, for each internal vertex one user vertex
+  it stands for;
+- ``original_to_internal``: ``(n_original,) int64``, for each user vertex its internal
+  vertex, or -1 when it was dropped (unreferenced, or part of a degenerate region).
+
+Expensive per-shape operators (Laplacian, eigenbasis, descriptors, geodesic solvers)
+are computed lazily by the modules that own them and memoised in ``_memo``, a
+per-instance dict; nothing is global.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+
+
+@dataclass(eq=False)
+class Shape:
+    vertices: np.ndarray
+    faces: np.ndarray
+    internal_to_original: np.ndarray
+    original_to_internal: np.ndarray
+    name: str = "shape"
+    warnings: list[str] = field(default_factory=list)
+    component_labels: np.ndarray | None = None
+    non_manifold_edges: int = 0
+    _memo: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def n_original(self) -> int:
+        return int(self.original_to_internal.shape[0])
+
+    @property
+    def is_point_cloud(self) -> bool:
+        return self.n_faces == 0
+
+    @property
+    def is_manifold(self) -> bool:
+        return self.non_manifold_edges == 0
+
+    @property
+    def n_components(self) -> int:
+        if self.component_labels is None or self.component_labels.size == 0:
+            return 1
+        return int(self.component_labels.max()) + 1
+
+    # --------------------------------------------------------------- geometry
+    @property
+    def face_areas(self) -> np.ndarray:
+        """``(m,) float64`` triangle areas in model units squared."""
+        if "face_areas" not in self._memo:
+            v = self.vertices
+            f = self.faces
+            cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            self._memo["face_areas"] = 0.5 * np.linalg.norm(cross, axis=1)
+        return self._memo["face_areas"]
+
+    @property
+    def area(self) -> float:
+        """Total surface area (model units squared); 0 for a point cloud."""
+        return float(self.face_areas.sum()) if self.n_faces else 0.0
+
+    @property
+    def sqrt_area(self) -> float:
+        """``sqrt(area)``: nrp's unit of length for scale-free parameters."""
+        return float(np.sqrt(self.area))
+
+    @property
+    def bbox_diagonal(self) -> float:
+        return float(np.linalg.norm(self.vertices.max(0) - self.vertices.min(0)))
+
+    @property
+    def edges(self) -> np.ndarray:
+        """``(e, 2) int64`` unique undirected edges, ``edges[:, 0] < edges[:, 1]``."""
+        if "edges" not in self._memo:
+            f = self.faces
+            e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+            e.sort(axis=1)
+            self._memo["edges"] = np.unique(e, axis=0)
+        return self._memo["edges"]
+
+    def require_faces(self, method: str) -> None:
+        """Raise a clear error when ``method`` needs a surface and this is a point cloud."""
+        if self.is_point_cloud:
+            raise NRPInputError(
+                f"'{self.name}' is a point cloud (no faces), but {method} needs a triangle "
+                "surface. Fix: reconstruct a surface first (e.g. Poisson or ball-pivoting "
+                "reconstruction in MeshLab or Blender) and pass the mesh."
+            )
+
+    # -------------------------------------------------------------- indices
+    def vertex_map_to_original(self, target_internal: np.ndarray, target: "Shape") -> np.ndarray:
+        """Re-express a map from this shape's internal vertices to ``target``'s.
+
+        ``target_internal``: ``(n_vertices,) int64`` internal target index per internal
+        source vertex, -1 for none. Returns ``(n_original,) int64``: for every user
+        vertex of this shape, the user vertex index on ``target`` or -1.
+        """
+        target_internal = np.asarray(target_internal, dtype=np.int64)
+        if target_internal.shape != (self.n_vertices,):
+            raise ValueError(f"map has shape {target_internal.shape}, expected ({self.n_vertices},)")
+        out = np.full(self.n_original, -1, dtype=np.int64)
+        keep = self.original_to_internal >= 0
+        t = target_internal[self.original_to_internal[keep]]
+        out[keep] = np.where(t >= 0, target.internal_to_original[np.maximum(t, 0)], -1)
+        return out
+
+    def values_to_original(self, values: np.ndarray, fill: float = np.nan) -> np.ndarray:
+        """Per-internal-vertex ``(n, ...)`` values as per-user-vertex ``(n_original, ...)``."""
+        values = np.asarray(values)
+        out = np.full((self.n_original,) + values.shape[1:], fill, dtype=np.result_type(values, type(fill)))
+        keep = self.original_to_internal >= 0
+        out[keep] = values[self.original_to_internal[keep]]
+        return out
+
+    def original_to_internal_indices(self, original: np.ndarray) -> np.ndarray:
+        """User vertex indices ``(k,)`` as internal indices (-1 where dropped or out of range)."""
+        original = np.asarray(original, dtype=np.int64)
+        out = np.full(original.shape, -1, dtype=np.int64)
+        ok = (original >= 0) & (original < self.n_original)
+        out[ok] = self.original_to_internal[original[ok]]
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "vertices": self.n_vertices,
+            "faces": self.n_faces,
+            "original_vertices": self.n_original,
+            "area": self.area,
+            "components": self.n_components,
+            "manifold": self.is_manifold,
+            "point_cloud": self.is_point_cloud,
+            "warnings": list(self.warnings),
+        }

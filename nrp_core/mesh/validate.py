@@ -1,0 +1,194 @@
+"""Check and repair user meshes; one clear :class:`NRPInputError` per unfixable problem.
+
+Repairs (each recorded in ``Shape.warnings``, and each keeping the index map back to
+the user's vertices): polygon faces are fan-triangulated, exact duplicate vertices
+merged, faces with repeated corners or zero area dropped, duplicate faces dropped,
+unreferenced vertices dropped. Non-manifold edges and several connected components
+are reported, not fatal: the Laplacian falls back to a robust (tufted, intrinsic
+Delaunay) operator, and each method decides how to treat components.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from nrp_core.errors import NRPInputError
+from nrp_core.mesh.shape import Shape
+
+#: Largest accepted mesh. An eigenbasis of k=100 functions costs 800 bytes per vertex
+#: and its sparse factorisation roughly 1-2 KB more; above two million vertices a
+#: 24 GB machine runs out of memory and each step takes minutes. Decimate first.
+MAX_VERTICES = 2_000_000
+
+#: Triangles whose area is below this fraction of the mean are treated as zero-area.
+ZERO_AREA_REL = 1e-12
+
+
+def _as_vertices(vertices: object, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise NRPInputError(f"'{name}': vertex coordinates are not numbers ({exc}). Fix: pass an (n, 3) array of floats.") from None
+    if v.size == 0:
+        raise NRPInputError(f"'{name}' is empty (no vertices). Fix: select or export a mesh that has geometry.")
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise NRPInputError(f"'{name}': vertices have shape {v.shape}; nrp needs (n, 3) 3-D points. Fix: pass x, y, z per vertex.")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise NRPInputError(
+            f"'{name}': {int(bad.sum())} vertices have NaN or infinite coordinates (first: vertex {first}). "
+            "Fix: remove or repair those vertices (in Blender: Mesh > Clean Up) and export again."
+        )
+    return v
+
+
+def _triangulate(faces: object, name: str) -> tuple[np.ndarray, int]:
+    """Faces as ``(m, 3) int64`` triangles; polygons fan-triangulated. Returns (tris, n_polygons)."""
+    if isinstance(faces, np.ndarray) and faces.dtype != object and faces.ndim == 2:
+        arr = faces
+        if arr.size and not np.issubdtype(arr.dtype, np.integer):
+            if not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr)):
+                raise NRPInputError(f"'{name}': face indices are not whole numbers. Fix: faces must list integer vertex indices.")
+        arr = arr.astype(np.int64)
+        k = arr.shape[1]
+        if k < 3:
+            raise NRPInputError(f"'{name}': faces have {k} corners; nrp needs polygons of 3 or more. Fix: pass triangles (m, 3).")
+        if k == 3:
+            return arr, 0
+        fan = [arr[:, [0, j, j + 1]] for j in range(1, k - 1)]
+        return np.stack(fan, axis=1).reshape(-1, 3), len(arr)
+    rows = list(faces)  # ragged polygons
+    tris: list[np.ndarray] = []
+    n_poly = 0
+    by_len: dict[int, list] = {}
+    for r in rows:
+        by_len.setdefault(len(r), []).append(r)
+    for k, group in by_len.items():
+        if k < 3:
+            raise NRPInputError(f"'{name}': a face has {k} corners; nrp needs polygons of 3 or more. Fix: remove loose edges and points.")
+        t, n = _triangulate(np.asarray(group, dtype=np.int64), name)
+        tris.append(t)
+        n_poly += n
+    return np.concatenate(tris), n_poly
+
+
+def make_shape(
+    vertices: object,
+    faces: object | None = None,
+    name: str = "shape",
+    *,
+    max_vertices: int = MAX_VERTICES,
+) -> Shape:
+    """Validate and repair a mesh given as arrays.
+
+    Parameters
+    ----------
+    vertices : array-like ``(n, 3)`` float, model units.
+    faces : array-like ``(m, k)`` int (k >= 3) or a list of polygons; ``None`` or empty
+        for a point cloud.
+    name : used in messages.
+    max_vertices : the size limit (see :data:`MAX_VERTICES`).
+
+    Returns
+    -------
+    Shape, whose ``original_to_internal`` maps the given vertex order to the repaired one.
+    """
+    v = _as_vertices(vertices, name)
+    n_orig = v.shape[0]
+    if n_orig > max_vertices:
+        raise NRPInputError(
+            f"'{name}' has {n_orig:,} vertices; the limit is {max_vertices:,} because eigenbases and "
+            "their factorisation need about 2.5 KB per vertex and minutes per step above it. "
+            "Fix: decimate the mesh (Blender: Decimate modifier) and match the decimated copies."
+        )
+    warnings: list[str] = []
+    if faces is None or (hasattr(faces, "__len__") and len(faces) == 0):
+        f = np.zeros((0, 3), dtype=np.int64)
+    else:
+        f, n_poly = _triangulate(faces, name)
+        if n_poly:
+            warnings.append(f"triangulated {n_poly} polygon faces")
+        if f.size and (f.min() < 0 or f.max() >= n_orig):
+            bad = int(((f < 0) | (f >= n_orig)).any(axis=1).sum())
+            raise NRPInputError(
+                f"'{name}': {bad} faces index vertices that do not exist (indices must be in 0..{n_orig - 1}, "
+                f"found {int(f.min())}..{int(f.max())}). Fix: the file is inconsistent; re-export it, "
+                "and note OBJ/OFF indices must match the vertex list."
+            )
+
+    # Merge exact duplicates, keeping first-occurrence order (no repairs: identity map).
+    _, first_idx, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(first_idx, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    orig_to_int = rank[inverse].astype(np.int64)
+    int_to_orig = first_idx[order].astype(np.int64)
+    n_dup = n_orig - int_to_orig.size
+    if n_dup:
+        warnings.append(f"merged {n_dup} duplicate vertices")
+    v = v[int_to_orig]
+
+    if f.shape[0]:
+        f = orig_to_int[f]
+        repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        area2 = np.linalg.norm(cross, axis=1)
+        mean_area = area2[~repeated].mean() if (~repeated).any() else 0.0
+        zero = ~repeated & (area2 <= ZERO_AREA_REL * max(mean_area, np.finfo(float).tiny))
+        drop = repeated | zero
+        if drop.any():
+            warnings.append(f"dropped {int(drop.sum())} degenerate faces ({int(repeated.sum())} with repeated corners, {int(zero.sum())} of zero area)")
+            f = f[~drop]
+        if f.shape[0] == 0:
+            raise NRPInputError(
+                f"'{name}': every face is degenerate (zero area or repeated corners). "
+                "Fix: the mesh has no usable surface; check the export, or pass it as a point cloud without faces."
+            )
+        key = np.sort(f, axis=1)
+        _, uniq = np.unique(key, axis=0, return_index=True)
+        if uniq.size < f.shape[0]:
+            warnings.append(f"dropped {f.shape[0] - uniq.size} duplicate faces")
+            f = f[np.sort(uniq)]
+        used = np.zeros(v.shape[0], dtype=bool)
+        used[f.ravel()] = True
+        if not used.all():
+            warnings.append(f"dropped {int((~used).sum())} vertices that no face uses (they map to -1)")
+            new_index = np.cumsum(used) - 1
+            f = new_index[f]
+            orig_to_int = np.where(used[orig_to_int], new_index[orig_to_int], -1)
+            int_to_orig = int_to_orig[used]
+            v = v[used]
+
+    nm = 0
+    labels = None
+    if f.shape[0]:
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        _, counts = np.unique(e, axis=0, return_counts=True)
+        nm = int((counts > 2).sum())
+        if nm:
+            warnings.append(f"{nm} non-manifold edges (shared by more than two faces): using a robust Laplacian")
+        n = v.shape[0]
+        adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+        n_comp, labels = connected_components(adj, directed=False)
+        labels = labels.astype(np.int64)
+        if n_comp > 1:
+            sizes = np.bincount(labels)
+            warnings.append(f"{n_comp} disconnected components (sizes {sorted(sizes.tolist(), reverse=True)[:8]})")
+        if not np.isfinite(v).all() or float(np.linalg.norm(v.max(0) - v.min(0))) == 0.0:
+            raise NRPInputError(f"'{name}': all vertices coincide. Fix: the mesh has no extent; check its scale.")
+
+    return Shape(
+        vertices=np.ascontiguousarray(v),
+        faces=np.ascontiguousarray(f.astype(np.int64)),
+        internal_to_original=int_to_orig,
+        original_to_internal=orig_to_int,
+        name=name,
+        warnings=warnings,
+        component_labels=labels,
+        non_manifold_edges=nm,
+    )

@@ -1,0 +1,54 @@
+"""Shared fixtures: analytic meshes made here, and the path to ../shared/data."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_data_dir() -> Path | None:
+    """``$NRP_DATA_DIR`` or ``../shared/data`` beside the repository, when present."""
+    env = os.environ.get("NRP_DATA_DIR")
+    candidates = [Path(env)] if env else []
+    candidates += [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return None
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    d = shared_data_dir()
+    if d is None:
+        pytest.skip("../shared/data is not present")
+    return d
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache(tmp_path_factory, monkeypatch):
+    """Every test gets its own cache directory: no test reads another's entries."""
+    monkeypatch.setenv("NRP_CACHE_DIR", str(tmp_path_factory.mktemp("nrp-cache")))
+
+
+def icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit sphere: ``(V (n, 3) float64, F (m, 3) int64)``; 4 -> 2562 v, 5 -> 10242 v."""
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+@pytest.fixture(scope="session")
+def sphere10k():
+    return icosphere(5)
+
+
+@pytest.fixture(scope="session")
+def sphere2k():
+    return icosphere(4)

@@ -1,0 +1,159 @@
+"""Bad input: one clear NRPInputError per problem, repairs keep the original indices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nrp_core.errors import NRPInputError
+from nrp_core.mesh import load_shape, make_shape
+from tests.conftest import icosphere
+
+
+def _quad():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    return v
+
+
+def test_clean_mesh_is_identity():
+    v, f = icosphere(2)
+    s = make_shape(v, f)
+    assert s.warnings == []
+    np.testing.assert_array_equal(s.original_to_internal, np.arange(len(v)))
+    np.testing.assert_array_equal(s.faces, f)
+
+
+def test_empty_mesh():
+    with pytest.raises(NRPInputError, match="is empty"):
+        make_shape(np.zeros((0, 3)), np.zeros((0, 3), int), name="empty")
+
+
+def test_nan_coordinates():
+    v, f = icosphere(1)
+    v[5, 1] = np.nan
+    with pytest.raises(NRPInputError, match=r"1 vertices have NaN or infinite coordinates \(first: vertex 5\)"):
+        make_shape(v, f)
+
+
+def test_infinite_coordinates():
+    v, f = icosphere(1)
+    v[2, 0] = np.inf
+    with pytest.raises(NRPInputError, match="NaN or infinite"):
+        make_shape(v, f)
+
+
+def test_wrong_vertex_shape():
+    with pytest.raises(NRPInputError, match=r"needs \(n, 3\)"):
+        make_shape(np.zeros((4, 2)), [[0, 1, 2]])
+
+
+def test_faces_index_missing_vertices():
+    with pytest.raises(NRPInputError, match="index vertices that do not exist"):
+        make_shape(_quad(), [[0, 1, 7]])
+
+
+def test_polygons_are_triangulated():
+    s = make_shape(_quad(), [[0, 1, 2, 3]])
+    assert s.n_faces == 2 and "triangulated 1 polygon faces" in s.warnings
+    assert s.area == pytest.approx(1.0)
+    mixed = make_shape(np.r_[_quad(), [[2, 0, 0]]], [[0, 1, 2, 3], [1, 4, 2]])
+    assert mixed.n_faces == 3
+
+
+def test_two_corner_face_rejected():
+    with pytest.raises(NRPInputError, match="corners"):
+        make_shape(_quad(), np.array([[0, 1], [1, 2]]))
+
+
+def test_degenerate_faces_dropped():
+    v = np.r_[_quad(), [[0.5, 0, 0]]]  # vertex 4 lies on edge 0-1: face (0, 4, 1) has zero area
+    s = make_shape(v, [[0, 1, 2], [0, 2, 3], [0, 4, 1], [1, 1, 2]])
+    assert s.n_faces == 2
+    assert any("dropped 2 degenerate faces" in w for w in s.warnings)
+    assert s.original_to_internal[4] == -1  # unreferenced after the drop
+
+
+def test_all_faces_degenerate():
+    v = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float)
+    with pytest.raises(NRPInputError, match="every face is degenerate"):
+        make_shape(v, [[0, 1, 2]])
+
+
+def test_duplicate_vertices_merged_and_indices_kept():
+    v, f = icosphere(1)
+    n = len(v)
+    v2 = np.r_[v, v[:1]]  # vertex n duplicates vertex 0
+    f2 = f.copy()
+    f2[f2 == 0] = n  # some faces use the copy
+    f2[0] = f[0]
+    s = make_shape(v2, f2)
+    assert "merged 1 duplicate vertices" in s.warnings
+    assert s.n_vertices == n
+    assert s.original_to_internal[n] == s.original_to_internal[0] == 0
+    # a map reported on original indices covers both copies
+    ident = s.vertex_map_to_original(np.arange(n), s)
+    assert ident[n] == 0 and ident[0] == 0
+
+
+def test_non_manifold_edges_reported():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    s = make_shape(v, [[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    assert s.non_manifold_edges == 1 and not s.is_manifold
+    assert any("non-manifold" in w for w in s.warnings)
+
+
+def test_disconnected_components_reported():
+    v, f = icosphere(1)
+    s = make_shape(np.r_[v, v + 5], np.r_[f, f + len(v)])
+    assert s.n_components == 2
+    assert any("2 disconnected components" in w for w in s.warnings)
+
+
+def test_point_cloud_needs_faces_message():
+    v, _ = icosphere(1)
+    s = make_shape(v, None, name="cloud")
+    assert s.is_point_cloud
+    with pytest.raises(NRPInputError, match="'cloud' is a point cloud"):
+        s.require_faces("matching")
+
+
+def test_absurd_size():
+    v, f = icosphere(2)
+    with pytest.raises(NRPInputError, match="the limit is 100"):
+        make_shape(v, f, max_vertices=100)
+
+
+def test_corrupt_file(tmp_path):
+    p = tmp_path / "broken.ply"
+    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\nend_header\n\x00\x01")
+    with pytest.raises(NRPInputError, match="corrupt or malformed"):
+        load_shape(p)
+
+
+def test_missing_and_unsupported_files(tmp_path):
+    with pytest.raises(NRPInputError, match="no such file"):
+        load_shape(tmp_path / "nope.obj")
+    bad = tmp_path / "mesh.xyz"
+    bad.write_text("1 2 3\n")
+    with pytest.raises(NRPInputError, match="unsupported format"):
+        load_shape(bad)
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply", ".off", ".stl", ".glb"])
+def test_formats_keep_vertex_order(tmp_path, suffix):
+    import trimesh
+
+    v, f = icosphere(2)
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(len(v))  # a vertex order trimesh's processing would not keep
+    inv = np.argsort(perm)
+    v_p, f_p = v[perm], inv[f]
+    path = tmp_path / f"m{suffix}"
+    trimesh.Trimesh(v_p, f_p, process=False).export(path)
+    s = load_shape(path)
+    if suffix == ".stl":  # STL stores corners per face; merged back to the unique vertices
+        assert s.n_vertices == len(v)
+        assert s.area == pytest.approx(make_shape(v, f).area)
+    else:
+        np.testing.assert_allclose(s.vertices, v_p, atol=1e-6)
+        np.testing.assert_array_equal(s.original_to_internal, np.arange(len(v)))
