@@ -24,6 +24,7 @@ from nrp_core.errors import NRPCancelled, NRPInputError
 #: Sub-command modules, in the order ``nrp --help`` lists them.
 COMMAND_MODULES = [
     "nrp_core.commands.info",
+    "nrp_core.commands.extension",
 ]
 
 

@@ -1,0 +1,297 @@
+"""Blender meshes <-> numpy arrays: the only module that reads or writes mesh data.
+
+All bulk transfers use ``foreach_get`` / ``foreach_set`` with the exact dtypes Blender
+stores (``float32`` for floats and colours, ``int32`` for ints; blender-notes §3.1):
+a wrong dtype is either slow (int64 into INT) or an error (float64 into INT).
+
+Results are written as the POINT attributes of docs/contracts.md:
+
+=================  ===========  ======  =========================================
+name               type         domain  meaning
+=================  ===========  ======  =========================================
+``nrp_color``      FLOAT_COLOR  POINT   matched vertices share a colour (linear RGBA)
+``nrp_match``      INT          POINT   partner vertex index, -1 none
+``nrp_confidence`` FLOAT        POINT   in [0, 1], 0 where ``nrp_match`` is -1
+``nrp_part``       INT          POINT   part / cluster id, -1 none
+=================  ===========  ======  =========================================
+
+plus the object custom property ``nrp_partner`` (str, the partner object's name).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+
+#: name -> (data_type, domain, foreach key, numpy dtype, values per element)
+NRP_ATTRIBUTES: dict[str, tuple[str, str, str, type, int]] = {
+    "nrp_color": ("FLOAT_COLOR", "POINT", "color", np.float32, 4),
+    "nrp_match": ("INT", "POINT", "value", np.int32, 1),
+    "nrp_confidence": ("FLOAT", "POINT", "value", np.float32, 1),
+    "nrp_part": ("INT", "POINT", "value", np.int32, 1),
+}
+#: Object custom properties the add-on writes.
+NRP_OBJECT_PROPS = ("nrp_partner", "nrp_method")
+
+#: Modifier types that only move vertices (evaluation keeps the vertex count/order).
+_TOPOLOGY_KEEPING = {
+    "ARMATURE", "CAST", "CURVE", "DISPLACE", "HOOK", "LAPLACIANDEFORM", "LATTICE",
+    "MESH_DEFORM", "SHRINKWRAP", "SIMPLE_DEFORM", "SMOOTH", "CORRECTIVE_SMOOTH",
+    "LAPLACIANSMOOTH", "SURFACE_DEFORM", "WARP", "WAVE", "DATA_TRANSFER",
+    "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY", "UV_PROJECT",
+    "UV_WARP", "NORMAL_EDIT", "WEIGHTED_NORMAL", "MESH_CACHE", "MESH_SEQUENCE_CACHE",
+}
+
+
+@dataclass
+class MeshArrays:
+    """One object's geometry as nrp_core wants it.
+
+    ``vertices`` ``(n, 3) float64`` in world space (Blender units), in Blender's
+    vertex order; ``triangles`` ``(m, 3) int64`` indices into ``vertices``;
+    ``notes``: things the user should know (evaluated modifiers, transforms).
+    """
+
+    name: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+
+def _positions(me: bpy.types.Mesh) -> np.ndarray:
+    """``(n, 3) float32`` vertex positions of a mesh datablock."""
+    buf = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    if len(buf):
+        me.attributes["position"].data.foreach_get("vector", buf)
+    return buf.reshape(-1, 3)
+
+
+def _triangles(me: bpy.types.Mesh) -> np.ndarray:
+    """``(m, 3) int64`` loop triangles (Blender's own triangulation of its polygons)."""
+    me.calc_loop_triangles()
+    buf = np.empty(len(me.loop_triangles) * 3, dtype=np.int32)
+    if len(buf):
+        me.loop_triangles.foreach_get("vertices", buf)
+    return buf.reshape(-1, 3).astype(np.int64)
+
+
+def _has_unapplied_transform(obj: bpy.types.Object, tol: float = 1e-6) -> bool:
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    return not np.allclose(m, np.eye(4), atol=tol)
+
+
+def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
+    """Read a mesh object's world-space geometry (main thread only).
+
+    Objects with enabled modifiers are read through the evaluated mesh (``depsgraph``
+    required) when the modifiers keep the vertex count, so results still land on the
+    object's own vertices; modifiers that add or remove vertices are refused.
+    Raises :class:`NRPInputError` for non-mesh objects and Edit Mode.
+    """
+    if obj.type != "MESH":
+        raise NRPInputError(f"'{obj.name}' is a {obj.type.title()}, not a mesh. Fix: select mesh objects only "
+                            "(or convert it: Object > Convert > Mesh).")
+    if obj.mode == "EDIT":
+        raise NRPInputError(f"'{obj.name}' is in Edit Mode, where mesh data cannot be read or written. "
+                            "Fix: press Tab to return to Object Mode.")
+    notes: list[str] = []
+    me = obj.data
+    n = len(me.vertices)
+    if n == 0:
+        raise NRPInputError(f"'{obj.name}' has no vertices. Fix: select a mesh that has geometry.")
+    active_mods = [m for m in obj.modifiers if m.show_viewport]
+    if active_mods and depsgraph is not None:
+        changing = [m.name for m in active_mods if m.type not in _TOPOLOGY_KEEPING]
+        ev = obj.evaluated_get(depsgraph)
+        tmp = ev.to_mesh()
+        try:
+            if len(tmp.vertices) != n:
+                raise NRPInputError(
+                    f"'{obj.name}' has modifiers that change its vertex count ({', '.join(changing) or 'modifier stack'}: "
+                    f"{n} -> {len(tmp.vertices)} vertices), so results could not be stored on its vertices. "
+                    "Fix: apply the modifiers (Ctrl-A > Apply All) or disable them in the viewport.")
+            V = _positions(tmp)
+            T = _triangles(tmp)
+        finally:
+            ev.to_mesh_clear()
+        notes.append(f"'{obj.name}': used the evaluated mesh (modifiers {', '.join(m.name for m in active_mods)} "
+                     "applied for matching; results are stored on the original vertices)")
+    else:
+        V = _positions(me)
+        T = _triangles(me)
+    if _has_unapplied_transform(obj):
+        notes.append(f"'{obj.name}' has an unapplied transform; matched its world-space shape "
+                     "(Object > Apply > All Transforms silences this)")
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    Vw = V.astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+    return MeshArrays(obj.name, Vw, T, notes)
+
+
+# ----------------------------------------------------------------- attributes
+def _get_or_create(me: bpy.types.Mesh, name: str):
+    data_type, domain = NRP_ATTRIBUTES[name][:2]
+    a = me.attributes.get(name)
+    if a is not None and (a.data_type != data_type or a.domain != domain):
+        me.attributes.remove(a)
+        a = None
+    if a is None:
+        if data_type == "FLOAT_COLOR":
+            a = me.color_attributes.new(name=name, type=data_type, domain=domain)
+        else:
+            a = me.attributes.new(name=name, type=data_type, domain=domain)
+    return a
+
+
+def write_attribute(me: bpy.types.Mesh, name: str, values: np.ndarray) -> None:
+    """Write one nrp attribute; ``values`` ``(n,)`` or ``(n, 4)`` for ``nrp_color``."""
+    _, _, key, dtype, width = NRP_ATTRIBUTES[name]
+    arr = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    if arr.size != len(me.vertices) * width:
+        raise ValueError(f"{name}: {arr.size} values for {len(me.vertices)} vertices x {width}")
+    _get_or_create(me, name).data.foreach_set(key, arr)
+
+
+def read_attribute(me: bpy.types.Mesh, name: str) -> np.ndarray | None:
+    """An nrp attribute as ``(n,)`` / ``(n, 4)`` array (its stored dtype), or None."""
+    a = me.attributes.get(name)
+    if a is None:
+        return None
+    _, _, key, dtype, width = NRP_ATTRIBUTES[name]
+    buf = np.empty(len(a.data) * width, dtype=dtype)
+    a.data.foreach_get(key, buf)
+    return buf.reshape(-1, width) if width > 1 else buf
+
+
+def write_results(obj: bpy.types.Object, *, color: np.ndarray, match: np.ndarray, confidence: np.ndarray,
+                  part: np.ndarray, partner: str, method: str) -> None:
+    """Write all four nrp attributes and the partner property, and show ``nrp_color``."""
+    me = obj.data
+    write_attribute(me, "nrp_color", color)
+    write_attribute(me, "nrp_match", match)
+    write_attribute(me, "nrp_confidence", confidence)
+    write_attribute(me, "nrp_part", part)
+    obj["nrp_partner"] = str(partner)
+    obj["nrp_method"] = str(method)
+    ca = me.color_attributes
+    c = ca.get("nrp_color")
+    ca.active_color = c
+    ca.render_color_index = ca.find("nrp_color")
+    me.update()
+
+
+def clear_results(obj: bpy.types.Object) -> int:
+    """Remove nrp attributes and properties from ``obj``; returns how many were removed."""
+    removed = 0
+    if obj.type == "MESH":
+        me = obj.data
+        for name in NRP_ATTRIBUTES:
+            a = me.attributes.get(name)
+            if a is not None:
+                me.attributes.remove(a)
+                removed += 1
+        me.update()
+    for key in NRP_OBJECT_PROPS:
+        if key in obj.keys():
+            del obj[key]
+            removed += 1
+    return removed
+
+
+# ------------------------------------------------------------ undo on failure
+@dataclass
+class _Snapshot:
+    attributes: dict[str, np.ndarray]
+    props: dict[str, object]
+    active_color: str | None
+    render_color_index: int
+
+
+def snapshot(obj: bpy.types.Object) -> _Snapshot:
+    """What :func:`write_results` may change on ``obj``, to put back on failure."""
+    me = obj.data
+    attrs = {}
+    for name in NRP_ATTRIBUTES:
+        a = me.attributes.get(name)
+        if a is not None and (a.data_type, a.domain) == NRP_ATTRIBUTES[name][:2]:
+            attrs[name] = read_attribute(me, name)
+        elif a is not None:
+            raise NRPInputError(f"'{obj.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}, "
+                                f"but nrp writes {'/'.join(NRP_ATTRIBUTES[name][:2])}. Fix: rename or remove it "
+                                "(Object Data properties > Attributes), or run NRP > Clear.")
+    props = {k: obj[k] for k in NRP_OBJECT_PROPS if k in obj.keys()}
+    ca = me.color_attributes
+    return _Snapshot(attrs, props, ca.active_color_name or None, ca.render_color_index)
+
+
+def restore(obj: bpy.types.Object, snap: _Snapshot) -> None:
+    """Put ``obj`` back as :func:`snapshot` saw it (nrp attributes, props, active colour)."""
+    clear_results(obj)
+    me = obj.data
+    for name, values in snap.attributes.items():
+        write_attribute(me, name, values)
+    for k, v in snap.props.items():
+        obj[k] = v
+    ca = me.color_attributes
+    if snap.active_color and ca.get(snap.active_color) is not None:
+        ca.active_color = ca.get(snap.active_color)
+    if 0 <= snap.render_color_index < len(ca):
+        ca.render_color_index = snap.render_color_index
+    me.update()
+
+
+# ------------------------------------------------------- generic point attributes
+#: data_type -> (foreach key, numpy dtype, values per element) for transferable types
+_POINT_TYPES = {
+    "FLOAT": ("value", np.float32, 1),
+    "INT": ("value", np.int32, 1),
+    "FLOAT_VECTOR": ("vector", np.float32, 3),
+    "FLOAT_COLOR": ("color", np.float32, 4),
+    "BYTE_COLOR": ("color", np.float32, 4),
+    "FLOAT2": ("vector", np.float32, 2),
+    "BOOLEAN": ("value", bool, 1),
+}
+
+
+def read_point_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str]:
+    """A POINT attribute as ``(n, width)`` array and its data_type; clear error otherwise."""
+    a = me.attributes.get(name)
+    if a is None:
+        raise NRPInputError(f"'{me.name}' has no attribute '{name}'. Fix: pick one listed under "
+                            "Object Data properties > Attributes / Color Attributes.")
+    if a.domain != "POINT" or a.data_type not in _POINT_TYPES:
+        raise NRPInputError(f"attribute '{name}' is {a.data_type} on {a.domain}; NRP transfers per-vertex (POINT) "
+                            f"attributes of types {', '.join(_POINT_TYPES)}. Fix: convert it (Mesh > Convert Attribute).")
+    key, dtype, width = _POINT_TYPES[a.data_type]
+    buf = np.empty(len(a.data) * width, dtype=dtype)
+    a.data.foreach_get(key, buf)
+    return buf.reshape(-1, width), a.data_type
+
+
+def write_point_attribute(me: bpy.types.Mesh, name: str, data_type: str, values: np.ndarray) -> None:
+    """Get-or-create a POINT attribute of ``data_type`` and fill it with ``(n, width)`` values."""
+    key, dtype, width = _POINT_TYPES[data_type]
+    a = me.attributes.get(name)
+    if a is not None and (a.data_type != data_type or a.domain != "POINT"):
+        me.attributes.remove(a)
+        a = None
+    if a is None:
+        coll = me.color_attributes if data_type in ("FLOAT_COLOR", "BYTE_COLOR") else me.attributes
+        a = coll.new(name=name, type=data_type, domain="POINT")
+    a.data.foreach_set(key, np.ascontiguousarray(values, dtype=dtype).reshape(-1))
+    me.update()
+
+
+def pull_values(values: np.ndarray, match: np.ndarray) -> np.ndarray:
+    """``out[i] = values[match[i]]``, zeros where ``match[i] < 0``: ``(n, w)`` from ``(n_ref, w)``."""
+    out = np.zeros((match.shape[0],) + values.shape[1:], dtype=values.dtype)
+    ok = match >= 0
+    out[ok] = values[match[ok]]
+    return out

@@ -1,0 +1,410 @@
+"""The operators (``bpy.ops.nrp.*``).
+
+Every operator does its full work in ``execute``, so scripts, ``blender --background``
+and the bpy module get the same result as the UI. From the UI, ``invoke`` runs the
+same :mod:`.tasks` step in a worker thread (:mod:`.jobs`) and a modal timer keeps the
+progress bar moving; Esc cancels. Nothing is written before the computation has
+finished, so a cancelled or failed run leaves the scene as it was; a successful one
+is a single undo step (``bl_options = {'REGISTER', 'UNDO'}``, with a redo panel).
+
+Find Parts and Solve Puzzle register only when ``nrp_core.parts.find_parts`` /
+``nrp_core.puzzle.solve_puzzle`` import (see :func:`optional_classes`).
+"""
+
+from __future__ import annotations
+
+import traceback
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+
+from nrp_core.errors import NRPCancelled, NRPInputError
+
+from . import jobs, mesh_io, prefs, tasks
+from .props import MODE_ITEMS
+
+_PROGRESS_STEPS = 1000
+
+
+def record_status(context, label: str, summary: dict, notes: list[str]) -> None:
+    s = context.scene.nrp
+    s.last_operator = label
+    s.last_seconds = float(summary.get("seconds", 0.0))
+    s.last_matched_fraction = float(summary.get("matched_fraction", 0.0))
+    s.last_mean_confidence = float(summary.get("mean_confidence", 0.0))
+    s.last_message = str(summary.get("message", ""))
+    s.last_notes = "\n".join(notes)
+
+
+class _JobOperator:
+    """Mixin: poll with explanations, synchronous execute, threaded modal invoke."""
+
+    bl_options = {"REGISTER", "UNDO"}
+    task_class: type = tasks.MatchTask
+    #: keyword arguments of :func:`tasks.selection_problem`
+    selection: dict = {}
+
+    @classmethod
+    def poll(cls, context):
+        problem = tasks.selection_problem(context, what=cls.task_class.HINT, **cls.selection)
+        if problem:
+            cls.poll_message_set(problem)
+            return False
+        return True
+
+    # subclasses: build the task from the operator's properties
+    def make_task(self, context):
+        raise NotImplementedError
+
+    def sync_from_scene(self, context) -> None:
+        """Properties the caller did not set take the panel's scene settings."""
+
+    # -- reporting
+    def _fail(self, context, message: str) -> set:
+        self.report({"ERROR"}, message)
+        return {"CANCELLED"}
+
+    def _cancelled(self, context) -> set:
+        self.report({"WARNING"}, f"NRP {self.task_class.label} cancelled; nothing was changed")
+        return {"CANCELLED"}
+
+    def _internal(self, exc: BaseException) -> set:
+        traceback.print_exception(exc)
+        self.report({"ERROR"}, f"NRP {self.task_class.label} failed: {type(exc).__name__}: {exc}. Nothing was changed. "
+                               "Fix: see the system console (Window > Toggle System Console) and report the traceback")
+        return {"CANCELLED"}
+
+    def _finish(self, context, task, result) -> set:
+        try:
+            summary = task.apply(context, result)
+        except NRPInputError as exc:
+            return self._fail(context, str(exc))
+        except Exception as exc:
+            return self._internal(exc)
+        record_status(context, task.label, summary, task.notes)
+        for note in task.notes:
+            self.report({"WARNING"}, note)
+        self.report({"INFO"}, f"NRP {task.label}: {summary['message']} in {summary['seconds']:.1f} s, "
+                              f"{100 * summary['matched_fraction']:.0f}% matched, "
+                              f"mean confidence {summary['mean_confidence']:.2f}")
+        return {"FINISHED"}
+
+    # -- synchronous path (scripts, headless, redo panel)
+    def execute(self, context):
+        try:
+            task = self.make_task(context)
+        except NRPInputError as exc:
+            return self._fail(context, str(exc))
+        wm = context.window_manager
+        wm.progress_begin(0, _PROGRESS_STEPS)
+        try:
+            result = task.compute(lambda f, msg: wm.progress_update(int(f * _PROGRESS_STEPS)))
+        except NRPCancelled:
+            return self._cancelled(context)
+        except NRPInputError as exc:
+            return self._fail(context, str(exc))
+        except Exception as exc:
+            return self._internal(exc)
+        finally:
+            wm.progress_end()
+        return self._finish(context, task, result)
+
+    # -- interactive path: worker thread + modal timer
+    def invoke(self, context, event):
+        self.sync_from_scene(context)
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            task = self.make_task(context)
+        except NRPInputError as exc:
+            return self._fail(context, str(exc))
+        self._task = task
+        self._job = jobs.Job(task.compute).start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, _PROGRESS_STEPS)
+        wm.modal_handler_add(self)
+        self._status(context, f"NRP {task.label}: starting (Esc cancels)")
+        return {"RUNNING_MODAL"}
+
+    def _status(self, context, text: str | None) -> None:
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+
+    def _cleanup(self, context) -> None:
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        self._status(context, None)
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS" and not job.cancelled:
+            job.cancel()
+            self._status(context, f"NRP {self._task.label}: cancelling...")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        frac, msg = job.status
+        context.window_manager.progress_update(int(frac * _PROGRESS_STEPS))
+        if not job.done:
+            self._status(context, f"NRP {self._task.label}: {100 * frac:.0f}% {msg} (Esc cancels)")
+            return {"PASS_THROUGH"}
+        self._cleanup(context)
+        if isinstance(job.error, NRPCancelled):
+            return self._cancelled(context)
+        if isinstance(job.error, NRPInputError):
+            return self._fail(context, str(job.error))
+        if job.error is not None:
+            return self._internal(job.error)
+        return self._finish(context, self._task, job.result)
+
+    def cancel(self, context):  # Blender closes the window / file while running
+        if getattr(self, "_job", None) is not None:
+            self._job.cancel()
+            self._cleanup(context)
+
+
+class NRP_OT_match(_JobOperator, bpy.types.Operator):
+    """Match the selected mesh(es) to the active mesh: dense vertex correspondence, written as nrp_* attributes"""
+
+    bl_idname = "nrp.match"
+    bl_label = "Match"
+    task_class = tasks.MatchTask
+    selection = {"need_active": True, "min_count": 2}
+
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="auto",
+                       description="Full or partial matching, or decide automatically")
+
+    def sync_from_scene(self, context):
+        if not self.properties.is_property_set("mode"):
+            self.mode = context.scene.nrp.mode
+
+    def make_task(self, context):
+        return tasks.MatchTask(context, mode=self.mode, cache_dir=prefs.cache_dir(context))
+
+
+class NRP_OT_find_parts(_JobOperator, bpy.types.Operator):
+    """Find copies of the active (query) mesh in the other selected mesh(es); each part gets its own nrp_part id"""
+
+    bl_idname = "nrp.find_parts"
+    bl_label = "Find Parts"
+    task_class = tasks.FindPartsTask
+    selection = {"need_active": True, "min_count": 2}
+
+    k: IntProperty(name="Parts", default=0, min=0, max=64, description="How many parts to find (0 = automatic)")
+
+    def sync_from_scene(self, context):
+        if not self.properties.is_property_set("k"):
+            self.k = context.scene.nrp.parts_k
+
+    def make_task(self, context):
+        return tasks.FindPartsTask(context, k=self.k, cache_dir=prefs.cache_dir(context))
+
+
+class NRP_OT_solve_puzzle(_JobOperator, bpy.types.Operator):
+    """Assemble all selected pieces: pairwise overlaps and one global label per vertex (nrp_part)"""
+
+    bl_idname = "nrp.solve_puzzle"
+    bl_label = "Solve Puzzle"
+    task_class = tasks.SolvePuzzleTask
+    selection = {"need_active": False, "min_count": 2}
+
+    def make_task(self, context):
+        return tasks.SolvePuzzleTask(context, cache_dir=prefs.cache_dir(context))
+
+
+# ---------------------------------------------------------------- small ops
+def _selected_meshes(context) -> list:
+    return [o for o in (context.selected_objects or []) if o.type == "MESH"]
+
+
+class NRP_OT_transfer(bpy.types.Operator):
+    """Carry a point attribute of each selected mesh's partner onto it through nrp_match (vertex precision)"""
+
+    bl_idname = "nrp.transfer"
+    bl_label = "Transfer Attribute"
+    bl_options = {"REGISTER", "UNDO"}
+
+    attribute: StringProperty(name="Attribute", default="",
+                              description="Name of a POINT attribute on the partner (reference) mesh")
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            cls.poll_message_set("NRP works in Object Mode. Fix: press Tab to return to Object Mode")
+            return False
+        obs = [o for o in _selected_meshes(context) if "nrp_match" in o.data.attributes and o.get("nrp_partner")]
+        if not obs:
+            cls.poll_message_set("No selected mesh has a match yet. Fix: run NRP > Match first, then select the matched mesh(es)")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        if not self.properties.is_property_set("attribute"):
+            self.attribute = context.scene.nrp.transfer_attribute
+        return self.execute(context)
+
+    def execute(self, context):
+        name = self.attribute
+        if not name or name.startswith(".") or name in mesh_io.NRP_ATTRIBUTES or name == "position":
+            return self._fail(f"'{name}' cannot be transferred. Fix: name a point attribute of the reference mesh "
+                              "(not position, not nrp_*), e.g. a vertex group weight baked to an attribute or a colour attribute")
+        targets = [o for o in _selected_meshes(context) if "nrp_match" in o.data.attributes and o.get("nrp_partner")]
+        plan = []
+        for ob in targets:
+            ref = context.scene.objects.get(ob["nrp_partner"])
+            if ref is None or ref.type != "MESH":
+                return self._fail(f"'{ob.name}' was matched to '{ob['nrp_partner']}', which is not in the scene. Fix: run Match again")
+            try:
+                values, data_type = mesh_io.read_point_attribute(ref.data, name)
+            except NRPInputError as exc:
+                return self._fail(str(exc))
+            match = mesh_io.read_attribute(ob.data, "nrp_match").astype(np.int64)
+            if match.max(initial=-1) >= len(values):
+                return self._fail(f"'{ob.name}': its match points past the end of '{ref.name}' (edited since). Fix: run Match again")
+            plan.append((ob, data_type, values, match))
+        for ob, data_type, values, match in plan:  # all checks passed: now write
+            mesh_io.write_point_attribute(ob.data, name, data_type, mesh_io.pull_values(values, match))
+        self.report({"INFO"}, f"NRP Transfer: carried '{name}' to {len(plan)} mesh(es); unmatched vertices are 0")
+        return {"FINISHED"}
+
+    def _fail(self, message):
+        self.report({"ERROR"}, message)
+        return {"CANCELLED"}
+
+
+class NRP_OT_clear(bpy.types.Operator):
+    """Remove the nrp_* attributes and properties from the selected meshes"""
+
+    bl_idname = "nrp.clear"
+    bl_label = "Clear"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            cls.poll_message_set("NRP works in Object Mode. Fix: press Tab to return to Object Mode")
+            return False
+        if not _selected_meshes(context):
+            cls.poll_message_set("Nothing selected. Fix: select the mesh(es) to clear")
+            return False
+        return True
+
+    def execute(self, context):
+        obs = _selected_meshes(context)
+        n = sum(mesh_io.clear_results(o) for o in obs)
+        self.report({"INFO"}, f"NRP Clear: removed {n} nrp attribute(s)/propert(ies) from {len(obs)} mesh(es)")
+        return {"FINISHED"}
+
+
+class NRP_OT_show_colors(bpy.types.Operator):
+    """Toggle the 3D Viewport between attribute colours (nrp_color) and material colours in Solid view"""
+
+    bl_idname = "nrp.show_colors"
+    bl_label = "Show NRP Colours"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        spaces = [s for win in context.window_manager.windows for a in win.screen.areas if a.type == "VIEW_3D"
+                  for s in a.spaces if s.type == "VIEW_3D"]
+        if not spaces:
+            self.report({"WARNING"}, "No 3D Viewport is open; nothing to switch")
+            return {"CANCELLED"}
+        show = not any(s.shading.type == "SOLID" and s.shading.color_type == "VERTEX" for s in spaces)
+        for s in spaces:
+            if show:
+                s.shading.type = "SOLID"
+                s.shading.color_type = "VERTEX"
+            else:
+                s.shading.color_type = "MATERIAL"
+        for ob in _selected_meshes(context):
+            ca = ob.data.color_attributes
+            if show and ca.get("nrp_color") is not None:
+                ca.active_color = ca.get("nrp_color")
+        self.report({"INFO"}, "Showing nrp_color" if show else "Showing material colours")
+        return {"FINISHED"}
+
+
+MATERIAL_NAME = "NRP Colours"
+
+
+def nrp_material() -> bpy.types.Material:
+    """A material that renders the ``nrp_color`` attribute (created once per file)."""
+    mat = bpy.data.materials.get(MATERIAL_NAME)
+    if mat is None:
+        mat = bpy.data.materials.new(MATERIAL_NAME)
+        if hasattr(mat, "use_nodes") and not mat.node_tree:
+            mat.use_nodes = True
+        nt = mat.node_tree
+        bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+        attr = nt.nodes.new("ShaderNodeVertexColor")
+        attr.layer_name = "nrp_color"
+        attr.location = (bsdf.location.x - 300, bsdf.location.y)
+        nt.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
+        bsdf.inputs["Roughness"].default_value = 0.6
+    return mat
+
+
+class NRP_OT_color_material(bpy.types.Operator):
+    """Toggle a material on the selected meshes that shows nrp_color in Material Preview and renders"""
+
+    bl_idname = "nrp.color_material"
+    bl_label = "NRP Colour Material"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if not _selected_meshes(context):
+            cls.poll_message_set("Nothing selected. Fix: select the mesh(es) to show")
+            return False
+        return True
+
+    def execute(self, context):
+        mat = nrp_material()
+        obs = _selected_meshes(context)
+        on = not all(any(sl.material == mat for sl in o.material_slots) for o in obs)
+        for ob in obs:
+            slots = ob.material_slots
+            if on:
+                if len(slots) == 0:
+                    ob.data.materials.append(mat)
+                else:  # object-level override: the mesh's own materials stay untouched
+                    slots[0].link = "OBJECT"
+                    slots[0].material = mat
+            else:
+                for i, sl in enumerate(slots):
+                    if sl.material == mat:
+                        if sl.link == "OBJECT":
+                            sl.material = None
+                            sl.link = "DATA"
+                        else:
+                            ob.data.materials.pop(index=i)
+                        break
+        self.report({"INFO"}, "NRP colour material on" if on else "NRP colour material off")
+        return {"FINISHED"}
+
+
+BASE_CLASSES = (NRP_OT_match, NRP_OT_transfer, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
+
+
+def optional_classes() -> tuple:
+    """Operators whose nrp_core half exists: they appear as soon as the core lands."""
+    out = []
+    if tasks.core_available("parts", "find_parts"):
+        out.append(NRP_OT_find_parts)
+    if tasks.core_available("puzzle", "solve_puzzle"):
+        out.append(NRP_OT_solve_puzzle)
+    return tuple(out)
+
+
+def register() -> None:
+    for c in BASE_CLASSES + optional_classes():
+        bpy.utils.register_class(c)
+
+
+def unregister() -> None:
+    for c in reversed(BASE_CLASSES + (NRP_OT_find_parts, NRP_OT_solve_puzzle)):
+        if c.is_registered:
+            bpy.utils.unregister_class(c)

@@ -1,0 +1,94 @@
+"""The "NRP" tab of the 3D Viewport sidebar (N) and the Object > NRP menu (so F3 finds the operators)."""
+
+from __future__ import annotations
+
+import bpy
+
+
+def _has(idname: str) -> bool:
+    mod, name = idname.split(".")
+    return hasattr(bpy.types, f"{mod.upper()}_OT_{name}")
+
+
+class VIEW3D_PT_nrp(bpy.types.Panel):
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "NRP"
+    bl_label = "Non-Rigid Puzzles"
+    bl_context = "objectmode"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.nrp
+
+        box = layout.box()
+        box.label(text="Match: selected -> active", icon="UV_SYNC_SELECT")
+        box.prop(s, "mode")
+        op = box.operator("nrp.match", icon="PLAY")
+        op.mode = s.mode
+
+        if _has("nrp.find_parts"):
+            box = layout.box()
+            box.label(text="Find Parts: active part in selected", icon="VIEWZOOM")
+            box.prop(s, "parts_k")
+            box.operator("nrp.find_parts").k = s.parts_k
+        if _has("nrp.solve_puzzle"):
+            layout.operator("nrp.solve_puzzle", icon="MOD_BUILD")
+
+        box = layout.box()
+        box.label(text="Transfer from partner", icon="PASTEDOWN")
+        box.prop(s, "transfer_attribute")
+        box.operator("nrp.transfer").attribute = s.transfer_attribute
+
+        row = layout.row(align=True)
+        row.operator("nrp.show_colors", icon="SHADING_SOLID", text="Viewport")
+        row.operator("nrp.color_material", icon="MATERIAL", text="Material")
+        layout.operator("nrp.clear", icon="TRASH")
+
+        if s.last_operator:
+            box = layout.box()
+            col = box.column(align=True)
+            col.label(text=f"{s.last_operator}: {s.last_seconds:.1f} s", icon="INFO")
+            col.label(text=f"matched {100 * s.last_matched_fraction:.0f}%, "
+                           f"confidence {s.last_mean_confidence:.2f}")
+            if s.last_message:
+                col.label(text=s.last_message)
+            for line in s.last_notes.splitlines()[:3]:
+                col.label(text=line, icon="ERROR")
+
+
+class VIEW3D_MT_nrp(bpy.types.Menu):
+    bl_label = "NRP"
+    bl_idname = "VIEW3D_MT_nrp"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator("nrp.match")
+        if _has("nrp.find_parts"):
+            layout.operator("nrp.find_parts")
+        if _has("nrp.solve_puzzle"):
+            layout.operator("nrp.solve_puzzle")
+        layout.operator("nrp.transfer")
+        layout.separator()
+        layout.operator("nrp.show_colors")
+        layout.operator("nrp.color_material")
+        layout.operator("nrp.clear")
+
+
+def _menu_entry(self, context):
+    self.layout.menu(VIEW3D_MT_nrp.bl_idname)
+
+
+CLASSES = (VIEW3D_PT_nrp, VIEW3D_MT_nrp)
+
+
+def register() -> None:
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+    bpy.types.VIEW3D_MT_object.append(_menu_entry)
+
+
+def unregister() -> None:
+    bpy.types.VIEW3D_MT_object.remove(_menu_entry)
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)

@@ -1,0 +1,46 @@
+"""Per-scene settings and the status line of the last result (``scene.nrp``)."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+MODE_ITEMS = [
+    ("auto", "Automatic", "Decide between full and partial matching from the shapes"),
+    ("full", "Full", "Both meshes show the whole object"),
+    ("partial", "Partial", "The source is a part of the reference (cut, scan, piece)"),
+    ("partial2partial", "Partial to Partial", "Both meshes are parts that overlap somewhere"),
+]
+
+
+class NRPSceneSettings(bpy.types.PropertyGroup):
+    """Settings the panel shows and passes to the operators, plus the last result."""
+
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="auto",
+                       description="Full or partial matching, or decide automatically")
+    parts_k: IntProperty(name="Parts", default=0, min=0, max=64,
+                         description="How many copies of the query part to find (0 = automatic)")
+    transfer_attribute: StringProperty(name="Attribute", default="",
+                                       description="Point attribute of the reference to carry to the matched meshes")
+    # status line of the last successful run
+    last_operator: StringProperty(name="Last run", default="")
+    last_seconds: FloatProperty(name="Time (s)", default=0.0, precision=2)
+    last_matched_fraction: FloatProperty(name="Matched", default=0.0, subtype="FACTOR", min=0.0, max=1.0)
+    last_mean_confidence: FloatProperty(name="Mean confidence", default=0.0, subtype="FACTOR", min=0.0, max=1.0)
+    last_message: StringProperty(name="Message", default="")
+    last_notes: StringProperty(name="Notes", default="", description="Warnings of the last run, one per line")
+
+
+CLASSES = (NRPSceneSettings,)
+
+
+def register() -> None:
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+    bpy.types.Scene.nrp = PointerProperty(type=NRPSceneSettings)
+
+
+def unregister() -> None:
+    del bpy.types.Scene.nrp
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)
