@@ -25,6 +25,7 @@ from nrp_core.errors import NRPCancelled, NRPInputError
 COMMAND_MODULES = [
     "nrp_core.commands.info",
     "nrp_core.commands.extension",
+    "nrp_core.commands.make_samples",
 ]
 
 
