@@ -27,6 +27,18 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 
 
+def area_weighted_vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit vertex normals ``(n, 3) float64``: sums of incident face normals weighted by area."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # length = 2 * area
+    n = np.zeros_like(v)
+    for c in range(3):
+        n += np.stack([np.bincount(f[:, c], weights=fn[:, d], minlength=len(v)) for d in range(3)], axis=1)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
 @dataclass(eq=False)
 class Shape:
     vertices: np.ndarray
@@ -86,6 +98,13 @@ class Shape:
     def sqrt_area(self) -> float:
         """``sqrt(area)``: nrp's unit of length for scale-free parameters."""
         return float(np.sqrt(self.area))
+
+    @property
+    def vertex_normals(self) -> np.ndarray:
+        """``(n, 3) float64`` unit normals, face normals weighted by area (zero if isolated)."""
+        if "vertex_normals" not in self._memo:
+            self._memo["vertex_normals"] = area_weighted_vertex_normals(self.vertices, self.faces)
+        return self._memo["vertex_normals"]
 
     @property
     def bbox_diagonal(self) -> float:
