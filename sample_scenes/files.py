@@ -17,9 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from nrp_core.fileio import atomic_write_bytes
-from nrp_core.maps import Map
-
 _FIXED_TIME = (1980, 1, 1, 0, 0, 0)
 
 
@@ -36,6 +33,12 @@ def ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     rec["n"] = 3
     rec["i"] = f
     return header + v.tobytes() + rec.tobytes()
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    from nrp_core.fileio import atomic_write_bytes as write  # lazy: read_ply works without nrp_core
+
+    write(path, data)
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> None:
@@ -59,6 +62,8 @@ def canonical_npz(path: str | os.PathLike) -> None:
 
 def write_map(path: str | os.PathLike, target: np.ndarray, source: str, target_name: str, meta: dict) -> None:
     """A ground-truth map file (contract: ``map`` int64, ``confidence`` float32 = 1 or 0)."""
+    from nrp_core.maps import Map
+
     target = np.asarray(target, dtype=np.int64)
     Map(target, (target >= 0).astype(np.float32), source, target_name, meta).save(path)
     canonical_npz(path)
@@ -84,3 +89,22 @@ def write_json(path: str | os.PathLike, obj: object) -> None:
 
 def sha256(path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a PLY written by :func:`write_ply`: ``(V (n, 3) float32, F (m, 3) int32)``.
+
+    Needs neither trimesh nor nrp_core, so it also works inside Blender's Python.
+    """
+    data = Path(path).read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").split("\n")
+    if not header[1].startswith("format binary_little_endian"):
+        raise ValueError(f"{path}: not a binary little-endian PLY written by sample_scenes")
+    counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element")}
+    n, m = counts["vertex"], counts["face"]
+    v = np.frombuffer(data, dtype="<f4", count=3 * n, offset=end).reshape(n, 3)
+    rec = np.frombuffer(data, dtype=[("n", "u1"), ("i", "<i4", (3,))], count=m, offset=end + 12 * n)
+    if m and not (rec["n"] == 3).all():
+        raise ValueError(f"{path}: only triangle faces are supported")
+    return v.copy(), rec["i"].astype(np.int32)

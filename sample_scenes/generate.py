@@ -201,10 +201,11 @@ def _puzzle_truth(w: _Writer, pieces: list[SampleMesh], reference: SampleMesh) -
     """``nrp puzzle`` truth, pieces in the listed order: pairs that overlap, global labels."""
     order = [w.paths[p.name] for p in pieces]
     files.write_json(w.root / "gt/puzzle/pieces.json", {"pieces": order, "labels": f"vertex of {w.paths[reference.name]} (rest-space nearest), -1 none"})
-    pairs = []
+    pairs, labels = [], []
     for i, a in enumerate(pieces):
         lab = ground_truth(a, reference)
         files.write_npy(w.root / f"gt/puzzle/labels/{i}.npy", lab)
+        labels.append(f"gt/puzzle/labels/{i}.npy")
         for j, b in enumerate(pieces):
             if i == j:
                 continue
@@ -215,7 +216,7 @@ def _puzzle_truth(w: _Writer, pieces: list[SampleMesh], reference: SampleMesh) -
                 pairs.append([i, j])
                 w.truth.append({"file": rel, "kind": "map", "source": order[i], "target": order[j], "what": "puzzle pair (overlapping pieces)",
                                 "matched": int((t >= 0).sum()), "n_source": a.n_vertices})
-    w.truth.append({"file": "gt/puzzle/pieces.json", "kind": "puzzle", "pieces": order, "pairs": pairs,
+    w.truth.append({"file": "gt/puzzle/pieces.json", "kind": "puzzle", "pieces": order, "pairs": pairs, "labels": labels,
                     "what": "puzzle truth in the 'nrp puzzle -o DIR' layout: pairs/<i>__<j>.npz, labels/<i>.npy"})
 
 
@@ -241,11 +242,33 @@ def _hand(w: _Writer, seed: int, size: str) -> None:
     _parts_truth(w, body, finger, q, full[1])
 
 
+def _remove_previous(root: Path) -> None:
+    """Delete the files a previous run listed in ``root/scenes.json`` (and nothing else)."""
+    import json
+
+    index_path = root / "scenes.json"
+    if not index_path.is_file():
+        return
+    try:
+        index = json.loads(index_path.read_text())
+        listed = list(index.get("meshes", {}))
+        for t in index.get("ground_truth", []):
+            listed.append(t["file"])
+            listed += t.get("labels", [])
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return
+    for rel in listed:
+        p = (root / rel).resolve()
+        if root.resolve() in p.parents and p.is_file():
+            p.unlink()
+
+
 def generate(out_dir: str | os.PathLike, seed: int = 0, size: str = "small", progress: Callable[[str], None] | None = None) -> dict:
     """Write the sample set into ``out_dir``; returns the ``scenes.json`` content."""
     if size not in SIZES:
         raise ValueError(f"size must be one of {sorted(SIZES)}")
     root = Path(out_dir)
+    _remove_previous(root)
     w = _Writer(root, progress or (lambda msg: None))
     extra = extra_blob(size, _rng(seed, 600))
     w.mesh(extra, f"extra/{extra.name}.ply", "an unrelated piece (torus with lumps): belongs to no body, every map from it is -1")
