@@ -47,6 +47,12 @@ _TOPOLOGY_KEEPING = {
 }
 
 
+def type_phrase(object_type: str) -> str:
+    """'an Empty', 'a Curve', 'a Grease Pencil' from an Object.type enum value."""
+    word = object_type.replace("_", " ").title()
+    return f"{'an' if word[:1] in 'AEIOU' else 'a'} {word}"
+
+
 @dataclass
 class MeshArrays:
     """One object's geometry as nrp_core wants it.
@@ -97,7 +103,7 @@ def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
     Raises :class:`NRPInputError` for non-mesh objects and Edit Mode.
     """
     if obj.type != "MESH":
-        raise NRPInputError(f"'{obj.name}' is a {obj.type.title()}, not a mesh. Fix: select mesh objects only "
+        raise NRPInputError(f"'{obj.name}' is {type_phrase(obj.type)}, not a mesh. Fix: select mesh objects only "
                             "(or convert it: Object > Convert > Mesh).")
     if obj.mode == "EDIT":
         raise NRPInputError(f"'{obj.name}' is in Edit Mode, where mesh data cannot be read or written. "

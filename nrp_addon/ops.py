@@ -14,6 +14,7 @@ Find Parts and Solve Puzzle register only when ``nrp_core.parts.find_parts`` /
 from __future__ import annotations
 
 import traceback
+import warnings
 
 import bpy
 import numpy as np
@@ -335,8 +336,10 @@ def nrp_material() -> bpy.types.Material:
     mat = bpy.data.materials.get(MATERIAL_NAME)
     if mat is None:
         mat = bpy.data.materials.new(MATERIAL_NAME)
-        if hasattr(mat, "use_nodes") and not mat.node_tree:
-            mat.use_nodes = True
+        if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                mat.use_nodes = True
         nt = mat.node_tree
         bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
         attr = nt.nodes.new("ShaderNodeVertexColor")

@@ -26,6 +26,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 
 from . import colors, mesh_io
+from .mesh_io import type_phrase
 
 ProgressFn = Callable[[float, str], None]
 
@@ -67,7 +68,7 @@ def selection_problem(context, *, need_active: bool, min_count: int, what: str) 
         return f"Nothing selected. Fix: {what}"
     for ob in selected:
         if ob.type != "MESH":
-            return f"'{ob.name}' is a {ob.type.title()}, not a mesh. Fix: select mesh objects only; {what}"
+            return f"'{ob.name}' is {type_phrase(ob.type)}, not a mesh. Fix: select mesh objects only; {what}"
     if need_active and (active is None or active not in selected):
         return f"No active mesh. Fix: {what}"
     if len(selected) < min_count:

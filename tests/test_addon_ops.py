@@ -1,0 +1,410 @@
+"""The add-on's operators on the real bpy module (registered from the checkout).
+
+What must hold: the contract attributes (names, types, domains, lengths) with the
+values nrp_core computes on the same meshes; they survive save and reload; every bad
+selection is one clear report; cancelled and failed runs leave the meshes
+byte-identical. The installed-zip path is tested in test_addon_extension.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from blender_helpers import add_mesh, float32_exact, fresh_scene, mesh_fingerprint, scene_fingerprint, select  # noqa: E402
+from conftest import icosphere  # noqa: E402
+
+pytestmark = pytest.mark.blender
+
+CONTRACT = {  # docs/contracts.md
+    "nrp_color": ("FLOAT_COLOR", "POINT"),
+    "nrp_match": ("INT", "POINT"),
+    "nrp_confidence": ("FLOAT", "POINT"),
+    "nrp_part": ("INT", "POINT"),
+}
+
+
+@pytest.fixture(scope="module")
+def addon():
+    import nrp_addon
+
+    if hasattr(bpy.types, "NRP_OT_match"):
+        pytest.skip("another copy of the nrp add-on is registered in this process")
+    nrp_addon.register()
+    yield nrp_addon
+    nrp_addon.unregister()
+
+
+@pytest.fixture
+def scene(addon):
+    fresh_scene()
+    yield bpy.context.scene
+    fresh_scene()
+
+
+def _pair(sub=2):
+    """Reference sphere and a stretched, bent copy (same connectivity), float32-exact."""
+    V, F = icosphere(sub)
+    S = V * np.array([1.35, 1.0, 0.8])
+    S[:, 2] += 0.25 * S[:, 0] ** 2
+    return float32_exact(V), float32_exact(S), F
+
+
+def _attr(ob, name):
+    a = ob.data.attributes[name]
+    width, key, dtype = {"FLOAT_COLOR": (4, "color", np.float32), "INT": (1, "value", np.int32),
+                         "FLOAT": (1, "value", np.float32)}[a.data_type]
+    buf = np.empty(len(a.data) * width, dtype)
+    a.data.foreach_get(key, buf)
+    return buf.reshape(-1, width) if width > 1 else buf
+
+
+# --------------------------------------------------------------- the good path
+def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene):
+    from nrp_addon.tasks import MatchTask
+
+    Vr, Vs, F = _pair()
+    src = add_mesh("Source", Vs, F)
+    ref = add_mesh("Reference", Vr, F, active=True)
+    task = MatchTask(bpy.context, mode="full")  # the operator's own steps, with the result kept
+    # the core sees exactly the meshes that were put into Blender ...
+    assert np.array_equal(task.sources[0].vertices, Vs) and np.array_equal(task.reference.vertices, Vr)
+    assert {tuple(np.roll(t, -int(np.argmin(t)))) for t in task.sources[0].triangles} == \
+        {tuple(np.roll(t, -int(np.argmin(t)))) for t in F}
+    result = task.compute(lambda f, m: None)
+    task.apply(bpy.context, result)
+    core = result["maps"]["Source"]  # ... and its Map lands unchanged on Blender's vertices
+    assert np.array_equal(_attr(src, "nrp_match"), core.target)
+    assert np.array_equal(_attr(src, "nrp_confidence"), core.confidence)
+    assert np.array_equal(_attr(src, "nrp_part"), np.where(core.target >= 0, 0, -1))
+    assert core.meta.get("n_source", len(Vs)) == len(Vs)
+
+
+def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tmp_path):
+    Vr, Vs, F = _pair()
+    src = add_mesh("Source", Vs, F)
+    ref = add_mesh("Reference", Vr, F, active=True)
+    assert bpy.ops.nrp.match(mode="full") == {"FINISHED"}
+
+    for ob in (src, ref):
+        for name, (dtype, domain) in CONTRACT.items():
+            a = ob.data.attributes[name]
+            assert (a.data_type, a.domain, len(a.data)) == (dtype, domain, len(ob.data.vertices))
+        assert ob.data.color_attributes.active_color_name == "nrp_color"
+    assert src["nrp_partner"] == "Reference" and ref["nrp_partner"] == "Source"
+    m, conf = _attr(src, "nrp_match").astype(np.int64), _attr(src, "nrp_confidence")
+    assert m.min() >= -1 and m.max() < len(Vr)
+    assert np.all((conf >= 0) & (conf <= 1)) and np.all(conf[m < 0] == 0)
+    assert np.array_equal(_attr(src, "nrp_part"), np.where(m >= 0, 0, -1))
+    # matched vertices share a colour; the reference is coloured smoothly by position
+    sc, rc = _attr(src, "nrp_color"), _attr(ref, "nrp_color")
+    assert np.array_equal(sc[m >= 0], rc[m[m >= 0]])
+    from nrp_addon.colors import coordinate_colors
+
+    assert np.array_equal(rc, coordinate_colors(Vr))
+    # the reference's match points back at a source vertex that maps to it
+    inv = _attr(ref, "nrp_match")
+    hit = inv >= 0
+    assert hit.any() and np.array_equal(m[inv[hit]], np.flatnonzero(hit))
+    # status line = the written result
+    st = scene.nrp
+    assert st.last_operator == "Match" and st.last_seconds > 0
+    assert st.last_matched_fraction == pytest.approx((m >= 0).mean(), abs=1e-6)
+    assert st.last_mean_confidence == pytest.approx(conf[m >= 0].mean(), abs=1e-5)
+
+    before = {o.name: {n: _attr(o, n).copy() for n in CONTRACT} for o in (src, ref)}
+    path = tmp_path / "matched.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    fresh_scene()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    for name, attrs in before.items():
+        ob = bpy.data.objects[name]
+        for n, values in attrs.items():
+            a = ob.data.attributes[n]
+            assert (a.data_type, a.domain) == CONTRACT[n]
+            assert np.array_equal(_attr(ob, n), values)
+        assert ob.data.color_attributes.active_color_name == "nrp_color"
+    assert bpy.data.objects["Source"]["nrp_partner"] == "Reference"
+    m = before["Source"]["nrp_match"].astype(np.int64)
+
+    # Transfer: a reference attribute arrives through nrp_match
+    r = bpy.data.objects["Reference"]
+    w = r.data.attributes.new("weight", "FLOAT", "POINT")
+    wv = np.linspace(0, 1, len(r.data.vertices), dtype=np.float32)
+    w.data.foreach_set("value", wv)
+    select([bpy.data.objects["Source"]], active=bpy.data.objects["Source"])
+    assert bpy.ops.nrp.transfer(attribute="weight") == {"FINISHED"}
+    got = np.empty(len(Vs), np.float32)
+    bpy.data.objects["Source"].data.attributes["weight"].data.foreach_get("value", got)
+    assert np.array_equal(got[m >= 0], wv[m[m >= 0]])
+
+    # Clear removes every nrp attribute and property
+    select([bpy.data.objects["Source"], r], active=r)
+    assert bpy.ops.nrp.clear() == {"FINISHED"}
+    for ob in (bpy.data.objects["Source"], r):
+        assert not any(n in ob.data.attributes for n in CONTRACT)
+        assert "nrp_partner" not in ob.keys()
+
+
+def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
+    Vr, Vs, F = _pair()
+    src = add_mesh("Source", Vr, F)  # the rest shape; a modifier and a transform deform it
+    mod = src.modifiers.new("Bend", "SIMPLE_DEFORM")
+    mod.deform_method, mod.angle, mod.deform_axis = "BEND", 0.6, "Z"
+    src.scale = (1.3, 1.0, 1.0)
+    ref = add_mesh("Reference", Vr, F, active=True)
+    bpy.context.view_layer.update()
+    # what Blender evaluates, in world space: the shape nrp must see
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = src.evaluated_get(dg)
+    tmp = ev.to_mesh()
+    P = np.empty(len(tmp.vertices) * 3, np.float32)
+    tmp.attributes["position"].data.foreach_get("vector", P)
+    ev.to_mesh_clear()
+    Mw = np.array(src.matrix_world)
+    Pw = P.reshape(-1, 3).astype(np.float64) @ Mw[:3, :3].T + Mw[:3, 3]
+    assert not np.allclose(Pw, Vr, atol=1e-3)
+
+    from nrp_addon.tasks import MatchTask
+
+    task = MatchTask(bpy.context, mode="full")
+    assert np.array_equal(task.sources[0].vertices, Pw)  # nrp matches what the viewport shows
+    assert bpy.ops.nrp.match(mode="full") == {"FINISHED"}
+    notes = scene.nrp.last_notes
+    assert "'Source': used the evaluated mesh (modifiers Bend applied" in notes
+    assert "'Source' has an unapplied transform" in notes
+    assert len(src.data.vertices) == len(Vr) and len(src.modifiers) == 1  # nothing was applied to the data
+    assert len(_attr(src, "nrp_match")) == len(Vr)
+
+
+def test_viewport_and_material_toggles(scene):
+    V, F = icosphere(1)
+    ob = add_mesh("A", V, F, active=True)
+    import nrp_addon.mesh_io as mio
+
+    mio.write_results(ob, color=np.ones((len(V), 4)), match=np.arange(len(V)), confidence=np.ones(len(V)),
+                      part=np.zeros(len(V)), partner="A", method="test")
+    spaces = [s for a in bpy.context.screen.areas if a.type == "VIEW_3D" for s in a.spaces if s.type == "VIEW_3D"]
+    assert spaces
+    bpy.ops.nrp.show_colors()
+    assert all(s.shading.type == "SOLID" and s.shading.color_type == "VERTEX" for s in spaces)
+    bpy.ops.nrp.show_colors()
+    assert all(s.shading.color_type == "MATERIAL" for s in spaces)
+    bpy.ops.nrp.color_material()
+    mat = ob.material_slots[0].material
+    node = next(n for n in mat.node_tree.nodes if n.type == "VERTEX_COLOR")
+    assert node.layer_name == "nrp_color" and node.outputs["Color"].is_linked
+    bpy.ops.nrp.color_material()
+    assert not any(sl.material == mat for sl in ob.material_slots)
+
+
+def test_operators_are_in_the_object_menu_so_f3_finds_them(addon):
+    import nrp_addon.panel as panel
+
+    assert bpy.types.VIEW3D_MT_object.is_extended()
+    assert hasattr(bpy.types, "VIEW3D_PT_nrp") and bpy.types.VIEW3D_PT_nrp.bl_category == "NRP"
+    src = panel.VIEW3D_MT_nrp.draw.__code__.co_consts
+    for op in ("nrp.match", "nrp.transfer", "nrp.clear", "nrp.show_colors"):
+        assert op in src
+    for idname in ("match", "transfer", "clear"):
+        rna = getattr(bpy.ops.nrp, idname).get_rna_type()
+        assert rna.description  # tooltip
+    assert {"REGISTER", "UNDO"} <= set(bpy.types.NRP_OT_match.bl_options)
+
+
+def test_optional_operators_follow_the_core():
+    from nrp_addon import ops, tasks
+
+    for module, fn, cls in (("parts", "find_parts", ops.NRP_OT_find_parts), ("puzzle", "solve_puzzle", ops.NRP_OT_solve_puzzle)):
+        assert (cls in ops.optional_classes()) == tasks.core_available(module, fn)
+    assert not tasks.core_available("no_such_module", "x")
+
+
+# ---------------------------------------------------------- bad selections
+def _poll_error(match: str):
+    with pytest.raises(RuntimeError, match=match):
+        bpy.ops.nrp.match()
+
+
+def test_nothing_selected(scene):
+    V, F = icosphere(1)
+    add_mesh("A", V, F, select=False)
+    _poll_error("Nothing selected. Fix: select the mesh")
+
+
+def test_only_one_mesh_selected(scene):
+    V, F = icosphere(1)
+    add_mesh("A", V, F, active=True)
+    _poll_error(r"Only 1 mesh selected \('A'\); this needs at least 2")
+
+
+def test_no_active_mesh(scene):
+    V, F = icosphere(1)
+    add_mesh("A", V, F)
+    add_mesh("B", V, F)
+    bpy.context.view_layer.objects.active = None
+    _poll_error("No active mesh. Fix: select the mesh")
+
+
+def test_non_mesh_selected(scene):
+    V, F = icosphere(1)
+    add_mesh("A", V, F, active=True)
+    empty = bpy.data.objects.new("Helper", None)
+    scene.collection.objects.link(empty)
+    empty.select_set(True)
+    _poll_error("'Helper' is an Empty, not a mesh. Fix: select mesh objects only")
+
+
+def test_edit_mode(scene):
+    V, F = icosphere(1)
+    add_mesh("A", V, F)
+    add_mesh("B", V, F, active=True)
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        _poll_error("Object Mode.*Fix: press Tab")
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def test_topology_changing_modifier(scene):
+    V, F = icosphere(2)
+    a = add_mesh("A", V, F)
+    a.modifiers.new("Subdiv", "SUBSURF")
+    add_mesh("B", V, F, active=True)
+    before = scene_fingerprint()
+    with pytest.raises(RuntimeError, match=r"'A' has modifiers that change its vertex count \(Subdiv: 162 -> 962 vertices\)"):
+        bpy.ops.nrp.match()
+    assert scene_fingerprint() == before
+
+
+def test_deforming_modifier_is_evaluated_and_said(scene):
+    from nrp_addon.tasks import MatchTask
+
+    V, F = icosphere(2)
+    a = add_mesh("A", V, F)
+    a.modifiers.new("Wobble", "DISPLACE")
+    add_mesh("B", V, F, active=True)
+    task = MatchTask(bpy.context, mode="full")
+    assert any("'A': used the evaluated mesh (modifiers Wobble applied for matching" in n for n in task.notes)
+
+
+def test_unapplied_transform_is_said(scene):
+    from nrp_addon.tasks import MatchTask
+
+    V, F = icosphere(2)
+    a = add_mesh("A", V, F)
+    a.rotation_euler = (0.3, 0.0, 0.0)
+    b = add_mesh("B", V, F, active=True)
+    task = MatchTask(bpy.context)
+    assert any("'A' has an unapplied transform" in n for n in task.notes)
+    assert not any("'B'" in n for n in task.notes)
+    assert not np.allclose(task.sources[0].vertices, V)  # world space was read
+    assert b.name == task.reference.name
+
+
+def test_mesh_too_large_for_the_method(scene):
+    from nrp_addon.tasks import vertex_limit
+
+    n = int(np.ceil(np.sqrt(vertex_limit("match") + 1)))
+    x, y = np.meshgrid(np.arange(n, dtype=np.float64), np.arange(n, dtype=np.float64))
+    V = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], axis=1)
+    i = (np.arange(n - 1)[None, :] + n * np.arange(n - 1)[:, None]).ravel()
+    F = np.concatenate([np.stack([i, i + 1, i + n], 1), np.stack([i + 1, i + n + 1, i + n], 1)])
+    add_mesh("Big", V, F)
+    Vs, Fs = icosphere(1)
+    add_mesh("Small", Vs, Fs, active=True)
+    with pytest.raises(RuntimeError, match=rf"'Big' has {n * n:,} vertices; Match accepts up to .*Fix: add a Decimate modifier"):
+        bpy.ops.nrp.match()
+
+
+def test_wrong_type_nrp_attribute_is_refused_untouched(scene):
+    V, F = icosphere(2)
+    a = add_mesh("A", V, F)
+    a.data.attributes.new("nrp_match", "FLOAT", "POINT")
+    add_mesh("B", V, F, active=True)
+    before = scene_fingerprint()
+    with pytest.raises(RuntimeError, match="'A' has an attribute 'nrp_match' of type FLOAT/POINT"):
+        bpy.ops.nrp.match(mode="full")
+    assert scene_fingerprint() == before
+
+
+# ---------------------------------------------------- failure and cancel
+def test_failing_run_leaves_meshes_byte_identical(scene):
+    V, F = icosphere(1)  # 42 vertices: the matcher refuses it
+    a = add_mesh("A", V * [1.2, 1, 1], F)
+    b = add_mesh("B", V, F, active=True)
+    import nrp_addon.mesh_io as mio
+
+    mio.write_results(a, color=np.full((len(V), 4), 0.5), match=np.arange(len(V))[::-1], confidence=np.full(len(V), 0.25),
+                      part=np.zeros(len(V)), partner="B", method="earlier")  # an earlier result must survive
+    before = scene_fingerprint()
+    with pytest.raises(RuntimeError, match="only 42 vertices"):
+        bpy.ops.nrp.match(mode="full")
+    assert scene_fingerprint() == before
+    assert b.name == "B"
+
+
+def test_cancelled_run_leaves_meshes_byte_identical(scene):
+    from nrp_addon.jobs import Job
+    from nrp_addon.tasks import MatchTask
+    from nrp_core.errors import NRPCancelled
+
+    Vr, Vs, F = _pair()
+    add_mesh("Source", Vs, F)
+    add_mesh("Reference", Vr, F, active=True)
+    before = scene_fingerprint()
+    # exactly what the modal operator does on Esc: the worker stops at the next progress call
+    task = MatchTask(bpy.context, mode="full")
+    job = Job(task.compute)
+    job.cancel()
+    job.start()
+    assert job.wait(60)
+    assert isinstance(job.error, NRPCancelled)
+    assert scene_fingerprint() == before
+    # and a cancel from inside the core's progress callback, on the synchronous path
+    calls = []
+
+    def cancel_later(f, msg):
+        calls.append(msg)
+        if len(calls) == 3:
+            raise NRPCancelled("user pressed Esc")
+    with pytest.raises(NRPCancelled):
+        task.compute(cancel_later)
+    assert len(calls) == 3
+    assert scene_fingerprint() == before
+
+
+def test_failed_write_is_rolled_back(scene):
+    import nrp_addon.mesh_io as mio
+
+    V, F = icosphere(1)
+    a = add_mesh("A", V, F, active=True)
+    mio.write_results(a, color=np.full((len(V), 4), 0.5), match=np.arange(len(V)), confidence=np.ones(len(V)),
+                      part=np.zeros(len(V)), partner="X", method="earlier")
+    before = mesh_fingerprint(a)
+    snap = mio.snapshot(a)
+    with pytest.raises(ValueError):
+        mio.write_results(a, color=np.zeros((len(V), 4)), match=np.zeros(len(V)), confidence=np.zeros(len(V)),
+                          part=np.zeros(len(V) - 1), partner="Y", method="broken")  # fails half-way
+    assert mesh_fingerprint(a) != before
+    mio.restore(a, snap)
+    assert mesh_fingerprint(a) == before
+
+
+def test_object_deleted_during_run_writes_nothing(scene):
+    from nrp_addon.tasks import MatchTask
+
+    Vr, Vs, F = _pair()
+    add_mesh("Source", Vs, F)
+    ref = add_mesh("Reference", Vr, F, active=True)
+    task = MatchTask(bpy.context, mode="full")
+    result = task.compute(lambda f, m: None)
+    bpy.data.objects.remove(ref)
+    before = scene_fingerprint()
+    from nrp_core.errors import NRPInputError
+
+    with pytest.raises(NRPInputError, match="'Reference' was deleted or renamed while NRP was running"):
+        task.apply(bpy.context, result)
+    assert scene_fingerprint() == before
