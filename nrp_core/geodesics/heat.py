@@ -95,10 +95,27 @@ class HeatGeodesics:
         self.shape = shape
         self.calibrate = bool(calibrate)
         self._t = float(t)
-        self._data = igl.HeatGeodesicsData()
-        igl.heat_geodesics_precompute(shape.vertices, shape.faces, self._t, self._data)
+        self._data = self._precompute(igl, shape, self._t)
         self._labels = shape.component_labels if shape.n_components > 1 else None
         self._adj = None
+
+    @staticmethod
+    def _precompute(igl, shape: Shape, t: float):
+        # The cotangent factorisation can fail on meshes with many (near-)right or obtuse
+        # angles (e.g. bent grids); the intrinsic-Delaunay Laplacian is then well posed.
+        for intrinsic in (False, True):
+            data = igl.HeatGeodesicsData()
+            data.use_intrinsic_delaunay = intrinsic
+            try:
+                igl.heat_geodesics_precompute(shape.vertices, shape.faces, t, data)
+                return data
+            except RuntimeError:
+                continue
+        raise NRPInputError(
+            f"the heat-method factorisation failed on '{shape.name}' (even with an intrinsic "
+            "Delaunay Laplacian). Fix: repair the mesh (remove degenerate/needle triangles, "
+            "e.g. Blender 'Merge by Distance' + 'Triangulate', or remesh) and retry."
+        )
 
     @property
     def t(self) -> float:

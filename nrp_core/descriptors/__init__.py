@@ -1,0 +1,4 @@
+"""Per-vertex shape descriptors (each block in its own module, imported lazily by callers)."""
+
+from nrp_core.descriptors.combined import CombinedDescriptor, combined_descriptor  # noqa: F401
+from nrp_core.descriptors.geodesic import geodesic_descriptor  # noqa: F401
