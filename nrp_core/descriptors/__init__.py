@@ -2,3 +2,4 @@
 
 from nrp_core.descriptors.combined import CombinedDescriptor, combined_descriptor  # noqa: F401
 from nrp_core.descriptors.geodesic import geodesic_descriptor  # noqa: F401
+from nrp_core.descriptors.shot import shot  # noqa: F401
