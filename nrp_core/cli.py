@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "nrp_core.commands.info",
     "nrp_core.commands.extension",
     "nrp_core.commands.make_samples",
+    "nrp_core.commands.deform",
 ]
 
 

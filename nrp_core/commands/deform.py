@@ -1,0 +1,129 @@
+"""``nrp deform MAP SOURCE TARGET``: per-vertex displacement and stretch, tolerance verdict.
+
+Exit codes: 0 ran and everything checked is within tolerance (or no tolerance given),
+3 ran and something is out of tolerance, 2 bad input, 1 internal failure.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.fileio import atomic_path, atomic_write_text
+from nrp_core.maps import Map
+from nrp_core.mesh import load_shape
+
+NAME = "deform"
+HELP = "measure how each point moved between matched shapes; check a tolerance"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("map", metavar="MAP", help="map file SOURCE -> TARGET (from 'nrp match SOURCE TARGET')")
+    parser.add_argument("source", metavar="SOURCE", help="source mesh (the reference / design)")
+    parser.add_argument("target", metavar="TARGET", help="target mesh (the scan / later stage)")
+    parser.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid",
+                        help="best alignment of the matched points before measuring (default rigid)")
+    parser.add_argument("--tolerance", type=float, default=None, help="allowed displacement, model units")
+    parser.add_argument("--critical", metavar="FILE", default=None,
+                        help="source vertex ids that must stay within tolerance (.npy or text, one per line)")
+    parser.add_argument("--regions", metavar="FILE", default=None,
+                        help="per-source-vertex integer labels (.npy or text; -1 none) summarised separately")
+    parser.add_argument("--stretch-radius", type=float, default=0.05, help="stretch neighbourhood / sqrt(area)")
+    parser.add_argument("--ply", metavar="OUT.ply", default=None, help="also write the source coloured by displacement")
+    parser.add_argument("--histogram", metavar="OUT.png", default=None, help="also write a histogram of displacements")
+    parser.add_argument("-o", "--output", metavar="REPORT.json", required=True, help="report file")
+
+
+def _read_int_list(path: str, what: str) -> np.ndarray:
+    p = Path(path)
+    if not p.is_file():
+        raise NRPInputError(f"cannot read {what} '{p}': no such file. Fix: check the path.")
+    try:
+        if p.suffix == ".npy":
+            arr = np.load(p, allow_pickle=False)
+        else:
+            arr = np.array([float(x) for x in p.read_text().replace(",", " ").split()])
+    except Exception as exc:
+        raise NRPInputError(f"cannot read {what} '{p}': {type(exc).__name__}: {exc}. Fix: one integer per line, or a .npy array.") from None
+    arr = np.asarray(arr).reshape(-1)
+    if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr))):
+        raise NRPInputError(f"{what} '{p}' holds non-integer values. Fix: list vertex indices.")
+    return arr.astype(np.int64)
+
+
+def heat_colors(values: np.ndarray, vmax: float | None) -> np.ndarray:
+    """``(n, 4) uint8`` blue -> white -> red colours for ``values`` in [0, vmax]; grey for NaN."""
+    v = np.asarray(values, dtype=np.float64)
+    top = vmax if vmax and vmax > 0 else (np.nanmax(v) if np.isfinite(v).any() else 1.0) or 1.0
+    t = np.clip(np.nan_to_num(v / top, nan=0.0), 0, 1)
+    rgb = np.where(t[:, None] < 0.5,
+                   np.array([0.2, 0.3, 1.0]) + (np.array([1.0, 1.0, 1.0]) - [0.2, 0.3, 1.0]) * (2 * t[:, None]),
+                   np.array([1.0, 1.0, 1.0]) + (np.array([0.9, 0.1, 0.1]) - 1.0) * (2 * t[:, None] - 1))
+    rgb[~np.isfinite(v)] = 0.5
+    return np.concatenate([(rgb * 255).round().astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.deform import deformation_report
+
+    vmap = Map.load(args.map)
+    source = load_shape(args.source)
+    target = load_shape(args.target)
+    critical = _read_int_list(args.critical, "critical vertex list") if args.critical else None
+    regions = _read_int_list(args.regions, "region labels") if args.regions else None
+    ctx.progress("measuring displacements")
+    rep = deformation_report(source, target, vmap, align=args.align, tolerance=args.tolerance,
+                             critical=critical, regions=regions, stretch_radius=args.stretch_radius)
+    out = Path(args.output)
+    stem = out.with_suffix("")
+    arrays = {"displacement": rep.displacement, "magnitude": rep.magnitude,
+              "normal_displacement": rep.normal_displacement, "stretch": rep.stretch,
+              "area_change": rep.area_change, "edge_change": rep.edge_change}
+    written = {}
+    for key, arr in arrays.items():
+        path = Path(f"{stem}_{key}.npy")
+        with atomic_path(path) as tmp:
+            np.save(tmp, arr, allow_pickle=False)
+        written[key] = str(path)
+    if args.ply:
+        from nrp_core.mesh import read_mesh_arrays, save_mesh
+
+        v, f = read_mesh_arrays(args.source)
+        save_mesh(args.ply, v, f, vertex_colors=heat_colors(rep.magnitude, args.tolerance))
+        written["ply"] = args.ply
+    if args.histogram:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+        vals = rep.magnitude[np.isfinite(rep.magnitude)]
+        ax.hist(vals, bins=50, color="#4a7bd0")
+        if args.tolerance is not None:
+            ax.axvline(args.tolerance, color="#d03030", label=f"tolerance {args.tolerance:g}")
+            ax.legend()
+        ax.set_xlabel("displacement (model units)")
+        ax.set_ylabel("vertices")
+        fig.tight_layout()
+        with atomic_path(args.histogram) as tmp:
+            fig.savefig(tmp, format="png")
+        plt.close(fig)
+        written["histogram"] = args.histogram
+    report = {**rep.to_json(), "files": written}
+    atomic_write_text(out, json.dumps(report, indent=2, default=float))
+    s = rep.summary["magnitude"]
+    if not ctx.json_output:
+        print(f"displacement: mean {s.get('mean', float('nan')):.4g}, max {s.get('max', float('nan')):.4g} "
+              f"({rep.summary['matched_fraction']:.0%} of vertices matched); median edge change "
+              f"{rep.summary['edge_change'].get('median', float('nan')):.2%}")
+        if rep.tolerance is not None:
+            t = rep.tolerance
+            print(f"tolerance {t['tolerance']:g} on {t['checked']}: {'PASS' if t['passed'] else 'FAIL'} "
+                  f"({t['n_failed']} of {t['n_checked']} out)")
+    code = 0 if rep.within_tolerance else 3
+    return {"exit_code": code, "report": str(out), "within_tolerance": rep.within_tolerance,
+            "summary": {"magnitude": s, "matched_fraction": rep.summary["matched_fraction"]}}

@@ -1,0 +1,264 @@
+"""How each point moved between matched shapes, and whether it stayed within tolerance.
+
+Given a map SOURCE -> TARGET (one target vertex per source vertex, -1 none), the
+displacement of source vertex x is ``target[map[x]] - align(source[x])`` after an
+optional best alignment of the matched points (``none``, ``rigid`` or ``similarity``,
+fitted robustly so that local changes do not tilt it). Local stretch comes from a
+least-squares fit, per source vertex, of the linear map J (3 x 2) that takes the
+tangent-plane offsets of its neighbours (every vertex within
+ceil(``stretch_radius`` x sqrt(area) / mean edge length) edge rings) to their displaced offsets; J's singular values s1 >= s2 give the
+principal stretches, ``s1*s2 - 1`` the area change, and the mean of
+``|(|J u|/|u|) - 1|`` over the neighbours the relative edge-length change. Fitting over
+a neighbourhood averages out the one-vertex snapping of vertex-to-vertex maps.
+
+All per-vertex outputs are on the SOURCE's original vertex order, NaN where the map
+has no counterpart (or the vertex was dropped by repairs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import scipy.sparse as sp
+
+from nrp_core.align import Alignment, robust_alignment
+from nrp_core.errors import NRPInputError
+from nrp_core.maps import Map
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass
+class DeformationReport:
+    """Per-vertex fields ``(n_source_original, ...)`` float64 (NaN = unmatched) and summaries."""
+
+    displacement: np.ndarray  # (n, 3) model units
+    magnitude: np.ndarray  # (n,) model units
+    normal_displacement: np.ndarray  # (n,) signed, along the aligned source normal
+    stretch: np.ndarray  # (n,) max |s_i - 1|
+    area_change: np.ndarray  # (n,) s1*s2 - 1
+    edge_change: np.ndarray  # (n,) mean relative edge-length change
+    alignment: Alignment
+    summary: dict[str, Any]
+    regions: dict[str, dict[str, Any]] = field(default_factory=dict)
+    tolerance: dict[str, Any] | None = None
+
+    @property
+    def within_tolerance(self) -> bool:
+        return self.tolerance is None or bool(self.tolerance["passed"])
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "alignment": {"mode": self.alignment.mode, "scale": self.alignment.scale,
+                          "matrix": self.alignment.matrix().tolist()},
+            "summary": self.summary,
+            "regions": self.regions,
+            "tolerance": self.tolerance,
+        }
+
+
+def _stats(values: np.ndarray) -> dict[str, float | int]:
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return {"count": 0}
+    return {
+        "count": int(v.size),
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+        "rms": float(np.sqrt(np.mean(v**2))),
+    }
+
+
+def _tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents ``(n, 3)`` orthogonal to each normal."""
+    helper = np.where(np.abs(normals[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t1 = np.cross(normals, helper)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(normals, t1)
+    return t1, t2
+
+
+def _ring_pairs(edges: np.ndarray, n: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
+    """All ordered pairs ``(a, b)``, a != b, with b within ``rings`` edges of a (two (p,) int64)."""
+    adj = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+                        shape=(n, n)).tocsr()
+    reach = adj + sp.identity(n, format="csr")
+    step = reach.copy()
+    for _ in range(rings - 1):
+        reach = (reach @ step).tocsr()
+        reach.data[:] = 1.0
+    reach = reach.tocoo()
+    off = reach.row != reach.col
+    return reach.row[off].astype(np.int64), reach.col[off].astype(np.int64)
+
+
+def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: np.ndarray, rings: int,
+                  valid: np.ndarray, min_neighbors: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex (stretch, area_change, edge_change), each ``(n,)``; NaN where not estimable.
+
+    ``src``/``dst``: ``(n, 3)`` positions before/after (dst finite where ``valid``);
+    ``normals``: ``(n, 3)`` source normals; the neighbourhood of a vertex is every vertex
+    within ``rings`` edges of it in ``edges`` ``(e, 2)`` (geodesically local, so limbs
+    that touch in space do not mix).
+    """
+    n = len(src)
+    out = np.full((3, n), np.nan)
+    if valid.sum() < min_neighbors:
+        return out[0], out[1], out[2]
+    a, b = _ring_pairs(edges, n, rings)
+    keep = valid[a] & valid[b]
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return out[0], out[1], out[2]
+    t1, t2 = _tangent_bases(normals)
+    off_s = src[b] - src[a]
+    off_d = dst[b] - dst[a]
+    u = np.stack([np.einsum("ij,ij->i", off_s, t1[a]), np.einsum("ij,ij->i", off_s, t2[a])], axis=1)  # (p, 2)
+    # Normal equations per centre: J = (sum w d u^T)(sum w u u^T)^-1, both accumulated by bincount.
+    uu = np.zeros((n, 2, 2))
+    du = np.zeros((n, 3, 2))
+    for i in range(2):
+        for j in range(2):
+            uu[:, i, j] = np.bincount(a, weights=u[:, i] * u[:, j], minlength=n)
+        for d in range(3):
+            du[:, d, i] = np.bincount(a, weights=off_d[:, d] * u[:, i], minlength=n)
+    counts = np.bincount(a, minlength=n)
+    det = uu[:, 0, 0] * uu[:, 1, 1] - uu[:, 0, 1] ** 2
+    scale = (uu[:, 0, 0] + uu[:, 1, 1]) ** 2
+    ok = valid & (counts >= min_neighbors) & (det > 1e-6 * np.maximum(scale, 1e-300))
+    inv = np.zeros_like(uu)
+    inv[ok, 0, 0] = uu[ok, 1, 1] / det[ok]
+    inv[ok, 1, 1] = uu[ok, 0, 0] / det[ok]
+    inv[ok, 0, 1] = inv[ok, 1, 0] = -uu[ok, 0, 1] / det[ok]
+    J = du @ inv  # (n, 3, 2)
+    sv = np.linalg.svd(J[ok], compute_uv=False)  # (k, 2), descending
+    out[0, ok] = np.max(np.abs(sv - 1.0), axis=1)
+    out[1, ok] = sv[:, 0] * sv[:, 1] - 1.0
+    ju = np.einsum("pij,pj->pi", J[a], u)
+    ratio = np.linalg.norm(ju, axis=1) / np.maximum(np.linalg.norm(u, axis=1), 1e-300)
+    edge = np.bincount(a, weights=np.abs(ratio - 1.0), minlength=n) / np.maximum(counts, 1)
+    out[2, ok] = edge[ok]
+    return out[0], out[1], out[2]
+
+
+def _region_table(report_fields: Mapping[str, np.ndarray], regions: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    table = {}
+    for name, idx in regions.items():
+        table[str(name)] = {key: _stats(vals[idx]) for key, vals in report_fields.items()}
+    return table
+
+
+def deformation_report(
+    source: Shape,
+    target: Shape,
+    vertex_map: Map | np.ndarray,
+    *,
+    align: str = "rigid",
+    tolerance: float | None = None,
+    critical: np.ndarray | None = None,
+    regions: Mapping[str, np.ndarray] | np.ndarray | None = None,
+    stretch_radius: float = 0.05,
+    worst: int = 10,
+) -> DeformationReport:
+    """Displacement, stretch and tolerance verdict of ``source`` deformed into ``target``.
+
+    Parameters
+    ----------
+    vertex_map : a :class:`Map` or ``(n_source_original,) int64`` target original vertex per
+        source original vertex (-1 none), as ``nrp match SOURCE TARGET`` writes it.
+    align : ``none`` | ``rigid`` | ``similarity``; fitted on matched vertices, weighted by
+        the map's confidence, re-fitted without outliers.
+    tolerance : allowed displacement magnitude (model units); ``None`` = no verdict.
+    critical : source original vertex indices that must stay within tolerance (default:
+        all matched vertices). An unmatched critical vertex fails (it cannot be verified).
+    regions : ``{name: original indices}`` or ``(n_source_original,) int`` labels (-1 none),
+        summarised separately (e.g. per part id).
+    stretch_radius : neighbourhood size for stretch, relative to sqrt(source area), as edge rings.
+    """
+    source.require_faces("a deformation report")
+    target.require_faces("a deformation report")
+    if isinstance(vertex_map, Map):
+        tmap = vertex_map.target
+        conf_orig = vertex_map.confidence.astype(np.float64)
+    else:
+        tmap = np.asarray(vertex_map, dtype=np.int64).reshape(-1)
+        conf_orig = np.ones(tmap.shape)
+    if tmap.shape != (source.n_original,):
+        raise NRPInputError(
+            f"the map has {tmap.size} entries but '{source.name}' has {source.n_original} vertices. "
+            "Fix: pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order."
+        )
+    if tmap.max(initial=-1) >= target.n_original:
+        raise NRPInputError(
+            f"the map points to vertex {int(tmap.max())} but '{target.name}' has {target.n_original}. "
+            "Fix: the map belongs to another target mesh."
+        )
+    # internal source vertex -> internal target vertex
+    t_orig = tmap[source.internal_to_original]
+    t_int = np.where(t_orig >= 0, target.original_to_internal[np.maximum(t_orig, 0)], -1)
+    valid = t_int >= 0
+    if valid.sum() < 3:
+        raise NRPInputError("the map matches fewer than 3 vertices. Fix: check the map; nothing can be measured.")
+    conf = conf_orig[source.internal_to_original]
+    src = source.vertices
+    dst = np.full_like(src, np.nan)
+    dst[valid] = target.vertices[t_int[valid]]
+    al = robust_alignment(src[valid], dst[valid], align, weights=np.maximum(conf[valid], 1e-6))
+    src_al = al.apply(src)
+    normals = source.vertex_normals @ al.rotation.T
+    disp = dst - src_al
+    mag = np.linalg.norm(disp, axis=1)
+    ndisp = np.einsum("ij,ij->i", disp, normals)
+    mean_edge = float(np.linalg.norm(src[source.edges[:, 0]] - src[source.edges[:, 1]], axis=1).mean())
+    rings = int(np.clip(np.ceil(stretch_radius * source.sqrt_area / mean_edge), 1, 12))
+    stretch, area_change, edge_change = local_stretch(src_al, np.where(valid[:, None], dst, 0.0), normals,
+                                                      source.edges, rings, valid)
+
+    fields_int = {"magnitude": mag, "normal_displacement": ndisp, "stretch": stretch,
+                  "area_change": area_change, "edge_change": edge_change}
+    fields = {k: source.values_to_original(v) for k, v in fields_int.items()}
+    disp_o = source.values_to_original(disp)
+
+    summary: dict[str, Any] = {
+        "source": source.name, "target": target.name,
+        "matched_fraction": float(np.isfinite(fields["magnitude"]).mean()),
+        "sqrt_area_source": source.sqrt_area,
+        **{k: _stats(v) for k, v in fields.items()},
+    }
+    region_map: dict[str, np.ndarray] = {}
+    if regions is not None:
+        if isinstance(regions, np.ndarray) and regions.ndim == 1 and regions.shape == (source.n_original,):
+            for lab in np.unique(regions[regions >= 0]):
+                region_map[f"part_{int(lab)}"] = np.flatnonzero(regions == lab)
+        elif isinstance(regions, Mapping):
+            region_map = {k: np.asarray(v, dtype=np.int64) for k, v in regions.items()}
+        else:
+            raise NRPInputError("regions must be per-vertex integer labels or a {name: indices} mapping. Fix: pass one of those.")
+    verdict = None
+    if tolerance is not None:
+        if not np.isfinite(tolerance) or tolerance < 0:
+            raise NRPInputError(f"tolerance {tolerance} is not a non-negative number. Fix: give it in model units, e.g. 0.5.")
+        if critical is None:
+            crit = np.flatnonzero(np.isfinite(fields["magnitude"]))
+            label = "all matched vertices"
+        else:
+            crit = np.unique(np.asarray(critical, dtype=np.int64).reshape(-1))
+            if crit.size and (crit.min() < 0 or crit.max() >= source.n_original):
+                raise NRPInputError(f"critical vertex ids must lie in 0..{source.n_original - 1}. Fix: check the critical list.")
+            label = f"{crit.size} critical vertices"
+            region_map.setdefault("critical", crit)
+        m = fields["magnitude"][crit]
+        fails = ~(m <= tolerance)  # NaN (unmatched) fails
+        order = np.argsort(-np.nan_to_num(m, nan=np.inf))[: max(worst, 0)]
+        verdict = {
+            "tolerance": float(tolerance), "checked": label, "passed": bool(not fails.any()),
+            "n_checked": int(crit.size), "n_failed": int(fails.sum()), "n_unmatched": int(np.isnan(m).sum()),
+            "worst": [{"vertex": int(crit[i]), "magnitude": (None if np.isnan(m[i]) else float(m[i]))}
+                      for i in order if fails[i]],
+        }
+    region_table = _region_table(fields, region_map) if region_map else {}
+    return DeformationReport(disp_o, fields["magnitude"], fields["normal_displacement"], fields["stretch"],
+                             fields["area_change"], fields["edge_change"], al, summary, region_table, verdict)
