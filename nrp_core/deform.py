@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.sparse as sp
 
 from nrp_core.align import Alignment, robust_alignment
 from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map
+from nrp_core.mesh.neighbourhoods import ring_pairs
 from nrp_core.mesh.shape import Shape
 
 
@@ -81,20 +81,6 @@ def _tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, t2
 
 
-def _ring_pairs(edges: np.ndarray, n: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
-    """All ordered pairs ``(a, b)``, a != b, with b within ``rings`` edges of a (two (p,) int64)."""
-    adj = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
-                        shape=(n, n)).tocsr()
-    reach = adj + sp.identity(n, format="csr")
-    step = reach.copy()
-    for _ in range(rings - 1):
-        reach = (reach @ step).tocsr()
-        reach.data[:] = 1.0
-    reach = reach.tocoo()
-    off = reach.row != reach.col
-    return reach.row[off].astype(np.int64), reach.col[off].astype(np.int64)
-
-
 def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: np.ndarray, rings: int,
                   valid: np.ndarray, min_neighbors: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-vertex (stretch, area_change, edge_change), each ``(n,)``; NaN where not estimable.
@@ -108,7 +94,7 @@ def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: 
     out = np.full((3, n), np.nan)
     if valid.sum() < min_neighbors:
         return out[0], out[1], out[2]
-    a, b = _ring_pairs(edges, n, rings)
+    a, b = ring_pairs(edges, n, rings)
     keep = valid[a] & valid[b]
     a, b = a[keep], b[keep]
     if a.size == 0:

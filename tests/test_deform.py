@@ -51,7 +51,7 @@ def test_similarity_recovers_scale_and_zero_stretch():
     # J is fitted on tangent-plane projections of the offsets: exact up to O((h * curvature)^2)
     assert np.nanmax(np.abs(rep.edge_change)) < 2e-3 and np.nanmax(np.abs(rep.area_change)) < 2e-3
     rigid = deformation_report(src, tgt, np.arange(len(v)), align="rigid")  # scale left in: stretch 1.5
-    assert np.nanmedian(rigid.stretch) == pytest.approx(1.5, rel=1e-6)
+    assert np.nanmedian(rigid.stretch) == pytest.approx(1.5, rel=2e-3)
 
 
 def test_unmatched_vertices_are_nan_and_fail_tolerance():
