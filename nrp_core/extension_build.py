@@ -81,9 +81,13 @@ class BuildResult:
 # ------------------------------------------------------------- Blender's tool
 def find_blender_ext(explicit: str | os.PathLike | None = None) -> Path:
     """Path of Blender's standalone ``blender_ext.py`` (in the bpy wheel); clear error if absent."""
-    candidates: list[Path] = []
     if explicit:
-        candidates.append(Path(explicit))
+        if Path(explicit).is_file():
+            return Path(explicit)
+        raise NRPInputError(f"'{explicit}' is not a file. Fix: pass the path of Blender's "
+                            "<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py, or leave --blender-ext out "
+                            "to use the one in the installed bpy module.")
+    candidates: list[Path] = []
     if os.environ.get("NRP_BLENDER_EXT"):
         candidates.append(Path(os.environ["NRP_BLENDER_EXT"]))
     try:

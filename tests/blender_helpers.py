@@ -78,3 +78,128 @@ def scene_fingerprint() -> dict[str, str]:
 def float32_exact(V: np.ndarray) -> np.ndarray:
     """``V`` rounded to float32, so the arrays a test keeps equal what Blender stores."""
     return np.asarray(V, dtype=np.float32).astype(np.float64)
+
+
+# --------------------------------------------------------------------------
+# Run in a subprocess by test_addon_extension.py (a fresh Blender process, with
+# BLENDER_USER_RESOURCES pointing at a temporary folder set by the caller):
+#     python tests/blender_helpers.py install-check ZIP REPO_DIR OUT_DIR
+def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
+    import json
+    import os
+    import sys
+    from pathlib import Path
+
+    import importlib
+
+    import addon_utils
+
+    out = Path(out_dir)
+    info: dict = {"ops": {}}
+    prefs = bpy.context.preferences
+    prefs.extensions.repos.new(name="nrp_test", module="nrp_test", custom_directory=repo_dir)
+    # Prefer the wheels the zip bundles over this venv's packages, as inside Blender
+    # (where they are the only copies); the folder appears during the install.
+    # Registering imports no scipy/igl/trimesh (they load on first use), so putting the
+    # folder first after the install makes the first use load the bundled copies.
+    bpy.ops.extensions.package_install_files(filepath=zip_path, repo="nrp_test", enable_on_install=True)
+    site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    info["preloaded"] = sorted(m for m in ("scipy", "igl", "trimesh") if m in sys.modules)
+    sys.path.insert(0, str(site))
+    importlib.invalidate_caches()
+    module = "bl_ext.nrp_test.nrp"
+    info["check"] = list(addon_utils.check(module))
+    import igl
+    import nrp_core
+    import scipy
+    import trimesh
+
+    info["scipy"] = scipy.__version__
+    info["paths"] = {m.__name__: m.__file__ for m in (nrp_core, scipy, igl, trimesh)}
+    info["site"] = str(site)
+    info["registered"] = sorted(n for n in dir(bpy.ops.nrp))
+
+    tasks = importlib.import_module(module + ".tasks")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conftest import icosphere
+
+    fresh_scene()
+    V, F = icosphere(2)
+    S = V * np.array([1.35, 1.0, 0.8])
+    add_mesh("Source", S, F)
+    add_mesh("Reference", V, F, active=True)
+    # 1. the operator's steps with the core's Map kept, to compare exactly
+    task = tasks.MatchTask(bpy.context, mode="full")
+    result = task.compute(lambda f, m: None)
+    task.apply(bpy.context, result)
+    core = result["maps"]["Source"]
+    src_me = bpy.data.objects["Source"].data
+    written_m = np.empty(len(src_me.vertices), np.int32)
+    written_c = np.empty(len(src_me.vertices), np.float32)
+    src_me.attributes["nrp_match"].data.foreach_get("value", written_m)
+    src_me.attributes["nrp_confidence"].data.foreach_get("value", written_c)
+    np.savez(out / "core.npz", target=core.target, confidence=core.confidence, written_match=written_m,
+             written_confidence=written_c)
+    # 2. every operator through bpy.ops, as a script would call them
+    info["ops"]["match"] = sorted(bpy.ops.nrp.match(mode="full"))
+    ref = bpy.data.objects["Reference"]
+    w = ref.data.attributes.new("weight", "FLOAT", "POINT")
+    w.data.foreach_set("value", np.linspace(0, 1, len(V), dtype=np.float32))
+    select([bpy.data.objects["Source"]], bpy.data.objects["Source"])
+    info["ops"]["transfer"] = sorted(bpy.ops.nrp.transfer(attribute="weight"))
+    sm = bpy.data.objects["Source"].data
+    got_w, got_m = np.empty(len(sm.vertices), np.float32), np.empty(len(sm.vertices), np.int32)
+    sm.attributes["weight"].data.foreach_get("value", got_w)
+    sm.attributes["nrp_match"].data.foreach_get("value", got_m)
+    want = np.where(got_m >= 0, np.linspace(0, 1, len(V), dtype=np.float32)[np.maximum(got_m, 0)], 0)
+    info["transfer_exact"] = bool(np.array_equal(got_w, want))
+    info["ops"]["show_colors"] = sorted(bpy.ops.nrp.show_colors())
+    info["ops"]["color_material"] = sorted(bpy.ops.nrp.color_material())
+    select([bpy.data.objects["Source"], ref], ref)
+    if hasattr(bpy.ops.nrp, "find_parts") and "find_parts" in info["registered"]:
+        try:
+            info["ops"]["find_parts"] = sorted(bpy.ops.nrp.find_parts(k=1))
+        except RuntimeError as exc:
+            info["ops"]["find_parts"] = [f"report: {exc}"]
+    if "solve_puzzle" in info["registered"]:
+        try:
+            info["ops"]["solve_puzzle"] = sorted(bpy.ops.nrp.solve_puzzle())
+        except RuntimeError as exc:
+            info["ops"]["solve_puzzle"] = [f"report: {exc}"]
+    blend = out / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+
+    def dump(tag):
+        arrays = {}
+        for ob in (bpy.data.objects["Source"], bpy.data.objects["Reference"]):
+            for a in ob.data.attributes:
+                if a.name.startswith("nrp_") or a.name == "weight":
+                    key, dtype, width = _ATTR_LAYOUT[a.data_type]
+                    buf = np.empty(len(a.data) * width, dtype)
+                    a.data.foreach_get(key, buf)
+                    arrays[f"{ob.name}/{a.name}/{a.data_type}/{a.domain}"] = buf
+            arrays[f"{ob.name}/partner"] = np.array(str(ob.get("nrp_partner", "")))
+            arrays[f"{ob.name}/active_color"] = np.array(str(ob.data.color_attributes.active_color_name))
+        np.savez(out / f"{tag}.npz", **arrays)
+
+    dump("saved")
+    fresh_scene()
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    dump("reloaded")
+    select([bpy.data.objects["Source"], bpy.data.objects["Reference"]], bpy.data.objects["Reference"])
+    info["ops"]["clear"] = sorted(bpy.ops.nrp.clear())
+    info["after_clear"] = sorted(a.name for o in (bpy.data.objects["Source"], bpy.data.objects["Reference"])
+                                 for a in o.data.attributes if a.name.startswith("nrp_"))
+    addon_utils.disable(module, default_set=True)
+    info["disabled_ok"] = not hasattr(bpy.types, "NRP_OT_match")
+    (out / "info.json").write_text(json.dumps(info, indent=1))
+    os._exit(0)  # skip Blender's slow atexit teardown
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) == 5 and sys.argv[1] == "install-check":
+        _install_check(*sys.argv[2:5])
+    else:
+        raise SystemExit("usage: python tests/blender_helpers.py install-check ZIP REPO_DIR OUT_DIR")
