@@ -170,4 +170,5 @@ def histogram_from_pairs(
 
     idx = np.concatenate([own, c_idx, r_idx, e_idx, a_idx])
     wts = np.concatenate([w_own, acos_w, wr_nbr, we_nbr, w_az])
-    return np.bincount(idx, weights=wts, minlength=n_centres * length).reshape(n_centres, length)
+    hist = np.bincount(idx, weights=wts, minlength=n_centres * length)
+    return hist.astype(np.float64, copy=False).reshape(n_centres, length)  # int64 when there are no pairs
