@@ -269,3 +269,28 @@ def test_blend_scenes_match_the_meshes(index, tmp_path):
                     obj.data.attributes["position"].data.foreach_get("vector", v)
                     assert np.allclose(v.reshape(-1, 3), shape(rel).vertices, atol=1e-6)  # same order
     bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def test_nrp_evaluate_reads_the_ground_truth(capsys):
+    """The truth evaluated against itself: ``nrp evaluate GT GT TARGET`` runs and reports 0 error."""
+    from nrp_core.cli import COMMAND_MODULES
+
+    if "nrp_core.commands.evaluate" not in COMMAND_MODULES:
+        pytest.skip("'nrp evaluate' is not registered yet")
+    capsys.readouterr()
+    for gt, target in (("gt/Creature_pose1__Creature_pose0.npz", "creature/Creature_pose0.ply"),
+                       ("gt/Creature_pose1_partial_cut__Creature_pose0.npz", "creature/Creature_pose0.ply")):
+        assert nrp_main(["--json", "--quiet", "evaluate", str(DATA / gt), str(DATA / gt), str(DATA / target)]) == 0
+        out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert out["ok"]
+        flat = json.dumps(out)
+        means = [v for k, v in _walk(out) if "mean" in k and "error" in k and isinstance(v, (int, float))]
+        assert all(abs(v) < 1e-9 for v in means), flat
+
+
+def _walk(d, prefix=""):
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _walk(v, f"{prefix}.{k}" if prefix else str(k))
+    else:
+        yield prefix, d
