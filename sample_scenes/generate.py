@@ -11,6 +11,7 @@ Layout (``DIR`` = the output folder; file stems are the Blender object names)::
     creature/Creature_leg_query.ply           the front-left leg of pose 0
     hand/Hand_pose{0..2}.ply, hand/Hand_pose2_partial_cut.ply, hand/Hand_finger_query.ply
     puzzle/Puzzle_piece{0..3}.ply             overlapping pieces, each from its own pose
+    puzzle/Puzzle_piece4_extra.ply            the extra piece again (5th puzzle piece)
     extra/Extra_blob.ply                      belongs to nothing (its maps are all -1)
     gt/<source>__<target>.npz                 map files (nrp_core.maps contract)
     gt/parts/<query>__<target>.npz            multi-part truth: maps (K, n_query), sizes, names
@@ -172,7 +173,11 @@ def _creature(w: _Writer, seed: int, size: str, extra: SampleMesh) -> None:
         s = extract(m, sel(m.rest), f"Puzzle_piece{k}")
         w.mesh(s, f"puzzle/{s.name}.ply", ["front", "middle", "back", "left side"][k] + " of the creature, its own pose and meshing")
         pieces.append(s)
-    pieces.append(extra)
+    # the unrelated piece again under a puzzle name, so that the pieces sorted by name
+    # (as Blender's selection is) are in the truth's order
+    extra_piece = SampleMesh("Puzzle_piece4_extra", extra.vertices, extra.faces, extra.rest, extra.body)
+    w.mesh(extra_piece, f"puzzle/{extra_piece.name}.ply", "the unrelated extra piece (same mesh as extra/Extra_blob.ply), 5th puzzle piece")
+    pieces.append(extra_piece)
     _puzzle_truth(w, pieces, p0)
 
 
@@ -288,10 +293,11 @@ def generate(out_dir: str | os.PathLike, seed: int = 0, size: str = "small", pro
         "scenes": {
             "creature_full": [w.paths[f"Creature_pose{i}"] for i in range(4)],
             "creature_partial": [w.paths[n] for n in ("Creature_pose0", "Creature_pose1_partial_cut", "Creature_pose2_partial_holes",
-                                                      "Creature_pose3_partial_cut_noisy", "Creature_pose1_scan_a", "Creature_pose1_scan_b")],
+                                                      "Creature_pose3_partial_cut_noisy", "Creature_pose1_scan_a", "Creature_pose1_scan_b",
+                                                      "Extra_blob")],
             "creature_parts": [w.paths["Creature_leg_query"], w.paths["Creature_pose1"]],
             "hand": [w.paths[n] for n in ("Hand_pose0", "Hand_pose1", "Hand_pose2", "Hand_pose2_partial_cut", "Hand_finger_query")],
-            "puzzle": [w.paths[f"Puzzle_piece{k}"] for k in range(4)] + [w.paths["Extra_blob"]],
+            "puzzle": [w.paths[f"Puzzle_piece{k}"] for k in range(4)] + [w.paths["Puzzle_piece4_extra"]],
         },
     }
     files.write_json(root / "scenes.json", index)

@@ -10,7 +10,7 @@ Reads ``DATA/scenes.json`` and writes, into ``DIR`` (default ``DATA/blend``):
   ``creature_parts``; objects ``Creature_pose0`` ... ``Creature_pose1_partial_cut``,
   ``Creature_leg_query`` ...
 - ``hand.blend``: collection ``hand`` (``Hand_pose0``, ``Hand_finger_query`` ...)
-- ``puzzle.blend``: collection ``puzzle`` (``Puzzle_piece0`` ... ``Extra_blob``)
+- ``puzzle.blend``: collection ``puzzle`` (``Puzzle_piece0`` ... ``Puzzle_piece4_extra``); ``creature.blend`` also holds ``Extra_blob``
 
 Each object is named like its mesh file's stem, its mesh data holds the file's vertices
 in the file's order (so vertex indices, and the ground-truth maps, are those of the
@@ -84,6 +84,7 @@ def build_blend(data: Path, out_path: Path, scenes: list[str], index: dict) -> d
                 counts[name] = len(v)
             coll.objects.link(made[name])
     out_path.parent.mkdir(parents=True, exist_ok=True)
+    bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backups beside the files
     bpy.ops.wm.save_as_mainfile(filepath=str(out_path), compress=True)
     return counts
 
