@@ -77,9 +77,11 @@ def _spacing(body: Body, size: str, rng: np.random.Generator) -> float:
     return body.spacing_small * SIZES[size] * rng.uniform(0.93, 1.07)
 
 
-def posed_mesh(body: Body, pose: tuple, mesh_rng: np.random.Generator, size: str, name: str) -> SampleMesh:
-    """A fresh meshing of ``body``'s rest surface, moved into ``pose`` by skinning."""
-    rest, faces = mesh_rest_surface(body.model, _spacing(body, size, mesh_rng), mesh_rng)
+def posed_mesh(body: Body, pose: tuple, mesh_rng: np.random.Generator, size: str, name: str, refine: float = 1.0) -> SampleMesh:
+    """A fresh meshing of ``body``'s rest surface, moved into ``pose`` by skinning.
+
+    ``refine`` scales the grid spacing (0.6: about 2.8 times the vertices)."""
+    rest, faces = mesh_rest_surface(body.model, refine * _spacing(body, size, mesh_rng), mesh_rng)
     a, t = body.skeleton.forward(*pose)
     posed = skin(rest, body.model.bone_weights(rest), a, t)
     return SampleMesh(name, posed, faces, rest, body.name)
@@ -155,8 +157,10 @@ def _creature(w: _Writer, seed: int, size: str, extra: SampleMesh) -> None:
 
     w.progress("creature multi-part query")
     q = 0
-    leg = extract(p0, instance_mask(body, p0.rest, q, 0.135), "Creature_leg_query")
-    w.mesh(leg, f"creature/{leg.name}.ply", f"the {body.instance_names[q]} leg of pose 0 (the query for 'nrp parts')")
+    # a leg is small: the query comes from its own, finer meshing of pose 0
+    fine = posed_mesh(body, poses[0], _rng(seed, 320), size, "Creature_pose0_fine", refine=0.6)
+    leg = extract(fine, instance_mask(body, fine.rest, q, 0.135), "Creature_leg_query")
+    w.mesh(leg, f"creature/{leg.name}.ply", f"the {body.instance_names[q]} leg of pose 0, its own finer meshing (the query for 'nrp parts')")
     _parts_truth(w, body, leg, q, p1)
 
     w.progress("puzzle pieces")
@@ -242,8 +246,9 @@ def _hand(w: _Writer, seed: int, size: str) -> None:
     w.gt(cut, full[0], "partial to full (another pose)")
     w.gt(cut, full[2], "partial to full (the pose it was cut from)")
     q = 0
-    finger = extract(full[0], instance_mask(body, full[0].rest, q, 0.07), "Hand_finger_query")
-    w.mesh(finger, f"hand/{finger.name}.ply", f"the {body.instance_names[q]} finger of hand pose 0 (the query for 'nrp parts')")
+    fine = posed_mesh(body, body.sample_pose(_rng(seed, 500)), _rng(seed, 530), size, "Hand_pose0_fine", refine=0.6)
+    finger = extract(fine, instance_mask(body, fine.rest, q, 0.07), "Hand_finger_query")
+    w.mesh(finger, f"hand/{finger.name}.ply", f"the {body.instance_names[q]} finger of hand pose 0, its own finer meshing (the query for 'nrp parts')")
     _parts_truth(w, body, finger, q, full[1])
 
 
