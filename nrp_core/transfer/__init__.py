@@ -1,0 +1,6 @@
+"""Transfer of per-vertex data and edits between matched shapes, with surface-point precision."""
+
+from nrp_core.transfer.fields import internal_map, surface_points_for, transfer_field
+from nrp_core.transfer.surface_points import SurfacePoints, refine_to_surface_points
+
+__all__ = ["transfer_field", "surface_points_for", "internal_map", "SurfacePoints", "refine_to_surface_points"]

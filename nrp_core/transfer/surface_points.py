@@ -1,0 +1,148 @@
+"""Vertex-to-vertex maps refined to surface points (a face and barycentric coordinates).
+
+Given a map TARGET -> SOURCE (one source vertex per target vertex), each target vertex
+is moved off the source's vertices onto the source surface: the map induces a
+functional map C = Phi_T^T M_T Phi_S[T] (k x k), each target vertex gets the smooth
+spectral position ``Phi_T[i] C`` in the source's eigenbasis, and that position is
+projected onto the source triangles around its matched vertex (faces of the 1-ring
+of T[i]) in the k-dimensional embedding. Fields interpolated at those surface points
+are smooth wherever the map is, instead of piecewise constant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from nrp_core.mesh.neighbourhoods import adjacency, vertex_faces
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """Points on the SOURCE surface, one per TARGET internal vertex.
+
+    ``face`` ``(n_t,) int64`` source face (-1 where the target vertex has no counterpart);
+    ``bary`` ``(n_t, 3) float64`` barycentric weights of that face's corners (rows sum to 1).
+    """
+
+    face: np.ndarray
+    bary: np.ndarray
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.face >= 0
+
+    def interpolate(self, source_faces: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """Per-source-vertex ``values`` ``(n_s, d)`` at the points: ``(n_t, d)``, NaN where invalid."""
+        values = np.asarray(values, dtype=np.float64)
+        flat = values.reshape(len(values), -1)
+        out = np.full((len(self.face), flat.shape[1]), np.nan)
+        ok = self.valid
+        corners = source_faces[self.face[ok]]  # (k, 3)
+        out[ok] = np.einsum("kj,kjd->kd", self.bary[ok], flat[corners])
+        return out.reshape((len(self.face),) + values.shape[1:])
+
+    def positions(self, source: Shape) -> np.ndarray:
+        """``(n_t, 3)`` 3-D source positions of the points (NaN where invalid)."""
+        return self.interpolate(source.faces, source.vertices)
+
+
+def closest_point_barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates ``(n, 3)`` of the closest point to ``p`` on triangles ``abc``.
+
+    All inputs ``(n, d)`` for any dimension d (Ericson's region test uses dot products
+    only). Degenerate triangles fall back to the nearest corner.
+    """
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    n = len(p)
+    out = np.zeros((n, 3))
+    done = np.zeros(n, dtype=bool)
+
+    def put(mask, w):
+        nonlocal done
+        m = mask & ~done
+        out[m] = w[m] if w.ndim == 2 else w
+        done |= m
+
+    put((d1 <= 0) & (d2 <= 0), np.array([1.0, 0.0, 0.0]))  # vertex a
+    put((d3 >= 0) & (d4 <= d3), np.array([0.0, 1.0, 0.0]))  # vertex b
+    put((d6 >= 0) & (d5 <= d6), np.array([0.0, 0.0, 1.0]))  # vertex c
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = d1 / (d1 - d3)
+        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), np.stack([1 - v, v, np.zeros(n)], 1))  # edge ab
+        vb = d5 * d2 - d1 * d6
+        w = d2 / (d2 - d6)
+        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), np.stack([1 - w, np.zeros(n), w], 1))  # edge ac
+        va = d3 * d6 - d5 * d4
+        w2 = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        put((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), np.stack([np.zeros(n), 1 - w2, w2], 1))  # edge bc
+        denom = va + vb + vc
+        v_in = vb / denom
+        w_in = vc / denom
+        put(np.ones(n, dtype=bool), np.stack([1 - v_in - w_in, v_in, w_in], 1))  # interior
+    bad = ~np.all(np.isfinite(out), axis=1)
+    if bad.any():  # degenerate: nearest corner
+        dist = np.stack([np.sum(ap[bad] ** 2, 1), np.sum(bp[bad] ** 2, 1), np.sum(cp[bad] ** 2, 1)], 1)
+        out[bad] = np.eye(3)[np.argmin(dist, 1)]
+    return np.clip(out, 0.0, 1.0) / np.clip(out, 0.0, 1.0).sum(1, keepdims=True)
+
+
+def refine_to_surface_points(source: Shape, target: Shape, T: np.ndarray, *, k: int = 40,
+                             embedding: str = "spectral") -> SurfacePoints:
+    """Surface points on ``source`` for a vertex map ``T`` TARGET -> SOURCE.
+
+    ``T``: ``(n_target_internal,) int64`` source internal vertex per target internal
+    vertex, -1 none. ``embedding``: ``spectral`` (smoothed functional-map embedding,
+    the default) or ``vertex`` (no refinement: the matched vertex itself).
+    Returns :class:`SurfacePoints` with one point per target internal vertex.
+    """
+    source.require_faces("surface-point transfer")
+    T = np.asarray(T, dtype=np.int64)
+    ok = T >= 0
+    n_t = target.n_vertices
+    VF = vertex_faces(source.faces, source.n_vertices)
+    if embedding == "vertex" or not ok.any():
+        face = np.full(n_t, -1, dtype=np.int64)
+        bary = np.zeros((n_t, 3))
+        first_face = np.asarray(VF.argmax(axis=1)).ravel()
+        face[ok] = first_face[T[ok]]
+        corner = np.argmax(source.faces[face[ok]] == T[ok][:, None], axis=1)
+        bary[np.flatnonzero(ok), corner] = 1.0
+        return SurfacePoints(face, bary)
+    from nrp_core.spectral import eigenbasis
+
+    k_eff = int(min(k, source.n_vertices - 2, target.n_vertices - 2))
+    es, et = eigenbasis(source, k_eff), eigenbasis(target, k_eff)
+    phi_s, phi_t = es.evecs[:, :k_eff], et.evecs[:, :k_eff]
+    C = phi_t[ok].T @ (et.mass[ok, None] * phi_s[T[ok]])  # (k, k): source coefficients -> target
+    emb = phi_t @ C  # (n_t, k) smooth image of each target vertex in source spectral coordinates
+    # candidate faces: faces of the 1-ring of T[i]
+    ring = adjacency(source.edges, source.n_vertices) + sp.identity(source.n_vertices, format="csr")
+    cand = (ring @ VF).tocsr()
+    cand.data[:] = 1.0
+    rows_t = np.flatnonzero(ok)
+    sub = cand[T[rows_t]].tocoo()
+    pt = rows_t[sub.row]
+    fc = sub.col.astype(np.int64)
+    corners = source.faces[fc]
+    bary = closest_point_barycentric(emb[pt], phi_s[corners[:, 0]], phi_s[corners[:, 1]], phi_s[corners[:, 2]])
+    proj = np.einsum("kj,kjd->kd", bary, phi_s[corners])
+    dist = np.sum((proj - emb[pt]) ** 2, axis=1)
+    order = np.lexsort((dist, pt))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = pt[order][1:] != pt[order][:-1]
+    best = order[first]
+    face = np.full(n_t, -1, dtype=np.int64)
+    out_b = np.zeros((n_t, 3))
+    face[pt[best]] = fc[best]
+    out_b[pt[best]] = bary[best]
+    return SurfacePoints(face, out_b)

@@ -1,0 +1,140 @@
+"""Transfer with surface-point precision: exact on exact maps, smoother than vertex snapping."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nrp_core.cli import main
+from nrp_core.errors import NRPInputError
+from nrp_core.maps import Map
+from nrp_core.mesh import make_shape, save_mesh
+from nrp_core.transfer import transfer_field
+from nrp_core.transfer.surface_points import closest_point_barycentric
+from tests.conftest import icosphere
+
+
+def _rotation(seed: int) -> np.ndarray:
+    q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def _smooth(p: np.ndarray) -> np.ndarray:
+    return np.stack([p[:, 0] ** 2 + p[:, 1], np.sin(2 * p[:, 2])], axis=1)
+
+
+def test_closest_point_barycentric_matches_brute_force():
+    rng = np.random.default_rng(0)
+    a, b, c, p = (rng.normal(size=(200, 5)) for _ in range(4))
+    bary = closest_point_barycentric(p, a, b, c)
+    got = np.sum((bary[:, :1] * a + bary[:, 1:2] * b + bary[:, 2:] * c - p) ** 2, 1)
+    u = np.linspace(0, 1, 61)
+    U, V = np.meshgrid(u, u)
+    m = (U + V) <= 1
+    W = np.stack([1 - U[m] - V[m], U[m], V[m]], 1)  # (g, 3) grid over the triangle
+    pts = np.einsum("gj,njd->ngd", W, np.stack([a, b, c], 1))
+    brute = np.min(np.sum((pts - p[:, None]) ** 2, -1), 1)
+    assert np.all(got <= brute + 1e-9)
+    assert np.allclose(bary.sum(1), 1) and bary.min() >= 0
+
+
+def test_identity_map_reproduces_fields_exactly():
+    v, f = icosphere(3)
+    s = make_shape(v, f)
+    field = _smooth(v)
+    for precision in ("vertex", "surface"):
+        out = transfer_field(np.arange(len(v)), s, s, field, precision=precision)
+        np.testing.assert_allclose(out, field, atol=1e-9)
+
+
+def test_surface_points_beat_vertex_snapping_across_triangulations():
+    """Two different triangulations of the unit sphere, nearest-vertex map: the surface
+    transfer of a smooth field is much closer to the true field than the snapped one."""
+    from scipy.spatial import cKDTree
+
+    vs, fs = icosphere(3)
+    rng = np.random.default_rng(1)
+    vt, ft = icosphere(4)
+    vt = vt @ _rotation(5).T  # same sphere, other vertices
+    src, tgt = make_shape(vs, fs), make_shape(vt, ft)
+    _, T = cKDTree(vs).query(vt)
+    truth = _smooth(vt)
+    err = {p: np.abs(transfer_field(T, src, tgt, _smooth(vs), precision=p) - truth).mean() for p in ("vertex", "surface")}
+    assert err["surface"] < 0.5 * err["vertex"], err
+    del rng
+
+
+def _bumpy_sphere(subdiv: int) -> tuple[np.ndarray, np.ndarray]:
+    """An icosphere with smooth bumps: no symmetry, so no repeated eigenvalues."""
+    v, f = icosphere(subdiv)
+    r = 1 + 0.15 * np.sin(3 * v[:, 0] + 1) * np.cos(2 * v[:, 1]) + 0.1 * v[:, 2] ** 3
+    return v * r[:, None], f
+
+
+def test_offsets_follow_the_target_frame():
+    """Target = rotated, re-indexed copy; an edit must come out rotated, in the target's order."""
+    v, f = _bumpy_sphere(3)
+    rng = np.random.default_rng(2)
+    perm = rng.permutation(len(v))
+    inv = np.argsort(perm)
+    R = _rotation(7)
+    src = make_shape(v, f)
+    tgt = make_shape(v[perm] @ R.T, inv[f])
+    T = perm  # target vertex i is source vertex perm[i]
+    d = 0.01 * np.exp(-8 * np.sum((v - v[0]) ** 2, 1))[:, None] * src.vertex_normals  # a bump
+    for precision in ("vertex", "surface"):
+        out = transfer_field(T, src, tgt, d, precision=precision, offsets=True)
+        np.testing.assert_allclose(out, d[perm] @ R.T, atol=1e-6)
+    scaled_tgt = make_shape(2.0 * v[perm] @ R.T, inv[f])
+    out = transfer_field(T, src, scaled_tgt, d, precision="vertex", offsets=True, scale_by_size=True)
+    np.testing.assert_allclose(out, 2.0 * d[perm] @ R.T, atol=1e-6)
+
+
+def test_unmatched_target_vertices_get_nan():
+    v, f = icosphere(2)
+    s = make_shape(v, f)
+    T = np.arange(len(v))
+    T[:7] = -1
+    out = transfer_field(T, s, s, v[:, :1])
+    assert np.isnan(out[:7]).all() and np.isfinite(out[7:]).all()
+
+
+def test_soft_transfer_blends_topk():
+    v, f = icosphere(2)
+    s = make_shape(v, f)
+    n = len(v)
+    idx = np.stack([np.arange(n), np.roll(np.arange(n), 1)], 1)
+    prob = np.tile([0.75, 0.25], (n, 1))
+    m = Map(idx[:, 0], np.ones(n), topk_index=idx, topk_prob=prob)
+    field = np.arange(n, dtype=float)[:, None]
+    out = transfer_field(m, s, s, field, precision="soft")
+    np.testing.assert_allclose(out[:, 0], 0.75 * field[:, 0] + 0.25 * field[idx[:, 1], 0])
+    with pytest.raises(NRPInputError, match="top-k"):
+        transfer_field(Map(idx[:, 0], np.ones(n)), s, s, field, precision="soft")
+
+
+def test_wrong_direction_or_size_is_clear():
+    va, fa = icosphere(2)
+    vb, fb = icosphere(1)
+    a, b = make_shape(va, fa, name="a"), make_shape(vb, fb, name="b")
+    with pytest.raises(NRPInputError, match="TARGET -> SOURCE"):
+        transfer_field(np.zeros(len(va), int), a, b, va)
+    with pytest.raises(NRPInputError, match="one row per source vertex"):
+        transfer_field(np.zeros(len(vb), int), a, b, vb)
+
+
+def test_cli_transfer(tmp_path: Path):
+    v, f = icosphere(2)
+    save_mesh(tmp_path / "s.ply", v, f)
+    save_mesh(tmp_path / "t.ply", v, f)
+    Map(np.arange(len(v)), np.ones(len(v))).save(tmp_path / "m.npz")
+    np.save(tmp_path / "field.npy", _smooth(v))
+    args = ["--quiet", "transfer", str(tmp_path / "m.npz"), str(tmp_path / "s.ply"), str(tmp_path / "t.ply"),
+            "--field", str(tmp_path / "field.npy"), "-o", str(tmp_path / "out.npy"), "--precision", "vertex"]
+    assert main(args) == 0
+    np.testing.assert_allclose(np.load(tmp_path / "out.npy"), _smooth(v), atol=1e-6)
+    (tmp_path / "bad.npy").write_bytes(b"not numpy")
+    args[args.index(str(tmp_path / "field.npy"))] = str(tmp_path / "bad.npy")
+    assert main(args) == 2
