@@ -95,6 +95,9 @@ def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, 
     obs = [o for o in scene.objects if o.type == "MESH" and "nrp_color" in o.data.attributes]
     if not obs:
         raise NRPInputError("nothing to render: no mesh carries nrp_color. Fix: run a match first.")
+    for o in scene.objects:  # render only the result
+        if o.type == "MESH" and o not in obs:
+            o.hide_render = True
     mat = nrp_material()
     for o in obs:
         if o.material_slots:

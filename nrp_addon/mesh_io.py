@@ -90,8 +90,9 @@ def _triangles(me: bpy.types.Mesh) -> np.ndarray:
 
 
 def _has_unapplied_transform(obj: bpy.types.Object, tol: float = 1e-6) -> bool:
+    """True when the world matrix rotates, scales or shears (a translation alone is harmless)."""
     m = np.array(obj.matrix_world, dtype=np.float64)
-    return not np.allclose(m, np.eye(4), atol=tol)
+    return not np.allclose(m[:3, :3], np.eye(3), atol=tol)
 
 
 def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
@@ -134,8 +135,8 @@ def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
         V = _positions(me)
         T = _triangles(me)
     if _has_unapplied_transform(obj):
-        notes.append(f"'{obj.name}' has an unapplied transform; matched its world-space shape "
-                     "(Object > Apply > All Transforms silences this)")
+        notes.append(f"'{obj.name}' has an unapplied rotation/scale; matched its world-space shape "
+                     "(Object > Apply > Rotation & Scale silences this)")
     M = np.array(obj.matrix_world, dtype=np.float64)
     Vw = V.astype(np.float64) @ M[:3, :3].T + M[:3, 3]
     return MeshArrays(obj.name, Vw, T, notes)

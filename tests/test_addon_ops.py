@@ -174,7 +174,7 @@ def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
     assert bpy.ops.nrp.match(mode="full") == {"FINISHED"}
     notes = scene.nrp.last_notes
     assert "'Source': used the evaluated mesh (modifiers Bend applied" in notes
-    assert "'Source' has an unapplied transform" in notes
+    assert "'Source' has an unapplied rotation/scale" in notes
     assert len(src.data.vertices) == len(Vr) and len(src.modifiers) == 1  # nothing was applied to the data
     assert len(_attr(src, "nrp_match")) == len(Vr)
 
@@ -297,8 +297,9 @@ def test_unapplied_transform_is_said(scene):
     a = add_mesh("A", V, F)
     a.rotation_euler = (0.3, 0.0, 0.0)
     b = add_mesh("B", V, F, active=True)
+    b.location = (3.0, 0.0, 0.0)  # a translation alone is harmless: no note
     task = MatchTask(bpy.context)
-    assert any("'A' has an unapplied transform" in n for n in task.notes)
+    assert any("'A' has an unapplied rotation/scale" in n for n in task.notes)
     assert not any("'B'" in n for n in task.notes)
     assert not np.allclose(task.sources[0].vertices, V)  # world space was read
     assert b.name == task.reference.name
