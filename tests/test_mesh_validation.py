@@ -157,3 +157,16 @@ def test_formats_keep_vertex_order(tmp_path, suffix):
     else:
         np.testing.assert_allclose(s.vertices, v_p, atol=1e-6)
         np.testing.assert_array_equal(s.original_to_internal, np.arange(len(v)))
+
+
+def test_flat_polygons_and_face_corners():
+    """Blender-style flat polygons: triangles keep the user's corner (loop) ids."""
+    v = np.r_[_quad(), [[2, 0, 0], [2, 1, 0]]]
+    corner_verts = np.array([0, 1, 2, 3, 1, 4, 5, 2])  # a quad, then a quad
+    s = make_shape(v, (corner_verts, np.array([4, 4])))
+    assert s.n_faces == 4
+    np.testing.assert_array_equal(corner_verts[s.face_corners], s.faces)
+    assert set(s.face_corners.ravel()) == set(range(8))
+    ragged = make_shape(v, [[0, 1, 2, 3], [1, 4, 5, 2]])
+    np.testing.assert_array_equal(ragged.faces, s.faces)
+    np.testing.assert_array_equal(ragged.face_corners, s.face_corners)

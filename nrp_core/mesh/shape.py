@@ -10,7 +10,10 @@ which checks and repairs the input, so methods can rely on:
 - ``internal_to_original``: ``(n,) int64``, for each internal vertex one user vertex
   it stands for;
 - ``original_to_internal``: ``(n_original,) int64``, for each user vertex its internal
-  vertex, or -1 when it was dropped (unreferenced, or part of a degenerate region).
+  vertex, or -1 when it was dropped (unreferenced, or part of a degenerate region);
+- ``face_corners``: ``(m, 3) int64``, for each triangle the user's flat corner ids
+  (polygon corners in input order, i.e. Blender loops), so per-corner data (UVs) can
+  be read and written in the user's layout.
 
 Expensive per-shape operators (Laplacian, eigenbasis, descriptors, geodesic solvers)
 are computed lazily by the modules that own them and memoised in ``_memo``, a
@@ -46,6 +49,7 @@ class Shape:
     internal_to_original: np.ndarray
     original_to_internal: np.ndarray
     name: str = "shape"
+    face_corners: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
     component_labels: np.ndarray | None = None
     non_manifold_edges: int = 0

@@ -45,34 +45,45 @@ def _as_vertices(vertices: object, name: str) -> np.ndarray:
     return v
 
 
-def _triangulate(faces: object, name: str) -> tuple[np.ndarray, int]:
-    """Faces as ``(m, 3) int64`` triangles; polygons fan-triangulated. Returns (tris, n_polygons)."""
-    if isinstance(faces, np.ndarray) and faces.dtype != object and faces.ndim == 2:
-        arr = faces
-        if arr.size and not np.issubdtype(arr.dtype, np.integer):
-            if not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr)):
-                raise NRPInputError(f"'{name}': face indices are not whole numbers. Fix: faces must list integer vertex indices.")
-        arr = arr.astype(np.int64)
-        k = arr.shape[1]
-        if k < 3:
-            raise NRPInputError(f"'{name}': faces have {k} corners; nrp needs polygons of 3 or more. Fix: pass triangles (m, 3).")
-        if k == 3:
-            return arr, 0
-        fan = [arr[:, [0, j, j + 1]] for j in range(1, k - 1)]
-        return np.stack(fan, axis=1).reshape(-1, 3), len(arr)
-    rows = list(faces)  # ragged polygons
-    tris: list[np.ndarray] = []
-    n_poly = 0
-    by_len: dict[int, list] = {}
-    for r in rows:
-        by_len.setdefault(len(r), []).append(r)
-    for k, group in by_len.items():
-        if k < 3:
-            raise NRPInputError(f"'{name}': a face has {k} corners; nrp needs polygons of 3 or more. Fix: remove loose edges and points.")
-        t, n = _triangulate(np.asarray(group, dtype=np.int64), name)
-        tris.append(t)
-        n_poly += n
-    return np.concatenate(tris), n_poly
+def _polygons(faces: object, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Any face input as flat polygons: ``corner_verts (c,) int64`` and ``sizes (p,) int64``."""
+    if isinstance(faces, tuple) and len(faces) == 2 and not np.isscalar(faces[0]) and np.ndim(faces[1]) == 1 \
+            and np.ndim(faces[0]) == 1:
+        corner_verts, sizes = (np.asarray(x) for x in faces)
+    elif isinstance(faces, np.ndarray) and faces.dtype != object and faces.ndim == 2:
+        corner_verts = faces.reshape(-1)
+        sizes = np.full(faces.shape[0], faces.shape[1], dtype=np.int64)
+    else:
+        rows = [np.asarray(r).reshape(-1) for r in faces]  # ragged polygons
+        sizes = np.fromiter((len(r) for r in rows), dtype=np.int64, count=len(rows))
+        corner_verts = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    if corner_verts.size and not np.issubdtype(corner_verts.dtype, np.integer):
+        cv = corner_verts.astype(np.float64)
+        if not np.all(np.isfinite(cv)) or not np.all(cv == np.round(cv)):
+            raise NRPInputError(f"'{name}': face indices are not whole numbers. Fix: faces must list integer vertex indices.")
+    sizes = sizes.astype(np.int64)
+    if sizes.sum() != corner_verts.size:
+        raise NRPInputError(f"'{name}': face sizes add up to {int(sizes.sum())} corners but {corner_verts.size} are given. Fix: pass consistent polygons.")
+    if sizes.size and sizes.min() < 3:
+        raise NRPInputError(f"'{name}': a face has {int(sizes.min())} corners; nrp needs polygons of 3 or more. Fix: remove loose edges and points.")
+    return corner_verts.astype(np.int64), sizes
+
+
+def _triangulate(faces: object, name: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Fan-triangulate polygons, vectorised.
+
+    Returns ``(tris (m, 3) int64 vertex ids, corners (m, 3) int64 flat corner ids, n_polygons)``
+    where a flat corner id indexes the polygons' corners in input order (Blender's loops).
+    """
+    corner_verts, sizes = _polygons(faces, name)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    n_tri = sizes - 2
+    tri_poly = np.repeat(np.arange(sizes.size), n_tri)
+    offsets = np.concatenate([[0], np.cumsum(n_tri)[:-1]]).astype(np.int64)
+    j = np.arange(tri_poly.size) - offsets[tri_poly] + 1  # 1 .. k-2 within each polygon
+    c0 = starts[tri_poly]
+    corners = np.stack([c0, c0 + j, c0 + j + 1], axis=1)
+    return corner_verts[corners], corners, int((sizes > 3).sum())
 
 
 def make_shape(
@@ -87,8 +98,9 @@ def make_shape(
     Parameters
     ----------
     vertices : array-like ``(n, 3)`` float, model units.
-    faces : array-like ``(m, k)`` int (k >= 3) or a list of polygons; ``None`` or empty
-        for a point cloud.
+    faces : array-like ``(m, k)`` int (k >= 3), a list of polygons, or a tuple
+        ``(corner_verts (c,), face_sizes (p,))`` of flat polygons (Blender's
+        ``corner_vert`` / ``loop_total``); ``None`` or empty for a point cloud.
     name : used in messages.
     max_vertices : the size limit (see :data:`MAX_VERTICES`).
 
@@ -107,8 +119,9 @@ def make_shape(
     warnings: list[str] = []
     if faces is None or (hasattr(faces, "__len__") and len(faces) == 0):
         f = np.zeros((0, 3), dtype=np.int64)
+        corners = np.zeros((0, 3), dtype=np.int64)
     else:
-        f, n_poly = _triangulate(faces, name)
+        f, corners, n_poly = _triangulate(faces, name)
         if n_poly:
             warnings.append(f"triangulated {n_poly} polygon faces")
         if f.size and (f.min() < 0 or f.max() >= n_orig):
@@ -143,6 +156,7 @@ def make_shape(
         if drop.any():
             warnings.append(f"dropped {int(drop.sum())} degenerate faces ({int(repeated.sum())} with repeated corners, {int(zero.sum())} of zero area)")
             f = f[~drop]
+            corners = corners[~drop]
         if f.shape[0] == 0:
             raise NRPInputError(
                 f"'{name}': every face is degenerate (zero area or repeated corners). "
@@ -152,7 +166,9 @@ def make_shape(
         _, uniq = np.unique(key, axis=0, return_index=True)
         if uniq.size < f.shape[0]:
             warnings.append(f"dropped {f.shape[0] - uniq.size} duplicate faces")
-            f = f[np.sort(uniq)]
+            keep_faces = np.sort(uniq)
+            f = f[keep_faces]
+            corners = corners[keep_faces]
         used = np.zeros(v.shape[0], dtype=bool)
         used[f.ravel()] = True
         if not used.all():
@@ -185,6 +201,7 @@ def make_shape(
     return Shape(
         vertices=np.ascontiguousarray(v),
         faces=np.ascontiguousarray(f.astype(np.int64)),
+        face_corners=np.ascontiguousarray(corners.astype(np.int64)),
         internal_to_original=int_to_orig,
         original_to_internal=orig_to_int,
         name=name,
