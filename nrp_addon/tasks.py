@@ -218,8 +218,11 @@ class MatchTask(_Task):
             confs.append(m.mean_confidence)
             first = first or (name, match, conf)
         inv, inv_conf = _inverse_map(first[1], first[2], ref.n_vertices)
-        per_object[ref.name] = dict(color=ref_color, match=inv, confidence=inv_conf,
-                                    part=np.where(inv >= 0, 0, -1), partner=first[0])
+        ref_part = np.where(inv >= 0, 0, -1)
+        region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
+        if region is not None and np.shape(region) == (ref.n_vertices,):
+            ref_part = np.where(np.asarray(region) > 0, 0, -1)  # partial match: the region the piece covers
+        per_object[ref.name] = dict(color=ref_color, match=inv, confidence=inv_conf, part=ref_part, partner=first[0])
         self._write_all(context, per_object)
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean(fractions)),
                 "mean_confidence": float(np.mean(confs)), "objects": len(per_object),

@@ -409,3 +409,27 @@ def test_object_deleted_during_run_writes_nothing(scene):
     with pytest.raises(NRPInputError, match="'Reference' was deleted or renamed while NRP was running"):
         task.apply(bpy.context, result)
     assert scene_fingerprint() == before
+
+
+def test_cache_dir_reaches_the_core_explicitly_or_through_the_environment(tmp_path, monkeypatch):
+    import os
+
+    from nrp_addon.tasks import _call_core
+
+    monkeypatch.setenv("NRP_CACHE_DIR", "/elsewhere")
+    seen = {}
+
+    def takes_it(x, *, cache_dir=None, progress=None):
+        seen["explicit"] = (cache_dir, os.environ["NRP_CACHE_DIR"])
+        return x
+
+    def reads_env(x, *, progress=None):
+        seen["env"] = os.environ["NRP_CACHE_DIR"]
+        return x
+
+    assert _call_core(takes_it, 1, cache_dir=str(tmp_path)) == 1
+    assert _call_core(reads_env, 2, cache_dir=str(tmp_path)) == 2
+    assert seen == {"explicit": (str(tmp_path), "/elsewhere"), "env": str(tmp_path)}
+    assert os.environ["NRP_CACHE_DIR"] == "/elsewhere"  # restored after the run
+    _call_core(reads_env, 3, cache_dir=None)
+    assert seen["env"] == "/elsewhere"
