@@ -2,7 +2,7 @@
 
 Imported only when ``numba`` is installed (``pip install numba``); otherwise
 :func:`available` is False and :mod:`nrp_core.descriptors.shot` uses numpy. The kernel
-fuses neighbour search (a uniform grid of cell size R_max, cells found by binary search
+fuses neighbour search (a uniform grid of cell size R_max / 2, cells found by binary search
 over sorted cell keys), LRF and histogram into one pass per centre, parallel over
 centres. It computes in float64 throughout.
 """
@@ -28,13 +28,18 @@ def available() -> bool:
 
 
 class Grid:
-    """Points bucketed in a uniform grid of cell size ``h`` (sorted by cell key).
+    """Points bucketed in a uniform grid of cell size ``h = radius / cells_per_radius``.
+
+    A query visits the cells within ``cells_per_radius`` cells whose box is within
+    ``radius`` of the query point (2 cells per radius measured fastest).
 
     ``pts (n, 3) float64`` / ``nrm (n, 3) float64`` in sorted order, ``keys (k,) int64``
     unique occupied cell keys, ``starts (k + 1,) int64`` their ranges in the sorted order.
     """
 
-    def __init__(self, vertices: np.ndarray, normals: np.ndarray, h: float):
+    def __init__(self, vertices: np.ndarray, normals: np.ndarray, radius: float, cells_per_radius: int = 2):
+        h = radius / cells_per_radius
+        self.span = int(cells_per_radius)
         self.origin = vertices.min(axis=0) - 0.5 * h
         cell = np.floor((vertices - self.origin) / h).astype(np.int64)
         self.dims = cell.max(axis=0) + 2
@@ -57,7 +62,7 @@ if _HAVE_NUMBA:  # pragma: no cover - compiled code is exercised by the tests wh
 
     @njit(cache=True, parallel=True, nogil=True)
     def _shot_kernel(
-        centres, pts, nrm, keys, starts, origin, dims, h, r, r_lrf, min_d,
+        centres, pts, nrm, keys, starts, origin, dims, h, span_c, r, r_lrf, min_d,
         n_bins, n_sectors, min_neighbors, out, support_out, lrf_out, frames_out,
     ):
         nb1 = n_bins + 1
@@ -72,22 +77,33 @@ if _HAVE_NUMBA:  # pragma: no cover - compiled code is exercised by the tests wh
             cx = int(math.floor((px - origin[0]) / h))
             cy = int(math.floor((py - origin[1]) / h))
             cz = int(math.floor((pz - origin[2]) / h))
-            # candidate ranges of the 27 cells
-            lo = np.empty(27, np.int64)
-            hi = np.empty(27, np.int64)
+            # candidate ranges: cells within `span_c` cells whose box is within r_max
+            n_off = 2 * span_c + 1
+            lo = np.empty(n_off * n_off * n_off, np.int64)
+            hi = np.empty(n_off * n_off * n_off, np.int64)
             n_rng = 0
             cap = 0
-            for ox in range(-1, 2):
+            for ox in range(-span_c, span_c + 1):
                 gx = cx + ox
                 if gx < 0 or gx >= dims[0]:
                     continue
-                for oy in range(-1, 2):
+                bx = origin[0] + gx * h
+                dx = max(0.0, bx - px, px - (bx + h))
+                for oy in range(-span_c, span_c + 1):
                     gy = cy + oy
                     if gy < 0 or gy >= dims[1]:
                         continue
-                    for oz in range(-1, 2):
+                    by = origin[1] + gy * h
+                    dy = max(0.0, by - py, py - (by + h))
+                    if dx * dx + dy * dy > r2:
+                        continue
+                    for oz in range(-span_c, span_c + 1):
                         gz = cz + oz
                         if gz < 0 or gz >= dims[2]:
+                            continue
+                        bz = origin[2] + gz * h
+                        dz = max(0.0, bz - pz, pz - (bz + h))
+                        if dx * dx + dy * dy + dz * dz > r2:
                             continue
                         key = (gx * dims[1] + gy) * dims[2] + gz
                         k = np.searchsorted(keys, key)
@@ -264,7 +280,7 @@ def describe(grid: Grid, centres: np.ndarray, r: float, r_lrf: float, min_d: flo
     frames = np.zeros((c, 9))
     _shot_kernel(
         np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
-        grid.origin, grid.dims.astype(np.int64), grid.h, float(r), float(r_lrf), float(min_d),
+        grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
         int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf, frames,
     )
     return out, support, lrf, frames.reshape(c, 3, 3)
