@@ -5,9 +5,11 @@ Metric
 Exact shortest paths on :func:`nrp_core.geodesics.graph.edge_graph` (mesh edges plus
 unfolded 2-ring shortcuts), i.e. radius-limited Dijkstra. Graph distances are upper
 bounds of the polyhedral geodesic: mean overestimate ~1.7 % (max ~5 %, at short range)
-against ``igl.exact_geodesic``; against heat-method distances the two agree to a few
-percent of ``delta`` (see ``tests/test_geodesics.py``), and a disc contains the
-heat-method disc except for a boundary band of width ~5 % of ``delta``.
+against ``igl.exact_geodesic``. Against heat-method distances (``delta = 0.1
+sqrt(area)``, 2.5k-10k vertices, tests/test_geodesics.py): max |disc - heat| 6-7 % of
+``delta`` on a unit sphere (heat under-, graph overestimates), 12 % on a bumpy sphere;
+every vertex with heat distance < 0.95 delta (sphere) / 0.91 delta (bumpy) is in the
+disc, i.e. the sets differ only in a boundary band of width 5-9 % of ``delta``.
 ``shortcuts=False`` gives the plain edge graph (overestimate ~10 %, max ~25 %).
 
 Memory (never dense ``n x n``)
