@@ -14,6 +14,7 @@ Layout (``DIR`` = the output folder; file stems are the Blender object names)::
     puzzle/Puzzle_piece4_extra.ply            the extra piece again (5th puzzle piece)
     extra/Extra_blob.ply                      belongs to nothing (its maps are all -1)
     gt/<source>__<target>.npz                 map files (nrp_core.maps contract)
+    gt/<pose i>__<pose j>.sym.npz             creature: the left-right mirrored truth
     gt/parts/<query>__<target>.npz            multi-part truth: maps (K, n_query), sizes, names
     gt/parts/<query>__<target>.<instance>.npz one map file per instance
     gt/puzzle/pairs/<i>__<j>.npz, gt/puzzle/labels/<i>.npy, gt/puzzle/pieces.json
@@ -126,10 +127,13 @@ def _creature(w: _Writer, seed: int, size: str, extra: SampleMesh) -> None:
         m = posed_mesh(body, pose, _rng(seed, 200 + i), size, f"Creature_pose{i}")
         w.mesh(m, f"creature/{m.name}.ply", f"creature, pose {i}, full, its own meshing")
         full.append(m)
+    mirror = np.array([1.0, -1.0, 1.0])  # the body is left-right symmetric but for the ears
     for i in range(len(full)):
         for j in range(len(full)):
             if i != j:
                 w.gt(full[i], full[j], "full to full, near-isometric")
+                w.gt(full[i], full[j], "left-right mirrored truth (symmetric flips), like FAUST's .sym.vts",
+                     f"gt/{full[i].name}__{full[j].name}.sym.npz", lambda p: p * mirror)
     p0, p1, p2, p3 = full
     w.progress("creature partial pieces")
     cut = plane_cut(p1, _rng(seed, 300), 0.6, "Creature_pose1_partial_cut")

@@ -104,6 +104,17 @@ def test_full_poses_are_near_isometric(index):
         assert np.median(rel) <= 0.04, (body, np.median(rel))
 
 
+def test_mirrored_truth_is_a_different_near_isometry():
+    a, b = shape("creature/Creature_pose0.ply"), shape("creature/Creature_pose1.ply")
+    gt = Map.load(DATA / "gt/Creature_pose0__Creature_pose1.npz").target
+    sym = Map.load(DATA / "gt/Creature_pose0__Creature_pose1.sym.npz").target
+    ok = sym >= 0
+    assert ok.mean() > 0.95
+    apart = np.linalg.norm(b.vertices[gt[ok]] - b.vertices[sym[ok]], axis=1)
+    assert np.median(apart) > 3 * mean_edge(b)  # left goes to right
+    assert geodesic_distortion(a, b, sym).mean() <= 0.05  # the body is (nearly) symmetric
+
+
 def test_skinning_alone_is_near_isometric():
     """Same connectivity at rest and posed: the distortion due to the deformation only."""
     from sample_scenes.creatures import Creature, Hand
