@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +143,19 @@ def test_combined_errors(bumpy2k, monkeypatch):
     monkeypatch.setitem(BLOCKS, "future", ("nrp_core.descriptors._not_written_yet", ("f",)))
     with pytest.raises(NRPInputError, match="not available"):
         combined_descriptor(bumpy2k, {"future": 1.0})
+    # a zero-weight block is not imported, so an unwritten module is harmless there
+    assert combined_descriptor(bumpy2k, {"future": 0.0, "geodesic": 1.0}).values.shape[1] == 17
+
+
+def test_geodesic_descriptor_disk_cache(bumpy2k, tmp_path):
+    fresh = make_shape(bumpy2k.vertices, bumpy2k.faces)
+    d1 = geodesic_descriptor(fresh, n_landmarks=16, cache=tmp_path)
+    assert len(list(tmp_path.rglob("*.npz"))) == 1
+    again = make_shape(bumpy2k.vertices, bumpy2k.faces)  # new object: no memo, cache hit
+    np.testing.assert_array_equal(geodesic_descriptor(again, n_landmarks=16, cache=tmp_path), d1)
+    for f in tmp_path.rglob("*.npz"):  # a corrupt entry is recomputed, not trusted
+        f.write_bytes(b"garbage")
+    third = make_shape(bumpy2k.vertices, bumpy2k.faces)
+    np.testing.assert_allclose(geodesic_descriptor(third, n_landmarks=16, cache=tmp_path), d1)
+    geodesic_descriptor(make_shape(bumpy2k.vertices, bumpy2k.faces), n_landmarks=16, cache=False)
+    assert not list(Path(os.environ["NRP_CACHE_DIR"]).rglob("*.npz"))  # nothing written

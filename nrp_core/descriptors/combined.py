@@ -127,9 +127,11 @@ def combined_descriptor(
             raise NRPInputError(f"weight of block {name!r} must be a number, got {weight!r}. Fix: e.g. 1.0.") from exc
         if not np.isfinite(w) or w < 0:
             raise NRPInputError(f"weight of block {name!r} must be finite and >= 0, got {weight}. Fix: e.g. 1.0.")
-        fn = block_function(name)  # validates the name even when w == 0
+        if name not in BLOCKS:
+            raise NRPInputError(f"unknown descriptor block {name!r}. Fix: use some of {sorted(BLOCKS)}.")
         if w == 0:
-            continue
+            continue  # skipped blocks are never imported
+        fn = block_function(name)
         x = fn(shape, **dict(params.get(name, {})))
         if isinstance(x, tuple):  # e.g. (values, info)
             x = x[0]

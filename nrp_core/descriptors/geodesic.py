@@ -26,10 +26,26 @@ for partial matching. Cost: ``L`` heat solves (``L=64`` at 100k: ~2-3 s) and
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
+from nrp_core.cache import DiskCache, content_key
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
+
+ALGORITHM_VERSION = 1
+
+
+def _as_cache(cache: DiskCache | str | os.PathLike | bool | None) -> DiskCache:
+    if cache is None or cache is True:
+        return DiskCache()
+    if cache is False:
+        return DiskCache(enabled=False)
+    if isinstance(cache, DiskCache):
+        return cache
+    return DiskCache(Path(cache))
 
 
 def _vertex_areas(shape: Shape) -> np.ndarray:
@@ -46,12 +62,14 @@ def geodesic_descriptor(
     *,
     seed: int = 0,
     t_factor: float = 1.0,
+    cache: DiskCache | str | os.PathLike | bool | None = None,
 ) -> np.ndarray:
     """``(n, n_quantiles + 1) float64`` geodesic distance-distribution descriptor.
 
     Columns: quantiles at levels ``(1..n_quantiles)/n_quantiles`` then the weighted mean,
     in units of ``sqrt(area)``. See the module doc for the definition and invariances.
-    Memoised on the shape per parameters.
+    Memoised on the shape per parameters, and stored in the content-keyed disk cache
+    (``cache``: None/True = the per-user cache, a directory, a DiskCache, or False).
     """
     from nrp_core.geodesics.fps import fps_with_fields
 
@@ -65,36 +83,49 @@ def geodesic_descriptor(
     if key in shape._memo:
         return shape._memo[key]
 
-    _, _, fields = fps_with_fields(shape, L, seed, "geodesic", keep_fields=True, t_factor=t_factor)
-    fields = fields.T  # (n, L) float32: distance of every vertex to every landmark
-    finite = np.isfinite(fields)
-    # landmark weights: area of each landmark's Voronoi cell
-    owner = np.argmin(np.where(finite, fields, np.inf), axis=1)
-    w = np.bincount(owner, weights=_vertex_areas(shape), minlength=L)
-    w = w / w.sum()
-
-    # unreachable landmarks (other components) are dropped per vertex
-    ww = np.where(finite, w[None, :], 0.0)
-    ww /= np.maximum(ww.sum(axis=1, keepdims=True), 1e-300)
-    dist = np.where(finite, fields, 0.0).astype(np.float64)
-    order = np.argsort(np.where(finite, fields, np.inf), axis=1, kind="stable")
-    ds = np.take_along_axis(dist, order, axis=1)
-    finite_sorted = np.take_along_axis(finite, order, axis=1)
-    wsorted = np.take_along_axis(ww, order, axis=1)
-    mid = np.cumsum(wsorted, axis=1) - 0.5 * wsorted  # CDF at each landmark's mid-weight
-
     q = int(n_quantiles)
-    out = np.empty((shape.n_vertices, q + 1))
-    rows = np.arange(shape.n_vertices)
-    n_ok = finite.sum(axis=1)
-    for j, level in enumerate(np.arange(1, q + 1) / q):  # loop over quantile levels, not vertices
-        # linear interpolation of the weighted quantile between neighbouring landmarks
-        hi = np.clip(np.sum((mid < level) & finite_sorted, axis=1), 1, np.maximum(n_ok - 1, 1))
-        lo = hi - 1
-        m_lo, m_hi = mid[rows, lo], mid[rows, hi]
-        frac = np.clip((level - m_lo) / np.maximum(m_hi - m_lo, 1e-300), 0.0, 1.0)
-        out[:, j] = ds[rows, lo] + frac * (ds[rows, hi] - ds[rows, lo])
-    out[:, q] = np.sum(ww * dist, axis=1)
-    out /= shape.sqrt_area
+    ckey = content_key(
+        "geodesic_descriptor",
+        {"vertices": shape.vertices, "faces": shape.faces},
+        {"landmarks": L, "quantiles": q, "seed": int(seed), "t_factor": float(t_factor), "version": ALGORITHM_VERSION},
+    )
+
+    def compute() -> dict[str, np.ndarray]:
+        _, _, fields = fps_with_fields(shape, L, seed, "geodesic", keep_fields=True, t_factor=t_factor)
+        fields = fields.T  # (n, L) float32: distance of every vertex to every landmark
+        finite = np.isfinite(fields)
+        # landmark weights: area of each landmark's Voronoi cell
+        owner = np.argmin(np.where(finite, fields, np.inf), axis=1)
+        w = np.bincount(owner, weights=_vertex_areas(shape), minlength=L)
+        w = w / w.sum()
+
+        # unreachable landmarks (other components) are dropped per vertex
+        ww = np.where(finite, w[None, :], 0.0)
+        ww /= np.maximum(ww.sum(axis=1, keepdims=True), 1e-300)
+        dist = np.where(finite, fields, 0.0).astype(np.float64)
+        order = np.argsort(np.where(finite, fields, np.inf), axis=1, kind="stable")
+        ds = np.take_along_axis(dist, order, axis=1)
+        finite_sorted = np.take_along_axis(finite, order, axis=1)
+        wsorted = np.take_along_axis(ww, order, axis=1)
+        mid = np.cumsum(wsorted, axis=1) - 0.5 * wsorted  # CDF at each landmark's mid-weight
+
+        out = np.empty((shape.n_vertices, q + 1))
+        rows = np.arange(shape.n_vertices)
+        n_ok = finite.sum(axis=1)
+        for j, level in enumerate(np.arange(1, q + 1) / q):  # loop over quantile levels, not vertices
+            # linear interpolation of the weighted quantile between neighbouring landmarks
+            hi = np.clip(np.sum((mid < level) & finite_sorted, axis=1), 1, np.maximum(n_ok - 1, 1))
+            lo = hi - 1
+            m_lo, m_hi = mid[rows, lo], mid[rows, hi]
+            frac = np.clip((level - m_lo) / np.maximum(m_hi - m_lo, 1e-300), 0.0, 1.0)
+            out[:, j] = ds[rows, lo] + frac * (ds[rows, hi] - ds[rows, lo])
+        out[:, q] = np.sum(ww * dist, axis=1)
+        out /= shape.sqrt_area
+        return {"descriptor": out}
+
+    arrays, _ = _as_cache(cache).get_or_compute("geodesic_descriptor", ckey, compute, ("descriptor",))
+    out = np.asarray(arrays["descriptor"], dtype=np.float64)
+    if out.shape != (shape.n_vertices, q + 1):  # foreign or stale entry
+        out = compute()["descriptor"]
     shape._memo[key] = out
     return out
