@@ -120,6 +120,9 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     info["registered"] = sorted(n for n in dir(bpy.ops.nrp))
 
     tasks = importlib.import_module(module + ".tasks")
+    addon_prefs = bpy.context.preferences.addons[module].preferences
+    addon_prefs.cache_dir = str(out / "cache")
+    info["prefs_cache_dir"] = importlib.import_module(module + ".prefs").cache_dir(bpy.context)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from conftest import icosphere
 

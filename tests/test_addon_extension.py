@@ -72,6 +72,14 @@ def test_bad_tool_path_is_a_clear_error(tmp_path):
         eb.build(tmp_path, ["amiga-68k"])
 
 
+def test_cli_reports_a_missing_tool_as_one_error_line(tmp_path, capsys):
+    from nrp_core.cli import main
+
+    code = main(["extension", "build", "-o", str(tmp_path), "--blender-ext", str(tmp_path / "nope.py")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: ") and "Fix:" in err[0]
+
+
 def test_core_wheel_is_complete_reproducible_and_recorded(tmp_path):
     a = eb.build_core_wheel(tmp_path / "a")
     b = eb.build_core_wheel(tmp_path / "b")
@@ -186,6 +194,7 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
     for op, ret in info["ops"].items():
         assert ret == ["FINISHED"], (op, ret)
     assert info["after_clear"] == [] and info["disabled_ok"]
+    assert info["prefs_cache_dir"] == str(out / "cache")  # the add-on preference reaches the core
 
     saved, reloaded = np.load(out / "saved.npz"), np.load(out / "reloaded.npz")
     assert sorted(saved.files) == sorted(reloaded.files)

@@ -433,3 +433,44 @@ def test_cache_dir_reaches_the_core_explicitly_or_through_the_environment(tmp_pa
     assert os.environ["NRP_CACHE_DIR"] == "/elsewhere"  # restored after the run
     _call_core(reads_env, 3, cache_dir=None)
     assert seen["env"] == "/elsewhere"
+
+
+# ------------------------------------ Find Parts / Solve Puzzle result handling
+# Their nrp_core halves do not exist yet; these check how the add-on turns results in
+# the `nrp parts` / `nrp puzzle` contract shapes into attributes.
+def test_find_parts_results_become_attributes_best_part_winning(scene):
+    from nrp_addon.tasks import FindPartsTask
+
+    V, F = icosphere(1)
+    q = add_mesh("Query", V, F, active=True)
+    t = add_mesh("Target", np.concatenate([V, V + [3, 0, 0]]), np.concatenate([F, F + len(V)]))
+    task = FindPartsTask(bpy.context, k=2)
+    n = len(V)
+    maps = np.stack([np.arange(n), np.arange(n) + n])  # part 0 = first copy, part 1 = second
+    maps[1, :5] = np.arange(5)  # part 1 also claims 5 vertices of part 0: the better part keeps them
+    task.apply(bpy.context, {"found": {"Target": (maps, np.array([0.9, 0.6]))}, "seconds": 0.1})
+    part, match = _attr(t, "nrp_part"), _attr(t, "nrp_match")
+    assert np.all(part[:n] == 0) and np.all(part[n + 5:] == 1) and np.all(part[n:n + 5] == -1)
+    assert np.array_equal(match[:n], np.arange(n))
+    assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9)
+    assert np.array_equal(_attr(q, "nrp_match"), np.arange(n)) and q["nrp_partner"] == "Target"
+    qc, tc = _attr(q, "nrp_color"), _attr(t, "nrp_color")
+    assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5:], qc[5:])
+
+
+def test_puzzle_results_become_attributes(scene):
+    from nrp_addon.tasks import SolvePuzzleTask
+    from nrp_core.maps import Map
+
+    V, F = icosphere(1)
+    a = add_mesh("PieceA", V, F)
+    b = add_mesh("PieceB", V + [3, 0, 0], F, active=True)
+    task = SolvePuzzleTask(bpy.context)
+    n = len(V)
+    labels = [np.where(np.arange(n) < 20, 0, 1), np.where(np.arange(n) < 10, 1, -1)]
+    ab = Map(np.where(np.arange(n) < 20, np.arange(n), -1), np.full(n, 0.5))
+    task.apply(bpy.context, {"labels": labels, "pairs": {(0, 1): ab}, "seconds": 0.1})
+    assert np.array_equal(_attr(a, "nrp_part"), labels[0]) and np.array_equal(_attr(b, "nrp_part"), labels[1])
+    assert np.array_equal(_attr(a, "nrp_match"), ab.target) and a["nrp_partner"] == "PieceB"
+    ca = _attr(a, "nrp_color")
+    assert np.array_equal(ca[0], ca[19]) and not np.array_equal(ca[0], ca[20])
