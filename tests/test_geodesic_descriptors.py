@@ -122,12 +122,17 @@ def test_combined_blocks_weights_and_slices(bumpy2k):
     assert list(only.blocks) == ["geodesic"] and only.values.shape[1] == 9
 
 
-@pytest.mark.parametrize("block", ["hks", "wks"])
-def test_combined_with_spectral_blocks_when_present(bumpy2k, block):
+SMALL = {"hks": {"k": 30, "n_times": 16}, "wks": {"k": 30, "n_energies": 16}, "curvature": {}}
+
+
+@pytest.mark.parametrize("block", ["hks", "wks", "curvature"])
+def test_combined_with_other_blocks_when_present(bumpy2k, block):
     if importlib.util.find_spec(BLOCKS[block][0]) is None:
         pytest.skip(f"{BLOCKS[block][0]} not written yet")
-    x, blocks = combined_descriptor(bumpy2k, {block: 1.0, "geodesic": 1.0}, {"geodesic": {"n_landmarks": 16}})
-    assert x.shape[0] == bumpy2k.n_vertices
+    x, blocks = combined_descriptor(
+        bumpy2k, {block: 1.0, "geodesic": 1.0}, {block: SMALL[block], "geodesic": {"n_landmarks": 16}}
+    )
+    assert x.shape[0] == bumpy2k.n_vertices and list(blocks) == [block, "geodesic"]
     assert np.sqrt(np.mean(np.sum(x[:, blocks[block]] ** 2, axis=1))) == pytest.approx(1.0)
 
 
