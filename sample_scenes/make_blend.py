@@ -16,7 +16,9 @@ Each object is named like its mesh file's stem, its mesh data holds the file's v
 in the file's order (so vertex indices, and the ground-truth maps, are those of the
 file), and objects are laid side by side with ``object.location`` only (mesh data is
 untouched). Each object carries custom properties ``nrp_file`` (the mesh's path in
-DATA) and ``nrp_what`` (its description). Files are saved compressed.
+DATA) and ``nrp_what`` (its description). Each file opens with a selection ready for one
+operator (``READY_FOR``; the scene's ``nrp_ready_for`` property says which). Files are
+saved compressed.
 """
 
 from __future__ import annotations
@@ -38,6 +40,14 @@ BLEND_FILES = {
     "creature.blend": ["creature_full", "creature_partial", "creature_parts"],
     "hand.blend": ["hand"],
     "puzzle.blend": ["puzzle"],
+}
+
+#: What is selected (and active) when a file opens, ready for one add-on operator.
+READY_FOR = {
+    "creature.blend": ("Match (NRP > Match): Creature_pose1 onto the active Creature_pose0", ["Creature_pose1"], "Creature_pose0"),
+    "hand.blend": ("Find Parts (NRP > Find Parts): the active Hand_finger_query in Hand_pose1", ["Hand_pose1"], "Hand_finger_query"),
+    "puzzle.blend": ("Solve Puzzle (NRP > Solve Puzzle): all five pieces", ["Puzzle_piece0", "Puzzle_piece1", "Puzzle_piece2",
+                                                                        "Puzzle_piece3", "Puzzle_piece4_extra"], "Puzzle_piece0"),
 }
 
 
@@ -83,6 +93,16 @@ def build_blend(data: Path, out_path: Path, scenes: list[str], index: dict) -> d
                 made[name] = obj
                 counts[name] = len(v)
             coll.objects.link(made[name])
+    ready = READY_FOR.get(out_path.name)
+    if ready:
+        what, selected, active = ready
+        layer = bpy.context.view_layer
+        for name in selected + [active]:
+            if name in made:
+                made[name].select_set(True, view_layer=layer)
+        if active in made:
+            layer.objects.active = made[active]
+        bpy.context.scene["nrp_ready_for"] = what
     out_path.parent.mkdir(parents=True, exist_ok=True)
     bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backups beside the files
     bpy.ops.wm.save_as_mainfile(filepath=str(out_path), compress=True)

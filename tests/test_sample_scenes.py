@@ -261,7 +261,7 @@ def test_make_samples_bad_output_is_a_clear_error(tmp_path, capsys):
 @pytest.mark.blender
 def test_blend_scenes_match_the_meshes(index, tmp_path):
     bpy = pytest.importorskip("bpy")
-    from sample_scenes.make_blend import BLEND_FILES, main as make_blend
+    from sample_scenes.make_blend import BLEND_FILES, READY_FOR, main as make_blend
 
     assert make_blend(["--data", str(DATA), "--out", str(tmp_path)]) == 0
     for fname, scenes in BLEND_FILES.items():
@@ -279,6 +279,9 @@ def test_blend_scenes_match_the_meshes(index, tmp_path):
                     v = np.empty(len(obj.data.vertices) * 3, np.float32)
                     obj.data.attributes["position"].data.foreach_get("vector", v)
                     assert np.allclose(v.reshape(-1, 3), shape(rel).vertices, atol=1e-6)  # same order
+            _, selected, active = READY_FOR[fname]
+            assert bpy.context.view_layer.objects.active.name == active
+            assert sorted(o.name for o in bpy.context.selected_objects) == sorted(set(selected + [active]))
     bpy.ops.wm.read_homefile(use_empty=True)
 
 
