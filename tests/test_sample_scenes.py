@@ -128,6 +128,27 @@ def test_skinning_alone_is_near_isometric():
         assert np.percentile(rel, 95) <= 0.10, (body.name, np.percentile(rel, 95))
 
 
+def test_partial_truth_is_minus_one_exactly_outside_the_other_piece():
+    """Two overlapping pieces of independent meshings: -1 beyond the other's region, matched inside."""
+    from sample_scenes.creatures import Creature
+    from sample_scenes.generate import _rng, posed_mesh
+    from sample_scenes.pieces import extract, ground_truth
+
+    body = Creature()
+    pose = body.sample_pose(_rng(5, 1))
+    m1 = posed_mesh(body, pose, _rng(5, 2), "small", "m1")
+    m2 = posed_mesh(body, body.sample_pose(_rng(5, 3)), _rng(5, 4), "small", "m2")
+    a = extract(m1, m1.rest[:, 0] > -0.2, "a")  # front
+    b = extract(m2, m2.rest[:, 0] < 0.25, "b")  # back
+    t = ground_truth(a, b)
+    h = 2 * b.mean_edge(rest=True)
+    x = a.rest[:, 0]
+    assert (t[x < 0.25 - h] >= 0).all() and (t[x > 0.25 + h] == -1).all()
+    # matched partners sit at the same rest point, within a vertex spacing
+    ok = t >= 0
+    assert np.linalg.norm(a.rest[ok] - b.rest[t[ok]], axis=1).max() < h
+
+
 def test_remeshed_poses_share_no_vertex_order(index):
     for body, n in (("Creature", 4), ("Hand", 3)):
         sub = body.lower()
