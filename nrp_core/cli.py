@@ -28,6 +28,7 @@ COMMAND_MODULES = [
     "nrp_core.commands.make_samples",
     "nrp_core.commands.deform",
     "nrp_core.commands.transfer",
+    "nrp_core.commands.demo",
 ]
 
 
