@@ -22,7 +22,7 @@ Dijkstra on the region's subgraph is exact. Each block keeps its region
 65,536 vertices, else ``int32``) with distances quantised to ``uint16`` fractions of
 ``delta`` (error <= ``delta`` / 131,070; ``quantize=False`` keeps ``float32``).
 So a stored (centre, vertex) pair costs **4 bytes** (6-8 otherwise), and the working
-memory of the build is one block (``block x region`` float64, capped at ~64 MB).
+memory of the build is one block (``block x region`` float64, kept under ~64 MB).
 Example: 100k vertices, ``delta = 0.1 sqrt(area)`` -> ~3,100 vertices per disc,
 ~3.1e8 pairs, ~1.25 GB.
 """
@@ -147,7 +147,11 @@ class GeodesicDiscs:
         return b.region[b.cols[lo:hi].astype(np.int64)].astype(np.int64), self._decode(b.vals[lo:hi])
 
     def distance(self, centers: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-        """Vectorised lookup: ``(p,) float32`` distance per (centre, vertex) pair, inf outside."""
+        """Vectorised lookup: ``(p,) float32`` distance per (centre, vertex) pair, inf outside.
+
+        Cost: per block touched by the queries, one pass over that block's entries
+        (a few ms per block), so batch queries rather than calling it per pair.
+        """
         c = np.atleast_1d(np.asarray(centers, dtype=np.int64))
         v = np.atleast_1d(np.asarray(vertices, dtype=np.int64))
         c, v = np.broadcast_arrays(c, v)
@@ -230,9 +234,14 @@ def geodesic_discs(
     g = edge_graph(shape, shortcuts=shortcuts)
     discs = GeodesicDiscs(n, radius, c_ids, quantize)
     if block_size is None:
+        # Blocks whose extent is ~half a disc radius keep the region (hence each
+        # Dijkstra's working set) near 2x a disc: ~disc/12 centres per block. Measured at
+        # 100k / 0.1 sqrt(area): 1.4-1.8 ms per centre with 64-256 centres per block,
+        # 2.2 ms with 1024.
         area = shape.area if shape.area > 0 else 1.0
-        est_region = min(n, max(64.0, 2.0 * n * np.pi * radius**2 / area))
-        block_size = int(np.clip(_BLOCK_ELEMENTS / est_region, 16, 1024))
+        est_disc = min(float(n), max(16.0, n * np.pi * radius**2 / area))
+        cap = _BLOCK_ELEMENTS / min(float(n), 3.0 * est_disc)
+        block_size = int(np.clip(min(est_disc / 12.0, cap), 16, 1024))
     block_size = max(1, int(block_size))
 
     order = morton_order(shape.vertices[c_ids])
