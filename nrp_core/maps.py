@@ -21,6 +21,9 @@ from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_path
 
 
+_KEYS = {"map", "confidence", "source", "target", "meta", "topk_index", "topk_prob"}
+
+
 @dataclass
 class Map:
     target: np.ndarray
@@ -30,6 +33,7 @@ class Map:
     meta: dict[str, Any] = field(default_factory=dict)
     topk_index: np.ndarray | None = None
     topk_prob: np.ndarray | None = None
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.target = np.asarray(self.target, dtype=np.int64).reshape(-1)
@@ -69,6 +73,10 @@ class Map:
         if self.topk_index is not None:
             arrays["topk_index"] = self.topk_index
             arrays["topk_prob"] = self.topk_prob
+        for key, val in (self.extras or {}).items():
+            if key in arrays:
+                raise ValueError(f"extras key '{key}' clashes with a map-file key")
+            arrays[key] = np.asarray(val)
         with atomic_path(path, suffix=".npz") as tmp:
             np.savez_compressed(tmp, **arrays)
 
@@ -91,10 +99,11 @@ class Map:
                 topk_p = np.array(z["topk_prob"]) if "topk_prob" in files else None
                 src = str(z["source"]) if "source" in files else ""
                 tgt = str(z["target"]) if "target" in files else ""
+                extras = {k: np.array(z[k]) for k in files - _KEYS}
         except NRPInputError:
             raise
         except Exception as exc:
             raise NRPInputError(f"cannot read map '{p}': the file is corrupt ({type(exc).__name__}: {exc}). Fix: write it again with 'nrp match'.") from None
         if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
             raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. Fix: write it again with 'nrp match'.")
-        return cls(target, conf, src, tgt, meta, topk_i, topk_p)
+        return cls(target, conf, src, tgt, meta, topk_i, topk_p, extras)

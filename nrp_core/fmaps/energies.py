@@ -1,0 +1,81 @@
+"""Quadratic functional-map energies and their exact least-squares solve.
+
+All terms are linear in ``C (k1, k2)`` (pull-back convention, see
+:mod:`nrp_core.fmaps.conversions`), so ``E(C) = sum_t w_t ||C P_t - Q_t C - R_t||_F^2``
+plus a diagonal Laplacian-commutativity term is minimised exactly by one dense normal-
+equation solve in ``k1*k2`` unknowns (k <= 60 keeps that under ~0.3 s).
+
+Terms:
+- descriptor preservation ``||C B - A||``: ``A (k1, q)`` source, ``B (k2, q)`` target
+  descriptor coefficients;
+- Laplacian commutativity ``||C diag(l2) - diag(l1) C||``: eigenvalues normalised;
+- orientation ``||C O2_f - O1_f C||`` for operators ``O_f`` (see :func:`orientation_operator`),
+  ``sign=-1`` gives the orientation-REVERSING variant (used to build the flipped candidate);
+- landmarks are extra descriptor columns (indicator / heat functions), see ``match``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarray, mass: np.ndarray,
+                         fields: np.ndarray, grad: sp.spmatrix | None = None) -> list[np.ndarray]:
+    """Reduced orientation operators, one ``(k, k) float64`` per function in ``fields (n, q)``.
+
+    ``O_f[i, j] = int phi_i <n x grad f, grad phi_j> dA``: the operator ``g -> <grad f x grad g, n>``
+    projected on the basis. It changes sign under orientation-reversing maps (left/right flips).
+    """
+    import igl
+
+    if grad is None:
+        grad = igl.grad(vertices, faces)
+    m = faces.shape[0]
+    v0, v1, v2 = (vertices[faces[:, i]] for i in range(3))
+    normals = np.cross(v1 - v0, v2 - v0)
+    areas = 0.5 * np.linalg.norm(normals, axis=1)
+    normals = normals / np.maximum(2 * areas, 1e-300)[:, None]
+    gphi = np.asarray(grad @ phi).reshape(3, m, -1)  # (3, m, k)
+    gf = np.asarray(grad @ fields).reshape(3, m, -1)  # (3, m, q)
+    mean_phi = phi[faces].mean(axis=1)  # (m, k)
+    weighted = areas[:, None] * mean_phi  # (m, k)
+    ops = []
+    for c in range(fields.shape[1]):
+        X = np.cross(normals, gf[:, :, c].T)  # (m, 3)
+        xdot = np.einsum("md,dmk->mk", X, gphi)
+        ops.append(weighted.T @ xdot)
+    return ops
+
+
+def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarray, *,
+             w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
+             w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0) -> np.ndarray:
+    """Exact minimiser ``C (k1, k2)`` of the quadratic energy described in the module docstring.
+
+    ``A (k1, q)``, ``B (k2, q)``: descriptor coefficients; ``evals1 (k1,)``, ``evals2 (k2,)``;
+    ``orient``: list of ``(O1 (k1,k1), O2 (k2,k2))`` pairs. Columns of A/B are expected to be
+    normalised by the caller. Row-major ``vec(C)``.
+    """
+    k1, k2 = A.shape[0], B.shape[0]
+    n = k1 * k2
+    I1, I2 = np.eye(k1), np.eye(k2)
+    # ||C B - A||^2: vec_r(C B) = (I1 kron B^T) vec_r(C)
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    BBt = B @ B.T
+    H += w_descr * np.kron(I1, BBt)
+    g += w_descr * (A @ B.T).reshape(-1)
+    # Laplacian commutativity: diagonal
+    l1 = evals1 / max(evals1.max(), evals2.max(), 1e-12)
+    l2 = evals2 / max(evals1.max(), evals2.max(), 1e-12)
+    H[np.diag_indices(n)] += w_lap * ((l2[None, :] - l1[:, None]) ** 2).reshape(-1)
+    if orient and w_orient > 0:
+        for O1, O2 in orient:
+            # ||C O2 - s O1 C||: vec_r(C O2) = (I1 kron O2^T) c ; vec_r(O1 C) = (O1 kron I2) c
+            K = np.kron(I1, O2.T) - orient_sign * np.kron(O1, I2)
+            H += (w_orient / len(orient)) * (K.T @ K)
+    if w_ortho_prior > 0:
+        H[np.diag_indices(n)] += w_ortho_prior
+    c = np.linalg.solve(H + 1e-10 * np.eye(n), g)
+    return c.reshape(k1, k2)

@@ -1,0 +1,167 @@
+"""Full-shape functional-map matching: spectral set-up, flip-safe initialisation, ZoomOut.
+
+Pipeline (:func:`match_full`):
+1. unit-area eigenbases of both shapes (``evals * area``, ``evecs * sqrt(area)``), so every
+   weight below is scale-free;
+2. WKS descriptors on a common energy range, projected on ``k_init`` basis functions;
+3. two exact quadratic solves (:func:`nrp_core.fmaps.energies.solve_fm`), one with the
+   orientation-PRESERVING term and one with the orientation-REVERSING term, i.e. the map and
+   its symmetric flip;
+4. ZoomOut of both on farthest-point samples up to ``k_final``;
+5. the candidate whose mapped triangles keep their orientation (:func:`chirality_score`)
+   wins; left/right flips are orientation-reversing, so this separates them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nrp_core.fmaps.conversions import fm_to_p2p
+from nrp_core.fmaps.energies import orientation_operator, solve_fm
+from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass
+class SpectralShape:
+    """Unit-area spectral data of a shape: ``evals (k,)``, ``evecs (n, k)`` M-orthonormal for
+    ``mass (n,)`` (unit total area), ``vertices (n, 3)`` scaled to unit area."""
+
+    shape: Shape
+    evals: np.ndarray
+    evecs: np.ndarray
+    mass: np.ndarray
+    vertices: np.ndarray
+
+
+def spectral(shape: Shape, k: int) -> SpectralShape:
+    """Unit-area spectral data with ``k`` eigenpairs (memoised by :func:`nrp_core.spectral.eigenbasis`)."""
+    from nrp_core.spectral import eigenbasis
+
+    eb = eigenbasis(shape, k)
+    a = shape.area
+    s = np.sqrt(a)
+    return SpectralShape(shape, np.asarray(eb.evals) * a, np.asarray(eb.evecs) * s, np.asarray(eb.mass) / a,
+                         (shape.vertices - shape.vertices.mean(0)) / s)
+
+
+def descriptors(sp1: SpectralShape, sp2: SpectralShape, n_energies: int = 100, k_descr: int | None = None):
+    """WKS of both shapes on a shared energy range: ``(D1 (n1, q), D2 (n2, q))``."""
+    try:  # the team's descriptor module, once it exists
+        from nrp_core.descriptors.wks import wks as _team_wks  # noqa: F401
+    except Exception:
+        _team_wks = None
+    from nrp_core.fmaps._wks_standin import wks
+
+    kd = k_descr or min(sp1.evals.shape[0], sp2.evals.shape[0])
+    ev = np.concatenate([sp1.evals[:kd], sp2.evals[:kd]])
+    ev = ev[ev > 1e-5 * ev.max()]
+    rng = (float(np.log(ev.min())), float(np.log(min(sp1.evals[kd - 1], sp2.evals[kd - 1]))))
+    D1 = wks(sp1.evals[:kd], sp1.evecs[:, :kd], n_energies, rng)
+    D2 = wks(sp2.evals[:kd], sp2.evecs[:, :kd], n_energies, rng)
+    return D1, D2
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` area-weighted vertex normals, oriented outward w.r.t. the centroid on average."""
+    v0, v1, v2 = (vertices[faces[:, i]] for i in range(3))
+    fn = np.cross(v1 - v0, v2 - v0)
+    centre = vertices.mean(0)
+    if np.sum(np.einsum("ij,ij->i", (v0 + v1 + v2) / 3 - centre, fn)) < 0:
+        fn = -fn
+    vn = np.zeros_like(vertices)
+    for i in range(3):
+        np.add.at(vn, faces[:, i], fn)
+    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+
+
+def chirality_score(T: np.ndarray, src_vertices: np.ndarray, src_faces: np.ndarray, tgt_vertices: np.ndarray,
+                    tgt_normals: np.ndarray, src_normals: np.ndarray) -> float:
+    """Mean orientation agreement in [-1, 1] of source faces mapped by ``T`` (n1,) onto the target.
+
+    +1: every mapped triangle keeps its orientation (relative to outward normals); -1: mirror.
+    """
+    f = src_faces
+    a, b, c = T[f[:, 0]], T[f[:, 1]], T[f[:, 2]]
+    ok = (a != b) & (b != c) & (a != c)
+    if not ok.any():
+        return 0.0
+    a, b, c = a[ok], b[ok], c[ok]
+    # source face orientation relative to the source's outward normals
+    s0, s1, s2 = (src_vertices[f[ok, i]] for i in range(3))
+    s_sign = np.sign(np.einsum("ij,ij->i", np.cross(s1 - s0, s2 - s0), src_normals[f[ok]].sum(1)))
+    y = tgt_vertices
+    t_sign = np.sign(np.einsum("ij,ij->i", np.cross(y[b] - y[a], y[c] - y[a]), tgt_normals[a] + tgt_normals[b] + tgt_normals[c]))
+    return float(np.mean(s_sign * t_sign))
+
+
+@dataclass
+class FullResult:
+    """``T (n1,) int64`` internal target vertex per internal source vertex; ``C (k, k)``;
+    ``residual (n1,)`` spectral-embedding distance; ``meta`` dict."""
+
+    T: np.ndarray
+    C: np.ndarray
+    residual: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+
+def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 2000,
+               w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float = 1e-1, n_orient: int = 10,
+               zoomout_step: int = 2, progress=None, try_flip: bool = True) -> FullResult:
+    """Full-to-full functional map, flip-disambiguated; see the module docstring."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    def stage(frac, msg):
+        if progress is not None:
+            progress(frac, msg)
+
+    stage(0.05, "eigenbases")
+    sp1, sp2 = spectral(source, k_final), spectral(target, k_final)
+    timings["eigen"] = time.perf_counter() - t0
+    stage(0.3, "descriptors")
+    t = time.perf_counter()
+    D1, D2 = descriptors(sp1, sp2)
+    ki = min(k_init, sp1.evals.shape[0], sp2.evals.shape[0])
+    P1, P2 = sp1.evecs[:, :ki], sp2.evecs[:, :ki]
+    A = P1.T @ (sp1.mass[:, None] * D1)
+    B = P2.T @ (sp2.mass[:, None] * D2)
+    nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0)
+    A, B = A / nrm, B / nrm
+    sel = np.linspace(0, D1.shape[1] - 1, n_orient).astype(int)
+    f1 = P1 @ A[:, sel]  # smooth (band-limited) descriptor functions
+    f2 = P2 @ B[:, sel]
+    O1 = orientation_operator(sp1.vertices, source.faces, P1, sp1.mass, f1)
+    O2 = orientation_operator(sp2.vertices, target.faces, P2, sp2.mass, f2)
+    orient = list(zip(O1, O2))
+    timings["descriptors"] = time.perf_counter() - t
+    stage(0.45, "functional map")
+    t = time.perf_counter()
+    signs = [1.0, -1.0] if try_flip else [1.0]
+    C0s = [solve_fm(A, B, sp1.evals[:ki], sp2.evals[:ki], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                    w_orient=w_orient, orient_sign=s) for s in signs]
+    timings["fm_solve"] = time.perf_counter() - t
+    stage(0.6, "ZoomOut refinement")
+    t = time.perf_counter()
+    s1 = farthest_point_samples(sp1.vertices, n_samples)
+    s2 = farthest_point_samples(sp2.vertices, n_samples)
+    n1 = vertex_normals(sp1.vertices, source.faces)
+    n2 = vertex_normals(sp2.vertices, target.faces)
+    cands = []
+    for C0 in C0s:
+        C, T = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=zoomout_step, samples1=s1, samples2=s2)
+        score = chirality_score(T, sp1.vertices, source.faces, sp2.vertices, n2, n1)
+        cands.append((score, C, T))
+    timings["zoomout"] = time.perf_counter() - t
+    best = max(range(len(cands)), key=lambda i: cands[i][0])
+    score, C, T = cands[best]
+    T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True)
+    timings["total"] = time.perf_counter() - t0
+    meta = {"method": "wks-fmap+orientation+flip-test+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
+            "n_samples": n_samples, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
+            "chirality": [c[0] for c in cands], "chose_flipped_solve": bool(best == 1), "timings": timings}
+    return FullResult(T, C, dist, meta)

@@ -1,0 +1,55 @@
+"""ZoomOut (Melzi et al. 2019): spectral upsampling of a functional map, sub-sampled.
+
+Alternates ``T = fm_to_p2p(C_k)`` and ``C_{k+step} = p2p_to_fm(T)`` while the basis grows.
+On large meshes the iterations run on farthest-point samples of both shapes (the map is
+sample -> sample, ``C`` fitted by least squares) and only the final conversion runs at full
+resolution. Conventions as in :mod:`nrp_core.fmaps.conversions`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
+
+
+def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """``(min(n, len(points)),) int64`` indices of Euclidean farthest-point samples of ``points (N, d)``."""
+    N = points.shape[0]
+    if n >= N:
+        return np.arange(N, dtype=np.int64)
+    idx = np.empty(n, dtype=np.int64)
+    idx[0] = seed % N
+    d = np.linalg.norm(points - points[idx[0]], axis=1)
+    for i in range(1, n):  # n iterations of a vectorised O(N) update
+        idx[i] = int(np.argmax(d))
+        np.minimum(d, np.linalg.norm(points - points[idx[i]], axis=1), out=d)
+    return idx
+
+
+def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarray, *, k_final: int | None = None,
+            step: int = 1, samples1: np.ndarray | None = None, samples2: np.ndarray | None = None,
+            return_p2p: bool = True):
+    """Refine ``C0 (k0, k0')`` to ``(k_final, k_final)``; return ``(C, T)`` with ``T (n1,) int64`` full-res.
+
+    ``samples1``/``samples2``: optional sample indices on source/target (int64); when given
+    the iterations use them (``T`` maps samples1 -> positions in samples2).
+    """
+    kmax = min(phi1.shape[1], phi2.shape[1]) if k_final is None else min(k_final, phi1.shape[1], phi2.shape[1])
+    C = C0
+    k1 = C0.shape[0]
+    sub = samples1 is not None
+    p1 = phi1[samples1] if sub else phi1
+    p2 = phi2[samples2] if sub else phi2
+    k = k1
+    while True:
+        T = fm_to_p2p(C, p1, p2)
+        if k >= kmax:
+            break
+        k = min(k + step, kmax)
+        C = p2p_to_fm(T, p1[:, :k], p2[:, :k], None if sub else mass1)
+    if not return_p2p:
+        return C
+    T_full = fm_to_p2p(C, phi1, phi2) if sub else T
+    return C, T_full

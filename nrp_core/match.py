@@ -1,0 +1,86 @@
+"""Top-level matching API: :func:`match_shapes` (what ``nrp match`` and the Blender add-on call)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.maps import Map
+from nrp_core.mesh.shape import Shape
+
+MODES = ("auto", "full", "partial", "partial2partial")
+
+ProgressFn = Callable[[float, str], None]
+
+
+def _check_inputs(source: Shape, target: Shape) -> None:
+    for s in (source, target):
+        s.require_faces("shape matching")
+        if s.n_vertices < 50:
+            raise NRPInputError(f"'{s.name}' has only {s.n_vertices} vertices; matching needs at least 50. "
+                                "Fix: subdivide the mesh (Blender: Subdivide) or pass a denser mesh.")
+
+
+def _confidence(residual: np.ndarray) -> np.ndarray:
+    """Per-vertex confidence in [0, 1] from the spectral nearest-neighbour residual (n,)."""
+    med = float(np.median(residual)) + 1e-12
+    return np.exp(-0.5 * (residual / (2.0 * med)) ** 2)
+
+
+def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: ProgressFn | None = None,
+                 **options: Any) -> Map:
+    """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
+
+    ``mode``: ``full`` (both complete surfaces), ``partial`` (source is a part of the target),
+    ``partial2partial`` (both partial, overlap unknown) or ``auto`` (decided from the shapes,
+    see :func:`detect_mode`). The map covers the SOURCE's original vertices; ``target`` holds
+    target original vertex ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)``
+    is called between stages and may raise :class:`~nrp_core.errors.NRPCancelled`.
+    ``options`` are passed to the solver of the chosen mode (e.g. ``k_final``, ``n_samples``).
+    In partial modes ``Map.extras['target_region']`` (uint8 per target original vertex) marks
+    the matched region on the target.
+    """
+    if mode not in MODES:
+        raise NRPInputError(f"unknown mode '{mode}'. Fix: use one of {', '.join(MODES)}.")
+    _check_inputs(source, target)
+    t0 = time.perf_counter()
+    report = progress or (lambda f, m: None)
+    report(0.0, "checking shapes")
+    detected = mode
+    detect_info: dict[str, Any] = {}
+    if mode == "auto":
+        from nrp_core.fmaps.detect import detect_mode
+
+        detected, detect_info = detect_mode(source, target)
+    extras: dict[str, np.ndarray] = {}
+    if detected == "full":
+        from nrp_core.fmaps.full import match_full
+
+        res = match_full(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        T_int, conf_int, meta = res.T, _confidence(res.residual), res.meta
+        region_int = None
+    elif detected == "partial":
+        from nrp_core.fmaps.partial import match_partial
+
+        res = match_partial(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        T_int, conf_int, meta, region_int = res.T, res.confidence, res.meta, res.target_region
+    else:
+        from nrp_core.fmaps.partial2partial import match_partial2partial
+
+        res = match_partial2partial(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        T_int, conf_int, meta, region_int = res.T, res.confidence, res.meta, res.target_region
+    T_orig = source.vertex_map_to_original(T_int, target)
+    conf = source.values_to_original(np.where(T_int >= 0, conf_int, 0.0), fill=0.0)
+    if region_int is not None:
+        extras["target_region"] = target.values_to_original(region_int.astype(np.uint8), fill=0).astype(np.uint8)
+    meta = dict(meta)
+    meta.update({"mode_requested": mode, "mode": detected, "detect": detect_info,
+                 "time_total_s": time.perf_counter() - t0, "n_source": source.n_original, "n_target": target.n_original})
+    report(1.0, "done")
+    m = Map(T_orig, conf, source.name, target.name, meta)
+    if extras:
+        m.extras = extras
+    return m
