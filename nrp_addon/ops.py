@@ -11,14 +11,12 @@ Find Parts and Solve Puzzle register only when ``nrp_core.parts.find_parts`` /
 ``nrp_core.puzzle.solve_puzzle`` import (see :func:`optional_classes`).
 """
 
-from __future__ import annotations
-
 import traceback
 import warnings
 
 import bpy
 import numpy as np
-from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import EnumProperty, IntProperty, StringProperty
 
 from nrp_core.errors import NRPCancelled, NRPInputError
 
@@ -42,9 +40,9 @@ class _JobOperator:
     """Mixin: poll with explanations, synchronous execute, threaded modal invoke."""
 
     bl_options = {"REGISTER", "UNDO"}
-    task_class: type = tasks.MatchTask
+    task_class = tasks.MatchTask
     #: keyword arguments of :func:`tasks.selection_problem`
-    selection: dict = {}
+    selection = {}
 
     @classmethod
     def poll(cls, context):
@@ -59,7 +57,9 @@ class _JobOperator:
         raise NotImplementedError
 
     def sync_from_scene(self, context) -> None:
-        """Properties the caller did not set take the panel's scene settings."""
+        """Properties the caller did not set take the panel's scene settings (``scene.nrp``).
+
+        Called from ``execute`` too: headless, ``'INVOKE_DEFAULT'`` goes straight there."""
 
     # -- reporting
     def _fail(self, context, message: str) -> set:
@@ -93,6 +93,7 @@ class _JobOperator:
 
     # -- synchronous path (scripts, headless, redo panel)
     def execute(self, context):
+        self.sync_from_scene(context)
         try:
             task = self.make_task(context)
         except NRPInputError as exc:

@@ -1,7 +1,5 @@
 """The "NRP" tab of the 3D Viewport sidebar (N) and the Object > NRP menu (so F3 finds the operators)."""
 
-from __future__ import annotations
-
 import bpy
 
 

@@ -1,7 +1,5 @@
 """Add-on preferences: where nrp_core keeps its cache (eigenbases, descriptors)."""
 
-from __future__ import annotations
-
 import bpy
 from bpy.props import BoolProperty, StringProperty
 

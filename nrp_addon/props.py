@@ -1,7 +1,5 @@
 """Per-scene settings and the status line of the last result (``scene.nrp``)."""
 
-from __future__ import annotations
-
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 

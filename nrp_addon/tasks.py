@@ -164,7 +164,8 @@ class _Task:
         snaps = [(ob, mesh_io.snapshot(ob)) for ob, _ in objs]
         try:
             for ob, res in objs:
-                mesh_io.write_results(ob, method=self.method, **res)
+                res = dict(res)
+                mesh_io.write_results(ob, method=res.pop("method", self.method), **res)
         except BaseException:
             for ob, snap in snaps:
                 mesh_io.restore(ob, snap)
@@ -212,8 +213,10 @@ class MatchTask(_Task):
         for name, m in result["maps"].items():
             match = np.asarray(m.target, dtype=np.int64)
             conf = np.asarray(m.confidence, dtype=np.float32)
+            used = (m.meta or {}).get("mode", self.mode)
             per_object[name] = dict(color=colors.pull_colors(ref_color, match), match=match, confidence=conf,
-                                    part=np.where(match >= 0, 0, -1), partner=ref.name)
+                                    part=np.where(match >= 0, 0, -1), partner=ref.name,
+                                    method=f"match ({used})" if used == self.mode else f"match ({self.mode}: {used})")
             fractions.append(m.matched_fraction)
             confs.append(m.mean_confidence)
             first = first or (name, match, conf)

@@ -67,7 +67,7 @@ def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene
 
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vs, F)
-    ref = add_mesh("Reference", Vr, F, active=True)
+    add_mesh("Reference", Vr, F, active=True)
     task = MatchTask(bpy.context, mode="full")  # the operator's own steps, with the result kept
     # the core sees exactly the meshes that were put into Blender ...
     assert np.array_equal(task.sources[0].vertices, Vs) and np.array_equal(task.reference.vertices, Vr)
@@ -154,7 +154,7 @@ def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
     mod = src.modifiers.new("Bend", "SIMPLE_DEFORM")
     mod.deform_method, mod.angle, mod.deform_axis = "BEND", 0.6, "Z"
     src.scale = (1.3, 1.0, 1.0)
-    ref = add_mesh("Reference", Vr, F, active=True)
+    add_mesh("Reference", Vr, F, active=True)
     bpy.context.view_layer.update()
     # what Blender evaluates, in world space: the shape nrp must see
     dg = bpy.context.evaluated_depsgraph_get()
@@ -171,7 +171,9 @@ def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
 
     task = MatchTask(bpy.context, mode="full")
     assert np.array_equal(task.sources[0].vertices, Pw)  # nrp matches what the viewport shows
-    assert bpy.ops.nrp.match(mode="full") == {"FINISHED"}
+    scene.nrp.mode = "full"  # the panel's setting: what F3 / the menu (INVOKE_DEFAULT) use
+    assert bpy.ops.nrp.match("INVOKE_DEFAULT") == {"FINISHED"}  # headless: invoke runs execute
+    assert src["nrp_method"] == "match (full)"
     notes = scene.nrp.last_notes
     assert "'Source': used the evaluated mesh (modifiers Bend applied" in notes
     assert "'Source' has an unapplied rotation/scale" in notes
