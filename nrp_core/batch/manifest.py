@@ -1,0 +1,250 @@
+"""Batch jobs: what to match, read from a manifest file or a folder of scans.
+
+A :class:`Job` names a SOURCE mesh (whose vertices the map covers), a TARGET mesh, a
+matching ``mode`` and solver ``options``. Its ``key`` is a SHA-256 over the *contents*
+of both input files, the mode and the options: a finished result is reused only while
+its key matches, so an edited scan is matched again, a moved folder is not.
+
+Manifest formats (paths relative to the manifest's folder):
+
+- CSV (comma or tab separated) with a header naming ``source,target`` (or ``scan,model``:
+  the scan is the source, the model the target) and optionally ``mode``, ``id`` and
+  ``options`` (a JSON object); without a header the columns are ``source,target[,mode]``.
+- JSON lines (``.jsonl`` / ``.ndjson``, or any file whose first record starts with ``{``):
+  one object per line with the same keys; ``options`` is an object.
+
+Blank lines and lines starting with ``#`` are skipped. A malformed line does not stop the
+batch: it becomes a job whose ``problem`` says what is wrong, reported as an error row.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from nrp_core.errors import NRPInputError
+
+#: Mesh file suffixes a folder scan picks up (what :func:`nrp_core.mesh.load_shape` reads).
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
+MODES = ("auto", "full", "partial", "partial2partial")
+#: Bump when the meaning of a job key changes (old results are then recomputed).
+KEY_VERSION = 1
+
+
+@dataclass
+class Job:
+    """One pair to match. ``source``/``target`` are absolute paths (str); ``options`` a JSON-able
+    dict passed to :func:`nrp_core.match.match_shapes`; ``problem`` is set (and nothing runs)
+    when the manifest line itself is invalid; ``line`` is the manifest line number (1-based, 0 if
+    not from a manifest); ``key`` is filled by :func:`assign_keys`."""
+
+    job_id: str
+    source: str
+    target: str
+    mode: str = "auto"
+    options: dict[str, Any] = field(default_factory=dict)
+    line: int = 0
+    problem: str = ""
+    key: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"job_id": self.job_id, "source": self.source, "target": self.target, "mode": self.mode,
+                "options": dict(self.options), "line": self.line, "key": self.key}
+
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def _stem(path: str) -> str:
+    return Path(path).stem or "mesh"
+
+
+def _safe_id(text: str) -> str:
+    s = _SAFE.sub("_", text).strip("._")
+    return s[:120] or "job"
+
+
+def _resolve(value: str, base: Path) -> str:
+    p = Path(os.path.expanduser(value.strip()))
+    return str(p if p.is_absolute() else (base / p).resolve())
+
+
+def _job_from_record(rec: dict[str, Any], base: Path, line: int, defaults: dict[str, Any]) -> Job:
+    """A :class:`Job` from one manifest record; a bad record yields a job with ``problem`` set."""
+    src = rec.get("source", rec.get("scan"))
+    tgt = rec.get("target", rec.get("model", rec.get("reference")))
+    mode = rec.get("mode") or defaults.get("mode", "auto")
+    opts = rec.get("options") or {}
+    job_id = rec.get("id") or rec.get("job_id") or ""
+    problems = []
+    if not isinstance(src, str) or not src.strip():
+        problems.append("no source (column 'source' or 'scan')")
+    if not isinstance(tgt, str) or not tgt.strip():
+        problems.append("no target (column 'target' or 'model')")
+    if isinstance(opts, str):
+        try:
+            opts = json.loads(opts) if opts.strip() else {}
+        except json.JSONDecodeError as exc:
+            problems.append(f"options are not valid JSON ({exc.msg})")
+            opts = {}
+    if not isinstance(opts, dict):
+        problems.append("options must be a JSON object such as {\"k_final\": 80}")
+        opts = {}
+    if not isinstance(mode, str) or mode not in MODES:
+        problems.append(f"unknown mode {mode!r} (use one of {', '.join(MODES)})")
+        mode = "auto"
+    src_s = _resolve(src, base) if isinstance(src, str) and src.strip() else ""
+    tgt_s = _resolve(tgt, base) if isinstance(tgt, str) and tgt.strip() else ""
+    if not job_id:
+        job_id = f"{_stem(src_s)}__{_stem(tgt_s)}" if src_s and tgt_s else f"line{line}"
+    merged = {**defaults.get("options", {}), **opts}
+    problem = ""
+    if problems:
+        problem = f"manifest line {line}: " + "; ".join(problems) + ". Fix: correct that line of the manifest."
+    return Job(_safe_id(str(job_id)), src_s, tgt_s, mode, merged, line, problem)
+
+
+def _looks_like_jsonl(path: Path, text: str) -> bool:
+    if path.suffix.lower() in (".jsonl", ".ndjson", ".json"):
+        return True
+    for raw in text.splitlines():
+        s = raw.strip()
+        if s and not s.startswith("#"):
+            return s.startswith("{")
+    return False
+
+
+def _parse_jsonl(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
+    jobs = []
+    for i, raw in enumerate(text.splitlines(), start=1):
+        s = raw.strip()
+        if not s or s.startswith("#"):
+            continue
+        try:
+            rec = json.loads(s)
+        except json.JSONDecodeError as exc:
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: not valid JSON ({exc.msg}). "
+                            "Fix: write one JSON object per line, e.g. {\"source\": \"a.ply\", \"target\": \"b.ply\"}."))
+            continue
+        if not isinstance(rec, dict):
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: expected a JSON object. "
+                            "Fix: write {\"source\": ..., \"target\": ...}."))
+            continue
+        jobs.append(_job_from_record(rec, base, i, defaults))
+    return jobs
+
+
+_HEADER_NAMES = {"source", "target", "scan", "model", "reference", "mode", "id", "job_id", "options"}
+
+
+def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
+    lines = [(i, raw) for i, raw in enumerate(text.splitlines(), start=1) if raw.strip() and not raw.lstrip().startswith("#")]
+    if not lines:
+        return []
+    delim = "\t" if "\t" in lines[0][1] else ","
+    rows = [(i, next(csv.reader(io.StringIO(raw), delimiter=delim, skipinitialspace=True))) for i, raw in lines]
+    first = [c.strip().lower() for c in rows[0][1]]
+    if first and set(first) <= _HEADER_NAMES and ({"source", "scan"} & set(first)):
+        header, rows = first, rows[1:]
+    else:
+        header = ["source", "target", "mode"]
+    jobs = []
+    for i, cells in rows:
+        if len(cells) > len(header):
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: {len(cells)} columns, the header has "
+                            f"{len(header)}. Fix: quote cells that contain '{delim}' (e.g. the options JSON)."))
+            continue
+        rec = {h: c.strip() for h, c in zip(header, cells) if c.strip()}
+        jobs.append(_job_from_record(rec, base, i, defaults))
+    return jobs
+
+
+def read_manifest(path: str | os.PathLike, *, mode: str = "auto", options: dict[str, Any] | None = None) -> list[Job]:
+    """Jobs from a CSV or JSON-lines manifest (see the module docstring).
+
+    ``mode`` and ``options`` are defaults for lines that do not give their own (a line's
+    options are merged over them). Raises :class:`NRPInputError` only when the manifest
+    itself cannot be read; bad lines become jobs with ``problem`` set.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise NRPInputError(f"manifest '{p}' does not exist. Fix: pass a CSV or JSON-lines file listing source,target pairs.")
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise NRPInputError(f"cannot read manifest '{p}' ({type(exc).__name__}: {exc}). Fix: pass a UTF-8 text file.") from None
+    defaults = {"mode": mode, "options": dict(options or {})}
+    base = p.resolve().parent
+    jobs = _parse_jsonl(text, base, defaults) if _looks_like_jsonl(p, text) else _parse_csv(text, base, defaults)
+    if not jobs:
+        raise NRPInputError(f"manifest '{p}' lists no jobs. Fix: add one 'source,target' line per pair.")
+    return unique_ids(jobs)
+
+
+def folder_jobs(reference: str | os.PathLike, folder: str | os.PathLike, *, mode: str = "auto",
+                options: dict[str, Any] | None = None, pattern: str = "*") -> list[Job]:
+    """One job per mesh file in ``folder`` (sorted by name, not recursive): scan -> ``reference``.
+
+    Files whose suffix is not a mesh format (:data:`MESH_SUFFIXES`) are ignored; the
+    reference itself is skipped if it lies in the folder.
+    """
+    ref = Path(reference).expanduser().resolve()
+    d = Path(folder).expanduser()
+    if not d.is_dir():
+        raise NRPInputError(f"scan folder '{d}' does not exist. Fix: pass the folder that holds the scans.")
+    if mode not in MODES:
+        raise NRPInputError(f"unknown mode '{mode}'. Fix: use one of {', '.join(MODES)}.")
+    scans = sorted(p.resolve() for p in d.glob(pattern) if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+    scans = [s for s in scans if s != ref]
+    if not scans:
+        raise NRPInputError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in '{d}'. Fix: check the folder and --pattern.")
+    jobs = [Job(_safe_id(f"{s.stem}__{ref.stem}"), str(s), str(ref), mode, dict(options or {})) for s in scans]
+    return unique_ids(jobs)
+
+
+def unique_ids(jobs: list[Job]) -> list[Job]:
+    """Make job ids unique in order: the second ``a__b`` becomes ``a__b-2`` and so on (in place)."""
+    used: set[str] = set()
+    for job in jobs:
+        if job.job_id in used:
+            n = 2
+            while f"{job.job_id}-{n}" in used:
+                n += 1
+            job.job_id = f"{job.job_id}-{n}"
+        used.add(job.job_id)
+    return jobs
+
+
+def file_digest(path: str, memo: dict[str, str]) -> str:
+    """SHA-256 of a file's bytes (memoised by path for this call); ``missing`` / ``unreadable``."""
+    if path in memo:
+        return memo[path]
+    try:
+        h = hashlib.sha256()
+        with open(path, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+        out = h.hexdigest()
+    except FileNotFoundError:
+        out = "missing"
+    except OSError:
+        out = "unreadable"
+    memo[path] = out
+    return out
+
+
+def assign_keys(jobs: Iterable[Job]) -> None:
+    """Set each job's ``key`` from its inputs' contents, mode and options (in place)."""
+    memo: dict[str, str] = {}
+    for job in jobs:
+        payload = {"v": KEY_VERSION, "source": file_digest(job.source, memo) if job.source else "",
+                   "target": file_digest(job.target, memo) if job.target else "", "mode": job.mode,
+                   "options": job.options, "problem": job.problem}
+        job.key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()

@@ -1,0 +1,80 @@
+"""The task each worker runs: load both meshes, match them, hand the :class:`Map` back.
+
+:func:`run_job` is a plain top-level function of picklable arguments, so the same code runs
+in a local worker process and on a Dask worker. It calls exactly what ``nrp match`` calls
+(:func:`nrp_core.mesh.load_shape` on both paths, then
+:func:`nrp_core.match.match_shapes` with the job's mode and options), so a batch result
+equals the single-pair result. It never raises for a bad job: every failure comes back as
+``{"status": "error", "message": ...}``. The worker writes nothing; the coordinator writes
+each map file atomically, so the output folder need not be visible to remote workers
+(the input meshes must be).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+
+def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]:
+    """Match one job (a :meth:`Job.to_dict`); returns a result dict.
+
+    Keys: ``status`` (``"ok"``/``"error"``), ``message`` (str, the problem and the fix on
+    error), ``map`` (:class:`nrp_core.maps.Map` when ok), ``load_s``, ``match_s`` (float
+    seconds), ``worker`` (host:pid). ``cache_dir`` points the per-shape disk cache
+    (eigenbases) at a folder shared by all workers; ``None`` keeps the worker's default
+    (``$NRP_CACHE_DIR`` or the per-user cache).
+    """
+    import socket
+
+    from nrp_core.errors import NRPInputError
+
+    if cache_dir:
+        os.environ["NRP_CACHE_DIR"] = str(cache_dir)  # the worker process serves one batch at a time
+    out: dict[str, Any] = {"status": "error", "message": "", "load_s": 0.0, "match_s": 0.0,
+                           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    t0 = time.perf_counter()
+    try:
+        from nrp_core.match import match_shapes
+        from nrp_core.mesh import load_shape
+
+        source = load_shape(job["source"])
+        target = load_shape(job["target"])
+        t1 = time.perf_counter()
+        out["load_s"] = t1 - t0
+        result = match_shapes(source, target, job.get("mode", "auto"), **dict(job.get("options") or {}))
+        out["match_s"] = time.perf_counter() - t1
+        out.update(status="ok", map=result)
+    except NRPInputError as exc:
+        out["message"] = str(exc)
+    except MemoryError:
+        out["message"] = ("out of memory while matching this pair. Fix: run fewer workers (--workers) or "
+                          "decimate the meshes.")
+    except TypeError as exc:  # most often an unknown option name passed through to the solver
+        out["message"] = f"invalid options {job.get('options')}: {exc}. Fix: use the option names 'nrp match' accepts."
+    except Exception as exc:  # any other failure stays one error row; the batch goes on
+        out["message"] = (f"internal failure: {type(exc).__name__}: {exc}. Fix: run 'nrp --debug match' on this pair "
+                          "and report the traceback.")
+    if out["status"] == "error" and not out["load_s"]:
+        out["load_s"] = time.perf_counter() - t0
+    return out
+
+
+def set_worker_threads(threads: int | None, cache_dir: str | None) -> None:
+    """Local worker initialiser: cap BLAS/OpenMP threads (so N workers do not oversubscribe the
+    cores) and point the disk cache at ``cache_dir``."""
+    if cache_dir:
+        os.environ["NRP_CACHE_DIR"] = str(cache_dir)
+    if threads:
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = str(int(threads))  # effective when BLAS is not loaded yet
+        try:
+            import numpy  # noqa: F401  (load BLAS, then cap what is loaded)
+            import scipy.linalg  # noqa: F401
+            from threadpoolctl import threadpool_limits
+
+            # kept alive for the life of this worker process
+            set_worker_threads._limit = threadpool_limits(limits=int(threads))  # type: ignore[attr-defined]
+        except ImportError:
+            pass

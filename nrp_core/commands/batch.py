@@ -1,0 +1,78 @@
+"""``nrp batch``: match many pairs, on local worker processes or a Dask cluster, resumably.
+
+    nrp batch MANIFEST -o DIR [--workers N | --scheduler tcp://HOST:8786]
+    nrp batch --reference REF.ply --folder SCANS/ -o DIR
+
+Each job is exactly ``nrp match SOURCE TARGET`` (same loader, same matcher, same options);
+results go to ``DIR/maps/<job>.npz`` and ``DIR/summary.csv``. Running the same command again
+skips finished jobs and redoes only missing or failed ones. Exit code 0 when every job
+finished, 3 when the batch ran but some jobs are error rows, 2 for unusable arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from nrp_core.errors import NRPInputError
+
+NAME = "batch"
+HELP = "match many pairs (manifest or folder vs reference) on local workers or a Dask cluster; resumable"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("manifest", nargs="?", metavar="MANIFEST",
+                        help="CSV (source,target[,mode,id,options]) or JSON-lines file of jobs; paths relative to it")
+    parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (maps/, summary.csv)")
+    parser.add_argument("--reference", metavar="REF", help="match every scan in --folder against this mesh")
+    parser.add_argument("--folder", metavar="SCANS", help="folder of scans (with --reference)")
+    parser.add_argument("--pattern", default="*", help="file-name pattern inside --folder (default: all mesh files)")
+    parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
+                        help="matching mode for jobs that do not name one (default auto)")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80")
+    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU cores)")
+    parser.add_argument("--threads-per-worker", type=int, default=None,
+                        help="BLAS threads per local worker (default: cores / workers)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs nrp[cluster])")
+    parser.add_argument("--cache-dir", default=None,
+                        help="per-shape cache shared by all workers (default: $NRP_CACHE_DIR or the user cache)")
+    parser.add_argument("--max-attempts", type=int, default=3, help="runs of a job whose worker died (default 3)")
+
+
+def _options(pairs: list[str]) -> dict:
+    out = {}
+    for item in pairs:
+        key, sep, val = item.partition("=")
+        if not sep or not key.strip():
+            raise NRPInputError(f"--option '{item}' is not KEY=VALUE. Fix: write e.g. --option k_final=80.")
+        try:
+            out[key.strip()] = json.loads(val)
+        except json.JSONDecodeError:
+            out[key.strip()] = val
+    return out
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.batch import folder_jobs, format_report, read_manifest, run_batch
+
+    opts = _options(args.option)
+    if args.manifest and (args.reference or args.folder):
+        raise NRPInputError("give either a MANIFEST or --reference with --folder, not both. Fix: drop one of them.")
+    if args.manifest:
+        jobs = read_manifest(args.manifest, mode=args.mode, options=opts)
+    elif args.reference and args.folder:
+        jobs = folder_jobs(args.reference, args.folder, mode=args.mode, options=opts, pattern=args.pattern)
+    else:
+        raise NRPInputError("nothing to match. Fix: pass a MANIFEST file, or --reference REF --folder SCANS/.")
+    if args.scheduler and args.workers:
+        raise NRPInputError("--workers is for local runs; a Dask cluster has its own workers. Fix: drop --workers.")
+    rep = run_batch(jobs, args.output, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
+                    threads_per_worker=args.threads_per_worker, max_attempts=args.max_attempts,
+                    progress=not ctx.quiet, stream=sys.stderr)
+    if not ctx.quiet:
+        print(format_report(rep), file=sys.stderr, flush=True)
+    if rep["errors"] or rep["not_run"]:
+        rep["exit_code"] = 3
+    return rep
