@@ -74,12 +74,15 @@ def meshes(levels):
 
 
 def timed(fn, repeats):
-    ts = []
+    """Median wall seconds, all wall runs, the last result, median CPU seconds (all threads)."""
+    ts, cpu = [], []
     out = None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         ts.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    timed.cpu = statistics.median(cpu)
     return statistics.median(ts), ts, out
 
 
@@ -116,15 +119,17 @@ def main() -> int:
         print(f"--- {n} vertices", flush=True)
         if _shot_numba.available():
             med, ts, (d_nb, info) = timed(lambda: shot(v, f, radius=RADIUS, backend="numba", return_info=True), repeats)
-            row["numba"] = {"median_s": med, "runs_s": ts, "us_per_vertex": 1e6 * med / n}
+            row["numba"] = {"median_s": med, "runs_s": ts, "us_per_vertex": 1e6 * med / n,
+                            "cpu_us_per_vertex_all_threads": 1e6 * timed.cpu / n}
             row["mean_neighbors"] = info.mean_neighbors
             row["zero_rows"] = int(info.zero_rows.size)
-            print(f"numba  {1e6 * med / n:8.1f} us/vertex  ({info.mean_neighbors:.0f} neighbours)", flush=True)
+            print(f"numba  {1e6 * med / n:8.1f} us/vertex  (cpu {1e6 * timed.cpu / n:.1f}; {info.mean_neighbors:.0f} neighbours)", flush=True)
         sub = np.arange(n) if n <= args.numpy_subset * 2 else np.linspace(0, n - 1, args.numpy_subset).astype(np.int64)
         med, ts, (d_np, info_np) = timed(lambda: shot(v, f, radius=RADIUS, backend="numpy", indices=sub, return_info=True), repeats)
-        row["numpy"] = {"median_s": med, "runs_s": ts, "vertices_timed": len(sub), "us_per_vertex": 1e6 * med / len(sub)}
+        row["numpy"] = {"median_s": med, "runs_s": ts, "vertices_timed": len(sub), "us_per_vertex": 1e6 * med / len(sub),
+                        "cpu_us_per_vertex": 1e6 * timed.cpu / len(sub)}
         row.setdefault("mean_neighbors", info_np.mean_neighbors)
-        print(f"numpy  {1e6 * med / len(sub):8.1f} us/vertex  (on {len(sub)} vertices)", flush=True)
+        print(f"numpy  {1e6 * med / len(sub):8.1f} us/vertex  (cpu {1e6 * timed.cpu / len(sub):.1f}; on {len(sub)} vertices)", flush=True)
         tracemalloc.start()
         shot(v, f, radius=RADIUS, backend="numpy", indices=sub[: min(len(sub), 2000)])
         row["numpy"]["peak_traced_MB_2000_vertices"] = tracemalloc.get_traced_memory()[1] / 2**20
@@ -140,7 +145,7 @@ def main() -> int:
         med, ts, d_ref = timed(lambda: reference_shot(v, nrm, RADIUS * np.sqrt(area), indices=ridx), 1)
         ref_us = 1e6 * med / k
         row["baseline_reference"] = {"what": "per-vertex, per-neighbour Python loop (_shot_reference)", "vertices_timed": k,
-                                     "us_per_vertex": ref_us,
+                                     "us_per_vertex": ref_us, "cpu_us_per_vertex": 1e6 * timed.cpu / k,
                                      "max_abs_diff_vs_numpy": float(np.abs(d_ref - shot(v, f, radius=RADIUS, backend="numpy", indices=ridx)).max())}
         print(f"ref    {ref_us:8.1f} us/vertex  (on {k} vertices)", flush=True)
         row["ratio_reference_over_numpy"] = ref_us / row["numpy"]["us_per_vertex"]

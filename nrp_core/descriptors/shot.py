@@ -1,10 +1,11 @@
-"""SHOT descriptors (Tombari, Salti, Di Stefano, ECCV 2010), vectorised with numpy.
+"""SHOT descriptors (Tombari, Salti, Di Stefano, ECCV 2010): vectorised numpy, optional numba.
 
 Definition (``/work/shared/docs/field-notes.md`` section 1.3), with ``R`` the support
 radius in model units:
 
-- support: every vertex within Euclidean distance ``R`` of the centre (not geodesic;
-  other sheets of the surface inside the ball count, missing geometry is missing);
+- support: every vertex within Euclidean distance ``R`` of the centre, centre excluded
+  (not geodesic: other sheets of the surface inside the ball count, missing geometry
+  is missing);
 - local reference frame (LRF) from the neighbours within ``R_lrf`` (default ``R``):
   weighted covariance with weights ``R_lrf - d``; x = eigenvector of the largest
   eigenvalue, z = of the smallest; x (z) flipped when fewer than half of the
@@ -13,16 +14,23 @@ radius in model units:
   (16 with 4 sectors when ``double_volumes=False``), each a histogram of
   ``n_bins + 1`` bins of the cosine between the neighbour's normal and the LRF z axis;
 - interpolation on cosine, radial (centres R/4, 3R/4), elevation and azimuth, as the
-  original implementation does it (see :func:`_shot_kernel.histogram_from_pairs`);
-- the whole vector is L2-normalised.
+  original implementation does it (see :func:`_shot_kernel.histogram_from_pairs`).
+  Note this is a *sum* of four linear interpolations, not a product: the own bin gets
+  all four "own" shares, so a descriptor jumps when a neighbour crosses a bin border;
+- the whole vector is L2-normalised; too few neighbours give a zero row.
 
-Length ``n_sectors * 4 * (n_bins + 1)``: **352** for the defaults.
+Length ``n_sectors * 4 * (n_bins + 1)``: **352** for the defaults; layout
+``(sector * 4 + shell * 2 + upper) * (n_bins + 1) + cos_bin`` as in the original code.
 
-Two deliberate differences from the original C++ code (both are bugs there): the
-cosine interpolation of the second-to-last bin goes to the last bin (the C++ code
-wraps it to bin 0, i.e. cos = -1), and the azimuth interpolation wraps over all 8 (4)
-sectors (the C++ code wraps modulo 28 (12) volumes). Vertex normals are area weighted
-(the C++ code averages unit face normals).
+Deliberate differences from the C++ code in pyshot / NRP (``shot_descriptor.cpp``):
+the cosine interpolation of the second-to-last bin goes to the last bin (the C++ code
+wraps it to bin 0, i.e. cos = -1); the azimuth interpolation wraps over the 8 (4)
+sectors (that copy wraps modulo 28 (12) volumes; PCL uses 32); in the sign rule,
+neighbours within 1e-9 R of an axis plane count on neither side and an exact tie is
+broken by the sign of the weighted first moment (the C++ result there depends on the
+eigen-solver's arbitrary sign); vertex normals are area weighted (the C++ code sums
+unit face normals). A fully mirror-symmetric neighbourhood stays ambiguous (either
+mirror image is a valid SHOT).
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ from scipy.spatial import cKDTree
 from nrp_core.descriptors import _shot_numba
 from nrp_core.descriptors._shot_geometry import area_weighted_normals, ball_pairs, unit_rows
 from nrp_core.descriptors._shot_kernel import LRF_MIN_POINTS, histogram_from_pairs, local_frames_from_pairs
-from nrp_core.errors import NRPInputError
+from nrp_core.errors import NRPError, NRPInputError
 from nrp_core.mesh.shape import Shape
 
 __all__ = ["shot", "shot_local_frames", "shot_length", "ShotInfo"]
@@ -275,42 +283,21 @@ def shot(
         raise NRPInputError("shot(): backend='numba' but numba is not installed. Fix: pip install numba, or use backend='numpy'.")
     use_numba = backend == "numba" or (backend == "auto" and _shot_numba.available())
 
-    r_max = max(r, r_lrf)
     out = np.zeros((len(cidx), length), dtype=dtype)
     info = ShotInfo(radius=r, lrf_radius=r_lrf)
     if len(cidx) == 0:
         return (out, info) if return_info else out
-    zero_mask = np.zeros(len(cidx), bool)
-    few_lrf = 0
-    support_total = 0
+    args = (tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out)
     if use_numba:
-        grid = _shot_numba.Grid(v, nrm, r_max)
-        # centres in grid order (cache locality), results scattered back
-        order = np.argsort(np.floor((v[cidx] - grid.origin) / grid.h).astype(np.int64) @ np.array([grid.dims[1] * grid.dims[2], grid.dims[2], 1]), kind="stable")
-        step = chunk_size or max(1024, _chunk_len(tree, v, cidx, r_max, None) * 16)
-        for s in range(0, len(cidx), step):
-            rows = order[s : s + step]
-            hist, support, lrf_count, _ = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
-            out[rows] = hist
-            zero_mask[rows] = ~hist.any(axis=1)
-            few_lrf += int((lrf_count < LRF_MIN_POINTS).sum())
-            support_total += int(support.sum())
-            if progress is not None:
-                progress(min(1.0, (s + len(rows)) / len(cidx)))
+        try:
+            zero_mask, few_lrf, support_total = _run_numba(*args)
+        except Exception as exc:  # a broken numba install must not break 'auto'
+            if backend == "numba" or isinstance(exc, NRPError):
+                raise
+            info.warnings.append(f"shot(): the numba kernel failed ({type(exc).__name__}: {exc}); used numpy instead. Fix: pip install -U numba, or pass backend='numpy'.")
+            zero_mask, few_lrf, support_total = _run_numpy(*args)
     else:
-        step = _chunk_len(tree, v, cidx, r_max, chunk_size)
-        for s in range(0, len(cidx), step):
-            c_chunk = cidx[s : s + step]
-            hist, ok_lrf, support = _describe_chunk(tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
-            norm = np.sqrt(np.einsum("ij,ij->i", hist, hist))
-            good = norm > 0
-            hist[good] /= norm[good, None]
-            out[s : s + step] = hist
-            zero_mask[s : s + step] = ~good
-            few_lrf += int((~ok_lrf).sum())
-            support_total += int(support.sum())
-            if progress is not None:
-                progress(min(1.0, (s + len(c_chunk)) / len(cidx)))
+        zero_mask, few_lrf, support_total = _run_numpy(*args)
 
     info.mean_neighbors = support_total / len(cidx)
     info.zero_rows = np.flatnonzero(zero_mask).astype(np.int64)
@@ -321,6 +308,48 @@ def shot(
             f"R={r:.4g}; their descriptors are zero. Fix: increase radius, or remove isolated vertices and tiny pieces."
         )
     return (out, info) if return_info else out
+
+
+def _run_numba(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out):
+    """Fill ``out`` with the numba kernel; returns ``(zero_mask, few_lrf, support_total)``."""
+    r_max = max(r, r_lrf)
+    zero_mask = np.zeros(len(cidx), bool)
+    few_lrf = support_total = 0
+    grid = _shot_numba.Grid(v, nrm, r_max)
+    # centres in grid order (cache locality), results scattered back
+    cell = np.floor((v[cidx] - grid.origin) / grid.h).astype(np.int64)
+    order = np.argsort(cell @ np.array([grid.dims[1] * grid.dims[2], grid.dims[2], 1]), kind="stable")
+    step = chunk_size or max(1024, _chunk_len(tree, v, cidx, r_max, None) * 16)
+    for s in range(0, len(cidx), step):
+        rows = order[s : s + step]
+        hist, support, lrf_count, _ = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
+        out[rows] = hist
+        zero_mask[rows] = ~hist.any(axis=1)
+        few_lrf += int((lrf_count < LRF_MIN_POINTS).sum())
+        support_total += int(support.sum())
+        if progress is not None:
+            progress(min(1.0, (s + len(rows)) / len(cidx)))
+    return zero_mask, few_lrf, support_total
+
+
+def _run_numpy(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out):
+    """Fill ``out`` chunk by chunk with numpy; returns ``(zero_mask, few_lrf, support_total)``."""
+    zero_mask = np.zeros(len(cidx), bool)
+    few_lrf = support_total = 0
+    step = _chunk_len(tree, v, cidx, max(r, r_lrf), chunk_size)
+    for s in range(0, len(cidx), step):
+        c_chunk = cidx[s : s + step]
+        hist, ok_lrf, support = _describe_chunk(tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
+        norm = np.sqrt(np.einsum("ij,ij->i", hist, hist))
+        good = norm > 0
+        hist[good] /= norm[good, None]
+        out[s : s + step] = hist
+        zero_mask[s : s + step] = ~good
+        few_lrf += int((~ok_lrf).sum())
+        support_total += int(support.sum())
+        if progress is not None:
+            progress(min(1.0, (s + len(c_chunk)) / len(cidx)))
+    return zero_mask, few_lrf, support_total
 
 
 def _describe_chunk(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors):
