@@ -1,0 +1,30 @@
+"""Multiple similar non-rigid parts and dense correspondences to each (Tam et al. 2014).
+
+API (stable; the Blender "Find Parts" operator calls it)::
+
+    from nrp_core.parts import find_parts
+    res = find_parts(query, target, k=None, progress=None, **params)
+
+- ``query``: :class:`~nrp_core.mesh.Shape` of the part; ``target``: a Shape or a list
+  of Shapes (a scene: each mesh is handled separately; a part never spans two meshes).
+- ``k``: number of parts, or ``None`` to choose it from the jumps in cluster sizes.
+- ``progress(fraction: float, message: str)``: called between stages and between
+  parts; it may raise :class:`~nrp_core.errors.NRPCancelled` to stop the job.
+- ``params``: any field of :class:`PartsParams` (``c0=0.7``, ``delta=0.25`` x query
+  diameter, ``r=5`` percent, ``h=10``, ...). Unknown names raise ``NRPInputError``.
+- Returns :class:`PartsResult`: ``maps (K, n_query_original) int64`` (target ORIGINAL
+  vertex id on mesh ``target_index[k]``, -1 none), ``confidence (K, n) float32``,
+  ``scores (K,)`` best first, ``sizes (K,)``, ``cluster_sizes``, ``timings``.
+
+Pipeline (modules): :mod:`.raw` SHOT candidates C -> :mod:`.consistency` sparse K over
+local geodesic discs (:mod:`.discs`) -> :mod:`.clusters` connected components, diffusion
+pruning with source tracing (:mod:`.pruning`), tau conflict regions, sorting ->
+:mod:`.auto` psi -> :mod:`.propagate` dense growth (Propose / SHOT-diagonal K / prune)
+-> overlapping parts reported once.
+"""
+
+from nrp_core.parts.api import find_parts
+from nrp_core.parts.params import PartsParams
+from nrp_core.parts.result import PartsResult
+
+__all__ = ["find_parts", "PartsParams", "PartsResult"]

@@ -1,0 +1,155 @@
+"""``find_parts``: the whole pipeline (see :mod:`nrp_core.parts` for the contract)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.geodesics import farthest_point_sampling
+from nrp_core.mesh.shape import Shape
+from nrp_core.parts.auto import auto_psi
+from nrp_core.parts.clusters import extract_clusters
+from nrp_core.parts.consistency import consistency_matrix
+from nrp_core.parts.discs import DiscStore, query_distances
+from nrp_core.parts.params import PartsParams
+from nrp_core.parts.propagate import link_pattern, propagate
+from nrp_core.parts.pruning import query_disc_csr
+from nrp_core.parts.raw import candidates_per_vertex, raw_correspondences, shot_features
+from nrp_core.parts.result import PartsResult
+from nrp_core.parts.scene import build_scene
+
+
+def _check_k(k) -> int | None:
+    if k is None:
+        return None
+    try:
+        ki = int(k)
+    except (TypeError, ValueError):
+        raise NRPInputError(f"k must be a positive integer or None (automatic), got {k!r}. Fix: pass e.g. k=4.") from None
+    if ki < 1 or ki != k:
+        raise NRPInputError(f"k must be a positive integer or None (automatic), got {k!r}. Fix: pass e.g. k=4.")
+    return ki
+
+
+def find_parts(
+    query: Shape,
+    target,
+    k: int | None = None,
+    *,
+    progress: Callable[[float, str], None] | None = None,
+    **params,
+) -> PartsResult:
+    """Find the ``k`` parts of ``target`` that match ``query`` (``k=None``: chosen automatically).
+
+    ``query``: Shape of the part; ``target``: a Shape or a list of Shapes (a scene);
+    ``progress(fraction, message)`` is called between stages and may raise
+    :class:`~nrp_core.errors.NRPCancelled`; ``params``: fields of
+    :class:`~nrp_core.parts.params.PartsParams`. See :class:`PartsResult` for the output.
+    """
+    if not isinstance(query, Shape):
+        raise NRPInputError("the query must be a Shape. Fix: load it with nrp_core.mesh.load_shape.")
+    query.require_faces("finding parts")
+    k = _check_k(k)
+    p = PartsParams.from_kwargs(**params)
+    report = progress if progress is not None else (lambda f, m: None)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    scene = build_scene(target)
+    tgt = scene.shape
+    n_q, n_t = query.n_vertices, tgt.n_vertices
+    diam = query.bbox_diagonal
+    if not diam > 0:
+        raise NRPInputError("the query part has zero extent. Fix: select a part with some area.")
+    delta = p.delta * diam
+    report(0.0, "SHOT descriptors")
+    desc_q = shot_features(query, p.shot_radius * diam)
+    desc_t = shot_features(tgt, p.shot_radius * diam)
+    n_s = min(n_q, p.query_samples)
+    fps = farthest_point_sampling(query, n_s)
+    samples = np.sort(fps)
+    m = candidates_per_vertex(n_q, n_t, p.r, p.min_candidates)
+    row, col, _ = raw_correspondences(desc_q[samples], desc_t, m)
+    cq, ct = samples[row], col
+    report(0.1, "local geodesic discs")
+    dq = query_distances(query, delta)
+    qd = query_disc_csr(dq)
+    store = DiscStore(tgt, delta)
+    store.ensure(np.unique(ct))
+    timings["preprocessing"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    report(0.3, "isometric consistency matrix")
+    k_mat = consistency_matrix(cq, ct, dq, store, tgt.vertices, delta, p.c0)
+    timings["consistency_matrix"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    report(0.4, "clusters")
+    want = k if k is not None else p.max_parts_auto
+    clusters, cinfo = extract_clusters(
+        cq, ct, k_mat, qd, tgt, query.area,
+        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4,
+        check=lambda: report(0.5, "clusters"),
+    )
+    sizes_sparse = np.array([c.size for c in clusters], dtype=np.int64)
+    psi = k if k is not None else auto_psi(sizes_sparse, p.max_parts_auto)
+    timings["clusters"] = time.perf_counter() - t2
+
+    t3 = time.perf_counter()
+    pmask, pqd = link_pattern(dq, p.link_samples, fps)
+    parts_f, parts_c, parts_score, parts_cluster = [], [], [], []
+    covered: list[np.ndarray] = []
+    budget = len(clusters) if k is not None else min(psi, len(clusters))
+    for ci in range(budget):
+        if len(parts_f) >= psi:
+            break
+        report(0.6 + 0.4 * len(parts_f) / max(psi, 1), f"dense correspondences, part {len(parts_f) + 1} of {psi}")
+        members = clusters[ci]
+        dense = propagate(
+            cq[members], ct[members], dq, pqd, store, tgt.vertices, desc_q, desc_t,
+            delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
+            pair_mask=pmask, check=lambda: report(0.6 + 0.4 * len(parts_f) / max(psi, 1), "dense correspondences"),
+        )
+        tv = np.unique(dense.f[dense.f >= 0])
+        if tv.size == 0:
+            continue
+        if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
+            continue  # the same region again (seed Figure 6): report it once
+        covered.append(tv)
+        parts_f.append(dense.f)
+        parts_c.append(dense.confidence)
+        parts_score.append(float(members.size))
+        parts_cluster.append(ci)
+    timings["propagation"] = time.perf_counter() - t3
+    timings["total"] = time.perf_counter() - t0
+    report(1.0, "done")
+    return _result(query, scene, parts_f, parts_c, parts_score, sizes_sparse, k is None, timings, p, {
+        **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
+        "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
+        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "psi_chosen": int(psi),
+    })
+
+
+def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings, p, info) -> PartsResult:
+    n_orig = query.n_original
+    kk = len(parts_f)
+    maps = np.full((kk, n_orig), -1, dtype=np.int64)
+    conf = np.zeros((kk, n_orig), dtype=np.float32)
+    tindex = np.full(kk, -1, dtype=np.int64)
+    sizes = np.zeros(kk, dtype=np.int64)
+    o2i = query.original_to_internal
+    has = o2i >= 0
+    for i, (f, c) in enumerate(zip(parts_f, parts_c)):
+        mesh, orig = scene.to_original(f)
+        ok = f >= 0
+        tindex[i] = int(np.bincount(mesh[ok]).argmax()) if ok.any() else -1
+        maps[i, has] = orig[o2i[has]]
+        conf[i, has] = c[o2i[has]]
+        sizes[i] = int(ok.sum())
+    return PartsResult(
+        maps=maps, target_index=tindex, confidence=conf, scores=np.asarray(scores, dtype=np.float64), sizes=sizes,
+        cluster_sizes=sizes_sparse, psi_auto=auto, timings=timings, params=p.as_dict(), info=info,
+    )

@@ -1,0 +1,84 @@
+"""Parameters of :func:`nrp_core.parts.find_parts` (defaults from Tam et al. 2014).
+
+Lengths given as fractions are relative to ``D``, the Euclidean bounding-box diagonal
+of the query part (a cheap, deterministic stand-in for its diameter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from nrp_core.errors import NRPInputError
+
+DESCRIPTORS = ("shot",)
+
+
+@dataclass
+class PartsParams:
+    """All tunables; every field can be passed to ``find_parts(**params)``.
+
+    c0: consistency threshold of Eqn 1-3 in [0, 1) (seed: 0.7).
+    delta: geodesic disc radius as a fraction of the query diameter D (seed: 0.25).
+    r: percent of |Q| taken as raw candidates per query vertex, |C| = r% |Q| x |Q_s|
+       (seed: r in [1, 10]); at least ``min_candidates`` per vertex.
+    h: proposals per query vertex and propagation round (seed: 10).
+    query_samples: query vertices used for the sparse stage (FPS); the seed uses all,
+       we sample because |K| grows with |Q_s|^2 (dense stage always uses all).
+    shot_radius: SHOT support radius as a fraction of D (absolute on both shapes so a
+       part and a scene use the same scale).
+    descriptor: raw-correspondence descriptor; only 'shot' today.
+    tau_factor: the conflict-region rule tau = tau_factor sqrt(Area(Q)/Area(S)) rings.
+    min_cluster: clusters with fewer sparse correspondences are ignored.
+    max_rounds: cap on propagation rounds (Algorithm 2 stops earlier when stable).
+    n_anchors: nearest matched anchors used per proposal (the seed uses all in the disc).
+    link_samples: during propagation, K links a query pair only when one end is among
+       this many FPS samples of the query (cost control; the seed links whole discs).
+    dp_tolerance: fraction of inconsistent matched neighbours a correspondence may have
+       and still be accepted by diffusion pruning (0 = strict).
+    overlap: parts whose target vertex sets overlap more than this fraction of the
+       smaller one are reported once (the better-scored one).
+    max_parts_auto: upper bound on psi when it is chosen automatically.
+    """
+
+    c0: float = 0.7
+    delta: float = 0.25
+    r: float = 5.0
+    min_candidates: int = 12
+    h: int = 10
+    query_samples: int = 250
+    shot_radius: float = 0.12
+    descriptor: str = "shot"
+    tau_factor: float = 1.5
+    min_cluster: int = 4
+    max_rounds: int = 15
+    n_anchors: int = 8
+    link_samples: int = 64
+    dp_tolerance: float = 0.1
+    overlap: float = 0.3
+    max_parts_auto: int = 30
+
+    def validate(self) -> "PartsParams":
+        if not (0.0 <= self.c0 < 1.0):
+            raise NRPInputError(f"c0 must lie in [0, 1), got {self.c0}. Fix: use e.g. c0=0.7.")
+        for name in ("delta", "r", "shot_radius", "tau_factor"):
+            if not (float(getattr(self, name)) > 0):
+                raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
+        if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1):
+            raise NRPInputError("dp_tolerance must lie in [0, 1) and overlap in (0, 1]. Fix: use the defaults 0.1 / 0.3.")
+        for name in ("h", "query_samples", "min_candidates", "min_cluster", "max_rounds", "n_anchors", "link_samples", "max_parts_auto"):
+            if int(getattr(self, name)) < 1:
+                raise NRPInputError(f"{name} must be a positive integer, got {getattr(self, name)}. Fix: see PartsParams.")
+        if self.descriptor not in DESCRIPTORS:
+            raise NRPInputError(f"unknown descriptor {self.descriptor!r}. Fix: use one of {DESCRIPTORS}.")
+        return self
+
+    @classmethod
+    def from_kwargs(cls, **kw) -> "PartsParams":
+        names = {f.name for f in fields(cls)}
+        bad = sorted(set(kw) - names)
+        if bad:
+            raise NRPInputError(f"unknown parameter(s) {bad} for find_parts. Fix: use some of {sorted(names)}.")
+        return cls(**kw).validate()
+
+    def as_dict(self) -> dict:
+        return asdict(self)
