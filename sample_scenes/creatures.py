@@ -43,12 +43,12 @@ class Body:
 
 # ----------------------------------------------------------------------------- creature
 HIPS = {"front_left": (0.38, 0.14), "front_right": (0.38, -0.14), "back_left": (-0.38, 0.14), "back_right": (-0.38, -0.14)}
-HIP_Z, KNEE_Z, TORSO_Z = 0.56, 0.31, 0.62
+HIP_Z, KNEE_Z, TORSO_Z = 0.49, 0.29, 0.62  # hip pivot where the leg leaves the torso
 
 
 def _leg_parts(x: float, y: float, upper: int, lower: int, chain: int) -> list[Part]:
     return [
-        Part(Capsule((x, y, HIP_Z + 0.04), (x, y, KNEE_Z), 0.075, 0.06), upper, 0.07, chain),
+        Part(Capsule((x, y, HIP_Z - 0.02), (x, y, KNEE_Z), 0.075, 0.06), upper, 0.07, chain),
         Part(Capsule((x, y, KNEE_Z), (x + 0.01, y, 0.07), 0.06, 0.05), lower, 0.03, chain),
         Part(Ellipsoid((x + 0.04, y, 0.055), (0.075, 0.05, 0.045)), lower, 0.04, chain),
     ]
@@ -90,7 +90,7 @@ class Creature(Body):
             spacing_small=0.038,
             instances=instances,
             instance_axis=axes,
-            instance_cut=0.15,  # below HIP_Z - 0.15 = 0.41: the legs are identical below it
+            instance_cut=0.13,  # below HIP_Z - 0.13 = 0.36: the legs are identical below it
             instance_names=names,
         )
 

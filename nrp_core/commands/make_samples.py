@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created; existing sample files are replaced)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0, the committed set)")
     parser.add_argument("--size", choices=("small", "full"), default="small",
-                        help="small: ~1-3k vertices per full mesh (the committed set); full: ~4x the vertices")
+                        help="small: ~2.4-3.3k vertices per full pose (the committed set); full: ~4x the vertices")
 
 
 def run(args, ctx) -> dict:
