@@ -99,8 +99,8 @@ def histogram_from_pairs(
     """Un-normalised SHOT histograms ``(c, n_sectors * 4 * (n_bins + 1)) float64``.
 
     ``local`` ``(p, 3)`` neighbour coordinates in the centre's LRF, ``dd`` ``(p,)``
-    distances (< = ``radius``), ``cosine`` ``(p,)`` cos of the angle between the
-    neighbour's normal and the centre's LRF z axis. Float32 or float64 inputs.
+    distances (<= ``radius``), ``cosine`` ``(p,)`` cos of the angle between the
+    neighbour's normal and the centre's LRF z axis (in [-1, 1]); float64.
 
     Interpolation (as in the original SHOT code): each neighbour adds, for each of the
     four dimensions (cosine, radial, elevation, azimuth) separately, ``1 - |t|`` to its
@@ -109,66 +109,84 @@ def histogram_from_pairs(
     elevation centres 45 and 135 degrees from +z, azimuth sector centres). Azimuth is
     periodic; beyond the outermost radial / elevation centres the share has no
     neighbouring bin and is dropped.
+
+    Written for few passes over the pair arrays: bin indices are built as exact float64
+    in one ``(5, p)`` buffer (own, cosine, radial, elevation and azimuth neighbour) and
+    scattered with a single ``bincount``.
     """
     nb1 = n_bins + 1
     length = n_sectors * 4 * nb1
-    ft = local.dtype.type
+    p = ii.shape[0]
     xl = local[:, 0]
     yl = local[:, 1]
     zl = local[:, 2]
+    idx = np.empty((5, p))
+    wts = np.empty((5, p))
+    own, c_idx, r_idx, e_idx, a_idx = idx
+    w_own, w_cos, w_r, w_e, w_a = wts
 
-    # cosine bins (n_bins + 1 bins centred at 0..n_bins)
-    bpos = (cosine + ft(1.0)) * ft(0.5 * n_bins)
-    step = np.floor(bpos + ft(0.5))
-    np.clip(step, 0, n_bins, out=step)
-    fcos = bpos - step
-    acos_w = np.abs(fcos)
-    step_i = step.astype(np.intp)
-    cos_nbr = np.clip(step_i + np.sign(fcos).astype(np.intp), 0, n_bins)
+    # cosine bins: n_bins + 1 bins centred at 0..n_bins (cos in [-1, 1] keeps step in range)
+    bpos = cosine * (0.5 * n_bins)
+    bpos += 0.5 * n_bins
+    step = np.floor(bpos + 0.5)
+    fcos = np.subtract(bpos, step, out=bpos)
+    np.abs(fcos, out=w_cos)
+    # own index (as float64, exact): row * L + (sector * 4 + shell * 2 + upper) * nb1 + step
+    np.multiply(ii, float(length), out=own)
+    own += step
+    sgn_c = np.sign(fcos)
 
     # radial shells: split at R/2, centres R/4 and 3R/4
-    shell = dd > ft(0.5 * radius)
-    tr = (dd - np.where(shell, ft(0.75 * radius), ft(0.25 * radius))) * ft(2.0 / radius)
+    shell = dd > 0.5 * radius
+    s_r = 1.0 - 2.0 * shell  # +1 inner, -1 outer
+    tr = dd * (2.0 / radius)
+    tr -= np.where(shell, 1.5, 0.5)
     ar = np.abs(tr)
-    wr_nbr = np.where(shell, -tr, tr)  # > 0 when leaning towards the other shell
-    np.maximum(wr_nbr, 0, out=wr_nbr)
+    tr *= s_r
+    np.maximum(tr, 0.0, out=w_r)
+    own += shell * (2.0 * nb1)
 
     # elevation: upper half z > 0, centres 45 / 135 degrees
     upper = zl > 0
-    incl = np.arccos(np.clip(zl / dd, -1.0, 1.0))
-    te = (incl - np.where(upper, ft(0.25 * np.pi), ft(0.75 * np.pi))) * ft(1.0 / _HALF_PI)
+    s_e = 1.0 - 2.0 * upper  # +1 lower, -1 upper
+    te = zl / dd
+    np.clip(te, -1.0, 1.0, out=te)
+    np.arccos(te, out=te)
+    te *= 1.0 / _HALF_PI
+    te -= np.where(upper, 0.5, 1.5)
     ae = np.abs(te)
-    we_nbr = np.where(upper, te, -te)
-    np.maximum(we_nbr, 0, out=we_nbr)
+    te *= s_e
+    np.negative(te, out=te)
+    np.maximum(te, 0.0, out=w_e)
+    own += upper * float(nb1)
 
     # azimuth sectors from -pi, periodic
     span = 2.0 * np.pi / n_sectors
-    az = np.arctan2(yl, xl)
-    spos = (az + ft(np.pi)) * ft(1.0 / span)
+    spos = np.arctan2(yl, xl)
+    spos *= 1.0 / span
+    spos += np.pi / span
     sector = np.floor(spos)
-    np.clip(sector, 0, n_sectors - 1, out=sector)
-    ta = spos - sector - ft(0.5)
-    np.clip(ta, -0.5, 0.5, out=ta)
-    aa = np.abs(ta)
-    has_az = (xl != 0) | (yl != 0)
-    sector_i = sector.astype(np.intp)
-    sec_nbr = (sector_i + np.where(ta > 0, 1, -1)) % n_sectors
+    np.minimum(sector, n_sectors - 1, out=sector)  # azimuth == +pi
+    ta = np.subtract(spos, sector, out=spos)
+    ta -= 0.5
+    np.abs(ta, out=w_a)
+    own += sector * (4.0 * nb1)
+    # neighbouring sector: +1 when ta > 0 else -1, wrapping around
+    dsec = np.where(ta > 0, 4.0 * nb1, -4.0 * nb1)
+    dsec[(ta > 0) & (sector == n_sectors - 1)] = -4.0 * nb1 * (n_sectors - 1)
+    dsec[(ta <= 0) & (sector == 0)] = 4.0 * nb1 * (n_sectors - 1)
+    np.add(own, dsec, out=a_idx)
 
-    shell_i = shell.astype(np.intp)
-    upper_i = upper.astype(np.intp)
-    row = ii * length
-    vol = sector_i * 4 + shell_i * 2 + upper_i
-    own = row + vol * nb1 + step_i
-    w_own = (ft(4.0) - acos_w - ar - ae) - np.where(has_az, aa, ft(1.0))
-
-    # other-shell, other-half and neighbouring-sector volumes, same cosine bin
-    r_idx = own + (1 - 2 * shell_i) * (2 * nb1)
-    e_idx = own + (1 - 2 * upper_i) * nb1
-    a_idx = own + (sec_nbr - sector_i) * (4 * nb1)
-    c_idx = own + (cos_nbr - step_i)
-    w_az = np.where(has_az, aa, ft(0.0))
-
-    idx = np.concatenate([own, c_idx, r_idx, e_idx, a_idx])
-    wts = np.concatenate([w_own, acos_w, wr_nbr, we_nbr, w_az])
-    hist = np.bincount(idx, weights=wts, minlength=n_centres * length)
-    return hist.astype(np.float64, copy=False).reshape(n_centres, length)  # int64 when there are no pairs
+    np.add(own, sgn_c, out=c_idx)
+    np.add(own, s_r * (2.0 * nb1), out=r_idx)
+    np.add(own, s_e * float(nb1), out=e_idx)
+    np.subtract(4.0, w_cos, out=w_own)
+    w_own -= ar
+    w_own -= ae
+    w_own -= w_a
+    noaz = (xl == 0) & (yl == 0)
+    if noaz.any():  # on the z axis: no azimuth share at all
+        w_own[noaz] -= 1.0 - w_a[noaz]
+        w_a[noaz] = 0.0
+    hist = np.bincount(idx.ravel().astype(np.intp), weights=wts.ravel(), minlength=n_centres * length)
+    return hist.astype(np.float64, copy=False).reshape(n_centres, length)
