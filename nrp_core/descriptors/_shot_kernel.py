@@ -36,27 +36,30 @@ def local_frames_from_pairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """SHOT local reference frames of ``n_centres`` centres.
 
-    ``q`` ``(p, 3) float64`` neighbour minus centre, ``dd`` ``(p,)`` distances, all
+    ``q`` ``(3, p) float64`` neighbour minus centre (rows x, y, z: one contiguous array
+    per coordinate, which makes the gathers cheap), ``dd`` ``(p,)`` distances, all
     within ``radius`` (the LRF radius, model units). Weighted covariance
     ``sum_i w_i q_i q_i^T / sum_i w_i`` with ``w_i = radius - d_i``; x = eigenvector of the
-    largest eigenvalue, z = of the smallest, each flipped when fewer than half of the
-    neighbours have ``q . axis >= 0`` (up to ``SIGN_TOL * radius``), and on an exact tie
-    when ``sum_i w_i q_i . axis < 0`` (the original code leaves ties to the eigen-solver's
-    arbitrary sign); y = z cross x.
+    largest eigenvalue, z = of the smallest, each flipped when more neighbours have
+    ``q . axis < 0`` than ``> 0`` (points within ``SIGN_TOL * radius`` of the plane count
+    on neither side), and on a tie when ``sum_i w_i q_i . axis < 0``; y = z cross x.
+    Without in-plane points and ties this is the original rule ("flip when fewer than
+    half have q . axis >= 0"); the original leaves those cases to the eigen-solver's
+    arbitrary sign.
 
     Returns ``frames (c, 3, 3) float64`` (rows x, y, z; zero rows where invalid) and
     ``counts (c,) int64`` (neighbours used per centre; a frame is valid when
     ``counts >= LRF_MIN_POINTS``).
     """
     c = n_centres
+    qx, qy, qz = q
     counts = np.bincount(ii, minlength=c)
     w = radius - dd
     sw = np.bincount(ii, weights=w, minlength=c)
-    wq = q * w[:, None]
     cov = np.empty((c, 3, 3))
-    for a in range(3):
+    for a, wa in enumerate((w * qx, w * qy, w * qz)):
         for b in range(a, 3):
-            s = np.bincount(ii, weights=wq[:, a] * q[:, b], minlength=c)
+            s = np.bincount(ii, weights=wa * q[b], minlength=c)
             cov[:, a, b] = s
             cov[:, b, a] = s
     valid = counts >= LRF_MIN_POINTS
@@ -66,20 +69,20 @@ def local_frames_from_pairs(
     _, evec = np.linalg.eigh(cov)  # ascending eigenvalues, eigenvectors in columns
     x = evec[:, :, 2]
     z = evec[:, :, 0]
-    # sign disambiguation: majority of neighbours on the positive side
     tol = SIGN_TOL * radius
-    px = np.einsum("pk,pk->p", q, x.take(ii, axis=0))
-    pz = np.einsum("pk,pk->p", q, z.take(ii, axis=0))
-    # strictly positive minus strictly negative neighbours (in-plane ones are neutral)
-    bal_x = np.bincount(ii, weights=(px > tol).astype(np.int8) - (px < -tol), minlength=c)
-    bal_z = np.bincount(ii, weights=(pz > tol).astype(np.int8) - (pz < -tol), minlength=c)
-    # ties (symmetric neighbourhoods): the sign of the weighted first moment decides
-    mx = np.bincount(ii, weights=w * px, minlength=c)
-    mz = np.bincount(ii, weights=w * pz, minlength=c)
-    flip_x = (bal_x < 0) | ((bal_x == 0) & (mx < 0))
-    flip_z = (bal_z < 0) | ((bal_z == 0) & (mz < 0))
-    x = np.where(flip_x[:, None], -x, x)
-    z = np.where(flip_z[:, None], -z, z)
+    flips = []
+    for axis in (x, z):
+        ax = np.ascontiguousarray(axis.T)
+        proj = ax[0].take(ii) * qx
+        proj += ax[1].take(ii) * qy
+        proj += ax[2].take(ii) * qz
+        # strictly positive minus strictly negative neighbours (in-plane ones are neutral)
+        bal = np.bincount(ii, weights=(proj > tol).astype(np.int8) - (proj < -tol), minlength=c)
+        # ties (symmetric neighbourhoods): the sign of the weighted first moment decides
+        mom = np.bincount(ii, weights=w * proj, minlength=c)
+        flips.append((bal < 0) | ((bal == 0) & (mom < 0)))
+    x = np.where(flips[0][:, None], -x, x)
+    z = np.where(flips[1][:, None], -z, z)
     y = np.cross(z, x)
     frames = np.stack([x, y, z], axis=1)
     frames[~valid] = 0.0
@@ -98,7 +101,7 @@ def histogram_from_pairs(
 ) -> np.ndarray:
     """Un-normalised SHOT histograms ``(c, n_sectors * 4 * (n_bins + 1)) float64``.
 
-    ``local`` ``(p, 3)`` neighbour coordinates in the centre's LRF, ``dd`` ``(p,)``
+    ``local`` ``(3, p)`` neighbour coordinates in the centre's LRF, ``dd`` ``(p,)``
     distances (<= ``radius``), ``cosine`` ``(p,)`` cos of the angle between the
     neighbour's normal and the centre's LRF z axis (in [-1, 1]); float64.
 
@@ -117,9 +120,7 @@ def histogram_from_pairs(
     nb1 = n_bins + 1
     length = n_sectors * 4 * nb1
     p = ii.shape[0]
-    xl = local[:, 0]
-    yl = local[:, 1]
-    zl = local[:, 2]
+    xl, yl, zl = local
     idx = np.empty((5, p))
     wts = np.empty((5, p))
     own, c_idx, r_idx, e_idx, a_idx = idx

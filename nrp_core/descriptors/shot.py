@@ -152,11 +152,17 @@ def _chunk_len(tree: cKDTree, pts: np.ndarray, centres: np.ndarray, r: float, ch
 
 
 # -------------------------------------------------------------------- frames
+def _offsets(v_t: np.ndarray, cidx: np.ndarray, ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
+    """``(3, p)`` neighbour minus centre from ``v_t (3, n)`` (coordinate rows)."""
+    q = np.empty((3, len(ii)))
+    for k in range(3):
+        np.subtract(v_t[k].take(jj), v_t[k].take(cidx).take(ii), out=q[k])
+    return q
+
+
 def _frames_chunk(tree, v, cidx, r_lrf, min_d):
     ii, jj, dd = ball_pairs(tree, v[cidx], r_lrf, min_d)
-    q = v.take(jj, axis=0)
-    q -= v.take(cidx, axis=0).take(ii, axis=0)
-    return local_frames_from_pairs(ii, q, dd, len(cidx), r_lrf)
+    return local_frames_from_pairs(ii, _offsets(np.ascontiguousarray(v.T), cidx, ii, jj), dd, len(cidx), r_lrf)
 
 
 def shot_local_frames(
@@ -336,10 +342,11 @@ def _run_numpy(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neigh
     """Fill ``out`` chunk by chunk with numpy; returns ``(zero_mask, few_lrf, support_total)``."""
     zero_mask = np.zeros(len(cidx), bool)
     few_lrf = support_total = 0
+    v_t, n_t = np.ascontiguousarray(v.T), np.ascontiguousarray(nrm.T)
     step = _chunk_len(tree, v, cidx, max(r, r_lrf), chunk_size)
     for s in range(0, len(cidx), step):
         c_chunk = cidx[s : s + step]
-        hist, ok_lrf, support = _describe_chunk(tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
+        hist, ok_lrf, support = _describe_chunk(tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, v_t, n_t)
         norm = np.sqrt(np.einsum("ij,ij->i", hist, hist))
         good = norm > 0
         hist[good] /= norm[good, None]
@@ -352,33 +359,43 @@ def _run_numpy(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neigh
     return zero_mask, few_lrf, support_total
 
 
-def _describe_chunk(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors):
-    """Histograms of one chunk: ``(hist (c, L) float64, lrf_ok (c,) bool, support (c,) int64)``."""
+def _describe_chunk(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, v_t=None, n_t=None):
+    """Histograms of one chunk: ``(hist (c, L) float64, lrf_ok (c,) bool, support (c,) int64)``.
+
+    ``v_t`` / ``n_t``: ``(3, n)`` contiguous transposes of vertices / normals (computed
+    here when not given).
+    """
     c = len(cidx)
+    v_t = np.ascontiguousarray(v.T) if v_t is None else v_t
+    n_t = np.ascontiguousarray(nrm.T) if n_t is None else n_t
     ii, jj, dd = ball_pairs(tree, v[cidx], max(r, r_lrf), min_d)
-    q = v.take(jj, axis=0)
-    q -= v.take(cidx, axis=0).take(ii, axis=0)
+    q = _offsets(v_t, cidx, ii, jj)
     if r_lrf < r:
         m = dd <= r_lrf
-        frames, lrf_counts = local_frames_from_pairs(ii[m], q[m], dd[m], c, r_lrf)
+        frames, lrf_counts = local_frames_from_pairs(ii[m], q[:, m], dd[m], c, r_lrf)
     else:
         frames, lrf_counts = local_frames_from_pairs(ii, q, dd, c, r_lrf)
     if r_lrf > r:
         m = dd <= r
-        ii, jj, dd, q = ii[m], jj[m], dd[m], q[m]
+        ii, jj, dd, q = ii[m], jj[m], dd[m], q[:, m]
     support = np.bincount(ii, minlength=c)
     lrf_ok = lrf_counts >= LRF_MIN_POINTS
     centre_ok = lrf_ok & (support >= min_neighbors) & (support > 0)
     if not centre_ok.all():
         m = centre_ok[ii]
-        ii, jj, dd, q = ii[m], jj[m], dd[m], q[m]
+        ii, jj, dd, q = ii[m], jj[m], dd[m], q[:, m]
     # float64 throughout: SHOT's interpolation is discontinuous at bin borders (the own
     # bin also gets the other dimensions' shares), so float32 rounding would move
     # neighbours across borders and change rows by ~1e-2 (measured; not worth ~10%).
-    local = np.empty((len(ii), 3))
+    f_t = np.ascontiguousarray(frames.reshape(c, 9).T)  # (9, c): x0 x1 x2 y0 .. z2
+    g = [f_t[k].take(ii) for k in range(9)]
+    local = np.empty((3, len(ii)))
     for k in range(3):
-        local[:, k] = np.einsum("pa,pa->p", frames[:, k, :].take(ii, axis=0), q)
-    cosine = np.einsum("pa,pa->p", nrm.take(jj, axis=0), frames[:, 2, :].take(ii, axis=0))
+        np.multiply(g[3 * k], q[0], out=local[k])
+        local[k] += g[3 * k + 1] * q[1]
+        local[k] += g[3 * k + 2] * q[2]
+    cosine = n_t[0].take(jj) * g[6]
+    cosine += n_t[1].take(jj) * g[7]
+    cosine += n_t[2].take(jj) * g[8]
     np.clip(cosine, -1.0, 1.0, out=cosine)
-    hist = histogram_from_pairs(ii, local, dd, cosine, c, r, n_bins, n_sectors)
-    return hist, lrf_ok, support
+    return histogram_from_pairs(ii, local, dd, cosine, c, r, n_bins, n_sectors), lrf_ok, support
