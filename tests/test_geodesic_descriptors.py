@@ -164,3 +164,26 @@ def test_geodesic_descriptor_disk_cache(bumpy2k, tmp_path):
     np.testing.assert_allclose(geodesic_descriptor(third, n_landmarks=16, cache=tmp_path), d1)
     geodesic_descriptor(make_shape(bumpy2k.vertices, bumpy2k.faces), n_landmarks=16, cache=False)
     assert not list(Path(os.environ["NRP_CACHE_DIR"]).rglob("*.npz"))  # nothing written
+
+
+@pytest.mark.data
+def test_geodesic_descriptor_on_faust_pair(data_dir):
+    """Two poses of one FAUST_r person (independent remeshings): at ground-truth
+    corresponding points the descriptors differ by ~3 % of their norm (measured 2.6 %),
+    about 11x less than at random pairs (the descriptor is intrinsic, so it cannot tell
+    left from right: it is meant to be combined with others, not matched alone)."""
+    from nrp_core.mesh import load_shape
+
+    root = data_dir / "faust_r_5k"
+    out = []
+    for name in ("tr_reg_000", "tr_reg_001"):
+        s = load_shape(root / "off" / f"{name}.off")
+        gt = s.original_to_internal[np.loadtxt(root / "corres" / f"{name}.vts", dtype=np.int64) - 1]
+        out.append((geodesic_descriptor(s, cache=False), gt))
+    (da, ga), (db, gb) = out
+    ok = (ga >= 0) & (gb >= 0)
+    pa, pb = da[ga[ok]], db[gb[ok]]
+    matched = np.linalg.norm(pa - pb, axis=1).mean()
+    random = np.linalg.norm(pa - pb[np.random.default_rng(0).permutation(len(pb))], axis=1).mean()
+    assert matched / np.linalg.norm(pa, axis=1).mean() < 0.06
+    assert matched < 0.25 * random

@@ -258,3 +258,24 @@ def test_discs_bad_input_and_cancel(unit2k):
         geodesic_discs(unit2k, 0.1, centers=[1, 1])
     with pytest.raises(NRPCancelled):
         geodesic_discs(unit2k, 0.2, block_size=16, progress=lambda f: False)
+
+
+# ------------------------------------------------------------------ real data
+@pytest.mark.data
+def test_heat_and_discs_against_exact_on_faust(data_dir):
+    """FAUST_r tr_reg_000 (4,999 v), source 100: heat vs exact mean relative error < 4 %
+    (measured 2.0 %); the 0.1 sqrt(area) disc is inside the exact disc (graph distances
+    are upper bounds) and covers > 90 % of it (measured 96 %, mean overestimate 1.7 %)."""
+    from nrp_core.mesh import load_shape
+
+    s = load_shape(data_dir / "faust_r_5k" / "off" / "tr_reg_000.off")
+    ex = exact_geodesic(s, 100)
+    far = ex > 3 * mean_edge_length(s)
+    hd = heat_geodesics(s).distances(100)
+    assert np.mean(np.abs(hd - ex)[far] / ex[far]) < 0.04
+    r = 0.1 * s.sqrt_area
+    idx, dist = geodesic_discs(s, r, centers=[100]).disc(100)
+    assert np.all(dist >= ex[idx] - 1e-5 * r)
+    assert np.isin(np.flatnonzero(ex <= r), idx).mean() > 0.9
+    sel = ex[idx] > 0
+    assert np.mean((dist[sel] - ex[idx][sel]) / ex[idx][sel]) < 0.03
