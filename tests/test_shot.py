@@ -256,3 +256,16 @@ def test_progress_is_reported_and_can_cancel(blob642):
 
     with pytest.raises(NRPCancelled):
         shot(v, f, radius=0.12, chunk_size=100, progress=cancel, backend="numpy")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_concurrent_calls_from_threads(blob642, backend):
+    # numba's default threading layer aborts on concurrent parallel launches: guarded
+    from concurrent.futures import ThreadPoolExecutor
+
+    v, f = blob642
+    ref = shot(v, f, radius=0.12, backend=backend)
+    with ThreadPoolExecutor(3) as ex:
+        outs = list(ex.map(lambda _: shot(v, f, radius=0.12, backend=backend, chunk_size=100), range(6)))
+    for o in outs:
+        np.testing.assert_allclose(o, ref, atol=1e-12)

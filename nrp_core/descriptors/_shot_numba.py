@@ -10,8 +10,15 @@ keys), LRF and histogram into one pass per centre, parallel over centres, in flo
 from __future__ import annotations
 
 import importlib.util
+import threading
 
 import numpy as np
+
+
+#: numba's default "workqueue" threading layer aborts the process when two Python
+#: threads launch parallel kernels at once (e.g. a Blender background job and a batch
+#: worker), so launches are serialised. The kernel itself uses all cores.
+_LAUNCH_LOCK = threading.Lock()
 
 
 def available() -> bool:
@@ -62,9 +69,10 @@ def describe(grid: Grid, centres: np.ndarray, r: float, r_lrf: float, min_d: flo
     support = np.zeros(c, np.int64)
     lrf = np.zeros(c, np.int64)
     frames = np.zeros((c, 9))
-    shot_kernel(
-        np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
-        grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
-        int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf, frames,
-    )
+    with _LAUNCH_LOCK:
+        shot_kernel(
+            np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
+            grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
+            int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf, frames,
+        )
     return out, support, lrf, frames.reshape(c, 3, 3)
