@@ -29,6 +29,7 @@ COMMAND_MODULES = [
     "nrp_core.commands.deform",
     "nrp_core.commands.transfer",
     "nrp_core.commands.demo",
+    "nrp_core.commands.parts",
     "nrp_core.commands.batch",
 ]
 

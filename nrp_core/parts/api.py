@@ -17,7 +17,7 @@ from nrp_core.parts.discs import DiscStore, query_distances
 from nrp_core.parts.params import PartsParams
 from nrp_core.parts.propagate import link_pattern, propagate
 from nrp_core.parts.pruning import query_disc_csr
-from nrp_core.parts.raw import candidates_per_vertex, raw_correspondences, shot_features
+from nrp_core.parts.raw import descriptor_sq_dist, candidates_per_vertex, raw_correspondences, shot_features
 from nrp_core.parts.result import PartsResult
 from nrp_core.parts.scene import build_scene
 
@@ -102,6 +102,7 @@ def find_parts(
     pmask, pqd = link_pattern(dq, p.link_samples, fps)
     parts_f, parts_c, parts_score, parts_cluster = [], [], [], []
     covered: list[np.ndarray] = []
+    part_d2: list[float] = []
     budget = len(clusters) if k is not None else min(psi, len(clusters))
     for ci in range(budget):
         if len(parts_f) >= psi:
@@ -119,6 +120,9 @@ def find_parts(
         if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
             continue  # the same region again (seed Figure 6): report it once
         covered.append(tv)
+        mv = np.flatnonzero(dense.f >= 0)
+        d2 = descriptor_sq_dist(desc_q[mv], desc_t[dense.f[mv]]).astype(np.float64)
+        part_d2.append(float(d2.mean()))
         parts_f.append(dense.f)
         parts_c.append(dense.confidence)
         parts_score.append(float(members.size))
@@ -129,7 +133,7 @@ def find_parts(
     return _result(query, scene, parts_f, parts_c, parts_score, sizes_sparse, k is None, timings, p, {
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
-        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "psi_chosen": int(psi),
+        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "psi_chosen": int(psi),
     })
 
 

@@ -1,0 +1,59 @@
+"""``nrp parts QUERY TARGET... [-k K | --auto] -o OUT.npz``: find the parts of TARGET that match QUERY.
+
+Output (docs/contracts.md): ``maps`` int64 (K, n_query) target ORIGINAL vertex per
+query vertex or -1 (on target mesh ``target_index[k]`` when several targets are given),
+``scores`` float64 (K,) best first, ``sizes`` int64 (K,), ``confidence`` float32
+(K, n_query), ``target_index`` int64 (K,), ``cluster_sizes`` int64, ``meta`` JSON.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from nrp_core.fileio import atomic_path
+from nrp_core.mesh import load_shape
+
+NAME = "parts"
+HELP = "find the K parts of TARGET (one mesh or a scene of several) that match a QUERY part, with dense maps"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("query", metavar="QUERY", help="mesh of the query part")
+    parser.add_argument("target", metavar="TARGET", nargs="+", help="target mesh(es); several form one scene")
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-k", type=int, default=None, help="number of parts to find")
+    g.add_argument("--auto", action="store_true", help="choose K from the jumps in cluster sizes (default without -k)")
+    parser.add_argument("--c0", type=float, default=0.7, help="consistency threshold (default 0.7)")
+    parser.add_argument("--delta", type=float, default=0.25, help="disc radius / query diameter (default 0.25)")
+    parser.add_argument("-r", type=float, default=5.0, help="raw candidates per query vertex, percent of |Q| (default 5)")
+    parser.add_argument("--h", type=int, default=10, help="proposals per vertex and round (default 10)")
+    parser.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output parts file")
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.parts import find_parts
+
+    query = load_shape(args.query)
+    targets = [load_shape(t) for t in args.target]
+    res = find_parts(
+        query, targets if len(targets) > 1 else targets[0], None if args.auto else args.k,
+        progress=lambda f, m: ctx.progress(f"{f:4.0%} {m}"), c0=args.c0, delta=args.delta, r=args.r, h=args.h,
+    )
+    arrays = res.to_arrays()
+    with atomic_path(args.output) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    summary = {
+        "output": args.output,
+        "k": res.k,
+        "psi_auto": res.psi_auto,
+        "sizes": res.sizes.tolist(),
+        "scores": res.scores.tolist(),
+        "target_index": res.target_index.tolist(),
+        "timings_s": {k: round(v, 3) for k, v in res.timings.items()},
+    }
+    if not ctx.json_output:
+        print(f"wrote {args.output}: {res.k} parts, sizes {summary['sizes']}")
+    return json.loads(json.dumps(summary))
