@@ -246,6 +246,14 @@ def test_disc_subsets_lookup_and_csr(unit2k):
     assert m.shape == (s.n_vertices, s.n_vertices) and m.dtype == np.float32
     assert m.nnz == full.nnz - s.n_vertices  # centre (zero) entries are dropped
     assert abs(m - m.T).max() <= 2 * r / 65535
+    assert m.has_sorted_indices
+    keep = idx != 77
+    np.testing.assert_array_equal(m[77].indices, idx[keep])
+    np.testing.assert_allclose(m[77].data, dist[keep])
+    ms = sub.to_csr()  # rows follow the given centre order
+    assert ms.shape == (4, s.n_vertices)
+    for row, c in enumerate(centres):
+        np.testing.assert_array_equal(ms[row].indices, np.setdiff1d(full.disc(c)[0], [c]))
     # 4 bytes per pair + per-block regions and 24 bytes of index maps per centre (at 100k
     # vertices the total is 4.03 bytes per pair; on this small mesh ~5)
     assert full.nbytes < 6 * full.nnz

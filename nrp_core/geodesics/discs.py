@@ -133,9 +133,8 @@ class GeodesicDiscs:
     def sizes(self) -> np.ndarray:
         """``(c,) int64`` number of vertices in each centre's disc (itself included)."""
         out = np.empty(self.centers.size, dtype=np.int64)
-        for bi, b in enumerate(self._blocks):
-            sel = self._block_of == bi
-            out[sel] = np.diff(b.indptr)[self._row_of[sel]]
+        for b, positions in zip(self._blocks, self._positions_by_block()):
+            out[positions] = np.diff(b.indptr)
         return out
 
     def disc(self, center: int) -> tuple[np.ndarray, np.ndarray]:
@@ -179,30 +178,40 @@ class GeodesicDiscs:
             out[sel[hit]] = self._decode(b.vals[at[hit]])
         return out
 
+    def _positions_by_block(self) -> list[np.ndarray]:
+        """For each block, the centre positions of its rows, in row order."""
+        order = np.lexsort((self._row_of, self._block_of))
+        bounds = np.searchsorted(self._block_of[order], np.arange(len(self._blocks) + 1))
+        return [order[bounds[i] : bounds[i + 1]] for i in range(len(self._blocks))]
+
     def to_csr(self) -> sp.csr_matrix:
-        """``(c, n)`` CSR float32 of all discs (row ``i`` = ``centers[i]``), centre entries dropped
-        (CSR cannot tell a stored 0 from absence). Memory-heavy: 8 bytes per pair
-        (float32 + int32 index) plus the build temporaries, i.e. ~2x :attr:`nbytes`+;
-        at 100k vertices with ``delta = 0.1 sqrt(area)`` that is ~2.5 GB. Prefer
-        :meth:`disc` / :meth:`distance`.
+        """``(c, n)`` CSR float32 of all discs (row ``i`` = ``centers[i]``, sorted indices).
+
+        The centre's own entry (distance 0) is left out, so every stored entry is a
+        neighbour; any other distance that quantises to 0 stays an explicit entry.
+        Memory-heavy: 8 bytes per pair (float32 + int32 index) plus one block's
+        temporaries, i.e. ~2x :attr:`nbytes`; at 100k vertices with ``delta = 0.1
+        sqrt(area)`` that is ~2.5 GB. Prefer :meth:`disc` / :meth:`distance`.
         """
+        sizes = self.sizes() - 1  # the centre is always in its own disc
         indptr = np.zeros(self.centers.size + 1, dtype=np.int64)
-        indptr[1:] = np.cumsum(self.sizes())
+        indptr[1:] = np.cumsum(sizes)
         nnz = int(indptr[-1])
         idx_dtype = np.int32 if max(nnz, self.n_vertices) < 2**31 else np.int64
         indices = np.empty(nnz, dtype=idx_dtype)
         data = np.empty(nnz, dtype=np.float32)
-        for bi, b in enumerate(self._blocks):
-            positions = np.flatnonzero(self._block_of == bi)
-            positions = positions[np.argsort(self._row_of[positions])]
+        for b, positions in zip(self._blocks, self._positions_by_block()):
             lens = np.diff(b.indptr)
-            # entry e of block row k goes to indptr[positions[k]] + (e - b.indptr[k])
-            dst = np.repeat(indptr[positions] - b.indptr[:-1], lens) + np.arange(b.indptr[-1], dtype=np.int64)
-            indices[dst] = b.region[b.cols.astype(np.int64)]
-            data[dst] = self._decode(b.vals)
-        m = sp.csr_matrix((data, indices, indptr), shape=(self.centers.size, self.n_vertices))
-        m.eliminate_zeros()
-        return m
+            glob = b.region[b.cols.astype(np.int64)].astype(np.int64)
+            keep = glob != np.repeat(self.centers[positions], lens)
+            kept_lens = lens - 1
+            starts = np.zeros(lens.size, dtype=np.int64)
+            starts[1:] = np.cumsum(kept_lens)[:-1]
+            # kept entry e of block row k goes to indptr[positions[k]] + (e - starts[k])
+            dst = np.repeat(indptr[positions] - starts, kept_lens) + np.arange(int(kept_lens.sum()), dtype=np.int64)
+            indices[dst] = glob[keep]
+            data[dst] = self._decode(b.vals[keep])
+        return sp.csr_matrix((data, indices, indptr), shape=(self.centers.size, self.n_vertices))
 
 
 def geodesic_discs(
