@@ -1,0 +1,129 @@
+"""Seed Figure 8 rebuilt on TOSCA_r (and horses, FAUST_r hands): acceptance runs of ``nrp parts``.
+
+Usage::
+
+    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|all] [--n-crop 300]
+
+Per run: target = all meshes of the collection as one scene, query = a back-right leg
+(centaur3 / the first horse) or right hand (FAUST tr_reg_000-like first shape)
+cropped by :mod:`benchmarks.parts_data` (deterministic, documented there), K = 2 x
+#meshes. Each part is judged with the BCICP ground truth: true positive when the
+predicted vertex lies within 0.05 sqrt(area) (edge-graph geodesic) of the truth, both
+for the same limb (``.vts``) and the mirrored one (``.sym.vts``). Also ``--auto``.
+Writes ``benchmarks/results/parts_<name>.json`` with the per-stage timings (seed
+Table 1), machine and versions. Baseline for the timing ratio: the seed's reported
+Figure 8 total (86 s, MATLAB, 4-core i7), scaled by scene size is NOT attempted: the
+ratio is against the 30 s budget on this machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.sparse.csgraph import dijkstra
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from parts_data import crop, gt_from_source, hoof_seeds, load_tosca  # noqa: E402
+
+from nrp_core.geodesics import edge_graph  # noqa: E402
+from nrp_core.parts import find_parts  # noqa: E402
+
+DATA = Path(os.environ.get("NRP_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+OUT = Path(__file__).resolve().parent / "results"
+
+COLLECTIONS = {
+    "centaur": ("centaur3", [f"centaur{i}" for i in range(6)]),
+    "horse": ("horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"]),
+}
+
+
+def true_positive_rates(res, part, names, src, sel, targets, n_src):
+    """(TP same limb, TP mirrored limb) of one part, over query vertices with truth and a match."""
+    ti = int(res.target_index[part])
+    tgt = targets[ti]
+    out = []
+    for sym in (False, True):
+        gt = gt_from_source(DATA, src, names[ti], n_src, sym)[sel]
+        m = res.maps[part]
+        ok = (m >= 0) & (gt >= 0)
+        if not ok.any():
+            out.append(0.0)
+            continue
+        u = np.unique(gt[ok])
+        d = dijkstra(edge_graph(tgt), indices=u)
+        e = d[np.searchsorted(u, gt[ok]), m[ok]] / tgt.sqrt_area
+        out.append(float((e <= 0.05).mean()))
+    return out
+
+
+def run_tosca(name, n_crop, k=None):
+    src, names = COLLECTIONS[name]
+    source = load_tosca(DATA, src)
+    seeds = hoof_seeds(source)
+    q, sel = crop(source, seeds["back_right"], n_crop, name=f"{src}_back_right")
+    targets = [load_tosca(DATA, n) for n in names]
+    k = 2 * len(names) if k is None else k
+    runs = {}
+    for label, kk in (("k", k), ("auto", None)):
+        t0 = time.perf_counter()
+        res = find_parts(q, targets, kk)
+        wall = time.perf_counter() - t0
+        parts = []
+        for i in range(res.k):
+            same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices)
+            parts.append({
+                "rank": i + 1, "mesh": names[int(res.target_index[i])], "matched": int(res.sizes[i]),
+                "tp_same_limb": round(same, 4), "tp_mirrored_limb": round(mirrored, 4),
+                "score": float(res.scores[i]), "mean_confidence": float(res.confidence[i][res.maps[i] >= 0].mean()),
+            })
+        n = len(names)
+        first = parts[:n]
+        runs[label] = {
+            "k_requested": kk, "k_found": res.k, "wall_s": round(wall, 3),
+            "timings_s": {a: round(b, 3) for a, b in res.timings.items()},
+            "parts": parts,
+            "first_n_same_limb_on_distinct_meshes": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.5}),
+            "first_n_min_tp": min((p["tp_same_limb"] for p in first), default=0.0),
+            "next_n_mirrored": sum(p["tp_mirrored_limb"] >= 0.5 for p in parts[n : 2 * n]),
+            "cluster_sizes_top30": res.cluster_sizes[:30].tolist(),
+            "info": res.info,
+        }
+    return {"query": {"source": src, "vertices": q.n_vertices, "crop": "back_right hoof, nearest n_crop by edge-graph geodesic"},
+            "scene": {"meshes": names, "vertices": int(sum(t.n_vertices for t in targets))}, "runs": runs}
+
+
+def machine():
+    import numba  # noqa: F401 - version only
+
+    return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": sys.modules["numba"].__version__}
+
+
+def main(argv):
+    which = argv[1] if len(argv) > 1 else "centaur"
+    n_crop = int(argv[argv.index("--n-crop") + 1]) if "--n-crop" in argv else 300
+    OUT.mkdir(parents=True, exist_ok=True)
+    for name in (COLLECTIONS if which == "all" else [which]):
+        rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
+               "budget_s": 30.0, **run_tosca(name, n_crop)}
+        rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
+        (OUT / f"parts_{name}.json").write_text(json.dumps(rec, indent=1, default=float))
+        r = rec["runs"]["k"]
+        print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
+              "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"]["auto"]["k_found"])
+        for p in r["parts"]:
+            print("  ", p)
+
+
+if __name__ == "__main__":
+    main(sys.argv)
