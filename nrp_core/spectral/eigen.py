@@ -1,36 +1,218 @@
-"""The k smallest generalised eigenpairs of the Laplace-Beltrami operator."""
+"""The k smallest generalised eigenpairs of the Laplace-Beltrami operator, cached.
+
+``S phi_i = lam_i M phi_i`` with ``S``, ``M`` from :func:`nrp_core.spectral.laplacian`.
+Eigenvalues are in 1 / model units squared and scale as ``1 / area`` under a uniform
+scaling of the shape; eigenvectors are M-orthonormal (``phi^T M phi = I``) and so
+scale as ``1 / sqrt(area)``. Descriptors that must be scale invariant use
+``lam * area`` and ``phi^2 * area`` (see :mod:`nrp_core.descriptors`).
+
+Results are memoised on ``shape._memo`` (per shape object) and cached on disk in a
+:class:`nrp_core.cache.DiskCache` keyed by a SHA-256 of the vertices, faces and the
+parameters, so a second process (or a second :class:`Shape` with the same geometry)
+loads the basis instead of recomputing it.
+"""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-import scipy.sparse.linalg as sla
+import scipy.sparse as sp
 
+from nrp_core.cache import DiskCache, content_key
+from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
-from nrp_core.spectral.laplacian import laplacian
+from nrp_core.spectral import solvers
+from nrp_core.spectral.laplacian import stiffness_and_mass
+
+#: Meshes up to this many vertices are solved densely (LAPACK), exactly and quickly.
+DENSE_MAX = 1200
+#: Above this size a dense solve is too slow and too large (8 n^2 bytes) even as a fallback.
+DENSE_FALLBACK_MAX = 6000
+#: Bump when the computation changes in a way that changes cached results.
+ALGORITHM_VERSION = 1
 
 
 @dataclass(frozen=True)
 class Eigenbasis:
-    """``evals`` (k,) float64 ascending, ``evecs`` (n, k) float64 M-orthonormal, ``mass`` (n,) float64."""
+    """A truncated Laplace-Beltrami eigenbasis.
+
+    ``evals`` (k,) float64, ascending, ``>= 0`` (1 / model units squared);
+    ``evecs`` (n, k) float64, M-orthonormal; ``mass`` (n,) float64 lumped vertex
+    areas (model units squared). ``laplacian`` and ``solver`` name the methods used,
+    ``cache_hit`` says whether it was read from the disk cache, ``k_requested`` is
+    the ``k`` asked for (more than ``n`` is clamped to ``n``).
+    """
 
     evals: np.ndarray
     evecs: np.ndarray
     mass: np.ndarray
+    laplacian: str = ""
+    solver: str = ""
+    cache_hit: bool = False
+    k_requested: int | None = None
 
     @property
     def k(self) -> int:
         return int(self.evals.shape[0])
 
+    @property
+    def area(self) -> float:
+        """Total mass, the surface area in model units squared."""
+        return float(np.sum(self.mass))
 
-def eigenbasis(shape: Shape, k: int = 100) -> Eigenbasis:
-    """Return the ``k`` smallest eigenpairs of ``S phi = lam M phi`` (memoised on the shape)."""
-    key = f"eigenbasis:{k}"
-    if key not in shape._memo:
-        S, M = laplacian(shape)
-        k_eff = min(k, shape.n_vertices - 2)
-        evals, evecs = sla.eigsh(S, k=k_eff, M=M, sigma=-0.01)
-        order = np.argsort(evals)
-        shape._memo[key] = Eigenbasis(np.maximum(evals[order], 0.0), evecs[:, order], np.asarray(M.diagonal()))
-    return shape._memo[key]
+    def truncated(self, k: int) -> "Eigenbasis":
+        """The first ``k`` eigenpairs (views, no copy)."""
+        return Eigenbasis(self.evals[:k], self.evecs[:, :k], self.mass, self.laplacian, self.solver, self.cache_hit, k)
+
+    def project(self, values: np.ndarray) -> np.ndarray:
+        """Spectral coefficients ``phi^T M f``: ``(n,)`` or ``(n, d)`` -> ``(k,)`` or ``(k, d)``."""
+        values = np.asarray(values, dtype=np.float64)
+        w = self.mass if values.ndim == 1 else self.mass[:, None]
+        return self.evecs.T @ (w * values)
+
+
+def _as_cache(cache: DiskCache | str | os.PathLike | bool | None) -> DiskCache:
+    if cache is None or cache is True:
+        return DiskCache()
+    if cache is False:
+        return DiskCache(enabled=False)
+    if isinstance(cache, DiskCache):
+        return cache
+    return DiskCache(Path(cache))
+
+
+def _fix_signs(evecs: np.ndarray) -> np.ndarray:
+    """Deterministic signs: each eigenvector's entry of largest magnitude is positive."""
+    idx = np.argmax(np.abs(evecs), axis=0)
+    signs = np.sign(evecs[idx, np.arange(evecs.shape[1])])
+    signs[signs == 0] = 1.0
+    return evecs * signs
+
+
+def _m_orthonormalise(evecs: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Re-orthonormalise in the M inner product when rounding left more than 1e-10."""
+    G = evecs.T @ (mass[:, None] * evecs)
+    if np.abs(G - np.eye(G.shape[0])).max() <= 1e-10:
+        return evecs
+    Lc = np.linalg.cholesky(G)
+    return np.linalg.solve(Lc, evecs.T).T
+
+
+def solve_eigenpairs(S: sp.spmatrix, mass: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """The ``k`` smallest pairs of ``S phi = lam M phi`` with retries; ``k <= n``.
+
+    Order of attempts: dense LAPACK for tiny problems; otherwise the block
+    shift-invert solver at the default shift, then at 10x and 100x that shift (a
+    factorisation that failed because ``S - sigma M`` was numerically singular gets
+    a better-conditioned matrix), ARPACK shift-invert when the block solver does not
+    converge, and dense LAPACK as the last resort for meshes up to
+    :data:`DENSE_FALLBACK_MAX` vertices. Returns ``(evals, evecs, solver name)``.
+    """
+    n = S.shape[0]
+    if n <= DENSE_MAX or 2 * k + 48 >= n // 2:
+        if n > DENSE_FALLBACK_MAX:
+            raise NRPInputError(
+                f"k={k} eigenpairs were requested on a mesh of {n} vertices; iterative solvers need k well below "
+                f"n / 4 and a dense solve of this size is too slow. Fix: ask for at most {max(1, n // 4 - 48)} "
+                "eigenpairs, or subdivide the mesh."
+            )
+        ev, X, info = solvers.dense(S, mass, k)
+        return ev, X, info.method
+    sigma0 = solvers.default_sigma(mass)
+    errors: list[str] = []
+    for sigma in (sigma0, 10.0 * sigma0, 100.0 * sigma0):
+        try:
+            ev, X, info = solvers.block_shift_invert(S, mass, k, sigma)
+            return ev, X, info.method
+        except solvers.FactorisationError as exc:
+            errors.append(f"sigma={sigma:.3g}: factorisation failed ({exc})")
+            continue
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            errors.append(f"sigma={sigma:.3g}: block solver: {exc}")
+        try:
+            ev, X, info = solvers.arpack_shift_invert(S, mass, k, sigma)
+            return ev, X, info.method
+        except Exception as exc:  # ArpackNoConvergence, ArpackError, factorisation errors
+            errors.append(f"sigma={sigma:.3g}: ARPACK: {type(exc).__name__}: {exc}")
+    if n <= DENSE_FALLBACK_MAX:
+        ev, X, info = solvers.dense(S, mass, k)
+        return ev, X, info.method
+    raise NRPInputError(
+        "the Laplace-Beltrami eigenproblem could not be solved (" + "; ".join(errors) + "). Fix: repair the mesh "
+        "(remove degenerate and non-manifold parts, merge coincident vertices) or pass method='tufted'."
+    )
+
+
+def eigenbasis(
+    shape: Shape,
+    k: int = 100,
+    *,
+    cache: DiskCache | str | os.PathLike | bool | None = None,
+    method: str = "auto",
+) -> Eigenbasis:
+    """The ``k`` smallest Laplace-Beltrami eigenpairs of ``shape`` (memoised and disk-cached).
+
+    Parameters
+    ----------
+    shape : a validated :class:`Shape` (a point cloud uses the point-cloud Laplacian).
+    k : number of eigenpairs, ``>= 1``; more than ``n`` vertices is clamped to ``n``
+        (``Eigenbasis.k_requested`` keeps the request).
+    cache : ``None``/``True`` for the default cache directory (``$NRP_CACHE_DIR`` or the
+        per-user cache), a directory path, a :class:`DiskCache`, or ``False`` for none.
+    method : the Laplacian (see :mod:`nrp_core.spectral.laplacian`).
+
+    Returns
+    -------
+    Eigenbasis with ``evals`` ascending and clamped at 0, ``evecs`` M-orthonormal to
+    1e-10 with a deterministic sign (largest-magnitude entry positive).
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise NRPInputError(f"k must be a positive whole number of eigenpairs, got {k!r}. Fix: pass e.g. k=100.")
+    k = int(k)
+    S, mass, lap = stiffness_and_mass(shape, method)
+    n = S.shape[0]
+    k_eff = min(k, n)
+    # Memo: any basis of this Laplacian with at least k_eff pairs serves.
+    for key, val in shape._memo.items():
+        if key.startswith(f"eigenbasis:{lap}:") and isinstance(val, Eigenbasis) and val.k >= k_eff:
+            return val.truncated(k_eff) if val.k > k_eff else val
+    store = _as_cache(cache)
+    ckey = content_key(
+        "eigenbasis",
+        {"vertices": shape.vertices, "faces": shape.faces},
+        {"k": k_eff, "laplacian": lap, "version": ALGORITHM_VERSION},
+    )
+
+    def compute() -> dict[str, np.ndarray]:
+        ev, X, solver = solve_eigenpairs(S, mass, k_eff)
+        order = np.argsort(ev)
+        ev, X = ev[order].copy(), X[:, order]
+        # Every Laplacian here annihilates constants, so the smallest eigenvalue is 0;
+        # rounding leaves +-1e-15-sized values there and on further zero eigenvalues.
+        ev[ev <= 1e-12 * max(float(ev.max(initial=0.0)), 1e-300)] = 0.0
+        ev[0] = 0.0
+        X = _fix_signs(_m_orthonormalise(X, mass))
+        return {"evals": ev, "evecs": X, "mass": mass, "solver": np.array(solver)}
+
+    arrays, hit = store.get_or_compute("eigenbasis", ckey, compute, ("evals", "evecs", "mass"))
+    evals = np.asarray(arrays["evals"], dtype=np.float64)
+    evecs = np.asarray(arrays["evecs"], dtype=np.float64)
+    if evals.shape != (k_eff,) or evecs.shape != (n, k_eff):  # a foreign or stale entry: recompute
+        arrays = compute()
+        store.store("eigenbasis", ckey, arrays)
+        evals, evecs, hit = arrays["evals"], arrays["evecs"], False
+    basis = Eigenbasis(evals, evecs, mass, lap, str(arrays.get("solver", "")), hit, k)
+    shape._memo[f"eigenbasis:{lap}:{k_eff}"] = basis
+    return basis
+
+
+def as_eigenbasis(source: "Shape | Eigenbasis", k: int = 100, **kwargs) -> Eigenbasis:
+    """``source`` itself when it is an :class:`Eigenbasis`, else ``eigenbasis(source, k, **kwargs)``."""
+    if isinstance(source, Eigenbasis):
+        return source
+    if isinstance(source, Shape):
+        return eigenbasis(source, k, **kwargs)
+    raise NRPInputError(f"expected a Shape or an Eigenbasis, got {type(source).__name__}. Fix: build one with make_shape(V, F).")

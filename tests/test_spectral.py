@@ -1,0 +1,211 @@
+"""Laplacian and eigenbasis: analytic spectra, orthonormality, solver agreement, cache, fallbacks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from conftest import icosphere
+from nrp_core.cache import DiskCache
+from nrp_core.errors import NRPInputError
+from nrp_core.mesh import make_shape
+from nrp_core.spectral import eigenbasis, laplacian, resolve_method, stiffness_and_mass
+from nrp_core.spectral import eigen as eigen_mod
+from nrp_core.spectral import solvers
+
+
+def bumpy_torus(nu: int, nv: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A torus (R=1, r=0.4) with bumps and jittered parameters: ``nu * nv`` vertices."""
+    rng = np.random.default_rng(seed)
+    u = np.arange(nu) / nu * 2 * np.pi
+    v = np.arange(nv) / nv * 2 * np.pi
+    U, W = np.meshgrid(u, v, indexing="ij")
+    U = U + rng.uniform(-0.3, 0.3, U.shape) * (2 * np.pi / nu)
+    W = W + rng.uniform(-0.3, 0.3, W.shape) * (2 * np.pi / nv)
+    r = 0.4 * (1 + 0.06 * np.sin(5 * U) * np.cos(3 * W))
+    V = np.stack([((1 + r * np.cos(W)) * np.cos(U)).ravel(), ((1 + r * np.cos(W)) * np.sin(U)).ravel(), (r * np.sin(W)).ravel()], 1)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = i * nv + j, ((i + 1) % nu) * nv + j
+    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return V, F.astype(np.int64)
+
+
+def _m_orth_error(basis) -> float:
+    G = basis.evecs.T @ (basis.mass[:, None] * basis.evecs)
+    return float(np.abs(G - np.eye(basis.k)).max())
+
+
+def test_unit_sphere_spectrum_and_orthonormality(sphere10k):
+    shape = make_shape(*sphere10k, name="sphere10k")
+    b = eigenbasis(shape, 25, cache=False)
+    assert b.k == 25 and b.solver == "block_shift_invert" and b.laplacian == "cotan"
+    assert np.all(np.diff(b.evals) >= 0) and b.evals[0] == 0.0
+    expected = np.concatenate([np.full(2 * l + 1, l * (l + 1.0)) for l in range(5)])  # l <= 4: 25 values
+    assert np.all(np.abs(b.evals[1:] - expected[1:]) <= 0.02 * expected[1:])
+    assert abs(b.evals[0]) < 1e-8
+    assert _m_orth_error(b) < 1e-8
+    S, _ = laplacian(shape)
+    D = b.evecs.T @ (S @ b.evecs)  # S-diagonal with the eigenvalues on it
+    assert np.abs(D - np.diag(b.evals)).max() < 1e-8 * b.evals.max()
+
+
+def test_block_solver_matches_plain_eigsh():
+    V, F = bumpy_torus(60, 40)  # 2400 vertices: above the dense threshold
+    shape = make_shape(V, F)
+    S, M = laplacian(shape, "cotan")
+    k = 40
+    ref = np.sort(sla.eigsh(S, k, M=M, sigma=-0.01)[0])
+    b = eigenbasis(shape, k, cache=False, method="cotan")
+    assert b.solver == "block_shift_invert"
+    rel = np.abs(b.evals[1:] - ref[1:]) / ref[1:]
+    assert rel.max() < 1e-8
+    assert abs(b.evals[0] - max(ref[0], 0.0)) < 1e-10
+    assert _m_orth_error(b) < 1e-8
+    # the ARPACK and dense fallbacks solve the same problem
+    m = np.asarray(M.diagonal())
+    ev_a, X_a, _ = solvers.arpack_shift_invert(S, m, k, solvers.default_sigma(m))
+    ev_d, X_d, _ = solvers.dense(S, m, k)
+    assert np.abs(ev_a[1:] - ref[1:]).max() / ref[1:].min() < 1e-8
+    assert np.abs(ev_d[1:] - ref[1:]).max() / ref[1:].min() < 1e-8
+
+
+def test_eigenvalues_scale_as_inverse_area(sphere2k):
+    V, F = sphere2k
+    b1 = eigenbasis(make_shape(V, F), 10, cache=False)
+    b2 = eigenbasis(make_shape(3.0 * V, F), 10, cache=False)
+    np.testing.assert_allclose(b2.evals[1:] * 9.0, b1.evals[1:], rtol=1e-8)
+    np.testing.assert_allclose(b2.area, 9.0 * b1.area, rtol=1e-12)
+
+
+def test_disk_cache_hit_corrupt_and_keys(sphere2k, tmp_path, monkeypatch):
+    V, F = sphere2k
+    cache = DiskCache(tmp_path / "c")
+    calls = []
+    real = eigen_mod.solve_eigenpairs
+
+    def counting(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(eigen_mod, "solve_eigenpairs", counting)
+    b1 = eigenbasis(make_shape(V, F), 12, cache=cache)
+    assert not b1.cache_hit and len(calls) == 1
+    b2 = eigenbasis(make_shape(V, F), 12, cache=cache)  # a new Shape: no memo, disk hit
+    assert b2.cache_hit and len(calls) == 1
+    np.testing.assert_array_equal(b1.evecs, b2.evecs)
+    shape = make_shape(V, F)
+    assert eigenbasis(shape, 12, cache=cache) is eigenbasis(shape, 12, cache=cache)  # memo
+    assert eigenbasis(shape, 8, cache=cache).k == 8 and len(calls) == 1  # truncated from the memo
+    files = list((tmp_path / "c" / "eigenbasis").glob("*.npz"))
+    assert len(files) == 1
+    files[0].write_bytes(b"not a zip file at all")
+    b3 = eigenbasis(make_shape(V, F), 12, cache=cache)
+    assert not b3.cache_hit and len(calls) == 2
+    np.testing.assert_allclose(b3.evals, b1.evals, rtol=1e-10, atol=1e-12)
+    eigenbasis(make_shape(V, F), 13, cache=cache)  # another k: another key
+    eigenbasis(make_shape(V, F), 12, cache=cache, method="intrinsic_delaunay")  # another Laplacian
+    assert len(list((tmp_path / "c" / "eigenbasis").glob("*.npz"))) == 3 and len(calls) == 4
+    eigenbasis(make_shape(V, F), 12, cache=DiskCache(enabled=False))
+    assert len(calls) == 5
+
+
+def test_default_cache_dir_from_env(sphere2k, tmp_path, monkeypatch):
+    monkeypatch.setenv("NRP_CACHE_DIR", str(tmp_path / "env"))
+    V, F = sphere2k
+    eigenbasis(make_shape(V, F), 6)
+    assert len(list((tmp_path / "env" / "eigenbasis").glob("*.npz"))) == 1
+    assert eigenbasis(make_shape(V, F), 6).cache_hit
+
+
+def test_k_too_large_and_bad_k():
+    V, F = icosphere(1)  # 42 vertices
+    shape = make_shape(V, F)
+    b = eigenbasis(shape, 100, cache=False)
+    assert b.k == 42 and b.k_requested == 100 and b.solver == "dense"
+    assert _m_orth_error(b) < 1e-8
+    assert b.evals[0] == 0.0 and np.all(b.evals >= 0)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(NRPInputError, match="k must be"):
+            eigenbasis(shape, bad, cache=False)
+
+
+def test_tiny_mesh_single_triangle():
+    shape = make_shape(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
+    b = eigenbasis(shape, 5, cache=False)
+    assert b.k == 3 and b.evals[0] == 0.0 and _m_orth_error(b) < 1e-8
+
+
+def test_k_too_large_for_iterative_on_big_mesh():
+    V, F = bumpy_torus(100, 70)  # 7000 vertices: above the dense fallback limit
+    with pytest.raises(NRPInputError, match="eigenpairs"):
+        eigenbasis(make_shape(V, F), 3000, cache=False)
+
+
+def test_non_manifold_mesh_uses_tufted_laplacian(sphere2k):
+    V, F = sphere2k
+    e = F[0, :2]
+    V2 = np.vstack([V, [V[e].mean(0) * 1.3]])
+    F2 = np.vstack([F, [[e[0], e[1], len(V)]]])  # a fin: edge e now has three faces
+    shape = make_shape(V2, F2)
+    assert not shape.is_manifold
+    assert resolve_method(shape) == "tufted"
+    b = eigenbasis(shape, 10, cache=False)
+    assert b.laplacian == "tufted" and b.evals[0] == 0.0 and np.all(b.evals >= 0)
+    assert _m_orth_error(b) < 1e-8
+    assert 1.8 < b.evals[1] < 2.2  # still essentially the unit sphere
+
+
+def test_poor_triangulation_switches_to_intrinsic_delaunay():
+    # A sheared planar grid split along the long diagonals: most interior edges are
+    # non-Delaunay. For a planar mesh the intrinsic Delaunay triangulation is the
+    # Delaunay triangulation, i.e. the same grid split along the short diagonals.
+    nx, ny = 40, 40
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    V = np.stack([(i + 0.9 * j).ravel() / nx, (0.3 * j).ravel() / ny, np.zeros(nx * ny)], 1)
+    a, b = (i * ny + j)[:-1, :-1], ((i + 1) * ny + j)[:-1, :-1]
+    c, d = ((i + 1) * ny + j + 1)[:-1, :-1], (i * ny + j + 1)[:-1, :-1]
+    F_bad = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    F_good = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    shape = make_shape(V, F_bad)
+    S_cot, _, _ = stiffness_and_mass(shape, "cotan")
+    assert (sp.triu(S_cot, 1).data > 1e-9).sum() > 0.2 * shape.edges.shape[0]  # negative cotangent weights
+    assert resolve_method(shape) == "intrinsic_delaunay"
+    assert resolve_method(make_shape(V, F_good)) == "cotan"
+    S, m, _ = stiffness_and_mass(shape)
+    assert np.all(sp.triu(S, 1).data <= 1e-12)  # all weights non-negative: an M-matrix
+    np.testing.assert_allclose(m.sum(), shape.area, rtol=1e-10)
+    b = eigenbasis(shape, 8, cache=False)
+    good = eigenbasis(make_shape(V, F_good), 8, cache=False)
+    assert b.laplacian == "intrinsic_delaunay" and good.laplacian == "cotan"
+    np.testing.assert_allclose(b.evals[1:], good.evals[1:], rtol=1e-8)
+    bad = eigenbasis(shape, 8, cache=False, method="cotan")
+    assert np.abs(bad.evals[1:] / good.evals[1:] - 1).max() > 0.03  # what the fallback avoids
+
+
+def test_point_cloud_laplacian(sphere2k):
+    V, _ = sphere2k
+    shape = make_shape(V, None)
+    b = eigenbasis(shape, 4, cache=False)
+    assert b.laplacian == "point_cloud"
+    np.testing.assert_allclose(b.evals[1:4], 2.0, rtol=0.05)
+    with pytest.raises(NRPInputError, match="point cloud"):
+        laplacian(shape, "cotan")
+
+
+def test_two_components_two_zero_eigenvalues(sphere2k):
+    V, F = sphere2k
+    shape = make_shape(np.vstack([V, V + [3.0, 0, 0]]), np.vstack([F, F + len(V)]))
+    b = eigenbasis(shape, 6, cache=False)
+    assert np.all(b.evals[:2] < 1e-8) and b.evals[2] > 1.5
+
+
+def test_deterministic_signs(sphere2k):
+    V, F = bumpy_torus(50, 30)
+    b1 = eigenbasis(make_shape(V, F), 10, cache=False)
+    b2 = eigenbasis(make_shape(V, F), 10, cache=False)
+    np.testing.assert_allclose(b1.evecs, b2.evecs, atol=1e-8)
+    idx = np.argmax(np.abs(b1.evecs), axis=0)
+    assert np.all(b1.evecs[idx, np.arange(10)] > 0)
