@@ -133,7 +133,7 @@ class DaskExecutor:
         for tid, args in tasks.items():
             futures[self.client.submit(fn, *args, pure=False, key=f"nrp-batch-{tid}-{os.urandom(4).hex()}")] = tid
         try:
-            for fut in as_completed(list(futures)):
+            for fut in as_completed(list(futures), loop=self.client.loop):
                 tid = futures.pop(fut)
                 try:
                     res = dict(fut.result())
