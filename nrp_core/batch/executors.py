@@ -87,6 +87,10 @@ class LocalExecutor:
                         broken = True
                         running[fut] = tid  # handled below with the others in flight
                         continue
+                    except Exception as exc:  # e.g. a result that cannot be sent back
+                        res = {"status": "error", "load_s": 0.0, "match_s": 0.0, "worker": "",
+                               "message": f"the worker could not return this job's result ({type(exc).__name__}: "
+                                          f"{exc}). Fix: rerun with --workers 1 and report it."}
                     res = dict(res)
                     res["attempts"] = attempts[tid]
                     yield tid, res
