@@ -221,18 +221,22 @@ class _Snapshot:
     render_color_index: int
 
 
+def check_writable(obj: bpy.types.Object) -> None:
+    """Refuse (before any work) a mesh whose ``nrp_*`` names hold other types: they are the user's."""
+    me = obj.data
+    for name, (data_type, domain, *_rest) in NRP_ATTRIBUTES.items():
+        a = me.attributes.get(name)
+        if a is not None and (a.data_type, a.domain) != (data_type, domain):
+            raise NRPInputError(f"'{obj.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}, "
+                                f"but nrp writes {data_type}/{domain}. Fix: rename or remove it "
+                                "(Object Data properties > Attributes), or run NRP > Clear.")
+
+
 def snapshot(obj: bpy.types.Object) -> _Snapshot:
     """What :func:`write_results` may change on ``obj``, to put back on failure."""
+    check_writable(obj)
     me = obj.data
-    attrs = {}
-    for name in NRP_ATTRIBUTES:
-        a = me.attributes.get(name)
-        if a is not None and (a.data_type, a.domain) == NRP_ATTRIBUTES[name][:2]:
-            attrs[name] = read_attribute(me, name)
-        elif a is not None:
-            raise NRPInputError(f"'{obj.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}, "
-                                f"but nrp writes {'/'.join(NRP_ATTRIBUTES[name][:2])}. Fix: rename or remove it "
-                                "(Object Data properties > Attributes), or run NRP > Clear.")
+    attrs = {name: read_attribute(me, name) for name in NRP_ATTRIBUTES if me.attributes.get(name) is not None}
     props = {k: obj[k] for k in NRP_OBJECT_PROPS if k in obj.keys()}
     ca = me.color_attributes
     return _Snapshot(attrs, props, ca.active_color_name or None, ca.render_color_index)

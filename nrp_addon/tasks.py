@@ -97,7 +97,9 @@ def _read(context, objects, method: str) -> list[mesh_io.MeshArrays]:
                 f"'{ob.name}' has {n:,} vertices; {method.title()} accepts up to {limit:,} in Blender "
                 f"(above that a run takes many minutes). Fix: add a Decimate modifier (ratio about "
                 f"{max(limit / n * 0.9, 0.01):.2f}) and apply it to a copy, or run 'nrp {method}' from the command line.")
-        out.append(mesh_io.read_object(ob, dg))
+        arrays = mesh_io.read_object(ob, dg)
+        mesh_io.check_writable(ob)
+        out.append(arrays)
     return out
 
 
@@ -234,12 +236,13 @@ class MatchTask(_Task):
 
 # ---------------------------------------------------------------------- parts
 class FindPartsTask(_Task):
-    """The active mesh is the query part; each other selected mesh is searched for copies of it.
+    """The active mesh is the query part; the other selected meshes are searched for copies of it.
 
-    Calls ``nrp_core.parts.find_parts(query, target, k=K or None, progress=cb)``, which
-    returns ``maps`` int64 (K, n_query) (target vertex per query vertex, -1 none) and
-    ``scores`` (K,) best first, as an object or a dict (the ``nrp parts`` contract).
-    NOTE for the parts engineer: if your entry point differs, adapt ``_call`` only.
+    Calls ``nrp_core.parts.find_parts(query, [targets...], k=K or None, progress=cb)``
+    once, with all targets as one scene. Its result (:class:`nrp_core.parts.PartsResult`)
+    holds, best part first: ``maps`` (K, n_query) target vertex per query vertex (-1
+    none, in the original numbering of target ``target_index[k]``), ``target_index``
+    (K,), ``confidence`` (K, n_query) in [0, 1], ``scores`` (K,), ``sizes`` (K,).
     """
 
     label = "Find Parts"
@@ -254,56 +257,58 @@ class FindPartsTask(_Task):
         self.cache_dir = cache_dir
         self.notes = [n for a in arrays for n in a.notes]
 
-    def _call(self, query, target, progress):
-        from nrp_core import parts
-
-        res = _call_core(parts.find_parts, query, target, k=(self.k or None), progress=progress, cache_dir=self.cache_dir)
-        get = (lambda key: res[key]) if isinstance(res, dict) else (lambda key: getattr(res, key))
-        return np.atleast_2d(np.asarray(get("maps"), dtype=np.int64)), np.asarray(get("scores"), dtype=np.float64)
-
     def compute(self, progress: ProgressFn) -> dict[str, Any]:
         from nrp_core.mesh import make_shape
+        from nrp_core.parts import find_parts
 
         t0 = time.perf_counter()
         q = make_shape(self.query.vertices, self.query.triangles, name=self.query.name)
-        found = {}
-        for i, tgt in enumerate(self.targets):
-            cb = _sub_progress(progress, i, len(self.targets), f"{q.name} in {tgt.name}")
-            found[tgt.name] = self._call(q, make_shape(tgt.vertices, tgt.triangles, name=tgt.name), cb)
+        scene = [make_shape(t.vertices, t.triangles, name=t.name) for t in self.targets]
+        res = _call_core(find_parts, q, scene if len(scene) > 1 else scene[0], k=(self.k or None),
+                         progress=progress, cache_dir=self.cache_dir)
+        get = (lambda key: res[key]) if isinstance(res, dict) else (lambda key: getattr(res, key))
+        maps = np.atleast_2d(np.asarray(get("maps"), dtype=np.int64)).reshape(-1, self.query.n_vertices)
+        K = maps.shape[0]
+        tidx = np.asarray(get("target_index"), dtype=np.int64).reshape(-1) if _has(res, "target_index") else np.zeros(K, np.int64)
+        conf = (np.asarray(get("confidence"), dtype=np.float32).reshape(K, -1) if _has(res, "confidence")
+                else (maps >= 0).astype(np.float32))
         progress(1.0, "done")
-        return {"found": found, "seconds": time.perf_counter() - t0}
+        return {"maps": maps, "target_index": tidx, "confidence": conf,
+                "scores": np.asarray(get("scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         qc = colors.coordinate_colors(self.query.vertices)
+        maps, tidx, pconf = result["maps"], result["target_index"], result["confidence"]
         per_object: dict[str, dict[str, Any]] = {}
-        n_parts = 0
-        best_query = None
-        for tgt in self.targets:
-            maps, scores = result["found"][tgt.name]
+        for ti, tgt in enumerate(self.targets):
             n = tgt.n_vertices
             match = np.full(n, -1, np.int64)
             part = np.full(n, -1, np.int64)
             conf = np.zeros(n, np.float32)
             col = np.tile(colors.UNMATCHED, (n, 1))
-            # Later (worse) parts first so the best part wins where parts overlap.
-            for k in range(maps.shape[0] - 1, -1, -1):
+            # Worse parts first, so the better part wins where two claim a vertex.
+            for k in np.flatnonzero(tidx == ti)[::-1]:
                 ok = np.flatnonzero(maps[k] >= 0)
                 tv = maps[k][ok]
-                match[tv], part[tv] = ok, k
-                conf[tv] = float(np.clip(scores[k], 0, 1)) if scores.size > k else 1.0
-                col[tv] = qc[ok]
-            n_parts += maps.shape[0]
+                match[tv], part[tv], conf[tv], col[tv] = ok, k, pconf[k][ok], qc[ok]
             per_object[tgt.name] = dict(color=col, match=match, confidence=conf, part=part, partner=self.query.name)
-            if best_query is None and maps.shape[0]:
-                best_query = (tgt.name, maps[0])
-        qm = best_query[1] if best_query else np.full(self.query.n_vertices, -1, np.int64)
+        if maps.shape[0]:
+            qm, qconf = maps[0], pconf[0]
+            partner = self.targets[int(tidx[0])].name
+        else:
+            qm, qconf, partner = np.full(self.query.n_vertices, -1, np.int64), np.zeros(self.query.n_vertices, np.float32), ""
         per_object[self.query.name] = dict(color=np.where((qm >= 0)[:, None], qc, colors.UNMATCHED), match=qm,
-                                           confidence=(qm >= 0).astype(np.float32), part=np.where(qm >= 0, 0, -1),
-                                           partner=best_query[0] if best_query else "")
+                                           confidence=np.where(qm >= 0, qconf, 0), part=np.where(qm >= 0, 0, -1),
+                                           partner=partner)
         self._write_all(context, per_object)
-        return {"seconds": result["seconds"], "matched_fraction": float((qm >= 0).mean()),
-                "mean_confidence": float((qm >= 0).mean()), "objects": len(per_object),
-                "message": f"found {n_parts} part(s) like '{self.query.name}'"}
+        ok = qm >= 0
+        return {"seconds": result["seconds"], "matched_fraction": float(ok.mean()),
+                "mean_confidence": float(qconf[ok].mean()) if ok.any() else 0.0, "objects": len(per_object),
+                "message": f"found {maps.shape[0]} part(s) like '{self.query.name}'"}
+
+
+def _has(res, key: str) -> bool:
+    return (key in res) if isinstance(res, dict) else hasattr(res, key)
 
 
 # --------------------------------------------------------------------- puzzle

@@ -99,14 +99,16 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     prefs = bpy.context.preferences
     prefs.extensions.repos.new(name="nrp_test", module="nrp_test", custom_directory=repo_dir)
     # Prefer the wheels the zip bundles over this venv's packages, as inside Blender
-    # (where they are the only copies); the folder appears during the install.
-    # Registering imports no scipy/igl/trimesh (they load on first use), so putting the
-    # folder first after the install makes the first use load the bundled copies.
-    bpy.ops.extensions.package_install_files(filepath=zip_path, repo="nrp_test", enable_on_install=True)
+    # (where they are the only copies): their folder goes first on sys.path before the
+    # install fills it (it must exist, or Python caches it as "no importer").
     site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    info["preloaded"] = sorted(m for m in ("scipy", "igl", "trimesh") if m in sys.modules)
+    site.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(site))
+    for extra in ("numba", "potpourri3d", "robust_laplacian", "torch"):  # not in Blender, not bundled
+        sys.modules[extra] = None
     importlib.invalidate_caches()
+    info["preloaded"] = sorted(m for m in ("scipy", "igl", "trimesh", "nrp_core") if m in sys.modules)
+    bpy.ops.extensions.package_install_files(filepath=zip_path, repo="nrp_test", enable_on_install=True)
     module = "bl_ext.nrp_test.nrp"
     info["check"] = list(addon_utils.check(module))
     import igl
@@ -159,9 +161,13 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     info["ops"]["show_colors"] = sorted(bpy.ops.nrp.show_colors())
     info["ops"]["color_material"] = sorted(bpy.ops.nrp.color_material())
     select([bpy.data.objects["Source"], ref], ref)
-    if hasattr(bpy.ops.nrp, "find_parts") and "find_parts" in info["registered"]:
+    if "find_parts" in info["registered"]:
+        import time
+
+        t0 = time.perf_counter()
         try:
             info["ops"]["find_parts"] = sorted(bpy.ops.nrp.find_parts(k=1))
+            info["find_parts_seconds"] = time.perf_counter() - t0
         except RuntimeError as exc:
             info["ops"]["find_parts"] = [f"report: {exc}"]
     if "solve_puzzle" in info["registered"]:

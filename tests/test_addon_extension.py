@@ -114,6 +114,13 @@ V = np.asarray(m.vertices); F = np.asarray(m.faces)
 r = match_shapes(make_shape(V * [1.3, 1, 0.8], F), make_shape(V, F), mode="auto")
 assert r.target.shape == (len(V),)
 import importlib
+try:
+    from nrp_core.parts import find_parts
+except ModuleNotFoundError as e:
+    if not e.name.startswith("nrp_core"):
+        raise
+else:
+    find_parts(make_shape(V, F), make_shape(V * [1.3, 1, 0.8], F), k=1)
 for mod in ("nrp_core.parts", "nrp_core.puzzle", "nrp_core.transfer"):
     try:
         importlib.import_module(mod)

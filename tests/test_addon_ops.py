@@ -8,6 +8,8 @@ byte-identical. The installed-zip path is tested in test_addon_extension.py.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -450,14 +452,36 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
     n = len(V)
     maps = np.stack([np.arange(n), np.arange(n) + n])  # part 0 = first copy, part 1 = second
     maps[1, :5] = np.arange(5)  # part 1 also claims 5 vertices of part 0: the better part keeps them
-    task.apply(bpy.context, {"found": {"Target": (maps, np.array([0.9, 0.6]))}, "seconds": 0.1})
+    conf = np.stack([np.full(n, 0.9, np.float32), np.full(n, 0.6, np.float32)])
+    task.apply(bpy.context, {"maps": maps, "target_index": np.zeros(2, np.int64), "confidence": conf,
+                             "scores": np.array([40.0, 30.0]), "seconds": 0.1})
     part, match = _attr(t, "nrp_part"), _attr(t, "nrp_match")
     assert np.all(part[:n] == 0) and np.all(part[n + 5:] == 1) and np.all(part[n:n + 5] == -1)
     assert np.array_equal(match[:n], np.arange(n))
-    assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9)
+    assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9) and np.allclose(_attr(t, "nrp_confidence")[n + 5:], 0.6)
     assert np.array_equal(_attr(q, "nrp_match"), np.arange(n)) and q["nrp_partner"] == "Target"
     qc, tc = _attr(q, "nrp_color"), _attr(t, "nrp_color")
     assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5:], qc[5:])
+
+
+@pytest.mark.skipif("not __import__('nrp_addon.tasks', fromlist=['x']).core_available('parts', 'find_parts')")
+def test_find_parts_operator_on_the_real_core(scene):
+    """Copies of a leg in the sample creature (nrp_core.parts is the real method)."""
+    from nrp_core.mesh import load_shape
+
+    d = Path(__file__).resolve().parents[1] / "sample_scenes" / "data" / "creature"
+    if not (d / "Creature_leg_query.ply").is_file():
+        pytest.skip("sample scenes not generated")
+    leg, body = load_shape(d / "Creature_leg_query.ply"), load_shape(d / "Creature_pose0.ply")
+    add_mesh("Body", body.vertices, body.faces)
+    add_mesh("Leg", leg.vertices, leg.faces, active=True)
+    assert bpy.ops.nrp.find_parts(k=2) == {"FINISHED"}
+    b = bpy.data.objects["Body"]
+    part = _attr(b, "nrp_part")
+    assert set(np.unique(part)) <= {-1, 0, 1} and (part >= 0).any()
+    m = _attr(b, "nrp_match")
+    assert np.array_equal(part >= 0, m >= 0) and m.max() < len(leg.vertices)
+    assert bpy.data.objects["Leg"]["nrp_partner"] == "Body"
 
 
 def test_puzzle_results_become_attributes(scene):
