@@ -159,6 +159,9 @@ class _Task:
             ob = context.scene.objects.get(name) or None
             if ob is None or ob.type != "MESH":
                 raise NRPInputError(f"'{name}' was deleted or renamed while NRP was running; nothing was written. Fix: run it again.")
+            if ob.mode == "EDIT":
+                raise NRPInputError(f"'{name}' was switched to Edit Mode while NRP was running; nothing was written. "
+                                    "Fix: press Tab to return to Object Mode and run it again.")
             if len(ob.data.vertices) != len(res["match"]):
                 raise NRPInputError(f"'{name}' was edited while NRP was running ({len(ob.data.vertices)} vertices now, "
                                     f"{len(res['match'])} before); nothing was written. Fix: run it again.")

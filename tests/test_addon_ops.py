@@ -413,6 +413,16 @@ def test_object_deleted_during_run_writes_nothing(scene):
     with pytest.raises(NRPInputError, match="'Reference' was deleted or renamed while NRP was running"):
         task.apply(bpy.context, result)
     assert scene_fingerprint() == before
+    # the source switched to Edit Mode meanwhile: refused too, nothing written
+    ref2 = add_mesh("Reference", Vr, F, active=True)
+    select([bpy.data.objects["Source"]], bpy.data.objects["Source"])
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        with pytest.raises(NRPInputError, match="'Source' was switched to Edit Mode while NRP was running"):
+            task.apply(bpy.context, result)
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+    assert "nrp_match" not in bpy.data.objects["Source"].data.attributes and "nrp_match" not in ref2.data.attributes
 
 
 def test_cache_dir_reaches_the_core_explicitly_or_through_the_environment(tmp_path, monkeypatch):
