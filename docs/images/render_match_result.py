@@ -1,10 +1,11 @@
 """Render docs/images/match_result.png: the sample creature matched by the add-on.
 
-    /work/venv/bin/python docs/images/render_match_result.py [OUT.png]
+    /work/venv/bin/python docs/images/render_match_result.py [OUT.png] [--partial]
 
-Opens sample_scenes/data/blend/creature.blend, lines up the reference pose, another
-pose and a partial cut of it, matches both onto the reference with bpy.ops.nrp.match,
-and renders them with Cycles on the CPU (nrp_color through the NRP material).
+Opens sample_scenes/data/blend/creature.blend, lines up another pose (left) and the
+reference pose (right), matches the first onto the reference with bpy.ops.nrp.match
+(mode full), and renders them with Cycles on the CPU (nrp_color through the NRP
+material). ``--partial`` adds the partial cut of the pose, matched in partial mode.
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ import bpy  # noqa: E402
 
 from nrp_addon import headless  # noqa: E402
 
-out = Path(sys.argv[1]) if len(sys.argv) > 1 else REPO / "docs" / "images" / "match_result.png"
+args = [a for a in sys.argv[1:] if not a.startswith("--")]
+with_partial = "--partial" in sys.argv
+out = Path(args[0]) if args else REPO / "docs" / "images" / "match_result.png"
 bpy.ops.wm.open_mainfile(filepath=str(REPO / "sample_scenes" / "data" / "blend" / "creature.blend"))
 headless.ensure_registered()
-names = ["Creature_pose1", "Creature_pose0", "Creature_pose1_partial_cut"]  # left to right
+names = ["Creature_pose1", "Creature_pose0"] + (["Creature_pose1_partial_cut"] if with_partial else [])  # left to right
 x = 0.0
 for n in names:
     ob = bpy.data.objects[n]
@@ -43,11 +46,8 @@ def match(source: str, mode: str) -> None:
 
 
 match("Creature_pose1", "full")
-try:
+if with_partial:
     match("Creature_pose1_partial_cut", "partial")
-except RuntimeError as exc:  # the partial matcher may not be there yet
-    print(f"partial match skipped: {exc}")
-    bpy.data.objects["Creature_pose1_partial_cut"].hide_render = True
 
 
 def face_like_reference(name: str) -> None:
@@ -79,5 +79,5 @@ for n in names:
     if n != ref.name and "nrp_match" in bpy.data.objects[n].data.attributes:
         face_like_reference(n)
 bpy.context.view_layer.update()
-headless.render_png(out, width=720, height=300, samples=24)
+headless.render_png(out, width=640, height=280, samples=24)
 print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} KB)")
