@@ -31,6 +31,8 @@ COMMAND_MODULES = [
     "nrp_core.commands.demo",
     "nrp_core.commands.parts",
     "nrp_core.commands.batch",
+    "nrp_core.commands.match",
+    "nrp_core.commands.evaluate",
 ]
 
 

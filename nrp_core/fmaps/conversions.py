@@ -11,7 +11,24 @@ mass-orthonormal eigenbases; ``mass1 (n1,)`` the lumped source mass.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+
+def nearest_rows(query: np.ndarray, data: np.ndarray, block: int = 2048) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Euclidean nearest row of ``data (N, d)`` for every row of ``query (Q, d)``.
+
+    Brute force with BLAS (``|q|^2 - 2 q.x + |x|^2``) in blocks: faster than a kd-tree for the
+    d = 30..200 spectral embeddings used here. Returns ``(index (Q,) int64, distance (Q,) float64)``.
+    """
+    dn = np.einsum("ij,ij->i", data, data)
+    idx = np.empty(query.shape[0], dtype=np.int64)
+    dist = np.empty(query.shape[0], dtype=np.float64)
+    for b0 in range(0, query.shape[0], block):
+        q = query[b0:b0 + block]
+        d2 = dn[None, :] - 2.0 * (q @ data.T)
+        j = np.argmin(d2, axis=1)
+        idx[b0:b0 + block] = j
+        dist[b0:b0 + block] = np.sqrt(np.maximum(d2[np.arange(q.shape[0]), j] + np.einsum("ij,ij->i", q, q), 0.0))
+    return idx, dist
 
 
 def p2p_to_fm(T: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarray | None = None) -> np.ndarray:
@@ -26,16 +43,16 @@ def p2p_to_fm(T: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarr
     return np.linalg.lstsq(phi1, target_vals, rcond=None)[0]
 
 
-def fm_to_p2p(C: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *, return_dist: bool = False, tree: cKDTree | None = None):
+def fm_to_p2p(C: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *, return_dist: bool = False, adjoint: bool = True):
     """Pointwise map ``(n1,) int64`` from a functional map ``C (k1, k2)``.
 
-    Each source vertex ``i`` goes to the target vertex whose spectral embedding
-    ``Phi2[j, :k2]`` is nearest to ``Phi1[i, :k1] @ C`` (kd-tree nearest neighbour).
+    ``adjoint=True`` (default, as ZoomOut/pyFM): source vertex ``i`` goes to the target vertex
+    ``j`` minimising ``||Phi1[i, :k1] - Phi2[j, :k2] C^T||``; ``adjoint=False``: minimising
+    ``||Phi1[i] C - Phi2[j]||``. Equal for orthogonal ``C``.
     """
     k1, k2 = C.shape
-    query = phi1[:, :k1] @ C
-    if tree is None:
-        tree = cKDTree(phi2[:, :k2])
-    dist, idx = tree.query(query, k=1, workers=-1)
-    idx = idx.astype(np.int64)
+    if adjoint:
+        idx, dist = nearest_rows(phi1[:, :k1], phi2[:, :k2] @ C.T)
+    else:
+        idx, dist = nearest_rows(phi1[:, :k1] @ C, phi2[:, :k2])
     return (idx, dist) if return_dist else idx

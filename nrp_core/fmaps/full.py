@@ -78,24 +78,30 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
 
 
-def chirality_score(T: np.ndarray, src_vertices: np.ndarray, src_faces: np.ndarray, tgt_vertices: np.ndarray,
-                    tgt_normals: np.ndarray, src_normals: np.ndarray) -> float:
-    """Mean orientation agreement in [-1, 1] of source faces mapped by ``T`` (n1,) onto the target.
+def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", faces1: np.ndarray,
+                    normals2: np.ndarray, k: int = 20) -> float:
+    """Orientation agreement in [-1, 1] of the pointwise map ``T (n1,)``: +1 keeps, -1 mirrors.
 
-    +1: every mapped triangle keeps its orientation (relative to outward normals); -1: mirror.
+    The target coordinates are pulled back through the band-limited map (``k`` basis
+    functions), which gives a smooth image of the source; each source triangle's normal in
+    that image is compared with the target's outward normals at the matched vertices.
+    Left/right flips are orientation-reversing, so they score near -1. Area weighted.
     """
-    f = src_faces
-    a, b, c = T[f[:, 0]], T[f[:, 1]], T[f[:, 2]]
-    ok = (a != b) & (b != c) & (a != c)
-    if not ok.any():
-        return 0.0
-    a, b, c = a[ok], b[ok], c[ok]
-    # source face orientation relative to the source's outward normals
-    s0, s1, s2 = (src_vertices[f[ok, i]] for i in range(3))
-    s_sign = np.sign(np.einsum("ij,ij->i", np.cross(s1 - s0, s2 - s0), src_normals[f[ok]].sum(1)))
-    y = tgt_vertices
-    t_sign = np.sign(np.einsum("ij,ij->i", np.cross(y[b] - y[a], y[c] - y[a]), tgt_normals[a] + tgt_normals[b] + tgt_normals[c]))
-    return float(np.mean(s_sign * t_sign))
+    from nrp_core.fmaps.conversions import p2p_to_fm
+
+    k = min(k, sp1.evecs.shape[1], sp2.evecs.shape[1])
+    C = p2p_to_fm(T, sp1.evecs[:, :k], sp2.evecs[:, :k], sp1.mass)
+    coords = sp2.evecs[:, :k].T @ (sp2.mass[:, None] * sp2.vertices)  # (k, 3)
+    F = sp1.evecs[:, :k] @ (C @ coords)  # (n1, 3) smooth image
+    f = faces1
+    cr = np.cross(F[f[:, 1]] - F[f[:, 0]], F[f[:, 2]] - F[f[:, 0]])
+    nn = normals2[T[f]].sum(axis=1)
+    # source faces are oriented outward (vertex_normals convention) when sp1 is
+    v1n = vertex_normals(sp1.vertices, f)
+    s1 = np.sign(np.sum(np.einsum("ij,ij->i", np.cross(sp1.vertices[f[:, 1]] - sp1.vertices[f[:, 0]],
+                                                      sp1.vertices[f[:, 2]] - sp1.vertices[f[:, 0]]), v1n[f].sum(1))))
+    den = np.sum(np.linalg.norm(cr, axis=1) * np.linalg.norm(nn, axis=1))
+    return float(s1 * np.sum(np.einsum("ij,ij->i", cr, nn)) / max(den, 1e-300))
 
 
 @dataclass
@@ -109,9 +115,9 @@ class FullResult:
     meta: dict = field(default_factory=dict)
 
 
-def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 2000,
-               w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float = 1e-1, n_orient: int = 10,
-               zoomout_step: int = 2, progress=None, try_flip: bool = True) -> FullResult:
+def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
+               w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
+               zoomout_step: int = 1, progress=None, try_flip: bool = True) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -137,31 +143,41 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     f2 = P2 @ B[:, sel]
     O1 = orientation_operator(sp1.vertices, source.faces, P1, sp1.mass, f1)
     O2 = orientation_operator(sp2.vertices, target.faces, P2, sp2.mass, f2)
-    orient = list(zip(O1, O2))
+    orient = []
+    for o1, o2 in zip(O1, O2):  # scale-free: each operator pair normalised to unit mean Frobenius norm
+        sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
+        orient.append((o1 / sc, o2 / sc))
     timings["descriptors"] = time.perf_counter() - t
-    stage(0.45, "functional map")
+    stage(0.45, "functional maps (candidates)")
     t = time.perf_counter()
     signs = [1.0, -1.0] if try_flip else [1.0]
-    C0s = [solve_fm(A, B, sp1.evals[:ki], sp2.evals[:ki], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                    w_orient=w_orient, orient_sign=s) for s in signs]
+    worients = tuple(w_orient) if isinstance(w_orient, (tuple, list)) else (w_orient,)
+    C0s = [(wo, sg, solve_fm(A, B, sp1.evals[:ki], sp2.evals[:ki], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                            w_orient=wo, orient_sign=sg)) for wo in worients for sg in signs]
     timings["fm_solve"] = time.perf_counter() - t
-    stage(0.6, "ZoomOut refinement")
+    stage(0.55, "ZoomOut: scoring candidates")
     t = time.perf_counter()
     s1 = farthest_point_samples(sp1.vertices, n_samples)
     s2 = farthest_point_samples(sp2.vertices, n_samples)
-    n1 = vertex_normals(sp1.vertices, source.faces)
     n2 = vertex_normals(sp2.vertices, target.faces)
+    k_mid = min(k_coarse, k_final)
     cands = []
-    for C0 in C0s:
-        C, T = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=zoomout_step, samples1=s1, samples2=s2)
-        score = chirality_score(T, sp1.vertices, source.faces, sp2.vertices, n2, n1)
-        cands.append((score, C, T))
+    for wo, sg, C0 in C0s:
+        Cm = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=s1, samples2=s2,
+                     return_p2p=False)
+        Tm, dm = fm_to_p2p(Cm, sp1.evecs[s1], sp2.evecs[s2], return_dist=True)
+        chir = chirality_score(fm_to_p2p(Cm, sp1.evecs, sp2.evecs), sp1, sp2, source.faces, n2)
+        cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm))})
+    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
+    best = min(ok, key=lambda c: c["residual"])
+    stage(0.75, "ZoomOut refinement")
+    C, _ = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=zoomout_step, samples1=s1, samples2=s2)
     timings["zoomout"] = time.perf_counter() - t
-    best = max(range(len(cands)), key=lambda i: cands[i][0])
-    score, C, T = cands[best]
     T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True)
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-test+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
             "n_samples": n_samples, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
-            "chirality": [c[0] for c in cands], "chose_flipped_solve": bool(best == 1), "timings": timings}
+            "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands],
+            "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
+            "timings": timings}
     return FullResult(T, C, dist, meta)

@@ -9,8 +9,6 @@ resolution. Conventions as in :mod:`nrp_core.fmaps.conversions`.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
 
 
@@ -38,17 +36,21 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
     """
     kmax = min(phi1.shape[1], phi2.shape[1]) if k_final is None else min(k_final, phi1.shape[1], phi2.shape[1])
     C = C0
-    k1 = C0.shape[0]
     sub = samples1 is not None
     p1 = phi1[samples1] if sub else phi1
     p2 = phi2[samples2] if sub else phi2
-    k = k1
+    if sub:  # least squares on samples for every leading-k block from one QR: P1[:, :k] = Q[:, :k] R[:k, :k]
+        Q, R = np.linalg.qr(p1[:, :kmax])
+    k = C0.shape[0]
     while True:
         T = fm_to_p2p(C, p1, p2)
         if k >= kmax:
             break
         k = min(k + step, kmax)
-        C = p2p_to_fm(T, p1[:, :k], p2[:, :k], None if sub else mass1)
+        if sub:
+            C = np.linalg.solve(R[:k, :k], Q[:, :k].T @ p2[T, :k])
+        else:
+            C = p2p_to_fm(T, p1[:, :k], p2[:, :k], mass1)
     if not return_p2p:
         return C
     T_full = fm_to_p2p(C, phi1, phi2) if sub else T

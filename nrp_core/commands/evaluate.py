@@ -1,0 +1,83 @@
+"""``nrp evaluate MAP GT TARGET [--source MESH] [--sym GT_SYM] [-o OUT.json] [--plot PNG]``.
+
+GT: a map file (``.npz`` from :meth:`nrp_core.maps.Map.save`) or a dataset file: ``.map`` /
+partial_smal ``.vts`` / ``lion2cat`` (0-based, -1 none) or a BCICP ``.vts`` pair given as
+``A.vts:B.vts`` (1-based template rows). ``--sym`` takes a symmetric ground truth in the
+same forms (BCICP: ``A.vts:B.sym.vts``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+
+NAME = "evaluate"
+HELP = "accuracy of a map against ground truth: geodesic error, Princeton curve, overlap IoU"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("map", metavar="MAP", help="map file written by 'nrp match'")
+    parser.add_argument("gt", metavar="GT", help="ground truth: map .npz, .map, .vts (0-based), or A.vts:B.vts (BCICP)")
+    parser.add_argument("target", metavar="TARGET", help="the target mesh of the map")
+    parser.add_argument("--sym", metavar="GT_SYM", default=None, help="symmetric ground truth (BCICP: A.vts:B.sym.vts)")
+    parser.add_argument("--normalize", choices=["sqrt_area", "diameter"], default="sqrt_area")
+    parser.add_argument("-o", "--output", metavar="OUT.json", default=None, help="write the metrics JSON here")
+    parser.add_argument("--plot", metavar="PNG", default=None, help="plot the Princeton curve (needs matplotlib)")
+
+
+def read_ground_truth(spec: str, n_source: int) -> np.ndarray:
+    """Ground truth ``(n_source,) int64`` from any supported form (see module docstring)."""
+    from nrp_core import datasets
+    from nrp_core.maps import Map
+
+    if ":" in spec and not Path(spec).exists():
+        a, b = spec.split(":", 1)
+        return datasets.bcicp_ground_truth(a, b, n_source)
+    if spec.endswith(".npz"):
+        return Map.load(spec).target
+    try:
+        return datasets.read_map_0based(spec)
+    except NRPInputError:
+        raise
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.maps import Map
+    from nrp_core.mesh import load_shape
+
+    m = Map.load(args.map)
+    tgt = load_shape(args.target)
+    gt = read_ground_truth(args.gt, m.n_source)
+    if gt.shape[0] != m.n_source:
+        raise NRPInputError(f"the ground truth has {gt.shape[0]} entries but the map {m.n_source}. "
+                            "Fix: pass the ground truth of the map's source mesh (BCICP: SOURCE.vts:TARGET.vts).")
+    sym = read_ground_truth(args.sym, m.n_source) if args.sym else None
+    region = m.extras.get("target_region") if m.extras else None
+    ctx.progress("geodesic distances on the target")
+    res = evaluate_map(m.target, gt, tgt, gt_sym=sym, normalize=args.normalize, pred_target_region=region)
+    res["x100"] = {"mean_error": 100 * res["mean_error"]}
+    if "mean_error_symmetric" in res:
+        res["x100"]["mean_error_symmetric"] = 100 * res["mean_error_symmetric"]
+    if args.plot:
+        from nrp_core.evaluate.plot import plot_princeton
+
+        plot_princeton({Path(args.map).stem: res}, args.plot)
+    text = json.dumps(res)
+    if args.output:
+        from nrp_core.fileio import atomic_path
+
+        with atomic_path(args.output, suffix=".json") as tmp:
+            Path(tmp).write_text(text)
+    if not ctx.json_output:
+        if args.output:
+            print(f"mean error x100 {100 * res['mean_error']:.2f}, Princeton AUC {res['princeton_auc']:.3f} -> {args.output}")
+        else:
+            print(text)
+    sys.stdout.flush()
+    return {"mean_error": res["mean_error"], "princeton_auc": res["princeton_auc"], "output": args.output}

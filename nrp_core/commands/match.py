@@ -1,0 +1,38 @@
+"""``nrp match SOURCE TARGET -o OUT.npz [--mode full|partial|partial2partial|auto]``."""
+
+from __future__ import annotations
+
+from nrp_core.errors import NRPInputError
+
+NAME = "match"
+HELP = "dense correspondence SOURCE -> TARGET, written as a map file"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("source", metavar="SOURCE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
+    parser.add_argument("target", metavar="TARGET", help="mesh file")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="map file to write")
+    parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
+                        help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
+                             "auto (default): decided from the shapes")
+    parser.add_argument("--k", type=int, default=None, metavar="K", help="final spectral basis size (default per mode)")
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    if not str(args.output).endswith(".npz"):
+        raise NRPInputError(f"output '{args.output}' must end in .npz. Fix: e.g. -o map.npz")
+    src = load_shape(args.source)
+    tgt = load_shape(args.target)
+    opts = {}
+    if args.k is not None:
+        opts["k_final" if args.mode in ("full",) else "k_whole"] = args.k
+    m = match_shapes(src, tgt, args.mode, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **opts)
+    m.save(args.output)
+    if not ctx.json_output:
+        print(f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
+              f"mean confidence {m.mean_confidence:.2f}, {m.meta['time_total_s']:.1f} s")
+    return {"output": str(args.output), "mode": m.meta["mode"], "matched_fraction": m.matched_fraction,
+            "mean_confidence": m.mean_confidence, "time_s": m.meta["time_total_s"]}

@@ -1,0 +1,177 @@
+"""Partial functional maps: a part (SOURCE) into a whole (TARGET), after Rodola et al. (PFM).
+
+Both shapes are scaled by the WHOLE's sqrt(area), so their spectra are comparable:
+removing part of a surface raises its eigenvalues, and the part's first ``r`` eigenfunctions,
+``r = #{lambda_part_i < lambda_whole_k}`` (:func:`estimate_rank`, about ``k * area ratio``),
+correspond to the whole's first ``k``: the functional map ``C (k_part, k_whole)`` is
+"slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r`` (:func:`slanted_weight`).
+
+:func:`match_partial` alternates (field-notes 4.3 / 4.7, simplified):
+1. C-step: descriptor preservation on the current region ``v`` of the whole, plus the
+   slanted-diagonal penalty ``||C o W||^2`` (exact quadratic solve);
+2. pointwise step: rectangular ZoomOut on farthest-point samples (``k_part`` grows with
+   ``k_whole * r / k``), adjoint nearest neighbours;
+3. region step: ``v`` = the image of the part on the whole, closed by diffusion and
+   thresholded so that its area matches the part's (area term), which also smooths its
+   boundary (boundary-length regulariser).
+Part vertices whose spectral residual is far above the typical one get -1.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.conversions import fm_to_p2p, nearest_rows
+from nrp_core.fmaps.energies import solve_fm
+from nrp_core.fmaps.full import SpectralShape, spectral
+from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass
+class PartialResult:
+    """``T (n_part,) int64`` whole vertex or -1; ``confidence (n_part,)``; ``target_region (n_whole,) bool``."""
+
+    T: np.ndarray
+    confidence: np.ndarray
+    target_region: np.ndarray
+    C: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+
+def estimate_rank(evals_part: np.ndarray, evals_whole: np.ndarray) -> int:
+    """Number of part eigenvalues below the largest whole eigenvalue (both on the same scale)."""
+    return max(int(np.sum(evals_part < evals_whole.max())), 1)
+
+
+def slanted_weight(k_part: int, k_whole: int, rank: int, width: float = 0.03) -> np.ndarray:
+    """``(k_part, k_whole)`` penalty, 0 on the slanted diagonal ``j = i * k_whole / rank`` and
+    growing with the distance to it (PFM's W; ``width`` is the damping of ``calcW.m``)."""
+    i = np.arange(k_part)[:, None]
+    j = np.arange(k_whole)[None, :]
+    slope = k_whole / max(rank, 1)
+    d = np.abs(j - slope * i) / np.sqrt(1 + slope**2)
+    return 1.0 - np.exp(-width * d**2)
+
+
+def _rescaled(shape: Shape, k: int, scale_area: float) -> SpectralShape:
+    """Spectral data with vertices/evals/mass expressed in units of ``sqrt(scale_area)``."""
+    sp1 = spectral(shape, k)  # unit-area of its own; convert to the common scale
+    ratio = shape.area / scale_area
+    return SpectralShape(shape, sp1.evals / ratio, sp1.evecs / np.sqrt(ratio), sp1.mass * ratio,
+                         sp1.vertices * np.sqrt(ratio))
+
+
+def _smoother(whole: Shape, sw: SpectralShape, t: float) -> sla.SuperLU:
+    from nrp_core.spectral import laplacian
+
+    S, M = laplacian(whole)
+    Mn = sp.diags(sw.mass)
+    return sla.splu(sp.csc_matrix(Mn + t * S)), Mn
+
+
+def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_whole: int = 30, n_samples: int = 1500,
+                  n_outer: int = 2, w_descr: float = 1.0, w_slant: float = 1.0, progress=None,
+                  reject_factor: float = 4.0, check_area: bool = True) -> PartialResult:
+    """Map a part (``source``) into a whole (``target``); see the module docstring."""
+    if check_area and source.area > 1.15 * target.area:
+        raise NRPInputError(
+            f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
+            "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto).")
+    t0 = time.perf_counter()
+
+    def stage(f, m):
+        if progress is not None:
+            progress(f, m)
+
+    stage(0.05, "eigenbases")
+    A_whole = target.area
+    sw = _rescaled(target, k_whole, A_whole)
+    area_ratio = source.area / A_whole
+    k_part_max = int(min(max(k_whole, 10), source.n_vertices - 2))
+    sn = _rescaled(source, k_part_max, A_whole)
+    r = min(estimate_rank(sn.evals, sw.evals), sn.evals.shape[0])
+    stage(0.3, "descriptors")
+    from nrp_core.fmaps._wks_standin import wks
+
+    lo = float(np.log(max(sw.evals[1], 1e-8)))
+    hi = float(np.log(sw.evals[-1]))
+    Dn = wks(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
+    Dw = wks(sw.evals, sw.evecs, 60, (lo, hi))
+    # region v on the whole: start from everything
+    v = np.ones(target.n_vertices)
+    solver, Mn = _smoother(target, sw, t=0.002)
+    s_part = farthest_point_samples(sn.vertices, n_samples)
+    s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
+    kw0 = min(k_init_whole, k_whole)
+    kp0 = max(int(round(kw0 * r / k_whole)), 3)
+    T = None
+    for outer in range(n_outer):
+        stage(0.35 + 0.5 * outer / n_outer, f"partial functional map, round {outer + 1}")
+        if T is None:
+            Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
+            A = Phn.T @ (sn.mass[:, None] * Dn)
+            B = Phw.T @ ((sw.mass * v)[:, None] * Dw)
+            nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
+            A, B = A / nrm, B / nrm
+            W = slanted_weight(kp0, kw0, int(round(r * kw0 / k_whole)) or 1)
+            # the slanted penalty enters as the (diagonal) commutativity-like term of solve_fm
+            C = _solve_slanted(A, B, W, w_descr, w_slant)
+            kw, kp = kw0, kp0
+        else:
+            kw, kp = kw0, kp0
+            C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
+        # rectangular ZoomOut on samples, restricted to the current region of the whole
+        reg_s = s_whole[v[s_whole] > 0.5] if outer > 0 else s_whole
+        pn, pw = sn.evecs[s_part], sw.evecs[reg_s]
+        while True:
+            Ts, _ = nearest_rows(pn[:, :kp], pw[:, :kw] @ C.T)
+            if kw >= k_whole:
+                break
+            kw = min(kw + 2, k_whole)
+            kp = min(max(int(round(kw * r / k_whole)), 3), sn.evecs.shape[1])
+            C = _fit(pn[:, :kp], pw[Ts, :kw])
+        whole_idx = np.flatnonzero(v > 0.5) if outer > 0 else np.arange(target.n_vertices)
+        Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
+        T = whole_idx[Tl]
+        # region step: diffuse the hit indicator, keep the part's area
+        hit = np.zeros(target.n_vertices)
+        np.add.at(hit, T, sn.mass)
+        dens = solver.solve(hit)
+        order = np.argsort(-dens)
+        cum = np.cumsum(sw.mass[order])
+        n_keep = int(np.searchsorted(cum, area_ratio * sw.mass.sum()))
+        v = np.zeros(target.n_vertices)
+        v[order[: n_keep + 1]] = 1.0
+    med = float(np.median(dist)) + 1e-12
+    conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
+    T_out = np.where(dist > reject_factor * med, -1, T)
+    region = v > 0.5
+    meta = {"method": "partial-fmap (slanted C, region by area-preserving diffusion, rectangular ZoomOut)",
+            "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
+            "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0}}
+    return PartialResult(T_out, conf, region, C, meta)
+
+
+def _fit(phi_src: np.ndarray, phi_tgt_at_T: np.ndarray) -> np.ndarray:
+    """Least-squares pull-back ``C (k_src, k_tgt)`` on samples."""
+    return np.linalg.lstsq(phi_src, phi_tgt_at_T, rcond=None)[0]
+
+
+def _solve_slanted(A: np.ndarray, B: np.ndarray, W: np.ndarray, w_descr: float, w_slant: float) -> np.ndarray:
+    """Exact minimiser of ``w_descr ||C B - A||^2 + w_slant ||C o W||^2`` (row-separable)."""
+    k1, k2 = A.shape[0], B.shape[0]
+    BBt = B @ B.T
+    C = np.empty((k1, k2))
+    AB = A @ B.T
+    scale = np.trace(BBt) / k2 + 1e-300
+    for i in range(k1):  # k1 small (<= 100) independent k2 x k2 solves
+        H = w_descr * BBt + w_slant * scale * np.diag(W[i] ** 2) + 1e-9 * scale * np.eye(k2)
+        C[i] = np.linalg.solve(H, w_descr * AB[i])
+    return C
