@@ -109,8 +109,44 @@ def solve_eigenpairs(S: sp.spmatrix, mass: np.ndarray, k: int) -> tuple[np.ndarr
     factorisation that failed because ``S - sigma M`` was numerically singular gets
     a better-conditioned matrix), ARPACK shift-invert when the block solver does not
     converge, and dense LAPACK as the last resort for meshes up to
-    :data:`DENSE_FALLBACK_MAX` vertices. Returns ``(evals, evecs, solver name)``.
+    :data:`DENSE_FALLBACK_MAX` vertices. Runs with :data:`SOLVER_BLAS_THREADS` BLAS
+    threads. Returns ``(evals, evecs, solver name)``.
     """
+    with _blas_threads(SOLVER_BLAS_THREADS):
+        return _solve(S, mass, k)
+
+
+#: BLAS threads used while solving (None: leave the process setting alone). One thread:
+#: on a busy machine (CI, Blender's own threads, other jobs) a multi-threaded OpenBLAS
+#: spends far more time synchronising than computing in this solver's many small and
+#: thin BLAS calls; measured on the shared 2-core box at 5k vertices, k=100: 17.9 s with
+#: the default 2 threads vs 1.25 s with one (the plain eigsh baseline: 12.4 s vs 1.55 s).
+SOLVER_BLAS_THREADS: int | None = 1
+
+
+class _blas_threads:
+    """Context manager limiting BLAS threads via threadpoolctl (a no-op without it)."""
+
+    def __init__(self, n: int | None):
+        self.n, self._ctx = n, None
+
+    def __enter__(self):
+        if self.n is not None:
+            try:
+                from threadpoolctl import threadpool_limits
+            except ImportError:
+                return self
+            self._ctx = threadpool_limits(limits=self.n, user_api="blas")
+            self._ctx.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self._ctx is not None:
+            self._ctx.__exit__(*exc)
+        return False
+
+
+def _solve(S: sp.spmatrix, mass: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, str]:
     n = S.shape[0]
     if n <= DENSE_MAX or 2 * k + 48 >= n // 2:
         if n > DENSE_FALLBACK_MAX:

@@ -243,7 +243,7 @@ def block_shift_invert(
             filled += p
             local_from = n  # from now on only the previous block couples
             m = filled - p  # columns whose image under T is known
-            if m >= k + 4 * p and m < dim:  # early exit: check convergence as the basis grows
+            if m >= k + 4 * p and m < dim and (m // p) % 2 == 0:  # early exit, checked every other block
                 theta, Z, B, rel = ritz(m)
                 if float(rel.max()) <= tol:
                     converged = True
