@@ -160,9 +160,9 @@ def _offsets(v_t: np.ndarray, cidx: np.ndarray, ii: np.ndarray, jj: np.ndarray) 
     return q
 
 
-def _frames_chunk(tree, v, cidx, r_lrf, min_d):
+def _frames_chunk(tree, v, v_t, cidx, r_lrf, min_d):
     ii, jj, dd = ball_pairs(tree, v[cidx], r_lrf, min_d)
-    return local_frames_from_pairs(ii, _offsets(np.ascontiguousarray(v.T), cidx, ii, jj), dd, len(cidx), r_lrf)
+    return local_frames_from_pairs(ii, _offsets(v_t, cidx, ii, jj), dd, len(cidx), r_lrf)
 
 
 def shot_local_frames(
@@ -188,8 +188,9 @@ def shot_local_frames(
     step = _chunk_len(tree, v, cidx, r, chunk_size) if len(cidx) else 1
     frames = np.zeros((len(cidx), 3, 3))
     counts = np.zeros(len(cidx), np.int64)
+    v_t = np.ascontiguousarray(v.T)
     for s in range(0, len(cidx), step):
-        frames[s : s + step], counts[s : s + step] = _frames_chunk(tree, v, cidx[s : s + step], r, 1e-9 * r)
+        frames[s : s + step], counts[s : s + step] = _frames_chunk(tree, v, v_t, cidx[s : s + step], r, 1e-9 * r)
     return frames, counts >= LRF_MIN_POINTS
 
 
