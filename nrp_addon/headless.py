@@ -1,6 +1,7 @@
 """Headless use: open a .blend, match objects by name, save the result (optionally render it).
 
-From a checkout, with the bpy module (``pip install bpy==5.0.1 'numpy<2'``)::
+From a checkout (its root, or anywhere after ``pip install -e .``), with the bpy module
+(``pip install bpy==5.0.1 'numpy<2'``)::
 
     python -m nrp_addon.headless scene.blend --source A --target B -o out.blend [--mode auto]
 
