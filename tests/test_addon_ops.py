@@ -218,6 +218,25 @@ def test_operators_are_in_the_object_menu_so_f3_finds_them(addon):
     assert {"REGISTER", "UNDO"} <= set(bpy.types.NRP_OT_match.bl_options)
 
 
+def test_panel_uses_real_icons_operators_and_properties(addon):
+    """The panel is only drawn in a UI; check what its draw code names exists."""
+    import re
+
+    import nrp_addon.panel as panel
+
+    src = Path(panel.__file__).read_text()
+    icons = {i.identifier for i in bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items}
+    used = set(re.findall(r'icon="([A-Z_0-9]+)"', src))
+    assert used and used <= icons, used - icons
+    for idname in set(re.findall(r'operator\("(nrp\.[a-z_]+)"', src)):
+        mod, name = idname.split(".")
+        assert hasattr(bpy.types, f"NRP_OT_{name}") or name in ("find_parts", "solve_puzzle"), idname
+    settings = set(bpy.context.scene.nrp.bl_rna.properties.keys())
+    named = set(re.findall(r's, "([a-z_]+)"', src)) | set(re.findall(r"\bs\.([a-z_]+)", src))
+    assert {"mode", "parts_k", "last_operator", "last_mean_confidence"} <= named
+    assert named <= settings, named - settings
+
+
 def test_optional_operators_follow_the_core():
     from nrp_addon import ops, tasks
 
