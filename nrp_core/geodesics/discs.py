@@ -23,8 +23,10 @@ Dijkstra on the region's subgraph is exact. Each block keeps its region
 ``delta`` (error <= ``delta`` / 131,070; ``quantize=False`` keeps ``float32``).
 So a stored (centre, vertex) pair costs **4 bytes** (6-8 otherwise), and the working
 memory of the build is one block (``block x region`` float64, kept under ~64 MB).
-Example: 100k vertices, ``delta = 0.1 sqrt(area)`` -> ~3,100 vertices per disc,
-~3.1e8 pairs, ~1.25 GB.
+Example: 100k vertices, ``delta = 0.1 sqrt(area)`` -> ~3,200 vertices per disc,
+3.2e8 pairs, 1.25 GB stored; measured peak RSS 1.44 GB, build 180-280 s for all
+100k centres on a (loaded) 2-core VM, ~1.5-2.5 ms per centre, all in scipy's Dijkstra
+(benchmarks/bench_geodesics.py). Ask for the centres you need when you can.
 """
 
 from __future__ import annotations
