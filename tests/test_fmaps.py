@@ -1,0 +1,135 @@
+"""Functional maps: conversions, exact solve, ZoomOut, full/partial matching on real data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import icosphere
+from nrp_core.fmaps import fm_to_p2p, p2p_to_fm, solve_fm, zoomout
+from nrp_core.fmaps.full import chirality_score, spectral, vertex_normals
+from nrp_core.fmaps.partial import estimate_rank, slanted_weight
+from nrp_core.mesh import make_shape
+
+
+def _bumpy(subdiv=3):
+    V, F = icosphere(subdiv)
+    # break the sphere's symmetry so the spectrum is simple and the map unique
+    V = V * (1 + 0.25 * V[:, [0]] + 0.15 * V[:, [1]] ** 2 + 0.1 * V[:, [2]] ** 3)
+    return V, F
+
+
+def _permuted_moved(V, F, seed=0, scale=3.0):
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(V.shape[0])
+    inv = np.argsort(perm)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    V2 = scale * V[perm] @ Q.T + np.array([1.0, -2.0, 0.5])
+    return V2, inv[F], inv  # truth: source i -> target inv[i]
+
+
+def test_p2p_fm_round_trip_on_identity():
+    V, F = _bumpy(3)
+    s = make_shape(V, F, "a")
+    sp = spectral(s, 30)
+    T = np.arange(s.n_vertices)
+    C = p2p_to_fm(T, sp.evecs, sp.evecs, sp.mass)
+    assert np.allclose(C, np.eye(30), atol=1e-8)
+    assert np.array_equal(fm_to_p2p(C, sp.evecs, sp.evecs), T)
+
+
+def test_permuted_rigid_copy_maps_to_itself():
+    V, F = _bumpy(3)
+    V2, F2, truth = _permuted_moved(V, F)
+    from nrp_core.match import match_shapes
+
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    m = match_shapes(a, b, "full", k_final=40, n_samples=400)
+    assert m.meta["mode"] == "full"
+    exact = np.mean(m.target == truth)
+    assert exact > 0.9, exact
+    # the remaining ones are neighbours at most: tiny Euclidean error relative to the size
+    err = np.linalg.norm(V2[m.target] - V2[truth], axis=1) / b.sqrt_area
+    assert err.mean() < 0.01
+
+
+def test_solve_fm_recovers_known_map_from_descriptors():
+    V, F = _bumpy(3)
+    V2, F2, truth = _permuted_moved(V, F, seed=1)
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    s1, s2 = spectral(a, 20), spectral(b, 20)
+    C_true = p2p_to_fm(truth, s1.evecs, s2.evecs, s1.mass)
+    D2 = np.random.default_rng(0).normal(size=(b.n_vertices, 40))
+    D1 = D2[truth]
+    A = s1.evecs.T @ (s1.mass[:, None] * D1)
+    B = s2.evecs.T @ (s2.mass[:, None] * D2)
+    C = solve_fm(A, B, s1.evals, s2.evals, w_lap=1e-3)
+    assert np.linalg.norm(C - C_true) / np.linalg.norm(C_true) < 0.05
+
+
+def test_chirality_separates_map_from_mirror():
+    V, F = _bumpy(3)
+    a = make_shape(V, F, "a")
+    mirrorV = V * np.array([-1.0, 1.0, 1.0])
+    b = make_shape(mirrorV, F[:, ::-1].copy(), "mirror")  # a mirror image, outward-oriented
+    sa, sb = spectral(a, 30), spectral(b, 30)
+    ident = np.arange(a.n_vertices)
+    n_a = vertex_normals(sa.vertices, a.faces)
+    n_b = vertex_normals(sb.vertices, b.faces)
+    assert chirality_score(ident, sa, sa, a.faces, n_a) > 0.9
+    # the vertex-wise identity onto the mirror image reverses orientation
+    assert chirality_score(ident, sa, sb, a.faces, n_b) < -0.9
+
+
+def test_zoomout_keeps_exact_map():
+    V, F = _bumpy(3)
+    s = make_shape(V, F, "a")
+    sp = spectral(s, 40)
+    C0 = np.eye(10)
+    C, T = zoomout(C0, sp.evecs, sp.evecs, sp.mass, k_final=40)
+    assert C.shape == (40, 40)
+    assert np.mean(T == np.arange(s.n_vertices)) > 0.99
+
+
+def test_partial_rank_and_slanted_weight():
+    ev_whole = np.arange(1, 51, dtype=float)
+    ev_part = 2.0 * np.arange(1, 51, dtype=float)  # half the area: eigenvalues double
+    assert estimate_rank(ev_part, ev_whole) == 24
+    W = slanted_weight(25, 50, 25)
+    assert W[10, 20] == 0.0 and W[10, 5] > W[10, 15] > 0
+
+
+@pytest.mark.data
+def test_faust_pair_accuracy(data_dir):
+    from nrp_core.datasets import bcicp_ground_truth
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    root = data_dir / "faust_r_5k"
+    a, b = "tr_reg_000", "tr_reg_001"  # same person, two poses
+    s, t = load_shape(root / "off" / f"{a}.off"), load_shape(root / "off" / f"{b}.off")
+    m = match_shapes(s, t, "full")
+    gt = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.vts", s.n_original)
+    res = evaluate_map(m.target, gt, t)
+    # nrp reaches ~1.1 here; a flipped map is ~30, a random one ~50
+    assert res["mean_error"] < 0.03, res["mean_error"]
+
+
+@pytest.mark.data
+def test_partial_mode_on_a_cut_returns_region_and_unmatched(data_dir):
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    root = data_dir / "shrec16_cuts_sample" / "test" / "shapes"
+    part, whole = load_shape(root / "cuts-cat1.off"), load_shape(root / "cuts-cat.off")
+    m = match_shapes(part, whole, "auto")
+    assert m.meta["mode"] == "partial"
+    region = m.extras["target_region"]
+    assert region.shape == (whole.n_original,)
+    frac = region.mean()
+    ratio = part.area / whole.area
+    assert abs(frac - ratio) < 0.25  # region about the part's share of the whole
+    assert m.target.min() >= -1 and m.target.max() < whole.n_original
