@@ -50,9 +50,10 @@ from nrp_core.mesh.shape import Shape
 __all__ = ["shot", "shot_local_frames", "shot_length", "ShotInfo"]
 
 #: Target number of (centre, neighbour) pairs per chunk of the numpy path: bounds the
-#: temporary memory (about 300 bytes per pair, so ~30 MB) whatever the mesh size, and
-#: keeps the pair arrays cache-sized (larger chunks measured slower).
-PAIRS_PER_CHUNK = 100_000
+#: temporary memory (about 300 bytes per pair, so ~8 MB) whatever the mesh size, and
+#: keeps the pair arrays cache-sized (measured CPU per vertex on the cat at 7k / 29k:
+#: 10k pairs 61-86 / 239-333 us, 25k 56-64 / 228-254 us, 100k 80-85 / 364-393 us).
+PAIRS_PER_CHUNK = 25_000
 
 
 @dataclass
@@ -148,7 +149,7 @@ def _chunk_len(tree: cKDTree, pts: np.ndarray, centres: np.ndarray, r: float, ch
         return int(chunk_size)
     sample = centres[:: max(1, len(centres) // 256)]
     mean = float(tree.query_ball_point(pts[sample], r, return_length=True).mean())
-    return int(np.clip(PAIRS_PER_CHUNK / (1.5 * mean + 1.0), 16, max(16, len(centres))))
+    return int(np.clip(PAIRS_PER_CHUNK / (1.5 * mean + 1.0), 2, max(2, len(centres))))
 
 
 # -------------------------------------------------------------------- frames
@@ -239,7 +240,7 @@ def shot(
         Neighbours are always taken from the whole mesh.
     chunk_size:
         centres per chunk; default keeps each chunk near ``PAIRS_PER_CHUNK`` pairs
-        (~30 MB of temporaries at any mesh size).
+        (~8 MB of temporaries at any mesh size).
     dtype:
         output dtype, ``np.float64`` (default) or ``np.float32`` (half the memory; the
         computation is float64 either way).
@@ -326,7 +327,7 @@ def _run_numba(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neigh
     # centres in grid order (cache locality), results scattered back
     cell = np.floor((v[cidx] - grid.origin) / grid.h).astype(np.int64)
     order = np.argsort(cell @ np.array([grid.dims[1] * grid.dims[2], grid.dims[2], 1]), kind="stable")
-    step = chunk_size or max(1024, _chunk_len(tree, v, cidx, r_max, None) * 16)
+    step = chunk_size or max(4096, _chunk_len(tree, v, cidx, r_max, None) * 64)
     for s in range(0, len(cidx), step):
         rows = order[s : s + step]
         hist, support, lrf_count, _ = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
