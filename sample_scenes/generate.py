@@ -9,6 +9,7 @@ Layout (``DIR`` = the output folder; file stems are the Blender object names)::
     creature/Creature_pose1_scan_{a,b}.ply    two overlapping pieces of pose 1, each from
                                               its own meshing (front / back)
     creature/Creature_leg_query.ply           the front-left leg of pose 0
+    creature/Creature_legs_scene.ply          the four legs of pose 2 alone (4 components)
     hand/Hand_pose{0..2}.ply, hand/Hand_pose2_partial_cut.ply, hand/Hand_finger_query.ply
     puzzle/Puzzle_piece{0..3}.ply             overlapping pieces, each from its own pose
     puzzle/Puzzle_piece4_extra.ply            the extra piece again (5th puzzle piece)
@@ -96,14 +97,15 @@ def instance_transform(body: Body, i: int, j: int):
     return lambda p: (p - oi) @ m.T + oj
 
 
-def instance_mask(body: Body, rest: np.ndarray, i: int, radius: float) -> np.ndarray:
-    """``(n,) bool``: rest points on instance ``i`` past its cut (the repeated part proper)."""
+def instance_mask(body: Body, rest: np.ndarray, i: int, radius: float, extend: float = 0.0) -> np.ndarray:
+    """``(n,) bool``: rest points on instance ``i`` past its cut (the repeated part
+    proper); ``extend`` (model units) moves the cut towards the body."""
     o, _ = body.instances[i]
     ax = body.instance_axis[i]
     d = rest - o
     along = d @ ax
     perp = np.linalg.norm(d - along[:, None] * ax, axis=1)
-    return (along > body.instance_cut) & (perp < radius)
+    return (along > body.instance_cut - extend) & (perp < radius)
 
 
 def extra_blob(size: str, rng: np.random.Generator) -> SampleMesh:
@@ -166,6 +168,12 @@ def _creature(w: _Writer, seed: int, size: str, extra: SampleMesh) -> None:
     leg = extract(fine, instance_mask(body, fine.rest, q, 0.135), "Creature_leg_query")
     w.mesh(leg, f"creature/{leg.name}.ply", f"the {body.instance_names[q]} leg of pose 0, its own finer meshing (the query for 'nrp parts')")
     _parts_truth(w, body, leg, q, p1)
+    legs = np.zeros(p2.n_vertices, dtype=bool)
+    for k in range(len(body.instances)):
+        legs |= instance_mask(body, p2.rest, k, 0.135, extend=0.03)  # a little more than the query
+    scene = extract(p2, legs, "Creature_legs_scene", largest_only=False)
+    w.mesh(scene, f"creature/{scene.name}.ply", "the four legs of pose 2 without the body: one mesh of four components, a multi-part scene")
+    _parts_truth(w, body, leg, q, scene)
 
     w.progress("puzzle pieces")
     regions = (
@@ -304,7 +312,7 @@ def generate(out_dir: str | os.PathLike, seed: int = 0, size: str = "small", pro
             "creature_partial": [w.paths[n] for n in ("Creature_pose0", "Creature_pose1_partial_cut", "Creature_pose2_partial_holes",
                                                       "Creature_pose3_partial_cut_noisy", "Creature_pose1_scan_a", "Creature_pose1_scan_b",
                                                       "Extra_blob")],
-            "creature_parts": [w.paths["Creature_leg_query"], w.paths["Creature_pose1"]],
+            "creature_parts": [w.paths["Creature_leg_query"], w.paths["Creature_pose1"], w.paths["Creature_legs_scene"]],
             "hand": [w.paths[n] for n in ("Hand_pose0", "Hand_pose1", "Hand_pose2", "Hand_pose2_partial_cut", "Hand_finger_query")],
             "puzzle": [w.paths[f"Puzzle_piece{k}"] for k in range(4)] + [w.paths["Puzzle_piece4_extra"]],
         },

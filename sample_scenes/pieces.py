@@ -89,12 +89,17 @@ def ground_truth(a: SampleMesh, b: SampleMesh, transform=None) -> np.ndarray:
     return out
 
 
-def extract(parent: SampleMesh, keep: np.ndarray, name: str) -> SampleMesh:
-    """The piece of ``parent`` on the vertices ``keep`` (faces with all corners kept,
-    largest component only), in the parent's vertex order."""
+def extract(parent: SampleMesh, keep: np.ndarray, name: str, largest_only: bool = True) -> SampleMesh:
+    """The piece of ``parent`` on the vertices ``keep`` (faces with all corners kept;
+    the largest component only, unless ``largest_only`` is False), in the parent's
+    vertex order."""
     keep = np.asarray(keep, dtype=bool)
     f = parent.faces[keep[parent.faces].all(axis=1)]
-    comp = largest_component_mask(parent.n_vertices, f)
+    if largest_only:
+        comp = largest_component_mask(parent.n_vertices, f)
+    else:
+        comp = np.zeros(parent.n_vertices, dtype=bool)
+        comp[f.ravel()] = True
     f = f[comp[f[:, 0]]]
     new = np.cumsum(comp) - 1
     return SampleMesh(name, parent.vertices[comp], new[f], parent.rest[comp], parent.body, parent, comp)

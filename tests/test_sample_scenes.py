@@ -64,7 +64,8 @@ def test_committed_set_is_small_and_complete(index):
     for rel, info in index["meshes"].items():
         s = shape(rel)
         # files are clean: load_shape repairs nothing, so file order == internal order
-        assert s.n_vertices == info["vertices"] == s.n_original and not s.warnings, (rel, s.warnings)
+        repairs = [w for w in s.warnings if "disconnected components" not in w]  # the legs scene has 4
+        assert s.n_vertices == info["vertices"] == s.n_original and not repairs, (rel, s.warnings)
         assert s.n_faces == info["faces"]
         if "pose" in Path(rel).stem and "partial" not in rel and "scan" not in rel:
             assert 1500 <= s.n_vertices <= 5000 and s.is_manifold and s.n_components == 1
