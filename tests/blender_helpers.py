@@ -133,6 +133,10 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     S = V * np.array([1.35, 1.0, 0.8])
     add_mesh("Source", S, F)
     add_mesh("Reference", V, F, active=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "input.blend"))  # load the scene as a user would
+    fresh_scene()
+    bpy.ops.wm.open_mainfile(filepath=str(out / "input.blend"))
+    select([bpy.data.objects["Source"], bpy.data.objects["Reference"]], bpy.data.objects["Reference"])
     # 1. the operator's steps with the core's Map kept, to compare exactly
     task = tasks.MatchTask(bpy.context, mode="full")
     result = task.compute(lambda f, m: None)
