@@ -3,13 +3,20 @@
 Three solvers, all returning the ``k`` smallest eigenpairs ``(evals (k,) ascending,
 evecs (n, k) M-orthonormal)``:
 
-- :func:`block_shift_invert`: the default. A block Krylov (Lanczos-type) method on
-  the shift-inverted operator ``(S - sigma M)^{-1} M``, with full block
-  re-orthogonalisation and Rayleigh-Ritz on the original pencil. Its speed comes from
+- :func:`block_shift_invert`: the default. A block Krylov-Schur method (blocks of 8
+  vectors) on the shift-inverted operator ``(S - sigma M)^{-1} M``, with full
+  re-orthogonalisation, a convergence check as the basis grows (it stops as soon as
+  all ``k`` pairs converge) and a final Rayleigh-Ritz with ``S``. Its speed comes from
   (a) a sparse LU of the SPD matrix ``S - sigma M`` with a symmetric minimum-degree
-  ordering (``MMD_AT_PLUS_A``, no pivoting), which has less than half the fill of the
-  COLAMD ordering ``eigsh`` uses, and (b) solves and orthogonalisation on blocks of
-  vectors (level-3 BLAS) instead of ARPACK's one vector at a time.
+  ordering (``MMD_AT_PLUS_A``, no pivoting): at 100k vertices 9.6 M factor entries
+  and 0.46 s instead of COLAMD's 22 M and 1.6 s (the ordering ``eigsh`` uses), and
+  triangular solves about 2x cheaper; (b) solves and Gram-Schmidt on blocks of
+  vectors (level-3 BLAS, one full pass per block after a local one) instead of
+  ARPACK's one vector at a time; (c) one BLAS thread (see ``eigen.SOLVER_BLAS_THREADS``).
+  Measured and dropped: ARPACK with the better LU alone (little gain: its
+  one-vector-at-a-time orthogonalisation and solves dominate), block sizes 16-32 (more solves than
+  they save), Rayleigh-Ritz with ``S`` instead of the inverse (residuals in the
+  ``S`` norm stagnate at 1e-6: high frequencies are amplified).
 - :func:`arpack_shift_invert`: ``scipy.sparse.linalg.eigsh`` in shift-invert mode
   with the same factorisation; the first fallback.
 - :func:`dense`: LAPACK on the dense matrix, for tiny meshes and as the last fallback.
