@@ -20,8 +20,22 @@ from nrp_core.geodesics import edge_graph
 from nrp_core.mesh import load_shape, make_shape
 
 
-def load_tosca(data_dir, name):
-    return load_shape(f"{data_dir}/tosca_r_5k_iso/off/{name}.off", name=name)
+def load_tosca(data_dir, name, dataset="tosca_r_5k_iso"):
+    return load_shape(f"{data_dir}/{dataset}/off/{name}.off", name=name)
+
+
+def hand_seeds(shape, up=1):
+    """FAUST (y up): the two hand tips = the vertices (above the knees) farthest, by edge-graph
+    geodesic, from the top of the head; returned as {'hand_low_x', 'hand_high_x'}."""
+    v = shape.vertices
+    y = v[:, up]
+    d = dijkstra(edge_graph(shape), indices=[int(np.argmax(y))])[0]
+    cand = np.flatnonzero(y > y.min() + 0.35 * (y.max() - y.min()))
+    a = int(cand[np.argmax(d[cand])])
+    far = cand[np.linalg.norm(v[cand] - v[a], axis=1) > 0.2 * (y.max() - y.min())]
+    b = int(far[np.argmax(d[far])])
+    lo, hi = sorted((a, b), key=lambda i: v[i, 0])
+    return {"hand_low_x": lo, "hand_high_x": hi}
 
 
 def hoof_seeds(shape, up=2):
@@ -61,6 +75,6 @@ def crop(shape, seed, n_crop, name="query"):
     return q, sel[q.internal_to_original]
 
 
-def gt_from_source(data_dir, src, dst, n_src, sym=False):
-    base = f"{data_dir}/tosca_r_5k_iso/corres"
+def gt_from_source(data_dir, src, dst, n_src, sym=False, dataset="tosca_r_5k_iso"):
+    base = f"{data_dir}/{dataset}/corres"
     return bcicp_ground_truth(f"{base}/{src}.vts", f"{base}/{dst}{'.sym' if sym else ''}.vts", n_src)

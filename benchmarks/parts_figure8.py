@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|all] [--n-crop 300]
+    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|all] [--n-crop N]
 
 Per run: target = all meshes of the collection as one scene, query = a back-right leg
 (centaur3 / the first horse) or right hand (FAUST tr_reg_000-like first shape)
@@ -32,7 +32,7 @@ from scipy.sparse.csgraph import dijkstra
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from parts_data import crop, gt_from_source, hoof_seeds, load_tosca  # noqa: E402
+from parts_data import crop, gt_from_source, hand_seeds, hoof_seeds, load_tosca  # noqa: E402
 
 from nrp_core.geodesics import edge_graph  # noqa: E402
 from nrp_core.parts import find_parts  # noqa: E402
@@ -40,19 +40,22 @@ from nrp_core.parts import find_parts  # noqa: E402
 DATA = Path(os.environ.get("NRP_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 OUT = Path(__file__).resolve().parent / "results"
 
+# name: (dataset, source mesh, scene meshes, seed function, seed key, crop size)
 COLLECTIONS = {
-    "centaur": ("centaur3", [f"centaur{i}" for i in range(6)]),
-    "horse": ("horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"]),
+    "centaur": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)], hoof_seeds, "back_right", 300),
+    "horse": ("tosca_r_5k_iso", "horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"],
+              hoof_seeds, "back_right", 300),
+    "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 150),
 }
 
 
-def true_positive_rates(res, part, names, src, sel, targets, n_src):
+def true_positive_rates(res, part, names, src, sel, targets, n_src, dataset):
     """(TP same limb, TP mirrored limb) of one part, over query vertices with truth and a match."""
     ti = int(res.target_index[part])
     tgt = targets[ti]
     out = []
     for sym in (False, True):
-        gt = gt_from_source(DATA, src, names[ti], n_src, sym)[sel]
+        gt = gt_from_source(DATA, src, names[ti], n_src, sym, dataset)[sel]
         m = res.maps[part]
         ok = (m >= 0) & (gt >= 0)
         if not ok.any():
@@ -65,13 +68,16 @@ def true_positive_rates(res, part, names, src, sel, targets, n_src):
     return out
 
 
-def run_tosca(name, n_crop, k=None):
-    src, names = COLLECTIONS[name]
-    source = load_tosca(DATA, src)
-    seeds = hoof_seeds(source)
-    q, sel = crop(source, seeds["back_right"], n_crop, name=f"{src}_back_right")
-    targets = [load_tosca(DATA, n) for n in names]
+def run_collection(name, n_crop=None, k=None):
+    dataset, src, names, seed_fn, key, default_crop = COLLECTIONS[name]
+    n_crop = default_crop if n_crop is None else n_crop
+    source = load_tosca(DATA, src, dataset)
+    q, sel = crop(source, seed_fn(source)[key], n_crop, name=f"{src}_{key}")
+    targets = [load_tosca(DATA, n, dataset) for n in names]
     k = 2 * len(names) if k is None else k
+    t0 = time.perf_counter()
+    find_parts(q, [targets[0]], 1)  # warm-up: numba compilation / caches, reported separately
+    warmup = time.perf_counter() - t0
     runs = {}
     for label, kk in (("k", k), ("auto", None)):
         t0 = time.perf_counter()
@@ -79,7 +85,7 @@ def run_tosca(name, n_crop, k=None):
         wall = time.perf_counter() - t0
         parts = []
         for i in range(res.k):
-            same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices)
+            same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices, dataset)
             parts.append({
                 "rank": i + 1, "mesh": names[int(res.target_index[i])], "matched": int(res.sizes[i]),
                 "tp_same_limb": round(same, 4), "tp_mirrored_limb": round(mirrored, 4),
@@ -97,7 +103,9 @@ def run_tosca(name, n_crop, k=None):
             "cluster_sizes_top30": res.cluster_sizes[:30].tolist(),
             "info": res.info,
         }
-    return {"query": {"source": src, "vertices": q.n_vertices, "crop": "back_right hoof, nearest n_crop by edge-graph geodesic"},
+    runs["warmup_s"] = round(warmup, 3)
+    return {"query": {"dataset": dataset, "source": src, "vertices": q.n_vertices,
+                      "crop": f"{key}: the {n_crop} vertices nearest (edge-graph geodesic) to the tip (benchmarks/parts_data.py)"},
             "scene": {"meshes": names, "vertices": int(sum(t.n_vertices for t in targets))}, "runs": runs}
 
 
@@ -110,12 +118,12 @@ def machine():
 
 def main(argv):
     which = argv[1] if len(argv) > 1 else "centaur"
-    n_crop = int(argv[argv.index("--n-crop") + 1]) if "--n-crop" in argv else 300
+    n_crop = int(argv[argv.index("--n-crop") + 1]) if "--n-crop" in argv else None
     OUT.mkdir(parents=True, exist_ok=True)
     for name in (COLLECTIONS if which == "all" else [which]):
         rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
-               "budget_s": 30.0, **run_tosca(name, n_crop)}
+               "budget_s": 30.0, **run_collection(name, n_crop)}
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
         (OUT / f"parts_{name}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]

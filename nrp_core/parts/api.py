@@ -14,6 +14,7 @@ from nrp_core.parts.auto import auto_psi
 from nrp_core.parts.clusters import extract_clusters
 from nrp_core.parts.consistency import consistency_matrix
 from nrp_core.parts.discs import DiscStore, query_distances
+from nrp_core.parts.orientation import orientation_fraction, sparse_orientation
 from nrp_core.parts.params import PartsParams
 from nrp_core.parts.propagate import link_pattern, propagate
 from nrp_core.parts.pruning import query_disc_csr
@@ -71,6 +72,10 @@ def find_parts(
     n_s = min(n_q, p.query_samples)
     fps = farthest_point_sampling(query, n_s)
     samples = np.sort(fps)
+    if p.interior_samples:
+        inner = _interior(query, p.shot_radius * diam)
+        if inner[samples].sum() >= max(20, samples.size // 4):
+            samples = samples[inner[samples]]
     m = candidates_per_vertex(n_q, n_t, p.r, p.min_candidates)
     row, col, _ = raw_correspondences(desc_q[samples], desc_t, m)
     cq, ct = samples[row], col
@@ -91,7 +96,7 @@ def find_parts(
     want = k if k is not None else p.max_parts_auto
     clusters, cinfo = extract_clusters(
         cq, ct, k_mat, qd, tgt, query.area,
-        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4,
+        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4, merge=p.merge_sources,
         check=lambda: report(0.5, "clusters"),
     )
     sizes_sparse = np.array([c.size for c in clusters], dtype=np.int64)
@@ -100,41 +105,65 @@ def find_parts(
 
     t3 = time.perf_counter()
     pmask, pqd = link_pattern(dq, p.link_samples, fps)
-    parts_f, parts_c, parts_score, parts_cluster = [], [], [], []
+    found: list[dict] = []
     covered: list[np.ndarray] = []
-    part_d2: list[float] = []
-    budget = len(clusters) if k is not None else min(psi, len(clusters))
-    for ci in range(budget):
-        if len(parts_f) >= psi:
-            break
-        report(0.6 + 0.4 * len(parts_f) / max(psi, 1), f"dense correspondences, part {len(parts_f) + 1} of {psi}")
+    n_try = min(len(clusters), psi + max(p.extra_clusters, psi // 2))
+    for ci in range(n_try):
+        frac = 0.6 + 0.4 * ci / max(n_try, 1)
+        report(frac, f"dense correspondences, cluster {ci + 1} of {n_try}")
         members = clusters[ci]
         dense = propagate(
             cq[members], ct[members], dq, pqd, store, tgt.vertices, desc_q, desc_t,
             delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
-            pair_mask=pmask, check=lambda: report(0.6 + 0.4 * len(parts_f) / max(psi, 1), "dense correspondences"),
+            pair_mask=pmask, check=lambda: report(frac, "dense correspondences"),
         )
         tv = np.unique(dense.f[dense.f >= 0])
-        if tv.size == 0:
+        if tv.size < p.min_cluster:
             continue
         if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
             continue  # the same region again (seed Figure 6): report it once
         covered.append(tv)
         mv = np.flatnonzero(dense.f >= 0)
         d2 = descriptor_sq_dist(desc_q[mv], desc_t[dense.f[mv]]).astype(np.float64)
-        part_d2.append(float(d2.mean()))
-        parts_f.append(dense.f)
-        parts_c.append(dense.confidence)
-        parts_score.append(float(members.size))
-        parts_cluster.append(ci)
+        orient = orientation_fraction(query, tgt, dense.f)
+        orient_sparse = sparse_orientation(query, tgt, cq[members], ct[members])
+        if orient < 0.5 and not p.allow_mirrored:
+            continue
+        found.append({"f": dense.f, "conf": dense.confidence, "size": float(members.size), "cluster": ci,
+                      "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
+    # orientation-preserving parts first (a mirror image is a worse match), then by cluster size
+    found.sort(key=lambda d: (d["orient"] < 0.5, -d["size"], d["cluster"]))
+    found = found[:psi]
+    parts_f = [d["f"] for d in found]
+    parts_c = [d["conf"] for d in found]
+    parts_score = [d["size"] * (1.0 if d["orient"] >= 0.5 else p.mirror_weight) for d in found]
+    parts_cluster = [d["cluster"] for d in found]
+    part_d2 = [d["d2"] for d in found]
+    part_orient = [d["orient"] for d in found]
+    part_orient_sparse = [d["orient_sparse"] for d in found]
     timings["propagation"] = time.perf_counter() - t3
     timings["total"] = time.perf_counter() - t0
     report(1.0, "done")
     return _result(query, scene, parts_f, parts_c, parts_score, sizes_sparse, k is None, timings, p, {
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
-        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "psi_chosen": int(psi),
+        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
+        "part_rounds": [d["rounds"] for d in found], "clusters_propagated": int(n_try), "psi_chosen": int(psi),
     })
+
+
+def _interior(shape: Shape, radius: float) -> np.ndarray:
+    """``(n,) bool``: vertices farther than ``radius`` (Euclidean) from the mesh boundary,
+    whose SHOT support is complete (a cropped part's border descriptors are not)."""
+    from scipy.spatial import cKDTree
+
+    e = np.sort(shape.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    uniq, cnt = np.unique(e, axis=0, return_counts=True)
+    border = np.unique(uniq[cnt == 1])
+    if border.size == 0:
+        return np.ones(shape.n_vertices, dtype=bool)
+    d, _ = cKDTree(shape.vertices[border]).query(shape.vertices)
+    return d > radius
 
 
 def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings, p, info) -> PartsResult:

@@ -59,6 +59,7 @@ def extract_clusters(
     min_cluster: int,
     tol: float,
     max_clusters: int,
+    merge: bool = False,
     check: Callable[[], None] | None = None,
 ) -> tuple[list[np.ndarray], dict]:
     """Sparse clusters ``C'_i`` (arrays of correspondence indices), largest first.
@@ -81,7 +82,7 @@ def extract_clusters(
             if check is not None:
                 check()
             ksub = k_mat[remaining][:, remaining]
-            group, _ = diffusion_prune(cq[remaining], ct[remaining], ksub, qd, target.n_vertices, tol)
+            group, _ = diffusion_prune(cq[remaining], ct[remaining], ksub, qd, target.n_vertices, tol, merge=merge)
             if group.size < min_cluster:
                 break
             members = remaining[group]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from nrp_core.parts._pairs import euclidean_pairs
 from nrp_core.parts.discs import DiscStore
 
 _CHUNK = 4_000_000
@@ -29,6 +30,7 @@ def consistency_matrix(
     delta: float,
     c0: float,
     pair_mask: np.ndarray | None = None,
+    use_numba: bool = True,
 ) -> sp.csr_matrix:
     """``(|C|, |C|) float64`` symmetric CSR K with zero diagonal.
 
@@ -51,32 +53,37 @@ def consistency_matrix(
     dq_pair = sub[ii, jj]
     combos = count[ii] * count[jj]
     rows_out, cols_out, vals_out = [], [], []
-    cum = np.cumsum(combos)
-    lo = 0
-    while lo < ii.size:
-        base = int(cum[lo - 1]) if lo else 0
-        hi = max(int(np.searchsorted(cum, base + _CHUNK, side="right")), lo + 1)
-        pi, pj, pc = ii[lo:hi], jj[lo:hi], combos[lo:hi]
-        tot = int(pc.sum())
-        p = np.repeat(np.arange(hi - lo), pc)
-        loc = np.arange(tot) - np.repeat(np.cumsum(pc) - pc, pc)
-        cj = count[pj][p]
-        a = perm[start[pi][p] + loc // cj]
-        b = perm[start[pj][p] + loc % cj]
+    fast = euclidean_pairs(ii, jj, start, count, perm, ct, target_xyz, delta * delta) if use_numba else None
+    chunks = [] if fast is None else [fast]
+    if fast is None:
+        cum = np.cumsum(combos)
+        lo = 0
+        while lo < ii.size:
+            base = int(cum[lo - 1]) if lo else 0
+            hi = max(int(np.searchsorted(cum, base + _CHUNK, side="right")), lo + 1)
+            pi, pj, pc = ii[lo:hi], jj[lo:hi], combos[lo:hi]
+            tot = int(pc.sum())
+            p = np.repeat(np.arange(hi - lo), pc)
+            loc = np.arange(tot) - np.repeat(np.cumsum(pc) - pc, pc)
+            cj = count[pj][p]
+            a = perm[start[pi][p] + loc // cj]
+            b = perm[start[pj][p] + loc % cj]
+            tu, tv = ct[a], ct[b]
+            diff = target_xyz[tu] - target_xyz[tv]
+            ok = (np.einsum("ij,ij->i", diff, diff) <= delta * delta) & (tu != tv)
+            chunks.append((a[ok], b[ok], p[ok] + lo))
+            lo = hi
+    for a, b, p in chunks:
         tu, tv = ct[a], ct[b]
-        diff = target_xyz[tu] - target_xyz[tv]
-        ok = (np.einsum("ij,ij->i", diff, diff) <= delta * delta) & (tu != tv)
-        a, b, tu, tv, p = a[ok], b[ok], tu[ok], tv[ok], p[ok]
         dt = store.lookup(tu, tv).astype(np.float64)
-        dqp = dq_pair[lo:hi][p].astype(np.float64)
+        dqp = dq_pair[p].astype(np.float64)
         fin = np.isfinite(dt)
         a, b, dt, dqp = a[fin], b[fin], dt[fin], dqp[fin]
         k = np.minimum(dqp / dt, dt / dqp)
         keep = k >= c0
         rows_out.append(a[keep])
         cols_out.append(b[keep])
-        vals_out.append(((k[keep] - c0) / (1.0 - c0)) ** 2 if c0 < 1 else np.ones(keep.sum()))
-        lo = hi
+        vals_out.append(((k[keep] - c0) / (1.0 - c0)) ** 2)
     if rows_out:
         r = np.concatenate(rows_out)
         c = np.concatenate(cols_out)

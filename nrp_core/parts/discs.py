@@ -15,6 +15,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import geodesic_discs
 from nrp_core.mesh.shape import Shape
+from nrp_core.parts._pairs import row_lookup
 
 MAX_DENSE_QUERY = 6000
 
@@ -52,6 +53,10 @@ class DiscStore:
         self._keys: list[np.ndarray] = []
         self._vals: list[np.ndarray] = []
         self.built = 0
+        self._start = np.zeros(self.n, dtype=np.int64)
+        self._end = np.zeros(self.n, dtype=np.int64)
+        self._cols = np.zeros(0, dtype=np.int64)
+        self._dist = np.zeros(0, dtype=np.float32)
 
     def ensure(self, centres: np.ndarray) -> None:
         c = np.unique(np.asarray(centres, dtype=np.int64))
@@ -63,10 +68,19 @@ class DiscStore:
         keys = np.concatenate([rows * self.n + m.indices.astype(np.int64), c * self.n + c])
         vals = np.concatenate([m.data.astype(np.float32), np.zeros(c.size, np.float32)])
         order = np.argsort(keys, kind="stable")
+        keys, vals = keys[order], vals[order]
         self._piece_of[c] = len(self._keys)
-        self._keys.append(keys[order])
-        self._vals.append(vals[order])
+        self._keys.append(keys)
+        self._vals.append(vals)
         self.built += c.size
+        # per-centre rows (columns sorted) for the compiled lookup and for rows()
+        lo = np.searchsorted(keys, c * self.n)
+        hi = np.searchsorted(keys, (c + 1) * self.n)
+        base = self._cols.size
+        self._start[c] = base + lo
+        self._end[c] = base + hi
+        self._cols = np.concatenate([self._cols, keys % self.n])
+        self._dist = np.concatenate([self._dist, vals])
 
     def lookup(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         u = np.asarray(u, dtype=np.int64)
@@ -75,6 +89,9 @@ class DiscStore:
         piece = self._piece_of[u]
         if np.any(piece < 0):
             raise NRPInputError("internal: disc lookup from a centre that was not built. Fix: report this as a bug.")
+        if row_lookup is not None:
+            row_lookup(self._start, self._end, self._cols, self._dist, u.ravel(), v.ravel(), out.reshape(-1))
+            return out
         for p in np.unique(piece):
             sel = np.flatnonzero(piece == p)
             keys, vals = self._keys[p], self._vals[p]
@@ -88,18 +105,7 @@ class DiscStore:
         """``(pos (e,) int64 index into centres, vertex (e,) int64, dist (e,) float32)``."""
         c = np.asarray(centres, dtype=np.int64)
         self.ensure(c)
-        piece = self._piece_of[c]
-        pos_l, v_l, d_l = [], [], []
-        for p in np.unique(piece):
-            sel = np.flatnonzero(piece == p)
-            keys, vals = self._keys[p], self._vals[p]
-            lo = np.searchsorted(keys, c[sel] * self.n)
-            hi = np.searchsorted(keys, (c[sel] + 1) * self.n)
-            cnt = hi - lo
-            idx = np.repeat(lo - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt) + np.arange(cnt.sum())
-            pos_l.append(np.repeat(sel, cnt))
-            v_l.append(keys[idx] - np.repeat(c[sel], cnt) * self.n)
-            d_l.append(vals[idx])
-        if not pos_l:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float32)
-        return np.concatenate(pos_l), np.concatenate(v_l), np.concatenate(d_l)
+        lo, hi = self._start[c], self._end[c]
+        cnt = hi - lo
+        idx = np.repeat(lo - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt) + np.arange(cnt.sum())
+        return np.repeat(np.arange(c.size), cnt), self._cols[idx], self._dist[idx]

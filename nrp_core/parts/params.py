@@ -37,6 +37,15 @@ class PartsParams:
        and still be accepted by diffusion pruning (0 = strict).
     overlap: parts whose target vertex sets overlap more than this fraction of the
        smaller one are reported once (the better-scored one).
+    interior_samples: raw candidates only from query vertices farther than the SHOT
+       radius from the query's border (their SHOT support is complete).
+    merge_sources: in the sparse stage, let a correspondence consistent with several
+       sources merge them (union-find) instead of discarding it (the seed discards).
+    extra_clusters: clusters propagated beyond psi (at least psi/2), so parts dropped as
+       duplicates or re-ranked by orientation can be replaced.
+    allow_mirrored: report parts whose map reverses orientation (mirror images, e.g. the
+       left leg for a right-leg query); they rank after all orientation-preserving parts.
+    mirror_weight: factor on a mirrored part's score (keeps ``scores`` descending).
     max_parts_auto: upper bound on psi when it is chosen automatically.
     """
 
@@ -55,6 +64,11 @@ class PartsParams:
     link_samples: int = 64
     dp_tolerance: float = 0.1
     overlap: float = 0.3
+    merge_sources: bool = False
+    interior_samples: bool = True
+    extra_clusters: int = 6
+    allow_mirrored: bool = True
+    mirror_weight: float = 1e-3
     max_parts_auto: int = 30
 
     def validate(self) -> "PartsParams":
@@ -65,7 +79,7 @@ class PartsParams:
                 raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
         if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1):
             raise NRPInputError("dp_tolerance must lie in [0, 1) and overlap in (0, 1]. Fix: use the defaults 0.1 / 0.3.")
-        for name in ("h", "query_samples", "min_candidates", "min_cluster", "max_rounds", "n_anchors", "link_samples", "max_parts_auto"):
+        for name in ("h", "query_samples", "min_candidates", "min_cluster", "max_rounds", "n_anchors", "link_samples", "max_parts_auto", "extra_clusters"):
             if int(getattr(self, name)) < 1:
                 raise NRPInputError(f"{name} must be a positive integer, got {getattr(self, name)}. Fix: see PartsParams.")
         if self.descriptor not in DESCRIPTORS:

@@ -28,6 +28,7 @@ def diffusion_prune(
     tol: float,
     diag: np.ndarray | None = None,
     seeded: np.ndarray | None = None,
+    merge: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Largest single-source consistent group.
 
@@ -57,6 +58,7 @@ def diffusion_prune(
         int(n_t),
         float(tol),
         seeded,
+        bool(merge),
         labels,
     )
     ok = labels >= 0

@@ -1,0 +1,182 @@
+"""nrp_core.parts: K from Eqns 1-3, pruning, auto psi, the find_parts contract, real data."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nrp_core.errors import NRPCancelled, NRPInputError
+from nrp_core.mesh import load_shape, make_shape
+from nrp_core.parts import find_parts
+from nrp_core.parts.auto import auto_psi
+from nrp_core.parts.consistency import consistency_matrix
+from nrp_core.parts.discs import DiscStore, query_distances
+from nrp_core.parts.pruning import diffusion_prune, query_disc_csr
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_scenes" / "data"
+
+
+@pytest.fixture(scope="module")
+def leg():
+    return load_shape(SAMPLES / "creature" / "Creature_leg_query.ply")
+
+
+@pytest.fixture(scope="module")
+def pose1():
+    return load_shape(SAMPLES / "creature" / "Creature_pose1.ply")
+
+
+def _rigid(shape, seed=0):
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    return make_shape(shape.vertices @ q.T + rng.normal(size=3), shape.faces, name="moved")
+
+
+def test_consistency_matrix_isometric_copy(leg):
+    """Identity correspondences to a rigid copy: every in-disc pair is perfectly consistent (K = 1)."""
+    moved = _rigid(leg)
+    delta = 0.25 * leg.bbox_diagonal
+    dq = query_distances(leg, delta)
+    store = DiscStore(moved, delta)
+    ids = np.arange(0, leg.n_vertices, 3)
+    k = consistency_matrix(ids, ids, dq, store, moved.vertices, delta, 0.7)
+    assert k.diagonal().max() == 0
+    assert abs(k - k.T).max() == 0
+    sub = np.isfinite(dq[np.ix_(ids, ids)])
+    np.fill_diagonal(sub, False)
+    # the graph metric of a rigid copy is the same up to quantisation: all in-disc pairs link, weight ~1
+    linked = k.toarray() > 0
+    assert (linked & sub).sum() >= 0.98 * sub.sum()
+    assert np.asarray(k[linked]).min() > 0.95
+    # a shuffled map is mostly inconsistent
+    rng = np.random.default_rng(1)
+    wrong = rng.permutation(ids)
+    kw = consistency_matrix(ids, wrong, dq, store, moved.vertices, delta, 0.7)
+    assert kw.nnz < 0.2 * k.nnz and kw.sum() < 0.1 * k.sum()
+
+
+def test_pruning_keeps_the_consistent_group(leg):
+    moved = _rigid(leg, 2)
+    delta = 0.25 * leg.bbox_diagonal
+    dq = query_distances(leg, delta)
+    store = DiscStore(moved, delta)
+    rng = np.random.default_rng(3)
+    ids = np.arange(0, leg.n_vertices, 2)
+    junk_q = rng.choice(ids, 3 * ids.size)
+    junk_t = rng.integers(0, moved.n_vertices, junk_q.size)
+    cq = np.concatenate([ids, junk_q])
+    ct = np.concatenate([ids, junk_t])
+    k = consistency_matrix(cq, ct, dq, store, moved.vertices, delta, 0.7)
+    group, _ = diffusion_prune(cq, ct, k, query_disc_csr(dq), moved.n_vertices, 0.1)
+    correct = np.mean(cq[group] == ct[group])
+    assert group.size >= 0.8 * ids.size and correct >= 0.95
+
+
+def test_auto_psi_picks_the_largest_jump():
+    assert auto_psi([40, 39, 38, 20, 19, 18, 3, 2], 30) == 3
+    assert auto_psi([30, 29, 30, 28, 29, 31, 10, 9, 11, 10, 12, 9, 1], 30) in (6, 12)
+    assert auto_psi([50], 30) == 1
+    assert auto_psi([], 30) == 0
+    assert auto_psi([10, 9, 8, 1, 1], 2) == 1
+
+
+def test_find_parts_scene_finds_the_exact_copy_and_maps_original_ids(leg, pose1):
+    """Target = [pose1, a rigidly moved copy of the query]: part 1 is the copy, near-identity."""
+    moved = _rigid(leg, 4)
+    res = find_parts(leg, [pose1, moved], 2)
+    assert res.maps.shape == (res.k, leg.n_original) and res.maps.dtype == np.int64
+    assert res.k >= 1 and res.target_index[0] == 1
+    m = res.maps[0]
+    ok = m >= 0
+    assert ok.mean() >= 0.8
+    err = np.linalg.norm(moved.vertices[moved.original_to_internal[m[ok]]] - moved.vertices[moved.original_to_internal[np.flatnonzero(ok)]], axis=1)
+    assert np.mean(err <= 0.05 * moved.sqrt_area) >= 0.95
+    assert np.all(np.diff(res.scores) <= 0)
+    assert res.confidence.dtype == np.float32 and res.confidence.max() <= 1 and res.confidence.min() >= 0
+    assert set(res.timings) >= {"preprocessing", "consistency_matrix", "clusters", "propagation", "total"}
+
+
+def test_find_parts_errors_and_cancel(leg, pose1):
+    with pytest.raises(NRPInputError):
+        find_parts(leg, pose1, 0)
+    with pytest.raises(NRPInputError, match="unknown parameter"):
+        find_parts(leg, pose1, 2, c_zero=0.7)
+    with pytest.raises(NRPInputError):
+        find_parts(leg, [], 2)
+
+    def cancel(fraction, message):
+        if fraction >= 0.3:
+            raise NRPCancelled("stop")
+
+    with pytest.raises(NRPCancelled):
+        find_parts(leg, pose1, 2, progress=cancel)
+
+
+def test_cli_writes_the_contract(tmp_path, leg):
+    out = tmp_path / "parts.npz"
+    cmd = [sys.executable, "-m", "nrp_core.cli", "parts", str(SAMPLES / "creature" / "Creature_leg_query.ply"),
+           str(SAMPLES / "creature" / "Creature_pose1.ply"), "-k", "2", "-o", str(out)]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    z = np.load(out, allow_pickle=False)
+    assert z["maps"].dtype == np.int64 and z["maps"].shape[1] == leg.n_original
+    assert z["scores"].dtype == np.float64 and z["sizes"].dtype == np.int64
+    assert z["confidence"].dtype == np.float32
+    assert z["maps"].max() < 5000
+
+
+def test_tosca_two_centaurs_back_leg(data_dir):
+    """Real data: a back leg cropped from centaur3, scene = centaur3 + centaur0, K = 4: part 1 is
+    the leg itself and the same leg of centaur0 is among the parts, both with a true-positive
+    rate >= 94 % (BCICP truth, within 0.05 sqrt(area))."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
+    from scipy.sparse.csgraph import dijkstra
+
+    from nrp_core.geodesics import edge_graph
+
+    src = load_tosca(data_dir, "centaur3")
+    q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
+    names = ["centaur3", "centaur0"]
+    targets = [load_tosca(data_dir, n) for n in names]
+    res = find_parts(q, targets, 4)
+    tps = []
+    for i in range(res.k):
+        ti = int(res.target_index[i])
+        gt = gt_from_source(data_dir, "centaur3", names[ti], src.n_vertices)[sel]
+        m = res.maps[i]
+        ok = (m >= 0) & (gt >= 0)
+        u = np.unique(gt[ok])
+        d = dijkstra(edge_graph(targets[ti]), indices=u)
+        tps.append((ti, float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area)), int(ok.sum())))
+    assert tps[0][0] == 0 and tps[0][1] >= 0.99 and tps[0][2] >= 0.9 * len(sel) * 0.7
+    assert any(ti == 1 and tp >= 0.94 and n >= 100 for ti, tp, n in tps[1:]), tps
+
+
+def test_consistency_matrix_numpy_and_compiled_paths_agree(leg, pose1):
+    delta = 0.25 * leg.bbox_diagonal
+    dq = query_distances(leg, delta)
+    store = DiscStore(pose1, delta)
+    rng = np.random.default_rng(5)
+    cq = np.repeat(np.arange(0, leg.n_vertices, 4), 6)
+    ct = rng.integers(0, pose1.n_vertices, cq.size)
+    a = consistency_matrix(cq, ct, dq, store, pose1.vertices, delta, 0.7, use_numba=True)
+    b = consistency_matrix(cq, ct, dq, store, pose1.vertices, delta, 0.7, use_numba=False)
+    assert a.nnz == b.nnz and abs(a - b).max() < 1e-12
+
+
+def test_disc_store_lookup_matches_disc_rows(pose1):
+    delta = 0.1 * pose1.sqrt_area
+    store = DiscStore(pose1, delta)
+    c = np.arange(0, pose1.n_vertices, 50)
+    pos, vert, dist = store.rows(c)
+    assert np.allclose(store.lookup(c[pos], vert), dist)
+    assert np.all(dist <= delta * (1 + 1e-6))
+    far = np.isinf(store.lookup(c, (c + pose1.n_vertices // 2) % pose1.n_vertices))
+    assert far.mean() > 0.5
