@@ -314,14 +314,21 @@ def test_nrp_evaluate_reads_the_ground_truth(capsys):
     if "nrp_core.commands.evaluate" not in COMMAND_MODULES:
         pytest.skip("'nrp evaluate' is not registered yet")
     capsys.readouterr()
-    for gt, target in (("gt/Creature_pose1__Creature_pose0.npz", "creature/Creature_pose0.ply"),
-                       ("gt/Creature_pose1_partial_cut__Creature_pose0.npz", "creature/Creature_pose0.ply")):
+    # (small targets: evaluate's geodesics cost about 10 s of CPU on a 2.5k-vertex target)
+    for gt, target in (("gt/Creature_pose1_scan_a__Creature_pose1_scan_b.npz", "creature/Creature_pose1_scan_b.ply"),
+                       ("gt/parts/Hand_finger_query__Hand_pose1.middle.npz", "hand/Hand_pose1.ply")):
         assert nrp_main(["--json", "--quiet", "evaluate", str(DATA / gt), str(DATA / gt), str(DATA / target)]) == 0
         out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert out["ok"]
         flat = json.dumps(out)
         means = [v for k, v in _walk(out) if "mean" in k and "error" in k and isinstance(v, (int, float))]
-        assert all(abs(v) < 1e-9 for v in means), flat
+        assert means and all(abs(v) < 1e-9 for v in means), flat
+    # and a wrong map (another finger) is scored as wrong
+    wrong, gt = DATA / "gt/parts/Hand_finger_query__Hand_pose1.ring.npz", DATA / "gt/parts/Hand_finger_query__Hand_pose1.middle.npz"
+    assert nrp_main(["--json", "--quiet", "evaluate", str(wrong), str(gt), str(DATA / "hand/Hand_pose1.ply")]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    means = [v for k, v in _walk(out) if "mean" in k and "error" in k and isinstance(v, (int, float))]
+    assert means and min(means) > 0.02, out
 
 
 def _walk(d, prefix=""):
