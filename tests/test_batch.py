@@ -276,7 +276,8 @@ def test_dask_cluster_on_localhost(tmp_path):
     jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    # the workers import nrp_core from this checkout, and this module for crash_once_task
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")])}
     logs = open(tmp_path / "dask.log", "w")
     procs = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
                                "--no-dashboard"], env=env, stdout=logs, stderr=logs, start_new_session=True)]
@@ -300,6 +301,12 @@ def test_dask_cluster_on_localhost(tmp_path):
         assert len(list((cache / "eigenbasis").glob("*.npz"))) == 4  # per-shape work shared through the cache dir
         rep2 = run_batch(read_manifest(tmp_path / "m.jsonl"), tmp_path / "out", scheduler=addr, progress=False)
         assert (rep2["reused"], rep2["ran"]) == (4, 1)
+        # a worker that dies mid-job: the scheduler reruns the job on another worker
+        vic = read_manifest(_jsonl(tmp_path / "v.jsonl", [{**rows[0], "id": "victim"}, {**rows[1], "id": "other"}]))
+        rep3 = run_batch(vic, tmp_path / "out_v", scheduler=addr, progress=False, task=crash_once_task)
+        assert (rep3["ok"], rep3["errors"]) == (2, 0) and (tmp_path / "in" / ".crashed-victim").exists()
+        m = Map.load(tmp_path / "out_v" / "maps" / "victim.npz")
+        np.testing.assert_array_equal(m.target, _direct(rows[0]["source"], rows[0]["target"], "full", OPTS).target)
     finally:
         for p in reversed(procs):
             try:
