@@ -62,8 +62,7 @@ def mesh_object(bpy, name: str, vertices: np.ndarray, faces: np.ndarray):
     me.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
     me.update(calc_edges=True)
     me.validate(verbose=False)
-    for poly in me.polygons:  # smooth look; tiny meshes, not a hot path
-        poly.use_smooth = True
+    me.polygons.foreach_set("use_smooth", np.ones(len(faces), dtype=bool))  # smooth shading
     return bpy.data.objects.new(name, me)
 
 
