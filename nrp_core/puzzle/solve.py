@@ -1,0 +1,115 @@
+""":func:`solve_puzzle`: pairwise partial maps -> overlaps -> extra pieces -> virtual template -> maps."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.maps import Map
+from nrp_core.mesh.shape import Shape
+from nrp_core.puzzle.labels import grow_labels, maps_from_labels
+from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
+from nrp_core.puzzle.result import PuzzleResult
+
+ProgressFn = Callable[[float, str], None]
+
+DEFAULTS: dict[str, Any] = {
+    "cycle_tol": 0.08,      # round-trip tolerance, x sqrt(area) of the piece
+    "close_radius": 0.05,   # overlap closing radius, x sqrt(area)
+    "min_overlap": 0.05,    # a pair overlaps when both area fractions' geometric mean reaches this
+    "min_share": 0.5,       # a vertex takes a voted label when the label wins this share of the vote
+    "label_radius": 0.03,   # nearest-label fallback radius, x sqrt(area) of the founding piece
+    "k_whole": 60,          # partial fmap basis size on the "whole" side
+    "n_samples": 800,       # ZoomOut samples per piece
+    "n_outer": 2,           # partial fmap alternations
+}
+
+
+def _check(pieces: list[Shape]) -> None:
+    if len(pieces) < 2:
+        raise NRPInputError(f"a puzzle needs at least 2 pieces, got {len(pieces)}. Fix: pass two or more meshes.")
+    for p in pieces:
+        p.require_faces("puzzle solving")
+        if p.n_vertices < 50:
+            raise NRPInputError(f"piece '{p.name}' has only {p.n_vertices} vertices; the puzzle needs at least 50. "
+                                "Fix: subdivide it (Blender: Subdivide) or leave it out.")
+
+
+def _inverse(T: np.ndarray, conf: np.ndarray, n_target: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each target vertex the most confident source vertex mapped to it (-1 none)."""
+    inv = np.full(n_target, -1, dtype=np.int64)
+    c = np.zeros(n_target)
+    ok = np.flatnonzero(T >= 0)
+    if ok.size:
+        order = ok[np.lexsort((conf[ok], T[ok]))]
+        inv[T[order]] = order
+        c[T[order]] = conf[order]
+    return inv, c
+
+
+def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **params: Any) -> PuzzleResult:
+    """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract."""
+    unknown = set(params) - set(DEFAULTS)
+    if unknown:
+        raise NRPInputError(f"unknown puzzle parameter(s) {sorted(unknown)}. Fix: use only {sorted(DEFAULTS)}.")
+    P = {**DEFAULTS, **params}
+    _check(pieces)
+    report = progress or (lambda f, m: None)
+    t0 = time.perf_counter()
+    N = len(pieces)
+    report(0.0, f"{N} pieces")
+    ordered = [(i, j) for i in range(N) for j in range(N) if i != j]
+    opts = {"k_whole": int(P["k_whole"]), "n_samples": int(P["n_samples"]), "n_outer": int(P["n_outer"])}
+    raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), **opts)
+    t_pair = time.perf_counter() - t0
+    report(0.85, "overlaps")
+    pm: dict[tuple[int, int], PairMap] = {}
+    for i, j in ordered:
+        pm[(i, j)] = consistent_pair(pieces[i], pieces[j], raw[(i, j)], raw[(j, i)],
+                                     cycle_tol=float(P["cycle_tol"]), close_radius=float(P["close_radius"]))
+    n_flip_fixed = 0
+    for i, j in ordered:  # explicit left/right: a mirrored map is replaced by the inverse of the other direction
+        a, b = pm[(i, j)], pm[(j, i)]
+        if a.flipped and not b.flipped:
+            inv, c = _inverse(b.T, b.confidence, pieces[i].n_vertices)
+            pm[(i, j)] = PairMap(inv, c, a.overlap, 1.0 - a.orientation, False)
+            n_flip_fixed += 1
+    ov = np.zeros((N, N))
+    for (i, j), m in pm.items():
+        ov[i, j] = m.overlap
+    W = np.sqrt(ov * ov.T)
+    for (i, j), m in pm.items():
+        if m.flipped or pm[(j, i)].flipped:
+            W[i, j] = 0.0
+    W[W < float(P["min_overlap"])] = 0.0
+    np.fill_diagonal(W, 0.0)
+    extra = [i for i in range(N) if not (W[i] > 0).any()]
+    active = [i for i in range(N) if i not in extra]
+    report(0.9, "growing the virtual template")
+    labels, conf, ref, order, founder, fvert = grow_labels(pieces, pm, W, active, min_share=float(P["min_share"]))
+    pairs: dict[tuple[int, int], Map] = {}
+    for i, j in ordered:
+        if i in extra or j in extra:
+            continue
+        T = maps_from_labels(pieces, labels, founder, fvert, i, j, radius=float(P["label_radius"]))
+        if W[i, j] <= 0 and (T >= 0).mean() < float(P["min_overlap"]):
+            continue
+        c = np.where(T >= 0, conf[i] * np.where(pm[(i, j)].T >= 0, 1.0, 0.5), 0.0)
+        T_orig = pieces[i].vertex_map_to_original(T, pieces[j])
+        region = np.zeros(pieces[j].n_vertices, dtype=np.uint8)
+        region[T[T >= 0]] = 1
+        m = Map(T_orig, pieces[i].values_to_original(c, fill=0.0), pieces[i].name, pieces[j].name,
+                {"method": "template-free puzzle (partial fmaps + virtual template)", "pair_overlap": float(W[i, j]),
+                 "orientation": pm[(i, j)].orientation})
+        m.extras = {"target_region": pieces[j].values_to_original(region, fill=0).astype(np.uint8)}
+        pairs[(i, j)] = m
+    lab_orig = [p.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64) for p, lab in zip(pieces, labels)]
+    conf_orig = [p.values_to_original(c, fill=0.0).astype(np.float32) for p, c in zip(pieces, conf)]
+    meta = {"params": P, "time_pairwise_s": t_pair, "time_total_s": time.perf_counter() - t0,
+            "flips_fixed": n_flip_fixed, "pair_strength": np.round(W, 4).tolist(),
+            "orientation": {f"{i}__{j}": round(m.orientation, 3) for (i, j), m in pm.items()}}
+    report(1.0, "done")
+    return PuzzleResult(pairs, lab_orig, conf_orig, extra, ov, ref, order, int(founder.shape[0]), meta)
