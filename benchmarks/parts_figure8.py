@@ -46,6 +46,9 @@ COLLECTIONS = {
     "horse": ("tosca_r_5k_iso", "horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"],
               hoof_seeds, "back_right", 300),
     "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 150),
+    # the seed's Table 1 sizes for Figure 8 (594-vertex query, 60k-vertex scene): the six
+    # centaurs twice (12 meshes, 60,000 vertices) and a 594-vertex crop (leg and hip)
+    "speed60k": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)] * 2, hoof_seeds, "back_right", 594),
 }
 
 
@@ -79,7 +82,7 @@ def run_collection(name, n_crop=None, k=None):
     find_parts(q, [targets[0]], 1)  # warm-up: numba compilation / caches, reported separately
     warmup = time.perf_counter() - t0
     runs = {}
-    for label, kk in (("k", k), ("auto", None)):
+    for label, kk in (("k", k), ("auto", None)) if name != "speed60k" else (("k", 12),):
         t0 = time.perf_counter()
         res = find_parts(q, targets, kk)
         wall = time.perf_counter() - t0
@@ -120,15 +123,16 @@ def main(argv):
     which = argv[1] if len(argv) > 1 else "centaur"
     n_crop = int(argv[argv.index("--n-crop") + 1]) if "--n-crop" in argv else None
     OUT.mkdir(parents=True, exist_ok=True)
-    for name in (COLLECTIONS if which == "all" else [which]):
+    for name in (["centaur", "horse", "faust"] if which == "all" else [which]):
         rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
                "budget_s": 30.0, **run_collection(name, n_crop)}
+        rec["note"] = "timings exclude the warm-up call (numba compilation); the budget is 30 s on the 2-core machine"
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
         (OUT / f"parts_{name}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]
         print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
-              "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"]["auto"]["k_found"])
+              "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"].get("auto", {}).get("k_found"))
         for p in r["parts"]:
             print("  ", p)
 

@@ -79,11 +79,15 @@ def test_pruning_keeps_the_consistent_group(leg):
 
 
 def test_auto_psi_picks_the_largest_jump():
-    assert auto_psi([40, 39, 38, 20, 19, 18, 3, 2], 30) == 3
-    assert auto_psi([30, 29, 30, 28, 29, 31, 10, 9, 11, 10, 12, 9, 1], 30) in (6, 12)
-    assert auto_psi([50], 30) == 1
+    assert auto_psi([40, 39, 38, 10, 9, 9, 8], 30, floor=3) == 3
+    # the seed's Figure 9 shape: two plateaus of six
+    assert auto_psi([30, 29, 30, 28, 29, 31, 10, 9, 11, 10, 12, 9], 30, floor=3) in (6, 12)
+    assert auto_psi([202, 150, 135, 89, 87, 84, 40, 36, 36, 35, 33, 29, 28, 20, 12, 8, 6, 5, 4], 30, floor=3) == 6
+    assert auto_psi([50], 30, floor=3) == 1
     assert auto_psi([], 30) == 0
     assert auto_psi([10, 9, 8, 1, 1], 2) == 1
+    # scale free
+    assert auto_psi(np.array([40, 39, 38, 10, 9, 9, 8]) * 7, 30, floor=21) == 3
 
 
 def test_find_parts_scene_finds_the_exact_copy_and_maps_original_ids(leg, pose1):

@@ -100,7 +100,7 @@ def find_parts(
         check=lambda: report(0.5, "clusters"),
     )
     sizes_sparse = np.array([c.size for c in clusters], dtype=np.int64)
-    psi = k if k is not None else auto_psi(sizes_sparse, p.max_parts_auto)
+    psi = k if k is not None else auto_psi(sizes_sparse, p.max_parts_auto, floor=p.min_cluster - 1)
     timings["clusters"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()

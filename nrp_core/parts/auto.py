@@ -5,16 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 
-def auto_psi(cluster_sizes: np.ndarray, max_parts: int) -> int:
-    """``psi`` = the position of the largest drop ``(s_i - s_{i+1}) / s_1`` among the first
-    ``max_parts`` sorted sizes (``s`` padded with 0, so a lone cluster gives 1).
+def auto_psi(cluster_sizes: np.ndarray, max_parts: int, floor: float = 1.0) -> int:
+    """``psi`` = the position of the largest size ratio ``s_i / s_{i+1}`` among the first
+    ``max_parts`` sorted sizes (the seed's "sudden jumps", scale free).
 
-    ``cluster_sizes``: ``(c,)`` sparse cluster sizes, any order. Returns 0 for no clusters.
+    ``cluster_sizes``: ``(c,)`` sparse cluster sizes, any order; ``floor``: the size below
+    which clusters were discarded as noise (the list is padded with it, so a lone cluster,
+    or a run of equal clusters followed by nothing, ends at the last one). Returns 0 for
+    no clusters; ties go to the smaller psi.
     """
     s = np.sort(np.asarray(cluster_sizes, dtype=np.float64))[::-1]
-    if s.size == 0 or s[0] <= 0:
+    s = s[s > 0]
+    if s.size == 0:
         return 0
-    s = np.concatenate([s[: max_parts + 1], [0.0]])
-    drops = (s[:-1] - s[1:]) / s[0]
-    drops = drops[:max_parts]
-    return int(np.argmax(drops)) + 1
+    s = np.concatenate([s[: max_parts + 1], [max(float(floor), 1e-9)]])
+    ratio = s[:-1] / np.maximum(s[1:], 1e-9)
+    return int(np.argmax(ratio[:max_parts])) + 1
