@@ -85,7 +85,7 @@ def test_auto_psi_picks_the_largest_jump():
     assert auto_psi([202, 150, 135, 89, 87, 84, 40, 36, 36, 35, 33, 29, 28, 20, 12, 8, 6, 5, 4], 30, floor=3) == 6
     assert auto_psi([50], 30, floor=3) == 1
     assert auto_psi([], 30) == 0
-    assert auto_psi([10, 9, 8, 1, 1], 2) == 1
+    assert auto_psi([10, 9, 8, 1, 1], 2) == 2  # the jump at 3 is beyond max_parts
     # scale free
     assert auto_psi(np.array([40, 39, 38, 10, 9, 9, 8]) * 7, 30, floor=21) == 3
 
