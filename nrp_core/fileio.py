@@ -48,3 +48,25 @@ def atomic_save(path: str | os.PathLike, writer: Callable[[Path], None]) -> None
     """Call ``writer(tmp_path)`` and move the result onto ``path`` atomically."""
     with atomic_path(path) as tmp:
         writer(tmp)
+
+
+def save_npz_deterministic(path: str | os.PathLike, arrays: dict, compress: bool = True) -> None:
+    """Write ``arrays`` as an ``.npz`` atomically, byte-identical for identical inputs.
+
+    ``numpy.savez`` stamps each zip entry with the current time; here every entry gets a
+    fixed timestamp and the keys are written in sorted order. ``np.load`` reads it as usual.
+    """
+    import io
+    import zipfile
+
+    import numpy as np
+
+    with atomic_path(path, suffix=".npz") as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED) as zf:
+            for key in sorted(arrays):
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.asanyarray(arrays[key]), allow_pickle=False)
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zf.compression
+                info.external_attr = 0o644 << 16
+                zf.writestr(info, buf.getvalue())

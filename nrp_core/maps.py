@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from nrp_core.errors import NRPInputError
-from nrp_core.fileio import atomic_path
+from nrp_core.fileio import save_npz_deterministic
 
 
 _KEYS = {"map", "confidence", "source", "target", "meta", "topk_index", "topk_prob"}
@@ -77,8 +77,7 @@ class Map:
             if key in arrays:
                 raise ValueError(f"extras key '{key}' clashes with a map-file key")
             arrays[key] = np.asarray(val)
-        with atomic_path(path, suffix=".npz") as tmp:
-            np.savez_compressed(tmp, **arrays)
+        save_npz_deterministic(path, arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Map":
