@@ -184,3 +184,26 @@ def test_disc_store_lookup_matches_disc_rows(pose1):
     assert np.all(dist <= delta * (1 + 1e-6))
     far = np.isinf(store.lookup(c, (c + pose1.n_vertices // 2) % pose1.n_vertices))
     assert far.mean() > 0.5
+
+
+def test_plain_python_paths_give_the_same_result(leg, monkeypatch):
+    """Without numba (the optional 'fast' extra) pruning and disc lookups give identical results."""
+    from nrp_core.parts import _greedy, discs
+
+    moved = _rigid(leg, 6)
+    delta = 0.25 * leg.bbox_diagonal
+    dq = query_distances(leg, delta)
+    rng = np.random.default_rng(7)
+    ids = np.arange(0, leg.n_vertices, 3)
+    cq = np.concatenate([ids, rng.choice(ids, ids.size)])
+    ct = np.concatenate([ids, rng.integers(0, moved.n_vertices, ids.size)])
+    store = DiscStore(moved, delta)
+    k = consistency_matrix(cq, ct, dq, store, moved.vertices, delta, 0.7)
+    g1, _ = diffusion_prune(cq, ct, k, query_disc_csr(dq), moved.n_vertices, 0.1)
+    h = ct.size // 2
+    d1 = store.lookup(ct[:h], ct[h : 2 * h])
+    monkeypatch.setattr(_greedy, "greedy", _greedy._greedy_py)
+    monkeypatch.setattr(discs, "row_lookup", None)
+    g2, _ = diffusion_prune(cq, ct, k, query_disc_csr(dq), moved.n_vertices, 0.1)
+    assert np.array_equal(g1, g2)
+    assert np.array_equal(d1, store.lookup(ct[:h], ct[h : 2 * h]))
