@@ -33,6 +33,7 @@ COMMAND_MODULES = [
     "nrp_core.commands.batch",
     "nrp_core.commands.match",
     "nrp_core.commands.evaluate",
+    "nrp_core.commands.puzzle",
 ]
 
 
