@@ -306,3 +306,108 @@ def pull_values(values: np.ndarray, match: np.ndarray) -> np.ndarray:
     ok = match >= 0
     out[ok] = values[match[ok]]
     return out
+
+
+# ------------------------------------------------------------ transfer payloads
+def read_polygons(me: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(corner_verts (c,) int64, loop_totals (p,) int64)``: the polygons in Blender's loop
+    order, as :func:`nrp_core.mesh.make_shape` takes them (so ``Shape.face_corners`` are loop ids)."""
+    cv = np.empty(len(me.loops), dtype=np.int32)
+    tot = np.empty(len(me.polygons), dtype=np.int32)
+    if len(cv):
+        me.loops.foreach_get("vertex_index", cv)
+    if len(tot):
+        me.polygons.foreach_get("loop_total", tot)
+    return cv.astype(np.int64), tot.astype(np.int64)
+
+
+def rest_positions(obj: bpy.types.Object, key_name: str | None = None) -> np.ndarray:
+    """``(n, 3) float64`` world-space positions of the mesh itself (no modifiers), or of
+    shape key ``key_name``."""
+    me = obj.data
+    buf = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    if key_name is None:
+        me.vertices.foreach_get("co", buf)
+    else:
+        me.shape_keys.key_blocks[key_name].data.foreach_get("co", buf)
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    return buf.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+
+
+def read_color_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str]:
+    """A colour attribute as per-vertex ``(n, 4) float64`` linear RGBA and its data_type.
+
+    CORNER colours are averaged over each vertex's corners."""
+    a = me.color_attributes.get(name)
+    if a is None:
+        have = ", ".join(c.name for c in me.color_attributes) or "none"
+        raise NRPInputError(f"'{me.name}' has no colour attribute '{name}' (it has: {have}). Fix: paint one "
+                            "(Vertex Paint) or pick one listed under Object Data properties > Color Attributes.")
+    buf = np.empty(len(a.data) * 4, dtype=np.float32)
+    a.data.foreach_get("color", buf)
+    c = buf.reshape(-1, 4).astype(np.float64)
+    if a.domain == "CORNER":
+        cv, _ = read_polygons(me)
+        n = len(me.vertices)
+        cnt = np.maximum(np.bincount(cv, minlength=n), 1)
+        c = np.stack([np.bincount(cv, weights=c[:, j], minlength=n) for j in range(4)], 1) / cnt[:, None]
+    elif a.domain != "POINT":
+        raise NRPInputError(f"colour attribute '{name}' is on the {a.domain} domain. Fix: use a vertex or "
+                            "face-corner colour attribute.")
+    return c, a.data_type
+
+
+def write_color_attribute(me: bpy.types.Mesh, name: str, data_type: str, values: np.ndarray) -> None:
+    """Get-or-create a POINT colour attribute and make it the active and rendered one."""
+    ca = me.color_attributes
+    a = ca.get(name)
+    if a is not None and (a.domain != "POINT" or a.data_type != data_type):
+        ca.remove(a)
+        a = None
+    if a is None:
+        a = ca.new(name=name, type=data_type, domain="POINT")
+    a.data.foreach_set("color", np.ascontiguousarray(values, dtype=np.float32).reshape(-1))
+    ca.active_color = ca.get(name)
+    ca.render_color_index = ca.find(name)
+    me.update()
+
+
+def read_uv(me: bpy.types.Mesh, name: str) -> np.ndarray:
+    """UV map ``name`` as per-loop ``(n_loops, 2) float64``."""
+    uv = me.uv_layers.get(name)
+    if uv is None:
+        have = ", ".join(u.name for u in me.uv_layers) or "none"
+        raise NRPInputError(f"'{me.name}' has no UV map '{name}' (it has: {have}). Fix: unwrap it "
+                            "(Edit Mode > U > Smart UV Project) or pick one under Object Data properties > UV Maps.")
+    buf = np.empty(len(me.loops) * 2, dtype=np.float32)
+    if len(buf):
+        uv.data.foreach_get("uv", buf)
+    return buf.reshape(-1, 2).astype(np.float64)
+
+
+def write_uv(me: bpy.types.Mesh, name: str, values: np.ndarray) -> None:
+    """Get-or-create UV map ``name`` from per-loop ``(n_loops, 2)`` values and make it active."""
+    uv = me.uv_layers.get(name) or me.uv_layers.new(name=name)
+    uv.data.foreach_set("uv", np.ascontiguousarray(values, dtype=np.float32).reshape(-1))
+    me.uv_layers.active = me.uv_layers.get(name)
+    me.update()
+
+
+def image_pixels(image: bpy.types.Image) -> np.ndarray:
+    """``(H, W, 4) float64`` RGBA, row 0 at the TOP (v = 1), as nrp_core.transfer.texture samples it."""
+    w, h = image.size
+    if w == 0 or h == 0:
+        raise NRPInputError(f"image '{image.name}' has no pixels (missing file?). Fix: reload it (Image > Reload) "
+                            "or pick another image.")
+    buf = np.empty(w * h * 4, dtype=np.float32)
+    image.pixels.foreach_get(buf)
+    return buf.reshape(h, w, 4)[::-1].astype(np.float64)
+
+
+def new_image(name: str, pixels_top_first: np.ndarray) -> bpy.types.Image:
+    """A new float image from ``(H, W, 4)`` RGBA (row 0 at the top)."""
+    h, w = pixels_top_first.shape[:2]
+    img = bpy.data.images.new(name, width=w, height=h, alpha=True, float_buffer=True)
+    img.pixels.foreach_set(np.ascontiguousarray(pixels_top_first[::-1], dtype=np.float32).reshape(-1))
+    img.pack()
+    return img

@@ -16,11 +16,11 @@ import warnings
 
 import bpy
 import numpy as np
-from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from nrp_core.errors import NRPCancelled, NRPInputError
 
-from . import jobs, mesh_io, prefs, tasks
+from . import jobs, mesh_io, prefs, tasks, transfer_tasks
 from .props import MODE_ITEMS
 
 _PROGRESS_STEPS = 1000
@@ -222,59 +222,133 @@ def _selected_meshes(context) -> list:
     return [o for o in (context.selected_objects or []) if o.type == "MESH"]
 
 
-class NRP_OT_transfer(bpy.types.Operator):
-    """Carry a point attribute of each selected mesh's partner onto it through nrp_match (vertex precision)"""
+class _TransferOperator(_JobOperator):
+    """Shared by the Transfer operators: the active mesh is the source (see :mod:`.transfer_tasks`)."""
+
+    selection = {"need_active": True, "min_count": 1}
+
+    all_matches: BoolProperty(name="All Matches", default=False,
+                              description="Send to every mesh matched to the active one (e.g. every part Find Parts "
+                                          "found), selected or not")
+    precision: EnumProperty(name="Precision", items=transfer_tasks.PRECISION_ITEMS, default="surface",
+                            description="Interpolate at surface points, or copy matched vertices")
+
+    def sync_from_scene(self, context):
+        s = context.scene.nrp
+        for prop, setting in (("all_matches", "transfer_all_matches"), ("precision", "transfer_precision")):
+            if not self.properties.is_property_set(prop):
+                setattr(self, prop, getattr(s, setting))
+
+    def core_options(self, context) -> dict:
+        return {}
+
+    def make_task(self, context):
+        return self.task_class(context, all_matches=self.all_matches, precision=self.precision,
+                               cache_dir=prefs.cache_dir(context), **self.core_options(context))
+
+
+class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
+    """Carry a point attribute of the active mesh to the selected meshes matched to it (surface-point precision)"""
 
     bl_idname = "nrp.transfer"
     bl_label = "Transfer Attribute"
-    bl_options = {"REGISTER", "UNDO"}
+    task_class = transfer_tasks.AttributeTask
 
     attribute: StringProperty(name="Attribute", default="",
-                              description="Name of a POINT attribute on the partner (reference) mesh")
+                              description="Name of a POINT attribute on the source (active) mesh")
 
-    @classmethod
-    def poll(cls, context):
-        if context.mode != "OBJECT":
-            cls.poll_message_set("NRP works in Object Mode. Fix: press Tab to return to Object Mode")
-            return False
-        obs = [o for o in _selected_meshes(context) if "nrp_match" in o.data.attributes and o.get("nrp_partner")]
-        if not obs:
-            cls.poll_message_set("No selected mesh has a match yet. Fix: run NRP > Match first, then select the matched mesh(es)")
-            return False
-        return True
-
-    def invoke(self, context, event):
+    def sync_from_scene(self, context):
+        super().sync_from_scene(context)
         if not self.properties.is_property_set("attribute"):
             self.attribute = context.scene.nrp.transfer_attribute
-        return self.execute(context)
 
-    def execute(self, context):
-        name = self.attribute
-        if not name or name.startswith(".") or name in mesh_io.NRP_ATTRIBUTES or name == "position":
-            return self._fail(f"'{name}' cannot be transferred. Fix: name a point attribute of the reference mesh "
-                              "(not position, not nrp_*), e.g. a vertex group weight baked to an attribute or a colour attribute")
-        targets = [o for o in _selected_meshes(context) if "nrp_match" in o.data.attributes and o.get("nrp_partner")]
-        plan = []
-        for ob in targets:
-            ref = context.scene.objects.get(ob["nrp_partner"])
-            if ref is None or ref.type != "MESH":
-                return self._fail(f"'{ob.name}' was matched to '{ob['nrp_partner']}', which is not in the scene. Fix: run Match again")
-            try:
-                values, data_type = mesh_io.read_point_attribute(ref.data, name)
-            except NRPInputError as exc:
-                return self._fail(str(exc))
-            match = mesh_io.read_attribute(ob.data, "nrp_match").astype(np.int64)
-            if match.max(initial=-1) >= len(values):
-                return self._fail(f"'{ob.name}': its match points past the end of '{ref.name}' (edited since). Fix: run Match again")
-            plan.append((ob, data_type, values, match))
-        for ob, data_type, values, match in plan:  # all checks passed: now write
-            mesh_io.write_point_attribute(ob.data, name, data_type, mesh_io.pull_values(values, match))
-        self.report({"INFO"}, f"NRP Transfer: carried '{name}' to {len(plan)} mesh(es); unmatched vertices are 0")
-        return {"FINISHED"}
+    def core_options(self, context):
+        return {"attribute": self.attribute}
 
-    def _fail(self, message):
-        self.report({"ERROR"}, message)
-        return {"CANCELLED"}
+
+class NRP_OT_transfer_colors(_TransferOperator, bpy.types.Operator):
+    """Carry the active mesh's colour attribute to the selected meshes matched to it"""
+
+    bl_idname = "nrp.transfer_colors"
+    bl_label = "Transfer Colours"
+    task_class = transfer_tasks.ColorsTask
+
+    color_name: StringProperty(name="Colour Attribute", default="",
+                               description="Colour attribute of the source (empty: its active one)")
+
+    def core_options(self, context):
+        return {"color_name": self.color_name}
+
+
+class NRP_OT_transfer_uvs(_TransferOperator, bpy.types.Operator):
+    """Carry the active mesh's UV map to the selected meshes matched to it (seams kept per face)"""
+
+    bl_idname = "nrp.transfer_uvs"
+    bl_label = "Transfer UVs"
+    task_class = transfer_tasks.UVsTask
+
+    uv_name: StringProperty(name="UV Map", default="", description="UV map of the source (empty: its active one)")
+
+    def core_options(self, context):
+        return {"uv_name": self.uv_name}
+
+
+class NRP_OT_transfer_texture(_TransferOperator, bpy.types.Operator):
+    """Bake the active mesh's image texture into each matched mesh's own UV layout (a new image)"""
+
+    bl_idname = "nrp.transfer_texture"
+    bl_label = "Transfer Texture"
+    task_class = transfer_tasks.TextureTask
+
+    image_name: StringProperty(name="Image", default="",
+                               description="Image to transfer (empty: the first Image Texture of the source's material)")
+    uv_name: StringProperty(name="UV Map", default="", description="UV map of the source (empty: its active one)")
+    size: IntProperty(name="Size", default=0, min=0, max=8192, description="Output image size (0 = the source image's)")
+
+    def core_options(self, context):
+        return {"image_name": self.image_name, "uv_name": self.uv_name, "size": self.size}
+
+
+class NRP_OT_transfer_edit(_TransferOperator, bpy.types.Operator):
+    """Carry the active mesh's shape key (an edit) to each matched mesh as a new shape key (or a displacement)"""
+
+    bl_idname = "nrp.transfer_edit"
+    bl_label = "Transfer Edit"
+    task_class = transfer_tasks.EditTask
+
+    shape_key: StringProperty(name="Shape Key", default="", description="Source shape key (empty: the active one)")
+    output: EnumProperty(name="As", items=[("SHAPE_KEY", "Shape Key", "A shape key of the same name on each target"),
+                                           ("ATTRIBUTE", "Displacement", "An nrp_edit FLOAT_VECTOR point attribute")],
+                         default="SHAPE_KEY")
+    scale_by_size: BoolProperty(name="Scale to Size", default=False,
+                                description="Scale the edit by the local size ratio of target to source")
+
+    def core_options(self, context):
+        return {"shape_key": self.shape_key, "output": self.output, "scale_by_size": self.scale_by_size}
+
+
+class NRP_OT_deform(_JobOperator, bpy.types.Operator):
+    """How each selected matched mesh moved into its partner: nrp_displacement and a heat-map colour attribute"""
+
+    bl_idname = "nrp.deform"
+    bl_label = "Deformation Report"
+    task_class = transfer_tasks.DeformTask
+    selection = {"need_active": False, "min_count": 1}
+
+    align: EnumProperty(name="Align", items=[("none", "None", "Objects where they are"),
+                                             ("rigid", "Rigid", "Best rotation and translation first"),
+                                             ("similarity", "Similarity", "Also a uniform scale")], default="rigid")
+    tolerance: FloatProperty(name="Tolerance", default=0.0, min=0.0,
+                             description="Allowed displacement in scene units (0 = no verdict)")
+
+    def sync_from_scene(self, context):
+        s = context.scene.nrp
+        for prop, setting in (("align", "deform_align"), ("tolerance", "deform_tolerance")):
+            if not self.properties.is_property_set(prop):
+                setattr(self, prop, getattr(s, setting))
+
+    def make_task(self, context):
+        return transfer_tasks.DeformTask(context, align=self.align, tolerance=self.tolerance)
 
 
 class NRP_OT_clear(bpy.types.Operator):
@@ -390,7 +464,8 @@ class NRP_OT_color_material(bpy.types.Operator):
         return {"FINISHED"}
 
 
-BASE_CLASSES = (NRP_OT_match, NRP_OT_transfer, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
+BASE_CLASSES = (NRP_OT_match, NRP_OT_transfer, NRP_OT_transfer_colors, NRP_OT_transfer_uvs, NRP_OT_transfer_texture,
+                NRP_OT_transfer_edit, NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
 
 
 def optional_classes() -> tuple:

@@ -34,9 +34,29 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
             layout.operator("nrp.solve_puzzle", icon="MOD_BUILD")
 
         box = layout.box()
-        box.label(text="Transfer from partner", icon="PASTEDOWN")
-        box.prop(s, "transfer_attribute")
-        box.operator("nrp.transfer").attribute = s.transfer_attribute
+        box.label(text="Transfer: active -> matched", icon="PASTEDOWN")
+        row = box.row(align=True)
+        row.prop(s, "transfer_precision", text="")
+        row.prop(s, "transfer_all_matches", toggle=True)
+        col = box.column(align=True)
+        ops = (col.operator("nrp.transfer_colors", icon="COLOR"), col.operator("nrp.transfer_uvs", icon="UV"),
+               col.operator("nrp.transfer_texture", icon="TEXTURE"),
+               col.operator("nrp.transfer_edit", icon="SHAPEKEY_DATA"))
+        for op in ops:
+            op.all_matches, op.precision = s.transfer_all_matches, s.transfer_precision
+        row = box.row(align=True)
+        row.prop(s, "transfer_attribute", text="")
+        op = row.operator("nrp.transfer", text="Attribute")
+        op.attribute, op.all_matches, op.precision = s.transfer_attribute, s.transfer_all_matches, s.transfer_precision
+
+        box = layout.box()
+        box.label(text="Deformation: selected -> partner", icon="MOD_SIMPLEDEFORM")
+        row = box.row(align=True)
+        row.prop(s, "deform_align", text="")
+        row.prop(s, "deform_tolerance")
+        box.operator("nrp.deform", icon="MOD_DISPLACE")
+        if s.last_deform_summary:
+            box.label(text=s.last_deform_summary, icon="INFO")
 
         row = layout.row(align=True)
         row.operator("nrp.show_colors", icon="SHADING_SOLID", text="Viewport")
@@ -66,7 +86,12 @@ class VIEW3D_MT_nrp(bpy.types.Menu):
             layout.operator("nrp.find_parts")
         if _has("nrp.solve_puzzle"):
             layout.operator("nrp.solve_puzzle")
+        layout.operator("nrp.transfer_colors")
+        layout.operator("nrp.transfer_uvs")
+        layout.operator("nrp.transfer_texture")
+        layout.operator("nrp.transfer_edit")
         layout.operator("nrp.transfer")
+        layout.operator("nrp.deform")
         layout.separator()
         layout.operator("nrp.show_colors")
         layout.operator("nrp.color_material")

@@ -1,7 +1,7 @@
 """Per-scene settings and the status line of the last result (``scene.nrp``)."""
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 MODE_ITEMS = [
     ("auto", "Automatic", "Decide between full and partial matching from the shapes"),
@@ -20,6 +20,19 @@ class NRPSceneSettings(bpy.types.PropertyGroup):
                          description="How many copies of the query part to find (0 = automatic)")
     transfer_attribute: StringProperty(name="Attribute", default="",
                                        description="Point attribute of the reference to carry to the matched meshes")
+    transfer_all_matches: BoolProperty(name="All Matches", default=False,
+                                       description="Transfer to every mesh matched to the active one (e.g. all parts "
+                                                   "Find Parts found), selected or not")
+    transfer_precision: EnumProperty(name="Precision", default="surface",
+                                     items=[("surface", "Surface", "Interpolate at surface points (smooth)"),
+                                            ("vertex", "Vertex", "Copy the matched vertex's value")])
+    deform_align: EnumProperty(name="Align", default="rigid",
+                               items=[("none", "None", "Objects where they are"),
+                                      ("rigid", "Rigid", "Best rotation and translation first"),
+                                      ("similarity", "Similarity", "Also a uniform scale")])
+    deform_tolerance: FloatProperty(name="Tolerance", default=0.0, min=0.0,
+                                    description="Allowed displacement in scene units (0 = no verdict)")
+    last_deform_summary: StringProperty(name="Deformation", default="")
     # status line of the last successful run
     last_operator: StringProperty(name="Last run", default="")
     last_seconds: FloatProperty(name="Time (s)", default=0.0, precision=2)

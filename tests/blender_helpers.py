@@ -154,8 +154,8 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     ref = bpy.data.objects["Reference"]
     w = ref.data.attributes.new("weight", "FLOAT", "POINT")
     w.data.foreach_set("value", np.linspace(0, 1, len(V), dtype=np.float32))
-    select([bpy.data.objects["Source"]], bpy.data.objects["Source"])
-    info["ops"]["transfer"] = sorted(bpy.ops.nrp.transfer(attribute="weight"))
+    select([bpy.data.objects["Source"], ref], ref)  # the active mesh is the transfer's source
+    info["ops"]["transfer"] = sorted(bpy.ops.nrp.transfer(attribute="weight", precision="vertex"))
     sm = bpy.data.objects["Source"].data
     got_w, got_m = np.empty(len(sm.vertices), np.float32), np.empty(len(sm.vertices), np.int32)
     sm.attributes["weight"].data.foreach_get("value", got_w)

@@ -136,8 +136,8 @@ def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tm
     w = r.data.attributes.new("weight", "FLOAT", "POINT")
     wv = np.linspace(0, 1, len(r.data.vertices), dtype=np.float32)
     w.data.foreach_set("value", wv)
-    select([bpy.data.objects["Source"]], active=bpy.data.objects["Source"])
-    assert bpy.ops.nrp.transfer(attribute="weight") == {"FINISHED"}
+    select([bpy.data.objects["Source"], r], active=r)  # the active mesh is the transfer's source
+    assert bpy.ops.nrp.transfer(attribute="weight", precision="vertex") == {"FINISHED"}
     got = np.empty(len(Vs), np.float32)
     bpy.data.objects["Source"].data.attributes["weight"].data.foreach_get("value", got)
     assert np.array_equal(got[m >= 0], wv[m[m >= 0]])
