@@ -63,7 +63,7 @@ def hoof_seeds(shape, up=2):
 
 
 def crop(shape, seed, n_crop, name="query"):
-    """``(query Shape, sel (n_crop,) int64 source vertex per query vertex)``."""
+    """``(query Shape, sel (n_crop,) int64 source vertex per ORIGINAL query vertex)``."""
     d = dijkstra(edge_graph(shape), indices=[seed], limit=np.inf)[0]
     sel = np.sort(np.argsort(d, kind="stable")[:n_crop])
     keep = np.zeros(shape.n_vertices, bool)
@@ -72,7 +72,7 @@ def crop(shape, seed, n_crop, name="query"):
     remap = np.full(shape.n_vertices, -1)
     remap[sel] = np.arange(sel.size)
     q = make_shape(shape.vertices[sel], remap[f], name=name)
-    return q, sel[q.internal_to_original]
+    return q, sel  # the query's ORIGINAL vertex i is source vertex sel[i] (maps use original ids)
 
 
 def gt_from_source(data_dir, src, dst, n_src, sym=False, dataset="tosca_r_5k_iso"):

@@ -129,7 +129,8 @@ def main(argv):
                "budget_s": 30.0, **run_collection(name, n_crop)}
         rec["note"] = "timings exclude the warm-up call (numba compilation); the budget is 30 s on the 2-core machine"
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
-        (OUT / f"parts_{name}.json").write_text(json.dumps(rec, indent=1, default=float))
+        suffix = f"_crop{n_crop}" if n_crop is not None else ""
+        (OUT / f"parts_{name}{suffix}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]
         print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
               "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"].get("auto", {}).get("k_found"))

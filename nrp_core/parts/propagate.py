@@ -127,6 +127,7 @@ def propagate(
     tol: float,
     max_rounds: int,
     pair_mask: np.ndarray | None = None,
+    min_growth: float = 0.01,
     check: Callable[[], None] | None = None,
 ) -> DensePart:
     """Grow the sparse cluster ``(seed_q, seed_t)`` into a dense map (see module doc).
@@ -156,9 +157,10 @@ def propagate(
             break
         f = g
         size = int((f >= 0).sum())
-        stale = stale + 1 if size <= best else 0
+        # |C| stopped changing (seed: "while |C| is changing"), up to 1 % of the query
+        stale = stale + 1 if size <= best + max(1, min_growth * n_q) else 0
         best = max(best, size)
-        if stale >= 2:  # |C| stopped changing (seed: "while |C| is changing")
+        if stale >= 1:
             break
     conf = local_confidence(f, dq, qd, store, target_xyz, delta, c0)
     return DensePart(f, conf, rounds)
