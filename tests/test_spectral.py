@@ -57,19 +57,34 @@ def test_block_solver_matches_plain_eigsh():
     shape = make_shape(V, F)
     S, M = laplacian(shape, "cotan")
     k = 40
-    ref = np.sort(sla.eigsh(S, k, M=M, sigma=-0.01)[0])
+    with eigen_mod._blas_threads(1):  # keeps the reference fast on a busy machine
+        ref = np.sort(sla.eigsh(S, k, M=M, sigma=-0.01)[0])
     b = eigenbasis(shape, k, cache=False, method="cotan")
     assert b.solver == "block_shift_invert"
     rel = np.abs(b.evals[1:] - ref[1:]) / ref[1:]
     assert rel.max() < 1e-8
     assert abs(b.evals[0] - max(ref[0], 0.0)) < 1e-10
     assert _m_orth_error(b) < 1e-8
-    # the ARPACK and dense fallbacks solve the same problem
+
+
+def test_all_solvers_agree():
+    V, F = bumpy_torus(40, 25)  # 1000 vertices: small enough for the dense reference
+    S, M = laplacian(make_shape(V, F), "cotan")
     m = np.asarray(M.diagonal())
-    ev_a, X_a, _ = solvers.arpack_shift_invert(S, m, k, solvers.default_sigma(m))
-    ev_d, X_d, _ = solvers.dense(S, m, k)
-    assert np.abs(ev_a[1:] - ref[1:]).max() / ref[1:].min() < 1e-8
-    assert np.abs(ev_d[1:] - ref[1:]).max() / ref[1:].min() < 1e-8
+    k = 30
+    sigma = solvers.default_sigma(m)
+    with eigen_mod._blas_threads(1):
+        ev_d, X_d, _ = solvers.dense(S, m, k)
+        ev_b, X_b, info = solvers.block_shift_invert(S, m, k, sigma)
+        ev_a, X_a, _ = solvers.arpack_shift_invert(S, m, k, sigma)
+    assert info.cycles >= 1 and info.solves > 0
+    for ev, X in ((ev_b, X_b), (ev_a, X_a)):
+        assert np.abs(ev[1:] - ev_d[1:]).max() / ev_d[1:].min() < 1e-8
+        G = X.T @ (m[:, None] * X)
+        assert np.abs(G - np.eye(k)).max() < 1e-8
+        # the same invariant subspaces: projections onto the dense eigenvectors
+        P = X_d[:, :k].T @ (m[:, None] * X)
+        assert np.abs(np.linalg.svd(P[: k - 3, :], compute_uv=False) - 1).max() < 1e-6
 
 
 def test_eigenvalues_scale_as_inverse_area(sphere2k):
