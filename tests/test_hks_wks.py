@@ -119,3 +119,31 @@ def test_wks_rules_and_errors(bumpy_pair):
         wks(b, 10, rule="nope")
     with pytest.raises(NRPInputError, match="times"):
         hks(b, times=[-1.0])
+
+
+@pytest.mark.data
+def test_faust_near_isometric_pair_descriptors_agree_at_ground_truth(data_dir):
+    """FAUST_r tr_reg_000 / tr_reg_001 (two poses, separate remeshings), 5k vertices.
+
+    Measured: unit-area eigenvalues 1-20 within 5.2 %; HKS columns correlate >= 0.997
+    and WKS >= 0.84 over the ground-truth pairs; the true match ranks in the closest
+    0.5 % (HKS) / 1.2 % (WKS) of target vertices (median over 300 points).
+    """
+    from nrp_core.mesh import load_shape
+
+    d = data_dir / "faust_r_5k"
+    A, B = load_shape(d / "off" / "tr_reg_000.off"), load_shape(d / "off" / "tr_reg_001.off")
+    va = np.loadtxt(d / "corres" / "tr_reg_000.vts", dtype=np.int64) - 1
+    vb = np.loadtxt(d / "corres" / "tr_reg_001.vts", dtype=np.int64) - 1
+    ia, ib = A.original_to_internal[va], B.original_to_internal[vb]
+    ok = (ia >= 0) & (ib >= 0)
+    ia, ib = ia[ok], ib[ok]
+    ba, bb = eigenbasis(A, 60, cache=False), eigenbasis(B, 60, cache=False)
+    np.testing.assert_allclose(ba.evals[1:21] * ba.area, bb.evals[1:21] * bb.area, rtol=0.10)
+    sel = np.random.default_rng(0).choice(len(ia), 300, replace=False)
+    for Da, Db, min_corr, max_rank in ((hks(ba, 16), hks(bb, 16), 0.98, 0.02), (wks(ba, 16), wks(bb, 16), 0.75, 0.04)):
+        corr = [np.corrcoef(Da[ia, j], Db[ib, j])[0, 1] for j in range(Da.shape[1])]
+        assert min(corr) > min_corr
+        la, lb = np.log(Da), np.log(Db)
+        ranks = [np.mean(np.linalg.norm(lb - la[ia[s]], axis=1) < np.linalg.norm(lb[ib[s]] - la[ia[s]])) for s in sel]
+        assert np.median(ranks) < max_rank
