@@ -35,7 +35,7 @@ DENSE_FALLBACK_MAX = 6000
 ALGORITHM_VERSION = 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare fields explicitly, not with ==
 class Eigenbasis:
     """A truncated Laplace-Beltrami eigenbasis.
 
