@@ -7,9 +7,12 @@ Pipeline (:func:`match_full`):
 3. two exact quadratic solves (:func:`nrp_core.fmaps.energies.solve_fm`), one with the
    orientation-PRESERVING term and one with the orientation-REVERSING term, i.e. the map and
    its symmetric flip;
-4. ZoomOut of both on farthest-point samples up to ``k_final``;
-5. the candidate whose mapped triangles keep their orientation (:func:`chirality_score`)
-   wins; left/right flips are orientation-reversing, so this separates them.
+   Candidates: the orientation-preserving and -reversing solves (for each ``w_orient``) and
+   ZoomOut seeds ``diag(+-1)`` on the first ``n_sign_seeds`` eigenfunctions (all signs);
+4. each candidate is refined by ZoomOut to ``k_coarse`` on the samples; candidates whose
+   mapped triangles keep their orientation (:func:`chirality_score` > 0.5; left/right flips
+   are orientation-reversing) compete on descriptor preservation ``||C B - A||``;
+5. the winner is refined by ZoomOut to ``k_final``; final full-resolution conversion.
 """
 
 from __future__ import annotations
@@ -117,7 +120,8 @@ class FullResult:
 
 def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
-               zoomout_step: int = 1, progress=None, try_flip: bool = True) -> FullResult:
+               zoomout_step: int = 1, progress=None, try_flip: bool = True,
+               use_rigid_candidate: bool = False, n_sign_seeds: int = 3) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -154,6 +158,18 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     worients = tuple(w_orient) if isinstance(w_orient, (tuple, list)) else (w_orient,)
     C0s = [(wo, sg, solve_fm(A, B, sp1.evals[:ki], sp2.evals[:ki], w_descr=w_descr, w_lap=w_lap, orient=orient,
                             w_orient=wo, orient_sign=sg)) for wo in worients for sg in signs]
+    if use_rigid_candidate:  # an extrinsic candidate: rigid ICP after alignment, as a pull-back
+        from nrp_core.baselines import rigid_icp_map
+        from nrp_core.fmaps.conversions import p2p_to_fm
+
+        T_r = rigid_icp_map(source, target, n_iter=15, n_points=1500)
+        C0s.append(("rigid", 0.0, p2p_to_fm(T_r, P1, P2, sp1.mass)))
+    if n_sign_seeds:  # ZoomOut seeds diag(+-1) on the first eigenfunctions (ZoomOut README's recipe), all signs
+        import itertools
+
+        c00 = float(np.sign(sp1.evecs[:, 0].sum()) * np.sign(sp2.evecs[:, 0].sum()))
+        for sg_ in itertools.product([1.0, -1.0], repeat=n_sign_seeds):
+            C0s.append(("signs", sg_, np.diag([c00, *sg_])))
     timings["fm_solve"] = time.perf_counter() - t
     stage(0.55, "ZoomOut: scoring candidates")
     t = time.perf_counter()
@@ -167,9 +183,13 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                      return_p2p=False)
         Tm, dm = fm_to_p2p(Cm, sp1.evecs[s1], sp2.evecs[s2], return_dist=True)
         chir = chirality_score(fm_to_p2p(Cm, sp1.evecs, sp2.evecs), sp1, sp2, source.faces, n2)
-        cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm))})
+        k_d = min(ki, Cm.shape[0])
+        descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
+        cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
+                      "descr_residual": descr_res})
     ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
-    best = min(ok, key=lambda c: c["residual"])
+    # among orientation-preserving candidates the one that best preserves the descriptors wins
+    best = min(ok, key=lambda c: c["descr_residual"])
     stage(0.75, "ZoomOut refinement")
     C, _ = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=zoomout_step, samples1=s1, samples2=s2)
     timings["zoomout"] = time.perf_counter() - t
@@ -180,4 +200,6 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands],
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "timings": timings}
-    return FullResult(T, C, dist, meta)
+    res = FullResult(T, C, dist, meta)
+    res._cands = cands  # for diagnostics
+    return res
