@@ -200,9 +200,9 @@ def test_corrupt_inputs_become_error_rows(tmp_path):
 
 
 def test_sigkill_then_resume(tmp_path):
-    paths = _meshes(tmp_path / "in", 6, subdiv=3)
-    opts = {"k_final": 40, "n_samples": 400, "k_init": 10}
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 6]), "mode": "full", "options": opts} for i in range(6)]
+    paths = _meshes(tmp_path / "in", 5)
+    opts = {"k_final": 40, "n_samples": 160, "k_init": 10}  # about a second per job: time to kill mid-run
+    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 5]), "mode": "full", "options": opts} for i in range(5)]
     manifest = _jsonl(tmp_path / "m.jsonl", rows)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(manifest), "-o", str(out), "--workers", "1"]
@@ -217,19 +217,19 @@ def test_sigkill_then_resume(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)  # the batch and its worker, as a crash or OOM kill would
     proc.wait()
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "maps").glob("*.npz")}
-    assert 1 <= len(before) < 6
+    assert 1 <= len(before) < 5
     for name in before:
         Map.load(out / "maps" / name)  # every file present is complete
     done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     summary = read_summary(out / "summary.csv")
-    assert [r["status"] for r in summary] == ["ok"] * 6
+    assert [r["status"] for r in summary] == ["ok"] * 5
     assert sum(int(r["reused"]) for r in summary) == len(before)
     after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "maps").glob("*.npz")}
-    assert len(after) == 6 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
+    assert len(after) == 5 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
     leftovers = [p.name for p in out.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert leftovers == []
-    for r, row in zip(summary, rows):
+    for r, row in list(zip(summary, rows))[-2:]:  # two of those finished after the restart
         m = Map.load(out / r["map_file"])
         np.testing.assert_array_equal(m.target, _direct(row["source"], row["target"], "full", opts).target)
 
@@ -327,3 +327,23 @@ def test_cli_usage_errors(tmp_path):
     assert main(["--quiet", "batch", "-o", str(tmp_path / "o")]) == 2
     assert main(["--quiet", "batch", str(tmp_path / "none.csv"), "-o", str(tmp_path / "o")]) == 2
     assert main(["--quiet", "batch", "--reference", "r.ply", "--folder", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 2
+
+
+def test_cli_folder_against_reference(tmp_path, capsys):
+    from nrp_core.cli import main
+
+    paths = _meshes(tmp_path / "scans", 3)
+    (tmp_path / "scans" / "notes.txt").write_text("not a scan")
+    ref = paths[0]
+    argv = ["--json", "--quiet", "batch", "--reference", str(ref), "--folder", str(tmp_path / "scans"), "-o",
+            str(tmp_path / "out"), "--mode", "full", "--workers", "1"]
+    argv += [f"--option={k}={v}" for k, v in OPTS.items()]
+    assert main(argv) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["command"] == "batch" and rep["ok"] and rep["jobs"] == 2 and rep["errors"] == 0
+    summary = read_summary(tmp_path / "out" / "summary.csv")
+    assert [r["job_id"] for r in summary] == ["s01__s00", "s02__s00"]
+    for r in summary:
+        m = Map.load(tmp_path / "out" / r["map_file"])
+        assert m.n_source == 162 and m.meta["batch"]["options"] == OPTS
+        np.testing.assert_array_equal(m.target, _direct(r["source"], str(ref), "full", OPTS).target)

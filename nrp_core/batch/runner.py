@@ -117,7 +117,7 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
                     last_summary = time.perf_counter()
     finally:
         try:
-            summary = out.write_summary(_ordered_rows(jobs, rows, out)) if rows or jobs else None
+            summary = out.write_summary(_ordered_rows(jobs, rows, out))
         finally:
             if own_executor and hasattr(executor, "close"):
                 executor.close()

@@ -1,0 +1,158 @@
+"""Benchmark of ``nrp batch`` on FAUST_r (5k-vertex scans): speed-up 2 vs 1 local workers, and
+throughput (scans per minute) of scans against one reference.
+
+    /work/venv/bin/python benchmarks/bench_batch.py                 # acceptance: 200 pairs (hours)
+    /work/venv/bin/python benchmarks/bench_batch.py --pairs 6 --check 2 --scans 4
+
+Part 1 (speed-up): the first ``--pairs`` pairs of ``faust_r_5k/test_pairs.txt`` run as one batch
+with 1 worker and again with 2 workers, same run, each from a cold per-shape cache of its own;
+the baseline is the 1-worker run and the ratio is ``wall(1) / wall(2)``. Every map of the
+2-worker run is compared with the 1-worker run, and the first ``--check`` pairs with a direct
+in-process call of what ``nrp match`` runs (``load_shape`` + ``match_shapes``, default options).
+Part 2 (throughput): ``--scans`` scans against the reference ``tr_reg_000`` with 2 workers
+(the reference's eigenbasis is computed once and shared through the cache). The learned
+matcher is timed only if ``nrp_core.learn`` exists. The machine is shared: the load average
+is recorded before and after every run. Writes ``benchmarks/results/batch.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from nrp_core.batch import read_manifest, read_summary, run_batch  # noqa: E402
+from nrp_core.maps import Map  # noqa: E402
+
+
+def data_dir() -> Path:
+    env = os.environ.get("NRP_DATA_DIR")
+    for c in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]:
+        if (c / "faust_r_5k").is_dir():
+            return c / "faust_r_5k"
+    raise SystemExit("faust_r_5k not found: set NRP_DATA_DIR to the shared data folder")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in ("numpy", "scipy", "trimesh", "igl", "distributed", "threadpoolctl"):
+        try:
+            mod = __import__(name)
+            out[name] = getattr(mod, "__version__", "?")
+        except Exception:
+            out[name] = None
+    return out
+
+
+def loadavg() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def write_manifest(path: Path, pairs: list[tuple[Path, Path]]) -> Path:
+    path.write_text("".join(json.dumps({"source": str(a), "target": str(b)}) + "\n" for a, b in pairs))
+    return path
+
+
+def timed_batch(manifest: Path, out: Path, workers: int, cache: Path) -> dict:
+    jobs = read_manifest(manifest)
+    la0 = loadavg()
+    t0 = time.perf_counter()
+    rep = run_batch(jobs, out, workers=workers, cache_dir=cache, progress=True)
+    wall = time.perf_counter() - t0
+    rows = read_summary(out / "summary.csv")
+    return {"workers": workers, "wall_s": round(wall, 3), "jobs": rep["jobs"], "ok": rep["ok"], "errors": rep["errors"],
+            "jobs_per_min": round(60.0 * rep["ran"] / wall, 3),
+            "median_job_match_s": round(float(np.median([float(r["match_s"]) for r in rows if r["match_s"]])), 3),
+            "loadavg_before": la0, "loadavg_after": loadavg()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=200, help="FAUST_r test pairs for the speed-up part")
+    ap.add_argument("--check", type=int, default=None, help="pairs also checked against a direct call (default: all)")
+    ap.add_argument("--scans", type=int, default=20, help="scans against one reference for the throughput part")
+    ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "batch.json"))
+    args = ap.parse_args()
+    d = data_dir()
+    pairs = [tuple(line.split()) for line in (d / "test_pairs.txt").read_text().splitlines() if line.strip()][: args.pairs]
+    pairs = [(d / "off" / f"{a}.off", d / "off" / f"{b}.off") for a, b in pairs]
+    work = Path(tempfile.mkdtemp(prefix="nrp-bench-batch-"))
+    result: dict = {"benchmark": "batch", "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
+                                                       "processor": platform.processor()},
+                    "versions": versions(), "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                    "dataset": "faust_r_5k (FAUST_r, ~5000 vertices per scan)", "matcher_options": "defaults (mode auto)"}
+
+    # -- part 1: 1 vs 2 workers, same run -----------------------------------------------------
+    man = write_manifest(work / "pairs.jsonl", pairs)
+    runs = {}
+    for w in (1, 2):
+        print(f"--- {len(pairs)} pairs, {w} worker(s)", file=sys.stderr)
+        runs[w] = timed_batch(man, work / f"out{w}", w, work / f"cache{w}")
+    jobs = read_manifest(man)
+    same_12 = 0
+    for j in jobs:
+        a, b = Map.load(work / "out1" / "maps" / f"{j.job_id}.npz"), Map.load(work / "out2" / "maps" / f"{j.job_id}.npz")
+        same_12 += int(np.array_equal(a.target, b.target) and np.array_equal(a.confidence, b.confidence))
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    n_check = len(jobs) if args.check is None else min(args.check, len(jobs))
+    same_direct, same_direct_1, mismatches = 0, 0, []
+    os.environ["NRP_CACHE_DIR"] = str(work / "cache_direct")  # alone: a cold cache of its own
+    for j in jobs[:n_check]:  # what 'nrp match SOURCE TARGET' computes, in this process
+        ref = match_shapes(load_shape(j.source), load_shape(j.target), "auto")
+        m = Map.load(work / "out2" / "maps" / f"{j.job_id}.npz")
+        m1 = Map.load(work / "out1" / "maps" / f"{j.job_id}.npz")
+        ok = np.array_equal(m.target, ref.target) and np.array_equal(m.confidence, ref.confidence)
+        same_direct += int(ok)
+        same_direct_1 += int(np.array_equal(m1.target, ref.target) and np.array_equal(m1.confidence, ref.confidence))
+        if not ok:
+            mismatches.append({"job": j.job_id, "map_equal_fraction": float((m.target == ref.target).mean()),
+                               "confidence_max_abs_diff": float(np.abs(m.confidence - ref.confidence).max())})
+    result["speedup"] = {
+        "pairs": len(pairs), "baseline": runs[1], "candidate": runs[2],
+        "ratio_wall_1_over_2": round(runs[1]["wall_s"] / runs[2]["wall_s"], 3),
+        "target_ratio": 1.7,
+        "identical_1_vs_2_workers": f"{same_12}/{len(jobs)}",
+        "identical_to_direct_match_shapes": f"{same_direct}/{n_check}",
+        "identical_to_direct_match_shapes_1_worker_run": f"{same_direct_1}/{n_check}", "mismatches": mismatches,
+        "code": "run from a frozen copy of the working tree (other engineers edit it meanwhile)",
+        "note": "each configuration from its own cold per-shape cache; 1 worker uses cores/1 BLAS threads, "
+                "2 workers use cores/2 each (the nrp batch defaults)",
+    }
+
+    # -- part 2: scans per minute against one reference ----------------------------------------
+    ref = d / "off" / "tr_reg_000.off"
+    scans = [p for p in sorted((d / "off").glob("*.off")) if p != ref][: args.scans]
+    man2 = write_manifest(work / "scans.jsonl", [(s, ref) for s in scans])
+    print(f"--- {len(scans)} scans vs one reference, 2 workers", file=sys.stderr)
+    tp = timed_batch(man2, work / "out_ref", 2, work / "cache_ref")
+    result["throughput"] = {
+        "axiomatic": {**tp, "scans": len(scans), "scans_per_min": tp["jobs_per_min"], "reference": ref.name},
+        "learned": ("not measured: nrp_core.learn does not exist in this tree" if importlib.util.find_spec("nrp_core.learn") is None
+                    else "nrp_core.learn exists but the batch has no learned mode wired yet"),
+    }
+    result["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1))
+    print(json.dumps({"speedup": result["speedup"]["ratio_wall_1_over_2"], "identical_direct": result["speedup"]["identical_to_direct_match_shapes"],
+                      "scans_per_min": tp["jobs_per_min"]}))
+
+
+if __name__ == "__main__":
+    main()
