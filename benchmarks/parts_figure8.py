@@ -113,10 +113,14 @@ def run_collection(name, n_crop=None, k=None):
 
 
 def machine():
-    import numba  # noqa: F401 - version only
+    try:
+        import numba
 
+        numba_version = numba.__version__
+    except ImportError:
+        numba_version = None
     return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": sys.modules["numba"].__version__}
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba_version}
 
 
 def main(argv):

@@ -107,11 +107,16 @@ def find_parts(
     pmask, pqd = link_pattern(dq, p.link_samples, fps)
     found: list[dict] = []
     covered: list[np.ndarray] = []
+    covered_mask = np.zeros(n_t, dtype=bool)
+    skipped = 0
     n_try = min(len(clusters), psi + max(p.extra_clusters, psi // 2))
     for ci in range(n_try):
         frac = 0.6 + 0.4 * ci / max(n_try, 1)
         report(frac, f"dense correspondences, cluster {ci + 1} of {n_try}")
         members = clusters[ci]
+        if covered_mask[ct[members]].mean() > 0.5:
+            skipped += 1
+            continue  # its sparse correspondences already lie in a found part: a duplicate
         dense = propagate(
             cq[members], ct[members], dq, pqd, store, tgt.vertices, desc_q, desc_t,
             delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
@@ -123,6 +128,7 @@ def find_parts(
         if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
             continue  # the same region again (seed Figure 6): report it once
         covered.append(tv)
+        covered_mask[tv] = True
         mv = np.flatnonzero(dense.f >= 0)
         d2 = descriptor_sq_dist(desc_q[mv], desc_t[dense.f[mv]]).astype(np.float64)
         orient = orientation_fraction(query, tgt, dense.f)
@@ -148,7 +154,7 @@ def find_parts(
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "clusters_propagated": int(n_try), "psi_chosen": int(psi),
+        "part_rounds": [d["rounds"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi),
     })
 
 
