@@ -21,6 +21,13 @@ local geodesic discs (:mod:`.discs`) -> :mod:`.clusters` connected components, d
 pruning with source tracing (:mod:`.pruning`), tau conflict regions, sorting ->
 :mod:`.auto` psi -> :mod:`.propagate` dense growth (Propose / SHOT-diagonal K / prune)
 -> overlapping parts reported once.
+
+Ranking: orientation-preserving parts (:mod:`.orientation`) before mirrored ones, then
+by sparse cluster size |C'_i| (the seed's order). ``psi + max(extra_clusters, psi/2)``
+clusters are propagated so duplicates can be replaced; a cluster whose sparse
+correspondences already lie in a found part is skipped. With numba installed (the
+optional 'fast' extra) the greedy pruning loop, K's pair enumeration and disc lookups
+are compiled; without it the same results come from numpy / plain Python (slower).
 """
 
 from nrp_core.parts.api import find_parts
