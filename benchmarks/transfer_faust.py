@@ -312,7 +312,12 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-texture", action="store_true")
     ap.add_argument("-o", "--output", default=str(ROOT / "benchmarks" / "results" / "transfer_faust.json"))
+    ap.add_argument("--resummarise", action="store_true", help="recompute the summary of the existing output file")
     args = ap.parse_args(argv)
+    if args.resummarise:
+        doc = json.loads(Path(args.output).read_text())
+        write(doc["pairs"], argparse.Namespace(**{**doc["settings"], "output": args.output}), machine=doc["machine"])
+        return 0
     pairs = dataset_pairs(DATA, "faust")[: args.pairs]
     rows = []
     for i, p in enumerate(pairs):
@@ -328,16 +333,28 @@ def main(argv=None):
     return 0
 
 
-def write(rows, args):
-    col = {k: float(np.mean([r["colour"][k] for r in rows])) for k in ("nrp_surface", "nrp_vertex",
-                                                                      "data_transfer_oracle", "data_transfer_icp")}
+def write(rows, args, machine=None):
+    for r in rows:  # per pair, the better of the two rigid alignments: the baseline at its best
+        r["colour"]["data_transfer_best"] = min(r["colour"]["data_transfer_oracle"], r["colour"]["data_transfer_icp"])
+        if "texture" in r:
+            r["texture"]["psnr_data_transfer_best"] = max(r["texture"]["psnr_data_transfer_oracle"],
+                                                          r["texture"]["psnr_data_transfer_icp"])
+    col = {k: float(np.mean([r["colour"][k] for r in rows])) for k in ("nrp_surface", "nrp_vertex", "data_transfer_oracle",
+                                                                      "data_transfer_icp", "data_transfer_best")}
     edit_pass = float(np.mean([r["edit"]["passed"] for r in rows]))
     summary = {
         "pairs": len(rows),
         "colour_mean_error": col,
+        "colour_median_error": {k: float(np.median([r["colour"][k] for r in rows])) for k in col},
+        "colour_pairs_nrp_worse_than_dt_best": int(sum(r["colour"]["nrp_surface"] > r["colour"]["data_transfer_best"]
+                                                       for r in rows)),
         "colour_ratio_dt_oracle_over_nrp": col["data_transfer_oracle"] / col["nrp_surface"],
         "colour_ratio_dt_icp_over_nrp": col["data_transfer_icp"] / col["nrp_surface"],
-        "colour_accept_5x": bool(col["data_transfer_oracle"] / col["nrp_surface"] >= 5),
+        "colour_ratio_dt_best_over_nrp": col["data_transfer_best"] / col["nrp_surface"],
+        "colour_accept_5x": bool(col["data_transfer_best"] / col["nrp_surface"] >= 5),
+        "edit_pass_fraction_peak": float(np.mean([r["edit"]["peak_error_rel_sqrt_area"] <= 0.03 for r in rows])),
+        "edit_pass_fraction_height": float(np.mean([r["edit"]["height_error_rel"] <= 0.10 for r in rows])),
+        "edit_pass_fraction_rest": float(np.mean([r["edit"]["rest_max_rel_h"] < 0.01 for r in rows])),
         "edit_pass_fraction": edit_pass,
         "edit_accept_90pct": bool(edit_pass >= 0.9),
         "edit_median_peak_error_rel_sqrt_area": float(np.median([r["edit"]["peak_error_rel_sqrt_area"] for r in rows])),
@@ -349,8 +366,8 @@ def write(rows, args):
     if rows and "texture" in rows[0]:
         for k in rows[0]["texture"]:
             summary[f"texture_median_{k}"] = float(np.median([r["texture"][k] for r in rows]))
-    doc = {"benchmark": "transfer_faust", "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
-                                                     "load_avg": os.getloadavg()},
+    machine = machine or {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_avg": os.getloadavg()}
+    doc = {"benchmark": "transfer_faust", "machine": machine,
            "versions": _versions(), "settings": vars(args), "summary": summary, "pairs": rows}
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)

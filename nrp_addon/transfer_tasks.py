@@ -584,6 +584,7 @@ class DeformTask:
         self.align, self.tolerance = align, float(tolerance)
         self.notes: list[str] = []
         self.jobs = []
+        self.confidences: list[float] = []
         dg = context.evaluated_depsgraph_get()
         for o in sorted(obs, key=lambda o: o.name):
             p = context.scene.objects.get(o["nrp_partner"])
@@ -603,6 +604,8 @@ class DeformTask:
                 if a is not None and (a.data_type, a.domain) != want:
                     raise NRPInputError(f"'{o.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}. "
                                         "Fix: rename or remove it")
+            conf = mesh_io.read_attribute(o.data, "nrp_confidence")
+            self.confidences.append(float(conf[match >= 0].mean()) if conf is not None and (match >= 0).any() else 0.0)
             self.jobs.append((mesh_io.read_object(o, dg), mesh_io.read_object(p, dg), match))
 
     def compute(self, progress: ProgressFn) -> dict[str, Any]:
@@ -643,7 +646,7 @@ class DeformTask:
             line += f"; tolerance {tol['tolerance']:.3g}: " + ("passed" if tol["passed"] else f"{tol['n_failed']} vertices over")
         context.scene.nrp.last_deform_summary = line
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean([r.summary["matched_fraction"] for r in reps])),
-                "mean_confidence": 1.0, "objects": len(reps), "message": line}
+                "mean_confidence": float(np.mean(self.confidences)), "objects": len(reps), "message": line}
 
 
 def heat_colors(values: np.ndarray, vmax: float) -> np.ndarray:
