@@ -337,3 +337,35 @@ def test_cancel_before_writing_changes_nothing(scene):
     with pytest.raises(NRPCancelled):
         task.compute(cancel)
     assert scene_fingerprint() == before
+
+
+def test_failed_edit_write_removes_the_keys_it_added(scene, monkeypatch):
+    from nrp_addon import transfer_tasks
+
+    src, (t1, t2), V, F = _scene(targets=("T1", "T2"))
+    src.shape_key_add(name="Basis", from_mix=False)
+    kb = src.shape_key_add(name="Edit", from_mix=False)
+    kb.data.foreach_set("co", (V * 1.05).astype(np.float32).ravel())
+    src.active_shape_key_index = 1
+    t2.shape_key_add(name="Basis", from_mix=False)
+    t2.shape_key_add(name="Edit", from_mix=False)  # already there: its old values must come back
+    old = np.empty(len(V) * 3, np.float32)
+    t2.data.shape_keys.key_blocks["Edit"].data.foreach_get("co", old)
+    real = transfer_tasks.EditTask.write
+    state = {"n": 0}
+
+    def flaky(self, ob, t, pieces):
+        undo = real(self, ob, t, pieces)
+        state["n"] += 1
+        if state["n"] == 2:
+            undo()  # its own part written, then the failure: both must be put back
+            raise RuntimeError("no more memory")
+        return undo
+
+    monkeypatch.setattr(transfer_tasks.EditTask, "write", flaky)
+    with pytest.raises(RuntimeError, match="no more memory"):
+        bpy.ops.nrp.transfer_edit(precision="vertex")
+    assert t1.data.shape_keys is None
+    now = np.empty(len(V) * 3, np.float32)
+    t2.data.shape_keys.key_blocks["Edit"].data.foreach_get("co", now)
+    assert [b.name for b in t2.data.shape_keys.key_blocks] == ["Basis", "Edit"] and np.array_equal(now, old)
