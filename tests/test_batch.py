@@ -214,7 +214,9 @@ def test_sigkill_then_resume(tmp_path):
             break
         time.sleep(0.01)
     assert proc.poll() is None, "the batch finished before it could be killed; make the jobs slower"
-    os.killpg(proc.pid, signal.SIGKILL)  # the batch and its worker, as a crash or OOM kill would
+    kids_file = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    kids = [int(x) for x in kids_file.read_text().split()] if kids_file.exists() else []
+    os.kill(proc.pid, signal.SIGKILL)  # the batch process only, as an OOM kill would
     proc.wait()
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "maps").glob("*.npz")}
     assert 1 <= len(before) < 5
@@ -229,6 +231,16 @@ def test_sigkill_then_resume(tmp_path):
     assert len(after) == 5 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
     leftovers = [p.name for p in out.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert leftovers == []
+    alive = []
+    for pid in kids:  # the killed batch's workers noticed and exited (no orphans left running)
+        try:
+            os.kill(pid, 0)
+            alive.append(pid)
+        except ProcessLookupError:
+            pass
+    if alive:
+        os.killpg(proc.pid, signal.SIGKILL)
+    assert alive == []
     for r, row in list(zip(summary, rows))[-2:]:  # two of those finished after the restart
         m = Map.load(out / r["map_file"])
         np.testing.assert_array_equal(m.target, _direct(row["source"], row["target"], "full", opts).target)

@@ -61,9 +61,25 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     return out
 
 
-def set_worker_threads(threads: int | None, cache_dir: str | None) -> None:
+def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
+    """Daemon thread body: end this worker when the batch that started it is gone (killed
+    with SIGKILL, say), instead of idling forever as an orphan."""
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(every_s)
+            if os.getppid() != parent_pid:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="nrp-batch-parent-watch", daemon=True).start()
+
+
+def set_worker_threads(threads: int | None, cache_dir: str | None, parent_pid: int | None = None) -> None:
     """Local worker initialiser: cap BLAS/OpenMP threads (so N workers do not oversubscribe the
-    cores) and point the disk cache at ``cache_dir``."""
+    cores), point the disk cache at ``cache_dir`` and exit when ``parent_pid`` is gone."""
+    if parent_pid:
+        _exit_with_parent(parent_pid)
     if cache_dir:
         os.environ["NRP_CACHE_DIR"] = str(cache_dir)
     if threads:
