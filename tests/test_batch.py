@@ -359,3 +359,20 @@ def test_cli_folder_against_reference(tmp_path, capsys):
         m = Map.load(tmp_path / "out" / r["map_file"])
         assert m.n_source == 162 and m.meta["batch"]["options"] == OPTS
         np.testing.assert_array_equal(m.target, _direct(r["source"], str(ref), "full", OPTS).target)
+
+
+def test_batch_result_equals_nrp_match_command(tmp_path):
+    """The same pair through 'nrp match' and through 'nrp batch': the same map and confidence arrays."""
+    from nrp_core.cli import main
+
+    paths = _meshes(tmp_path / "in", 2)
+    assert main(["--quiet", "match", str(paths[0]), str(paths[1]), "-o", str(tmp_path / "single.npz"), "--mode", "full",
+                 "--k", "20"]) == 0
+    (tmp_path / "m.csv").write_text(f"source,target,mode,options\n{paths[0]},{paths[1]},full,\"{{\"\"k_final\"\": 20}}\"\n")
+    assert main(["--quiet", "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--workers", "1",
+                 "--cache-dir", str(tmp_path / "own-cache")]) == 0  # per-shape work computed again, not shared
+    assert len(list((tmp_path / "own-cache" / "eigenbasis").glob("*.npz"))) == 2
+    single, batch = Map.load(tmp_path / "single.npz"), Map.load(tmp_path / "out" / "maps" / "s00__s01.npz")
+    np.testing.assert_array_equal(batch.target, single.target)
+    np.testing.assert_array_equal(batch.confidence, single.confidence)
+    assert batch.source_name == single.source_name and batch.target_name == single.target_name
