@@ -3,7 +3,7 @@
 From a checkout (its root, or anywhere after ``pip install -e .``), with the bpy module
 (``pip install bpy==5.0.1 'numpy<2'``)::
 
-    python -m nrp_addon.headless scene.blend --source A --target B -o out.blend [--mode auto]
+    python -m nrp_addon.headless scene.blend --source A --target B -o out.blend [--mode auto] [--deform TOL]
 
 With a Blender binary (the extension installed, or this checkout on ``sys.path``)::
 
@@ -56,7 +56,7 @@ def _select(source_names, target_name):
 
 
 def match_blend(blend: str | os.PathLike, sources: list[str], target: str, output: str | os.PathLike,
-                mode: str = "auto", render: str | os.PathLike | None = None) -> dict:
+                mode: str = "auto", render: str | os.PathLike | None = None, deform: float | None = None) -> dict:
     """Open ``blend``, match each of ``sources`` onto ``target``, save to ``output``.
 
     Returns the status of the run (``scene.nrp``: seconds, matched fraction, mean
@@ -71,6 +71,15 @@ def match_blend(blend: str | os.PathLike, sources: list[str], target: str, outpu
     _select(sources, target)
     bpy.ops.nrp.match(mode=mode)
     s = bpy.context.scene.nrp
+    status = {"seconds": s.last_seconds, "matched_fraction": s.last_matched_fraction,
+              "mean_confidence": s.last_mean_confidence, "message": s.last_message, "notes": s.last_notes}
+    if deform is not None:  # Deformation Report on every source (nrp_displacement + heat map)
+        objs = bpy.context.scene.objects
+        for o in bpy.context.view_layer.objects:
+            o.select_set(o.name in sources)
+        bpy.context.view_layer.objects.active = objs[sources[0]]
+        bpy.ops.nrp.deform(align="rigid", tolerance=float(deform))
+        status["deformation"] = s.last_deform_summary
     out = Path(output).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".part.blend")
@@ -78,8 +87,7 @@ def match_blend(blend: str | os.PathLike, sources: list[str], target: str, outpu
     os.replace(tmp, out)  # atomic: a killed run never leaves a half-written .blend
     if render:
         render_png(render)
-    return {"output": str(out), "seconds": s.last_seconds, "matched_fraction": s.last_matched_fraction,
-            "mean_confidence": s.last_mean_confidence, "message": s.last_message, "notes": s.last_notes}
+    return {"output": str(out), **status}
 
 
 def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, samples: int = 16) -> str:
@@ -154,9 +162,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", required=True, help="output .blend file")
     p.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"])
     p.add_argument("--render", metavar="PNG", help="also render the result (Cycles, CPU) into this PNG")
+    p.add_argument("--deform", metavar="TOL", type=float, default=None,
+                   help="also run the Deformation Report on each source (tolerance in scene units, 0 = no verdict)")
     args = p.parse_args(argv)
     try:
-        res = match_blend(args.blend, args.source, args.target, args.output, args.mode, args.render)
+        res = match_blend(args.blend, args.source, args.target, args.output, args.mode, args.render, args.deform)
     except NRPInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -165,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"wrote {res['output']}: {res['message']}, {100 * res['matched_fraction']:.0f}% matched, "
           f"mean confidence {res['mean_confidence']:.2f}, {res['seconds']:.1f} s")
+    if "deformation" in res:
+        print(f"deformation: {res['deformation']}")
     return 0
 
 

@@ -126,3 +126,22 @@ def test_bad_input_changes_nothing(scene):
     with pytest.raises(RuntimeError, match="has an attribute 'nrp_displacement' of type INT/POINT"):
         bpy.ops.nrp.deform()
     assert scene_fingerprint() == before
+
+
+def test_headless_match_then_deformation_report(scene, tmp_path):
+    """``python -m nrp_addon.headless ... --deform TOL``: match, report, save; the attributes survive the file."""
+    from nrp_addon import headless
+
+    V, F = icosphere(2)
+    V = float32_exact(V)
+    add_mesh("Part", V, F)
+    add_mesh("Scan", float32_exact(1.1 * V), F)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "in.blend"))
+    res = headless.match_blend(tmp_path / "in.blend", ["Part"], "Scan", tmp_path / "out.blend", mode="full", deform=0.5)
+    assert res["deformation"].startswith("'Part': displacement mean") and res["deformation"].endswith("passed")
+    fresh_scene()
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "out.blend"))
+    ob = bpy.data.objects["Part"]
+    a = ob.data.attributes["nrp_displacement"]
+    assert (a.data_type, a.domain, len(a.data)) == ("FLOAT", "POINT", len(V))
+    assert "nrp_deform_color" in ob.data.color_attributes
