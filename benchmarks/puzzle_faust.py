@@ -104,6 +104,9 @@ def build(n_puzzles: int, seed: int):
         if q % 2 == 1:
             animal = ["cat0", "dog0", "horse0", "wolf0", "centaur0"][(q // 2) % 5]
             V, F = _load(DATA / "tosca_r_5k_iso" / "off" / f"{animal}.off")
+            # TOSCA is in other units: scale the animal to the bodies' area, so that only its
+            # shape (not its size) tells it apart
+            V = V * np.sqrt(np.mean(areas) / float(trimesh.Trimesh(V, F, process=False).area))
             ids, Fp = cut_piece(V, F, rng)
             pos = int(rng.integers(0, len(shapes) + 1))
             shapes.insert(pos, make_shape(V[ids], Fp, name=f"{animal}_extra"))
@@ -161,6 +164,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", default=None, help="also write the pieces as PLY files and truth under DIR")
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--baseline-pairs", type=int, default=3, help="baseline on the first B evaluated pairs of each puzzle")
     a = ap.parse_args()
     puzzles = build(a.n, a.seed)
     results = []
@@ -190,7 +194,7 @@ def main() -> None:
                 pred = m.target if m is not None else np.full(shapes[i].n_original, -1)
                 sc = pair_score(pred, g, shapes[j], pz["body_area"][j], rows)
                 sc.update({"pair": [i, j], "true_overlap": float((g >= 0).mean())})
-                if not a.no_baseline:
+                if not a.no_baseline and len(prs) < a.baseline_pairs:
                     tb = time.perf_counter()
                     b = match_shapes(shapes[i], shapes[j], mode="partial2partial")
                     t_base += time.perf_counter() - tb
@@ -213,9 +217,10 @@ def main() -> None:
            "targets": {"mean_error_x100": "<= 6", "iou": ">= 0.8", "cycle": ">= 0.95", "extra": "all flagged"},
            "puzzles": results}
     if base_rows:
+        with_b = [r for r in pair_rows if "baseline" in r]
+        out["puzzle_on_baseline_pairs"] = {k: agg(with_b, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")}
         out["baseline_partial2partial"] = {k: agg(base_rows, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")}
-        out["baseline_time_s_median"] = float(np.median([r["baseline_pairs_time_s"] for r in results]))
-        out["time_ratio_puzzle_over_baseline"] = out["time_s_median"] / max(out["baseline_time_s_median"], 1e-9)
+        out["baseline_s_per_pair_median"] = float(np.median([r["baseline_pairs_time_s"] / max(1, sum("baseline" in p for p in r["pairs"])) for r in results]))
     OUT.mkdir(exist_ok=True)
     (OUT / "puzzle_faust.json").write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k != "puzzles"}, indent=1))

@@ -39,12 +39,21 @@ class PairMap:
     flipped: bool
 
 
-def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, **options) -> dict:
-    """``{(i, j): PartialResult}`` for every ordered pair in ``pairs`` (both directions wanted)."""
+def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, max_area_ratio: float = 5.0,
+                 **options) -> dict:
+    """``{(i, j): PartialResult or None}`` for every ordered pair in ``pairs`` (None: areas too
+    different, more than ``max_area_ratio``, to be pieces of one object)."""
     out = {}
+    n_samples = int(options.get("n_samples", 1500))
     for n, (i, j) in enumerate(pairs):
         if progress is not None:
             progress(n / max(len(pairs), 1), f"partial map {i} -> {j}")
+        ratio = pieces[i].area / max(pieces[j].area, 1e-300)
+        if ratio > max_area_ratio or ratio * 4 > n_samples:
+            # pieces of one object share a scale: one 5x larger than the other cannot be its
+            # partner's part (an unrelated extra piece); match_partial would also run out of samples
+            out[(i, j)] = None
+            continue
         out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **options)
     return out
 
@@ -68,7 +77,10 @@ def _close(shape: Shape, mask: np.ndarray, radius: float) -> np.ndarray:
 
 
 def consistent_pair(pi: Shape, pj: Shape, ab, ba, *, cycle_tol: float, close_radius: float) -> PairMap:
-    """Overlap of piece i with piece j and the map on it, from the two ordered partial maps."""
+    """Overlap of piece i with piece j and the map on it, from the two ordered partial maps
+    (either may be None: no overlap)."""
+    if ab is None or ba is None:
+        return PairMap(np.full(pi.n_vertices, -1, np.int64), np.zeros(pi.n_vertices), 0.0, 0.5, False)
     T = np.asarray(ab.T, dtype=np.int64).copy()
     ok = T >= 0
     back = np.full_like(T, -1)
@@ -84,7 +96,7 @@ def consistent_pair(pi: Shape, pj: Shape, ab, ba, *, cycle_tol: float, close_rad
     conf = np.where(Tr >= 0, np.asarray(ab.confidence) * np.exp(-0.5 * (np.where(np.isfinite(d), d, 3 * cycle_tol) / (2 * cycle_tol)) ** 2), 0.0)
     score, weight = orientation_score(pi, pj, Tr)
     flipped = weight > 0.02 and score < 0.5
-    ov = float(pi.face_areas.sum() and np.sum(_vertex_area(pi)[Tr >= 0]) / pi.area)
+    ov = float(np.sum(_vertex_area(pi)[Tr >= 0]) / max(pi.area, 1e-300))
     return PairMap(Tr, conf, ov, score, flipped)
 
 
