@@ -71,10 +71,12 @@ def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarra
     l2 = evals2 / max(evals1.max(), evals2.max(), 1e-12)
     H[np.diag_indices(n)] += w_lap * ((l2[None, :] - l1[:, None]) ** 2).reshape(-1)
     if orient and w_orient > 0:
-        for O1, O2 in orient:
-            # ||C O2 - s O1 C||: vec_r(C O2) = (I1 kron O2^T) c ; vec_r(O1 C) = (O1 kron I2) c
-            K = np.kron(I1, O2.T) - orient_sign * np.kron(O1, I2)
-            H += (w_orient / len(orient)) * (K.T @ K)
+        # ||C O2 - s O1 C||^2 with vec_r(C O2) = (I1 kron O2^T) c and vec_r(O1 C) = (O1 kron I2) c;
+        # K^T K expands into Kronecker products of k x k matrices (no n x n products)
+        XtX = sum(O2 @ O2.T for _, O2 in orient)
+        YtY = sum(O1.T @ O1 for O1, _ in orient)
+        cross = sum(np.kron(O1, O2) for O1, O2 in orient)  # X^T Y; Y^T X is its transpose
+        H += (w_orient / len(orient)) * (np.kron(I1, XtX) + np.kron(YtY, I2) - orient_sign * (cross + cross.T))
     if w_ortho_prior > 0:
         H[np.diag_indices(n)] += w_ortho_prior
     c = np.linalg.solve(H + 1e-10 * np.eye(n), g)

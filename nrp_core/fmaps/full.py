@@ -121,7 +121,8 @@ class FullResult:
 def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
-               use_rigid_candidate: bool = False, n_sign_seeds: int = 3) -> FullResult:
+               use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
+               n_screen: int = 1000, final_step: int = 2) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -175,14 +176,16 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     t = time.perf_counter()
     s1 = farthest_point_samples(sp1.vertices, n_samples)
     s2 = farthest_point_samples(sp2.vertices, n_samples)
+    c1, c2 = s1[:n_screen], s2[:n_screen]  # FPS prefixes are FPS samples too
     n2 = vertex_normals(sp2.vertices, target.faces)
     k_mid = min(k_coarse, k_final)
     cands = []
     for wo, sg, C0 in C0s:
-        Cm = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=s1, samples2=s2,
+        Cm = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=c1, samples2=c2,
                      return_p2p=False)
-        Tm, dm = fm_to_p2p(Cm, sp1.evecs[s1], sp2.evecs[s2], return_dist=True)
-        chir = chirality_score(fm_to_p2p(Cm, sp1.evecs, sp2.evecs), sp1, sp2, source.faces, n2)
+        Tm, dm = fm_to_p2p(Cm, sp1.evecs[c1], sp2.evecs[c2], return_dist=True)
+        # full source against the target samples: cheap, and dense enough for the smooth test
+        chir = chirality_score(s2[fm_to_p2p(Cm, sp1.evecs, sp2.evecs[s2])], sp1, sp2, source.faces, n2)
         k_d = min(ki, Cm.shape[0])
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
         cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
@@ -191,7 +194,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     # among orientation-preserving candidates the one that best preserves the descriptors wins
     best = min(ok, key=lambda c: c["descr_residual"])
     stage(0.75, "ZoomOut refinement")
-    C, _ = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=zoomout_step, samples1=s1, samples2=s2)
+    C, _ = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=final_step, samples1=s1, samples2=s2)
     timings["zoomout"] = time.perf_counter() - t
     T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True)
     timings["total"] = time.perf_counter() - t0
