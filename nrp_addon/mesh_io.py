@@ -194,18 +194,25 @@ def write_results(obj: bpy.types.Object, *, color: np.ndarray, match: np.ndarray
     me.update()
 
 
-def clear_results(obj: bpy.types.Object) -> int:
-    """Remove nrp attributes and properties from ``obj``; returns how many were removed."""
+#: What the Deformation Report and Transfer Edit write, removed by Clear too.
+NRP_EXTRA_ATTRIBUTES = ("nrp_displacement", "nrp_deform_color", "nrp_edit")
+NRP_EXTRA_PROPS = ("nrp_deform_summary",)
+
+
+def clear_results(obj: bpy.types.Object, everything: bool = False) -> int:
+    """Remove nrp attributes and properties from ``obj``; returns how many were removed.
+
+    ``everything`` also removes the Deformation Report's and Transfer Edit's outputs."""
     removed = 0
     if obj.type == "MESH":
         me = obj.data
-        for name in NRP_ATTRIBUTES:
+        for name in tuple(NRP_ATTRIBUTES) + (NRP_EXTRA_ATTRIBUTES if everything else ()):
             a = me.attributes.get(name)
             if a is not None:
                 me.attributes.remove(a)
                 removed += 1
         me.update()
-    for key in NRP_OBJECT_PROPS:
+    for key in NRP_OBJECT_PROPS + (NRP_EXTRA_PROPS if everything else ()):
         if key in obj.keys():
             del obj[key]
             removed += 1

@@ -370,7 +370,7 @@ class NRP_OT_clear(bpy.types.Operator):
 
     def execute(self, context):
         obs = _selected_meshes(context)
-        n = sum(mesh_io.clear_results(o) for o in obs)
+        n = sum(mesh_io.clear_results(o, everything=True) for o in obs)
         self.report({"INFO"}, f"NRP Clear: removed {n} nrp attribute(s)/propert(ies) from {len(obs)} mesh(es)")
         return {"FINISHED"}
 

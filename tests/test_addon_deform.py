@@ -145,3 +145,11 @@ def test_headless_match_then_deformation_report(scene, tmp_path):
     a = ob.data.attributes["nrp_displacement"]
     assert (a.data_type, a.domain, len(a.data)) == ("FLOAT", "POINT", len(V))
     assert "nrp_deform_color" in ob.data.color_attributes
+
+
+def test_clear_removes_the_report(scene):
+    src, _, V = _pair(lambda V: 1.1 * V)
+    assert bpy.ops.nrp.deform(align="none") == {"FINISHED"}
+    assert bpy.ops.nrp.clear() == {"FINISHED"}
+    assert not any(a.name.startswith("nrp_") for a in src.data.attributes)
+    assert "nrp_deform_summary" not in src.keys()
