@@ -200,6 +200,14 @@ def landmark_colours(A, seed):
     return np.clip(D / D.max(0, keepdims=True), 0, 1), lm
 
 
+def robust_peak(mag, V):
+    """Vertex nearest the magnitude-weighted centroid of the region above half the maximum."""
+    region = np.flatnonzero(mag >= 0.5 * mag.max())
+    w = mag[region]
+    cen = (w[:, None] * V[region]).sum(0) / w.sum()
+    return int(region[np.argmin(np.linalg.norm(V[region] - cen, axis=1))])
+
+
 def texture_image(size=512):
     """A smooth-plus-detail RGB image ``(size, size, 3)`` in [0, 1]."""
     y, x = np.mgrid[0:size, 0:size] / size
@@ -273,6 +281,12 @@ def run_pair(pair, seed, texture, map_cache=None):
     mag = np.linalg.norm(np.nan_to_num(moved, nan=0.0), axis=1)
     true_b = int(gt_ab[c])
     peak = int(np.argmax(mag))
+    # Robust peak (the bump's top is flat, so its argmax vertex jitters with map noise): the
+    # vertex nearest the magnitude-weighted centroid of the half-height region, found the
+    # same way on the ground-truth transfer of the bump.
+    gt_mag = np.where(gt_ba >= 0, bump[np.maximum(gt_ba, 0)], 0.0)
+    peak_r, true_r = robust_peak(mag, B.vertices), robust_peak(gt_mag, B.vertices)
+    peak_err_robust = float(np.linalg.norm(B.vertices[peak_r] - B.vertices[true_r]) / B.sqrt_area)
     dB = heat_geodesics(B).distances([true_b])
     # "the rest of the target": geodesically beyond r sigma of the true centre on B. The
     # bump is below 3e-4 h at 4 sigma and 4e-6 h at 5 sigma; the margin beyond its visible
@@ -286,8 +300,10 @@ def run_pair(pair, seed, texture, map_cache=None):
     height_err = float(abs(mag[peak] - h) / h)
     rest = float(mag[far].max() / h) if far.any() else 0.0
     out["edit"] = {"centre": c, "h": h, "sigma": sigma, "peak_error_rel_sqrt_area": peak_err,
+                   "peak_error_robust_rel_sqrt_area": peak_err_robust,
                    "height_error_rel": height_err, "rest_max_rel_h": rest, "rest_sigmas": REST_SIGMAS, **rests,
-                   "passed": bool(peak_err <= 0.03 and height_err <= 0.10 and rest < 0.01)}
+                   "passed": bool(peak_err <= 0.03 and height_err <= 0.10 and rest < 0.01),
+                   "passed_robust_peak": bool(peak_err_robust <= 0.03 and height_err <= 0.10 and rest < 0.01)}
 
     if texture:
         from nrp_core.transfer.texture import bake_texture
@@ -372,6 +388,11 @@ def write(rows, args, machine=None):
         "colour_ratio_dt_best_over_nrp": col["data_transfer_best"] / col["nrp_surface"],
         "colour_accept_5x": bool(col["data_transfer_best"] / col["nrp_surface"] >= 5),
         "edit_pass_fraction_peak": float(np.mean([r["edit"]["peak_error_rel_sqrt_area"] <= 0.03 for r in rows])),
+        "edit_pass_fraction_peak_robust": float(np.mean([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf) <= 0.03
+                                                         for r in rows])),
+        "edit_pass_fraction_robust_peak": float(np.mean([r["edit"].get("passed_robust_peak", False) for r in rows])),
+        "edit_median_peak_error_robust_rel_sqrt_area": float(np.median([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf)
+                                                                        for r in rows])),
         "edit_pass_fraction_height": float(np.mean([r["edit"]["height_error_rel"] <= 0.10 for r in rows])),
         "edit_pass_fraction_rest": float(np.mean([r["edit"]["rest_max_rel_h"] < 0.01 for r in rows])),
         **{f"edit_pass_fraction_rest_{k}sigma": float(np.mean([r["edit"].get(f"rest_max_rel_h_{k}sigma", np.inf) < 0.01
