@@ -12,7 +12,10 @@ in-process call of what ``nrp match`` runs (``load_shape`` + ``match_shapes``, d
 Part 2 (throughput): ``--scans`` scans against the reference ``tr_reg_000`` with 2 workers
 (the reference's eigenbasis is computed once and shared through the cache). The learned
 matcher is timed only if ``nrp_core.learn`` exists. The machine is shared: the load average
-is recorded before and after every run. Writes ``benchmarks/results/batch.json``.
+is recorded before and after every run, with ``worker_occupancy`` (sum of job times / (wall x
+workers): 1.0 = no worker ever idle) and the workers' CPU seconds per job (a CPU-bound job
+costs the same CPU with 1 or 2 workers; when the wall-clock ratio stays far below 2 while
+these hold, other load on the machine took the cores). Writes ``benchmarks/results/batch.json``.
 """
 
 from __future__ import annotations
@@ -70,13 +73,19 @@ def write_manifest(path: Path, pairs: list[tuple[Path, Path]]) -> Path:
 def timed_batch(manifest: Path, out: Path, workers: int, cache: Path) -> dict:
     jobs = read_manifest(manifest)
     la0 = loadavg()
+    c0 = os.times()
     t0 = time.perf_counter()
     rep = run_batch(jobs, out, workers=workers, cache_dir=cache, progress=True)
     wall = time.perf_counter() - t0
+    c1 = os.times()  # the pool has been shut down and waited for: its CPU time is in children_*
     rows = read_summary(out / "summary.csv")
+    busy = sum(float(r["total_s"]) for r in rows if r["total_s"])
+    cpu = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
     return {"workers": workers, "wall_s": round(wall, 3), "jobs": rep["jobs"], "ok": rep["ok"], "errors": rep["errors"],
             "jobs_per_min": round(60.0 * rep["ran"] / wall, 3),
             "median_job_match_s": round(float(np.median([float(r["match_s"]) for r in rows if r["match_s"]])), 3),
+            "worker_occupancy": round(busy / (wall * workers), 3), "workers_cpu_s": round(cpu, 2),
+            "workers_cpu_s_per_job": round(cpu / max(rep["ran"], 1), 2),
             "loadavg_before": la0, "loadavg_after": loadavg()}
 
 
