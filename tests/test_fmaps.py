@@ -125,7 +125,7 @@ def test_partial_mode_on_a_cut_returns_region_and_unmatched(data_dir):
 
     root = data_dir / "shrec16_cuts_sample" / "test" / "shapes"
     part, whole = load_shape(root / "cuts-cat1.off"), load_shape(root / "cuts-cat.off")
-    m = match_shapes(part, whole, "auto")
+    m = match_shapes(part, whole, "auto", k_whole=50, n_samples=800)
     assert m.meta["mode"] == "partial"
     region = m.extras["target_region"]
     assert region.shape == (whole.n_original,)

@@ -82,7 +82,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", faces1: np.ndarray,
-                    normals2: np.ndarray, k: int = 20) -> float:
+                    normals2: np.ndarray, k: int = 20, k2: int | None = None) -> float:
     """Orientation agreement in [-1, 1] of the pointwise map ``T (n1,)``: +1 keeps, -1 mirrors.
 
     The target coordinates are pulled back through the band-limited map (``k`` basis
@@ -92,9 +92,10 @@ def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", f
     """
     from nrp_core.fmaps.conversions import p2p_to_fm
 
-    k = min(k, sp1.evecs.shape[1], sp2.evecs.shape[1])
-    C = p2p_to_fm(T, sp1.evecs[:, :k], sp2.evecs[:, :k], sp1.mass)
-    coords = sp2.evecs[:, :k].T @ (sp2.mass[:, None] * sp2.vertices)  # (k, 3)
+    k2 = min(k if k2 is None else k2, sp2.evecs.shape[1])
+    k = min(k, sp1.evecs.shape[1])
+    C = p2p_to_fm(T, sp1.evecs[:, :k], sp2.evecs[:, :k2], sp1.mass)
+    coords = sp2.evecs[:, :k2].T @ (sp2.mass[:, None] * sp2.vertices)  # (k2, 3)
     F = sp1.evecs[:, :k] @ (C @ coords)  # (n1, 3) smooth image
     f = faces1
     cr = np.cross(F[f[:, 1]] - F[f[:, 0]], F[f[:, 2]] - F[f[:, 0]])

@@ -76,14 +76,30 @@ def _smoother(whole: Shape, sw: SpectralShape, t: float) -> sla.SuperLU:
     return sla.splu(sp.csc_matrix(Mn + t * S)), Mn
 
 
+def _rect_zoomout(C, pn, pw, kp, kw, k_whole, r, kp_max, step=2):
+    """Rectangular ZoomOut on samples: ``pn (s_p, >=kp)`` part rows, ``pw (s_w, >=kw)`` whole rows."""
+    while True:
+        Ts, dist = nearest_rows(pn[:, :kp], pw[:, :kw] @ C.T)
+        if kw >= k_whole:
+            return C, kp, kw, Ts, dist
+        kw = min(kw + step, k_whole)
+        kp = min(max(int(round(kw * r / k_whole)), 3), kp_max)
+        C = _fit(pn[:, :kp], pw[Ts, :kw])
+
+
 def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_whole: int = 30, n_samples: int = 1500,
-                  n_outer: int = 2, w_descr: float = 1.0, w_slant: float = 1.0, progress=None,
-                  reject_factor: float = 4.0, check_area: bool = True) -> PartialResult:
+                  n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
+                  n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
+                  check_area: bool = True) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring."""
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
             f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
             "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto).")
+    from nrp_core.fmaps._wks_standin import wks
+    from nrp_core.fmaps.energies import orientation_operator
+    from nrp_core.fmaps.full import chirality_score, vertex_normals
+
     t0 = time.perf_counter()
 
     def stage(f, m):
@@ -98,49 +114,58 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     sn = _rescaled(source, k_part_max, A_whole)
     r = min(estimate_rank(sn.evals, sw.evals), sn.evals.shape[0])
     stage(0.3, "descriptors")
-    from nrp_core.fmaps._wks_standin import wks
-
     lo = float(np.log(max(sw.evals[1], 1e-8)))
     hi = float(np.log(sw.evals[-1]))
     Dn = wks(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
     Dw = wks(sw.evals, sw.evecs, 60, (lo, hi))
-    # region v on the whole: start from everything
-    v = np.ones(target.n_vertices)
-    solver, Mn = _smoother(target, sw, t=0.002)
+    solver, _ = _smoother(target, sw, t=0.002)
     s_part = farthest_point_samples(sn.vertices, n_samples)
     s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
     kw0 = min(k_init_whole, k_whole)
-    kp0 = max(int(round(kw0 * r / k_whole)), 3)
-    T = None
+    kp0 = min(max(int(round(kw0 * r / k_whole)), 3), k_part_max)
+    # C-step candidates: commutativity with both spectra on one scale is itself slanted-diagonal
+    Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
+    A = Phn.T @ (sn.mass[:, None] * Dn)
+    B = Phw.T @ (sw.mass[:, None] * Dw)
+    nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
+    A, B = A / nrm, B / nrm
+    sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
+    O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
+    O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
+    orient = []
+    for o1, o2 in zip(O1, O2):
+        sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
+        orient.append((o1 / sc, o2 / sc))
+    stage(0.4, "partial functional maps (candidates)")
+    n2 = vertex_normals(sw.vertices, target.faces)
+    k_mid = min(k_coarse, k_whole)
+    cands = []
+    for wo in w_orient:
+        for sg in (1.0, -1.0):
+            C0 = solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                          w_orient=wo, orient_sign=sg)
+            Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kp0, kw0, k_mid, r * k_mid / k_whole,
+                                                 k_part_max)
+            Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
+            chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
+            kd_p, kd_w = min(kp0, kp), min(kw0, kw)
+            dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
+            cands.append({"w_orient": wo, "sign": sg, "C": Cm, "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres})
+    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
+    best = min(ok, key=lambda c: c["descr_residual"])
+    C, kp, kw = best["C"], best["kp"], best["kw"]
+    v = np.ones(target.n_vertices)
     for outer in range(n_outer):
-        stage(0.35 + 0.5 * outer / n_outer, f"partial functional map, round {outer + 1}")
-        if T is None:
-            Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
-            A = Phn.T @ (sn.mass[:, None] * Dn)
-            B = Phw.T @ ((sw.mass * v)[:, None] * Dw)
-            nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
-            A, B = A / nrm, B / nrm
-            W = slanted_weight(kp0, kw0, int(round(r * kw0 / k_whole)) or 1)
-            # the slanted penalty enters as the (diagonal) commutativity-like term of solve_fm
-            C = _solve_slanted(A, B, W, w_descr, w_slant)
-            kw, kp = kw0, kp0
-        else:
+        stage(0.55 + 0.4 * outer / n_outer, f"partial ZoomOut and region, round {outer + 1}")
+        reg_s = s_whole[v[s_whole] > 0.5]
+        if outer > 0:
             kw, kp = kw0, kp0
             C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
-        # rectangular ZoomOut on samples, restricted to the current region of the whole
-        reg_s = s_whole[v[s_whole] > 0.5] if outer > 0 else s_whole
-        pn, pw = sn.evecs[s_part], sw.evecs[reg_s]
-        while True:
-            Ts, _ = nearest_rows(pn[:, :kp], pw[:, :kw] @ C.T)
-            if kw >= k_whole:
-                break
-            kw = min(kw + 2, k_whole)
-            kp = min(max(int(round(kw * r / k_whole)), 3), sn.evecs.shape[1])
-            C = _fit(pn[:, :kp], pw[Ts, :kw])
-        whole_idx = np.flatnonzero(v > 0.5) if outer > 0 else np.arange(target.n_vertices)
+        C, kp, kw, _, _ = _rect_zoomout(C, sn.evecs[s_part], sw.evecs[reg_s], kp, kw, k_whole, r, k_part_max)
+        whole_idx = np.flatnonzero(v > 0.5)
         Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
         T = whole_idx[Tl]
-        # region step: diffuse the hit indicator, keep the part's area
+        # region step: diffuse the hit indicator, keep the part's area (area term + smooth boundary)
         hit = np.zeros(target.n_vertices)
         np.add.at(hit, T, sn.mass)
         dens = solver.solve(hit)
@@ -153,8 +178,10 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
     T_out = np.where(dist > reject_factor * med, -1, T)
     region = v > 0.5
-    meta = {"method": "partial-fmap (slanted C, region by area-preserving diffusion, rectangular ZoomOut)",
+    meta = {"method": "partial-fmap (slanted commutativity + orientation candidates, chirality test, rectangular ZoomOut, "
+                      "area-preserving region)",
             "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
+            "candidates": [{k: v_ for k, v_ in c.items() if k != "C"} for c in cands],
             "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0}}
     return PartialResult(T_out, conf, region, C, meta)
 
