@@ -133,6 +133,13 @@ def truth(trows, i, j):
     return g
 
 
+def _original_vertices(shape):
+    """``(n_original, 3)`` positions in original indices (NaN for vertices the mesh repair dropped)."""
+    Vo = np.full((shape.n_original, 3), np.nan)
+    Vo[np.asarray(shape.internal_to_original)] = shape.vertices
+    return Vo
+
+
 def cycle_rate(shapes, pairs, tol=0.05):
     ok = tot = 0
     for (i, j), mij in pairs.items():
@@ -144,9 +151,10 @@ def cycle_rate(shapes, pairs, tol=0.05):
             x, y = x[y >= 0], y[y >= 0]
             z = pairs[(k, i)].target[y]
             x, z = x[z >= 0], z[z >= 0]
-            d = np.linalg.norm(shapes[i].vertices[x] - shapes[i].vertices[z], axis=1) / shapes[i].sqrt_area
+            Vo = _original_vertices(shapes[i])
+            d = np.linalg.norm(Vo[x] - Vo[z], axis=1) / shapes[i].sqrt_area
             ok += int(np.sum(d < tol))
-            tot += d.size
+            tot += int(np.sum(np.isfinite(d)))
     return ok / tot if tot else None
 
 
