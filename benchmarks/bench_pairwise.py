@@ -90,7 +90,7 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
             rows_cache[key] = GeodesicRows(t)
         rows = rows_cache[key]
         region = m.extras.get("target_region") if m.extras else None
-        res = evaluate_map(m.target, gt, t, gt_sym=gs, rows=rows,
+        res = evaluate_map(m.target, gt, t, gt_sym=gs, rows=rows, partial=mode != "full",
                            pred_target_region=None if region is None else region.astype(bool))
         row = {"pair": p.name, "n_source": s.n_original, "n_target": t.n_original, "time_nrp_s": t_nrp,
                "nrp": 100 * res["mean_error"], "nrp_auc": res["princeton_auc"],

@@ -88,11 +88,12 @@ def overlap_scores(pred_mask: np.ndarray, true_mask: np.ndarray) -> dict[str, fl
 
 def evaluate_map(pred: np.ndarray, gt: np.ndarray, target: Shape, *, gt_sym: np.ndarray | None = None,
                  normalize: str = "sqrt_area", pred_target_region: np.ndarray | None = None,
-                 rows: GeodesicRows | None = None) -> dict:
+                 rows: GeodesicRows | None = None, partial: bool | None = None) -> dict:
     """All metrics of one map as a JSON-ready dict (errors x1, i.e. fractions of the normaliser).
 
     Keys: ``mean_error``, ``median_error``, ``n_evaluated``, ``princeton_auc``, ``princeton``
-    (radii, fraction); where ``gt`` has -1 entries or ``pred`` does (partial maps) also
+    (radii, fraction); for partial maps (``partial=True``, or by default when ``pred`` has -1
+    entries; sparse ground truth alone, as BCICP's 70%, does not make a map partial) also
     ``overlap`` (source side IoU/precision/recall of ``pred >= 0`` vs ``gt >= 0``) and, given
     ``pred_target_region``, ``target_overlap`` against the gt image; with ``gt_sym``
     ``mean_error_symmetric`` (per point the smaller of the two errors) and ``flip_fraction``.
@@ -115,7 +116,7 @@ def evaluate_map(pred: np.ndarray, gt: np.ndarray, target: Shape, *, gt_sym: np.
            "max_error": float(err.max()) if err.size else float("nan"),
            "n_evaluated": int(err.size), "n_gt": int((gt >= 0).sum()),
            "princeton_auc": auc, "princeton": {"radii": radii.tolist(), "fraction": frac.tolist()}}
-    if (gt < 0).any() or (pred < 0).any():
+    if partial if partial is not None else bool((pred < 0).any()):
         out["overlap"] = overlap_scores(pred >= 0, gt >= 0)
         if pred_target_region is not None:
             true_img = np.zeros(target.n_original, dtype=bool)
