@@ -15,7 +15,6 @@ import traceback
 import warnings
 
 import bpy
-import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from nrp_core.errors import NRPCancelled, NRPInputError
