@@ -174,11 +174,6 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
             info["find_parts_seconds"] = time.perf_counter() - t0
         except RuntimeError as exc:
             info["ops"]["find_parts"] = [f"report: {exc}"]
-    if "solve_puzzle" in info["registered"]:
-        try:
-            info["ops"]["solve_puzzle"] = sorted(bpy.ops.nrp.solve_puzzle())
-        except RuntimeError as exc:
-            info["ops"]["solve_puzzle"] = [f"report: {exc}"]
     blend = out / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
 
@@ -200,6 +195,11 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     dump("reloaded")
     select([bpy.data.objects["Source"], bpy.data.objects["Reference"]], bpy.data.objects["Reference"])
+    if "solve_puzzle" in info["registered"]:  # after the save/reload check: it rewrites partners
+        try:
+            info["ops"]["solve_puzzle"] = sorted(bpy.ops.nrp.solve_puzzle())
+        except RuntimeError as exc:
+            info["ops"]["solve_puzzle"] = [f"report: {exc}"]
     info["ops"]["clear"] = sorted(bpy.ops.nrp.clear())
     info["after_clear"] = sorted(a.name for o in (bpy.data.objects["Source"], bpy.data.objects["Reference"])
                                  for a in o.data.attributes if a.name.startswith("nrp_"))
