@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "nrp_core.commands.extension",
     "nrp_core.commands.make_samples",
     "nrp_core.commands.deform",
+    "nrp_core.commands.deform_batch",
     "nrp_core.commands.transfer",
     "nrp_core.commands.demo",
     "nrp_core.commands.parts",

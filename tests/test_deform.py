@@ -134,3 +134,27 @@ def test_cli_exit_codes_and_outputs(tmp_path: Path):
     crit.write_text("1\n2\n3\n")
     assert main(base + ["--tolerance", "0.1", "--critical", str(crit)]) == 0
     assert main(["--quiet", "deform", str(tmp_path / "missing.npz"), str(src_p), str(tgt_p), "-o", str(out)]) == 2
+
+
+def test_deform_batch_lists_pairs_out_of_tolerance(tmp_path: Path):
+    v, f = icosphere(2)
+    save_mesh(tmp_path / "ref.ply", v, f)
+    rows = ["id,map,source,target"]
+    Map(np.arange(len(v)), np.ones(len(v))).save(tmp_path / "m.npz")
+    for i, push in enumerate([0.0, 0.05, 0.3, 0.0]):
+        w = v.copy()
+        w[i] *= 1 + push
+        save_mesh(tmp_path / f"scan{i}.ply", w, f)
+        rows.append(f"scan{i},m.npz,ref.ply,scan{i}.ply")
+    rows.append("broken,missing.npz,ref.ply,scan0.ply")
+    (tmp_path / "batch.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "report.json"
+    code = main(["--quiet", "deform-batch", str(tmp_path / "batch.csv"), "--align", "none",
+                 "--tolerance", "0.1", "-o", str(out)])
+    rep = json.loads(out.read_text())
+    assert code == 3
+    assert [o["id"] for o in rep["out_of_tolerance"]] == ["scan2"]
+    assert [e["id"] for e in rep["errors"]] == ["broken"] and "no such file" in rep["errors"][0]["error"]
+    assert rep["n_pairs"] == 5 and rep["pairs"][2]["status"] == "out_of_tolerance"
+    (tmp_path / "ok.csv").write_text("map,source,target\nm.npz,ref.ply,scan0.ply\n")
+    assert main(["--quiet", "deform-batch", str(tmp_path / "ok.csv"), "--tolerance", "0.1", "-o", str(out)]) == 0
