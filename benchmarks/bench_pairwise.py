@@ -121,10 +121,11 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
                           if not isinstance(v, dict)}), flush=True)
     summary: dict = {"set": name, "mode": MODE[name], "n_pairs": len(per_pair), "every": every, "target_x100": TARGETS[name]}
     for meth in ("nrp", "nrp_sym", "nearest", "rigid_icp", "pyfm"):
-        vals = [r[meth] for r in per_pair if meth in r]
-        if vals:
-            summary[f"mean_{meth}"] = float(np.mean(vals))
-            summary[f"n_above_10_{meth}"] = int(np.sum(np.array(vals) > 10))
+        vals = np.array([r[meth] for r in per_pair if meth in r], dtype=float)
+        if vals.size:  # NaN: the method matched none of the ground-truth points (counted apart)
+            summary[f"mean_{meth}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+            summary[f"n_no_evaluable_match_{meth}"] = int(np.sum(~np.isfinite(vals)))
+            summary[f"n_above_10_{meth}"] = int(np.sum(vals[np.isfinite(vals)] > 10))
     for meth in ("nrp", "nearest", "rigid_icp", "pyfm"):
         ts = [r[f"time_{meth}_s"] for r in per_pair if f"time_{meth}_s" in r]
         if ts:
