@@ -10,7 +10,7 @@ Pipeline (:func:`match_full`):
    Candidates: the orientation-preserving and -reversing solves (for each ``w_orient``) and
    ZoomOut seeds ``diag(+-1)`` on the first ``n_sign_seeds`` eigenfunctions (all signs);
 4. each candidate is refined by ZoomOut to ``k_coarse`` on the samples; candidates whose
-   mapped triangles keep their orientation (:func:`chirality_score` > 0.75, else > 0.5; left/right flips
+   mapped triangles keep their orientation (:func:`chirality_score` > 0.5; left/right flips
    are orientation-reversing) compete on descriptor preservation ``||C B - A||``;
 5. the winner is refined by ZoomOut to ``k_final``; final full-resolution conversion.
 """
@@ -191,8 +191,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
         cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
                       "descr_residual": descr_res})
-    ok = ([c for c in cands if c["chirality"] > 0.75] or [c for c in cands if c["chirality"] > 0.5]
-          or [max(cands, key=lambda c: c["chirality"])])
+    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
     # among orientation-preserving candidates the one that best preserves the descriptors wins
     best = min(ok, key=lambda c: c["descr_residual"])
     stage(0.75, "ZoomOut refinement")
@@ -205,6 +204,4 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands],
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "timings": timings}
-    res = FullResult(T, C, dist, meta)
-    res._cands = cands  # for diagnostics
-    return res
+    return FullResult(T, C, dist, meta)
