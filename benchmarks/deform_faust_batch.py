@@ -28,6 +28,7 @@ sys.path.insert(0, str(REPO))
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tolerance", type=float, default=0.25, help="model units (FAUST: metres)")
+    ap.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid")
     ap.add_argument("--data", default=os.environ.get("NRP_DATA_DIR", str(REPO.parent / "shared" / "data")))
     args = ap.parse_args()
     from nrp_core.cli import main as nrp
@@ -52,7 +53,7 @@ def main() -> int:
         man.write_text("\n".join(rows) + "\n")
         out = REPO / "benchmarks" / "results" / "deform_faust_batch.json"
         t0 = time.perf_counter()
-        code = nrp(["--quiet", "deform-batch", str(man), "--align", "rigid", "--tolerance", str(args.tolerance), "-o", str(out)])
+        code = nrp(["--quiet", "deform-batch", str(man), "--align", args.align, "--tolerance", str(args.tolerance), "-o", str(out)])
         wall = time.perf_counter() - t0
     rep = json.loads(out.read_text())
     rep["benchmark"] = {"command": " ".join(sys.argv), "exit_code": code, "wall_s": wall,
