@@ -24,7 +24,7 @@ import numpy as np
 
 from nrp_core.align import Alignment, robust_alignment
 from nrp_core.errors import NRPInputError
-from nrp_core.maps import Map
+from nrp_core.maps import Map, map_to_internal
 from nrp_core.mesh.neighbourhoods import ring_pairs
 from nrp_core.mesh.shape import Shape
 
@@ -166,25 +166,10 @@ def deformation_report(
     """
     source.require_faces("a deformation report")
     target.require_faces("a deformation report")
-    if isinstance(vertex_map, Map):
-        tmap = vertex_map.target
-        conf_orig = vertex_map.confidence.astype(np.float64)
-    else:
-        tmap = np.asarray(vertex_map, dtype=np.int64).reshape(-1)
-        conf_orig = np.ones(tmap.shape)
-    if tmap.shape != (source.n_original,):
-        raise NRPInputError(
-            f"the map has {tmap.size} entries but '{source.name}' has {source.n_original} vertices. "
-            "Fix: pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order."
-        )
-    if tmap.max(initial=-1) >= target.n_original:
-        raise NRPInputError(
-            f"the map points to vertex {int(tmap.max())} but '{target.name}' has {target.n_original}. "
-            "Fix: the map belongs to another target mesh."
-        )
-    # internal source vertex -> internal target vertex
-    t_orig = tmap[source.internal_to_original]
-    t_int = np.where(t_orig >= 0, target.original_to_internal[np.maximum(t_orig, 0)], -1)
+    t_int = map_to_internal(vertex_map, source, target,
+                            "pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order.")
+    conf_orig = (vertex_map.confidence.astype(np.float64) if isinstance(vertex_map, Map)
+                 else np.ones(source.n_original))
     valid = t_int >= 0
     if valid.sum() < 3:
         raise NRPInputError("the map matches fewer than 3 vertices. Fix: check the map; nothing can be measured.")

@@ -106,3 +106,23 @@ class Map:
         if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
             raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. Fix: write it again with 'nrp match'.")
         return cls(target, conf, src, tgt, meta, topk_i, topk_p, extras)
+
+
+def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: str) -> np.ndarray:
+    """A map over ``from_shape``'s original vertices as internal indices.
+
+    ``vertex_map``: a :class:`Map` or ``(from_shape.n_original,) int64`` original vertex of
+    ``to_shape`` per original vertex of ``from_shape`` (-1 none). Returns
+    ``(from_shape.n_vertices,) int64`` internal ``to_shape`` vertex per internal
+    ``from_shape`` vertex (-1 none). ``fix`` completes the message when the size is wrong
+    (it names the expected direction of the map).
+    """
+    t = vertex_map.target if isinstance(vertex_map, Map) else np.asarray(vertex_map, dtype=np.int64).reshape(-1)
+    if t.shape != (from_shape.n_original,):
+        raise NRPInputError(f"the map has {t.size} entries but '{from_shape.name}' has {from_shape.n_original} "
+                            f"vertices. Fix: {fix}")
+    if t.max(initial=-1) >= to_shape.n_original:
+        raise NRPInputError(f"the map points to vertex {int(t.max())} but '{to_shape.name}' has {to_shape.n_original}. "
+                            "Fix: the map belongs to another mesh (or its direction is reversed).")
+    o = t[from_shape.internal_to_original]
+    return np.where(o >= 0, to_shape.original_to_internal[np.maximum(o, 0)], -1)

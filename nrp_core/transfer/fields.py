@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from nrp_core.errors import NRPInputError
-from nrp_core.maps import Map
+from nrp_core.maps import Map, map_to_internal
 from nrp_core.mesh.shape import Shape
 from nrp_core.transfer.offsets import carry_offsets
 from nrp_core.transfer.surface_points import SurfacePoints, refine_to_surface_points
@@ -23,19 +23,8 @@ def internal_map(vertex_map: Map | np.ndarray, source: Shape, target: Shape) -> 
 
     ``vertex_map`` maps TARGET original vertices to SOURCE original vertices.
     """
-    t = vertex_map.target if isinstance(vertex_map, Map) else np.asarray(vertex_map, dtype=np.int64).reshape(-1)
-    if t.shape != (target.n_original,):
-        raise NRPInputError(
-            f"the map has {t.size} entries but the target '{target.name}' has {target.n_original} vertices. "
-            "Fix: transfer needs the map TARGET -> SOURCE, as 'nrp match TARGET SOURCE' writes it."
-        )
-    if t.max(initial=-1) >= source.n_original:
-        raise NRPInputError(
-            f"the map points to vertex {int(t.max())} but the source '{source.name}' has {source.n_original}. "
-            "Fix: the map belongs to another source mesh (or its direction is reversed)."
-        )
-    s_orig = t[target.internal_to_original]
-    return np.where(s_orig >= 0, source.original_to_internal[np.maximum(s_orig, 0)], -1)
+    return map_to_internal(vertex_map, target, source,
+                           "transfer needs the map TARGET -> SOURCE, as 'nrp match TARGET SOURCE' writes it.")
 
 
 def _field_internal(field: np.ndarray, source: Shape) -> np.ndarray:
