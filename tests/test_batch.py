@@ -231,13 +231,22 @@ def test_sigkill_then_resume(tmp_path):
     assert len(after) == 5 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
     leftovers = [p.name for p in out.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert leftovers == []
-    alive = []
-    for pid in kids:  # the killed batch's workers noticed and exited (no orphans left running)
-        try:
-            os.kill(pid, 0)
-            alive.append(pid)
-        except ProcessLookupError:
-            pass
+    def still_alive() -> list[int]:
+        out = []
+        for pid in kids:
+            try:
+                os.kill(pid, 0)
+                out.append(pid)
+            except ProcessLookupError:
+                pass
+        return out
+
+    # the killed batch's workers notice within their 1 s watch interval and exit (no orphans)
+    stop = time.monotonic() + 10
+    alive = still_alive()
+    while alive and time.monotonic() < stop:
+        time.sleep(0.1)
+        alive = still_alive()
     if alive:
         os.killpg(proc.pid, signal.SIGKILL)
     assert alive == []
