@@ -52,3 +52,27 @@ def sphere10k():
 @pytest.fixture(scope="session")
 def sphere2k():
     return icosphere(4)
+
+
+@pytest.fixture(scope="module")
+def addon():
+    """The nrp add-on registered on the real bpy module for one test module (skips without bpy)."""
+    bpy = pytest.importorskip("bpy")
+    import nrp_addon
+
+    if hasattr(bpy.types, "NRP_OT_match"):
+        pytest.skip("another copy of the nrp add-on is registered in this process")
+    nrp_addon.register()
+    yield nrp_addon
+    nrp_addon.unregister()
+
+
+@pytest.fixture
+def scene(addon):
+    """A fresh empty Blender scene with the add-on registered; emptied again afterwards."""
+    import bpy
+    from blender_helpers import fresh_scene
+
+    fresh_scene()
+    yield bpy.context.scene
+    fresh_scene()

@@ -20,24 +20,6 @@ from conftest import icosphere  # noqa: E402
 pytestmark = pytest.mark.blender
 
 
-@pytest.fixture(scope="module")
-def addon():
-    import nrp_addon
-
-    if hasattr(bpy.types, "NRP_OT_match"):
-        pytest.skip("another copy of the nrp add-on is registered in this process")
-    nrp_addon.register()
-    yield nrp_addon
-    nrp_addon.unregister()
-
-
-@pytest.fixture
-def scene(addon):
-    fresh_scene()
-    yield bpy.context.scene
-    fresh_scene()
-
-
 def _pair(W_of_V, match=None):
     from nrp_addon import mesh_io
 

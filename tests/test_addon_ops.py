@@ -28,24 +28,6 @@ CONTRACT = {  # docs/contracts.md
 }
 
 
-@pytest.fixture(scope="module")
-def addon():
-    import nrp_addon
-
-    if hasattr(bpy.types, "NRP_OT_match"):
-        pytest.skip("another copy of the nrp add-on is registered in this process")
-    nrp_addon.register()
-    yield nrp_addon
-    nrp_addon.unregister()
-
-
-@pytest.fixture
-def scene(addon):
-    fresh_scene()
-    yield bpy.context.scene
-    fresh_scene()
-
-
 def _pair(sub=2):
     """Reference sphere and a stretched, bent copy (same connectivity), float32-exact."""
     V, F = icosphere(sub)

@@ -14,28 +14,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_helpers import add_mesh, float32_exact, fresh_scene, scene_fingerprint, select  # noqa: E402
+from blender_helpers import add_mesh, float32_exact, scene_fingerprint, select  # noqa: E402
 from conftest import icosphere  # noqa: E402
 
 pytestmark = pytest.mark.blender
-
-
-@pytest.fixture(scope="module")
-def addon():
-    import nrp_addon
-
-    if hasattr(bpy.types, "NRP_OT_match"):
-        pytest.skip("another copy of the nrp add-on is registered in this process")
-    nrp_addon.register()
-    yield nrp_addon
-    nrp_addon.unregister()
-
-
-@pytest.fixture
-def scene(addon):
-    fresh_scene()
-    yield bpy.context.scene
-    fresh_scene()
 
 
 def _rot(deg=35.0):
