@@ -111,3 +111,15 @@ class DiskCache:
         arrays = {k: np.asarray(v) for k, v in compute().items()}
         self.store(kind, key, arrays)
         return arrays, False
+
+
+def as_disk_cache(cache: "DiskCache | str | os.PathLike | bool | None") -> DiskCache:
+    """Normalise a ``cache`` argument: None/True = default directory, False = disabled,
+    a :class:`DiskCache` as is, a path = that directory."""
+    if cache is None or cache is True:
+        return DiskCache()
+    if cache is False:
+        return DiskCache(enabled=False)
+    if isinstance(cache, DiskCache):
+        return cache
+    return DiskCache(Path(cache))

@@ -27,25 +27,14 @@ for partial matching. Cost: ``L`` heat solves (``L=64`` at 100k: ~2-3 s) and
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 
-from nrp_core.cache import DiskCache, content_key
+from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
 
 ALGORITHM_VERSION = 1
-
-
-def _as_cache(cache: DiskCache | str | os.PathLike | bool | None) -> DiskCache:
-    if cache is None or cache is True:
-        return DiskCache()
-    if cache is False:
-        return DiskCache(enabled=False)
-    if isinstance(cache, DiskCache):
-        return cache
-    return DiskCache(Path(cache))
 
 
 def _vertex_areas(shape: Shape) -> np.ndarray:
@@ -123,7 +112,7 @@ def geodesic_descriptor(
         out /= shape.sqrt_area
         return {"descriptor": out}
 
-    arrays, _ = _as_cache(cache).get_or_compute("geodesic_descriptor", ckey, compute, ("descriptor",))
+    arrays, _ = as_disk_cache(cache).get_or_compute("geodesic_descriptor", ckey, compute, ("descriptor",))
     out = np.asarray(arrays["descriptor"], dtype=np.float64)
     if out.shape != (shape.n_vertices, q + 1):  # foreign or stale entry
         out = compute()["descriptor"]

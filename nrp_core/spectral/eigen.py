@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
-from nrp_core.cache import DiskCache, content_key
+from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
 from nrp_core.spectral import solvers
@@ -72,16 +71,6 @@ class Eigenbasis:
         values = np.asarray(values, dtype=np.float64)
         w = self.mass if values.ndim == 1 else self.mass[:, None]
         return self.evecs.T @ (w * values)
-
-
-def _as_cache(cache: DiskCache | str | os.PathLike | bool | None) -> DiskCache:
-    if cache is None or cache is True:
-        return DiskCache()
-    if cache is False:
-        return DiskCache(enabled=False)
-    if isinstance(cache, DiskCache):
-        return cache
-    return DiskCache(Path(cache))
 
 
 def _fix_signs(evecs: np.ndarray) -> np.ndarray:
@@ -215,7 +204,7 @@ def eigenbasis(
     for key, val in shape._memo.items():
         if key.startswith(f"eigenbasis:{lap}:") and isinstance(val, Eigenbasis) and val.k >= k_eff:
             return val.truncated(k_eff) if val.k > k_eff else val
-    store = _as_cache(cache)
+    store = as_disk_cache(cache)
     ckey = content_key(
         "eigenbasis",
         {"vertices": shape.vertices, "faces": shape.faces},
