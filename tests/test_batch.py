@@ -281,6 +281,20 @@ def test_dead_local_worker_is_retried(tmp_path):
             np.testing.assert_array_equal(m.target, _direct(r["source"], r["target"], "full", OPTS).target)
 
 
+def test_rerun_suspect_is_never_in_flight_beside_a_new_job(tmp_path):
+    """Regression: the last suspect of a crash used to be submitted together with the next queued
+    job; when that job was the poison, an innocent job died a second time and was reported failed."""
+    paths = _meshes(tmp_path / "in", 3)
+    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 3]), "mode": "full", "options": OPTS,
+             "id": name} for i, name in enumerate(["victim", "innocent", "poison"])]
+    jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
+    rep = run_batch(jobs, tmp_path / "out", workers=2, progress=False, task=crash_once_task, max_attempts=2)
+    summary = {r["job_id"]: r for r in read_summary(tmp_path / "out" / "summary.csv")}
+    assert (rep["ok"], rep["errors"]) == (2, 1)
+    assert summary["innocent"]["status"] == "ok" and int(summary["innocent"]["attempts"]) <= 2
+    assert summary["poison"]["status"] == "error"
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

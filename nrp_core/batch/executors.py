@@ -66,18 +66,22 @@ class LocalExecutor:
         pool = self._pool()
         running: dict[Any, str] = {}
         finished = False
+        suspect_running = False
         try:
             while queue or suspects or running:
-                # fill: suspects only alone, others up to the worker count
+                # fill: a suspect only alone (nothing else is submitted while it runs, so an
+                # innocent job is never again in flight beside a crasher), others up to the worker count
                 if suspects and not running:
                     tid = suspects.pop(0)
                     attempts[tid] += 1
                     running[pool.submit(fn, *tasks[tid])] = tid
-                while not suspects and queue and len(running) < self.workers:
+                    suspect_running = True
+                while not suspect_running and not suspects and queue and len(running) < self.workers:
                     tid = queue.pop()
                     attempts[tid] += 1
                     running[pool.submit(fn, *tasks[tid])] = tid
                 done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                suspect_running = False  # a suspect runs alone, so it is done (or broken) now
                 broken = False
                 for fut in done:
                     tid = running.pop(fut)
