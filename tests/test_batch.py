@@ -199,6 +199,12 @@ def test_corrupt_inputs_become_error_rows(tmp_path):
     assert len(list((tmp_path / "out" / "maps").glob("*.npz"))) == 40
 
 
+def _finished_maps(out: Path) -> list[Path]:
+    """Map files a batch has finished: not the hidden ``.NAME.npz.XXXX.tmp.npz`` of a write in progress."""
+    maps = out / "maps"
+    return [p for p in maps.glob("*.npz") if not p.name.startswith(".")] if maps.is_dir() else []
+
+
 def test_sigkill_then_resume(tmp_path):
     paths = _meshes(tmp_path / "in", 5)
     opts = {"k_final": 40, "n_samples": 160, "k_init": 10}  # about a second per job: time to kill mid-run
@@ -210,7 +216,7 @@ def test_sigkill_then_resume(tmp_path):
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        if list((out / "maps").glob("*.npz")) if (out / "maps").is_dir() else []:
+        if _finished_maps(out):
             break
         time.sleep(0.01)
     assert proc.poll() is None, "the batch finished before it could be killed; make the jobs slower"
@@ -218,7 +224,7 @@ def test_sigkill_then_resume(tmp_path):
     kids = [int(x) for x in kids_file.read_text().split()] if kids_file.exists() else []
     os.kill(proc.pid, signal.SIGKILL)  # the batch process only, as an OOM kill would
     proc.wait()
-    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "maps").glob("*.npz")}
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in _finished_maps(out)}
     assert 1 <= len(before) < 5
     for name in before:
         Map.load(out / "maps" / name)  # every file present is complete
@@ -227,7 +233,7 @@ def test_sigkill_then_resume(tmp_path):
     summary = read_summary(out / "summary.csv")
     assert [r["status"] for r in summary] == ["ok"] * 5
     assert sum(int(r["reused"]) for r in summary) == len(before)
-    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "maps").glob("*.npz")}
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in _finished_maps(out)}
     assert len(after) == 5 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
     leftovers = [p.name for p in out.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert leftovers == []

@@ -66,38 +66,52 @@ class LocalExecutor:
         pool = self._pool()
         running: dict[Any, str] = {}
         finished = False
-        suspect_running = False
+        suspect_running = False  # True while a suspect is in flight: then nothing else is submitted
+
+        def submit(tid: str) -> bool:
+            """Submit ``tid``; False if the pool is already broken (a worker died since the last wait)."""
+            try:
+                fut = pool.submit(fn, *tasks[tid])
+            except BrokenProcessPool:
+                return False
+            attempts[tid] += 1
+            running[fut] = tid
+            return True
+
         try:
             while queue or suspects or running:
-                # fill: a suspect only alone (nothing else is submitted while it runs, so an
-                # innocent job is never again in flight beside a crasher), others up to the worker count
-                if suspects and not running:
-                    tid = suspects.pop(0)
-                    attempts[tid] += 1
-                    running[pool.submit(fn, *tasks[tid])] = tid
-                    suspect_running = True
-                while not suspect_running and not suspects and queue and len(running) < self.workers:
-                    tid = queue.pop()
-                    attempts[tid] += 1
-                    running[pool.submit(fn, *tasks[tid])] = tid
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                suspect_running = False  # a suspect runs alone, so it is done (or broken) now
                 broken = False
-                for fut in done:
-                    tid = running.pop(fut)
-                    try:
-                        res = fut.result()
-                    except BrokenProcessPool:
+                # fill: a suspect only alone, so an innocent job is never again in flight beside a
+                # crasher; the others up to the worker count
+                if suspects and not running:
+                    if submit(suspects[0]):
+                        suspects.pop(0)
+                        suspect_running = True
+                    else:
                         broken = True
-                        running[fut] = tid  # handled below with the others in flight
-                        continue
-                    except Exception as exc:  # e.g. a result that cannot be sent back
-                        res = {"status": "error", "load_s": 0.0, "match_s": 0.0, "worker": "",
-                               "message": f"the worker could not return this job's result ({type(exc).__name__}: "
-                                          f"{exc}). Fix: rerun with --workers 1 and report it."}
-                    res = dict(res)
-                    res["attempts"] = attempts[tid]
-                    yield tid, res
+                while not broken and not suspect_running and not suspects and queue and len(running) < self.workers:
+                    if submit(queue[-1]):
+                        queue.pop()
+                    else:
+                        broken = True
+                if running:
+                    done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                    suspect_running = False  # a suspect runs alone, so it is done (or broken) now
+                    for fut in done:
+                        tid = running.pop(fut)
+                        try:
+                            res = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            running[fut] = tid  # handled below with the others in flight
+                            continue
+                        except Exception as exc:  # e.g. a result that cannot be sent back
+                            res = {"status": "error", "load_s": 0.0, "match_s": 0.0, "worker": "",
+                                   "message": f"the worker could not return this job's result ({type(exc).__name__}: "
+                                              f"{exc}). Fix: rerun with --workers 1 and report it."}
+                        res = dict(res)
+                        res["attempts"] = attempts[tid]
+                        yield tid, res
                 if broken:
                     lost = list(running.values())
                     running.clear()
