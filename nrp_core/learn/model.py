@@ -1,0 +1,209 @@
+"""A learned correspondence model: a JSON layer list plus named float32 arrays, and its numpy forward pass.
+
+File format (``.npz``, read with ``allow_pickle=False``): key ``config`` holds the JSON
+(``format``, ``version``, ``features`` (a :class:`~nrp_core.learn.features.FeatureSpec`),
+``patches`` (a :class:`~nrp_core.learn.patches.PatchSpec`, when IC layers are used),
+``n_reference``, ``reference``, ``layers``, ``training``); every other key is one
+parameter array named ``"<layer index>.<name>"``.
+
+Layers (``x`` is ``(n, c)`` float32, one row per vertex):
+
+- ``fc`` (``in``, ``out``, ``bn``, ``relu``, ``dropout``): ``x W + b`` (``W (in, out)``), then
+  batch norm with the running statistics (``bn_gamma, bn_beta, bn_mean, bn_var``, eps 1e-5),
+  then ReLU. Dropout acts in training only.
+- ``ic`` (``in``, ``out``, ``n_rho``, ``n_theta``, ``bn``, ``relu``, ``dropout``): intrinsic
+  convolution over geodesic-polar patches (Masci et al. 2015, the seed's IC layer):
+  ``y_i = max_s sum_{r,t} X_i[r, t] W[r, (t + s) mod T] + b`` where ``X_i[r, t] = (P x)`` is
+  the patch of vertex ``i`` (``P`` from :func:`~nrp_core.learn.patches.patch_operator`) and
+  the maximum runs over the ``T`` rotations; ``W (R, T, in, out)``; then bn / ReLU as ``fc``.
+- ``diffusion`` (``width``, ``dropout``): a DiffusionNet-style block (Sharp et al. 2022):
+  ``d = Phi (exp(-lam t) * (Phi^T M x))`` with a learned time ``t (width,)`` per channel
+  (``|t|`` used), then ``x + relu([x, d] W1 + b1) W2 + b2``.
+- ``classifier`` (``in``, ``out`` = n_reference): logits ``x W + b``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from nrp_core.errors import NRPInputError
+from nrp_core.fileio import save_npz_deterministic
+
+FORMAT = "nrp-learned-correspondence"
+VERSION = 1
+BN_EPS = 1e-5
+LAYER_TYPES = ("fc", "ic", "diffusion", "classifier")
+
+
+@dataclass
+class LearnedModel:
+    """``config`` (JSON-ready dict, see module doc) and ``params`` (name -> float32 array)."""
+
+    config: dict
+    params: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def layers(self) -> list[dict]:
+        return self.config["layers"]
+
+    @property
+    def n_reference(self) -> int:
+        return int(self.config["n_reference"])
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.layers[0]["in"])
+
+    @property
+    def uses_patches(self) -> bool:
+        return any(L["type"] == "ic" for L in self.layers)
+
+    def p(self, i: int, name: str) -> np.ndarray:
+        return self.params[f"{i}.{name}"]
+
+    # ------------------------------------------------------------------ I/O
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the model atomically as ``.npz`` (no pickled objects)."""
+        arrays = {"config": np.array(json.dumps(self.config, sort_keys=True))}
+        arrays.update({k: np.asarray(v, dtype=np.float32) for k, v in self.params.items()})
+        save_npz_deterministic(path, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "LearnedModel":
+        """Read and validate a model file; any problem is one :class:`NRPInputError` with the fix."""
+        p = Path(path)
+        fix = "Fix: train one with 'nrp train ... -o MODEL.npz' (or pass the right file)."
+        if not p.is_file():
+            raise NRPInputError(f"cannot read model '{p}': no such file. {fix}")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                if "config" not in z.files:
+                    raise NRPInputError(f"'{p}' is not an nrp learned model (no 'config' entry). {fix}")
+                config = json.loads(str(z["config"]))
+                params = {k: np.array(z[k], dtype=np.float32) for k in z.files if k != "config"}
+        except NRPInputError:
+            raise
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+            raise NRPInputError(f"cannot read model '{p}': the file is corrupt ({type(exc).__name__}: {exc}). {fix}") from None
+        m = cls(config, params)
+        m.validate(str(p))
+        return m
+
+    def validate(self, where: str = "model") -> None:
+        """Check the config and every parameter's shape; raise :class:`NRPInputError` naming the first problem."""
+        fix = "Fix: retrain the model with this version of nrp ('nrp train')."
+        c = self.config
+        if not isinstance(c, dict) or c.get("format") != FORMAT:
+            raise NRPInputError(f"'{where}' is not an nrp learned model (format {c.get('format') if isinstance(c, dict) else None!r}). {fix}")
+        if int(c.get("version", -1)) > VERSION:
+            raise NRPInputError(f"'{where}' was written by a newer nrp (model version {c.get('version')}). Fix: update nrp.")
+        layers = c.get("layers")
+        if not layers or not isinstance(layers, list):
+            raise NRPInputError(f"'{where}' has no layers. {fix}")
+        for i, shapes in enumerate(expected_shapes(layers)):
+            for name, shp in shapes.items():
+                a = self.params.get(f"{i}.{name}")
+                if a is None or tuple(a.shape) != tuple(shp) or not np.all(np.isfinite(a)):
+                    got = None if a is None else tuple(a.shape)
+                    raise NRPInputError(f"'{where}': parameter '{i}.{name}' is missing, non-finite or of shape {got}, "
+                                        f"expected {tuple(shp)}. {fix}")
+        if layers[-1]["type"] != "classifier" or int(layers[-1]["out"]) != self.n_reference:
+            raise NRPInputError(f"'{where}': the last layer must be a classifier over {self.n_reference} reference vertices. {fix}")
+
+
+def expected_shapes(layers: list[dict]) -> list[dict[str, tuple]]:
+    """Per layer, the parameter names and shapes its config implies."""
+    out = []
+    for L in layers:
+        t = L.get("type")
+        if t not in LAYER_TYPES:
+            raise NRPInputError(f"unknown layer type {t!r}. Fix: retrain the model with this version of nrp.")
+        if t in ("fc", "classifier"):
+            s = {"W": (L["in"], L["out"]), "b": (L["out"],)}
+        elif t == "ic":
+            s = {"W": (L["n_rho"], L["n_theta"], L["in"], L["out"]), "b": (L["out"],)}
+        else:
+            c = L["width"]
+            s = {"t": (c,), "W1": (2 * c, c), "b1": (c,), "W2": (c, c), "b2": (c,)}
+        if t in ("fc", "ic") and L.get("bn"):
+            s.update({k: (L["out"],) for k in ("bn_gamma", "bn_beta", "bn_mean", "bn_var")})
+        out.append(s)
+    return out
+
+
+def layer_widths(layers: list[dict]) -> list[tuple[int, int]]:
+    """``(in, out)`` channels of every layer."""
+    return [(L["width"], L["width"]) if L["type"] == "diffusion" else (L["in"], L["out"]) for L in layers]
+
+
+def rotation_stack(W: np.ndarray) -> np.ndarray:
+    """``W (R, T, cin, cout)`` -> ``(R * T * cin, T * cout)``: column block ``s`` is ``W[:, (t + s) mod T]``."""
+    R, T, cin, cout = W.shape
+    idx = (np.arange(T)[None, :] + np.arange(T)[:, None]) % T  # [s, t]
+    Ws = W[:, idx]  # (R, T_s, T_t, cin, cout)
+    return np.ascontiguousarray(Ws.transpose(0, 2, 3, 1, 4).reshape(R * T * cin, T * cout))
+
+
+def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` float32."""
+    coef = evecs.T @ (mass[:, None] * x)
+    coef *= np.exp(-evals[:, None] * np.abs(t)[None, :])
+    return (evecs @ coef).astype(np.float32, copy=False)
+
+
+def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None) -> np.ndarray:
+    """Logits ``(n, n_reference) float32`` of every vertex (inference mode: running bn stats, no dropout).
+
+    ``feats``: :func:`~nrp_core.learn.features.shape_features` arrays (``x`` (n, in),
+    ``evals``, ``evecs``, ``mass``); ``patch``: the ``(n * R * T, n)`` patch operator when the
+    model has ``ic`` layers.
+    """
+    x = np.asarray(feats["x"], dtype=np.float32)
+    if x.ndim != 2 or x.shape[1] != model.n_inputs:
+        raise NRPInputError(f"the features have {x.shape[-1] if x.ndim else 0} channels but the model expects "
+                            f"{model.n_inputs}. Fix: compute them with the model's feature spec "
+                            f"({model.config.get('features')}), as 'nrp predict' does.")
+    n = x.shape[0]
+    for i, L in enumerate(model.layers):
+        t = L["type"]
+        if t in ("fc", "classifier"):
+            x = x @ model.p(i, "W") + model.p(i, "b")
+        elif t == "ic":
+            if patch is None:
+                raise NRPInputError("the model has intrinsic-convolution layers but no patch operator was given. "
+                                    "Fix: build it with nrp_core.learn.patches.patch_operator (nrp predict does).")
+            W = model.p(i, "W")
+            R, T = W.shape[:2]
+            X = np.asarray(patch @ x, dtype=np.float32).reshape(n, R * T * x.shape[1])
+            y = (X @ rotation_stack(W)).reshape(n, T, W.shape[3])
+            x = y.max(axis=1) + model.p(i, "b")
+        else:
+            d = spectral_diffusion(x, feats["evals"], feats["evecs"], feats["mass"], model.p(i, "t"))
+            h = np.maximum(np.concatenate([x, d], axis=1) @ model.p(i, "W1") + model.p(i, "b1"), 0.0)
+            x = x + h @ model.p(i, "W2") + model.p(i, "b2")
+        if t in ("fc", "ic"):
+            if L.get("bn"):
+                x = (x - model.p(i, "bn_mean")) / np.sqrt(model.p(i, "bn_var") + BN_EPS) * model.p(i, "bn_gamma") + model.p(i, "bn_beta")
+            if L.get("relu", True):
+                x = np.maximum(x, 0.0)
+        x = x.astype(np.float32, copy=False)
+    return x
+
+
+def softmax_topk(logits: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """``(topk_index (n, k) int64, topk_prob (n, k) float32)``, best first, probabilities of the full softmax."""
+    k = int(max(1, min(k, logits.shape[1])))
+    z = logits - logits.max(axis=1, keepdims=True)
+    np.exp(z, out=z)
+    z /= z.sum(axis=1, keepdims=True)
+    idx = np.argpartition(-z, k - 1, axis=1)[:, :k]
+    pr = np.take_along_axis(z, idx, axis=1)
+    order = np.argsort(-pr, axis=1, kind="stable")
+    return np.take_along_axis(idx, order, axis=1).astype(np.int64), np.take_along_axis(pr, order, axis=1).astype(np.float32)

@@ -1,0 +1,193 @@
+"""Training with torch (the only module that imports it, lazily): ``pip install 'nrp[train]'``.
+
+The torch network mirrors :func:`nrp_core.learn.model.forward_numpy` layer for layer, so
+:func:`export` gives a :class:`~nrp_core.learn.model.LearnedModel` whose numpy forward
+pass equals torch's eval-mode forward (to ~1e-5, tested).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from nrp_core.errors import NRPInputError
+from nrp_core.learn.model import BN_EPS, FORMAT, VERSION, LearnedModel, expected_shapes
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        raise NRPInputError("training needs torch, which is not installed. Fix: pip install 'nrp[train]' "
+                            "(or pip install torch==2.13.0); prediction works without it.") from None
+    return torch
+
+
+@dataclass
+class Sample:
+    """One training shape: ``feats`` (shape_features arrays), ``labels`` (n,) int64 internal order (-1 ignored), ``patch``."""
+
+    feats: dict
+    labels: np.ndarray
+    patch: object = None
+
+
+def build_network(layers: list[dict]):
+    """A ``torch.nn.Module`` for ``layers``; call it with ``(x, evals, evecs, mass, patch, rows=None)``."""
+    torch = _torch()
+    nn = torch.nn
+
+    class Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.cfg = layers
+            self.mods = nn.ModuleList()
+            for L in layers:
+                m = nn.Module()
+                t = L["type"]
+                if t in ("fc", "classifier"):
+                    m.lin = nn.Linear(L["in"], L["out"])
+                elif t == "ic":
+                    R, T = L["n_rho"], L["n_theta"]
+                    m.W = nn.Parameter(torch.randn(R, T, L["in"], L["out"]) * np.sqrt(2.0 / (R * T * L["in"])))
+                    m.b = nn.Parameter(torch.zeros(L["out"]))
+                    idx = (torch.arange(T)[None, :] + torch.arange(T)[:, None]) % T
+                    m.register_buffer("rot", idx, persistent=False)
+                else:
+                    c = L["width"]
+                    m.t = nn.Parameter(torch.full((c,), 0.0).uniform_(1e-3, 5e-2))
+                    m.lin1 = nn.Linear(2 * c, c)
+                    m.lin2 = nn.Linear(c, c)
+                if t in ("fc", "ic") and L.get("bn"):
+                    m.bn = nn.BatchNorm1d(L["out"], eps=BN_EPS)
+                m.drop = nn.Dropout(float(L.get("dropout", 0.0)))
+                self.mods.append(m)
+
+        def forward(self, x, evals, evecs, mass, patch=None, rows=None):
+            n = x.shape[0]
+            for L, m in zip(self.cfg, self.mods):
+                t = L["type"]
+                if t == "classifier":
+                    if rows is not None:
+                        x = x[rows]
+                    x = m.lin(m.drop(x))
+                    continue
+                if t == "fc":
+                    x = m.lin(m.drop(x))
+                elif t == "ic":
+                    R, T = L["n_rho"], L["n_theta"]
+                    X = torch.sparse.mm(patch, m.drop(x)).reshape(n, R * T * x.shape[1])
+                    Ws = m.W[:, m.rot].permute(0, 2, 3, 1, 4).reshape(R * T * L["in"], T * L["out"])
+                    x = (X @ Ws).reshape(n, T, L["out"]).amax(dim=1) + m.b
+                else:
+                    coef = evecs.T @ (mass[:, None] * x)
+                    coef = coef * torch.exp(-evals[:, None] * m.t.abs()[None, :])
+                    d = evecs @ coef
+                    h = torch.relu(m.lin1(torch.cat([x, d], dim=1)))
+                    x = x + m.lin2(m.drop(h))
+                if t in ("fc", "ic"):
+                    if L.get("bn"):
+                        x = m.bn(x)
+                    if L.get("relu", True):
+                        x = torch.relu(x)
+            return x
+
+    return Net()
+
+
+def export(net, config: dict) -> LearnedModel:
+    """The numpy :class:`LearnedModel` of a trained network (``config`` holds everything but the arrays)."""
+    params = {}
+    for i, (L, m) in enumerate(zip(net.cfg, net.mods)):
+        t = L["type"]
+        g = lambda a: a.detach().cpu().numpy().astype(np.float32)  # noqa: E731
+        if t in ("fc", "classifier"):
+            params[f"{i}.W"], params[f"{i}.b"] = g(m.lin.weight).T.copy(), g(m.lin.bias)
+        elif t == "ic":
+            params[f"{i}.W"], params[f"{i}.b"] = g(m.W), g(m.b)
+        else:
+            params[f"{i}.t"] = g(m.t)
+            params[f"{i}.W1"], params[f"{i}.b1"] = g(m.lin1.weight).T.copy(), g(m.lin1.bias)
+            params[f"{i}.W2"], params[f"{i}.b2"] = g(m.lin2.weight).T.copy(), g(m.lin2.bias)
+        if t in ("fc", "ic") and L.get("bn"):
+            params[f"{i}.bn_gamma"], params[f"{i}.bn_beta"] = g(m.bn.weight), g(m.bn.bias)
+            params[f"{i}.bn_mean"], params[f"{i}.bn_var"] = g(m.bn.running_mean), g(m.bn.running_var)
+    model = LearnedModel(config, params)
+    expected_shapes(config["layers"])
+    model.validate("trained model")
+    return model
+
+
+def sparse_tensor(P):
+    """A scipy sparse matrix as a torch sparse COO float32 tensor."""
+    torch = _torch()
+    P = P.tocoo()
+    idx = torch.from_numpy(np.vstack([P.row, P.col]).astype(np.int64))
+    return torch.sparse_coo_tensor(idx, torch.from_numpy(P.data.astype(np.float32)), P.shape).coalesce()
+
+
+def tensors(sample: Sample):
+    torch = _torch()
+    f = sample.feats
+    out = [torch.from_numpy(np.ascontiguousarray(f[k], dtype=np.float32)) for k in ("x", "evals", "evecs", "mass")]
+    out.append(sparse_tensor(sample.patch) if sample.patch is not None else None)
+    return out
+
+
+def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 1e-3, n_rows: int = 2000,
+          seed: int = 0, threads: int = 1, time_limit_s: float | None = None,
+          log: Callable[[str], None] | None = None) -> tuple[LearnedModel, dict]:
+    """Train ``config['layers']`` with Adam + cross-entropy, one shape per step, ``n_rows`` labelled vertices per step.
+
+    Returns the exported model and a training record (epochs run, seconds, losses, threads).
+    """
+    torch = _torch()
+    torch.set_num_threads(int(threads))
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    if not samples:
+        raise NRPInputError("no training shapes. Fix: pass at least one mesh with labels.")
+    net = build_network(config["layers"])
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    data = [tensors(s) for s in samples]
+    labelled = [np.flatnonzero(s.labels >= 0) for s in samples]
+    labels = [torch.from_numpy(s.labels.astype(np.int64)) for s in samples]
+    t0 = time.perf_counter()
+    losses, ep = [], 0
+    for ep in range(1, epochs + 1):
+        net.train()
+        tot, cnt = 0.0, 0
+        for j in rng.permutation(len(samples)):
+            lab = labelled[j]
+            rows = lab if lab.size <= n_rows else rng.choice(lab, n_rows, replace=False)
+            rows_t = torch.from_numpy(np.sort(rows))
+            x, ev, evec, mass, P = data[j]
+            logits = net(x, ev, evec, mass, P, rows=rows_t)
+            loss = torch.nn.functional.cross_entropy(logits, labels[j][rows_t])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach())
+            cnt += 1
+        losses.append(tot / max(cnt, 1))
+        if log:
+            log(f"epoch {ep}: loss {losses[-1]:.4f}, {time.perf_counter() - t0:.0f} s")
+        if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
+            break
+    net.eval()
+    rec = {"epochs": ep, "train_time_s": time.perf_counter() - t0, "loss": losses, "threads": int(threads),
+           "lr": lr, "n_rows": n_rows, "seed": seed, "torch": torch.__version__, "n_shapes": len(samples)}
+    config = {**config, "format": FORMAT, "version": VERSION, "training": rec}
+    return export(net, config), rec
+
+
+def forward_torch(model_net, feats: dict, patch=None) -> np.ndarray:
+    """Eval-mode logits ``(n, n_reference) float32`` of a torch network (for the equality test)."""
+    torch = _torch()
+    x, ev, evec, mass, P = tensors(Sample(feats, np.zeros(0), patch))
+    model_net.eval()
+    with torch.no_grad():
+        return model_net(x, ev, evec, mass, P).numpy()
