@@ -29,6 +29,7 @@ Euclidean orthonormality of ``z`` is M-orthonormality of ``phi``.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,32 +55,119 @@ class SolverInfo:
     cycles: int = 0
     solves: int = 0
     max_residual: float = 0.0
+    factorisation: str = ""
 
 
-def factorise(S: sp.spmatrix, mass: np.ndarray, sigma: float):
-    """Sparse LU of ``S - sigma M`` (SPD for ``sigma < 0``); returns a solve function.
+#: Factorisation backends, in the order ``"auto"`` tries them.
+BACKENDS = ("cholmod", "superlu")
 
-    Uses a symmetric minimum-degree ordering and no pivoting (``diag_pivot_thresh=0``),
-    which is stable for SPD matrices. Raises :class:`FactorisationError` on failure.
-    """
-    A = (S - sigma * sp.diags(mass)).tocsc()
+
+def cholmod_available() -> bool:
+    """Whether the optional CHOLMOD backend (the ``cholespy`` package) can be imported."""
     try:
-        lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-    except (RuntimeError, ValueError) as exc:
-        raise FactorisationError(str(exc)) from None
+        import cholespy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def factorise(S: sp.spmatrix, mass: np.ndarray, sigma: float, backend: str = "auto"):
+    """Factorise ``S - sigma M`` (SPD for ``sigma < 0``); returns ``(solve, backend used)``.
+
+    ``solve(b)`` takes ``b`` of shape ``(n,)`` or ``(n, r)`` float64 (any memory order)
+    and returns ``(S - sigma M)^{-1} b`` of the same shape.
+
+    Backends: ``"cholmod"``: a supernodal sparse Cholesky (CHOLMOD through the optional
+    ``cholespy`` package, with its own fill-reducing ordering); at 100k vertices its
+    multi-right-hand-side solves are about 2x faster than SuperLU's (measured 8 RHS:
+    0.078 s vs 0.148 s; 100 RHS: 2.0 s vs 3.2 s; see ``benchmarks/bench_eigen.py``).
+    ``"superlu"``: scipy's sparse LU with a symmetric minimum-degree ordering and no
+    pivoting (``diag_pivot_thresh=0``, stable for SPD matrices). ``"auto"``: CHOLMOD
+    when importable and the matrix is numerically positive definite, else SuperLU.
+    Raises :class:`FactorisationError` when no backend produces a finite solve.
+    """
+    if backend not in ("auto",) + BACKENDS:
+        raise ValueError(f"unknown factorisation backend {backend!r}; expected 'auto' or one of {BACKENDS}")
+    A = (S - sigma * sp.diags(mass)).tocsc()
+    errors = []
+    if backend in ("auto", "cholmod") and (backend == "cholmod" or cholmod_available()):
+        try:
+            solve = _factorise_cholmod(A)
+            _check_finite(solve, A.shape[0])
+            return solve, "cholmod"
+        except (ImportError, ValueError, RuntimeError, FactorisationError) as exc:
+            if backend == "cholmod":
+                raise FactorisationError(f"CHOLMOD: {exc}") from None
+            errors.append(f"CHOLMOD: {exc}")
+    try:
+        solve = _factorise_superlu(A)
+        _check_finite(solve, A.shape[0])
+    except (RuntimeError, ValueError, FactorisationError) as exc:
+        raise FactorisationError("; ".join(errors + [f"SuperLU: {exc}"])) from None
+    return solve, "superlu"
+
+
+def _check_finite(solve, n: int) -> None:
+    """A zero or non-finite pivot shows up as non-finite solves; check once."""
+    probe = solve(np.ones(n))
+    if not np.all(np.isfinite(probe)):
+        raise FactorisationError("the factorisation produced non-finite values (singular matrix)")
+
+
+def _factorise_cholmod(A: sp.csc_matrix):
+    """CHOLMOD Cholesky of the SPD ``A`` (``cholespy``); raises ``ValueError`` if not positive definite.
+
+    ``cholespy`` takes C-contiguous ``(n, r)`` float64 right-hand sides and bundles its
+    own single-threaded BLAS, so no thread limit is needed around its solves.
+    """
+    import cholespy
+
+    n = A.shape[0]
+    if not np.all(np.isfinite(A.data)):
+        raise ValueError("the shifted matrix has non-finite entries")
+    A = A.tocsc()
+    A.sort_indices()
+    factor = cholespy.CholeskySolverD(
+        n, A.indptr.astype(np.int32), A.indices.astype(np.int32), np.ascontiguousarray(A.data, dtype=np.float64), cholespy.MatrixType.CSC
+    )
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        x = np.empty_like(b)
+        factor.solve(b, x)
+        return x
+
+    return solve
+
+
+def _factorise_superlu(A: sp.csc_matrix):
+    """SuperLU of ``A`` with ``MMD_AT_PLUS_A`` and no pivoting; solves with one BLAS thread."""
+    lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     limiter = _single_thread_blas()
 
     def solve(b: np.ndarray) -> np.ndarray:
+        b = np.asfortranarray(b, dtype=np.float64)
         if limiter is None:
             return lu.solve(b)
         with limiter.limit(limits=1, user_api="blas"):
             return lu.solve(b)
 
-    # A zero or non-finite pivot shows up as non-finite solves; check once.
-    probe = solve(np.ones(A.shape[0]))
-    if not np.all(np.isfinite(probe)):
-        raise FactorisationError("the factorisation produced non-finite values (singular matrix)")
     return solve
+
+
+class _PhaseClock:
+    """Adds wall seconds per named phase into ``profile`` (a dict, or None to do nothing)."""
+
+    def __init__(self, profile: dict | None):
+        self.profile = profile
+        self.t = time.perf_counter()
+
+    def tick(self, phase: str) -> None:
+        if self.profile is None:
+            return
+        now = time.perf_counter()
+        self.profile[phase] = self.profile.get(phase, 0.0) + now - self.t
+        self.t = now
 
 
 def _single_thread_blas():
@@ -120,6 +208,31 @@ def _orthonormalise_against(Q: np.ndarray, W: np.ndarray, rng: np.random.Generat
     return W
 
 
+def _tall_qr(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Thin QR ``W = Qn R`` of a tall ``(n, p)`` block, ``p`` small: Cholesky QR twice.
+
+    Two passes of ``W R^{-1}`` with ``R`` from the Cholesky factor of the ``p x p``
+    Gram matrix (CholQR2) are orthogonal to rounding when ``cond(W) < 1e6`` and cost
+    four level-3 products, against Householder QR's level-2 sweeps over the tall block
+    (measured at n = 100k, p = 8: about 5x faster). Ill-conditioned or rank-deficient
+    blocks, where the Cholesky factor is unreliable, use Householder QR.
+    """
+    R = np.eye(W.shape[1])
+    Qn = W
+    for _ in range(2):
+        G = Qn.T @ Qn
+        try:
+            Rc = la.cholesky(G, lower=False)
+        except la.LinAlgError:
+            return np.linalg.qr(W)
+        dg = np.abs(np.diag(Rc))
+        if not np.all(np.isfinite(dg)) or dg.min() <= 1e-6 * dg.max():
+            return np.linalg.qr(W)
+        Qn = Qn @ la.solve_triangular(Rc, np.eye(W.shape[1]), lower=False)
+        R = Rc @ R
+    return Qn, R
+
+
 def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, lo: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split ``W = Q C + Qn R`` with ``Qn`` orthonormal and orthogonal to ``Q``.
 
@@ -150,11 +263,11 @@ def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, 
         if np.all(new > 0.5 * norms):
             break
         norms = new
-    Qn, R = np.linalg.qr(W)
+    Qn, R = _tall_qr(W)
     if np.any(new < 1e-6 * np.maximum(norms0, 1e-300)):
         c = Q.T @ Qn
         Qn -= Q @ c
-        Qn, R2 = np.linalg.qr(Qn)
+        Qn, R2 = _tall_qr(Qn)
         C += c @ R
         R = R2 @ R
     small = ~(np.abs(np.diag(R)) > 1e-30 * max(scale, 1e-300))
@@ -175,6 +288,8 @@ def block_shift_invert(
     tol: float = 1e-8,
     max_cycles: int = 50,
     seed: int = 0,
+    backend: str = "auto",
+    profile: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, SolverInfo]:
     """The ``k`` smallest eigenpairs by a block Krylov-Schur method on the inverse.
 
@@ -204,7 +319,9 @@ def block_shift_invert(
     """
     n = S.shape[0]
     d = np.sqrt(mass)
-    solve = factorise(S, mass, sigma)
+    clock = _PhaseClock(profile)
+    solve, used = factorise(S, mass, sigma, backend)
+    clock.tick("factorise")
     p = int(block or 8)
     if max_dim is None:  # big enough to converge in one cycle, within MAX_BASIS_BYTES
         max_dim = min(3 * k + 8 * p, max(2 * k + 4 * p, MAX_BASIS_BYTES // (8 * n)))
@@ -219,7 +336,7 @@ def block_shift_invert(
     def apply_inv(Z: np.ndarray) -> np.ndarray:  # (A - sigma I)^{-1} Z in the scaled basis
         nonlocal n_solves
         n_solves += Z.shape[1]
-        return d[:, None] * solve(np.asfortranarray(d[:, None] * Z))
+        return d[:, None] * solve(d[:, None] * Z)
 
     Q = np.empty((n, dim + p), order="F")  # column slices Q[:, :j] stay contiguous for BLAS
     H = np.zeros((dim + p, dim))
@@ -229,40 +346,48 @@ def block_shift_invert(
     res = np.inf
     history: list[float] = []
 
-    def ritz(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Ritz pairs of the first ``m`` columns, largest theta first, with residual blocks."""
+    def ritz(m: int, want: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The ``want`` Ritz pairs of the first ``m`` columns with largest theta (first), residual blocks."""
         Hs = H[:m, :m]
-        theta, Z = la.eigh(0.5 * (Hs + Hs.T))
+        theta, Z = la.eigh(0.5 * (Hs + Hs.T), subset_by_index=[m - want, m - 1], driver="evr")
         theta, Z = theta[::-1].copy(), np.ascontiguousarray(Z[:, ::-1])  # largest theta = smallest lam
         B = H[m : m + p, m - p : m] @ Z[m - p : m, :]
         rel = np.linalg.norm(B[:, :k], axis=0) / np.maximum(np.abs(theta[:k]), 1e-300)
         return theta, Z, B, rel
 
     converged = False
+    keep = p * min(math.ceil((k + p) / p), dim // p - 2)  # restart size: whole blocks, so blocks stay aligned
     for cycle in range(1, max_cycles + 1):
+        next_check, last_check = k + 4 * p, None  # basis size of the next early-exit check; (m, residual)
         while filled <= dim:
             a = filled - p
+            clock.tick("other")
             W = apply_inv(Q[:, a:filled])
+            clock.tick("solves")
             C, R, Qn = _block_gram_schmidt(Q[:, :filled], W, rng, lo=max(0, min(a - p, local_from)))
+            clock.tick("orthogonalise")
             H[:filled, a:filled] = C
             H[filled : filled + p, a:filled] = R
             Q[:, filled : filled + p] = Qn
             filled += p
             local_from = n  # from now on only the previous block couples
             m = filled - p  # columns whose image under T is known
-            if m >= k + 4 * p and m < dim and (m // p) % 2 == 0:  # early exit, checked every other block
-                theta, Z, B, rel = ritz(m)
-                if float(rel.max()) <= tol:
+            if m >= next_check and m < dim:  # early exit
+                theta, Z, B, rel = ritz(m, k)
+                clock.tick("ritz_checks")
+                r = float(rel.max())
+                if r <= tol:
                     converged = True
                     break
+                next_check = m + p * _blocks_to_next_check(last_check, (m, r), p, tol)
+                last_check = (m, r)
         if not converged:
             m = dim
-            theta, Z, B, rel = ritz(m)
+            theta, Z, B, rel = ritz(m, keep)
         res = float(rel.max())
         history.append(res)
         if res <= tol or (len(history) > 4 and res < 1e-8 and res >= 0.5 * min(history[-5:-1])):
             break  # converged, or stagnated at a level far below what eigenvalues need
-        keep = p * min(math.ceil((k + p) / p), dim // p - 2)  # whole blocks, so blocks stay aligned
         Y = Q[:, :dim] @ Z[:, :keep]
         Q[:, :keep] = Y
         Q[:, keep : keep + p] = Q[:, dim : dim + p]
@@ -273,26 +398,49 @@ def block_shift_invert(
         local_from = 0
     else:
         raise RuntimeError(f"block shift-invert did not converge in {max_cycles} cycles (residual {res:.2e})")
-    Y = Q[:, :m] @ Z[:, :k]
-    # Final Rayleigh-Ritz with A itself on the k vectors (cheap: k x k).
-    X = Y / d[:, None]
-    HA = X.T @ (S @ X)
-    lam, U = la.eigh(0.5 * (HA + HA.T))
-    X = X @ U
-    return lam, X, SolverInfo("block_shift_invert", sigma, cycle, n_solves, res)
+    clock.tick("other")
+    if not np.all(theta[:k] > 0):
+        raise RuntimeError("non-positive Ritz values of the inverse: the shifted matrix is not positive definite")
+    # Ritz vectors and values of the inverse are the answer: with Arnoldi residuals
+    # ||r|| <= tol * theta, X^T S X = diag(lam) up to r_i^T (A - sigma) r_j / (theta_i theta_j),
+    # far below 1e-8 lam_max, so no Rayleigh-Ritz with S (an n x k sparse product and
+    # two n x k x k products) is needed.
+    X = (Q[:, :m] @ Z[:, :k]) / d[:, None]
+    lam = sigma + 1.0 / theta[:k]
+    clock.tick("ritz_vectors")
+    return lam, X, SolverInfo("block_shift_invert", sigma, cycle, n_solves, res, used)
 
 
-def arpack_shift_invert(S: sp.spmatrix, mass: np.ndarray, k: int, sigma: float) -> tuple[np.ndarray, np.ndarray, SolverInfo]:
-    """ARPACK ``eigsh`` in shift-invert mode on the scaled standard problem (same LU)."""
+def _blocks_to_next_check(last: tuple[int, float] | None, now: tuple[int, float], p: int, tol: float) -> int:
+    """Blocks to add before the next convergence check (1 to 4).
+
+    Residuals of a Krylov method fall roughly geometrically with the basis size; from
+    the last two checks ``(basis size, max residual)`` this predicts where ``tol`` is
+    reached and checks a little before it (each check is an ``m x m`` eigensolve,
+    cheap next to a block of solves, so it errs on the early side).
+    """
+    m1, r1 = now
+    if last is None or not (0 < r1 < last[1]):
+        return 2
+    m0, r0 = last
+    rate = math.log(r1 / r0) / ((m1 - m0) / p)  # log residual change per block (< 0)
+    blocks = math.log(tol / r1) / rate
+    return int(min(4, max(1, math.floor(0.7 * blocks))))
+
+
+def arpack_shift_invert(
+    S: sp.spmatrix, mass: np.ndarray, k: int, sigma: float, *, backend: str = "auto"
+) -> tuple[np.ndarray, np.ndarray, SolverInfo]:
+    """ARPACK ``eigsh`` in shift-invert mode on the scaled standard problem (same factorisation)."""
     n = S.shape[0]
     d = np.sqrt(mass)
-    solve = factorise(S, mass, sigma)
+    solve, used = factorise(S, mass, sigma, backend)
     A = sp.csr_matrix(sp.diags(1.0 / d) @ S @ sp.diags(1.0 / d))
     op = sla.LinearOperator((n, n), matvec=lambda z: d * solve(d * np.ravel(z)), dtype=np.float64)
     ncv = min(n - 1, max(2 * k + 1, 20))
     evals, Z = sla.eigsh(A, k=k, sigma=sigma, OPinv=op, ncv=ncv)
     order = np.argsort(evals)
-    return evals[order], Z[:, order] / d[:, None], SolverInfo("arpack_shift_invert", sigma)
+    return evals[order], Z[:, order] / d[:, None], SolverInfo("arpack_shift_invert", sigma, factorisation=used)
 
 
 def dense(S: sp.spmatrix, mass: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, SolverInfo]:
