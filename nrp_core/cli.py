@@ -35,6 +35,8 @@ COMMAND_MODULES = [
     "nrp_core.commands.match",
     "nrp_core.commands.evaluate",
     "nrp_core.commands.puzzle",
+    "nrp_core.commands.train",
+    "nrp_core.commands.predict",
 ]
 
 

@@ -1,0 +1,35 @@
+"""``nrp predict MODEL SHAPE -o OUT.npz [-k K]``: a map SHAPE -> the model's reference, with top-k candidates."""
+
+from __future__ import annotations
+
+from nrp_core.errors import NRPInputError
+
+NAME = "predict"
+HELP = "map a shape onto a trained model's reference (no torch needed); writes map, confidence, topk_index, topk_prob"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("model", metavar="MODEL", help="model file written by 'nrp train'")
+    parser.add_argument("shape", metavar="SHAPE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="map file to write")
+    parser.add_argument("-k", type=int, default=5, help="candidates per vertex in topk_index/topk_prob (default 5)")
+
+
+def run(args, ctx) -> dict:
+    from nrp_core.learn.model import LearnedModel
+    from nrp_core.learn.predict import predict_map
+    from nrp_core.mesh import load_shape
+
+    if not str(args.output).endswith(".npz"):
+        raise NRPInputError(f"output '{args.output}' must end in .npz. Fix: e.g. -o map.npz")
+    if args.k < 1:
+        raise NRPInputError(f"-k must be at least 1, got {args.k}. Fix: e.g. -k 5.")
+    model = LearnedModel.load(args.model)
+    shape = load_shape(args.shape)
+    m = predict_map(model, shape, k=args.k, source_name=str(args.shape))
+    m.save(args.output)
+    if not ctx.json_output:
+        print(f"{args.output}: {m.n_source} vertices onto '{m.target_name}', mean confidence {m.mean_confidence:.2f}, "
+              f"network {m.meta['time_network_s']:.2f} s, total {m.meta['time_total_s']:.2f} s")
+    return {"output": str(args.output), "n_source": m.n_source, "mean_confidence": m.mean_confidence,
+            "time_network_s": m.meta["time_network_s"], "time_total_s": m.meta["time_total_s"]}
