@@ -1,0 +1,165 @@
+"""Learned correspondence (issue #7): patch operators, numpy == torch forward, model files, predict, CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from conftest import icosphere
+from nrp_core.errors import NRPInputError
+from nrp_core.learn.architectures import diffusion_net, seed_gcnn
+from nrp_core.learn.features import FeatureSpec, shape_features
+from nrp_core.learn.model import FORMAT, VERSION, LearnedModel, expected_shapes, forward_numpy, softmax_topk
+from nrp_core.learn.patches import PatchSpec, patch_operator
+from nrp_core.mesh import make_shape
+
+SPEC = FeatureSpec(shot_radius=0.0, n_wks=16, n_eig=32)
+
+
+def bumpy(seed: int = 0, subdiv: int = 3, amp: float = 0.25):
+    """An asymmetric bumpy sphere (V (n, 3), F): smooth random radial bumps on an icosphere."""
+    v, f = icosphere(subdiv)
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=(6, 3))
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    r = 1.0 + amp * np.sum(rng.uniform(0.5, 1.0, 6) * np.exp(-np.sum((v[:, None] - c[None]) ** 2, axis=2) / 0.3), axis=1)
+    return v * r[:, None], f
+
+
+def random_model(layers, n_ref, rng, features=SPEC, patches=None) -> LearnedModel:
+    cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": n_ref, "reference": "ref",
+           "features": features.to_dict()}
+    if patches is not None:
+        cfg["patches"] = patches.to_dict()
+    params = {}
+    for i, shapes in enumerate(expected_shapes(layers)):
+        for name, shp in shapes.items():
+            a = rng.normal(size=shp).astype(np.float32) * 0.3
+            if name == "bn_var":
+                a = rng.uniform(0.5, 2.0, shp).astype(np.float32)
+            params[f"{i}.{name}"] = a
+    return LearnedModel(cfg, params)
+
+
+@pytest.fixture(scope="module")
+def small_shape():
+    v, f = bumpy(0, subdiv=3)
+    return make_shape(v, f, name="bumpy")
+
+
+@pytest.fixture(scope="module")
+def small_patch(small_shape):
+    return patch_operator(small_shape, PatchSpec(radius=0.25, n_rho=3, n_theta=6), cache=False)
+
+
+# ---------------------------------------------------------------------- patch operators
+def test_patch_rows_sum_to_one_over_valid_bins(small_shape, small_patch):
+    P = small_patch
+    n, R, T = small_shape.n_vertices, 3, 6
+    assert P.shape == (n * R * T, n)
+    s = np.asarray(P.sum(axis=1)).ravel()
+    valid = s > 0
+    np.testing.assert_allclose(s[valid], 1.0, atol=1e-5)
+    assert valid.mean() > 0.95  # a patch of radius 0.25 sqrt(area) on a 642-vertex sphere fills nearly every bin
+    assert P.min() >= 0
+    # the first ring holds the centre itself
+    ring0 = P[np.arange(n) * R * T]  # bin (r=0, t=0) of every vertex
+    assert np.all(ring0[np.arange(n), np.arange(n)].A.ravel() > 0)
+
+
+def test_patch_rotation_is_cyclic_shift_in_theta(small_shape, small_patch):
+    R, T = 3, 6
+    spec = PatchSpec(radius=0.25, n_rho=R, n_theta=T)
+    P1 = patch_operator(small_shape, spec, frame_angle=2 * np.pi / T, cache=False)
+    n = small_shape.n_vertices
+    rows = np.arange(n * R * T).reshape(n, R, T)
+    shifted = np.roll(rows, -1, axis=2).ravel()  # P1[i, r, t] == P0[i, r, t + 1]
+    d = abs(P1 - small_patch[shifted])
+    assert d.max() < 1e-5
+
+
+def test_ic_layer_invariant_to_frame_rotation(small_shape, small_patch):
+    rng = np.random.default_rng(1)
+    R, T = 3, 6
+    spec = PatchSpec(radius=0.25, n_rho=R, n_theta=T)
+    layers = [{"type": "ic", "in": 5, "out": 4, "n_rho": R, "n_theta": T, "bn": False, "relu": False},
+              {"type": "classifier", "in": 4, "out": 3}]
+    m = random_model(layers, 3, rng, FeatureSpec(0.0, 5, 8), spec)
+    feats = {"x": rng.normal(size=(small_shape.n_vertices, 5)).astype(np.float32)}
+    P2 = patch_operator(small_shape, spec, frame_angle=2 * 2 * np.pi / T, cache=False)
+    np.testing.assert_allclose(forward_numpy(m, feats, small_patch), forward_numpy(m, feats, P2), atol=1e-4)
+
+
+# ---------------------------------------------------------------------- numpy == torch
+def test_numpy_forward_equals_torch(small_shape, small_patch):
+    torch = pytest.importorskip("torch")
+    from nrp_core.learn.train_torch import build_network, export, forward_torch
+
+    rng = np.random.default_rng(2)
+    R, T = 3, 6
+    n = small_shape.n_vertices
+    feats = shape_features(small_shape, SPEC, cache=False)
+    for layers in (diffusion_net(SPEC.n_inputs, 40, width=16, n_blocks=2, head=24),
+                   seed_gcnn(SPEC.n_inputs, 40, n_rho=R, n_theta=T, widths=(8, 8, 12, 16, 32, 24))):
+        torch.manual_seed(0)
+        net = build_network(layers)
+        for m in net.mods:  # non-trivial batch-norm statistics and diffusion times
+            if hasattr(m, "bn"):
+                m.bn.running_mean.uniform_(-1, 1)
+                m.bn.running_var.uniform_(0.5, 2.0)
+                m.bn.weight.data.uniform_(0.5, 2.0)
+            if hasattr(m, "t"):
+                m.t.data.uniform_(1e-3, 0.1)
+        cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": 40, "reference": "ref",
+               "features": SPEC.to_dict(), "patches": PatchSpec(0.25, R, T).to_dict()}
+        model = export(net, cfg)
+        a = forward_numpy(model, feats, small_patch)
+        b = forward_torch(net, feats, small_patch)
+        assert a.shape == (n, 40)
+        np.testing.assert_allclose(a, b, atol=1e-5 * max(1.0, float(np.abs(b).max())))
+
+
+# ---------------------------------------------------------------------- model files
+def test_model_round_trip_and_bad_files(tmp_path, small_shape):
+    rng = np.random.default_rng(3)
+    m = random_model(diffusion_net(SPEC.n_inputs, 30, width=8, n_blocks=1, head=8), 30, rng)
+    p = tmp_path / "m.npz"
+    m.save(p)
+    m2 = LearnedModel.load(p)
+    assert m2.config == m.config and set(m2.params) == set(m.params)
+    feats = shape_features(small_shape, SPEC, cache=False)
+    np.testing.assert_array_equal(forward_numpy(m, feats), forward_numpy(m2, feats))
+    # corrupt, truncated, foreign and wrong-shaped files
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    (tmp_path / "trunc.npz").write_bytes(p.read_bytes()[:200])
+    np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    bad = dict(m.params)
+    bad["0.W"] = bad["0.W"][:, :3]
+    LearnedModel(m.config, bad).save(tmp_path / "shape.npz")
+    for name in ("junk", "trunc", "foreign", "shape", "missing"):
+        with pytest.raises(NRPInputError, match="Fix"):
+            LearnedModel.load(tmp_path / f"{name}.npz")
+    # wrong feature size
+    with pytest.raises(NRPInputError, match="channels"):
+        forward_numpy(m, {**feats, "x": feats["x"][:, :5]})
+
+
+def test_point_cloud_is_refused(small_shape):
+    from nrp_core.learn.predict import predict_map
+
+    m = random_model(diffusion_net(SPEC.n_inputs, 30, width=8, n_blocks=1, head=8), 30, np.random.default_rng(4))
+    cloud = make_shape(small_shape.vertices, None, name="cloud")
+    with pytest.raises(NRPInputError, match="point cloud"):
+        predict_map(m, cloud)
+
+
+def test_softmax_topk_matches_full_sort():
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=(50, 200)).astype(np.float32) * 3
+    idx, pr = softmax_topk(z, 4)
+    full = np.exp(z - z.max(1, keepdims=True))
+    full /= full.sum(1, keepdims=True)
+    np.testing.assert_array_equal(idx, np.argsort(-full, axis=1)[:, :4])
+    np.testing.assert_allclose(pr, np.sort(full, axis=1)[:, ::-1][:, :4], rtol=1e-5)
+    assert np.all(np.diff(pr, axis=1) <= 0)
