@@ -224,3 +224,87 @@ def test_deterministic_signs(sphere2k):
     np.testing.assert_allclose(b1.evecs, b2.evecs, atol=1e-8)
     idx = np.argmax(np.abs(b1.evecs), axis=0)
     assert np.all(b1.evecs[idx, np.arange(10)] > 0)
+
+
+def _torus_problem(nu: int = 60, nv: int = 40):
+    S, M = laplacian(make_shape(*bumpy_torus(nu, nv)), "cotan")
+    return S, np.asarray(M.diagonal())
+
+
+def test_cholmod_and_superlu_backends_give_the_same_eigenpairs():
+    pytest.importorskip("cholespy")
+    S, m = _torus_problem()  # 2400 vertices
+    k, sigma = 40, solvers.default_sigma(m)
+    with eigen_mod._blas_threads(1):
+        ev_c, X_c, info_c = solvers.block_shift_invert(S, m, k, sigma, backend="cholmod")
+        ev_s, X_s, info_s = solvers.block_shift_invert(S, m, k, sigma, backend="superlu")
+        ev_a, _, info_a = solvers.block_shift_invert(S, m, k, sigma)
+    assert (info_c.factorisation, info_s.factorisation, info_a.factorisation) == ("cholmod", "superlu", "cholmod")
+    np.testing.assert_allclose(ev_c[1:], ev_s[1:], rtol=1e-9)
+    np.testing.assert_allclose(ev_a, ev_c, rtol=0, atol=1e-12 * ev_c.max())  # deterministic
+    for X in (X_c, X_s):
+        assert np.abs(X.T @ (m[:, None] * X) - np.eye(k)).max() < 1e-8
+    # the same invariant subspaces (up to the last few, which may split a cluster)
+    P = X_s.T @ (m[:, None] * X_c)
+    assert np.abs(np.linalg.svd(P[: k - 3, :], compute_uv=False) - 1).max() < 1e-6
+
+
+def test_factorise_backends_solve_and_fall_back():
+    S, m = _torus_problem(30, 20)
+    n = S.shape[0]
+    rng = np.random.default_rng(1)
+    b = rng.standard_normal((n, 5))
+    sigma = solvers.default_sigma(m)
+    A = (S - sigma * sp.diags(m)).tocsr()
+    backends = ["superlu"] + (["cholmod"] if solvers.cholmod_available() else [])
+    for backend in backends:
+        solve, used = solvers.factorise(S, m, sigma, backend)
+        assert used == backend
+        for rhs in (b, np.asfortranarray(b), b[:, 0]):
+            x = solve(rhs)
+            assert x.shape == rhs.shape
+            assert np.abs(A @ x - rhs).max() < 1e-8 * np.abs(rhs).max()
+    # A shift inside the spectrum: S - sigma M is indefinite. Cholesky must refuse it;
+    # 'auto' then falls back to the LU, which still solves the (non-singular) system.
+    ev = np.sort(sla.eigsh(S, 12, M=sp.diags(m), sigma=sigma)[0])
+    mid = 0.5 * (ev[6] + ev[7])
+    A_mid = (S - mid * sp.diags(m)).tocsr()
+    solve, used = solvers.factorise(S, m, mid, "auto")
+    assert used == "superlu"
+    assert np.abs(A_mid @ solve(b) - b).max() < 1e-6 * np.abs(b).max()
+    if solvers.cholmod_available():
+        with pytest.raises(solvers.FactorisationError, match="CHOLMOD"):
+            solvers.factorise(S, m, mid, "cholmod")
+    with pytest.raises(ValueError, match="backend"):
+        solvers.factorise(S, m, sigma, "pardiso")
+
+
+def test_tall_qr_orthonormal_and_rank_deficient():
+    rng = np.random.default_rng(2)
+    W = rng.standard_normal((5000, 8)) @ np.diag(np.logspace(0, -4, 8))  # cond 1e4: Cholesky QR
+    Q, R = solvers._tall_qr(W)
+    assert np.abs(Q.T @ Q - np.eye(8)).max() < 1e-13
+    assert np.abs(Q @ R - W).max() < 1e-12 and np.allclose(R, np.triu(R))
+    W[:, 3] = W[:, 1] + W[:, 2]  # exactly rank deficient: the Householder fallback
+    Q, R = solvers._tall_qr(W)
+    assert np.abs(Q.T @ Q - np.eye(8)).max() < 1e-13
+    assert np.abs(Q @ R - W).max() < 1e-12
+    assert abs(R[3, 3]) < 1e-12 * abs(R[0, 0])
+
+
+def test_convergence_check_schedule():
+    f = solvers._blocks_to_next_check
+    assert f(None, (100, 1e-3), 8, 1e-8) == 2
+    assert f((100, 1e-4), (116, 1e-3), 8, 1e-8) == 2  # residual grew: no prediction
+    assert f((100, 1e-2), (116, 1e-4), 8, 1e-8) == 2  # 10x per block, 4 blocks to go: 0.7 * 4
+    assert f((100, 1e-2), (116, 1e-7), 8, 1e-8) == 1  # almost there
+    assert f((100, 1e-2), (116, 1e-2 * 0.9), 8, 1e-8) == 4  # slow: capped
+
+
+def test_block_solver_profile_phases():
+    S, m = _torus_problem(40, 40)
+    prof: dict = {}
+    with eigen_mod._blas_threads(1):
+        ev, X, info = solvers.block_shift_invert(S, m, 20, solvers.default_sigma(m), profile=prof)
+    assert {"factorise", "solves", "orthogonalise", "ritz_vectors"} <= set(prof)
+    assert all(v >= 0 for v in prof.values()) and info.solves > 0
