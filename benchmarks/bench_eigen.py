@@ -5,13 +5,17 @@ Meshes: bumpy tori with jittered vertices (generated here), 5k / 25k / 100k vert
 (the Laplacian itself is not timed). Baseline: ``eigsh(S, k, M=M, sigma=-0.01)``.
 Ours: :func:`nrp_core.spectral.eigen.solve_eigenpairs` (factorisation included).
 Runs alternate baseline / ours within each repeat so machine noise hits both;
-medians, the ratio and the largest relative eigenvalue difference are reported.
-Also measured once per size ("ideas"): ARPACK with the better LU ordering, and the
-baseline with one BLAS thread (to separate the threading effect).
+medians, the ratio and the largest relative eigenvalue difference are reported, with
+the load average before and after each size.
+Also measured once per size ("ideas"): the factorisation and 8/16/100-right-hand-side
+solve times of both backends (CHOLMOD via ``cholespy`` when installed, SuperLU), the
+block solver's time per phase with each backend, and the baseline with one BLAS
+thread (to separate the threading effect from the algorithm).
 
     /work/venv/bin/python benchmarks/bench_eigen.py [--repeats 3] [--repeats-100k 3] [--sizes 5k,25k,100k] [--no-ideas]
 
-Writes ``benchmarks/results/eigen.json``.
+Writes ``benchmarks/results/eigen.json``. Takes about 3 minutes on a quiet 2-core
+machine (100k: ~25 s per repeat, ~40 s of ideas).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ sys.path.insert(0, str(REPO))
 from nrp_core.mesh import make_shape  # noqa: E402
 from nrp_core.spectral import laplacian, stiffness_and_mass  # noqa: E402
 from nrp_core.spectral import solvers  # noqa: E402
-from nrp_core.spectral.eigen import solve_eigenpairs  # noqa: E402
+from nrp_core.spectral.eigen import _blas_threads, solve_eigenpairs  # noqa: E402
 
 SIZES = {"5k": (100, 50), "25k": (250, 100), "100k": (500, 200)}
 K = 100
@@ -64,10 +68,37 @@ def rel_diff(ev: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     return float(np.max(np.abs(ev[nz] - ref[nz]) / ref[nz])), float(np.max(np.abs(ev[~nz] - ref[~nz]), initial=0.0))
 
 
+def backend_micro(S, mass: np.ndarray, sigma: float, backend: str) -> dict:
+    """Factorisation and multi-RHS solve seconds of one backend (one run each)."""
+    t, (solve, used) = timed(lambda: solvers.factorise(S, mass, sigma, backend))
+    out = {"backend": used, "factorise_s": t}
+    rng = np.random.default_rng(0)
+    for r in (8, 16, 100):
+        b = rng.standard_normal((S.shape[0], r))
+        out[f"solve_{r}_rhs_s"] = timed(lambda: solve(b))[0]
+    return out
+
+
+def block_profile(S, mass: np.ndarray, sigma: float, backend: str) -> dict:
+    """One block shift-invert run: total seconds, seconds per phase, solves."""
+    prof: dict = {}
+    t, (_, _, info) = timed(lambda: solvers.block_shift_invert(S, mass, K, sigma, backend=backend, profile=prof))
+    return {"total_s": t, "phases_s": prof, "solves": info.solves, "cycles": info.cycles, "backend": info.factorisation}
+
+
 def timed(fn):
     t = time.perf_counter()
     out = fn()
     return time.perf_counter() - t, out
+
+
+def _version_or_none(dist: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None
 
 
 def main() -> None:
@@ -89,7 +120,7 @@ def main() -> None:
     except ImportError:
         threadpoolctl, tp = None, []
     result = {
-        "benchmark": "eigenbasis k=100: nrp block shift-invert vs plain scipy eigsh(S, k, M=M, sigma=-0.01)",
+        "benchmark": "eigenbasis k=100: nrp block shift-invert (CHOLMOD when installed) vs plain scipy eigsh(S, k, M=M, sigma=-0.01)",
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
@@ -102,6 +133,7 @@ def main() -> None:
             "numpy": np.__version__,
             "scipy": scipy.__version__,
             "libigl": version("libigl"),
+            "cholespy": _version_or_none("cholespy"),
         },
         "k": K,
         "sizes": {},
@@ -113,6 +145,7 @@ def main() -> None:
         S, M = laplacian(shape)
         _, mass, method = stiffness_and_mass(shape)
         reps = args.repeats_100k if name == "100k" else args.repeats
+        load_before = list(os.getloadavg())
         base_t, ours_t, ours_info = [], [], []
         ref = ours = None
         for r in range(reps):
@@ -144,22 +177,24 @@ def main() -> None:
             "zero_eigenvalue_abs_diff": zd,
             "m_orthonormality_error": orth,
             "solver": ours_info[-1],
+            "factorisation_auto": "cholmod" if solvers.cholmod_available() else "superlu",
+            "loadavg_before": load_before,
+            "loadavg_after": list(os.getloadavg()),
         }
         if not args.no_ideas:
             ideas = {}
             sigma = solvers.default_sigma(mass)
-            t, (ev, _, _) = timed(lambda: solvers.arpack_shift_invert(S, mass, K, sigma))
-            ideas["arpack_with_mmd_lu_s"] = t
-            ideas["arpack_with_mmd_lu_rel_diff"] = rel_diff(ev, ref)[0]
+            backends = ["superlu"] + (["cholmod"] if solvers.cholmod_available() else [])
+            with _blas_threads(1):  # as solve_eigenpairs runs
+                for backend in backends:
+                    ideas[f"{backend}_factor_and_solves"] = backend_micro(S, mass, sigma, backend)
+                    ideas[f"block_solver_{backend}"] = block_profile(S, mass, sigma, backend)
             if threadpoolctl is not None:
                 with threadpoolctl.threadpool_limits(1):
                     t, _ = timed(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
                 ideas["baseline_one_blas_thread_s"] = t
-                with threadpoolctl.threadpool_limits(1):
-                    t, _ = timed(lambda: solve_eigenpairs(S, mass, K))
-                ideas["ours_one_blas_thread_s"] = t
             entry["ideas_single_run"] = ideas
-            print(f"{name} ideas: {ideas}", file=sys.stderr, flush=True)
+            print(f"{name} ideas: {json.dumps(ideas)}", file=sys.stderr, flush=True)
         result["sizes"][name] = entry
         print(json.dumps({name: {k: entry[k] for k in ("baseline_median_s", "ours_median_s", "ratio_baseline_over_ours", "max_rel_eigenvalue_diff")}}), flush=True)
     result["machine"]["loadavg_end"] = list(os.getloadavg())

@@ -346,10 +346,22 @@ def block_shift_invert(
     res = np.inf
     history: list[float] = []
 
-    def ritz(m: int, want: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The ``want`` Ritz pairs of the first ``m`` columns with largest theta (first), residual blocks."""
+    def ritz(m: int, want: int, band: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The ``want`` Ritz pairs of the first ``m`` columns with largest theta (first), residual blocks.
+
+        ``band``: treat ``H`` as banded with this many super-diagonals (the block
+        Lanczos structure before any restart: entries beyond are rounding-level
+        reorthogonalisation coefficients), an ``O(m^2 band)`` eigensolve instead of ``O(m^3)``.
+        """
         Hs = H[:m, :m]
-        theta, Z = la.eigh(0.5 * (Hs + Hs.T), subset_by_index=[m - want, m - 1], driver="evr")
+        Hsym = 0.5 * (Hs + Hs.T)
+        if band is None:
+            theta, Z = la.eigh(Hsym, subset_by_index=[m - want, m - 1], driver="evr")
+        else:
+            ab = np.zeros((band + 1, m))
+            for off in range(band + 1):
+                ab[band - off, off:] = np.diagonal(Hsym, off)
+            theta, Z = la.eig_banded(ab, lower=False, select="i", select_range=(m - want, m - 1))
         theta, Z = theta[::-1].copy(), np.ascontiguousarray(Z[:, ::-1])  # largest theta = smallest lam
         B = H[m : m + p, m - p : m] @ Z[m - p : m, :]
         rel = np.linalg.norm(B[:, :k], axis=0) / np.maximum(np.abs(theta[:k]), 1e-300)
@@ -373,7 +385,8 @@ def block_shift_invert(
             local_from = n  # from now on only the previous block couples
             m = filled - p  # columns whose image under T is known
             if m >= next_check and m < dim:  # early exit
-                theta, Z, B, rel = ritz(m, k)
+                clock.tick("other")
+                theta, Z, B, rel = ritz(m, k, 2 * p - 1 if cycle == 1 else None)
                 clock.tick("ritz_checks")
                 r = float(rel.max())
                 if r <= tol:
