@@ -92,6 +92,13 @@ def timed(fn):
     return time.perf_counter() - t, out
 
 
+def timed_cpu(fn):
+    """(wall seconds, process CPU seconds, result): CPU time is less distorted by a busy machine."""
+    t, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t, time.process_time() - c, out
+
+
 def _version_or_none(dist: str) -> str | None:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -146,18 +153,20 @@ def main() -> None:
         _, mass, method = stiffness_and_mass(shape)
         reps = args.repeats_100k if name == "100k" else args.repeats
         load_before = list(os.getloadavg())
-        base_t, ours_t, ours_info = [], [], []
+        base_t, ours_t, ours_info, base_cpu, ours_cpu = [], [], [], [], []
         ref = ours = None
         for r in range(reps):
             order = ("base", "ours") if r % 2 == 0 else ("ours", "base")
             for which in order:
                 if which == "base":
-                    t, (ev, _) = timed(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
+                    t, c, (ev, _) = timed_cpu(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
                     base_t.append(t)
+                    base_cpu.append(c)
                     ref = ev
                 else:
-                    t, (ev, X, solver) = timed(lambda: solve_eigenpairs(S, mass, K))
+                    t, c, (ev, X, solver) = timed_cpu(lambda: solve_eigenpairs(S, mass, K))
                     ours_t.append(t)
+                    ours_cpu.append(c)
                     ours = (ev, X)
                     ours_info.append(solver)
                 print(f"{name} rep {r} {which}: {t:.2f} s", file=sys.stderr, flush=True)
@@ -173,6 +182,8 @@ def main() -> None:
             "baseline_median_s": float(np.median(base_t)),
             "ours_median_s": float(np.median(ours_t)),
             "ratio_baseline_over_ours": float(np.median(base_t) / np.median(ours_t)),
+            "baseline_cpu_s": base_cpu,  # process CPU seconds (all threads; the baseline uses the default BLAS threads)
+            "ours_cpu_s": ours_cpu,
             "max_rel_eigenvalue_diff": rd,
             "zero_eigenvalue_abs_diff": zd,
             "m_orthonormality_error": orth,
@@ -191,8 +202,9 @@ def main() -> None:
                     ideas[f"block_solver_{backend}"] = block_profile(S, mass, sigma, backend)
             if threadpoolctl is not None:
                 with threadpoolctl.threadpool_limits(1):
-                    t, _ = timed(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
+                    t, c, _ = timed_cpu(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
                 ideas["baseline_one_blas_thread_s"] = t
+                ideas["baseline_one_blas_thread_cpu_s"] = c
             entry["ideas_single_run"] = ideas
             print(f"{name} ideas: {json.dumps(ideas)}", file=sys.stderr, flush=True)
         result["sizes"][name] = entry

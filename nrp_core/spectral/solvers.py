@@ -5,18 +5,30 @@ evecs (n, k) M-orthonormal)``:
 
 - :func:`block_shift_invert`: the default. A block Krylov-Schur method (blocks of 8
   vectors) on the shift-inverted operator ``(S - sigma M)^{-1} M``, with full
-  re-orthogonalisation, a convergence check as the basis grows (it stops as soon as
-  all ``k`` pairs converge) and a final Rayleigh-Ritz with ``S``. Its speed comes from
-  (a) a sparse LU of the SPD matrix ``S - sigma M`` with a symmetric minimum-degree
-  ordering (``MMD_AT_PLUS_A``, no pivoting): at 100k vertices 9.6 M factor entries
-  and 0.46 s instead of COLAMD's 22 M and 1.6 s (the ordering ``eigsh`` uses), and
-  triangular solves about 2x cheaper; (b) solves and Gram-Schmidt on blocks of
-  vectors (level-3 BLAS, one full pass per block after a local one) instead of
-  ARPACK's one vector at a time; (c) one BLAS thread (see ``eigen.SOLVER_BLAS_THREADS``).
+  re-orthogonalisation and convergence checks as the basis grows (it stops as soon as
+  all ``k`` pairs converge); the converged Ritz pairs of the inverse are the answer.
+  Its speed comes from (a) one sparse factorisation of the SPD matrix ``S - sigma M``
+  (:func:`factorise`): CHOLMOD's supernodal Cholesky when the optional ``cholespy``
+  package is installed (multi-right-hand-side solves ~2x faster than SuperLU's), else
+  SuperLU with a symmetric minimum-degree ordering (``MMD_AT_PLUS_A``, no pivoting;
+  at 100k vertices 9.6 M factor entries instead of COLAMD's 22 M, the ordering
+  ``eigsh`` uses); (b) solves and Gram-Schmidt on blocks of vectors (level-3 BLAS, one
+  full pass per block after a local one, Cholesky QR) instead of ARPACK's one vector
+  at a time; (c) cheap convergence checks (a banded ``m x m`` eigensolve, scheduled
+  from the residual's decay) and no Rayleigh-Ritz with ``S`` at the end; (d) one BLAS
+  thread (see ``eigen.SOLVER_BLAS_THREADS``).
   Measured and dropped: ARPACK with the better LU alone (little gain: its
-  one-vector-at-a-time orthogonalisation and solves dominate), block sizes 16-32 (more solves than
-  they save), Rayleigh-Ritz with ``S`` instead of the inverse (residuals in the
-  ``S`` norm stagnate at 1e-6: high frequencies are amplified).
+  one-vector-at-a-time orthogonalisation and solves dominate), block sizes 12-32 (more
+  solves than they save: 5k vertices, k=100: 336 solves at 8, 396 at 12, 480 at 16),
+  a looser residual tolerance (1e-6 instead of 1e-8 saves only 7% of the solves),
+  Rayleigh-Ritz with ``S`` instead of the inverse (residuals in the ``S`` norm stagnate
+  at 1e-6: high frequencies are amplified), a single-precision Cholesky (solves
+  accurate to only 1e-4 at this shift), a row-major basis (its strided products are
+  ~1.4x slower than the column-major ones), partial re-orthogonalisation (without the
+  full pass orthogonality is lost by a factor 100-1000 per block, so it would be
+  needed nearly every block). Not tried: a shift inside the spectrum (better gaps for
+  the top eigenvalues, but an indefinite matrix: no Cholesky, SuperLU solves at twice
+  the cost, and an inertia count to prove no eigenvalue was missed).
 - :func:`arpack_shift_invert`: ``scipy.sparse.linalg.eigsh`` in shift-invert mode
   with the same factorisation; the first fallback.
 - :func:`dense`: LAPACK on the dense matrix, for tiny meshes and as the last fallback.
@@ -299,8 +311,9 @@ def block_shift_invert(
     Ritz pairs of ``H`` give ``lam = sigma + 1 / theta``; a pair is converged when
     its Arnoldi residual ``||B z|| <= tol * theta`` (ARPACK's criterion on the same
     operator). Unconverged: thick restart from the best ``k + block`` Ritz vectors
-    (Krylov-Schur). Finally a Rayleigh-Ritz with ``A`` on the ``k`` vectors makes
-    ``evecs^T S evecs = diag(evals)`` hold to rounding.
+    (Krylov-Schur). The answer is the Ritz pairs ``(sigma + 1 / theta, D^{-1} Q z)``:
+    with these residuals ``evecs^T S evecs = diag(evals)`` holds far below
+    ``1e-8 * evals.max()``, so no final Rayleigh-Ritz with ``S`` is needed.
 
     Parameters
     ----------
@@ -312,7 +325,9 @@ def block_shift_invert(
         block and stops as soon as all ``k`` pairs converge, usually well before this.
     tol : relative residual on the inverse operator (default 1e-8: eigenvalues then
         agree with ARPACK's to ~1e-13 relative). seed : start block seed (results are
-        deterministic).
+        deterministic). backend : the factorisation (:func:`factorise`; ``"auto"``).
+    profile : a dict to receive wall seconds per phase (``factorise``, ``solves``,
+        ``orthogonalise``, ``ritz_checks``, ``ritz_vectors``, ``other``), or None.
 
     Raises :class:`FactorisationError` when ``S - sigma M`` cannot be factorised and
     ``RuntimeError`` when it does not converge in ``max_cycles``.
