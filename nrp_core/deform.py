@@ -4,9 +4,12 @@ Given a map SOURCE -> TARGET (one target vertex per source vertex, -1 none), the
 displacement of source vertex x is ``target[map[x]] - align(source[x])`` after an
 optional best alignment of the matched points (``none``, ``rigid`` or ``similarity``,
 fitted robustly so that local changes do not tilt it). Local stretch comes from a
-least-squares fit, per source vertex, of the linear map J (3 x 2) that takes the
-tangent-plane offsets of its neighbours (every vertex within
-ceil(``stretch_radius`` x sqrt(area) / mean edge length) edge rings) to their displaced offsets; J's singular values s1 >= s2 give the
+least-squares fit, per source vertex, of the local map that takes the offsets of its
+neighbours (every vertex within ceil(``stretch_radius`` x sqrt(area) / mean edge length)
+edge rings) to their displaced offsets: a linear part J (3 x 2) on the tangent-plane
+coordinates u, a term on the offset's height over the tangent plane (so a rigid motion of
+a curved patch is fitted exactly) and, by default, quadratic terms in u (bending and
+curvature). J's singular values s1 >= s2 give the
 principal stretches, ``s1*s2 - 1`` the area change, and the mean of
 ``|(|J u|/|u|) - 1|`` over the neighbours the relative edge-length change. Fitting over
 a neighbourhood averages out the one-vertex snapping of vertex-to-vertex maps.
@@ -82,52 +85,71 @@ def _tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: np.ndarray, rings: int,
-                  valid: np.ndarray, min_neighbors: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-vertex (stretch, area_change, edge_change), each ``(n,)``; NaN where not estimable.
+                  valid: np.ndarray, min_neighbors: int = 6, free_scale: bool = False, order: int = 1
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Per-vertex (stretch, area_change, edge_change), each ``(n,)``; NaN where not estimable; and the scale.
 
     ``src``/``dst``: ``(n, 3)`` positions before/after (dst finite where ``valid``);
     ``normals``: ``(n, 3)`` source normals; the neighbourhood of a vertex is every vertex
     within ``rings`` edges of it in ``edges`` ``(e, 2)`` (geodesically local, so limbs
-    that touch in space do not mix).
+    that touch in space do not mix). ``free_scale``: measure stretch relative to the
+    uniform scale ``c`` that best explains the local Jacobians (the median of
+    ``sqrt(s1 * s2)``), not relative to 1; the returned float is ``c`` (1.0 otherwise).
     """
     n = len(src)
     out = np.full((3, n), np.nan)
     if valid.sum() < min_neighbors:
-        return out[0], out[1], out[2]
+        return out[0], out[1], out[2], 1.0
     a, b = ring_pairs(edges, n, rings)
     keep = valid[a] & valid[b]
     a, b = a[keep], b[keep]
     if a.size == 0:
-        return out[0], out[1], out[2]
+        return out[0], out[1], out[2], 1.0
     t1, t2 = _tangent_bases(normals)
     off_s = src[b] - src[a]
     off_d = dst[b] - dst[a]
     u = np.stack([np.einsum("ij,ij->i", off_s, t1[a]), np.einsum("ij,ij->i", off_s, t2[a])], axis=1)  # (p, 2)
-    # Normal equations per centre: J = (sum w d u^T)(sum w u u^T)^-1, both accumulated by bincount.
-    uu = np.zeros((n, 2, 2))
-    du = np.zeros((n, 3, 2))
-    for i in range(2):
-        for j in range(2):
-            uu[:, i, j] = np.bincount(a, weights=u[:, i] * u[:, j], minlength=n)
+    # Per centre, least squares dst_offset ~ X phi(u) with phi = (u1, u2) (order 1) or
+    # (u1, u2, u1^2/2, u1 u2, u2^2/2) (order 2: bending and the source's own curvature go
+    # into the quadratic terms, so a wider neighbourhood averages more noise without
+    # reading curvature as stretch). J = the linear part X[:, :, :2]. Normal equations
+    # accumulated by bincount.
+    w = np.einsum("ij,ij->i", off_s, normals[a])  # the source offset's height over the tangent plane
+    basis = np.column_stack([u, w]) if order == 1 else np.column_stack([u, w, 0.5 * u[:, 0] ** 2, u[:, 0] * u[:, 1], 0.5 * u[:, 1] ** 2])
+    q = basis.shape[1]
+    G = np.zeros((n, q, q))
+    R = np.zeros((n, 3, q))
+    for i in range(q):
+        for j in range(i, q):
+            G[:, i, j] = G[:, j, i] = np.bincount(a, weights=basis[:, i] * basis[:, j], minlength=n)
         for d in range(3):
-            du[:, d, i] = np.bincount(a, weights=off_d[:, d] * u[:, i], minlength=n)
+            R[:, d, i] = np.bincount(a, weights=off_d[:, d] * basis[:, i], minlength=n)
     counts = np.bincount(a, minlength=n)
-    det = uu[:, 0, 0] * uu[:, 1, 1] - uu[:, 0, 1] ** 2
-    scale = (uu[:, 0, 0] + uu[:, 1, 1]) ** 2
-    ok = valid & (counts >= min_neighbors) & (det > 1e-6 * np.maximum(scale, 1e-300))
-    inv = np.zeros_like(uu)
-    inv[ok, 0, 0] = uu[ok, 1, 1] / det[ok]
-    inv[ok, 1, 1] = uu[ok, 0, 0] / det[ok]
-    inv[ok, 0, 1] = inv[ok, 1, 0] = -uu[ok, 0, 1] / det[ok]
-    J = du @ inv  # (n, 3, 2)
+    det2 = G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] ** 2
+    size = (G[:, 0, 0] + G[:, 1, 1]) ** 2
+    ok = valid & (counts >= max(min_neighbors, 2 * q)) & (det2 > 1e-6 * np.maximum(size, 1e-300))
+    J = np.zeros((n, 3, 2))
+    if ok.any():
+        Gk = G[ok]
+        # a tiny ridge, relative to each term's own scale (the height and quadratic columns are
+        # O(h^2) smaller than u's) plus a floor: well-posed where a term vanishes (flat patch)
+        diag = np.einsum("kii->ki", Gk)
+        Gk = Gk + (1e-9 * diag + 1e-12 * diag.sum(axis=1, keepdims=True))[:, :, None] * np.eye(q)
+        X = np.linalg.solve(Gk, np.transpose(R[ok], (0, 2, 1)))  # (k, q, 3)
+        J[ok] = np.transpose(X[:, :2, :], (0, 2, 1))
     sv = np.linalg.svd(J[ok], compute_uv=False)  # (k, 2), descending
+    scale = float(np.median(np.sqrt(np.abs(sv[:, 0] * sv[:, 1])))) if free_scale and sv.size else 1.0
+    if not np.isfinite(scale) or scale <= 0:
+        scale = 1.0
+    J = J / scale
+    sv = sv / scale
     out[0, ok] = np.max(np.abs(sv - 1.0), axis=1)
     out[1, ok] = sv[:, 0] * sv[:, 1] - 1.0
     ju = np.einsum("pij,pj->pi", J[a], u)
     ratio = np.linalg.norm(ju, axis=1) / np.maximum(np.linalg.norm(u, axis=1), 1e-300)
     edge = np.bincount(a, weights=np.abs(ratio - 1.0), minlength=n) / np.maximum(counts, 1)
     out[2, ok] = edge[ok]
-    return out[0], out[1], out[2]
+    return out[0], out[1], out[2], scale
 
 
 def _region_table(report_fields: Mapping[str, np.ndarray], regions: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
@@ -146,7 +168,8 @@ def deformation_report(
     tolerance: float | None = None,
     critical: np.ndarray | None = None,
     regions: Mapping[str, np.ndarray] | np.ndarray | None = None,
-    stretch_radius: float = 0.05,
+    stretch_radius: float = 0.08,
+    stretch_order: int = 2,
     worst: int = 10,
 ) -> DeformationReport:
     """Displacement, stretch and tolerance verdict of ``source`` deformed into ``target``.
@@ -163,6 +186,8 @@ def deformation_report(
     regions : ``{name: original indices}`` or ``(n_source_original,) int`` labels (-1 none),
         summarised separately (e.g. per part id).
     stretch_radius : neighbourhood size for stretch, relative to sqrt(source area), as edge rings.
+    stretch_order : 1 = local linear fit, 2 = linear plus quadratic terms (default: wider
+        neighbourhoods average the snapping noise of vertex maps without reading bending as stretch).
     """
     source.require_faces("a deformation report")
     target.require_faces("a deformation report")
@@ -185,8 +210,13 @@ def deformation_report(
     ndisp = np.einsum("ij,ij->i", disp, normals)
     mean_edge = float(np.linalg.norm(src[source.edges[:, 0]] - src[source.edges[:, 1]], axis=1).mean())
     rings = int(np.clip(np.ceil(stretch_radius * source.sqrt_area / mean_edge), 1, 12))
-    stretch, area_change, edge_change = local_stretch(src_al, np.where(valid[:, None], dst, 0.0), normals,
-                                                      source.edges, rings, valid)
+    # Stretch is rotation-free (singular values); with "similarity" the uniform scale it is
+    # measured against is the one the local Jacobians agree on, not the positional fit's:
+    # when limbs articulate, a least-squares similarity shrinks its scale (FAUST_r 007 -> 006:
+    # 1.022 where the area ratio says 1.145), which would show as 12% stretch everywhere.
+    stretch, area_change, edge_change, metric_scale = local_stretch(
+        src_al, np.where(valid[:, None], dst, 0.0), normals, source.edges, rings, valid,
+        free_scale=(al.mode == "similarity"), order=stretch_order)
 
     fields_int = {"magnitude": mag, "normal_displacement": ndisp, "stretch": stretch,
                   "area_change": area_change, "edge_change": edge_change}
@@ -197,6 +227,7 @@ def deformation_report(
         "source": source.name, "target": target.name,
         "matched_fraction": float(np.isfinite(fields["magnitude"]).mean()),
         "sqrt_area_source": source.sqrt_area,
+        "stretch_scale": metric_scale * al.scale,  # uniform scale stretch is measured against
         **{k: _stats(v) for k, v in fields.items()},
     }
     region_map: dict[str, np.ndarray] = {}

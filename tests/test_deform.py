@@ -48,8 +48,8 @@ def test_similarity_recovers_scale_and_zero_stretch():
     rep = deformation_report(src, tgt, np.arange(len(v)), align="similarity")
     assert rep.alignment.scale == pytest.approx(2.5, rel=1e-9)
     assert np.nanmax(rep.magnitude) < 1e-9
-    # J is fitted on tangent-plane projections of the offsets: exact up to O((h * curvature)^2)
-    assert np.nanmax(np.abs(rep.edge_change)) < 2e-3 and np.nanmax(np.abs(rep.area_change)) < 2e-3
+    # the fit has a term for the offsets' height over the tangent plane: exact for a similarity
+    assert np.nanmax(np.abs(rep.edge_change)) < 1e-6 and np.nanmax(np.abs(rep.area_change)) < 1e-6
     rigid = deformation_report(src, tgt, np.arange(len(v)), align="rigid")  # scale left in: stretch 1.5
     assert np.nanmedian(rigid.stretch) == pytest.approx(1.5, rel=2e-3)
 
@@ -71,6 +71,24 @@ def test_wrong_map_length_is_clear():
     s = make_shape(v, f, name="a")
     with pytest.raises(NRPInputError, match="the map has 3 entries but 'a' has"):
         deformation_report(s, s, np.array([0, 1, 2]))
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_anisotropic_stretch_matches_the_analytic_value(order):
+    """A sphere stretched by 1+e along x: at a vertex with normal n the largest principal
+    stretch is sqrt(1 + ((1+e)^2 - 1) (1 - n_x^2)) - 1 (x's tangential part is stretched)."""
+    v, f = icosphere(4)
+    e = 0.1
+    src = make_shape(v, f)
+    tgt = make_shape(v * [1 + e, 1, 1], f)
+    rep = deformation_report(src, tgt, np.arange(len(v)), align="none", stretch_order=order)
+    n = src.vertex_normals
+    expected = np.sqrt(1 + ((1 + e) ** 2 - 1) * (1 - n[:, 0] ** 2)) - 1
+    assert np.nanmax(np.abs(rep.stretch - expected)) < 0.01  # 10% of the stretch, at the worst vertex
+    assert np.nanmedian(np.abs(rep.stretch - expected)) < 0.002
+    # similarity does not hide anisotropy: the free scale only removes the uniform part
+    sim = deformation_report(src, tgt, np.arange(len(v)), align="similarity", stretch_order=order)
+    assert 0.03 < np.nanmedian(sim.stretch) < 0.1
 
 
 @pytest.mark.data

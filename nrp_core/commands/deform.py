@@ -31,7 +31,7 @@ def add_arguments(parser) -> None:
                         help="source vertex ids that must stay within tolerance (.npy or text, one per line)")
     parser.add_argument("--regions", metavar="FILE", default=None,
                         help="per-source-vertex integer labels (.npy or text; -1 none) summarised separately")
-    parser.add_argument("--stretch-radius", type=float, default=0.05, help="stretch neighbourhood / sqrt(area)")
+    parser.add_argument("--stretch-radius", type=float, default=0.08, help="stretch neighbourhood / sqrt(area)")
     parser.add_argument("--ply", metavar="OUT.ply", default=None, help="also write the source coloured by displacement")
     parser.add_argument("--histogram", metavar="OUT.png", default=None, help="also write a histogram of displacements")
     parser.add_argument("-o", "--output", metavar="REPORT.json", required=True, help="report file")
