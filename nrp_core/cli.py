@@ -94,7 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: cancelled", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("error: interrupted; no output was written", file=sys.stderr)
+        # a command that keeps partial results (batch: finished jobs) says so in INTERRUPTED
+        default = "interrupted; no output was written"
+        print(f"error: {getattr(modules[args.command], 'INTERRUPTED', default)}", file=sys.stderr)
         return 1
     except Exception as exc:  # internal failure: one line, traceback on request
         if args.debug:

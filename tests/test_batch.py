@@ -301,6 +301,26 @@ def test_rerun_suspect_is_never_in_flight_beside_a_new_job(tmp_path):
     assert summary["poison"]["status"] == "error"
 
 
+def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
+    paths = _meshes(tmp_path / "in", 4)
+    opts = {"k_final": 40, "n_samples": 160, "k_init": 10}
+    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": opts} for i in range(4)]
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(_jsonl(tmp_path / "m.jsonl", rows)), "-o", str(out),
+           "--workers", "1"]
+    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not _finished_maps(out):
+        time.sleep(0.01)
+    assert proc.poll() is None, "the batch finished before it could be interrupted; make the jobs slower"
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert "finished are kept" in err and "run the same command again" in err, err
+    assert "Traceback" not in err, err
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -18,6 +18,8 @@ from nrp_core.errors import NRPInputError
 
 NAME = "batch"
 HELP = "match many pairs (manifest or folder vs reference) on local workers or a Dask cluster; resumable"
+INTERRUPTED = ("interrupted; the jobs that finished are kept in the output folder and the ones in flight were "
+               "dropped. Fix: run the same command again to resume (finished jobs are skipped)")
 
 
 def add_arguments(parser) -> None:
