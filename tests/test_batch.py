@@ -321,6 +321,33 @@ def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
     assert "Traceback" not in err, err
 
 
+def test_learned_jobs_equal_nrp_predict(tmp_path):
+    """A manifest of scans against a trained model file: each result is what 'nrp predict' writes."""
+    from test_learn import SPEC, random_model
+
+    from nrp_core.learn.architectures import diffusion_net
+    from nrp_core.learn.predict import predict_map
+    from nrp_core.mesh import load_shape
+
+    paths = _meshes(tmp_path / "in", 3)
+    model = random_model(diffusion_net(SPEC.n_inputs, 40, width=8, n_blocks=1, head=8), 40, np.random.default_rng(0))
+    model.save(tmp_path / "model.npz")
+    (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04 truncated")
+    lines = ["scan,model"] + [f"{p},{tmp_path / 'model.npz'}" for p in paths] + [f"{paths[0]},{tmp_path / 'broken.npz'}"]
+    (tmp_path / "m.csv").write_text("\n".join(lines) + "\n")
+    jobs = read_manifest(tmp_path / "m.csv")
+    rep = run_batch(jobs, tmp_path / "out", workers=1, progress=False)
+    assert (rep["ok"], rep["errors"]) == (3, 1)
+    summary = read_summary(tmp_path / "out" / "summary.csv")
+    assert "Fix" in summary[3]["message"]
+    for r, p in zip(summary[:3], paths):
+        got = Map.load(tmp_path / "out" / r["map_file"])
+        want = predict_map(model, load_shape(p), source_name=str(p))
+        np.testing.assert_array_equal(got.target, want.target)
+        np.testing.assert_array_equal(got.topk_index, want.topk_index)
+        np.testing.assert_allclose(got.topk_prob, want.topk_prob, rtol=1e-6)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

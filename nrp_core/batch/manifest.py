@@ -8,7 +8,8 @@ its key matches, so an edited scan is matched again, a moved folder is not.
 Manifest formats (paths relative to the manifest's folder):
 
 - CSV (comma or tab separated) with a header naming ``source,target`` (or ``scan,model``:
-  the scan is the source, the model the target) and optionally ``mode``, ``id`` and
+  the scan is the source, the model the target: a reference mesh, or a trained model file
+  ``.npz`` from ``nrp train``, then the job is a learned prediction) and optionally ``mode``, ``id`` and
   ``options`` (a JSON object); without a header the columns are ``source,target[,mode]``.
 - JSON lines (``.jsonl`` / ``.ndjson``, or any file whose first record starts with ``{``):
   one object per line with the same keys; ``options`` is an object.
@@ -33,7 +34,10 @@ from nrp_core.errors import NRPInputError
 
 #: Mesh file suffixes a folder scan picks up (what :func:`nrp_core.mesh.load_shape` reads).
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
-MODES = ("auto", "full", "partial", "partial2partial")
+MODES = ("auto", "full", "partial", "partial2partial", "learned")
+#: A target with this suffix is a trained model (``nrp train``), not a mesh: the job runs
+#: ``nrp predict`` (mode ``learned``; ``auto`` picks it from the suffix).
+MODEL_SUFFIX = ".npz"
 #: Bump when the meaning of a job key changes (old results are then recomputed).
 KEY_VERSION = 1
 

@@ -1,4 +1,5 @@
-"""The task each worker runs: load both meshes, match them, hand the :class:`Map` back.
+"""The task each worker runs: load both meshes, match them, hand the :class:`Map` back
+(or, when the target is a trained model file, predict the scan's map onto its reference).
 
 :func:`run_job` is a plain top-level function of picklable arguments, so the same code runs
 in a local worker process and on a Dask worker. It calls exactly what ``nrp match`` calls
@@ -36,14 +37,27 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     t0 = time.perf_counter()
     try:
-        from nrp_core.match import match_shapes
+        from nrp_core.batch.manifest import MODEL_SUFFIX
         from nrp_core.mesh import load_shape
 
+        mode = job.get("mode", "auto")
+        learned = mode == "learned" or (mode == "auto" and str(job["target"]).lower().endswith(MODEL_SUFFIX))
         source = load_shape(job["source"])
-        target = load_shape(job["target"])
-        t1 = time.perf_counter()
-        out["load_s"] = t1 - t0
-        result = match_shapes(source, target, job.get("mode", "auto"), **dict(job.get("options") or {}))
+        if learned:  # exactly what 'nrp predict MODEL SCAN' runs
+            from nrp_core.learn.model import LearnedModel
+            from nrp_core.learn.predict import predict_map
+
+            model = LearnedModel.load(job["target"])
+            t1 = time.perf_counter()
+            out["load_s"] = t1 - t0
+            result = predict_map(model, source, source_name=str(job["source"]), **dict(job.get("options") or {}))
+        else:
+            from nrp_core.match import match_shapes
+
+            target = load_shape(job["target"])
+            t1 = time.perf_counter()
+            out["load_s"] = t1 - t0
+            result = match_shapes(source, target, mode, **dict(job.get("options") or {}))
         out["match_s"] = time.perf_counter() - t1
         out.update(status="ok", map=result)
     except NRPInputError as exc:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import sys
 
+from nrp_core.batch.manifest import MODES
 from nrp_core.errors import NRPInputError
 
 NAME = "batch"
@@ -29,8 +30,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--reference", metavar="REF", help="match every scan in --folder against this mesh")
     parser.add_argument("--folder", metavar="SCANS", help="folder of scans (with --reference)")
     parser.add_argument("--pattern", default="*", help="file-name pattern inside --folder (default: all mesh files)")
-    parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
-                        help="matching mode for jobs that do not name one (default auto)")
+    parser.add_argument("--mode", default="auto", choices=list(MODES),
+                        help="matching mode for jobs that do not name one (default auto; a target ending in .npz is "
+                             "a trained model from 'nrp train': the job is a learned prediction)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80")
     parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU cores)")
