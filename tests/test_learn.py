@@ -102,22 +102,33 @@ def test_numpy_forward_equals_torch(small_shape, small_patch):
     feats = shape_features(small_shape, SPEC, cache=False)
     for layers in (diffusion_net(SPEC.n_inputs, 40, width=16, n_blocks=2, head=24),
                    seed_gcnn(SPEC.n_inputs, 40, n_rho=R, n_theta=T, widths=(8, 8, 12, 16, 32, 24))):
+        for L in layers[: len(layers) // 2]:  # both batch-norm modes: running statistics and per-shape statistics
+            if L.get("bn"):
+                L["bn_mode"] = "running"
         torch.manual_seed(0)
         net = build_network(layers)
         for m in net.mods:  # non-trivial batch-norm statistics and diffusion times
-            if hasattr(m, "bn"):
+            if hasattr(m, "bn") and m.bn.track_running_stats:
                 m.bn.running_mean.uniform_(-1, 1)
                 m.bn.running_var.uniform_(0.5, 2.0)
+            if hasattr(m, "bn"):
                 m.bn.weight.data.uniform_(0.5, 2.0)
             if hasattr(m, "t"):
                 m.t.data.uniform_(1e-3, 0.1)
         cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": 40, "reference": "ref",
                "features": SPEC.to_dict(), "patches": PatchSpec(0.25, R, T).to_dict()}
         model = export(net, cfg)
+        # the same arithmetic: float64 on both sides agrees to rounding
+        a64 = forward_numpy(model, feats, small_patch, dtype=np.float64)
+        b64 = forward_torch(net, feats, small_patch, dtype=np.float64)
+        np.testing.assert_allclose(a64, b64, atol=1e-9)
+        # float32, as predict runs: the probabilities equal to 1e-5 (float32 logits differ by up to ~1e-4
+        # of their range here: per-shape batch norm amplifies rounding in this random net's low-variance channels)
         a = forward_numpy(model, feats, small_patch)
         b = forward_torch(net, feats, small_patch)
-        assert a.shape == (n, 40)
-        np.testing.assert_allclose(a, b, atol=1e-5 * max(1.0, float(np.abs(b).max())))
+        assert a.shape == (n, 40) and a.dtype == np.float32
+        pa, pb = (np.exp(z - z.max(1, keepdims=True)) for z in (a, b))
+        np.testing.assert_allclose(pa / pa.sum(1, keepdims=True), pb / pb.sum(1, keepdims=True), atol=1e-5)
 
 
 # ---------------------------------------------------------------------- model files
@@ -163,3 +174,55 @@ def test_softmax_topk_matches_full_sort():
     np.testing.assert_array_equal(idx, np.argsort(-full, axis=1)[:, :4])
     np.testing.assert_allclose(pr, np.sort(full, axis=1)[:, ::-1][:, :4], rtol=1e-5)
     assert np.all(np.diff(pr, axis=1) <= 0)
+
+
+# ---------------------------------------------------------------------- train + predict end to end
+def _deformed(seed: int, base_v, f):
+    """A smooth non-rigid deformation of the base shape with its vertices shuffled; returns (V, F, perm)."""
+    rng = np.random.default_rng(100 + seed)
+    a = rng.normal(size=3) * 0.3
+    v = base_v.copy()
+    v[:, 0] += a[0] * np.sin(2 * v[:, 1]) + a[1] * v[:, 2] ** 2 * 0.3
+    v[:, 1] *= 1.0 + 0.1 * a[2]
+    perm = rng.permutation(len(v))  # new vertex k is old vertex perm[k]
+    inv = np.argsort(perm)
+    return v[perm], inv[f], perm
+
+
+def test_train_then_predict_recovers_labels(tmp_path):
+    pytest.importorskip("torch")
+    from nrp_core.cli import main
+    from nrp_core.learn.predict import predict_map
+    from nrp_core.learn.train_torch import Sample, train
+    from nrp_core.learn.training import make_config
+    from nrp_core.maps import Map
+
+    base_v, f = bumpy(7, subdiv=2, amp=0.4)
+    n = len(base_v)
+    samples = []
+    for s in range(4):
+        v, ff, perm = _deformed(s, base_v, f)
+        sh = make_shape(v, ff, name=f"train{s}")
+        samples.append(Sample(shape_features(sh, SPEC, cache=False), perm[sh.internal_to_original]))
+    cfg = make_config("diffusion", SPEC, n, "base", width=32, n_blocks=2, head=64, dropout=0.0)
+    model, rec = train(samples, cfg, epochs=60, lr=3e-3, n_rows=n, seed=0)
+    assert rec["loss"][-1] < rec["loss"][0] * 0.5
+    v, ff, perm = _deformed(9, base_v, f)
+    test = make_shape(v, ff, name="test")
+    m = predict_map(model, test, k=3)
+    acc = np.mean(m.target == perm)
+    assert acc > 0.5, acc  # chance is 1/162
+    assert np.mean(np.any(m.topk_index == perm[:, None], axis=1)) >= acc
+    assert m.topk_index.shape == (n, 3) and np.all(np.diff(m.topk_prob, axis=1) <= 0)
+    np.testing.assert_allclose(m.confidence, m.topk_prob[:, 0])
+    # the CLI writes the same map from the saved model; a corrupt model exits 2
+    from nrp_core.mesh import save_mesh
+
+    model.save(tmp_path / "model.npz")
+    save_mesh(tmp_path / "test.ply", test.vertices, test.faces)
+    assert main(["--quiet", "predict", str(tmp_path / "model.npz"), str(tmp_path / "test.ply"), "-o", str(tmp_path / "map.npz")]) == 0
+    out = Map.load(tmp_path / "map.npz")
+    assert np.mean(out.target == m.target) > 0.99 and out.topk_index.shape == (n, 5)
+    (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated")
+    assert main(["--quiet", "predict", str(tmp_path / "bad.npz"), str(tmp_path / "test.ply"), "-o", str(tmp_path / "m2.npz")]) == 2
+    assert not (tmp_path / "m2.npz").exists()

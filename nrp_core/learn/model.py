@@ -133,9 +133,18 @@ def expected_shapes(layers: list[dict]) -> list[dict[str, tuple]]:
             c = L["width"]
             s = {"t": (c,), "W1": (2 * c, c), "b1": (c,), "W2": (c, c), "b2": (c,)}
         if t in ("fc", "ic") and L.get("bn"):
-            s.update({k: (L["out"],) for k in ("bn_gamma", "bn_beta", "bn_mean", "bn_var")})
+            names = ("bn_gamma", "bn_beta") if bn_mode(L) == "shape" else ("bn_gamma", "bn_beta", "bn_mean", "bn_var")
+            s.update({k: (L["out"],) for k in names})
         out.append(s)
     return out
+
+
+def bn_mode(layer: dict) -> str:
+    """``"shape"`` (statistics of the shape's own vertices, the default) or ``"running"``."""
+    mode = layer.get("bn_mode", "shape")
+    if mode not in ("shape", "running"):
+        raise NRPInputError(f"unknown batch-norm mode {mode!r}. Fix: retrain the model with this version of nrp.")
+    return mode
 
 
 def layer_widths(layers: list[dict]) -> list[tuple[int, int]]:
@@ -152,25 +161,31 @@ def rotation_stack(W: np.ndarray) -> np.ndarray:
 
 
 def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` float32."""
+    """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` (dtype of ``x``)."""
     coef = evecs.T @ (mass[:, None] * x)
     coef *= np.exp(-evals[:, None] * np.abs(t)[None, :])
-    return (evecs @ coef).astype(np.float32, copy=False)
+    return (evecs @ coef).astype(x.dtype, copy=False)
 
 
-def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None) -> np.ndarray:
-    """Logits ``(n, n_reference) float32`` of every vertex (inference mode: running bn stats, no dropout).
+def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None,
+                  dtype=np.float32) -> np.ndarray:
+    """Logits ``(n, n_reference)`` of every vertex (inference mode: no dropout), in ``dtype`` (float32 default).
 
     ``feats``: :func:`~nrp_core.learn.features.shape_features` arrays (``x`` (n, in),
     ``evals``, ``evecs``, ``mass``); ``patch``: the ``(n * R * T, n)`` patch operator when the
     model has ``ic`` layers.
     """
-    x = np.asarray(feats["x"], dtype=np.float32)
+    x = np.asarray(feats["x"], dtype=dtype)
     if x.ndim != 2 or x.shape[1] != model.n_inputs:
         raise NRPInputError(f"the features have {x.shape[-1] if x.ndim else 0} channels but the model expects "
                             f"{model.n_inputs}. Fix: compute them with the model's feature spec "
                             f"({model.config.get('features')}), as 'nrp predict' does.")
     n = x.shape[0]
+    prm = model.params if dtype == np.float32 else {k: v.astype(dtype) for k, v in model.params.items()}
+    model = LearnedModel(model.config, prm)
+    if patch is not None:
+        patch = patch.astype(dtype)
+    ev, evec, mass = (np.asarray(feats[k], dtype=dtype) if k in feats else None for k in ("evals", "evecs", "mass"))
     for i, L in enumerate(model.layers):
         t = L["type"]
         if t in ("fc", "classifier"):
@@ -181,19 +196,25 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
                                     "Fix: build it with nrp_core.learn.patches.patch_operator (nrp predict does).")
             W = model.p(i, "W")
             R, T = W.shape[:2]
-            X = np.asarray(patch @ x, dtype=np.float32).reshape(n, R * T * x.shape[1])
+            X = np.asarray(patch @ x, dtype=dtype).reshape(n, R * T * x.shape[1])
             y = (X @ rotation_stack(W)).reshape(n, T, W.shape[3])
             x = y.max(axis=1) + model.p(i, "b")
         else:
-            d = spectral_diffusion(x, feats["evals"], feats["evecs"], feats["mass"], model.p(i, "t"))
+            d = spectral_diffusion(x, ev, evec, mass, model.p(i, "t"))
             h = np.maximum(np.concatenate([x, d], axis=1) @ model.p(i, "W1") + model.p(i, "b1"), 0.0)
             x = x + h @ model.p(i, "W2") + model.p(i, "b2")
         if t in ("fc", "ic"):
             if L.get("bn"):
-                x = (x - model.p(i, "bn_mean")) / np.sqrt(model.p(i, "bn_var") + BN_EPS) * model.p(i, "bn_gamma") + model.p(i, "bn_beta")
+                if bn_mode(L) == "shape":
+                    mu = x.mean(axis=0)
+                    var = np.square(x - mu).mean(axis=0)
+                else:
+                    mu, var = model.p(i, "bn_mean"), model.p(i, "bn_var")
+                scale = (model.p(i, "bn_gamma") / np.sqrt(var + BN_EPS)).astype(dtype)
+                x = (x - mu.astype(dtype)) * scale + model.p(i, "bn_beta")
             if L.get("relu", True):
                 x = np.maximum(x, 0.0)
-        x = x.astype(np.float32, copy=False)
+        x = x.astype(dtype, copy=False)
     return x
 
 

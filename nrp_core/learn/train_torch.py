@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from nrp_core.errors import NRPInputError
-from nrp_core.learn.model import BN_EPS, FORMAT, VERSION, LearnedModel, expected_shapes
+from nrp_core.learn.model import BN_EPS, FORMAT, VERSION, LearnedModel, bn_mode, expected_shapes
 
 
 def _torch():
@@ -62,7 +62,7 @@ def build_network(layers: list[dict]):
                     m.lin1 = nn.Linear(2 * c, c)
                     m.lin2 = nn.Linear(c, c)
                 if t in ("fc", "ic") and L.get("bn"):
-                    m.bn = nn.BatchNorm1d(L["out"], eps=BN_EPS)
+                    m.bn = nn.BatchNorm1d(L["out"], eps=BN_EPS, track_running_stats=bn_mode(L) == "running")
                 m.drop = nn.Dropout(float(L.get("dropout", 0.0)))
                 self.mods.append(m)
 
@@ -114,7 +114,8 @@ def export(net, config: dict) -> LearnedModel:
             params[f"{i}.W2"], params[f"{i}.b2"] = g(m.lin2.weight).T.copy(), g(m.lin2.bias)
         if t in ("fc", "ic") and L.get("bn"):
             params[f"{i}.bn_gamma"], params[f"{i}.bn_beta"] = g(m.bn.weight), g(m.bn.bias)
-            params[f"{i}.bn_mean"], params[f"{i}.bn_var"] = g(m.bn.running_mean), g(m.bn.running_var)
+            if bn_mode(L) == "running":
+                params[f"{i}.bn_mean"], params[f"{i}.bn_var"] = g(m.bn.running_mean), g(m.bn.running_var)
     model = LearnedModel(config, params)
     expected_shapes(config["layers"])
     model.validate("trained model")
@@ -129,11 +130,12 @@ def sparse_tensor(P):
     return torch.sparse_coo_tensor(idx, torch.from_numpy(P.data.astype(np.float32)), P.shape).coalesce()
 
 
-def tensors(sample: Sample):
+def tensors(sample: Sample, dtype=np.float32):
     torch = _torch()
     f = sample.feats
-    out = [torch.from_numpy(np.ascontiguousarray(f[k], dtype=np.float32)) for k in ("x", "evals", "evecs", "mass")]
-    out.append(sparse_tensor(sample.patch) if sample.patch is not None else None)
+    out = [torch.from_numpy(np.ascontiguousarray(f[k], dtype=dtype)) for k in ("x", "evals", "evecs", "mass")]
+    P = sparse_tensor(sample.patch) if sample.patch is not None else None
+    out.append(P.to(torch.float64) if P is not None and dtype == np.float64 else P)
     return out
 
 
@@ -184,10 +186,14 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
     return export(net, config), rec
 
 
-def forward_torch(model_net, feats: dict, patch=None) -> np.ndarray:
-    """Eval-mode logits ``(n, n_reference) float32`` of a torch network (for the equality test)."""
+def forward_torch(model_net, feats: dict, patch=None, dtype=np.float32) -> np.ndarray:
+    """Eval-mode logits ``(n, n_reference)`` of a torch network in ``dtype`` (for the equality test)."""
     torch = _torch()
-    x, ev, evec, mass, P = tensors(Sample(feats, np.zeros(0), patch))
+    x, ev, evec, mass, P = tensors(Sample(feats, np.zeros(0), patch), dtype)
     model_net.eval()
+    net = model_net.double() if dtype == np.float64 else model_net
     with torch.no_grad():
-        return model_net(x, ev, evec, mass, P).numpy()
+        out = net(x, ev, evec, mass, P).numpy()
+    if dtype == np.float64:
+        model_net.float()
+    return out
