@@ -3,6 +3,7 @@ throughput (scans per minute) of scans against one reference.
 
     /work/venv/bin/python benchmarks/bench_batch.py                 # acceptance: 200 pairs (hours)
     /work/venv/bin/python benchmarks/bench_batch.py --pairs 6 --check 2 --scans 4
+    /work/venv/bin/python benchmarks/bench_batch.py --skip-speedup --scans 20 --model MODEL.npz
 
 Part 1 (speed-up): the first ``--pairs`` pairs of ``faust_r_5k/test_pairs.txt`` run as one batch
 with 1 worker and again with 2 workers, same run, each from a cold per-shape cache of its own;
@@ -11,7 +12,7 @@ the baseline is the 1-worker run and the ratio is ``wall(1) / wall(2)``. Every m
 in-process call of what ``nrp match`` runs (``load_shape`` + ``match_shapes``, default options).
 Part 2 (throughput): ``--scans`` scans against the reference ``tr_reg_000`` with 2 workers
 (the reference's eigenbasis is computed once and shared through the cache). The learned
-matcher is timed only if ``nrp_core.learn`` exists. The machine is shared: the load average
+matcher is timed when ``--model`` names a trained model. The machine is shared: the load average
 is recorded before and after every run, with ``worker_occupancy`` (sum of job times / (wall x
 workers): 1.0 = no worker ever idle) and the workers' CPU seconds per job (a CPU-bound job
 costs the same CPU with 1 or 2 workers; when the wall-clock ratio stays far below 2 while
@@ -21,7 +22,6 @@ these hold, other load on the machine took the cores). Writes ``benchmarks/resul
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import platform
@@ -94,6 +94,8 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=200, help="FAUST_r test pairs for the speed-up part")
     ap.add_argument("--check", type=int, default=None, help="pairs also checked against a direct call (default: all)")
     ap.add_argument("--scans", type=int, default=20, help="scans against one reference for the throughput part")
+    ap.add_argument("--model", default=None, help="a trained model (nrp train) for the learned throughput")
+    ap.add_argument("--skip-speedup", action="store_true", help="only the throughput part")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "batch.json"))
     args = ap.parse_args()
     d = data_dir()
@@ -106,6 +108,23 @@ def main() -> None:
                     "dataset": "faust_r_5k (FAUST_r, ~5000 vertices per scan)", "matcher_options": "defaults (mode auto)"}
 
     # -- part 1: 1 vs 2 workers, same run -----------------------------------------------------
+    if not args.skip_speedup:
+        speedup(args, pairs, work, result)
+    throughput(args, d, work, result)
+    result["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if args.skip_speedup and out.exists():  # keep the speed-up part of an earlier run
+        old = json.loads(out.read_text())
+        if "speedup" in old:
+            result["speedup"] = old["speedup"]
+    out.write_text(json.dumps(result, indent=1))
+    print(json.dumps({"speedup": result.get("speedup", {}).get("ratio_wall_1_over_2"),
+                      "scans_per_min": {k: (v["scans_per_min"] if isinstance(v, dict) else v)
+                                        for k, v in result["throughput"].items()}}))
+
+
+def speedup(args, pairs, work: Path, result: dict) -> None:
     man = write_manifest(work / "pairs.jsonl", pairs)
     runs = {}
     for w in (1, 2):
@@ -144,23 +163,24 @@ def main() -> None:
                 "2 workers use cores/2 each (the nrp batch defaults)",
     }
 
-    # -- part 2: scans per minute against one reference ----------------------------------------
+
+def throughput(args, d: Path, work: Path, result: dict) -> None:
+    """Part 2: scans per minute against one reference, 2 workers, each from a cold cache
+    (per-scan features included): axiomatic matching, and the learned model when given."""
     ref = d / "off" / "tr_reg_000.off"
     scans = [p for p in sorted((d / "off").glob("*.off")) if p != ref][: args.scans]
     man2 = write_manifest(work / "scans.jsonl", [(s, ref) for s in scans])
     print(f"--- {len(scans)} scans vs one reference, 2 workers", file=sys.stderr)
     tp = timed_batch(man2, work / "out_ref", 2, work / "cache_ref")
-    result["throughput"] = {
-        "axiomatic": {**tp, "scans": len(scans), "scans_per_min": tp["jobs_per_min"], "reference": ref.name},
-        "learned": ("not measured: nrp_core.learn does not exist in this tree" if importlib.util.find_spec("nrp_core.learn") is None
-                    else "nrp_core.learn exists but the batch has no learned mode wired yet"),
-    }
-    result["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    print(json.dumps({"speedup": result["speedup"]["ratio_wall_1_over_2"], "identical_direct": result["speedup"]["identical_to_direct_match_shapes"],
-                      "scans_per_min": tp["jobs_per_min"]}))
+    result["throughput"] = {"axiomatic": {**tp, "scans": len(scans), "scans_per_min": tp["jobs_per_min"], "reference": ref.name}}
+    if args.model:
+        man3 = write_manifest(work / "scans_model.jsonl", [(s, Path(args.model).resolve()) for s in scans])
+        print(f"--- {len(scans)} scans vs the model {args.model}, 2 workers", file=sys.stderr)
+        tl = timed_batch(man3, work / "out_model", 2, work / "cache_model")
+        result["throughput"]["learned"] = {**tl, "scans": len(scans), "scans_per_min": tl["jobs_per_min"],
+                                           "model": Path(args.model).name}
+    else:
+        result["throughput"]["learned"] = "not measured: pass --model MODEL.npz (a model from nrp train)"
 
 
 if __name__ == "__main__":
