@@ -42,10 +42,12 @@ def local_frames_from_pairs(
     ``sum_i w_i q_i q_i^T / sum_i w_i`` with ``w_i = radius - d_i``; x = eigenvector of the
     largest eigenvalue, z = of the smallest, each flipped when more neighbours have
     ``q . axis < 0`` than ``> 0`` (points within ``SIGN_TOL * radius`` of the plane count
-    on neither side), and on a tie when ``sum_i w_i q_i . axis < 0``; y = z cross x.
-    Without in-plane points and ties this is the original rule ("flip when fewer than
-    half have q . axis >= 0"); the original leaves those cases to the eigen-solver's
-    arbitrary sign.
+    on neither side), and on a tie when ``sum_i w_i q_i . axis < 0``; when that moment
+    is itself at rounding level (``|moment| <= SIGN_TOL * radius * sum_i w_i``, e.g. z
+    on a flat patch) the axis is made canonical instead: its largest-magnitude
+    component positive. y = z cross x. Without in-plane points and ties this is the
+    original rule ("flip when fewer than half have q . axis >= 0"); the original leaves
+    those cases to the eigen-solver's arbitrary sign.
 
     Returns ``frames (c, 3, 3) float64`` (rows x, y, z; zero rows where invalid) and
     ``counts (c,) int64`` (neighbours used per centre; a frame is valid when
@@ -80,7 +82,10 @@ def local_frames_from_pairs(
         bal = np.bincount(ii, weights=(proj > tol).astype(np.int8) - (proj < -tol), minlength=c)
         # ties (symmetric neighbourhoods): the sign of the weighted first moment decides
         mom = np.bincount(ii, weights=w * proj, minlength=c)
-        flips.append((bal < 0) | ((bal == 0) & (mom < 0)))
+        # ... and when that is rounding noise too (flat patch), a canonical sign
+        noise = np.abs(mom) <= tol * sw
+        canon = axis[np.arange(c), np.argmax(np.abs(axis), axis=1)] < 0
+        flips.append((bal < 0) | ((bal == 0) & np.where(noise, canon, mom < 0)))
     x = np.where(flips[0][:, None], -x, x)
     z = np.where(flips[1][:, None], -z, z)
     y = np.cross(z, x)

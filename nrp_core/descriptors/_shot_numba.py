@@ -5,6 +5,12 @@ importing nrp stays fast); when ``numba`` is not installed :func:`available` is 
 and :mod:`nrp_core.descriptors.shot` uses numpy. The kernel fuses neighbour search (a
 uniform grid of cell size R_max / 2, cells found by binary search over sorted cell
 keys), LRF and histogram into one pass per centre, parallel over centres, in float64.
+
+Threads: :func:`describe` runs on ``threads`` threads (default: numba's current
+setting, i.e. all cores or ``NUMBA_NUM_THREADS``; capped at ``NUMBA_NUM_THREADS``),
+set with :func:`numba.set_num_threads` for that launch only and restored after.
+Centres are handed to threads in chunks of :data:`CHUNK_CENTRES` (dynamic, so dense
+and sparse regions of a mesh balance across threads).
 """
 
 from __future__ import annotations
@@ -19,6 +25,18 @@ import numpy as np
 #: threads launch parallel kernels at once (e.g. a Blender background job and a batch
 #: worker), so launches are serialised. The kernel itself uses all cores.
 _LAUNCH_LOCK = threading.Lock()
+
+#: Centres per work item handed to a thread (numba ``parallel_chunksize``): small
+#: enough to balance dense and sparse regions, large enough to keep neighbouring
+#: centres (grid-sorted) on one thread's cache.
+CHUNK_CENTRES = 16
+
+
+def max_threads() -> int:
+    """Most threads the kernel can use: ``NUMBA_NUM_THREADS`` (default: CPU count)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
 
 
 def available() -> bool:
@@ -56,23 +74,31 @@ class Grid:
 
 
 def describe(grid: Grid, centres: np.ndarray, r: float, r_lrf: float, min_d: float, n_bins: int,
-             n_sectors: int, min_neighbors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             n_sectors: int, min_neighbors: int, threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normalised SHOT rows for ``centres (c, 3) float64``.
 
-    Returns ``(desc (c, L) float64, support (c,) int64, lrf_count (c,) int64,
-    frames (c, 3, 3) float64)`` (frames: rows x, y, z; zero where no descriptor).
+    Returns ``(desc (c, L) float64, support (c,) int64, lrf_count (c,) int64)``.
+    ``threads``: threads for this launch (``None``: numba's current setting); at most
+    :func:`max_threads` (larger values are capped), validated by the caller.
     """
+    import numba
+
     from nrp_core.descriptors._shot_numba_kernel import shot_kernel
 
     c = centres.shape[0]
     out = np.zeros((c, n_sectors * 4 * (n_bins + 1)))
     support = np.zeros(c, np.int64)
     lrf = np.zeros(c, np.int64)
-    frames = np.zeros((c, 9))
     with _LAUNCH_LOCK:
-        shot_kernel(
-            np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
-            grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
-            int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf, frames,
-        )
-    return out, support, lrf, frames.reshape(c, 3, 3)
+        before = numba.get_num_threads()
+        numba.set_num_threads(before if threads is None else max(1, min(int(threads), max_threads())))
+        try:
+            with numba.parallel_chunksize(CHUNK_CENTRES):
+                shot_kernel(
+                    np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
+                    grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
+                    int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf,
+                )
+        finally:
+            numba.set_num_threads(before)
+    return out, support, lrf

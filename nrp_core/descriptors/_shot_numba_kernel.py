@@ -1,9 +1,26 @@
-"""Numba kernels for SHOT (imported lazily by :mod:`._shot_numba`; needs numba).
+"""Numba kernel for SHOT (imported lazily by :mod:`._shot_numba`; needs numba).
 
-One fused pass per centre, parallel over centres: grid neighbour search, LRF (same
-sign rule as the numpy path), histogram with the same interpolation and layout as
-:func:`nrp_core.descriptors._shot_kernel.histogram_from_pairs`, L2 normalisation.
-float64 throughout. ``cache=True``: compiled once per install (~15-30 s), then loaded.
+One fused pass per centre, parallel over centres (``prange``; threads set by the caller):
+
+1. grid neighbour search (cells of the uniform grid within reach of the ball), the
+   neighbours' offsets and distances kept in per-centre scratch arrays, and the LRF's
+   weighted covariance accumulated in the same loop;
+2. the 3x3 ``eigh`` (LAPACK; ~1 us per centre, <1% of the time at any size measured);
+3. the histogram entries of every neighbour in the *unflipped* eigenvector frame, in
+   a loop LLVM vectorises (:func:`._shot_numba_bins.bin_pass`: own ``atan2``, no libm
+   calls), which also yields the projections the sign rule needs;
+4. the sign rule (x, z flips; ties and rounding-level ties as in
+   :func:`nrp_core.descriptors._shot_kernel.local_frames_from_pairs`), then the scatter, then the L2 normalisation, written
+   to the output through the bin permutation the flips induce. Flipping z mirrors the
+   cosine bins (b -> n_bins - b), the elevation halves and the azimuth (sector
+   s -> n_sectors - 1 - s); flipping x (hence y) turns the azimuth by pi
+   (s -> s + n_sectors / 2). The radial, elevation and azimuth bin borders and the
+   interpolation weights are symmetric under both, so this equals binning in the
+   flipped frame (to rounding; a neighbour exactly on a border, e.g. local z == 0.0,
+   may land on the other side, as rounding decides in any SHOT implementation).
+
+Same definition, layout and sign rule as the numpy path; float64 throughout.
+``cache=True``: compiled once per install (~20-40 s), then loaded.
 """
 
 from __future__ import annotations
@@ -13,69 +30,102 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from nrp_core.descriptors._shot_numba_bins import bin_pass
 
-@njit(cache=True, fastmath=False, nogil=True)
-def _eig_frame(cov):
-    w, v = np.linalg.eigh(cov)
+
+@njit(cache=True, nogil=True)
+def _eig_vectors(cov):
+    """Eigenvectors (columns, ascending eigenvalues) of a symmetric ``(3, 3)`` matrix."""
+    _, v = np.linalg.eigh(cov)
     return v
 
 
-@njit(cache=True, parallel=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
+def _canonical_flip(a, b, c):
+    """True when the largest-magnitude component of ``(a, b, c)`` is negative."""
+    if abs(a) >= abs(b) and abs(a) >= abs(c):
+        return a < 0
+    if abs(b) >= abs(c):
+        return b < 0
+    return c < 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _candidate_ranges(px, py, pz, keys, starts, origin, dims, h, span_c, r2, lo, hi):
+    """Fill ``lo``/``hi`` with the point ranges of the occupied grid cells whose box is
+    within ``sqrt(r2)`` of ``(px, py, pz)``; returns ``(n_ranges, total points)``."""
+    cx = int(math.floor((px - origin[0]) / h))
+    cy = int(math.floor((py - origin[1]) / h))
+    cz = int(math.floor((pz - origin[2]) / h))
+    n_rng = 0
+    cap = 0
+    for ox in range(-span_c, span_c + 1):
+        gx = cx + ox
+        if gx < 0 or gx >= dims[0]:
+            continue
+        bx = origin[0] + gx * h
+        dx = max(0.0, bx - px, px - (bx + h))
+        for oy in range(-span_c, span_c + 1):
+            gy = cy + oy
+            if gy < 0 or gy >= dims[1]:
+                continue
+            by = origin[1] + gy * h
+            dy = max(0.0, by - py, py - (by + h))
+            if dx * dx + dy * dy > r2:
+                continue
+            for oz in range(-span_c, span_c + 1):
+                gz = cz + oz
+                if gz < 0 or gz >= dims[2]:
+                    continue
+                bz = origin[2] + gz * h
+                dz = max(0.0, bz - pz, pz - (bz + h))
+                if dx * dx + dy * dy + dz * dz > r2:
+                    continue
+                key = (gx * dims[1] + gy) * dims[2] + gz
+                k = np.searchsorted(keys, key)
+                if k < keys.shape[0] and keys[k] == key:
+                    lo[n_rng] = starts[k]
+                    hi[n_rng] = starts[k + 1]
+                    cap += starts[k + 1] - starts[k]
+                    n_rng += 1
+    return n_rng, cap
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def shot_kernel(
     centres, pts, nrm, keys, starts, origin, dims, h, span_c, r, r_lrf, min_d,
-    n_bins, n_sectors, min_neighbors, out, support_out, lrf_out, frames_out,
+    n_bins, n_sectors, min_neighbors, out, support_out, lrf_out,
 ):
+    """Normalised SHOT rows of ``centres (c, 3)`` into ``out (c, L)`` (zero rows left as
+    they are); ``support_out`` / ``lrf_out (c,) int64``: neighbours within ``r`` /
+    ``r_lrf`` (centre excluded). ``pts``/``nrm (n, 3)`` grid-sorted points and unit
+    normals, ``keys``/``starts`` the grid's occupied cells (see ``_shot_numba.Grid``)."""
     nb1 = n_bins + 1
-    span = 2.0 * math.pi / n_sectors
+    length = n_sectors * 4 * nb1
+    half = n_sectors // 2
     r_max = max(r, r_lrf)
     r2 = r_max * r_max
-    quarter_pi = 0.25 * math.pi
+    tol = 1e-9 * r_lrf
+    n_off = 2 * span_c + 1
     for row in prange(centres.shape[0]):
         px = centres[row, 0]
         py = centres[row, 1]
         pz = centres[row, 2]
-        cx = int(math.floor((px - origin[0]) / h))
-        cy = int(math.floor((py - origin[1]) / h))
-        cz = int(math.floor((pz - origin[2]) / h))
-        # candidate ranges: cells within `span_c` cells whose box is within r_max
-        n_off = 2 * span_c + 1
         lo = np.empty(n_off * n_off * n_off, np.int64)
         hi = np.empty(n_off * n_off * n_off, np.int64)
-        n_rng = 0
-        cap = 0
-        for ox in range(-span_c, span_c + 1):
-            gx = cx + ox
-            if gx < 0 or gx >= dims[0]:
-                continue
-            bx = origin[0] + gx * h
-            dx = max(0.0, bx - px, px - (bx + h))
-            for oy in range(-span_c, span_c + 1):
-                gy = cy + oy
-                if gy < 0 or gy >= dims[1]:
-                    continue
-                by = origin[1] + gy * h
-                dy = max(0.0, by - py, py - (by + h))
-                if dx * dx + dy * dy > r2:
-                    continue
-                for oz in range(-span_c, span_c + 1):
-                    gz = cz + oz
-                    if gz < 0 or gz >= dims[2]:
-                        continue
-                    bz = origin[2] + gz * h
-                    dz = max(0.0, bz - pz, pz - (bz + h))
-                    if dx * dx + dy * dy + dz * dz > r2:
-                        continue
-                    key = (gx * dims[1] + gy) * dims[2] + gz
-                    k = np.searchsorted(keys, key)
-                    if k < keys.shape[0] and keys[k] == key:
-                        lo[n_rng] = starts[k]
-                        hi[n_rng] = starts[k + 1]
-                        cap += starts[k + 1] - starts[k]
-                        n_rng += 1
-        nb = np.empty(cap, np.int64)
-        qs = np.empty((cap, 3))
-        ds = np.empty(cap)
+        n_rng, cap = _candidate_ranges(px, py, pz, keys, starts, origin, dims, h, span_c, r2, lo, hi)
+        ibuf = np.empty((6, cap), np.int64)  # neighbour id, then five bin indices
+        fbuf = np.empty((13, cap))  # qx qy qz d cos, five weights, lx lz, spare
+        nb = ibuf[0]
+        qxs = fbuf[0]
+        qys = fbuf[1]
+        qzs = fbuf[2]
+        ds = fbuf[3]
+        # 1. neighbours + LRF covariance in one loop
         m = 0
+        c00 = c01 = c02 = c11 = c12 = c22 = sw = 0.0
+        n_lrf = 0
+        n_sup = 0
         for t in range(n_rng):
             for j in range(lo[t], hi[t]):
                 qx = pts[j, 0] - px
@@ -86,132 +136,100 @@ def shot_kernel(
                     d = math.sqrt(d2)
                     if d > min_d:
                         nb[m] = j
-                        qs[m, 0] = qx
-                        qs[m, 1] = qy
-                        qs[m, 2] = qz
+                        qxs[m] = qx
+                        qys[m] = qy
+                        qzs[m] = qz
                         ds[m] = d
                         m += 1
-        # local reference frame
-        cov = np.zeros((3, 3))
-        sw = 0.0
-        n_lrf = 0
-        for t in range(m):
-            if ds[t] <= r_lrf:
-                w = r_lrf - ds[t]
-                for a in range(3):
-                    for b in range(3):
-                        cov[a, b] += w * qs[t, a] * qs[t, b]
-                sw += w
-                n_lrf += 1
-        n_sup = 0
-        for t in range(m):
-            if ds[t] <= r:
-                n_sup += 1
+                        if d <= r_lrf:
+                            w = r_lrf - d
+                            wx = w * qx
+                            wy = w * qy
+                            c00 += wx * qx
+                            c01 += wx * qy
+                            c02 += wx * qz
+                            c11 += wy * qy
+                            c12 += wy * qz
+                            c22 += w * qz * qz
+                            sw += w
+                            n_lrf += 1
+                        if d <= r:
+                            n_sup += 1
         support_out[row] = n_sup
         lrf_out[row] = n_lrf
         if n_lrf < 5 or n_sup < min_neighbors or n_sup == 0:
             continue
-        for a in range(3):
-            for b in range(3):
-                cov[a, b] /= sw
-        ev = _eig_frame(cov)
+        # 2. frame (unflipped): x = largest, z = smallest eigenvector, y = z cross x
+        cov = np.empty((3, 3))
+        cov[0, 0] = c00 / sw
+        cov[0, 1] = cov[1, 0] = c01 / sw
+        cov[0, 2] = cov[2, 0] = c02 / sw
+        cov[1, 1] = c11 / sw
+        cov[1, 2] = cov[2, 1] = c12 / sw
+        cov[2, 2] = c22 / sw
+        ev = _eig_vectors(cov)
+        frame = np.empty(9)
         xx, xy, xz = ev[0, 2], ev[1, 2], ev[2, 2]
         zx, zy, zz = ev[0, 0], ev[1, 0], ev[2, 0]
-        tol = 1e-9 * r_lrf
+        frame[0], frame[1], frame[2] = xx, xy, xz
+        frame[3], frame[4], frame[5] = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
+        frame[6], frame[7], frame[8] = zx, zy, zz
+        # 3. bins and weights of every neighbour (vectorised loop)
+        cosa = fbuf[4]
+        for t in range(m):
+            j = nb[t]
+            cosa[t] = nrm[j, 0] * zx + nrm[j, 1] * zy + nrm[j, 2] * zz
+        lxs = fbuf[10]
+        lzs = fbuf[11]
+        bin_pass(qxs, qys, qzs, ds, cosa, m, frame, r, n_bins, n_sectors,
+                 ibuf[1], ibuf[2], ibuf[3], ibuf[4], ibuf[5], fbuf[5], fbuf[6], fbuf[7], fbuf[8], fbuf[9], lxs, lzs)
+        # 4. sign rule: more neighbours strictly on the negative side -> flip; on a tie
+        # the weighted first moment decides
         bal_x = 0
         bal_z = 0
-        mx = 0.0
-        mz = 0.0
         for t in range(m):
             if ds[t] <= r_lrf:
-                w = r_lrf - ds[t]
-                px_ = qs[t, 0] * xx + qs[t, 1] * xy + qs[t, 2] * xz
-                pz_ = qs[t, 0] * zx + qs[t, 1] * zy + qs[t, 2] * zz
-                if px_ > tol:
-                    bal_x += 1
-                elif px_ < -tol:
-                    bal_x -= 1
-                if pz_ > tol:
-                    bal_z += 1
-                elif pz_ < -tol:
-                    bal_z -= 1
-                mx += w * px_
-                mz += w * pz_
-        if bal_x < 0 or (bal_x == 0 and mx < 0):
-            xx, xy, xz = -xx, -xy, -xz
-        if bal_z < 0 or (bal_z == 0 and mz < 0):
-            zx, zy, zz = -zx, -zy, -zz
-        yx = zy * xz - zz * xy
-        yy = zz * xx - zx * xz
-        yz = zx * xy - zy * xx
-        frames_out[row, 0] = xx
-        frames_out[row, 1] = xy
-        frames_out[row, 2] = xz
-        frames_out[row, 3] = yx
-        frames_out[row, 4] = yy
-        frames_out[row, 5] = yz
-        frames_out[row, 6] = zx
-        frames_out[row, 7] = zy
-        frames_out[row, 8] = zz
-        desc = out[row]
-        for t in range(m):
-            d = ds[t]
-            if d > r:
-                continue
-            qx = qs[t, 0]
-            qy = qs[t, 1]
-            qz = qs[t, 2]
-            lx = qx * xx + qy * xy + qz * xz
-            ly = qx * yx + qy * yy + qz * yz
-            lz = qx * zx + qy * zy + qz * zz
-            j = nb[t]
-            cosv = nrm[j, 0] * zx + nrm[j, 1] * zy + nrm[j, 2] * zz
-            cosv = min(1.0, max(-1.0, cosv))
-            # bins
-            bpos = (1.0 + cosv) * 0.5 * n_bins
-            b = int(math.floor(bpos + 0.5))
-            b = min(max(b, 0), n_bins)
-            shell = 1 if d > 0.5 * r else 0
-            upper = 1 if lz > 0 else 0
-            az = math.atan2(ly, lx)
-            spos = (az + math.pi) / span
-            sector = int(math.floor(spos))
-            sector = min(max(sector, 0), n_sectors - 1)
-            base = (sector * 4 + shell * 2 + upper) * nb1
-            # cosine: the adjacent bin on the side it leans to
-            f = bpos - b
-            af = abs(f)
-            cb = b + 1 if f > 0 else b - 1
-            cb = min(max(cb, 0), n_bins)
-            desc[base + cb] += af
-            # radial: centre R/4 (inner) or 3R/4 (outer); share to the other shell
-            sgn_r = 1 - 2 * shell
-            tr = (d - (0.75 * r if shell == 1 else 0.25 * r)) * (2.0 / r)
-            ar = abs(tr)
-            desc[base + sgn_r * 2 * nb1 + b] += max(tr * sgn_r, 0.0)
-            # elevation: centre 45 (upper) or 135 (lower) degrees from +z
-            incl = math.acos(min(1.0, max(-1.0, lz / d)))
-            sgn_e = 1 - 2 * upper
-            te = (incl - (quarter_pi if upper == 1 else 3.0 * quarter_pi)) / (0.5 * math.pi)
-            ae = abs(te)
-            desc[base + sgn_e * nb1 + b] += max(-te * sgn_e, 0.0)
-            # azimuth (periodic); nothing when the neighbour is on the z axis
-            ta = min(0.5, max(-0.5, spos - sector - 0.5))
-            aa = abs(ta)
-            other = sector + 1 if ta > 0 else sector - 1
-            other = 0 if other == n_sectors else (n_sectors - 1 if other < 0 else other)
-            if lx != 0.0 or ly != 0.0:
-                desc[(other * 4 + shell * 2 + upper) * nb1 + b] += aa
-                own = 4.0 - af - ar - ae - aa
-            else:
-                own = 3.0 - af - ar - ae
-            desc[base + b] += own
+                lx = lxs[t]
+                lz = lzs[t]
+                bal_x += (lx > tol) - (lx < -tol)
+                bal_z += (lz > tol) - (lz < -tol)
+        flip_x = bal_x < 0
+        flip_z = bal_z < 0
+        if bal_x == 0 or bal_z == 0:
+            mx = 0.0
+            mz = 0.0
+            for t in range(m):
+                if ds[t] <= r_lrf:
+                    w = r_lrf - ds[t]
+                    mx += w * lxs[t]
+                    mz += w * lzs[t]
+            # a moment at rounding level too (flat patch): canonical sign, the
+            # largest-magnitude component positive (first on exact ties, as argmax)
+            noise = tol * sw
+            if bal_x == 0:
+                flip_x = _canonical_flip(xx, xy, xz) if abs(mx) <= noise else mx < 0
+            if bal_z == 0:
+                flip_z = _canonical_flip(zx, zy, zz) if abs(mz) <= noise else mz < 0
+        hist = np.zeros(length)
+        for k in range(5):
+            ik = ibuf[k + 1]
+            wk = fbuf[k + 5]
+            for t in range(m):
+                hist[ik[t]] += wk[t]
         s = 0.0
-        for k in range(desc.shape[0]):
-            s += desc[k] * desc[k]
-        if s > 0:
-            s = math.sqrt(s)
-            for k in range(desc.shape[0]):
-                desc[k] /= s
-
-
+        for k in range(length):
+            s += hist[k] * hist[k]
+        if s <= 0.0:
+            continue
+        inv = 1.0 / math.sqrt(s)
+        desc = out[row]
+        for sec in range(n_sectors):
+            s2 = n_sectors - 1 - sec if flip_z else sec
+            s2 = (s2 + half) % n_sectors if flip_x else s2
+            for sh in range(2):
+                for up in range(2):
+                    u2 = 1 - up if flip_z else up
+                    src = (sec * 4 + sh * 2 + up) * nb1
+                    dst = (s2 * 4 + sh * 2 + u2) * nb1
+                    for bb in range(nb1):
+                        desc[dst + (n_bins - bb if flip_z else bb)] = hist[src + bb] * inv

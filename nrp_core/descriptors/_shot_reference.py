@@ -42,9 +42,11 @@ def reference_lrf(points: np.ndarray, centre: np.ndarray, radius: float) -> np.n
         bal_z += 1 if pz > tol else (-1 if pz < -tol else 0)
         mx += w * px
         mz += w * pz
-    if bal_x < 0 or (bal_x == 0 and mx < 0):
+    # a tie whose weighted moment is rounding noise too (flat patch): canonical sign,
+    # the largest-magnitude component positive
+    if bal_x < 0 or (bal_x == 0 and (x[np.argmax(np.abs(x))] < 0 if abs(mx) <= tol * sw else mx < 0)):
         x = -x
-    if bal_z < 0 or (bal_z == 0 and mz < 0):
+    if bal_z < 0 or (bal_z == 0 and (z[np.argmax(np.abs(z))] < 0 if abs(mz) <= tol * sw else mz < 0)):
         z = -z
     return np.stack([x, np.cross(z, x), z])
 

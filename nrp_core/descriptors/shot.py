@@ -27,8 +27,9 @@ the cosine interpolation of the second-to-last bin goes to the last bin (the C++
 wraps it to bin 0, i.e. cos = -1); the azimuth interpolation wraps over the 8 (4)
 sectors (that copy wraps modulo 28 (12) volumes; PCL uses 32); in the sign rule,
 neighbours within 1e-9 R of an axis plane count on neither side and an exact tie is
-broken by the sign of the weighted first moment (the C++ result there depends on the
-eigen-solver's arbitrary sign); vertex normals are area weighted (the C++ code sums
+broken by the sign of the weighted first moment, or, when that moment is rounding
+noise too (z on a flat patch), by making the axis's largest component positive (the
+C++ result there depends on the eigen-solver's arbitrary sign); vertex normals are area weighted (the C++ code sums
 unit face normals). A fully mirror-symmetric neighbourhood stays ambiguous (either
 mirror image is a valid SHOT).
 """
@@ -213,6 +214,7 @@ def shot(
     return_info: bool = False,
     progress: Callable[[float], None] | None = None,
     backend: str = "auto",
+    threads: int | None = None,
 ):
     """SHOT descriptors ``(c, 352)`` (default) of the requested vertices.
 
@@ -256,6 +258,11 @@ def shot(
         Both compute in float64 and agree to ~1e-12, except rows with a neighbour
         exactly on a bin border or a mirror-symmetric neighbourhood (sign tie), where
         rounding decides (as it does in any SHOT implementation).
+    threads:
+        numba backend only: threads for the kernel (``1`` = serial). Default ``None``:
+        numba's setting, i.e. every core (or ``NUMBA_NUM_THREADS`` when set); values
+        above ``NUMBA_NUM_THREADS`` are capped to it. The rows do not depend on it.
+        The numpy backend is single-threaded and ignores it.
 
     Returns
     -------
@@ -272,7 +279,8 @@ def shot(
     r, r_lrf = _radii(v, f, radius, lrf_radius, units, name)
     cidx = _indices(indices, n)
     min_d = 1e-9 * min(r, r_lrf)
-    tree = cKDTree(v)
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
+        raise NRPInputError(f"shot(): threads={threads!r}. Fix: pass a positive number of threads, or None for all cores.")
 
     if normals is not None:
         nrm = np.asarray(normals, dtype=np.float64)
@@ -295,10 +303,10 @@ def shot(
     info = ShotInfo(radius=r, lrf_radius=r_lrf)
     if len(cidx) == 0:
         return (out, info) if return_info else out
-    args = (tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out)
+    args = (v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out)
     if use_numba:
         try:
-            zero_mask, few_lrf, support_total = _run_numba(*args)
+            zero_mask, few_lrf, support_total = _run_numba(*args, threads=threads)
         except Exception as exc:  # a broken numba install must not break 'auto'
             if backend == "numba" or isinstance(exc, NRPError):
                 raise
@@ -318,7 +326,12 @@ def shot(
     return (out, info) if return_info else out
 
 
-def _run_numba(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out):
+#: Centres per numba launch when ``chunk_size`` is not given: bounds the temporary
+#: output (~23 MB at 352-d) and sets the progress granularity.
+NUMBA_CENTRES_PER_LAUNCH = 8192
+
+
+def _run_numba(v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out, threads=None):
     """Fill ``out`` with the numba kernel; returns ``(zero_mask, few_lrf, support_total)``."""
     r_max = max(r, r_lrf)
     zero_mask = np.zeros(len(cidx), bool)
@@ -327,10 +340,12 @@ def _run_numba(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neigh
     # centres in grid order (cache locality), results scattered back
     cell = np.floor((v[cidx] - grid.origin) / grid.h).astype(np.int64)
     order = np.argsort(cell @ np.array([grid.dims[1] * grid.dims[2], grid.dims[2], 1]), kind="stable")
-    step = chunk_size or max(4096, _chunk_len(tree, v, cidx, r_max, None) * 64)
+    if chunk_size is not None and int(chunk_size) < 1:
+        raise NRPInputError(f"shot(): chunk_size={chunk_size}. Fix: pass a positive number of vertices per chunk.")
+    step = int(chunk_size or NUMBA_CENTRES_PER_LAUNCH)
     for s in range(0, len(cidx), step):
         rows = order[s : s + step]
-        hist, support, lrf_count, _ = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors)
+        hist, support, lrf_count = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, threads)
         out[rows] = hist
         zero_mask[rows] = ~hist.any(axis=1)
         few_lrf += int((lrf_count < LRF_MIN_POINTS).sum())
@@ -340,8 +355,9 @@ def _run_numba(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neigh
     return zero_mask, few_lrf, support_total
 
 
-def _run_numpy(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out):
+def _run_numpy(v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out):
     """Fill ``out`` chunk by chunk with numpy; returns ``(zero_mask, few_lrf, support_total)``."""
+    tree = cKDTree(v)
     zero_mask = np.zeros(len(cidx), bool)
     few_lrf = support_total = 0
     v_t, n_t = np.ascontiguousarray(v.T), np.ascontiguousarray(nrm.T)
