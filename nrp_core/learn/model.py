@@ -219,12 +219,24 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
 
 
 def softmax_topk(logits: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """``(topk_index (n, k) int64, topk_prob (n, k) float32)``, best first, probabilities of the full softmax."""
-    k = int(max(1, min(k, logits.shape[1])))
-    z = logits - logits.max(axis=1, keepdims=True)
+    """``(topk_index (n, k) int64, topk_prob (n, k) float32)``, best first, probabilities of the full softmax.
+
+    ``k`` row-wise argmax passes (cheaper than a partition for small ``k``) and one float32
+    log-sum-exp; ``logits`` is left unchanged.
+    """
+    z = np.array(logits, dtype=np.float32)
+    n, m = z.shape
+    k = int(max(1, min(k, m)))
+    r = np.arange(n)
+    mx = z.max(axis=1)
+    idx = np.empty((n, k), dtype=np.int64)
+    top = np.empty((n, k), dtype=np.float32)
+    for j in range(k):
+        a = np.argmax(z, axis=1)
+        idx[:, j], top[:, j] = a, z[r, a]
+        z[r, a] = -np.inf
+    z[r[:, None], idx] = top  # restore
+    z -= mx[:, None]
     np.exp(z, out=z)
-    z /= z.sum(axis=1, keepdims=True)
-    idx = np.argpartition(-z, k - 1, axis=1)[:, :k]
-    pr = np.take_along_axis(z, idx, axis=1)
-    order = np.argsort(-pr, axis=1, kind="stable")
-    return np.take_along_axis(idx, order, axis=1).astype(np.int64), np.take_along_axis(pr, order, axis=1).astype(np.float32)
+    lse = np.log(z.sum(axis=1, dtype=np.float64)).astype(np.float32) + mx
+    return idx, np.exp(top - lse[:, None]).astype(np.float32)

@@ -1,0 +1,208 @@
+"""Learned correspondence to a reference (issue #7) on FAUST_r 5k: accuracy, incomplete scans, speed.
+
+Train on tr_reg_000-079 (or load a trained model), test on tr_reg_080-099, reference
+tr_reg_000, ground truth through the template ``.vts`` rows. In the same run: rigid ICP
+(every test shape) and the axiomatic ``match_shapes`` pipeline (every ``--axiomatic-every``-th
+test shape, it is slow) onto the same reference, the Princeton curves of all three, the
+deterministic incomplete scans of :func:`nrp_core.learn.incomplete.benchmark_schedule`, and
+prediction timings (network after features; features from scratch; medians over repeats).
+
+    python benchmarks/learned_faust.py --model MODEL.npz            # evaluate a model (~6-10 min loaded)
+    python benchmarks/learned_faust.py --train --model MODEL.npz    # train first (--time-limit S)
+
+Writes ``benchmarks/results/learned_faust.json`` (``--out``) and a Princeton PNG beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from nrp_core.baselines import rigid_icp_map  # noqa: E402
+from nrp_core.evaluate import GeodesicRows, geodesic_diameter, pointwise_geodesic_error, princeton_curve  # noqa: E402
+from nrp_core.learn.data import FAUST_REFERENCE, FAUST_TEST, FAUST_TRAIN, faust_labelled, faust_root  # noqa: E402
+from nrp_core.learn.features import FeatureSpec, shape_features  # noqa: E402
+from nrp_core.learn.incomplete import benchmark_schedule, make_incomplete  # noqa: E402
+from nrp_core.learn.model import LearnedModel, forward_numpy, softmax_topk  # noqa: E402
+from nrp_core.learn.predict import predict_map  # noqa: E402
+from nrp_core.mesh import load_shape  # noqa: E402
+
+
+def data_dir() -> Path:
+    env = os.environ.get("NRP_DATA_DIR")
+    for c in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]:
+        if (c / "faust_r_5k").is_dir():
+            return c
+    raise SystemExit("FAUST_r not found: set NRP_DATA_DIR to the shared data folder")
+
+
+def versions() -> dict:
+    import scipy
+
+    out = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__}
+    try:
+        import torch
+
+        out["torch"] = torch.__version__
+    except ImportError:
+        out["torch"] = None
+    return out
+
+
+def summary(err_area: np.ndarray, sqrt_area: float, diam: float) -> dict:
+    e_d = err_area * sqrt_area / diam
+    radii, frac, auc = princeton_curve(err_area)
+    return {"n_evaluated": int(err_area.size), "mean_error_x100_sqrt_area": float(100 * err_area.mean()),
+            "median_error_x100_sqrt_area": float(100 * np.median(err_area)),
+            "fraction_within_5pct_diameter": float(np.mean(e_d <= 0.05)),
+            "fraction_within_2.5pct_diameter": float(np.mean(e_d <= 0.025)),
+            "princeton_auc": auc, "princeton": {"radii": radii.round(4).tolist(), "fraction": frac.round(5).tolist()}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default=str(Path.home() / ".cache" / "nrp" / "models" / "learned_faust_diffusion.npz"))
+    ap.add_argument("--train", action="store_true", help="train first and save to --model")
+    ap.add_argument("--arch", default="diffusion", choices=["diffusion", "gcnn"])
+    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--time-limit", type=float, default=2400.0, help="training stops after the epoch passing this (s)")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "learned_faust.json"))
+    args = ap.parse_args()
+    t_run = time.perf_counter()
+    D = data_dir()
+    root = faust_root(D)
+    ref = load_shape(root / "off" / f"{FAUST_REFERENCE}.off")
+    out: dict = {"benchmark": "learned_faust", "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
+                 "load_average_start": os.getloadavg()}, "versions": versions(), "data": "faust_r_5k",
+                 "train": f"{FAUST_TRAIN[0]}-{FAUST_TRAIN[-1]}", "test": f"{FAUST_TEST[0]}-{FAUST_TEST[-1]}",
+                 "reference": FAUST_REFERENCE, "labels": "template .vts rows composed to the reference; "
+                 "uncovered vertices are ignored in the loss and in the evaluation"}
+    if args.train:
+        from nrp_core.learn.training import train_model
+
+        model, rec = train_model(faust_labelled(D, FAUST_TRAIN), ref.n_original, FAUST_REFERENCE, arch=args.arch,
+                                 epochs=args.epochs, threads=args.threads, time_limit_s=args.time_limit,
+                                 log=lambda s: print(s, file=sys.stderr, flush=True))
+        Path(args.model).parent.mkdir(parents=True, exist_ok=True)
+        model.save(args.model)
+    model = LearnedModel.load(args.model)
+    out["model"] = {"path": str(args.model), "arch": model.config.get("arch"), "layers": model.layers,
+                    "features": model.config["features"], "training": model.config.get("training")}
+    rows = GeodesicRows(ref)
+    diam = geodesic_diameter(ref, rows)
+    out["reference_geodesic_diameter_over_sqrt_area"] = diam / ref.sqrt_area
+    tests = faust_labelled(D, FAUST_TEST)
+    errs = {"learned": [], "rigid_icp": [], "learned_on_axiomatic_subset": [], "axiomatic": []}
+    per_shape, times_icp, times_axi = [], [], []
+    for j, it in enumerate(tests):
+        s = load_shape(it.mesh, name=it.name)
+        m = predict_map(model, s)
+        e, _ = pointwise_geodesic_error(m.target, it.labels, ref, rows=rows)
+        errs["learned"].append(e)
+        t0 = time.perf_counter()
+        icp = rigid_icp_map(s, ref)
+        times_icp.append(time.perf_counter() - t0)
+        ei, _ = pointwise_geodesic_error(icp, it.labels, ref, rows=rows)
+        errs["rigid_icp"].append(ei)
+        row = {"shape": it.name, "learned_x100": float(100 * e.mean()), "learned_within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05)),
+               "rigid_icp_x100": float(100 * ei.mean()), "mean_confidence": m.mean_confidence,
+               "top5_hit_within_5pct": None}
+        # top-5: is any candidate within 5% of the diameter?
+        ok = it.labels >= 0
+        cand = np.stack([pointwise_geodesic_error(m.topk_index[:, c], it.labels, ref, rows=rows)[0] for c in range(m.topk_index.shape[1])])
+        row["top5_hit_within_5pct"] = float(np.mean(cand.min(axis=0) * ref.sqrt_area / diam <= 0.05))
+        if args.axiomatic_every and j % args.axiomatic_every == 0:
+            from nrp_core.match import match_shapes
+
+            t0 = time.perf_counter()
+            am = match_shapes(s, ref, "full")
+            times_axi.append(time.perf_counter() - t0)
+            ea, _ = pointwise_geodesic_error(am.target, it.labels, ref, rows=rows)
+            errs["axiomatic"].append(ea)
+            errs["learned_on_axiomatic_subset"].append(e)
+            row["axiomatic_x100"] = float(100 * ea.mean())
+        per_shape.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)
+        del ok
+    out["full"] = {k: summary(np.concatenate(v), ref.sqrt_area, diam) for k, v in errs.items() if v}
+    out["full"]["axiomatic_shapes"] = [r["shape"] for r in per_shape if "axiomatic_x100" in r]
+    out["full"]["top5_hit_within_5pct_diameter"] = float(np.mean([r["top5_hit_within_5pct"] for r in per_shape]))
+    out["per_shape"] = per_shape
+    # incomplete scans
+    inc, inc_rows = [], []
+    for it, (frac, kind, seed) in zip(tests, benchmark_schedule(len(tests))):
+        s = load_shape(it.mesh, name=it.name)
+        piece = make_incomplete(s, frac, kind, seed)
+        m = predict_map(model, piece.shape)
+        e, _ = pointwise_geodesic_error(m.target, it.labels[piece.kept], ref, rows=rows)
+        inc.append(e)
+        inc_rows.append({"shape": it.name, "kind": kind, "fraction_requested": frac, "fraction_removed": piece.fraction_removed,
+                         "x100": float(100 * e.mean()), "within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05))})
+        print(json.dumps(inc_rows[-1]), file=sys.stderr, flush=True)
+    out["incomplete"] = {**summary(np.concatenate(inc), ref.sqrt_area, diam), "per_shape": inc_rows,
+                         "fraction_removed_range": [min(r["fraction_removed"] for r in inc_rows), max(r["fraction_removed"] for r in inc_rows)]}
+    # speed on one 5k test shape: network after features, features from scratch, total
+    s = load_shape(tests[0].mesh)
+    spec = FeatureSpec.from_dict(model.config["features"])
+    t_feat, t_net, t_soft = [], [], []
+    for _ in range(args.repeats):
+        fresh = load_shape(tests[0].mesh)
+        t0 = time.perf_counter()
+        feats = shape_features(fresh, spec, cache=False)
+        t_feat.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        logits = forward_numpy(model, feats)
+        t_net.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        softmax_topk(logits, 5)
+        t_soft.append(time.perf_counter() - t0)
+    med = statistics.median
+    out["speed"] = {"shape": tests[0].name, "n_vertices": s.n_vertices, "repeats": args.repeats,
+                    "predict_after_features_s": med(t_net) + med(t_soft), "network_s": med(t_net), "softmax_topk_s": med(t_soft),
+                    "features_s": med(t_feat), "total_with_features_s": med(t_feat) + med(t_net) + med(t_soft),
+                    "baseline_rigid_icp_s": med(times_icp), "baseline_axiomatic_s": med(times_axi) if times_axi else None,
+                    "ratio_axiomatic_over_learned_total": (med(times_axi) / (med(t_feat) + med(t_net) + med(t_soft))) if times_axi else None,
+                    "numpy_threads": "default (BLAS, all cores)"}
+    out["targets"] = {"full_within_5pct_diameter": [0.97, out["full"]["learned"]["fraction_within_5pct_diameter"] >= 0.97],
+                      "full_mean_x100": [2.5, out["full"]["learned"]["mean_error_x100_sqrt_area"] <= 2.5],
+                      "incomplete_within_5pct_diameter": [0.90, out["incomplete"]["fraction_within_5pct_diameter"] >= 0.90],
+                      "predict_after_features_s": [0.5, out["speed"]["predict_after_features_s"] <= 0.5]}
+    tr = (model.config.get("training") or {})
+    if tr:
+        out["targets"]["train_time_s"] = [2700, tr.get("train_time_s", 1e9) + tr.get("features_time_s", 0) <= 2700]
+    out["machine"]["load_average_end"] = os.getloadavg()
+    out["benchmark_time_s"] = time.perf_counter() - t_run
+    from nrp_core.fileio import atomic_write_text
+
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(out, indent=1))
+    try:
+        from nrp_core.evaluate.plot import plot_princeton
+
+        curves = {f"learned ({model.config.get('arch')})": out["full"]["learned"], "rigid ICP": out["full"]["rigid_icp"]}
+        if "axiomatic" in out["full"]:
+            curves["axiomatic (subset)"] = out["full"]["axiomatic"]
+        curves["learned, incomplete scans"] = out["incomplete"]
+        plot_princeton(curves, str(Path(args.out).with_suffix(".png")), "FAUST_r 5k onto tr_reg_000")
+    except Exception as exc:  # plotting is optional
+        print(f"no plot: {exc}", file=sys.stderr)
+    print(json.dumps({k: out[k] for k in ("targets", "speed")}, indent=1))
+    print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "princeton"} for k, v in out["full"].items() if isinstance(v, dict)}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
