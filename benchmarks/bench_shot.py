@@ -1,24 +1,36 @@
-"""Benchmark: SHOT descriptors (radius 0.05 sqrt(area), 352-d) at ~7k / 29k / 115k vertices.
+"""Benchmark: SHOT descriptors (radius 0.05 sqrt(area), 352-d) at 7k / 29k / 100k / 115k vertices.
 
 Run: ``/work/venv/bin/python benchmarks/bench_shot.py [--quick] [--repeats N]``
-Writes ``benchmarks/results/shot.json``.
+Writes ``benchmarks/results/shot.json``. Takes ~2 min on a quiet 2-core machine
+(~3x longer when the box is loaded); ``--quick`` (7k only, 1 repeat) ~10 s.
 
-Meshes: ``../shared/data/pyfm_cat_lion/cat-00.off`` (7207 vertices, read by path, never
-copied) and its midpoint subdivisions (28822, 115282), as in the field notes. When the
-data is absent, bumpy icospheres of similar sizes are used instead (recorded).
+Meshes (the issue's sizes 7k / 30k / 100k, plus the 115k subdivision kept from before):
 
-Per size, in the same run:
+- ``cat 7k`` / ``cat 29k`` / ``cat 115k``: ``../shared/data/pyfm_cat_lion/cat-00.off``
+  (7207 vertices, read by path, never copied) and its midpoint subdivisions (28822,
+  115282). Its sampling is very uneven (dense head and paws), so a ball of 0.05
+  sqrt(area) holds ~4100 neighbours on average at 115k: the hardest case;
+- ``torus 100k``: a bumpy torus generated here with exactly 100,000 vertices (400 x
+  250 grid), fairly even sampling: ~840 neighbours per ball.
 
-- ``numba``: :func:`nrp_core.descriptors.shot.shot` with ``backend='numba'`` on all
-  vertices (median of ``repeats``; the one-off JIT compile / cache load is timed apart);
+When the data is absent, bumpy icospheres of similar sizes replace the cat (recorded).
+
+Per size, in the same run (wall-clock medians of ``repeats``):
+
+- ``numba_default``: ``shot(v, f)`` exactly as a user calls it (``backend='auto'`` ->
+  numba, ``threads=None`` -> all cores, i.e. ``NUMBA_NUM_THREADS``), all vertices;
+- ``numba_serial``: the same with ``threads=1``;
 - ``numpy``: ``backend='numpy'`` (all vertices at 7k; an evenly spaced subset of
   ``numpy_subset`` vertices above, timed per vertex);
 - baseline ``reference``: the straightforward per-vertex, per-neighbour Python
-  implementation (``_shot_reference.reference_shot``) on a small subset, per vertex.
+  implementation (``_shot_reference.reference_shot``) on a small subset, per vertex
+  (1 run: it is only the yardstick for the ratios).
 
 Ratios = reference us/vertex / implementation us/vertex. Also: mean neighbours per
-vertex, agreement numba vs numpy (rows within 1e-9), the numpy path's peak traced
-memory on the subset, the machine's load average (the box is shared, timings are noisy).
+vertex, CPU time (all threads), agreement numba vs numpy (rows within 1e-9) and
+threaded vs serial (max abs difference), the machine's load average per size (the box
+is shared, timings are noisy), and whether the 100 us/vertex target holds for the
+default call. The one-off numba compile / cache load is timed apart.
 """
 
 from __future__ import annotations
@@ -47,9 +59,25 @@ from nrp_core.descriptors.shot import shot  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "shot.json"
 RADIUS = 0.05
+TARGET_US = 100.0
 
 
-def meshes(levels):
+def bumpy_torus(nu: int = 400, nv: int = 250) -> tuple[np.ndarray, np.ndarray]:
+    """Closed bumpy torus with ``nu * nv`` vertices: ``(V (n, 3) float64, F (2n, 3) int64)``."""
+    u, w = np.meshgrid(np.arange(nu) * (2 * np.pi / nu), np.arange(nv) * (2 * np.pi / nv), indexing="ij")
+    rad = 0.35 * (1 + 0.12 * np.sin(5 * u) * np.cos(3 * w))
+    v = np.stack([(1 + rad * np.cos(w)) * np.cos(u), (1 + rad * np.cos(w)) * np.sin(u), rad * np.sin(w)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = i * nv + j
+    b = ((i + 1) % nu) * nv + j
+    c = ((i + 1) % nu) * nv + (j + 1) % nv
+    d = i * nv + (j + 1) % nv
+    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return v, f.astype(np.int64)
+
+
+def meshes(quick: bool):
+    """Yield ``(label, source, V, F)`` in increasing size."""
     import trimesh
 
     from conftest import shared_data_dir
@@ -58,23 +86,28 @@ def meshes(levels):
     path = d / "pyfm_cat_lion" / "cat-00.off" if d else None
     if path is not None and path.is_file():
         m = trimesh.load(str(path), process=False, maintain_order=True)
-        v, f = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
+        cat = [(np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64))]
+        for _ in range(0 if quick else 2):
+            cat.append(tuple(trimesh.remesh.subdivide(*cat[-1])))
         source = "cat-00.off (+ midpoint subdivision)"
-        for lev in range(max(levels) + 1):
-            if lev in levels:
-                yield source, v, f
-            v, f = trimesh.remesh.subdivide(v, f)
     else:
         from conftest import icosphere
 
-        for lev in levels:
+        cat = []
+        for lev in range(1 if quick else 3):
             v, f = icosphere(5 + lev)  # 10k / 41k / 164k
-            u = v * (1 + 0.1 * np.sin(4 * v[:, [0]]) * np.cos(3 * v[:, [1]]))
-            yield "bumpy icosphere (shared data absent)", u, f
+            cat.append((v * (1 + 0.1 * np.sin(4 * v[:, [0]]) * np.cos(3 * v[:, [1]])), f))
+        source = "bumpy icosphere (shared data absent)"
+    yield "cat 7k", source, *cat[0]
+    if quick:
+        return
+    yield "cat 29k", source, *cat[1]
+    yield "torus 100k", "bumpy torus generated by this script (400 x 250 grid)", *bumpy_torus()
+    yield "cat 115k", source, *cat[2]
 
 
 def timed(fn, repeats):
-    """Median wall seconds, all wall runs, the last result, median CPU seconds (all threads)."""
+    """``(median wall s, all wall runs, last result, median CPU s over all threads)``."""
     ts, cpu = [], []
     out = None
     for _ in range(repeats):
@@ -82,8 +115,7 @@ def timed(fn, repeats):
         out = fn()
         ts.append(time.perf_counter() - t)
         cpu.append(time.process_time() - c)
-    timed.cpu = statistics.median(cpu)
-    return statistics.median(ts), ts, out
+    return statistics.median(ts), ts, out, statistics.median(cpu)
 
 
 def main() -> int:
@@ -92,44 +124,55 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy-subset", type=int, default=4000)
     args = ap.parse_args()
-    levels = [0] if args.quick else [0, 1, 2]
     repeats = 1 if args.quick else args.repeats
-    ref_counts = {0: 24, 1: 8, 2: 3}
+    t_start = time.perf_counter()
 
     result = {
         "benchmark": "shot",
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
                     "loadavg_start": os.getloadavg()},
         "versions": {p: version(p) for p in ("numpy", "scipy", "numba") if _has(p)},
-        "params": {"radius_rel_sqrt_area": RADIUS, "n_bins": 10, "double_volumes": True, "repeats": repeats},
+        "params": {"radius_rel_sqrt_area": RADIUS, "n_bins": 10, "double_volumes": True, "repeats": repeats,
+                   "target_us_per_vertex": TARGET_US},
         "numba_available": _shot_numba.available(),
+        "default_call": "shot(v, f): backend='auto' (numba when installed), threads=None (all cores)",
         "sizes": [],
     }
     if _shot_numba.available():
+        import numba
+
+        result["numba_threads_default"] = numba.get_num_threads()
+        result["NUMBA_NUM_THREADS_env"] = os.environ.get("NUMBA_NUM_THREADS")
         t = time.perf_counter()
         from conftest import icosphere
 
         v0, f0 = icosphere(2)
         shot(v0, f0, backend="numba")
         result["numba_compile_or_cache_load_s"] = time.perf_counter() - t
+        result["numba_threading_layer"] = numba.threading_layer()
 
-    for lev, (source, v, f) in zip(levels, meshes(levels)):
+    for label, source, v, f in meshes(args.quick):
         n = len(v)
-        row = {"vertices": n, "mesh": source}
-        print(f"--- {n} vertices", flush=True)
+        row = {"label": label, "vertices": n, "mesh": source, "loadavg_before": os.getloadavg()}
+        print(f"--- {label}: {n} vertices (load {os.getloadavg()[0]:.2f})", flush=True)
         if _shot_numba.available():
-            med, ts, (d_nb, info) = timed(lambda: shot(v, f, radius=RADIUS, backend="numba", return_info=True), repeats)
-            row["numba"] = {"median_s": med, "runs_s": ts, "us_per_vertex": 1e6 * med / n,
-                            "cpu_us_per_vertex_all_threads": 1e6 * timed.cpu / n}
-            row["mean_neighbors"] = info.mean_neighbors
-            row["zero_rows"] = int(info.zero_rows.size)
-            print(f"numba  {1e6 * med / n:8.1f} us/vertex  (cpu {1e6 * timed.cpu / n:.1f}; {info.mean_neighbors:.0f} neighbours)", flush=True)
+            for key, kw in (("numba_default", {}), ("numba_serial", {"threads": 1})):
+                med, ts, (d, info), cpu = timed(lambda kw=kw: shot(v, f, radius=RADIUS, return_info=True, **kw), repeats)
+                row[key] = {"median_s": med, "runs_s": ts, "us_per_vertex": 1e6 * med / n,
+                            "cpu_us_per_vertex_all_threads": 1e6 * cpu / n}
+                row["mean_neighbors"] = info.mean_neighbors
+                row["zero_rows"] = int(info.zero_rows.size)
+                if key == "numba_default":
+                    d_nb = d
+                else:
+                    row["threaded_vs_serial_max_abs_diff"] = float(np.abs(d - d_nb).max())
+                print(f"{key:14s} {1e6 * med / n:8.1f} us/vertex  (cpu {1e6 * cpu / n:.1f}; {info.mean_neighbors:.0f} neighbours)", flush=True)
         sub = np.arange(n) if n <= args.numpy_subset * 2 else np.linspace(0, n - 1, args.numpy_subset).astype(np.int64)
-        med, ts, (d_np, info_np) = timed(lambda: shot(v, f, radius=RADIUS, backend="numpy", indices=sub, return_info=True), repeats)
+        med, ts, (d_np, info_np), cpu = timed(lambda: shot(v, f, radius=RADIUS, backend="numpy", indices=sub, return_info=True), repeats)
         row["numpy"] = {"median_s": med, "runs_s": ts, "vertices_timed": len(sub), "us_per_vertex": 1e6 * med / len(sub),
-                        "cpu_us_per_vertex": 1e6 * timed.cpu / len(sub)}
+                        "cpu_us_per_vertex": 1e6 * cpu / len(sub)}
         row.setdefault("mean_neighbors", info_np.mean_neighbors)
-        print(f"numpy  {1e6 * med / len(sub):8.1f} us/vertex  (cpu {1e6 * timed.cpu / len(sub):.1f}; on {len(sub)} vertices)", flush=True)
+        print(f"{'numpy':14s} {1e6 * med / len(sub):8.1f} us/vertex  (cpu {1e6 * cpu / len(sub):.1f}; on {len(sub)} vertices)", flush=True)
         tracemalloc.start()
         shot(v, f, radius=RADIUS, backend="numpy", indices=sub[: min(len(sub), 2000)])
         row["numpy"]["peak_traced_MB_2000_vertices"] = tracemalloc.get_traced_memory()[1] / 2**20
@@ -138,25 +181,30 @@ def main() -> int:
             diff = np.abs(d_nb[sub] - d_np).max(axis=1)
             row["numba_vs_numpy_rows_within_1e-9"] = float((diff < 1e-9).mean())
 
-        k = ref_counts[lev]
+        k = {"cat 7k": 24, "cat 29k": 8}.get(label, 3)  # reference vertices (it is slow)
         ridx = np.linspace(0, n - 1, k).astype(np.int64)
         area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
         nrm = area_weighted_normals(v, f)
-        med, ts, d_ref = timed(lambda: reference_shot(v, nrm, RADIUS * np.sqrt(area), indices=ridx), 1)
+        med, ts, d_ref, cpu = timed(lambda: reference_shot(v, nrm, RADIUS * np.sqrt(area), indices=ridx), 1)
         ref_us = 1e6 * med / k
         row["baseline_reference"] = {"what": "per-vertex, per-neighbour Python loop (_shot_reference)", "vertices_timed": k,
-                                     "us_per_vertex": ref_us, "cpu_us_per_vertex": 1e6 * timed.cpu / k,
+                                     "us_per_vertex": ref_us, "cpu_us_per_vertex": 1e6 * cpu / k,
                                      "max_abs_diff_vs_numpy": float(np.abs(d_ref - shot(v, f, radius=RADIUS, backend="numpy", indices=ridx)).max())}
-        print(f"ref    {ref_us:8.1f} us/vertex  (on {k} vertices)", flush=True)
+        if _shot_numba.available():
+            row["baseline_reference"]["max_abs_diff_vs_numba"] = float(np.abs(d_ref - d_nb[ridx]).max())
+        print(f"{'reference':14s} {ref_us:8.1f} us/vertex  (on {k} vertices)", flush=True)
         row["ratio_reference_over_numpy"] = ref_us / row["numpy"]["us_per_vertex"]
-        if "numba" in row:
-            row["ratio_reference_over_numba"] = ref_us / row["numba"]["us_per_vertex"]
-            row["meets_100us_target"] = row["numba"]["us_per_vertex"] <= 100.0
+        if "numba_default" in row:
+            row["ratio_reference_over_numba_default"] = ref_us / row["numba_default"]["us_per_vertex"]
+            row["ratio_reference_over_numba_serial"] = ref_us / row["numba_serial"]["us_per_vertex"]
+            row["meets_100us_target_default"] = row["numba_default"]["us_per_vertex"] <= TARGET_US
+        row["loadavg_after"] = os.getloadavg()
         result["sizes"].append(row)
     result["machine"]["loadavg_end"] = os.getloadavg()
+    result["runtime_s"] = time.perf_counter() - t_start
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=2))
-    print(f"wrote {OUT}")
+    print(f"wrote {OUT} ({result['runtime_s']:.0f} s)")
     return 0
 
 
