@@ -308,3 +308,42 @@ def test_block_solver_profile_phases():
         ev, X, info = solvers.block_shift_invert(S, m, 20, solvers.default_sigma(m), profile=prof)
     assert {"factorise", "solves", "orthogonalise", "ritz_vectors"} <= set(prof)
     assert all(v >= 0 for v in prof.values()) and info.solves > 0
+
+
+def test_null_space_deflation_two_components(sphere2k):
+    V, F = sphere2k
+    shape = make_shape(np.vstack([V, 2.0 * V + [4.0, 0, 0]]), np.vstack([F, F + len(V)]))
+    S, M = laplacian(shape, "cotan")
+    m = np.asarray(M.diagonal())
+    d = np.sqrt(m)
+    N = solvers.null_vectors(S, d, 20)
+    assert N.shape == (len(m), 2)
+    assert np.abs(N.T @ N - np.eye(2)).max() < 1e-12
+    assert np.abs(S @ (N / d[:, None])).max() < 1e-10 * abs(S.diagonal()).max()
+    with eigen_mod._blas_threads(1):
+        ev, X, info = solvers.block_shift_invert(S, m, 20, solvers.default_sigma(m))
+        ref = np.sort(sla.eigsh(S, 20, M=M, sigma=-0.01)[0])
+    assert np.all(ev[:2] == 0.0) and ev[2] > 0.2
+    np.testing.assert_allclose(ev[2:], ref[2:], rtol=1e-9)
+    assert np.abs(X.T @ (m[:, None] * X) - np.eye(20)).max() < 1e-10
+    # the first two are constant on each sphere (the normalised indicator functions)
+    for part in (slice(0, len(V)), slice(len(V), None)):
+        assert np.ptp(X[part, :2], axis=0).max() < 1e-12 * np.abs(X[:, :2]).max()
+    # not a Laplacian (constants not in its null space): nothing is deflated
+    assert solvers.null_vectors(S + sp.diags(m), d, 20).shape == (len(m), 0)
+    assert solvers.null_vectors(S, d, 2).shape == (len(m), 0)  # as many components as pairs
+
+
+def test_skipped_reorthogonalisation_guard():
+    """Skipping full passes on 2 of 3 blocks loses orthogonality (measured: ~100x per block);
+    the drift guard must notice and return the same answer as full re-orthogonalisation."""
+    S, m = _torus_problem()
+    k, sigma = 40, solvers.default_sigma(m)
+    with eigen_mod._blas_threads(1):
+        ev1, X1, info1 = solvers.block_shift_invert(S, m, k, sigma, reorth_every=1)
+        for every in (2, 3):
+            ev, X, info = solvers.block_shift_invert(S, m, k, sigma, reorth_every=every)
+            np.testing.assert_allclose(ev[1:], ev1[1:], rtol=1e-9)
+            assert info.orthogonality < solvers.ORTH_CHECK and info.solves <= 1.2 * info1.solves
+            assert np.abs(X.T @ (m[:, None] * X) - np.eye(k)).max() < 1e-10
+    assert info1.orthogonality < 1e-13

@@ -14,8 +14,7 @@ evecs (n, k) M-orthonormal)``:
   at 100k vertices 9.6 M factor entries instead of COLAMD's 22 M, the ordering
   ``eigsh`` uses); (b) solves and Gram-Schmidt on blocks of vectors (level-3 BLAS, one
   full pass per block after a local one, Cholesky QR) instead of ARPACK's one vector
-  at a time; (c) cheap convergence checks (a banded ``m x m`` eigensolve, scheduled
-  from the residual's decay) and no Rayleigh-Ritz with ``S`` at the end; (d) one BLAS
+  at a time; (c) convergence checks scheduled from the residual's decay and no Rayleigh-Ritz with ``S`` at the end; (d) one BLAS
   thread (see ``eigen.SOLVER_BLAS_THREADS``).
   Measured and dropped: ARPACK with the better LU alone (little gain: its
   one-vector-at-a-time orthogonalisation and solves dominate), block sizes 12-32 (more
@@ -50,6 +49,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 
+#: Largest accepted ``max |Y^T Y - I|`` of the Ritz vectors (scaled basis); good runs give ~1e-14.
+ORTH_CHECK = 1e-10
+#: Largest accepted drift (see ``_block_gram_schmidt``) before full passes on every block.
+DRIFT_MAX = 1e-9
 #: Memory cap for the Krylov basis (n x max_dim float64); beyond it the solver restarts.
 MAX_BASIS_BYTES = 1_500_000_000
 
@@ -68,6 +71,7 @@ class SolverInfo:
     solves: int = 0
     max_residual: float = 0.0
     factorisation: str = ""
+    orthogonality: float = 0.0  # max |Y^T Y - I| of the returned (scaled) Ritz vectors
 
 
 #: Factorisation backends, in the order ``"auto"`` tries them.
@@ -245,8 +249,10 @@ def _tall_qr(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return Qn, R
 
 
-def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, lo: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split ``W = Q C + Qn R`` with ``Qn`` orthonormal and orthogonal to ``Q``.
+def _block_gram_schmidt(
+    Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, lo: int = 0, full: bool = True, null: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Split ``W = Q C + Qn R`` with ``Qn`` orthonormal and orthogonal to ``Q``; returns ``(C, R, Qn, drift)``.
 
     ``Q[:, lo:]`` holds the columns along which ``W`` has large components in exact
     arithmetic (the last two Lanczos blocks; after a restart, all kept Ritz vectors):
@@ -257,6 +263,16 @@ def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, 
     once more, since normalising a tiny remainder amplifies rounding. Directions with
     no remainder at all are replaced by random orthogonal ones. Each full pass reads
     ``Q`` twice, the dominant memory traffic of the solver.
+
+    ``full=False`` (with ``lo > 0``): two local passes only, no full pass, unless the
+    local passes cancelled more than 99.9% of a column's norm. The caller alternates
+    (see :func:`block_shift_invert`): the rounding-level loss of orthogonality such a
+    block keeps (~1e-13 once the null space is deflated) is removed from the next
+    block by its full pass. ``drift``: the largest component of the locally
+    orthogonalised ``W`` along ``Q[:, :lo]`` relative to its smallest column norm, as
+    the first full pass found it (0 without one): ~1e-14 when every block gets a full
+    pass, 1e-12 to 5e-11 when every other one does (k = 100), growing by ~100x per
+    block when two in a row skip it (measured; that is why the caller never does).
     """
     C = np.zeros((Q.shape[1], W.shape[1]))
     norms0 = np.linalg.norm(W, axis=0)
@@ -267,8 +283,21 @@ def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, 
         W -= Ql @ c
         C[lo:] += c
     norms = np.linalg.norm(W, axis=0)
+    if not full and lo > 0:
+        c = Ql.T @ W
+        W -= Ql @ c
+        C[lo:] += c
+        new = np.linalg.norm(W, axis=0)
+        if np.all(new > 1e-3 * np.maximum(norms0, 1e-300)):
+            Qn, R = _tall_qr(W)
+            if np.all(np.abs(np.diag(R)) > 1e-10 * max(scale, 1e-300)):
+                return C, R, Qn, 0.0
+        norms = new  # severe cancellation: full passes as below
+    drift = 0.0
     for it in range(3):
         c = Q.T @ W
+        if it == 0 and lo > 0:
+            drift = float(np.abs(c[:lo]).max() / max(float(norms.min()), 1e-300))
         W -= Q @ c
         C += c
         new = np.linalg.norm(W, axis=0)
@@ -285,8 +314,9 @@ def _block_gram_schmidt(Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, 
     small = ~(np.abs(np.diag(R)) > 1e-30 * max(scale, 1e-300))
     if small.any():  # an invariant subspace was found: continue with fresh directions
         fresh = rng.standard_normal((Q.shape[0], int(small.sum())))
-        Qn[:, small] = _orthonormalise_against(np.concatenate([Q, Qn[:, ~small]], axis=1), fresh, rng)
-    return C, R, Qn
+        against = [Q, Qn[:, ~small]] if null is None else [null, Q, Qn[:, ~small]]  # fresh ones avoid the deflated null space
+        Qn[:, small] = _orthonormalise_against(np.concatenate(against, axis=1), fresh, rng)
+    return C, R, Qn, drift
 
 
 def block_shift_invert(
@@ -302,6 +332,7 @@ def block_shift_invert(
     seed: int = 0,
     backend: str = "auto",
     profile: dict | None = None,
+    reorth_every: int = 2,
 ) -> tuple[np.ndarray, np.ndarray, SolverInfo]:
     """The ``k`` smallest eigenpairs by a block Krylov-Schur method on the inverse.
 
@@ -328,6 +359,13 @@ def block_shift_invert(
         deterministic). backend : the factorisation (:func:`factorise`; ``"auto"``).
     profile : a dict to receive wall seconds per phase (``factorise``, ``solves``,
         ``orthogonalise``, ``ritz_checks``, ``ritz_vectors``, ``other``), or None.
+    reorth_every : a full re-orthogonalisation pass on every this many blocks (default
+        2; 1 = every block); the others get two local passes. Skipping half of them
+        halves the solver's main memory traffic. It is safe because the known null
+        space (piecewise constants, whose huge ``theta = -1 / sigma`` would amplify
+        rounding by ~1e3 per block) is deflated exactly: it is removed from every
+        block and returned as the zero eigenpairs, so the loss such a block leaves is
+        rounding-level and the next full pass removes it.
 
     Raises :class:`FactorisationError` when ``S - sigma M`` cannot be factorised and
     ``RuntimeError`` when it does not converge in ``max_cycles``.
@@ -336,6 +374,9 @@ def block_shift_invert(
     d = np.sqrt(mass)
     clock = _PhaseClock(profile)
     solve, used = factorise(S, mass, sigma, backend)
+    N = null_vectors(S, d, k)  # (n, nz) scaled-basis null space, deflated
+    nz = N.shape[1]
+    k = k - nz  # the Krylov method finds the k - nz non-null pairs
     clock.tick("factorise")
     p = int(block or 8)
     if max_dim is None:  # big enough to converge in one cycle, within MAX_BASIS_BYTES
@@ -351,92 +392,131 @@ def block_shift_invert(
     def apply_inv(Z: np.ndarray) -> np.ndarray:  # (A - sigma I)^{-1} Z in the scaled basis
         nonlocal n_solves
         n_solves += Z.shape[1]
-        return d[:, None] * solve(d[:, None] * Z)
+        W = d[:, None] * solve(d[:, None] * Z)
+        if nz:
+            W -= N @ (N.T @ W)
+        return W
 
-    Q = np.empty((n, dim + p), order="F")  # column slices Q[:, :j] stay contiguous for BLAS
-    H = np.zeros((dim + p, dim))
-    Q[:, :p] = _orthonormalise_against(Q[:, :0], rng.standard_normal((n, p)), rng)
-    filled = p  # columns of Q in use; the last p form the block to expand next
-    local_from = 0  # after a restart the first expansion couples to all kept vectors
-    res = np.inf
-    history: list[float] = []
-
-    def ritz(m: int, want: int, band: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def ritz(m: int, want: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The ``want`` Ritz pairs of the first ``m`` columns with largest theta (first), residual blocks.
 
-        ``band``: treat ``H`` as banded with this many super-diagonals (the block
-        Lanczos structure before any restart: entries beyond are rounding-level
-        reorthogonalisation coefficients), an ``O(m^2 band)`` eigensolve instead of ``O(m^3)``.
+        A full divide-and-conquer eigensolve (measured at m = 336, one thread: 16 ms,
+        against 31 ms for MRRR on the wanted subset and 38 ms for a banded solver).
         """
         Hs = H[:m, :m]
-        Hsym = 0.5 * (Hs + Hs.T)
-        if band is None:
-            theta, Z = la.eigh(Hsym, subset_by_index=[m - want, m - 1], driver="evr")
-        else:
-            ab = np.zeros((band + 1, m))
-            for off in range(band + 1):
-                ab[band - off, off:] = np.diagonal(Hsym, off)
-            theta, Z = la.eig_banded(ab, lower=False, select="i", select_range=(m - want, m - 1))
-        theta, Z = theta[::-1].copy(), np.ascontiguousarray(Z[:, ::-1])  # largest theta = smallest lam
+        theta, Z = la.eigh(0.5 * (Hs + Hs.T), driver="evd")
+        top = np.arange(m - 1, m - 1 - want, -1)  # largest theta (smallest lam) first
+        theta, Z = theta[top], np.ascontiguousarray(Z[:, top])
         B = H[m : m + p, m - p : m] @ Z[m - p : m, :]
         rel = np.linalg.norm(B[:, :k], axis=0) / np.maximum(np.abs(theta[:k]), 1e-300)
         return theta, Z, B, rel
 
-    converged = False
-    keep = p * min(math.ceil((k + p) / p), dim // p - 2)  # restart size: whole blocks, so blocks stay aligned
-    for cycle in range(1, max_cycles + 1):
-        next_check, last_check = k + 4 * p, None  # basis size of the next early-exit check; (m, residual)
-        while filled <= dim:
-            a = filled - p
-            clock.tick("other")
-            W = apply_inv(Q[:, a:filled])
-            clock.tick("solves")
-            C, R, Qn = _block_gram_schmidt(Q[:, :filled], W, rng, lo=max(0, min(a - p, local_from)))
-            clock.tick("orthogonalise")
-            H[:filled, a:filled] = C
-            H[filled : filled + p, a:filled] = R
-            Q[:, filled : filled + p] = Qn
-            filled += p
-            local_from = n  # from now on only the previous block couples
-            m = filled - p  # columns whose image under T is known
-            if m >= next_check and m < dim:  # early exit
+    reorth_every = max(1, int(reorth_every))
+    # With skipped full passes, a final orthogonality check guards the result; should it
+    # fail (never seen in the tests and benchmarks), the solve reruns with every pass.
+    for reorth in dict.fromkeys((reorth_every, 1)):
+        Q = np.empty((n, dim + p), order="F")  # column slices Q[:, :j] stay contiguous for BLAS
+        H = np.zeros((dim + p, dim))
+        Q[:, :p] = _orthonormalise_against(N, rng.standard_normal((n, p)), rng)
+        filled = p  # columns of Q in use; the last p form the block to expand next
+        local_from = 0  # after a restart the first expansion couples to all kept vectors
+        res = np.inf
+        history: list[float] = []
+        every = reorth  # a full pass on every this many blocks
+
+        converged = False
+        keep = p * min(math.ceil((k + p) / p), dim // p - 2)  # restart size: whole blocks, so blocks stay aligned
+        for cycle in range(1, max_cycles + 1):
+            next_check, last_check = k + 4 * p, None  # basis size of the next early-exit check; (m, residual)
+            blocks = 0
+            while filled <= dim:
+                a = filled - p
                 clock.tick("other")
-                theta, Z, B, rel = ritz(m, k, 2 * p - 1 if cycle == 1 else None)
-                clock.tick("ritz_checks")
-                r = float(rel.max())
-                if r <= tol:
-                    converged = True
-                    break
-                next_check = m + p * _blocks_to_next_check(last_check, (m, r), p, tol)
-                last_check = (m, r)
-        if not converged:
-            m = dim
-            theta, Z, B, rel = ritz(m, keep)
-        res = float(rel.max())
-        history.append(res)
-        if res <= tol or (len(history) > 4 and res < 1e-8 and res >= 0.5 * min(history[-5:-1])):
-            break  # converged, or stagnated at a level far below what eigenvalues need
-        Y = Q[:, :dim] @ Z[:, :keep]
-        Q[:, :keep] = Y
-        Q[:, keep : keep + p] = Q[:, dim : dim + p]
-        H[:] = 0.0
-        H[np.arange(keep), np.arange(keep)] = theta[:keep]
-        H[keep : keep + p, :keep] = B[:, :keep]
-        filled = keep + p
-        local_from = 0
-    else:
-        raise RuntimeError(f"block shift-invert did not converge in {max_cycles} cycles (residual {res:.2e})")
-    clock.tick("other")
-    if not np.all(theta[:k] > 0):
-        raise RuntimeError("non-positive Ritz values of the inverse: the shifted matrix is not positive definite")
-    # Ritz vectors and values of the inverse are the answer: with Arnoldi residuals
-    # ||r|| <= tol * theta, X^T S X = diag(lam) up to r_i^T (A - sigma) r_j / (theta_i theta_j),
-    # far below 1e-8 lam_max, so no Rayleigh-Ritz with S (an n x k sparse product and
-    # two n x k x k products) is needed.
-    X = (Q[:, :m] @ Z[:, :k]) / d[:, None]
-    lam = sigma + 1.0 / theta[:k]
-    clock.tick("ritz_vectors")
-    return lam, X, SolverInfo("block_shift_invert", sigma, cycle, n_solves, res, used)
+                W = apply_inv(Q[:, a:filled])
+                clock.tick("solves")
+                lo = max(0, min(a - p, local_from))
+                C, R, Qn, drift = _block_gram_schmidt(Q[:, :filled], W, rng, lo=lo, full=blocks % every == 0, null=N)
+                blocks += 1
+                if drift > DRIFT_MAX:
+                    every = 1  # orthogonality is slipping: a full pass on every block from now on
+                clock.tick("orthogonalise")
+                H[:filled, a:filled] = C
+                H[filled : filled + p, a:filled] = R
+                Q[:, filled : filled + p] = Qn
+                filled += p
+                local_from = n  # from now on only the previous block couples
+                m = filled - p  # columns whose image under T is known
+                if m >= next_check and m < dim:  # early exit
+                    clock.tick("other")
+                    theta, Z, B, rel = ritz(m, k)
+                    clock.tick("ritz_checks")
+                    r = float(rel.max())
+                    if r <= tol:
+                        converged = True
+                        break
+                    next_check = m + p * _blocks_to_next_check(last_check, (m, r), p, tol)
+                    last_check = (m, r)
+            if not converged:
+                m = dim
+                theta, Z, B, rel = ritz(m, keep)
+            res = float(rel.max())
+            history.append(res)
+            if res <= tol or (len(history) > 4 and res < 1e-8 and res >= 0.5 * min(history[-5:-1])):
+                break  # converged, or stagnated at a level far below what eigenvalues need
+            Y = Q[:, :dim] @ Z[:, :keep]
+            Q[:, :keep] = Y
+            Q[:, keep : keep + p] = Q[:, dim : dim + p]
+            H[:] = 0.0
+            H[np.arange(keep), np.arange(keep)] = theta[:keep]
+            H[keep : keep + p, :keep] = B[:, :keep]
+            filled = keep + p
+            local_from = 0
+        else:
+            if reorth < reorth_every or reorth_every == 1:
+                raise RuntimeError(f"block shift-invert did not converge in {max_cycles} cycles (residual {res:.2e})")
+            continue
+        clock.tick("other")
+        if not np.all(theta[:k] > 0):
+            raise RuntimeError("non-positive Ritz values of the inverse: the shifted matrix is not positive definite")
+        # Ritz vectors and values of the inverse are the answer: with Arnoldi residuals
+        # ||r|| <= tol * theta, X^T S X = diag(lam) up to r_i^T (A - sigma) r_j / (theta_i theta_j),
+        # far below 1e-8 lam_max, so no Rayleigh-Ritz with S (an n x k sparse product and
+        # two n x k x k products) is needed.
+        Y = Q[:, :m] @ Z[:, :k]
+        orth = float(np.abs(Y.T @ Y - np.eye(k)).max())  # the check that skipped passes lost nothing
+        X = Y / d[:, None]
+        lam = sigma + 1.0 / theta[:k]
+        if nz:
+            X = np.concatenate([N / d[:, None], X], axis=1)
+            lam = np.concatenate([np.zeros(nz), lam])
+        clock.tick("ritz_vectors")
+        if orth > ORTH_CHECK:
+            continue  # (only when reorth_every > 1; see the loop below)
+        return lam, X, SolverInfo("block_shift_invert", sigma, cycle, n_solves, res, used, orth)
+    raise RuntimeError(f"block shift-invert lost orthogonality ({orth:.1e}) even with full re-orthogonalisation")
+
+
+def null_vectors(S: sp.spmatrix, d: np.ndarray, k: int) -> np.ndarray:
+    """The exact null space of ``A = D^{-1} S D^{-1}``: ``(n, c)`` orthonormal columns.
+
+    One column ``D 1_C / ||D 1_C||`` per connected component ``C`` of ``S``'s graph,
+    when ``S`` annihilates constants (row sums zero to ``1e-10`` of its largest
+    diagonal entry: every Laplacian here). ``(n, 0)`` when that fails or when there are
+    ``k`` or more (or over 64) components, where the solver then just finds them.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    n = S.shape[0]
+    empty = np.zeros((n, 0))
+    ncomp, labels = connected_components(S, directed=False)
+    if ncomp >= k or ncomp > 64:
+        return empty
+    scale = float(np.abs(S.diagonal()).max(initial=0.0))
+    if not scale > 0 or float(np.abs(S @ np.ones(n)).max()) > 1e-10 * scale:
+        return empty
+    N = np.zeros((n, ncomp))
+    N[np.arange(n), labels] = d
+    return N / np.linalg.norm(N, axis=0)
 
 
 def _blocks_to_next_check(last: tuple[int, float] | None, now: tuple[int, float], p: int, tol: float) -> int:
