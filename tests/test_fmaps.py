@@ -133,3 +133,63 @@ def test_partial_mode_on_a_cut_returns_region_and_unmatched(data_dir):
     ratio = part.area / whole.area
     assert abs(frac - ratio) < 0.25  # region about the part's share of the whole
     assert m.target.min() >= -1 and m.target.max() < whole.n_original
+
+
+def _mirror_symmetric(subdiv=3):
+    """A shape symmetric under x -> -x (bumps in y and z only) and each vertex's mirror partner."""
+    from scipy.spatial import cKDTree
+
+    V, F = icosphere(subdiv)
+    V = V * np.array([1.0, 0.8, 0.6]) * (1 + 0.25 * V[:, [1]] + 0.1 * V[:, [2]] ** 3)
+    d, partner = cKDTree(V).query(V * np.array([-1.0, 1.0, 1.0]))
+    assert d.max() < 1e-9  # the icosphere is mirror symmetric, so is the bumped copy
+    return V, F, partner
+
+
+def test_symmetry_scores_rank_map_half_flip_and_flip():
+    from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score,
+                                                outward_faces, smooth_image)
+
+    V, F, partner = _mirror_symmetric(3)
+    s = make_shape(V, F, "sym")
+    sp = spectral(s, 40)
+    f = outward_faces(sp.vertices, s.faces)
+    fa = face_normals_areas(sp.vertices, f)[1]
+    n = vertex_normals(sp.vertices, s.faces)
+    ident = np.arange(s.n_vertices)
+    half = np.where(sp.vertices[:, 0] >= 0, ident, partner)  # the x < 0 half mirrored onto the x > 0 half
+    scores = {}
+    for name, T in (("map", ident), ("half", half), ("flip", partner)):
+        img = smooth_image(T, sp.evecs, sp.evecs, sp.mass, sp.mass, sp.vertices, k=30)
+        ch, rev, per_face = local_chirality(T, f, img, n, fa)
+        cov = coverage(T, sp.mass)
+        assert per_face.shape == (s.faces.shape[0],) and np.all(np.abs(per_face) <= 1 + 1e-12)
+        scores[name] = (ch, rev, cov, map_score(ch, rev, cov))
+    assert scores["map"][0] > 0.9 and scores["map"][1] < 0.05 and scores["map"][2] > 0.999
+    # the mirror is a bijection (full coverage) that reverses orientation everywhere
+    assert scores["flip"][0] < -0.9 and scores["flip"][1] > 0.95 and scores["flip"][2] > 0.999
+    # half mirrored: half the area reversed (within the smoothing of the seam), half the target missed
+    assert 0.3 < scores["half"][1] < 0.7 and abs(scores["half"][2] - 0.5) < 0.1
+    assert scores["map"][3] > scores["half"][3] > scores["flip"][3]
+
+
+def test_bijective_zoomout_keeps_exact_map_and_is_consistent():
+    from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout_bijective
+
+    V, F = _bumpy(3)
+    V2, F2, truth = _permuted_moved(V, F, seed=2)
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    s1, s2 = spectral(a, 40), spectral(b, 40)
+    C12 = p2p_to_fm(truth, s1.evecs[:, :10], s2.evecs[:, :10], s1.mass)
+    inv = np.argsort(truth)
+    C21 = p2p_to_fm(inv, s2.evecs[:, :10], s1.evecs[:, :10], s2.mass)
+    # on all vertices the exact map is a fixed point: both directions invert each other
+    D12, D21 = zoomout_bijective(C12, C21, s1.evecs, s2.evecs, k_final=40, step=3)
+    assert D12.shape == D21.shape == (40, 40)
+    assert np.linalg.norm(D12 @ D21 - np.eye(40)) / np.sqrt(40) < 0.02
+    assert np.mean(fm_to_p2p(0.5 * (D12 + D21.T), s1.evecs, s2.evecs) == truth) > 0.99
+    # on farthest-point samples (sample -> sample maps) the full-resolution map stays the truth
+    smp1 = farthest_point_samples(s1.vertices, 300)
+    smp2 = farthest_point_samples(s2.vertices, 300)
+    E12, E21 = zoomout_bijective(C12, C21, s1.evecs, s2.evecs, k_final=40, step=3, samples1=smp1, samples2=smp2)
+    assert np.mean(fm_to_p2p(0.5 * (E12 + E21.T), s1.evecs, s2.evecs) == truth) > 0.9

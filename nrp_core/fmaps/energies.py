@@ -50,12 +50,15 @@ def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarra
 
 def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarray, *,
              w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
-             w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0) -> np.ndarray:
+             w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0,
+             dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None, w_dcomm: float = 0.0) -> np.ndarray:
     """Exact minimiser ``C (k1, k2)`` of the quadratic energy described in the module docstring.
 
     ``A (k1, q)``, ``B (k2, q)``: descriptor coefficients; ``evals1 (k1,)``, ``evals2 (k2,)``;
     ``orient``: list of ``(O1 (k1,k1), O2 (k2,k2))`` pairs. Columns of A/B are expected to be
-    normalised by the caller. Row-major ``vec(C)``.
+    normalised by the caller. Row-major ``vec(C)``. ``dcomm``: ``(D1 (k1,k1), D2 (k2,k2))``
+    pairs of reduced multiplication operators (:func:`multiplication_operator`) for the
+    descriptor-commutativity term ``||C D2 - D1 C||`` with weight ``w_dcomm``.
     """
     k1, k2 = A.shape[0], B.shape[0]
     n = k1 * k2
@@ -77,7 +80,26 @@ def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarra
         YtY = sum(O1.T @ O1 for O1, _ in orient)
         cross = sum(np.kron(O1, O2) for O1, O2 in orient)  # X^T Y; Y^T X is its transpose
         H += (w_orient / len(orient)) * (np.kron(I1, XtX) + np.kron(YtY, I2) - orient_sign * (cross + cross.T))
+    if dcomm and w_dcomm > 0:
+        H += (w_dcomm / len(dcomm)) * _commutator_gram(dcomm, 1.0, I1, I2)
     if w_ortho_prior > 0:
         H[np.diag_indices(n)] += w_ortho_prior
     c = np.linalg.solve(H + 1e-10 * np.eye(n), g)
     return c.reshape(k1, k2)
+
+
+def _commutator_gram(pairs: list[tuple[np.ndarray, np.ndarray]], sign: float, I1: np.ndarray, I2: np.ndarray) -> np.ndarray:
+    """Gram matrix of ``sum_f ||C O2_f - sign O1_f C||^2`` in row-major ``vec(C)``: ``(k1 k2, k1 k2)``."""
+    XtX = sum(O2 @ O2.T for _, O2 in pairs)
+    YtY = sum(O1.T @ O1 for O1, _ in pairs)
+    cross = sum(np.kron(O1, O2) for O1, O2 in pairs)
+    return np.kron(I1, XtX) + np.kron(YtY, I2) - sign * (cross + cross.T)
+
+
+def multiplication_operator(phi: np.ndarray, mass: np.ndarray, fields: np.ndarray) -> list[np.ndarray]:
+    """Reduced multiplication operators ``D_f = Phi^T M diag(f) Phi``, one ``(k, k)`` per column of ``fields (n, q)``.
+
+    ``phi (n, k)`` M-orthonormal for ``mass (n,)``. Descriptor commutativity ``C D2_f = D1_f C``
+    holds for the functional map of any map that preserves ``f``.
+    """
+    return [phi.T @ ((mass * fields[:, c])[:, None] * phi) for c in range(fields.shape[1])]

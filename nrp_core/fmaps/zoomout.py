@@ -55,3 +55,35 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
         return C
     T_full = fm_to_p2p(C, phi1, phi2) if sub else T
     return C, T_full
+
+
+def zoomout_bijective(C12: np.ndarray, C21: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *,
+                      k_final: int | None = None, step: int = 1, samples1: np.ndarray | None = None,
+                      samples2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Two-way ("bijective") ZoomOut: refine both directions with a consistency term.
+
+    ``C12 (k, k)`` is the pull-back of the map source -> target (``Phi2[T12] ~ Phi1 C12``),
+    ``C21 (k, k)`` that of target -> source (``Phi1[T21] ~ Phi2 C21``); ``phi1 (n1, K)``,
+    ``phi2 (n2, K)`` the bases, optionally restricted to ``samples1``/``samples2`` (int64).
+    Each pointwise step picks ``T12[i] = argmin_j ||Phi1[i] - Phi2[j] C12^T||^2 +
+    ||Phi1[i] - Phi2[j] C21||^2`` (adjoint ZoomOut term + ``T21 o T12 = id``), i.e. the
+    nearest neighbour of ``Phi1[i]`` among the rows of ``Phi2 (C12^T + C21) / 2``, and
+    symmetrically for ``T21``; then both ``C`` grow by ``step`` (least squares on the
+    samples). Returns ``(C12, C21)`` of size ``(k_final, k_final)``.
+    """
+    kmax = min(phi1.shape[1], phi2.shape[1]) if k_final is None else min(k_final, phi1.shape[1], phi2.shape[1])
+    p1 = phi1 if samples1 is None else phi1[samples1]
+    p2 = phi2 if samples2 is None else phi2[samples2]
+    Q1, R1 = np.linalg.qr(p1[:, :kmax])
+    Q2, R2 = np.linalg.qr(p2[:, :kmax])
+    k = C12.shape[0]
+    if C21.shape != (k, k) or C12.shape != (k, k):
+        raise ValueError(f"C12 {C12.shape} and C21 {C21.shape} must be square and of one size")
+    while True:
+        T12 = fm_to_p2p(0.5 * (C12 + C21.T), p1, p2)
+        T21 = fm_to_p2p(0.5 * (C21 + C12.T), p2, p1)
+        if k >= kmax:
+            return C12, C21
+        k = min(k + step, kmax)
+        C12 = np.linalg.solve(R1[:k, :k], Q1[:, :k].T @ p2[T12, :k])
+        C21 = np.linalg.solve(R2[:k, :k], Q2[:, :k].T @ p1[T21, :k])
