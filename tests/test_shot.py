@@ -269,3 +269,83 @@ def test_concurrent_calls_from_threads(blob642, backend):
         outs = list(ex.map(lambda _: shot(v, f, radius=0.12, backend=backend, chunk_size=100), range(6)))
     for o in outs:
         np.testing.assert_allclose(o, ref, atol=1e-12)
+
+
+# ------------------------------------------------------------- numba threads
+NEEDS_NUMBA = pytest.mark.skipif(not _shot_numba.available(), reason="numba not installed")
+
+
+@NEEDS_NUMBA
+def test_threaded_equals_serial(blob2562):
+    # each centre is computed by one thread from the same data: rows may not depend
+    # on the number of threads (nor on how centres are split into launches)
+    v, f = blob2562
+    serial = shot(v, f, backend="numba", threads=1)
+    np.testing.assert_array_equal(shot(v, f, backend="numba", threads=2), serial)
+    np.testing.assert_array_equal(shot(v, f, backend="numba"), serial)
+    np.testing.assert_array_equal(shot(v, f, backend="numba", threads=10_000, chunk_size=333), serial)  # capped
+    np.testing.assert_allclose(np.linalg.norm(serial, axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("threads", [0, -2, 1.5, True, "all"])
+def test_bad_threads_raise_with_a_fix(blob642, threads):
+    v, f = blob642
+    with pytest.raises(NRPInputError, match="threads") as exc:
+        shot(v, f, threads=threads)
+    assert "Fix" in str(exc.value)
+
+
+@NEEDS_NUMBA
+def test_kernel_atan2_matches_libm_including_signed_zeros():
+    from numba import njit
+
+    from nrp_core.descriptors._shot_numba_bins import atan2
+
+    @njit
+    def many(y, x, out):
+        for i in range(y.shape[0]):
+            out[i] = atan2(y[i], x[i])
+
+    rng = np.random.default_rng(5)
+    y = rng.normal(size=200_000) * 10.0 ** rng.uniform(-6, 6, 200_000)
+    x = rng.normal(size=200_000) * 10.0 ** rng.uniform(-6, 6, 200_000)
+    edge_y = [0.0, -0.0, 0.0, -0.0, 1.0, -1.0, 1.0, 1.0, -1.0, 3.0, 2.0]
+    edge_x = [1.0, 1.0, -1.0, -1.0, 0.0, 0.0, -0.0, 1.0, -1.0, 3.0, -2.0]  # axes, diagonals
+    y = np.r_[edge_y, y]
+    x = np.r_[edge_x, x]
+    out = np.empty_like(y)
+    many(y, x, out)
+    ref = np.arctan2(y, x)
+    assert np.abs(out - ref).max() < 1e-15
+    np.testing.assert_array_equal(np.signbit(out[: len(edge_y)]), np.signbit(ref[: len(edge_y)]))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_flat_patch_sign_tie_is_the_same_in_every_path(backend):
+    # on a plane every neighbour has q . z ~ 1e-16: the count and the moment tie, and
+    # the canonical sign (largest component of z positive) must decide, identically in
+    # the reference, numpy and numba. (Rows themselves are not compared: which
+    # elevation half a neighbour at z ~ 1e-16 falls in is rounding, in any SHOT code.)
+    from nrp_core.descriptors._shot_reference import reference_lrf
+
+    rng = np.random.default_rng(1)
+    g = np.stack(np.meshgrid(np.arange(16.0), np.arange(16.0)), -1).reshape(-1, 2)
+    g += rng.uniform(-0.2, 0.2, g.shape)
+    from scipy.spatial import Delaunay
+
+    f = Delaunay(g).simplices.astype(np.int64)
+    rot = Rotation.random(random_state=9).as_matrix()
+    v = np.c_[g, np.zeros(len(g))] @ rot.T
+    centre = np.flatnonzero((np.abs(g - 7.5) < 3).all(axis=1))
+    canon = rot[:, 2] * np.sign(rot[np.argmax(np.abs(rot[:, 2])), 2])  # the plane normal, canonical sign
+    frames, _ = shot_local_frames(v, f, radius=3.5, units="absolute", indices=centre)
+    np.testing.assert_allclose(frames[:, 2], np.broadcast_to(canon, frames[:, 2].shape), atol=1e-9)
+    for c in centre[:5]:
+        dist = np.linalg.norm(v - v[c], axis=1)
+        ref_frame = reference_lrf(v[(dist <= 3.5) & (dist > 3.5e-9)], v[c], 3.5)
+        np.testing.assert_allclose(ref_frame[2], canon, atol=1e-9)
+    # the descriptor's frame: all mass in the cos = +1 (-1) bin when z . normal = +1 (-1)
+    d = shot(v, f, radius=3.5, units="absolute", indices=centre, backend=backend).reshape(len(centre), 32, 11)
+    up = area_weighted_normals(v, f)[centre] @ canon
+    mass = np.where(up > 0, (d[:, :, 10] ** 2).sum(1), (d[:, :, 0] ** 2).sum(1))
+    np.testing.assert_allclose(mass, 1.0, rtol=1e-12)

@@ -115,7 +115,7 @@ def shot_kernel(
         hi = np.empty(n_off * n_off * n_off, np.int64)
         n_rng, cap = _candidate_ranges(px, py, pz, keys, starts, origin, dims, h, span_c, r2, lo, hi)
         ibuf = np.empty((6, cap), np.int64)  # neighbour id, then five bin indices
-        fbuf = np.empty((13, cap))  # qx qy qz d cos, five weights, lx lz, spare
+        fbuf = np.empty((12, cap))  # qx qy qz d cos, five weights, lx lz
         nb = ibuf[0]
         qxs = fbuf[0]
         qys = fbuf[1]
@@ -210,12 +210,18 @@ def shot_kernel(
                 flip_x = _canonical_flip(xx, xy, xz) if abs(mx) <= noise else mx < 0
             if bal_z == 0:
                 flip_z = _canonical_flip(zx, zy, zz) if abs(mz) <= noise else mz < 0
-        hist = np.zeros(length)
+        # scatter into two interleaved copies (consecutive neighbours often hit the
+        # same bin: one copy would chain every add on the previous store; -30% time)
+        hist2 = np.zeros(2 * length)
         for k in range(5):
             ik = ibuf[k + 1]
             wk = fbuf[k + 5]
-            for t in range(m):
-                hist[ik[t]] += wk[t]
+            for t in range(0, m - 1, 2):
+                hist2[ik[t]] += wk[t]
+                hist2[length + ik[t + 1]] += wk[t + 1]
+            if m % 2 == 1:
+                hist2[ik[m - 1]] += wk[m - 1]
+        hist = hist2[:length] + hist2[length:]
         s = 0.0
         for k in range(length):
             s += hist[k] * hist[k]
