@@ -193,3 +193,24 @@ def test_bijective_zoomout_keeps_exact_map_and_is_consistent():
     smp2 = farthest_point_samples(s2.vertices, 300)
     E12, E21 = zoomout_bijective(C12, C21, s1.evecs, s2.evecs, k_final=40, step=3, samples1=smp1, samples2=smp2)
     assert np.mean(fm_to_p2p(0.5 * (E12 + E21.T), s1.evecs, s2.evecs) == truth) > 0.9
+
+
+@pytest.mark.data
+def test_faust_partly_flipped_pair_is_not_flipped(data_dir):
+    """tr_reg_043 -> tr_reg_094 (two people): descriptor ranking picked a map with the upper body
+    mirrored (error ~0.30-0.42, 45% of the points nearer their symmetric partner); the
+    orientation/coverage score must pick the unflipped candidate."""
+    from nrp_core.datasets import bcicp_ground_truth
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    root = data_dir / "faust_r_5k"
+    a, b = "tr_reg_043", "tr_reg_094"
+    s, t = load_shape(root / "off" / f"{a}.off"), load_shape(root / "off" / f"{b}.off")
+    m = match_shapes(s, t, "full")
+    gt = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.vts", s.n_original)
+    gs = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.sym.vts", s.n_original)
+    res = evaluate_map(m.target, gt, t, gt_sym=gs)
+    assert res["flip_fraction"] < 0.1, res["flip_fraction"]
+    assert res["mean_error"] < 0.05, res["mean_error"]

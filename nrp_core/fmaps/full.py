@@ -9,9 +9,11 @@ Pipeline (:func:`match_full`):
    its symmetric flip;
    Candidates: the orientation-preserving and -reversing solves (for each ``w_orient``) and
    ZoomOut seeds ``diag(+-1)`` on the first ``n_sign_seeds`` eigenfunctions (all signs);
-4. each candidate is refined by ZoomOut to ``k_coarse`` on the samples; candidates whose
-   mapped triangles keep their orientation (:func:`chirality_score` > 0.5; left/right flips
-   are orientation-reversing) compete on descriptor preservation ``||C B - A||``;
+4. each candidate is refined by ZoomOut to ``k_coarse`` on the samples and scored by
+   :func:`nrp_core.fmaps.symmetry_scores.map_score` (per-face orientation agreement, the
+   reversed area fraction and the target coverage: left/right flips, also partial ones,
+   reverse orientation where they flip and map two sides onto one); the best score wins
+   (the descriptor residual cannot tell a map from its mirror: WKS is symmetric);
 5. the winner is refined by ZoomOut to ``k_final``; final full-resolution conversion.
 """
 
@@ -23,8 +25,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nrp_core.fmaps.conversions import fm_to_p2p
-from nrp_core.fmaps.energies import orientation_operator, solve_fm
-from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout
+from nrp_core.fmaps.energies import multiplication_operator, orientation_operator, solve_fm
+from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
+                                            smooth_image)
+from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape
 
 
@@ -52,19 +57,23 @@ def spectral(shape: Shape, k: int) -> SpectralShape:
 
 
 def descriptors(sp1: SpectralShape, sp2: SpectralShape, n_energies: int = 100, k_descr: int | None = None):
-    """WKS of both shapes on a shared energy range: ``(D1 (n1, q), D2 (n2, q))``."""
-    try:  # the team's descriptor module, once it exists
-        from nrp_core.descriptors.wks import wks as _team_wks  # noqa: F401
-    except Exception:
-        _team_wks = None
-    from nrp_core.fmaps._wks_standin import wks
+    """WKS (:mod:`nrp_core.descriptors.wks`, pyFM's 7-sigma rule) of both shapes on one shared
+    log-energy range: ``(D1 (n1, n_energies), D2 (n2, n_energies)) float64``.
+
+    The range runs from the smallest non-zero unit-area eigenvalue of either shape to the
+    smaller of the two largest, so both shapes see the same band-pass filters.
+    """
+    from nrp_core.descriptors.wks import wks_from_spectrum
 
     kd = k_descr or min(sp1.evals.shape[0], sp2.evals.shape[0])
     ev = np.concatenate([sp1.evals[:kd], sp2.evals[:kd]])
-    ev = ev[ev > 1e-5 * ev.max()]
-    rng = (float(np.log(ev.min())), float(np.log(min(sp1.evals[kd - 1], sp2.evals[kd - 1]))))
-    D1 = wks(sp1.evals[:kd], sp1.evecs[:, :kd], n_energies, rng)
-    D2 = wks(sp2.evals[:kd], sp2.evecs[:, :kd], n_energies, rng)
+    floor = 1e-5 * float(ev.max())
+    ev = ev[ev > floor]
+    e_min, e_max = float(np.log(ev.min())), float(np.log(min(sp1.evals[kd - 1], sp2.evals[kd - 1])))
+    sigma = 7.0 * (e_max - e_min) / n_energies
+    energies = np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n_energies)
+    D1 = wks_from_spectrum(sp1.evals[:kd], sp1.evecs[:, :kd], energies, sigma, floor=floor)
+    D2 = wks_from_spectrum(sp2.evals[:kd], sp2.evecs[:, :kd], energies, sigma, floor=floor)
     return D1, D2
 
 
@@ -117,13 +126,14 @@ class FullResult:
     C: np.ndarray
     residual: np.ndarray
     meta: dict = field(default_factory=dict)
+    candidates: list = field(default_factory=list)  # (label, C after coarse ZoomOut), for diagnostics
 
 
 def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
-               n_screen: int = 1000, final_step: int = 2) -> FullResult:
+               n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "zoomout") -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -153,13 +163,18 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     for o1, o2 in zip(O1, O2):  # scale-free: each operator pair normalised to unit mean Frobenius norm
         sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
         orient.append((o1 / sc, o2 / sc))
+    dcomm = []
+    if w_dcomm > 0:  # multiplication operators of the same descriptor functions, same normalisation
+        for d1, d2 in zip(multiplication_operator(P1, sp1.mass, f1), multiplication_operator(P2, sp2.mass, f2)):
+            sc = 0.5 * (np.linalg.norm(d1) + np.linalg.norm(d2)) + 1e-300
+            dcomm.append((d1 / sc, d2 / sc))
     timings["descriptors"] = time.perf_counter() - t
     stage(0.45, "functional maps (candidates)")
     t = time.perf_counter()
     signs = [1.0, -1.0] if try_flip else [1.0]
     worients = tuple(w_orient) if isinstance(w_orient, (tuple, list)) else (w_orient,)
     C0s = [(wo, sg, solve_fm(A, B, sp1.evals[:ki], sp2.evals[:ki], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                            w_orient=wo, orient_sign=sg)) for wo in worients for sg in signs]
+                            w_orient=wo, orient_sign=sg, dcomm=dcomm, w_dcomm=w_dcomm)) for wo in worients for sg in signs]
     if use_rigid_candidate:  # an extrinsic candidate: rigid ICP after alignment, as a pull-back
         from nrp_core.baselines import rigid_icp_map
         from nrp_core.fmaps.conversions import p2p_to_fm
@@ -179,29 +194,43 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     s2 = farthest_point_samples(sp2.vertices, n_samples)
     c1, c2 = s1[:n_screen], s2[:n_screen]  # FPS prefixes are FPS samples too
     n2 = vertex_normals(sp2.vertices, target.faces)
+    f1o = outward_faces(sp1.vertices, source.faces)
+    fa1 = face_normals_areas(sp1.vertices, f1o)[1]
     k_mid = min(k_coarse, k_final)
     cands = []
     for wo, sg, C0 in C0s:
         Cm = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=c1, samples2=c2,
                      return_p2p=False)
         Tm, dm = fm_to_p2p(Cm, sp1.evecs[c1], sp2.evecs[c2], return_dist=True)
-        # full source against the target samples: cheap, and dense enough for the smooth test
-        chir = chirality_score(s2[fm_to_p2p(Cm, sp1.evecs, sp2.evecs[s2])], sp1, sp2, source.faces, n2)
+        # full source against the target samples: cheap, and dense enough for the smooth tests
+        Tfull = s2[fm_to_p2p(Cm, sp1.evecs, sp2.evecs[s2])]
+        chir = chirality_score(Tfull, sp1, sp2, source.faces, n2)
+        img = smooth_image(Tfull, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=30)
+        lchir, lrev, _ = local_chirality(Tfull, f1o, img, n2, fa1)
+        cov = coverage(fm_to_p2p(Cm, sp1.evecs, sp2.evecs), sp2.mass)
         k_d = min(ki, Cm.shape[0])
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
         cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
-                      "descr_residual": descr_res})
-    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
-    # among orientation-preserving candidates the one that best preserves the descriptors wins
-    best = min(ok, key=lambda c: c["descr_residual"])
+                      "descr_residual": descr_res, "local_chirality": lchir, "reversed": lrev,
+                      "coverage": cov, "score": map_score(lchir, lrev, cov)})
+    # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can
+    best = max(cands, key=lambda c: c["score"])
     stage(0.75, "ZoomOut refinement")
-    C, _ = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=final_step, samples1=s1, samples2=s2)
+    if refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
+        C12, C21 = zoomout_bijective(best["C"], best["C"].T.copy(), sp1.evecs, sp2.evecs, k_final=k_final,
+                                     step=final_step, samples1=s1, samples2=s2)
+        C = 0.5 * (C12 + C21.T)
+    elif refine == "zoomout":
+        C = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=final_step, samples1=s1,
+                    samples2=s2, return_p2p=False)
+    else:
+        raise NRPInputError(f"unknown refine '{refine}'. Fix: use 'zoomout' or 'bijective'.")
     timings["zoomout"] = time.perf_counter() - t
     T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True)
     timings["total"] = time.perf_counter() - t0
-    meta = {"method": "wks-fmap+orientation+flip-test+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
-            "n_samples": n_samples, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
+    meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
+            "n_samples": n_samples, "refine": refine, "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
             "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands],
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "timings": timings}
-    return FullResult(T, C, dist, meta)
+    return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands])
