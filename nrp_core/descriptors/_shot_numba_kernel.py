@@ -3,8 +3,8 @@
 One fused pass per centre, parallel over centres (``prange``; threads set by the caller):
 
 1. grid neighbour search (cells of the uniform grid within reach of the ball), the
-   neighbours' offsets and distances kept in per-centre scratch arrays, and the LRF's
-   weighted covariance accumulated in the same loop;
+   neighbours' offsets and distances compacted into per-centre scratch arrays without
+   branches, then the LRF's weighted covariance in a vectorised loop;
 2. the 3x3 ``eigh`` (LAPACK; ~1 us per centre, <1% of the time at any size measured);
 3. the histogram entries of every neighbour in the *unflipped* eigenvector frame, in
    a loop LLVM vectorises (:func:`._shot_numba_bins.bin_pass`: own ``atan2``, no libm
@@ -38,6 +38,37 @@ def _eig_vectors(cov):
     """Eigenvectors (columns, ascending eigenvalues) of a symmetric ``(3, 3)`` matrix."""
     _, v = np.linalg.eigh(cov)
     return v
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "nsz"})
+def _lrf_moments(qxs, qys, qzs, ds, m, r_lrf, r):
+    """Weighted covariance sums of the first ``m`` neighbours (``ds`` holds squared
+    distances on entry, distances on return).
+
+    Returns ``(c00, c01, c02, c11, c12, c22, sum of weights, LRF count, support
+    count)`` with weights ``max(r_lrf - d, 0)``. ``reassoc`` lets LLVM vectorise the
+    sums (~1e-16 relative change in rounding, measured 1.6x faster than the scalar
+    loop fused into the search).
+    """
+    c00 = c01 = c02 = c11 = c12 = c22 = sw = 0.0
+    n_lrf = 0
+    n_sup = 0
+    for t in range(m):
+        d = math.sqrt(ds[t])
+        ds[t] = d
+        w = max(r_lrf - d, 0.0)
+        wx = w * qxs[t]
+        wy = w * qys[t]
+        c00 += wx * qxs[t]
+        c01 += wx * qys[t]
+        c02 += wx * qzs[t]
+        c11 += wy * qys[t]
+        c12 += wy * qzs[t]
+        c22 += w * qzs[t] * qzs[t]
+        sw += w
+        n_lrf += d <= r_lrf
+        n_sup += d <= r
+    return c00, c01, c02, c11, c12, c22, sw, n_lrf, n_sup
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -121,40 +152,22 @@ def shot_kernel(
         qys = fbuf[1]
         qzs = fbuf[2]
         ds = fbuf[3]
-        # 1. neighbours + LRF covariance in one loop
+        # 1. neighbours, compacted without branches (ds holds d^2 until _lrf_moments)
         m = 0
-        c00 = c01 = c02 = c11 = c12 = c22 = sw = 0.0
-        n_lrf = 0
-        n_sup = 0
+        min_d2 = min_d * min_d
         for t in range(n_rng):
             for j in range(lo[t], hi[t]):
                 qx = pts[j, 0] - px
                 qy = pts[j, 1] - py
                 qz = pts[j, 2] - pz
                 d2 = qx * qx + qy * qy + qz * qz
-                if d2 <= r2:
-                    d = math.sqrt(d2)
-                    if d > min_d:
-                        nb[m] = j
-                        qxs[m] = qx
-                        qys[m] = qy
-                        qzs[m] = qz
-                        ds[m] = d
-                        m += 1
-                        if d <= r_lrf:
-                            w = r_lrf - d
-                            wx = w * qx
-                            wy = w * qy
-                            c00 += wx * qx
-                            c01 += wx * qy
-                            c02 += wx * qz
-                            c11 += wy * qy
-                            c12 += wy * qz
-                            c22 += w * qz * qz
-                            sw += w
-                            n_lrf += 1
-                        if d <= r:
-                            n_sup += 1
+                nb[m] = j
+                qxs[m] = qx
+                qys[m] = qy
+                qzs[m] = qz
+                ds[m] = d2
+                m += (d2 <= r2) & (d2 > min_d2)
+        c00, c01, c02, c11, c12, c22, sw, n_lrf, n_sup = _lrf_moments(qxs, qys, qzs, ds, m, r_lrf, r)
         support_out[row] = n_sup
         lrf_out[row] = n_lrf
         if n_lrf < 5 or n_sup < min_neighbors or n_sup == 0:

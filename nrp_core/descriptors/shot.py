@@ -241,8 +241,9 @@ def shot(
         ``(c,)`` vertex indices (or an ``(n,)`` bool mask) to describe; default all.
         Neighbours are always taken from the whole mesh.
     chunk_size:
-        centres per chunk; default keeps each chunk near ``PAIRS_PER_CHUNK`` pairs
-        (~8 MB of temporaries at any mesh size).
+        centres per chunk; default: numpy keeps each chunk near ``PAIRS_PER_CHUNK``
+        pairs (~8 MB of temporaries at any mesh size), numba launches
+        ``NUMBA_CENTRES_PER_LAUNCH`` centres at a time (progress is reported per chunk).
     dtype:
         output dtype, ``np.float64`` (default) or ``np.float32`` (half the memory; the
         computation is float64 either way).
@@ -253,8 +254,10 @@ def shot(
         :class:`~nrp_core.errors.NRPCancelled` to stop.
     backend:
         ``'numpy'`` (always available), ``'numba'`` (needs ``pip install numba``; about
-        an order of magnitude faster, first call in a process compiles for a few
-        seconds unless numba's cache is warm) or ``'auto'`` (numba when importable).
+        an order of magnitude faster per core and multi-threaded, see ``threads``;
+        the first call after install compiles for ~30 s, later processes load
+        numba's cache in ~1 s) or ``'auto'`` (numba when importable). Measured on the
+        2-core machine: ``benchmarks/results/shot.json``.
         Both compute in float64 and agree to ~1e-12, except rows with a neighbour
         exactly on a bin border or a mirror-symmetric neighbourhood (sign tie), where
         rounding decides (as it does in any SHOT implementation).
