@@ -491,7 +491,7 @@ def block_shift_invert(
             lam = np.concatenate([np.zeros(nz), lam])
         clock.tick("ritz_vectors")
         if orth > ORTH_CHECK:
-            continue  # (only when reorth_every > 1; see the loop below)
+            continue  # rerun with a full pass on every block (after that attempt: give up, below)
         return lam, X, SolverInfo("block_shift_invert", sigma, cycle, n_solves, res, used, orth)
     raise RuntimeError(f"block shift-invert lost orthogonality ({orth:.1e}) even with full re-orthogonalisation")
 
