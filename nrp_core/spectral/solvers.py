@@ -4,18 +4,20 @@ Three solvers, all returning the ``k`` smallest eigenpairs ``(evals (k,) ascendi
 evecs (n, k) M-orthonormal)``:
 
 - :func:`block_shift_invert`: the default. A block Krylov-Schur method (blocks of 8
-  vectors) on the shift-inverted operator ``(S - sigma M)^{-1} M``, with full
-  re-orthogonalisation and convergence checks as the basis grows (it stops as soon as
-  all ``k`` pairs converge); the converged Ritz pairs of the inverse are the answer.
-  Its speed comes from (a) one sparse factorisation of the SPD matrix ``S - sigma M``
-  (:func:`factorise`): CHOLMOD's supernodal Cholesky when the optional ``cholespy``
-  package is installed (multi-right-hand-side solves ~2x faster than SuperLU's), else
-  SuperLU with a symmetric minimum-degree ordering (``MMD_AT_PLUS_A``, no pivoting;
-  at 100k vertices 9.6 M factor entries instead of COLAMD's 22 M, the ordering
-  ``eigsh`` uses); (b) solves and Gram-Schmidt on blocks of vectors (level-3 BLAS, one
-  full pass per block after a local one, Cholesky QR) instead of ARPACK's one vector
-  at a time; (c) convergence checks scheduled from the residual's decay and no Rayleigh-Ritz with ``S`` at the end; (d) one BLAS
-  thread (see ``eigen.SOLVER_BLAS_THREADS``).
+  vectors) on the shift-inverted operator ``(S - sigma M)^{-1} M`` with the exact null
+  space (piecewise constants) deflated, re-orthogonalisation and convergence checks
+  as the basis grows (it stops as soon as all ``k`` pairs converge); the converged
+  Ritz pairs of the inverse are the answer. Its speed comes from (a) one sparse
+  factorisation of the SPD matrix ``S - sigma M`` (:func:`factorise`): CHOLMOD's
+  supernodal Cholesky when the optional ``cholespy`` package is installed
+  (multi-right-hand-side solves ~2x faster than SuperLU's), else SuperLU with a
+  symmetric minimum-degree ordering (``MMD_AT_PLUS_A``, no pivoting; at 100k vertices
+  9.6 M factor entries instead of COLAMD's 22 M, the ordering ``eigsh`` uses);
+  (b) solves and Gram-Schmidt on blocks of vectors (level-3 BLAS, Cholesky QR) instead
+  of ARPACK's one vector at a time, with a full pass against the whole basis on every
+  other block only (local passes between; guarded, see ``reorth_every``); (c)
+  convergence checks scheduled from the residual's decay and no Rayleigh-Ritz with
+  ``S`` at the end; (d) one BLAS thread (see ``eigen.SOLVER_BLAS_THREADS``).
   Measured and dropped: ARPACK with the better LU alone (little gain: its
   one-vector-at-a-time orthogonalisation and solves dominate), block sizes 12-32 (more
   solves than they save: 5k vertices, k=100: 336 solves at 8, 396 at 12, 480 at 16),
@@ -25,9 +27,15 @@ evecs (n, k) M-orthonormal)``:
   accurate to only 1e-4 at this shift), a row-major basis (its strided products are
   ~1.4x slower than the column-major ones), partial re-orthogonalisation (without the
   full pass orthogonality is lost by a factor 100-1000 per block, so it would be
-  needed nearly every block). Not tried: a shift inside the spectrum (better gaps for
-  the top eigenvalues, but an indefinite matrix: no Cholesky, SuperLU solves at twice
-  the cost, and an inertia count to prove no eigenvalue was missed).
+  needed nearly every block; with the null space deflated, skipping it on every other
+  block is safe and kept, on two blocks in a row it is not), other shifts below the
+  spectrum (5k vertices: 336 solves for sigma = -0.001 to -1 times ``4 pi / area``,
+  344 at -5). Not tried: a shift inside the spectrum (better gaps for the top
+  eigenvalues, but an indefinite matrix: no Cholesky, SuperLU solves at twice the
+  cost, and an inertia count to prove no eigenvalue was missed); a coarse-mesh start
+  subspace (block Krylov needs ~3.4 solves per pair from a random start, and subspace
+  iteration or LOBPCG from a prolonged coarse basis needs more than that per accuracy
+  digit at this gap ratio, so it was not expected to pay).
 - :func:`arpack_shift_invert`: ``scipy.sparse.linalg.eigsh`` in shift-invert mode
   with the same factorisation; the first fallback.
 - :func:`dense`: LAPACK on the dense matrix, for tiny meshes and as the last fallback.
@@ -484,11 +492,10 @@ def block_shift_invert(
         # two n x k x k products) is needed.
         Y = Q[:, :m] @ Z[:, :k]
         orth = float(np.abs(Y.T @ Y - np.eye(k)).max())  # the check that skipped passes lost nothing
-        X = Y / d[:, None]
-        lam = sigma + 1.0 / theta[:k]
-        if nz:
-            X = np.concatenate([N / d[:, None], X], axis=1)
-            lam = np.concatenate([np.zeros(nz), lam])
+        X = np.empty((n, nz + k))  # the null vectors first (eigenvalue 0), written in place: no n x k copies
+        X[:, :nz] = N / d[:, None]
+        np.divide(Y, d[:, None], out=X[:, nz:])
+        lam = np.concatenate([np.zeros(nz), sigma + 1.0 / theta[:k]])
         clock.tick("ritz_vectors")
         if orth > ORTH_CHECK:
             continue  # rerun with a full pass on every block (after that attempt: give up, below)
