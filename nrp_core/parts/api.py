@@ -11,12 +11,15 @@ from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import farthest_point_sampling
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.auto import auto_psi
-from nrp_core.parts.clusters import extract_clusters
+from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
+from nrp_core.parts.clusters import extract_clusters, ring_ball, vertex_adjacency
 from nrp_core.parts.consistency import consistency_matrix
 from nrp_core.parts.discs import DiscStore, query_distances
 from nrp_core.parts.orientation import orientation_fraction, sparse_orientation
 from nrp_core.parts.params import PartsParams
-from nrp_core.parts.propagate import link_pattern, propagate
+from nrp_core.parts.rank import rank_parts
+from nrp_core.parts.verify import anchor_consistent
+from nrp_core.parts.propagate import DensePart, link_pattern, null_distance, propagate, trim_by_descriptor
 from nrp_core.parts.pruning import query_disc_csr
 from nrp_core.parts.raw import descriptor_sq_dist, candidates_per_vertex, raw_correspondences, shot_features
 from nrp_core.parts.result import PartsResult
@@ -69,6 +72,7 @@ def find_parts(
     report(0.0, "SHOT descriptors")
     desc_q = shot_features(query, p.shot_radius * diam)
     desc_t = shot_features(tgt, p.shot_radius * diam)
+    desc_qm = shot_features(mirrored_shape(query), p.shot_radius * diam)
     n_s = min(n_q, p.query_samples)
     fps = farthest_point_sampling(query, n_s)
     samples = np.sort(fps)
@@ -77,7 +81,7 @@ def find_parts(
         if inner[samples].sum() >= max(20, samples.size // 4):
             samples = samples[inner[samples]]
     m = candidates_per_vertex(n_q, n_t, p.r, p.min_candidates)
-    row, col, _ = raw_correspondences(desc_q[samples], desc_t, m)
+    row, col, _ = raw_correspondences(desc_q[samples], desc_t, m, scene.offsets if p.per_mesh_candidates else None)
     cq, ct = samples[row], col
     report(0.1, "local geodesic discs")
     dq = query_distances(query, delta)
@@ -100,6 +104,20 @@ def find_parts(
         check=lambda: report(0.5, "clusters"),
     )
     sizes_sparse = np.array([c.size for c in clusters], dtype=np.int64)
+    # the same sparse stage for the query's mirror image: its clusters are the evidence
+    # that a region is the other side's limb (see nrp_core.parts.chirality)
+    row_m, col_m, _ = raw_correspondences(desc_qm[samples], desc_t, m, scene.offsets if p.per_mesh_candidates else None)
+    cq_m, ct_m = samples[row_m], col_m
+    store.ensure(np.unique(ct_m))
+    k_mir = consistency_matrix(cq_m, ct_m, dq, store, tgt.vertices, delta, p.c0)
+    clusters_m, _ = extract_clusters(
+        cq_m, ct_m, k_mir, qd, tgt, query.area,
+        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4, merge=p.merge_sources,
+        check=lambda: report(0.5, "clusters"),
+    )
+    null_d2 = null_distance(desc_q, desc_t)
+    support_q = [ct[c] for c in clusters]
+    support_m = [ct_m[c] for c in clusters_m]
     psi = k if k is not None else auto_psi(sizes_sparse, p.max_parts_auto, floor=p.min_cluster - 1)
     timings["clusters"] = time.perf_counter() - t2
 
@@ -110,6 +128,21 @@ def find_parts(
     covered_mask = np.zeros(n_t, dtype=bool)
     skipped = 0
     n_try = min(len(clusters), psi + max(p.extra_clusters, psi // 2))
+    max_d2 = p.trim * null_d2 if p.gate_proposals and p.trim > 0 else None
+
+    def grow(seed_q, seed_t, dsc, frac):
+        part = propagate(
+            seed_q, seed_t, dq, pqd, store, tgt.vertices, dsc, desc_t,
+            delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
+            pair_mask=pmask, max_d2=max_d2, check=lambda: report(frac, "dense correspondences"),
+        )
+        if p.trim > 0:
+            part = trim_by_descriptor(part, dsc, desc_t, p.trim * null_d2)
+        if p.verify_anchors:
+            ok = anchor_consistent(part.f, seed_q, query, tgt, delta, 1.0 - p.c0)
+            part = DensePart(np.where(ok, part.f, -1), np.where(ok, part.confidence, 0.0).astype(np.float32), part.rounds)
+        return part
+
     for ci in range(n_try):
         frac = 0.6 + 0.4 * ci / max(n_try, 1)
         report(frac, f"dense correspondences, cluster {ci + 1} of {n_try}")
@@ -117,11 +150,7 @@ def find_parts(
         if covered_mask[ct[members]].mean() > 0.5:
             skipped += 1
             continue  # its sparse correspondences already lie in a found part: a duplicate
-        dense = propagate(
-            cq[members], ct[members], dq, pqd, store, tgt.vertices, desc_q, desc_t,
-            delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
-            pair_mask=pmask, check=lambda: report(frac, "dense correspondences"),
-        )
+        dense = grow(cq[members], ct[members], desc_q, frac)
         tv = np.unique(dense.f[dense.f >= 0])
         if tv.size < p.min_cluster:
             continue
@@ -135,14 +164,15 @@ def find_parts(
         orient_sparse = sparse_orientation(query, tgt, cq[members], ct[members])
         if orient < 0.5 and not p.allow_mirrored:
             continue
-        found.append({"f": dense.f, "conf": dense.confidence, "size": float(members.size), "cluster": ci,
+        chir = chirality(dense.f, desc_q, desc_qm, desc_t)
+        region = ring_ball(vertex_adjacency(tgt), tv, 1)
+        ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
+        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or ev_m > ev_q), "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()),
                       "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
-    # orientation-preserving parts first (a mirror image is a worse match), then by cluster size
-    found.sort(key=lambda d: (d["orient"] < 0.5, -d["size"], d["cluster"]))
-    found = found[:psi]
+    found = rank_parts(found, p.scene_interleave and len(scene.meshes) > 1)[:psi]
     parts_f = [d["f"] for d in found]
     parts_c = [d["conf"] for d in found]
-    parts_score = [d["size"] * (1.0 if d["orient"] >= 0.5 else p.mirror_weight) for d in found]
+    parts_score = [d["score"] for d in found]
     parts_cluster = [d["cluster"] for d in found]
     part_d2 = [d["d2"] for d in found]
     part_orient = [d["orient"] for d in found]
@@ -154,7 +184,7 @@ def find_parts(
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi),
+        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found],
     })
 
 

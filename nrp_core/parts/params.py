@@ -47,6 +47,15 @@ class PartsParams:
        left leg for a right-leg query); they rank after all orientation-preserving parts.
     mirror_weight: factor on a mirrored part's score (keeps ``scores`` descending).
     max_parts_auto: upper bound on psi when it is chosen automatically.
+    per_mesh_candidates: for a scene (several target meshes), take the raw candidates per
+       query vertex in each mesh (the top m of every mesh) instead of over the whole scene.
+    trim: drop dense correspondences whose squared SHOT distance exceeds ``trim`` times
+       the median over random vertex pairs (chance level); 0 keeps all.
+    verify_anchors: drop dense correspondences whose geodesic distances to anchors of the
+       seed cluster disagree by more than 1 - c0 (nrp_core.parts.verify).
+    gate_proposals: apply the same bound to propagation proposals (Propose, seed 6.1).
+    scene_interleave: for a scene, rank each mesh's best part before any mesh's second
+       best (same-side parts first, then mirror images; see nrp_core.parts.rank).
     """
 
     c0: float = 0.7
@@ -60,7 +69,7 @@ class PartsParams:
     tau_factor: float = 1.5
     min_cluster: int = 4
     max_rounds: int = 15
-    n_anchors: int = 8
+    n_anchors: int = 16
     link_samples: int = 64
     dp_tolerance: float = 0.1
     overlap: float = 0.3
@@ -70,6 +79,11 @@ class PartsParams:
     allow_mirrored: bool = True
     mirror_weight: float = 1e-3
     max_parts_auto: int = 30
+    per_mesh_candidates: bool = True
+    scene_interleave: bool = True
+    trim: float = 0.9
+    gate_proposals: bool = True
+    verify_anchors: bool = True
 
     def validate(self) -> "PartsParams":
         if not (0.0 <= self.c0 < 1.0):

@@ -128,11 +128,13 @@ def propagate(
     max_rounds: int,
     pair_mask: np.ndarray | None = None,
     min_growth: float = 0.01,
+    max_d2: float | None = None,
     check: Callable[[], None] | None = None,
 ) -> DensePart:
     """Grow the sparse cluster ``(seed_q, seed_t)`` into a dense map (see module doc).
 
     ``qd`` / ``pair_mask``: the query pairs that may link in K (see :func:`link_pattern`).
+    ``max_d2``: proposals with a larger squared descriptor distance are not considered.
     """
     n_q = dq.shape[0]
     f = np.full(n_q, -1, dtype=np.int64)
@@ -144,6 +146,9 @@ def propagate(
         if check is not None:
             check()
         pv, pk = propose(f, dq, store, h, n_anchors)
+        if max_d2 is not None and pv.size:
+            good = descriptor_sq_dist(desc_q[pv], desc_t[pk]) <= max_d2
+            pv, pk = pv[good], pk[good]
         matched = np.flatnonzero(f >= 0)
         cq = np.concatenate([matched, pv])
         ct = np.concatenate([f[matched], pk])
@@ -164,3 +169,24 @@ def propagate(
             break
     conf = local_confidence(f, dq, qd, store, target_xyz, delta, c0)
     return DensePart(f, conf, rounds)
+
+
+def null_distance(desc_q: np.ndarray, desc_t: np.ndarray, n_pairs: int = 20000, seed: int = 0) -> float:
+    """Median squared descriptor distance of random (query, target) vertex pairs: the
+    level of an uninformative match (deterministic: fixed seed)."""
+    rng = np.random.default_rng(seed)
+    a = rng.integers(0, desc_q.shape[0], n_pairs)
+    b = rng.integers(0, desc_t.shape[0], n_pairs)
+    return float(np.median(descriptor_sq_dist(desc_q[a], desc_t[b])))
+
+
+def trim_by_descriptor(part: DensePart, desc_q: np.ndarray, desc_t: np.ndarray, max_d2: float) -> DensePart:
+    """Drop correspondences whose squared descriptor distance exceeds ``max_d2`` (no
+    better than chance: e.g. where local isometry failed and propagation went astray)."""
+    f = part.f.copy()
+    mv = np.flatnonzero(f >= 0)
+    bad = mv[descriptor_sq_dist(desc_q[mv], desc_t[f[mv]]) > max_d2]
+    f[bad] = -1
+    conf = part.confidence.copy()
+    conf[bad] = 0.0
+    return DensePart(f, conf, part.rounds)

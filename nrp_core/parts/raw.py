@@ -32,26 +32,41 @@ def descriptor_sq_dist(dq: np.ndarray, dt: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", dq - dt, dq - dt, dtype=np.float32)
 
 
-def raw_correspondences(desc_q: np.ndarray, desc_t: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def raw_correspondences(
+    desc_q: np.ndarray, desc_t: np.ndarray, m: int, groups: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Top-``m`` target rows per query row by Euclidean descriptor distance.
 
-    ``desc_q (s, d)``, ``desc_t (n, d)`` float32. Returns ``(row (s*m,) int64 query row,
-    col (s*m,) int64 target row, d2 (s*m,) float32 squared distance)``, each row's
-    candidates nearest first. Memory: blocks of ~8M distances (32 MB).
+    ``desc_q (s, d)``, ``desc_t (n, d)`` float32. ``groups``: optional ``(g+1,) int64``
+    row offsets of the target's meshes (a scene): the top ``m`` are then taken *in each
+    mesh*, so a near-exact copy on one mesh cannot crowd every other mesh out of C.
+    Returns ``(row (s*m*g,) int64 query row, col int64 target row, d2 float32 squared
+    distance)``, grouped by query row, each row's candidates per mesh nearest first.
+    Memory: blocks of ~8M distances (32 MB).
     """
     s, n = desc_q.shape[0], desc_t.shape[0]
+    bounds = np.asarray([0, n] if groups is None else groups, dtype=np.int64)
     nt = np.einsum("ij,ij->i", desc_t, desc_t)
     step = max(1, _BLOCK // max(n, 1))
     cols, d2s = [], []
     for lo in range(0, s, step):
         a = desc_q[lo : lo + step]
         d2 = np.einsum("ij,ij->i", a, a)[:, None] + nt[None, :] - 2.0 * (a @ desc_t.T)
-        part = np.argpartition(d2, m - 1, axis=1)[:, :m] if m < n else np.tile(np.arange(n), (a.shape[0], 1))
-        pd = np.take_along_axis(d2, part, axis=1)
-        o = np.argsort(pd, axis=1, kind="stable")
-        cols.append(np.take_along_axis(part, o, axis=1))
-        d2s.append(np.maximum(np.take_along_axis(pd, o, axis=1), 0.0))
+        bc, bd = [], []
+        for g0, g1 in zip(bounds[:-1], bounds[1:]):
+            seg = d2[:, g0:g1]
+            mm = min(m, int(g1 - g0))
+            if mm <= 0:
+                continue
+            part = np.argpartition(seg, mm - 1, axis=1)[:, :mm] if mm < seg.shape[1] else np.tile(np.arange(seg.shape[1]), (a.shape[0], 1))
+            pd = np.take_along_axis(seg, part, axis=1)
+            o = np.argsort(pd, axis=1, kind="stable")
+            bc.append(np.take_along_axis(part, o, axis=1) + g0)
+            bd.append(np.maximum(np.take_along_axis(pd, o, axis=1), 0.0))
+        cols.append(np.concatenate(bc, axis=1))
+        d2s.append(np.concatenate(bd, axis=1))
+    per = cols[0].shape[1] if cols else 0
     col = np.concatenate(cols).reshape(-1).astype(np.int64)
     d2 = np.concatenate(d2s).reshape(-1).astype(np.float32)
-    row = np.repeat(np.arange(s, dtype=np.int64), m)
+    row = np.repeat(np.arange(s, dtype=np.int64), per)
     return row, col, d2
