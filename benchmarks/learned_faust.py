@@ -78,8 +78,11 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--time-limit", type=float, default=2400.0, help="training stops after the epoch passing this (s)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--rows", type=int, default=800, help="labelled vertices per shape and training step")
     ap.add_argument("--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-refine", action="store_true", help="skip the ZoomOut-refined rows")
+    ap.add_argument("--limit", type=int, default=None, help="only the first N test shapes (smoke runs)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "learned_faust.json"))
     args = ap.parse_args()
     t_run = time.perf_counter()
@@ -95,7 +98,7 @@ def main() -> None:
         from nrp_core.learn.training import train_model
 
         model, rec = train_model(faust_labelled(D, FAUST_TRAIN), ref.n_original, FAUST_REFERENCE, arch=args.arch,
-                                 epochs=args.epochs, threads=args.threads, time_limit_s=args.time_limit,
+                                 epochs=args.epochs, threads=args.threads, time_limit_s=args.time_limit, n_rows=args.rows,
                                  log=lambda s: print(s, file=sys.stderr, flush=True))
         Path(args.model).parent.mkdir(parents=True, exist_ok=True)
         model.save(args.model)
@@ -105,25 +108,38 @@ def main() -> None:
     rows = GeodesicRows(ref)
     diam = geodesic_diameter(ref, rows)
     out["reference_geodesic_diameter_over_sqrt_area"] = diam / ref.sqrt_area
-    tests = faust_labelled(D, FAUST_TEST)
-    errs = {"learned": [], "rigid_icp": [], "learned_on_axiomatic_subset": [], "axiomatic": []}
+    tests = faust_labelled(D, FAUST_TEST)[: args.limit]
+    # one block of reference distance rows, from every vertex a test label can name (~3.5k x 5k)
+    src = np.unique(np.concatenate([it.labels[it.labels >= 0] for it in tests]))
+    dist = (src, rows.rows(src).astype(np.float32))
+
+    def geo_err(pred, gt):
+        return pointwise_geodesic_error(pred, gt, ref, dist_rows=dist)
+    errs = {"learned": [], "learned_zoomout": [], "rigid_icp": [], "learned_on_axiomatic_subset": [], "axiomatic": []}
     per_shape, times_icp, times_axi = [], [], []
     for j, it in enumerate(tests):
         s = load_shape(it.mesh, name=it.name)
-        m = predict_map(model, s)
-        e, _ = pointwise_geodesic_error(m.target, it.labels, ref, rows=rows)
+        m = predict_map(model, s, refine_reference=None if args.no_refine else ref)
+        net_map = m.target if args.no_refine else m.extras["map_network"]
+        e, _ = geo_err(net_map, it.labels)
         errs["learned"].append(e)
+        if not args.no_refine:
+            ez, _ = geo_err(m.target, it.labels)
+            errs["learned_zoomout"].append(ez)
         t0 = time.perf_counter()
         icp = rigid_icp_map(s, ref)
         times_icp.append(time.perf_counter() - t0)
-        ei, _ = pointwise_geodesic_error(icp, it.labels, ref, rows=rows)
+        ei, _ = geo_err(icp, it.labels)
         errs["rigid_icp"].append(ei)
         row = {"shape": it.name, "learned_x100": float(100 * e.mean()), "learned_within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05)),
                "rigid_icp_x100": float(100 * ei.mean()), "mean_confidence": m.mean_confidence,
-               "top5_hit_within_5pct": None}
+               "top5_hit_within_5pct": None, "refine_s": m.meta.get("time_refine_s")}
+        if not args.no_refine:
+            row["learned_zoomout_x100"] = float(100 * ez.mean())
+            row["learned_zoomout_within_5pct"] = float(np.mean(ez * ref.sqrt_area / diam <= 0.05))
         # top-5: is any candidate within 5% of the diameter?
         ok = it.labels >= 0
-        cand = np.stack([pointwise_geodesic_error(m.topk_index[:, c], it.labels, ref, rows=rows)[0] for c in range(m.topk_index.shape[1])])
+        cand = np.stack([geo_err(m.topk_index[:, c], it.labels)[0] for c in range(m.topk_index.shape[1])])
         row["top5_hit_within_5pct"] = float(np.mean(cand.min(axis=0) * ref.sqrt_area / diam <= 0.05))
         if args.axiomatic_every and j % args.axiomatic_every == 0:
             from nrp_core.match import match_shapes
@@ -131,7 +147,7 @@ def main() -> None:
             t0 = time.perf_counter()
             am = match_shapes(s, ref, "full")
             times_axi.append(time.perf_counter() - t0)
-            ea, _ = pointwise_geodesic_error(am.target, it.labels, ref, rows=rows)
+            ea, _ = geo_err(am.target, it.labels)
             errs["axiomatic"].append(ea)
             errs["learned_on_axiomatic_subset"].append(e)
             row["axiomatic_x100"] = float(100 * ea.mean())
@@ -148,7 +164,7 @@ def main() -> None:
         s = load_shape(it.mesh, name=it.name)
         piece = make_incomplete(s, frac, kind, seed)
         m = predict_map(model, piece.shape)
-        e, _ = pointwise_geodesic_error(m.target, it.labels[piece.kept], ref, rows=rows)
+        e, _ = geo_err(m.target, it.labels[piece.kept])
         inc.append(e)
         inc_rows.append({"shape": it.name, "kind": kind, "fraction_requested": frac, "fraction_removed": piece.fraction_removed,
                          "x100": float(100 * e.mean()), "within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05))})
@@ -194,6 +210,8 @@ def main() -> None:
         from nrp_core.evaluate.plot import plot_princeton
 
         curves = {f"learned ({model.config.get('arch')})": out["full"]["learned"], "rigid ICP": out["full"]["rigid_icp"]}
+        if "learned_zoomout" in out["full"]:
+            curves["learned + ZoomOut"] = out["full"]["learned_zoomout"]
         if "axiomatic" in out["full"]:
             curves["axiomatic (subset)"] = out["full"]["axiomatic"]
         curves["learned, incomplete scans"] = out["incomplete"]

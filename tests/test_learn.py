@@ -226,3 +226,19 @@ def test_train_then_predict_recovers_labels(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated")
     assert main(["--quiet", "predict", str(tmp_path / "bad.npz"), str(tmp_path / "test.ply"), "-o", str(tmp_path / "m2.npz")]) == 2
     assert not (tmp_path / "m2.npz").exists()
+
+
+def test_zoomout_refine_keeps_a_correct_map(small_shape):
+    from nrp_core.learn.refine import zoomout_refine
+
+    feats = shape_features(small_shape, FeatureSpec(0.0, 8, 40), cache=False)
+    n = small_shape.n_vertices
+    T = np.arange(n)
+    rng = np.random.default_rng(6)
+    noisy = T.copy()
+    bad = rng.choice(n, n // 10, replace=False)
+    noisy[bad] = rng.integers(0, n, bad.size)  # 10% wrong
+    out = zoomout_refine(noisy, np.ones(n), feats, feats, small_shape.vertices, small_shape.vertices, k0=10, k_final=30,
+                         n_samples=300)
+    assert out.shape == (n,) and out.dtype == np.int64
+    assert np.mean(out == T) > 0.95  # the outliers are repaired, the rest kept

@@ -34,13 +34,40 @@ def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np
     return logits, {"time_features_s": t1 - t0, "time_network_s": t2 - t1}
 
 
-def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, source_name: str = "") -> Map:
-    """The map file of ``shape`` onto the reference (see module doc); ``meta`` has timings."""
+def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, source_name: str = "",
+                refine_reference: Shape | None = None) -> Map:
+    """The map file of ``shape`` onto the reference (see module doc); ``meta`` has timings.
+
+    ``refine_reference``: the model's reference mesh; when given, the hard ``map`` is refined
+    by ZoomOut (:mod:`nrp_core.learn.refine`, for complete shapes); ``topk_*`` and
+    ``confidence`` stay the network's, and the unrefined map is kept in the extra key
+    ``map_network``.
+    """
     t0 = time.perf_counter()
     logits, times = predict_logits(model, shape, cache=cache)
     t1 = time.perf_counter()
     idx, prob = softmax_topk(logits, k)
     t_soft = time.perf_counter() - t1
+    extras = {}
+    if refine_reference is not None:
+        from nrp_core.learn.refine import zoomout_refine
+
+        if refine_reference.n_vertices != model.n_reference:
+            raise NRPInputError(f"the refinement reference has {refine_reference.n_vertices} vertices but the model maps onto "
+                                f"{model.n_reference}. Fix: pass the mesh the model was trained on ('{model.config.get('reference')}').")
+        t2 = time.perf_counter()
+        spec = FeatureSpec.from_dict(model.config["features"])
+        ref_i = refine_reference.original_to_internal
+        T_int = ref_i[idx[:, 0]]
+        T_ref = zoomout_refine(T_int, prob[:, 0], shape_features(shape, spec, cache=cache),
+                               shape_features(refine_reference, spec, cache=cache), shape.vertices, refine_reference.vertices)
+        net_map = idx[:, 0].copy()
+        idx = idx.copy()
+        idx_hard = refine_reference.internal_to_original[T_ref]
+        times["time_refine_s"] = time.perf_counter() - t2
+        extras["map_network"] = None  # filled below in original order
+    else:
+        idx_hard = idx[:, 0]
     n_o = shape.n_original
     o2i = shape.original_to_internal
     ok = o2i >= 0
@@ -49,9 +76,13 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     ti = np.full((n_o, idx.shape[1]), -1, dtype=np.int64)
     tp = np.zeros((n_o, idx.shape[1]), dtype=np.float32)
     ti[ok], tp[ok] = idx[o2i[ok]], prob[o2i[ok]]
-    tgt[ok], conf[ok] = ti[ok, 0], tp[ok, 0]
+    tgt[ok], conf[ok] = idx_hard[o2i[ok]], tp[ok, 0]
+    if "map_network" in extras:
+        mn = np.full(n_o, -1, dtype=np.int64)
+        mn[ok] = net_map[o2i[ok]]
+        extras["map_network"] = mn
     times["time_softmax_topk_s"] = t_soft
     times["time_total_s"] = time.perf_counter() - t0
     meta = {"method": "learned", "arch": model.config.get("arch"), "reference": model.config.get("reference"),
-            "k": int(idx.shape[1]), **times}
-    return Map(tgt, conf, source_name or shape.name, str(model.config.get("reference", "")), meta, ti, tp)
+            "k": int(idx.shape[1]), "refined": refine_reference is not None, **times}
+    return Map(tgt, conf, source_name or shape.name, str(model.config.get("reference", "")), meta, ti, tp, extras)
