@@ -91,6 +91,7 @@ def run_collection(name, n_crop=None, k=None):
             same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices, dataset)
             parts.append({
                 "rank": i + 1, "mesh": names[int(res.target_index[i])], "matched": int(res.sizes[i]),
+                "coverage": round(int(res.sizes[i]) / q.n_vertices, 4),
                 "tp_same_limb": round(same, 4), "tp_mirrored_limb": round(mirrored, 4),
                 "score": float(res.scores[i]), "mean_confidence": float(res.confidence[i][res.maps[i] >= 0].mean()),
             })
@@ -103,6 +104,10 @@ def run_collection(name, n_crop=None, k=None):
             "first_n_same_limb_on_distinct_meshes": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.5}),
             "first_n_min_tp": min((p["tp_same_limb"] for p in first), default=0.0),
             "next_n_mirrored": sum(p["tp_mirrored_limb"] >= 0.5 for p in parts[n : 2 * n]),
+            # the acceptance: first n parts = the query's limb on n distinct meshes, TP >= 94 % each
+            "first_n_distinct_meshes_tp_ge_0.94": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.94}),
+            "next_n_mirrored_distinct_meshes_tp_ge_0.5": len({p["mesh"] for p in parts[n : 2 * n] if p["tp_mirrored_limb"] >= 0.5}),
+            "first_n_mean_coverage": round(float(np.mean([p["coverage"] for p in first])) if first else 0.0, 4),
             "cluster_sizes_top30": res.cluster_sizes[:30].tolist(),
             "info": res.info,
         }
@@ -120,7 +125,8 @@ def machine():
     except ImportError:
         numba_version = None
     return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba_version}
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba_version,
+            "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()]}
 
 
 def main(argv):
@@ -137,6 +143,7 @@ def main(argv):
         (OUT / f"parts_{name}{suffix}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]
         print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
+              "with tp>=0.94", r["first_n_distinct_meshes_tp_ge_0.94"],
               "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"].get("auto", {}).get("k_found"))
         for p in r["parts"]:
             print("  ", p)

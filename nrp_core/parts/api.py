@@ -10,7 +10,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import farthest_point_sampling
 from nrp_core.mesh.shape import Shape
-from nrp_core.parts.auto import auto_psi
+from nrp_core.parts.auto import auto_psi, scene_psi
 from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
 from nrp_core.parts.clusters import extract_clusters, ring_ball, vertex_adjacency
 from nrp_core.parts.consistency import consistency_matrix
@@ -115,10 +115,16 @@ def find_parts(
         tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4, merge=p.merge_sources,
         check=lambda: report(0.5, "clusters"),
     )
-    null_d2 = null_distance(desc_q, desc_t)
+    null_d2 = null_distance(desc_q)
     support_q = [ct[c] for c in clusters]
     support_m = [ct_m[c] for c in clusters_m]
-    psi = k if k is not None else auto_psi(sizes_sparse, p.max_parts_auto, floor=p.min_cluster - 1)
+    interleave = p.scene_interleave and len(scene.meshes) > 1
+    if k is not None:
+        psi = k
+    elif interleave:
+        psi = 2 * len(scene.meshes)  # grow enough for both sides on every mesh; chosen after ranking
+    else:
+        psi = auto_psi(sizes_sparse, p.max_parts_auto, floor=p.min_cluster - 1)
     timings["clusters"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
@@ -128,24 +134,30 @@ def find_parts(
     covered_mask = np.zeros(n_t, dtype=bool)
     skipped = 0
     n_try = min(len(clusters), psi + max(p.extra_clusters, psi // 2))
-    max_d2 = p.trim * null_d2 if p.gate_proposals and p.trim > 0 else None
 
     def grow(seed_q, seed_t, dsc, frac):
+        # the descriptor bound only where the seed itself agrees better than chance
+        # (where SHOT is uninformative, e.g. small smooth parts, geometry alone decides)
+        bound = p.trim * null_d2 if p.trim > 0 else None
+        if bound is not None and float(np.median(descriptor_sq_dist(dsc[seed_q], desc_t[seed_t]))) > bound:
+            bound = None
         part = propagate(
             seed_q, seed_t, dq, pqd, store, tgt.vertices, dsc, desc_t,
             delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
-            pair_mask=pmask, max_d2=max_d2, check=lambda: report(frac, "dense correspondences"),
+            pair_mask=pmask, max_d2=bound if p.gate_proposals else None, check=lambda: report(frac, "dense correspondences"),
         )
-        if p.trim > 0:
-            part = trim_by_descriptor(part, dsc, desc_t, p.trim * null_d2)
+        if bound is not None:
+            part = trim_by_descriptor(part, dsc, desc_t, bound)
         if p.verify_anchors:
             ok = anchor_consistent(part.f, seed_q, query, tgt, delta, 1.0 - p.c0)
             part = DensePart(np.where(ok, part.f, -1), np.where(ok, part.confidence, 0.0).astype(np.float32), part.rounds)
         return part
 
-    for ci in range(n_try):
-        frac = 0.6 + 0.4 * ci / max(n_try, 1)
-        report(frac, f"dense correspondences, cluster {ci + 1} of {n_try}")
+    todo = _clusters_to_grow(clusters, ct, scene, n_try, p.scene_interleave)
+    n_try = len(todo)
+    for step, ci in enumerate(todo):
+        frac = 0.6 + 0.4 * step / max(n_try, 1)
+        report(frac, f"dense correspondences, cluster {step + 1} of {n_try}")
         members = clusters[ci]
         if covered_mask[ct[members]].mean() > 0.5:
             skipped += 1
@@ -169,7 +181,10 @@ def find_parts(
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
         found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or ev_m > ev_q), "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()),
                       "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
-    found = rank_parts(found, p.scene_interleave and len(scene.meshes) > 1)[:psi]
+    found = rank_parts(found, interleave)
+    if k is None and interleave:
+        psi = scene_psi(found)
+    found = found[:psi]
     parts_f = [d["f"] for d in found]
     parts_c = [d["conf"] for d in found]
     parts_score = [d["score"] for d in found]
@@ -186,6 +201,24 @@ def find_parts(
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
         "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found],
     })
+
+
+def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list[int]:
+    """Indices of the sparse clusters to propagate, largest first: the ``n_try`` largest;
+    in a scene with ``interleave``, instead the ``max(4, ceil(n_try / meshes) + 1)``
+    largest of every mesh (a mesh whose copies give small clusters still gets its turn)."""
+    n_mesh = len(scene.meshes)
+    if not interleave or n_mesh == 1:
+        return list(range(min(n_try, len(clusters))))
+    per = max(4, -(-n_try // n_mesh) + 1)
+    taken = np.zeros(n_mesh, dtype=np.int64)
+    out = []
+    for ci, members in enumerate(clusters):  # clusters are sorted by size, descending
+        mesh = int(np.bincount(scene.mesh_of[ct[members]]).argmax())
+        if taken[mesh] < per:
+            taken[mesh] += 1
+            out.append(ci)
+    return out
 
 
 def _interior(shape: Shape, radius: float) -> np.ndarray:

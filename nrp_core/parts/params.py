@@ -50,7 +50,7 @@ class PartsParams:
     per_mesh_candidates: for a scene (several target meshes), take the raw candidates per
        query vertex in each mesh (the top m of every mesh) instead of over the whole scene.
     trim: drop dense correspondences whose squared SHOT distance exceeds ``trim`` times
-       the median over random vertex pairs (chance level); 0 keeps all.
+       the median over random pairs of query vertices (chance level); 0 keeps all.
     verify_anchors: drop dense correspondences whose geodesic distances to anchors of the
        seed cluster disagree by more than 1 - c0 (nrp_core.parts.verify).
     gate_proposals: apply the same bound to propagation proposals (Propose, seed 6.1).

@@ -171,13 +171,18 @@ def propagate(
     return DensePart(f, conf, rounds)
 
 
-def null_distance(desc_q: np.ndarray, desc_t: np.ndarray, n_pairs: int = 20000, seed: int = 0) -> float:
-    """Median squared descriptor distance of random (query, target) vertex pairs: the
-    level of an uninformative match (deterministic: fixed seed)."""
+def null_distance(desc: np.ndarray, n_pairs: int = 20000, seed: int = 0) -> float:
+    """Median squared descriptor distance between random pairs of the query's own
+    vertices (rows of ``desc (n, d)``; all-zero rows, i.e. empty supports, left out):
+    the level of an uninformative match. Deterministic (fixed seed)."""
+    ok = np.flatnonzero(np.einsum("ij,ij->i", desc, desc) > 0)
+    if ok.size < 2:
+        return float("inf")
     rng = np.random.default_rng(seed)
-    a = rng.integers(0, desc_q.shape[0], n_pairs)
-    b = rng.integers(0, desc_t.shape[0], n_pairs)
-    return float(np.median(descriptor_sq_dist(desc_q[a], desc_t[b])))
+    a = ok[rng.integers(0, ok.size, n_pairs)]
+    b = ok[rng.integers(0, ok.size, n_pairs)]
+    keep = a != b
+    return float(np.median(descriptor_sq_dist(desc[a[keep]], desc[b[keep]])))
 
 
 def trim_by_descriptor(part: DensePart, desc_q: np.ndarray, desc_t: np.ndarray, max_d2: float) -> DensePart:
