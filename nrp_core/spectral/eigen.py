@@ -213,8 +213,10 @@ def eigenbasis(
 
     def compute() -> dict[str, np.ndarray]:
         ev, X, solver = solve_eigenpairs(S, mass, k_eff)
-        order = np.argsort(ev)
-        ev, X = ev[order].copy(), X[:, order]
+        if np.any(np.diff(ev) < 0):  # the solvers return ascending values; reorder (an n x k copy) only if not
+            order = np.argsort(ev)
+            ev, X = ev[order], X[:, order]
+        ev = ev.copy()
         # Every Laplacian here annihilates constants, so the smallest eigenvalue is 0;
         # rounding leaves +-1e-15-sized values there and on further zero eigenvalues.
         ev[ev <= 1e-12 * max(float(ev.max(initial=0.0)), 1e-300)] = 0.0
