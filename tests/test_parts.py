@@ -207,3 +207,117 @@ def test_plain_python_paths_give_the_same_result(leg, monkeypatch):
     g2, _ = diffusion_prune(cq, ct, k, query_disc_csr(dq), moved.n_vertices, 0.1)
     assert np.array_equal(g1, g2)
     assert np.array_equal(d1, store.lookup(ct[:h], ct[h : 2 * h]))
+
+
+def test_raw_candidates_per_mesh_of_a_scene():
+    """With mesh offsets, every query row gets its top m in *each* mesh, nearest first."""
+    from nrp_core.parts.raw import raw_correspondences
+
+    rng = np.random.default_rng(5)
+    dq = rng.normal(size=(7, 16)).astype(np.float32)
+    dt = rng.normal(size=(50, 16)).astype(np.float32)
+    dt[:3] = dq[0]  # mesh 0 holds exact copies of row 0: they must not crowd mesh 1 out
+    groups = np.array([0, 20, 50])
+    row, col, d2 = raw_correspondences(dq, dt, 4, groups)
+    assert row.size == 7 * 8
+    for r in range(7):
+        c = col[row == r]
+        assert np.sum(c < 20) == 4 and np.sum(c >= 20) == 4
+        full = ((dt - dq[r]) ** 2).sum(1)
+        for lo, hi in zip(groups[:-1], groups[1:]):
+            best = np.sort(full[lo:hi])[:4]
+            got = np.sort(d2[row == r][(c >= lo) & (c < hi)])
+            assert np.allclose(got, best, rtol=1e-4, atol=1e-4)
+    _, col1, _ = raw_correspondences(dq, dt, 4)
+    assert np.all(col1[:3] < 3) and np.sum(col1[:4] >= 20) <= 1  # without groups the copies come first
+
+
+def test_mirror_image_is_told_apart_by_the_mirrored_query(leg):
+    """Target = [the query rigidly moved, its mirror image]: the copy ranks first and is
+    same-side; the mirror image's support comes from the mirrored query (SHOT is chiral)."""
+    from nrp_core.parts.chirality import mirrored_shape, region_support
+    from nrp_core.parts.raw import descriptor_sq_dist, shot_features
+
+    mir = mirrored_shape(leg)
+    assert np.allclose(mir.area, leg.area) and np.array_equal(mir.faces, leg.faces[:, ::-1])
+    r = 0.12 * leg.bbox_diagonal
+    a, b = shot_features(leg, r), shot_features(mir, r)
+    # reflecting changes SHOT (right-handed frame) far more than a rigid motion does
+    c = shot_features(_rigid(leg, 6), r)
+    assert np.median(descriptor_sq_dist(a, b)) > 5 * np.median(descriptor_sq_dist(a, c))
+    region = np.zeros(10, bool)
+    region[:5] = True
+    assert region_support([np.array([0, 1, 2]), np.array([3, 8, 9]), np.array([4, 4])], region) == 5
+
+    res = find_parts(leg, [_rigid(leg, 7), _rigid(mirrored_shape(leg), 8)], 2)
+    assert res.k == 2 and list(res.target_index) == [0, 1]
+    sup, sup_m = res.info["part_support"], res.info["part_support_mirror"]
+    assert sup[0] > sup_m[0] and sup_m[1] > sup[1]
+
+
+def test_rank_parts_tiers_and_scene_psi():
+    from nrp_core.parts.auto import scene_psi
+    from nrp_core.parts.rank import rank_parts
+
+    def part(mesh, mirrored, quality, size, cluster):
+        return {"mesh": mesh, "mirrored": mirrored, "quality": quality, "size": size, "cluster": cluster}
+
+    found = [part(0, False, -0.2, 100, 0), part(0, True, -0.5, 60, 1), part(1, False, -0.9, 30, 2),
+             part(1, False, -0.7, 20, 3), part(1, True, -0.8, 40, 4), part(0, False, -1.0, 50, 5)]
+    ranked = rank_parts(found, True)
+    # each mesh's best same-side part (by quality: cluster 3 beats the larger cluster 2), then
+    # each mesh's best mirror image, then the rest
+    assert [d["cluster"] for d in ranked] == [0, 3, 1, 4, 5, 2]
+    assert np.all(np.diff([d["score"] for d in ranked]) < 0)
+    assert scene_psi(ranked) == 4
+    assert scene_psi(rank_parts(found[:1] + found[2:4], True)) == 2  # no mirror images: psi = meshes
+    flat = rank_parts(found, False)
+    assert [d["mirrored"] for d in flat] == [False] * 4 + [True] * 2
+
+
+def test_anchor_check_drops_a_displaced_region(leg):
+    """Identity onto a rigid copy passes; a block of vertices sent elsewhere is dropped."""
+    from nrp_core.parts.verify import anchor_consistent
+
+    moved = _rigid(leg, 9)
+    n = leg.n_vertices
+    f = np.arange(n)
+    delta = 0.25 * leg.bbox_diagonal
+    core = np.arange(0, n, 5)
+    assert anchor_consistent(f, core, leg, moved, delta, 0.3).mean() >= 0.97
+    far = np.argsort(-np.linalg.norm(leg.vertices - leg.vertices[0], axis=1))[: n // 10]
+    near = np.argsort(np.linalg.norm(leg.vertices - leg.vertices[0], axis=1))[: far.size]
+    g = f.copy()
+    g[far] = near  # the far end mapped onto the near end: locally plausible, globally wrong
+    keep = anchor_consistent(g, core, leg, moved, delta, 0.3)
+    assert keep[far].mean() <= 0.1
+    rest = np.setdiff1d(np.arange(n), np.concatenate([far, near]))
+    assert keep[rest].mean() >= 0.95
+
+
+def test_tosca_hard_centaurs_first_parts_are_the_leg(data_dir):
+    """Real data, the two centaurs whose back leg was missed or weak before (centaur1,
+    centaur5) beside the source: with K = 3 the first 3 parts are the query's back-right
+    leg on the 3 distinct meshes, each with >= 94 % true positives (BCICP truth)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
+    from scipy.sparse.csgraph import dijkstra
+
+    from nrp_core.geodesics import edge_graph
+
+    src = load_tosca(data_dir, "centaur3")
+    q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
+    names = ["centaur1", "centaur3", "centaur5"]
+    targets = [load_tosca(data_dir, n) for n in names]
+    res = find_parts(q, targets, 3)
+    assert res.k == 3 and sorted(res.target_index.tolist()) == [0, 1, 2]
+    for i in range(3):
+        ti = int(res.target_index[i])
+        gt = gt_from_source(data_dir, "centaur3", names[ti], src.n_vertices)[sel]
+        m = res.maps[i]
+        ok = (m >= 0) & (gt >= 0)
+        assert ok.sum() >= 50
+        u = np.unique(gt[ok])
+        d = dijkstra(edge_graph(targets[ti]), indices=u)
+        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
+        assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
