@@ -29,8 +29,8 @@ sectors (that copy wraps modulo 28 (12) volumes; PCL uses 32); in the sign rule,
 neighbours within 1e-9 R of an axis plane count on neither side and an exact tie is
 broken by the sign of the weighted first moment, or, when that moment is rounding
 noise too (z on a flat patch), by making the axis's largest component positive (the
-C++ result there depends on the eigen-solver's arbitrary sign); vertex normals are area weighted (the C++ code sums
-unit face normals). A fully mirror-symmetric neighbourhood stays ambiguous (either
+C++ result there depends on the eigen-solver's arbitrary sign); vertex normals are
+area weighted (the C++ code sums unit face normals). A fully mirror-symmetric neighbourhood stays ambiguous (either
 mirror image is a valid SHOT).
 """
 
