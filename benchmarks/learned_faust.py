@@ -127,7 +127,7 @@ def main() -> None:
             ez, _ = geo_err(m.target, it.labels)
             errs["learned_zoomout"].append(ez)
         t0 = time.perf_counter()
-        icp = rigid_icp_map(s, ref)
+        icp = s.vertex_map_to_original(rigid_icp_map(s, ref), ref)  # internal -> original indices
         times_icp.append(time.perf_counter() - t0)
         ei, _ = geo_err(icp, it.labels)
         errs["rigid_icp"].append(ei)
