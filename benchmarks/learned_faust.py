@@ -186,6 +186,19 @@ def main() -> None:
         t0 = time.perf_counter()
         softmax_topk(logits, 5)
         t_soft.append(time.perf_counter() - t0)
+    # numpy (what predict runs) against torch's forward of the same weights, on this real shape
+    try:
+        from nrp_core.learn.train_torch import forward_torch, network_from_model
+
+        lt = forward_torch(network_from_model(model), feats)
+        pn, pt = (np.exp(z - z.max(1, keepdims=True)) for z in (logits, lt))
+        pn, pt = pn / pn.sum(1, keepdims=True), pt / pt.sum(1, keepdims=True)
+        out["numpy_vs_torch"] = {"max_abs_prob_diff": float(np.abs(pn - pt).max()),
+                                 "max_abs_logit_diff": float(np.abs(logits - lt).max()),
+                                 "logit_range": float(np.abs(lt).max()),
+                                 "argmax_agreement": float(np.mean(pn.argmax(1) == pt.argmax(1)))}
+    except ImportError:
+        out["numpy_vs_torch"] = "torch not installed"
     med = statistics.median
     out["speed"] = {"shape": tests[0].name, "n_vertices": s.n_vertices, "repeats": args.repeats,
                     "predict_after_features_s": med(t_net) + med(t_soft), "network_s": med(t_net), "softmax_topk_s": med(t_soft),

@@ -94,7 +94,7 @@ def test_ic_layer_invariant_to_frame_rotation(small_shape, small_patch):
 # ---------------------------------------------------------------------- numpy == torch
 def test_numpy_forward_equals_torch(small_shape, small_patch):
     torch = pytest.importorskip("torch")
-    from nrp_core.learn.train_torch import build_network, export, forward_torch
+    from nrp_core.learn.train_torch import build_network, export, forward_torch, network_from_model
 
     rng = np.random.default_rng(2)
     R, T = 3, 6
@@ -127,6 +127,8 @@ def test_numpy_forward_equals_torch(small_shape, small_patch):
         a = forward_numpy(model, feats, small_patch)
         b = forward_torch(net, feats, small_patch)
         assert a.shape == (n, 40) and a.dtype == np.float32
+        # the model file's weights rebuild the same torch network
+        np.testing.assert_allclose(forward_torch(network_from_model(model), feats, small_patch), b, atol=1e-6)
         pa, pb = (np.exp(z - z.max(1, keepdims=True)) for z in (a, b))
         np.testing.assert_allclose(pa / pa.sum(1, keepdims=True), pb / pb.sum(1, keepdims=True), atol=1e-5)
 

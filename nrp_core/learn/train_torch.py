@@ -197,3 +197,33 @@ def forward_torch(model_net, feats: dict, patch=None, dtype=np.float32) -> np.nd
     if dtype == np.float64:
         model_net.float()
     return out
+
+
+def network_from_model(model: LearnedModel):
+    """The torch network of a :class:`LearnedModel` (weights copied in), e.g. to compare the two forward passes."""
+    torch = _torch()
+    net = build_network(model.layers)
+    with torch.no_grad():
+        for i, (L, m) in enumerate(zip(net.cfg, net.mods)):
+            t = L["type"]
+            P = lambda name: torch.from_numpy(np.ascontiguousarray(model.p(i, name)))  # noqa: E731
+            if t in ("fc", "classifier"):
+                m.lin.weight.copy_(P("W").T)
+                m.lin.bias.copy_(P("b"))
+            elif t == "ic":
+                m.W.copy_(P("W"))
+                m.b.copy_(P("b"))
+            else:
+                m.t.copy_(P("t"))
+                m.lin1.weight.copy_(P("W1").T)
+                m.lin1.bias.copy_(P("b1"))
+                m.lin2.weight.copy_(P("W2").T)
+                m.lin2.bias.copy_(P("b2"))
+            if t in ("fc", "ic") and L.get("bn"):
+                m.bn.weight.copy_(P("bn_gamma"))
+                m.bn.bias.copy_(P("bn_beta"))
+                if bn_mode(L) == "running":
+                    m.bn.running_mean.copy_(P("bn_mean"))
+                    m.bn.running_var.copy_(P("bn_var"))
+    net.eval()
+    return net
