@@ -205,12 +205,12 @@ def find_parts(
 
 def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list[int]:
     """Indices of the sparse clusters to propagate, largest first: the ``n_try`` largest;
-    in a scene with ``interleave``, instead the ``max(4, ceil(n_try / meshes) + 1)``
+    in a scene with ``interleave``, instead the ``max(2, ceil(n_try / meshes))``
     largest of every mesh (a mesh whose copies give small clusters still gets its turn)."""
     n_mesh = len(scene.meshes)
     if not interleave or n_mesh == 1:
         return list(range(min(n_try, len(clusters))))
-    per = max(4, -(-n_try // n_mesh) + 1)
+    per = max(2, -(-n_try // n_mesh))
     taken = np.zeros(n_mesh, dtype=np.int64)
     out = []
     for ci, members in enumerate(clusters):  # clusters are sorted by size, descending

@@ -20,7 +20,8 @@ class PartsParams:
     c0: consistency threshold of Eqn 1-3 in [0, 1) (seed: 0.7).
     delta: geodesic disc radius as a fraction of the query diameter D (seed: 0.25).
     r: percent of |Q| taken as raw candidates per query vertex, |C| = r% |Q| x |Q_s|
-       (seed: r in [1, 10]); at least ``min_candidates`` per vertex.
+       (seed: r in [1, 10]; its Figure 8 used r = 2, |C| = 11,880 for 594 vertices); at least
+       ``min_candidates`` per vertex (per mesh of a scene with per_mesh_candidates).
     h: proposals per query vertex and propagation round (seed: 10).
     query_samples: query vertices used for the sparse stage (FPS); the seed uses all,
        we sample because |K| grows with |Q_s|^2 (dense stage always uses all).
@@ -60,7 +61,7 @@ class PartsParams:
 
     c0: float = 0.7
     delta: float = 0.25
-    r: float = 5.0
+    r: float = 2.0
     min_candidates: int = 12
     h: int = 10
     query_samples: int = 250
