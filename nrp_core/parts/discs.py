@@ -55,8 +55,9 @@ class DiscStore:
         self.built = 0
         self._start = np.zeros(self.n, dtype=np.int64)
         self._end = np.zeros(self.n, dtype=np.int64)
-        self._cols = np.zeros(0, dtype=np.int64)
+        self._cols = np.zeros(0, dtype=np.int64)  # buffer (capacity doubles); first _used rows valid
         self._dist = np.zeros(0, dtype=np.float32)
+        self._used = 0
 
     def ensure(self, centres: np.ndarray) -> None:
         c = np.unique(np.asarray(centres, dtype=np.int64))
@@ -76,11 +77,20 @@ class DiscStore:
         # per-centre rows (columns sorted) for the compiled lookup and for rows()
         lo = np.searchsorted(keys, c * self.n)
         hi = np.searchsorted(keys, (c + 1) * self.n)
-        base = self._cols.size
+        base = self._used
         self._start[c] = base + lo
         self._end[c] = base + hi
-        self._cols = np.concatenate([self._cols, keys % self.n])
-        self._dist = np.concatenate([self._dist, vals])
+        need = base + keys.size
+        if need > self._cols.size:  # amortised growth: no quadratic re-copying over many calls
+            cap = max(need, 2 * self._cols.size)
+            cols = np.empty(cap, dtype=np.int64)
+            dist = np.empty(cap, dtype=np.float32)
+            cols[:base] = self._cols[:base]
+            dist[:base] = self._dist[:base]
+            self._cols, self._dist = cols, dist
+        self._cols[base:need] = keys % self.n
+        self._dist[base:need] = vals
+        self._used = need
 
     def lookup(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         u = np.asarray(u, dtype=np.int64)
