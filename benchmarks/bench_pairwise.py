@@ -35,6 +35,11 @@ from nrp_core.mesh import load_shape  # noqa: E402
 SETS = ["faust", "tosca", "pfarm", "smal", "shrec16", "catlion"]
 MODE = {"faust": "full", "tosca": "full", "catlion": "full", "pfarm": "partial", "shrec16": "partial", "smal": "partial2partial"}
 TARGETS = {"faust": 2.0, "tosca": 4.0, "pfarm": 8.0, "smal": 12.0, "shrec16": 6.0, "catlion": None}
+NOTES = {"shrec16": "this sample's cut (cuts-cat1) is cut from the null cat itself, same pose and place (test copy: same "
+                      "coordinates to 1e-4 sqrt(area); train copy: null shape rescaled, area x0.95), so the nearest-point "
+                      "baseline is near exact by construction and says nothing about non-rigid matching; real SHREC'16 "
+                      "cuts come from deformed poses. The evaluation itself (geodesic error on the null shape, every part "
+                      "vertex has a gt) is right."}
 
 
 def data_dir() -> Path:
@@ -59,6 +64,23 @@ def pyfm_map(src_path: Path, tgt_path: Path) -> np.ndarray:
     return np.asarray(fm.get_p2p(FM=FM_zo), dtype=np.int64)  # p2p_21: source vertex -> target vertex
 
 
+class MemoRows:
+    """:class:`GeodesicRows` that keeps every computed row, so pairs sharing a target (pfarm,
+    shrec16) solve each source vertex once (rows are identical; only evaluation gets faster)."""
+
+    def __init__(self, shape):
+        self._rows = GeodesicRows(shape)
+        self._memo: dict[int, np.ndarray] = {}
+
+    def rows(self, sources: np.ndarray) -> np.ndarray:
+        sources = np.asarray(sources, dtype=np.int64).reshape(-1)
+        missing = np.array([s for s in np.unique(sources) if int(s) not in self._memo], dtype=np.int64)
+        if missing.size:
+            for s, r in zip(missing, self._rows.rows(missing)):
+                self._memo[int(s)] = r
+        return np.stack([self._memo[int(s)] for s in sources]) if sources.size else np.zeros((0, 0), np.float32)
+
+
 def versions() -> dict:
     out = {}
     for mod in ("numpy", "scipy", "igl", "trimesh", "pyFM"):
@@ -75,7 +97,7 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
     if limit:
         pairs = pairs[:limit]
     mode = MODE[name]
-    rows_cache: dict[str, GeodesicRows] = {}
+    rows_cache: dict[str, MemoRows] = {}
     per_pair = []
     for i, p in enumerate(pairs):
         t0 = time.perf_counter()
@@ -87,7 +109,7 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
         key = str(p.target)
         if key not in rows_cache:
             rows_cache.clear()
-            rows_cache[key] = GeodesicRows(t)
+            rows_cache[key] = MemoRows(t)
         rows = rows_cache[key]
         region = m.extras.get("target_region") if m.extras else None
         res = evaluate_map(m.target, gt, t, gt_sym=gs, rows=rows, partial=mode != "full",
@@ -120,6 +142,8 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
         print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()
                           if not isinstance(v, dict)}), flush=True)
     summary: dict = {"set": name, "mode": MODE[name], "n_pairs": len(per_pair), "every": every, "target_x100": TARGETS[name]}
+    if name in NOTES:
+        summary["note"] = NOTES[name]
     for meth in ("nrp", "nrp_sym", "nearest", "rigid_icp", "pyfm"):
         vals = np.array([r[meth] for r in per_pair if meth in r], dtype=float)
         if vals.size:  # NaN: the method matched none of the ground-truth points (counted apart)

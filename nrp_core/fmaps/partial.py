@@ -7,8 +7,16 @@ correspond to the whole's first ``k``: the functional map ``C (k_part, k_whole)`
 "slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r`` (:func:`slanted_weight`).
 
 :func:`match_partial` alternates (field-notes 4.3 / 4.7, simplified):
-1. C-step: descriptor preservation on the current region ``v`` of the whole, plus the
-   slanted-diagonal penalty ``||C o W||^2`` (exact quadratic solve);
+1. C-step candidates: WKS with the orientation term (both signs), and SHOT (PFM's
+   descriptor; :mod:`nrp_core.fmaps.partial_init`), once with the slanted-diagonal penalty
+   ``||C o W||^2`` (exact row-wise solve) and once with the orientation term, at
+   ``shot_k_whole`` whole basis sizes. The part's WKS is distorted by the cut (its
+   eigenfunctions are not the whole's restricted ones), SHOT only within one support
+   radius of it. Each candidate is refined by rectangular ZoomOut to ``k_coarse``; among
+   those whose mapped triangles keep their orientation (chirality > 0.5, else the most
+   orientation-preserving) the one whose pointwise map best preserves SHOT on the part's
+   interior wins (:func:`~nrp_core.fmaps.partial_init.shot_agreement`; the WKS residual
+   ``||C B - A||`` when ``shot_radius=None``);
 2. pointwise step: rectangular ZoomOut on farthest-point samples (``k_part`` grows with
    ``k_whole * r / k``), adjoint nearest neighbours;
 3. region step: ``v`` = the image of the part on the whole, closed by diffusion and
@@ -90,8 +98,15 @@ def _rect_zoomout(C, pn, pw, kp, kw, k_whole, r, kp_max, step=2):
 def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_whole: int = 30, n_samples: int = 1500,
                   n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
-                  check_area: bool = True) -> PartialResult:
-    """Map a part (``source``) into a whole (``target``); see the module docstring."""
+                  check_area: bool = True, shot_radius: float | None = 0.05,
+                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,)) -> PartialResult:
+    """Map a part (``source``) into a whole (``target``); see the module docstring.
+
+    ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
+    candidates only, the behaviour before SHOT); ``shot_k_whole``: whole basis sizes of the
+    SHOT C-steps; ``shot_orient``: orientation-term weights of the oriented SHOT C-steps
+    (each with both signs; ``()`` for none).
+    """
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
             f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
@@ -136,23 +151,54 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     for o1, o2 in zip(O1, O2):
         sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
         orient.append((o1 / sc, o2 / sc))
+    C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                             w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
+    shot_rows = None
+    if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
+        from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
+                                                 shot_pair)
+
+        stage(0.35, "SHOT descriptors")
+        Sn, Sw = shot_pair(source, target, shot_radius)
+        inner = interior_mask(source, shot_radius * target.sqrt_area)
+        shot_rows = s_part[inner[s_part]]
+        if shot_rows.size < 20:
+            shot_rows = s_part
+        for kws in shot_k_whole:
+            kws = min(int(kws), k_whole)
+            kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
+            As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
+            C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
+                                                    r * kws / k_whole, part_weight=inner.astype(float))))
+            if shot_orient:
+                Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
+                fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
+                O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
+                O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
+                ors = [(o1 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300),
+                        o2 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300)) for o1, o2 in zip(O1s, O2s)]
+                for wo in shot_orient:
+                    for sg in (1.0, -1.0):
+                        C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
+                                                                    w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
     stage(0.4, "partial functional maps (candidates)")
     n2 = vertex_normals(sw.vertices, target.faces)
     k_mid = min(k_coarse, k_whole)
     cands = []
-    for wo in w_orient:
-        for sg in (1.0, -1.0):
-            C0 = solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                          w_orient=wo, orient_sign=sg)
-            Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kp0, kw0, k_mid, r * k_mid / k_whole,
-                                                 k_part_max)
-            Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
-            chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
-            kd_p, kd_w = min(kp0, kp), min(kw0, kw)
-            dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
-            cands.append({"w_orient": wo, "sign": sg, "C": Cm, "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres})
+    for wo, sg, C0 in C0s:
+        kpc, kwc = C0.shape
+        Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
+                                             r * max(k_mid, kwc) / k_whole, k_part_max)
+        Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
+        chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
+        kd_p, kd_w = min(kp0, kp), min(kw0, kw)
+        dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
+        cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
+        if shot_rows is not None:
+            cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
+        cands.append(cand)
     ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
-    best = min(ok, key=lambda c: c["descr_residual"])
+    best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
     C, kp, kw = best["C"], best["kp"], best["kw"]
     v = np.ones(target.n_vertices)
     for outer in range(n_outer):
@@ -178,10 +224,10 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
     T_out = np.where(dist > reject_factor * med, -1, T)
     region = v > 0.5
-    meta = {"method": "partial-fmap (slanted commutativity + orientation candidates, chirality test, rectangular ZoomOut, "
-                      "area-preserving region)",
+    meta = {"method": "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
+                      "area-preserving region)", "shot_radius": shot_radius,
             "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
-            "candidates": [{k: v_ for k, v_ in c.items() if k != "C"} for c in cands],
+            "candidates": [{k: v_ for k, v_ in c.items() if k not in ("C", "T_mid")} for c in cands],
             "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0}}
     return PartialResult(T_out, conf, region, C, meta)
 

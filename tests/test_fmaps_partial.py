@@ -1,0 +1,101 @@
+"""Partial matching (part -> whole): SHOT initialisation pieces and accuracy on cut shapes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nrp_core.mesh import make_shape
+from tests.conftest import icosphere
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLES = REPO / "sample_scenes" / "data"
+
+
+def _grid(n: int = 21):
+    """Flat unit square, ``n x n`` vertices, triangulated: an open surface with a known border."""
+    x, y = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    v = np.c_[x.ravel(), y.ravel(), np.zeros(n * n)]
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    f = np.r_[np.c_[a, b, d], np.c_[a, d, c]]
+    return make_shape(v, f, name="grid")
+
+
+def test_interior_mask_excludes_exactly_the_border_band():
+    from nrp_core.fmaps.partial_init import interior_mask
+
+    g = _grid()
+    m = interior_mask(g, 0.2)
+    border_dist = np.min(np.c_[g.vertices[:, :2], 1 - g.vertices[:, :2]], axis=1)
+    assert np.array_equal(m, border_dist > 0.2 + 1e-12)
+
+
+def test_interior_mask_is_all_true_on_a_closed_surface():
+    from nrp_core.fmaps.partial_init import interior_mask
+
+    v, f = icosphere(2)
+    assert interior_mask(make_shape(v, f, name="sphere"), 0.5).all()
+
+
+def test_shot_agreement_zero_for_identity_and_positive_for_a_shuffle():
+    from nrp_core.fmaps.partial_init import shot_agreement
+
+    rng = np.random.default_rng(0)
+    D = rng.random((200, 352)).astype(np.float32)
+    rows = np.arange(200)
+    assert shot_agreement(np.arange(200), D, D, rows) == 0.0
+    assert shot_agreement(rng.permutation(200), D, D, rows) > 0.5
+
+
+def test_shot_candidate_on_a_shape_and_itself_is_near_identity():
+    """Part = whole: the SHOT C-step alone must recover C ~ diag(+-1) on the low frequencies."""
+    from nrp_core.fmaps.full import spectral
+    from nrp_core.fmaps.partial_init import shot_candidate, shot_pair
+    from nrp_core.mesh import load_shape
+
+    s = load_shape(SAMPLES / "creature" / "Creature_pose1_partial_cut.ply")
+    sp1 = spectral(s, 20)
+    Dp, Dw = shot_pair(s, s, 0.05)
+    C = shot_candidate(Dp, Dw, sp1.evecs, sp1.mass, sp1.evecs, sp1.mass, 10, 10, 10.0)
+    assert np.min(np.abs(np.diag(C))) > 0.7
+    off = C - np.diag(np.diag(C))
+    assert np.abs(off).max() < 0.3
+
+
+def _partial_error(src: str, tgt: str, gt: str) -> tuple[float, object]:
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.maps import Map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    s, t = load_shape(SAMPLES / src), load_shape(SAMPLES / tgt)
+    m = match_shapes(s, t, "partial")
+    res = evaluate_map(m.target, Map.load(SAMPLES / gt).target, t, partial=True)
+    return res["mean_error"], m
+
+
+def test_partial_cut_into_another_pose_of_the_sample_creature():
+    err, m = _partial_error("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose0.ply",
+                            "gt/Creature_pose1_partial_cut__Creature_pose0.npz")
+    # a flipped (left/right) map is ~25 x100 here, a random one ~50
+    assert err < 0.06, err
+    assert m.matched_fraction > 0.8
+
+
+@pytest.mark.data
+def test_shrec16_cut_accuracy(data_dir):
+    """SHREC'16 cat cut (half the cat, so left/right flips are the failure mode)."""
+    from nrp_core.datasets import read_map_0based
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    root = data_dir / "shrec16_cuts_sample" / "test"
+    part, whole = load_shape(root / "shapes" / "cuts-cat1.off"), load_shape(root / "shapes" / "cuts-cat.off")
+    m = match_shapes(part, whole, "partial")
+    res = evaluate_map(m.target, read_map_0based(root / "maps" / "cuts-cat1_cuts-cat.map"), whole, partial=True)
+    # WKS-only initialisation gave 13.4 x100 (flipped halves); the SHOT C-step ~1.5
+    assert res["mean_error"] < 0.05, res["mean_error"]
