@@ -24,7 +24,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("target", metavar="TARGET", nargs="+", help="target mesh(es); several form one scene")
     g = parser.add_mutually_exclusive_group()
     g.add_argument("-k", type=int, default=None, help="number of parts to find")
-    g.add_argument("--auto", action="store_true", help="choose K from the jumps in cluster sizes (default without -k)")
+    g.add_argument("--auto", action="store_true", help="choose K automatically (default without -k): for several target meshes, each mesh's best same-side part plus, when every such mesh also has one, its best mirror image; for one mesh, the jumps in cluster sizes")
     parser.add_argument("--c0", type=float, default=0.7, help="consistency threshold (default 0.7)")
     parser.add_argument("--delta", type=float, default=0.25, help="disc radius / query diameter (default 0.25)")
     parser.add_argument("-r", type=float, default=5.0, help="raw candidates per query vertex, percent of |Q| (default 5)")
