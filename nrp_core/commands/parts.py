@@ -27,7 +27,7 @@ def add_arguments(parser) -> None:
     g.add_argument("--auto", action="store_true", help="choose K automatically (default without -k): for several target meshes, each mesh's best same-side part plus, when every such mesh also has one, its best mirror image; for one mesh, the jumps in cluster sizes")
     parser.add_argument("--c0", type=float, default=0.7, help="consistency threshold (default 0.7)")
     parser.add_argument("--delta", type=float, default=0.25, help="disc radius / query diameter (default 0.25)")
-    parser.add_argument("-r", type=float, default=5.0, help="raw candidates per query vertex, percent of |Q| (default 5)")
+    parser.add_argument("-r", type=float, default=2.0, help="raw candidates per query vertex (per target mesh), percent of |Q| (default 2, the seed's Figure 8)")
     parser.add_argument("--h", type=int, default=10, help="proposals per vertex and round (default 10)")
     parser.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output parts file")
 
