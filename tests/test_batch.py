@@ -348,6 +348,18 @@ def test_learned_jobs_equal_nrp_predict(tmp_path):
         np.testing.assert_allclose(got.topk_prob, want.topk_prob, rtol=1e-6)
 
 
+def test_worker_threads_cap_numba_too():
+    """N workers x all-core SHOT kernels would oversubscribe the cores: the initialiser caps numba."""
+    pytest.importorskip("numba")
+    code = ("from nrp_core.batch.worker import set_worker_threads; set_worker_threads(1, None); "
+            "import numba; print(numba.get_num_threads())")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("NUMBA_NUM_THREADS", None)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "1"
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -97,7 +97,8 @@ def set_worker_threads(threads: int | None, cache_dir: str | None, parent_pid: i
     if cache_dir:
         os.environ["NRP_CACHE_DIR"] = str(cache_dir)
     if threads:
-        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        # NUMBA_NUM_THREADS: the SHOT kernel's threads (numba reads it when first imported, below)
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
             os.environ[var] = str(int(threads))  # effective when BLAS is not loaded yet
         try:
             import numpy  # noqa: F401  (load BLAS, then cap what is loaded)
