@@ -13,6 +13,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("shape", metavar="SHAPE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="map file to write")
     parser.add_argument("-k", type=int, default=5, help="candidates per vertex in topk_index/topk_prob (default 5)")
+    parser.add_argument("--refine", metavar="REFERENCE", default=None,
+                        help="the model's reference mesh: refine the hard map by ZoomOut (complete shapes; "
+                             "FAUST_r: 3.6 -> 2.2 x100 mean error); top-k stays the network's")
 
 
 def run(args, ctx) -> dict:
@@ -26,7 +29,8 @@ def run(args, ctx) -> dict:
         raise NRPInputError(f"-k must be at least 1, got {args.k}. Fix: e.g. -k 5.")
     model = LearnedModel.load(args.model)
     shape = load_shape(args.shape)
-    m = predict_map(model, shape, k=args.k, source_name=str(args.shape))
+    ref = load_shape(args.refine) if args.refine else None
+    m = predict_map(model, shape, k=args.k, source_name=str(args.shape), refine_reference=ref)
     m.save(args.output)
     if not ctx.json_output:
         print(f"{args.output}: {m.n_source} vertices onto '{m.target_name}', mean confidence {m.mean_confidence:.2f}, "
