@@ -179,9 +179,26 @@ def find_parts(
         chir = chirality(dense.f, desc_q, desc_qm, desc_t)
         region = ring_ball(vertex_adjacency(tgt), tv, 1)
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
-        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or ev_m > ev_q), "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()),
+        mirrored = ev_m > ev_q
+        tied = min(ev_q, ev_m) > 0 and max(ev_q, ev_m) <= p.side_margin * min(ev_q, ev_m)
+        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()),
                       "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
     found = rank_parts(found, interleave)
+    # sparse support nearly tied (within side_margin) for a part that may be reported: let
+    # the mirror image grow its own dense map there; the lower mean descriptor d2 decides
+    retie = False
+    for d in found[: psi + len(scene.meshes)]:
+        if not d["tied"]:
+            continue
+        cm = clusters_m[int(np.argmax([int(d["region"][c].sum()) for c in support_m]))]
+        fm = grow(cq_m[cm], ct_m[cm], desc_qm, 0.95).f
+        mm = np.flatnonzero(fm >= 0)
+        if mm.size >= p.min_cluster:
+            d["d2_m"] = float(descriptor_sq_dist(desc_qm[mm], desc_t[fm[mm]]).astype(np.float64).mean())
+            retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
+            d["mirrored"] = d["d2_m"] < d["d2"]
+    if retie:
+        found = rank_parts(found, interleave)
     if k is None and interleave:
         psi = scene_psi(found)
     found = found[:psi]
@@ -199,7 +216,7 @@ def find_parts(
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found],
+        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found],
     })
 
 

@@ -52,6 +52,9 @@ class PartsParams:
        query vertex in each mesh (the top m of every mesh) instead of over the whole scene.
     trim: drop dense correspondences whose squared SHOT distance exceeds ``trim`` times
        the median over random pairs of query vertices (chance level); 0 keeps all.
+    side_margin: a part is a mirror image when the mirrored query's sparse clusters support
+       its region more than the query's; when the two are within this factor, both grow a
+       dense map there and the better descriptor fit decides (nrp_core.parts.chirality).
     verify_anchors: drop dense correspondences whose geodesic distances to anchors of the
        seed cluster disagree by more than 1 - c0 (nrp_core.parts.verify).
     gate_proposals: apply the same bound to propagation proposals (Propose, seed 6.1).
@@ -85,6 +88,7 @@ class PartsParams:
     trim: float = 0.9
     gate_proposals: bool = True
     verify_anchors: bool = True
+    side_margin: float = 1.25
 
     def validate(self) -> "PartsParams":
         if not (0.0 <= self.c0 < 1.0):
@@ -92,8 +96,8 @@ class PartsParams:
         for name in ("delta", "r", "shot_radius", "tau_factor"):
             if not (float(getattr(self, name)) > 0):
                 raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
-        if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1):
-            raise NRPInputError("dp_tolerance must lie in [0, 1) and overlap in (0, 1]. Fix: use the defaults 0.1 / 0.3.")
+        if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1) or not (self.side_margin >= 1):
+            raise NRPInputError("dp_tolerance must lie in [0, 1) and overlap in (0, 1]. Fix: use the defaults 0.1 / 0.3 (side_margin >= 1, default 1.25).")
         for name in ("h", "query_samples", "min_candidates", "min_cluster", "max_rounds", "n_anchors", "link_samples", "max_parts_auto", "extra_clusters"):
             if int(getattr(self, name)) < 1:
                 raise NRPInputError(f"{name} must be a positive integer, got {getattr(self, name)}. Fix: see PartsParams.")
