@@ -8,21 +8,16 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from nrp_core.mesh.shape import area_weighted_vertex_normals
+
 
 def area_weighted_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Unit vertex normals ``(n, 3) float64``: sum of adjacent face normals weighted by area.
 
     ``vertices`` ``(n, 3) float64``, ``faces`` ``(m, 3) int64``. A vertex in no face (or
-    whose faces cancel) gets a zero normal.
+    whose faces cancel) gets a zero normal. The one implementation is the mesh package's.
     """
-    v = vertices
-    f = faces
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
-    n = np.zeros_like(v)
-    for k in range(3):
-        n[:, k] = np.bincount(f.ravel(), weights=np.repeat(fn[:, k], 3), minlength=v.shape[0])
-    norm = np.linalg.norm(n, axis=1)
-    return n / np.where(norm > 0, norm, 1.0)[:, None]
+    return area_weighted_vertex_normals(vertices, faces)
 
 
 def unit_rows(a: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_
                                             smooth_image)
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
-from nrp_core.mesh.shape import Shape
+from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
 
 @dataclass
@@ -81,13 +81,9 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """``(n, 3)`` area-weighted vertex normals, oriented outward w.r.t. the centroid on average."""
     v0, v1, v2 = (vertices[faces[:, i]] for i in range(3))
     fn = np.cross(v1 - v0, v2 - v0)
-    centre = vertices.mean(0)
-    if np.sum(np.einsum("ij,ij->i", (v0 + v1 + v2) / 3 - centre, fn)) < 0:
-        fn = -fn
-    vn = np.zeros_like(vertices)
-    for i in range(3):
-        np.add.at(vn, faces[:, i], fn)
-    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+    inward = np.sum(np.einsum("ij,ij->i", (v0 + v1 + v2) / 3 - vertices.mean(0), fn)) < 0
+    vn = area_weighted_vertex_normals(vertices, faces)
+    return -vn if inward else vn
 
 
 def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", faces1: np.ndarray,
