@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.conversions import fm_to_p2p, nearest_rows
 from nrp_core.fmaps.energies import solve_fm
@@ -51,6 +52,23 @@ class PartialResult:
     target_region: np.ndarray
     C: np.ndarray
     meta: dict = field(default_factory=dict)
+
+
+def _wks_over_range(evals: np.ndarray, evecs: np.ndarray, n_energies: int = 100,
+                    log_range: tuple[float, float] | None = None) -> np.ndarray:
+    """WKS ``(n, n_energies) float64`` with the pyFM 7-sigma rule over a given log-energy range.
+
+    The part and the whole use one ``log_range`` (default: [log l_min, log l_max] of the
+    non-zero eigenvalues of ``evals (k,)``), so their descriptors are comparable; sigma =
+    7 x spacing, the range shrunk by 2 sigma at both ends; each energy normalised by the
+    sum of its filter over the kept eigenvalues (above ``1e-5 * max``).
+    """
+    floor = 1e-5 * max(float(np.max(evals)), 1e-12)
+    log_e = np.log(evals[evals > floor])
+    e_min, e_max = (float(log_e.min()), float(log_e.max())) if log_range is None else log_range
+    sigma = 7.0 * (e_max - e_min) / n_energies
+    energies = np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n_energies)
+    return wks_from_spectrum(evals, evecs, energies, sigma, floor=floor)
 
 
 def estimate_rank(evals_part: np.ndarray, evals_whole: np.ndarray) -> int:
@@ -111,7 +129,6 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
         raise NRPInputError(
             f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
             "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto).")
-    from nrp_core.fmaps._wks_standin import wks
     from nrp_core.fmaps.energies import orientation_operator
     from nrp_core.fmaps.full import chirality_score, vertex_normals
 
@@ -131,8 +148,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     stage(0.3, "descriptors")
     lo = float(np.log(max(sw.evals[1], 1e-8)))
     hi = float(np.log(sw.evals[-1]))
-    Dn = wks(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
-    Dw = wks(sw.evals, sw.evecs, 60, (lo, hi))
+    Dn = _wks_over_range(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
+    Dw = _wks_over_range(sw.evals, sw.evecs, 60, (lo, hi))
     solver, _ = _smoother(target, sw, t=0.002)
     s_part = farthest_point_samples(sn.vertices, n_samples)
     s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
