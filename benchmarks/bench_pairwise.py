@@ -43,11 +43,10 @@ NOTES = {"shrec16": "this sample's cut (cuts-cat1) is cut from the null cat itse
 
 
 def data_dir() -> Path:
-    env = os.environ.get("NRP_DATA_DIR")
-    for c in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]:
-        if c.is_dir():
-            return c
-    raise SystemExit("shared data not found: set NRP_DATA_DIR")
+    d = datasets.find_shared_data()
+    if d is None:
+        raise SystemExit("shared data not found: set NRP_DATA_DIR")
+    return d
 
 
 def pyfm_map(src_path: Path, tgt_path: Path) -> np.ndarray:

@@ -30,6 +30,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nrp_core.baselines import rigid_icp_map  # noqa: E402
+from nrp_core.datasets import find_shared_data  # noqa: E402
 from nrp_core.evaluate import GeodesicRows, geodesic_diameter, pointwise_geodesic_error, princeton_curve  # noqa: E402
 from nrp_core.learn.data import FAUST_REFERENCE, FAUST_TEST, FAUST_TRAIN, faust_labelled, faust_root  # noqa: E402
 from nrp_core.learn.features import FeatureSpec, shape_features  # noqa: E402
@@ -40,11 +41,10 @@ from nrp_core.mesh import load_shape  # noqa: E402
 
 
 def data_dir() -> Path:
-    env = os.environ.get("NRP_DATA_DIR")
-    for c in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]:
-        if (c / "faust_r_5k").is_dir():
-            return c
-    raise SystemExit("FAUST_r not found: set NRP_DATA_DIR to the shared data folder")
+    d = find_shared_data("faust_r_5k")
+    if d is None:
+        raise SystemExit("FAUST_r not found: set NRP_DATA_DIR to the shared data folder")
+    return d
 
 
 def versions() -> dict:

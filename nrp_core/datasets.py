@@ -25,6 +25,20 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 
 
+def find_shared_data(required: str = "") -> Path | None:
+    """The folder of the public benchmark sets, or ``None``: ``$NRP_DATA_DIR``, else
+    ``shared/data`` beside (or one level above) this checkout. With ``required`` (e.g.
+    ``"faust_r_5k"``) only a folder that holds that subfolder counts. Data is read by
+    path from there, never copied (the sets are not freely licensed)."""
+    repo = Path(__file__).resolve().parents[1]
+    env = os.environ.get("NRP_DATA_DIR")
+    candidates = ([Path(env)] if env else []) + [repo.parent / "shared" / "data", repo.parent.parent / "shared" / "data"]
+    for c in candidates:
+        if (c / required).is_dir() if required else c.is_dir():
+            return c
+    return None
+
+
 def _read_ints(path: str | os.PathLike) -> np.ndarray:
     p = Path(path)
     if not p.is_file():

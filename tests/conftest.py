@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -13,13 +12,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def shared_data_dir() -> Path | None:
     """``$NRP_DATA_DIR`` or ``../shared/data`` beside the repository, when present."""
-    env = os.environ.get("NRP_DATA_DIR")
-    candidates = [Path(env)] if env else []
-    candidates += [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]
-    for c in candidates:
-        if c.is_dir():
-            return c
-    return None
+    from nrp_core.datasets import find_shared_data
+
+    return find_shared_data()
 
 
 @pytest.fixture(scope="session")

@@ -36,7 +36,7 @@ import scipy.sparse.linalg as sla
 
 from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.conversions import fm_to_p2p, nearest_rows
+from nrp_core.fmaps.conversions import nearest_rows
 from nrp_core.fmaps.energies import solve_fm
 from nrp_core.fmaps.full import SpectralShape, spectral
 from nrp_core.fmaps.zoomout import farthest_point_samples
