@@ -36,15 +36,15 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nrp_core.batch import read_manifest, read_summary, run_batch  # noqa: E402
+from nrp_core.datasets import find_shared_data  # noqa: E402
 from nrp_core.maps import Map  # noqa: E402
 
 
 def data_dir() -> Path:
-    env = os.environ.get("NRP_DATA_DIR")
-    for c in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data", REPO.parent.parent / "shared" / "data"]:
-        if (c / "faust_r_5k").is_dir():
-            return c / "faust_r_5k"
-    raise SystemExit("faust_r_5k not found: set NRP_DATA_DIR to the shared data folder")
+    d = find_shared_data("faust_r_5k")
+    if d is None:
+        raise SystemExit("faust_r_5k not found: set NRP_DATA_DIR to the shared data folder")
+    return d / "faust_r_5k"
 
 
 def versions() -> dict:
