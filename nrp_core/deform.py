@@ -109,11 +109,11 @@ def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: 
     off_s = src[b] - src[a]
     off_d = dst[b] - dst[a]
     u = np.stack([np.einsum("ij,ij->i", off_s, t1[a]), np.einsum("ij,ij->i", off_s, t2[a])], axis=1)  # (p, 2)
-    # Per centre, least squares dst_offset ~ X phi(u) with phi = (u1, u2) (order 1) or
-    # (u1, u2, u1^2/2, u1 u2, u2^2/2) (order 2: bending and the source's own curvature go
-    # into the quadratic terms, so a wider neighbourhood averages more noise without
-    # reading curvature as stretch). J = the linear part X[:, :, :2]. Normal equations
-    # accumulated by bincount.
+    # Per centre, least squares dst_offset ~ X phi with phi = (u1, u2, w) (order 1; w = the
+    # offset's height over the tangent plane, so a similarity of a curved patch is exact) or
+    # (u1, u2, w, u1^2/2, u1 u2, u2^2/2) (order 2: bending goes into the quadratic terms, so
+    # a wider neighbourhood averages more noise without reading it as stretch).
+    # J = the linear part X[:, :, :2]. Normal equations accumulated by bincount.
     w = np.einsum("ij,ij->i", off_s, normals[a])  # the source offset's height over the tangent plane
     basis = np.column_stack([u, w]) if order == 1 else np.column_stack([u, w, 0.5 * u[:, 0] ** 2, u[:, 0] * u[:, 1], 0.5 * u[:, 1] ** 2])
     q = basis.shape[1]
