@@ -1,10 +1,19 @@
 """Partial to partial: both shapes partial, overlap unknown.
 
-Runs the part-to-whole solver (:func:`nrp_core.fmaps.partial.match_partial`) in both
-directions, each time treating the other shape as the "whole", and keeps the source
-vertices whose round trip ``T_ba(T_ab(x))`` comes back near ``x`` (within ``cycle_tol``
-times sqrt(source area), Euclidean on the source): that set is the estimated overlap on
-the source; its image is the overlap on the target. Everything else gets -1.
+Overlap first, then the map:
+
+1. sparse consistent matches (:func:`nrp_core.fmaps.p2p_sparse.consistent_matches`):
+   multi-scale SHOT candidates (one absolute radius set on both shapes) filtered by
+   preservation of geodesic distances; they lie in the overlap by construction;
+2. dense map and both overlaps from those landmarks
+   (:func:`nrp_core.fmaps.p2p_dense.dense_from_landmarks`): geodesic distances to the
+   landmarks as the per-vertex embedding, nearest neighbours both ways, the overlap on each
+   side = the vertices whose round trip comes back;
+3. refinement: ``n_refine`` times, new landmarks = farthest-point samples of the source
+   overlap and their current images, then step 2 again (denser, better spread landmarks).
+
+Source vertices off the estimated overlap get -1; ``target_region`` is the overlap on the
+target. All tolerances are fractions of ``sqrt(max(area_source, area_target))``.
 """
 
 from __future__ import annotations
@@ -13,37 +22,65 @@ import time
 
 import numpy as np
 
-from nrp_core.fmaps.partial import PartialResult, match_partial
+from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.p2p_dense import dense_from_landmarks
+from nrp_core.fmaps.p2p_sparse import consistent_matches, shot_pair
+from nrp_core.fmaps.partial import PartialResult
+from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 
+#: SHOT support radii, fractions of sqrt(max area); their descriptors are concatenated
+SHOT_RADII = (0.08, 0.12, 0.2)
 
-def match_partial2partial(source: Shape, target: Shape, *, cycle_tol: float = 0.08, progress=None, **options) -> PartialResult:
-    """Map ``source`` -> ``target`` on their estimated overlap; -1 elsewhere."""
+
+def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[float, ...] = SHOT_RADII,
+                          n_source: int = 300, n_target: int = 600, k_candidates: int = 6,
+                          rho: float = 0.35, cycle_tol: float = 0.06, n_refine: int = 1,
+                          n_landmarks: int = 60, min_matches: int = 4, progress=None, **options) -> PartialResult:
+    """Map ``source`` -> ``target`` on their estimated overlap; -1 elsewhere.
+
+    Returns a :class:`~nrp_core.fmaps.partial.PartialResult`: ``T (n_s,) int64`` internal target
+    ids or -1, ``confidence (n_s,)`` in [0, 1], ``target_region (n_t,) bool``; ``C`` is an empty
+    ``(0, 0)`` array (no functional map is solved). ``meta['source_region']`` is not stored
+    (it is ``T >= 0``). Options of other modes (``k_final``, ``n_samples``, ...) are ignored and
+    listed in ``meta['ignored_options']``.
+    """
     t0 = time.perf_counter()
-
-    def sub(lo, hi):
-        return (lambda f, m: progress(lo + (hi - lo) * f, m)) if progress else None
-
-    ab = match_partial(source, target, progress=sub(0.0, 0.5), check_area=False, **options)
-    ba = match_partial(target, source, progress=sub(0.5, 1.0), check_area=False, **options)
-    T = ab.T.copy()
-    ok = T >= 0
-    back = np.full_like(T, -1)
-    back[ok] = ba.T[T[ok]]
-    good = ok & (back >= 0)
-    d = np.full(T.shape, np.inf)
-    d[good] = np.linalg.norm(source.vertices[good] - source.vertices[back[good]], axis=1) / max(source.sqrt_area, 1e-300)
-    keep = d < cycle_tol
-    T[~keep] = -1
-    region = np.zeros(target.n_vertices, dtype=bool)
-    region[T[keep]] = True
-    # close the image by one ring so the region is a surface patch, not scattered hits
-    e = target.edges
-    grown = region.copy()
-    grown[e[region[e[:, 0]], 1]] = True
-    grown[e[region[e[:, 1]], 0]] = True
-    conf = np.where(keep, ab.confidence * np.exp(-0.5 * (np.where(np.isfinite(d), d, 1.0) / cycle_tol) ** 2), 0.0)
-    meta = {"method": "partial-to-partial (two partial fmaps + cycle consistency)", "cycle_tol": cycle_tol,
-            "forward": ab.meta, "backward": ba.meta, "overlap_fraction": float(keep.mean()),
-            "timings": {"total": time.perf_counter() - t0}}
-    return PartialResult(T, conf, grown, ab.C, meta)
+    report = progress or (lambda f, m: None)
+    if not shot_radii or min(shot_radii) <= 0:
+        raise NRPInputError(f"shot_radii={shot_radii!r}: need positive radii. Fix: pass e.g. shot_radii=(0.08, 0.12, 0.2).")
+    scale = float(np.sqrt(max(source.area, target.area)))
+    timings = {}
+    report(0.0, "SHOT descriptors")
+    pairs = [shot_pair(source, target, r * scale) for r in shot_radii]
+    ds = np.hstack([a for a, _ in pairs])
+    dt = np.hstack([b for _, b in pairs])
+    timings["shot"] = time.perf_counter() - t0
+    report(0.3, "consistent sparse matches")
+    sm = consistent_matches(source, target, ds, dt, n_source=n_source, n_target=n_target, k_candidates=k_candidates)
+    timings["sparse"] = time.perf_counter() - t0 - timings["shot"]
+    meta = {"method": "partial-to-partial (SHOT + geodesic consistency, landmark-geodesic dense map, cycle overlap)",
+            "n_sparse": int(sm.src.size), "scale": scale, "cycle_tol": cycle_tol, "rho": rho,
+            "ignored_options": sorted(options)}
+    if sm.src.size < min_matches:
+        meta["overlap_fraction"] = 0.0
+        meta["timings"] = timings
+        meta["warning"] = f"only {sm.src.size} consistent matches: no overlap found"
+        return PartialResult(np.full(source.n_vertices, -1, np.int64), np.zeros(source.n_vertices),
+                             np.zeros(target.n_vertices, bool), np.zeros((0, 0)), meta)
+    report(0.5, "dense map")
+    d = dense_from_landmarks(source, target, sm.src, sm.tgt, scale, rho=rho, cycle_tol=cycle_tol)
+    for it in range(n_refine):
+        report(0.6 + 0.3 * it / max(n_refine, 1), "refining")
+        idx = np.flatnonzero(d.source_region)
+        if idx.size < min_matches:
+            break
+        pick = idx[farthest_point_samples(source.vertices[idx], n_landmarks)]
+        d = dense_from_landmarks(source, target, pick, d.T_full[pick], scale, rho=rho, cycle_tol=cycle_tol)
+    timings["dense"] = time.perf_counter() - t0 - timings["shot"] - timings["sparse"]
+    conf = np.where(d.source_region, np.exp(-0.5 * (d.cycle / cycle_tol) ** 2), 0.0)
+    timings["total"] = time.perf_counter() - t0
+    meta.update({"overlap_fraction": float(d.source_region.mean()),
+                 "target_overlap_fraction": float(d.target_region.mean()), "timings": timings})
+    report(1.0, "done")
+    return PartialResult(d.T, conf, d.target_region, np.zeros((0, 0)), meta)

@@ -1,0 +1,86 @@
+"""Dense partial-to-partial map and both overlaps from sparse consistent matches (landmarks).
+
+Step 2 of :mod:`nrp_core.fmaps.partial2partial`. Every vertex is described by its geodesic
+distances to the landmarks of its own shape, ``a_l(x) = d_S(x, s_l)``, ``b_l(y) = d_T(y, t_l)``;
+``x`` maps to the ``y`` minimising ``sum_l w_l(x) (a_l(x) - b_l(y))^2 / sum_l w_l(x)`` with
+``w_l(x) = exp(-(a_l(x) / rho)^2)`` (near landmarks count more: far geodesics on a cut
+piece are bent around the cut and across species they stretch). The same in the other
+direction gives ``T -> S``; a source vertex is in the overlap when its round trip comes
+back within ``cycle_tol`` (a vertex without counterpart maps to the other piece's cut and
+comes back at the overlap's edge, as far from where it started as it is from the overlap),
+and so is a target vertex. Everything is vectorised: one ``(n_s, L) x (L, n_t)`` product
+per direction, in row blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nrp_core.fmaps.p2p_sparse import geodesic_from
+from nrp_core.mesh.shape import Shape
+
+_BLOCK = 1024
+
+
+@dataclass
+class DenseP2P:
+    """``T (n_s,) int64`` target vertex per source vertex (internal ids, -1 off the overlap);
+    ``T_full (n_s,)`` the map before the overlap cut; ``back (n_t,)`` the target -> source map;
+    ``source_region (n_s,) bool``, ``target_region (n_t,) bool`` the estimated overlaps;
+    ``cycle (n_s,) float64`` round-trip distance / scale; ``cost (n_s,)`` the matching cost / scale^2."""
+
+    T: np.ndarray
+    T_full: np.ndarray
+    back: np.ndarray
+    source_region: np.ndarray
+    target_region: np.ndarray
+    cycle: np.ndarray
+    cost: np.ndarray
+
+
+def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each row ``x`` of ``A (n_a, L)`` the row ``y`` of ``B (n_b, L)`` minimising
+    ``sum_l w_l (A[x,l] - B[y,l])^2 / sum_l w_l``, ``w_l = exp(-(A[x,l]/rho)^2)``.
+
+    Returns ``(idx (n_a,) int64, cost (n_a,) float64)``. Infinite entries (unreachable
+    landmarks) get weight 0 on the A side and a large finite value on the B side.
+    """
+    finA = np.isfinite(A)
+    big = 10.0 * max(float(np.max(np.where(finA, A, 0.0))), float(np.max(np.where(np.isfinite(B), B, 0.0))), 1e-12)
+    A0 = np.where(finA, A, 0.0)
+    B0 = np.where(np.isfinite(B), B, big)
+    W = np.where(finA, np.exp(-(A0 / rho) ** 2), 0.0)
+    W /= np.maximum(W.sum(1, keepdims=True), 1e-300)
+    idx = np.empty(A.shape[0], dtype=np.int64)
+    cost = np.empty(A.shape[0], dtype=np.float64)
+    B2 = (B0 * B0).T  # (L, n_b)
+    Bt = B0.T
+    for s in range(0, A.shape[0], _BLOCK):
+        w = W[s:s + _BLOCK]
+        a = A0[s:s + _BLOCK]
+        c = (w * a * a).sum(1)[:, None] - 2.0 * ((w * a) @ Bt) + w @ B2
+        j = np.argmin(c, axis=1)
+        idx[s:s + _BLOCK] = j
+        cost[s:s + _BLOCK] = np.maximum(c[np.arange(c.shape[0]), j], 0.0)
+    return idx, cost
+
+
+def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.ndarray, scale: float, *,
+                         rho: float = 0.35, cycle_tol: float = 0.06) -> DenseP2P:
+    """Dense map and overlaps from landmark pairs ``src (L,)``/``tgt (L,)`` (internal ids).
+
+    ``rho`` and ``cycle_tol`` are fractions of ``scale`` (model units).
+    """
+    A = geodesic_from(source, src).T  # (n_s, L)
+    B = geodesic_from(target, tgt).T  # (n_t, L)
+    fwd, cost = weighted_nearest(A, B, rho * scale)
+    back, _ = weighted_nearest(B, A, rho * scale)
+    vs, vt = source.vertices, target.vertices
+    cyc_s = np.linalg.norm(vs - vs[back[fwd]], axis=1) / scale
+    cyc_t = np.linalg.norm(vt - vt[fwd[back]], axis=1) / scale
+    src_region = cyc_s < cycle_tol
+    tgt_region = cyc_t < cycle_tol
+    T = np.where(src_region, fwd, -1)
+    return DenseP2P(T, fwd, back, src_region, tgt_region, cyc_s, cost / scale ** 2)

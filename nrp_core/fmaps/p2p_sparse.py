@@ -1,0 +1,157 @@
+"""Sparse, isometrically consistent matches between two partial shapes (overlap unknown).
+
+Step 1 of partial-to-partial matching (:mod:`nrp_core.fmaps.partial2partial`):
+
+1. candidates: ``n_source`` Euclidean farthest-point samples of the source, each with its
+   ``k_candidates`` nearest target samples (``n_target`` farthest-point samples) in SHOT space
+   (one absolute support radius on both shapes, so the descriptors are comparable; SHOT's
+   right-handed frame also tells a left leg from a right one);
+2. consistency: candidate pairs ``a = (i, j)``, ``b = (k, l)`` agree when the geodesic
+   distances ``d_S(i, k)`` and ``d_T(j, l)`` agree (Gaussian in their difference, tolerance
+   ``sigma + rel * d``) for distances up to ``max_dist``; weighted by both descriptor
+   affinities, the dominant cluster is the leading eigenvector of that matrix (spectral
+   matching, Leordeanu & Hebert 2005);
+3. selection: candidates by decreasing eigenvector score, kept when one-to-one and
+   consistent with every kept one (greedy discretisation).
+
+All distances are in model units; the tolerances are fractions of ``scale`` =
+``sqrt(max(area_source, area_target))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse.csgraph as csgraph
+
+from nrp_core.descriptors.shot import shot
+from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.geodesics.graph import edge_graph
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass
+class SparseMatches:
+    """``src (m,) int64`` / ``tgt (m,) int64`` internal vertex ids of the kept matches, best
+    first; ``score (m,) float64`` their eigenvector scores; ``scale`` the length unit used."""
+
+    src: np.ndarray
+    tgt: np.ndarray
+    score: np.ndarray
+    scale: float
+
+
+def geodesic_from(shape: Shape, sources: np.ndarray) -> np.ndarray:
+    """``(len(sources), n) float64`` graph geodesic distances (edges + unfolded shortcuts), model units."""
+    return csgraph.dijkstra(edge_graph(shape), directed=False, indices=np.asarray(sources, dtype=np.int64))
+
+
+def shot_pair(source: Shape, target: Shape, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """SHOT ``(n_s, 352)``, ``(n_t, 352)`` float32 of both shapes with one absolute ``radius`` (model units)."""
+    return (shot(source, radius=radius, units="absolute", dtype=np.float32),
+            shot(target, radius=radius, units="absolute", dtype=np.float32))
+
+
+def _sq_dists(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
+    return np.maximum(d, 0.0)
+
+
+def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t: np.ndarray, *,
+                       n_source: int = 300, n_target: int = 600, k_candidates: int = 4,
+                       sigma: float = 0.04, rel: float = 0.15, max_dist: float = 0.6,
+                       min_dist: float = 0.05, thresh: float = 1.0, n_seeds: int = 40,
+                       seed: int = 0) -> SparseMatches:
+    """The largest isometrically consistent set of SHOT matches (see the module docstring).
+
+    ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).
+    ``sigma``, ``max_dist``, ``min_dist``: fractions of ``scale``; ``rel``: relative tolerance on
+    a geodesic distance (non-isometric pairs stretch distances by 10-20%). Pairs of kept
+    matches closer than ``min_dist`` on either side are not used as evidence (too short to
+    tell), and one source sample keeps at most one match.
+    """
+    scale = float(np.sqrt(max(source.area, target.area)))
+    qs = farthest_point_samples(source.vertices, n_source, seed=seed)
+    qt = farthest_point_samples(target.vertices, n_target, seed=seed)
+    ds = np.asarray(desc_s[qs], dtype=np.float64)
+    dt = np.asarray(desc_t[qt], dtype=np.float64)
+    D2 = _sq_dists(ds, dt)
+    k = min(k_candidates, qt.size)
+    cand_t = np.argpartition(D2, k - 1, axis=1)[:, :k]
+    ci = np.repeat(np.arange(qs.size), k)
+    cj = cand_t.reshape(-1)
+    dd = D2[ci, cj]
+    aff = np.exp(-dd / (np.median(dd) + 1e-12))
+    GS = geodesic_from(source, qs)[:, qs]
+    GT = geodesic_from(target, qt)[:, qt]
+    a = GS[ci[:, None], ci[None, :]]
+    b = GT[cj[:, None], cj[None, :]]
+    tol = sigma * scale + rel * np.minimum(a, b)
+    dif = np.abs(a - b)
+    M = np.exp(-0.5 * (dif / tol) ** 2)
+    usable = (np.minimum(a, b) < max_dist * scale) & np.isfinite(a) & np.isfinite(b) & (np.maximum(a, b) > min_dist * scale)
+    M = np.where(usable, M, 0.0) * np.outer(aff, aff)
+    M[ci[:, None] == ci[None, :]] = 0.0
+    M[cj[:, None] == cj[None, :]] = 0.0
+    comp = (dif <= tol * thresh) | ~(np.isfinite(a) & np.isfinite(b))
+    comp &= (ci[:, None] != ci[None, :]) & (cj[:, None] != cj[None, :])
+    x = _leading_eigenvector(M)
+    seeds = _seeds(x, aff, ci, n_seeds)
+    best, best_score = None, -1.0
+    for c0 in seeds:
+        kept = _grow(int(c0), M, comp)
+        sc = float(aff[kept].sum())
+        if sc > best_score:
+            best, best_score = kept, sc
+    kk = np.asarray(best, dtype=np.int64)
+    return SparseMatches(qs[ci[kk]], qt[cj[kk]], aff[kk], scale)
+
+
+def _leading_eigenvector(M: np.ndarray, iters: int = 60) -> np.ndarray:
+    """Power iteration on a symmetric non-negative ``M (c, c)``: ``(c,)`` non-negative, unit norm."""
+    x = np.full(M.shape[0], 1.0 / np.sqrt(M.shape[0]))
+    for _ in range(iters):
+        y = M @ x
+        n = np.linalg.norm(y)
+        if n == 0:
+            return x
+        y /= n
+        if np.linalg.norm(y - x) < 1e-7:
+            return y
+        x = y
+    return x
+
+
+def _seeds(x: np.ndarray, aff: np.ndarray, ci: np.ndarray, n: int) -> np.ndarray:
+    """Up to ``n`` seed candidates: the best by eigenvector score and by descriptor affinity,
+    at most one per source sample."""
+    out: list[int] = []
+    seen: set[int] = set()
+    for order in (np.argsort(-x), np.argsort(-aff)):
+        got = 0
+        for c in order:
+            if int(ci[c]) in seen:
+                continue
+            seen.add(int(ci[c]))
+            out.append(int(c))
+            got += 1
+            if got >= n // 2:
+                break
+    return np.asarray(out, dtype=np.int64)
+
+
+def _grow(c0: int, M: np.ndarray, comp: np.ndarray) -> list[int]:
+    """Greedy consistent set from seed ``c0``: repeatedly add the candidate compatible with
+    every kept one (``comp (c, c) bool``) that has the largest support ``sum_kept M``."""
+    kept = [c0]
+    ok = comp[c0].copy()
+    support = M[c0].copy()
+    while True:
+        s = np.where(ok, support, -1.0)
+        c = int(np.argmax(s))
+        if s[c] <= 0:
+            return kept
+        kept.append(c)
+        ok &= comp[c]
+        support += M[c]
