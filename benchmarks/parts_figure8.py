@@ -2,7 +2,13 @@
 
 Usage::
 
-    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|all] [--n-crop N]
+    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|speed60k|all] [--n-crop N]
+        [--no-auto] [--out DIR] [--param NAME=VALUE ...]
+
+``--no-auto`` skips the ``--auto`` run (quick experiments); ``--out DIR`` writes the
+JSON there instead of ``benchmarks/results`` (experiments that must not overwrite the
+recorded results); ``--param`` passes a :class:`~nrp_core.parts.params.PartsParams` field
+(repeatable; values parsed as Python literals).
 
 Per run: target = all meshes of the collection as one scene, query = a back-right leg
 (centaur3 / the first horse) or right hand (FAUST tr_reg_000-like first shape)
@@ -18,6 +24,7 @@ ratio is against the 30 s budget on this machine.
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import platform
@@ -71,20 +78,21 @@ def true_positive_rates(res, part, names, src, sel, targets, n_src, dataset):
     return out
 
 
-def run_collection(name, n_crop=None, k=None):
+def run_collection(name, n_crop=None, k=None, auto=True, params=None):
     dataset, src, names, seed_fn, key, default_crop = COLLECTIONS[name]
     n_crop = default_crop if n_crop is None else n_crop
     source = load_tosca(DATA, src, dataset)
     q, sel = crop(source, seed_fn(source)[key], n_crop, name=f"{src}_{key}")
     targets = [load_tosca(DATA, n, dataset) for n in names]
-    k = 2 * len(names) if k is None else k
+    k = (12 if name == "speed60k" else 2 * len(names)) if k is None else k  # speed60k: the seed's K = 12
     t0 = time.perf_counter()
-    find_parts(q, [targets[0]], 1)  # warm-up: numba compilation / caches, reported separately
+    params = params or {}
+    find_parts(q, [targets[0]], 1, **params)  # warm-up: numba compilation / caches, reported separately
     warmup = time.perf_counter() - t0
     runs = {}
-    for label, kk in (("k", k), ("auto", None)) if name != "speed60k" else (("k", 12),):
+    for label, kk in (("k", k), ("auto", None)) if (name != "speed60k" and auto) else (("k", k),):
         t0 = time.perf_counter()
-        res = find_parts(q, targets, kk)
+        res = find_parts(q, targets, kk, **params)
         wall = time.perf_counter() - t0
         parts = []
         for i in range(res.k):
@@ -132,15 +140,22 @@ def machine():
 def main(argv):
     which = argv[1] if len(argv) > 1 else "centaur"
     n_crop = int(argv[argv.index("--n-crop") + 1]) if "--n-crop" in argv else None
-    OUT.mkdir(parents=True, exist_ok=True)
+    out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else OUT
+    out.mkdir(parents=True, exist_ok=True)
+    params = {}
+    for i, a in enumerate(argv):
+        if a == "--param":
+            key, val = argv[i + 1].split("=", 1)
+            params[key] = ast.literal_eval(val)
     for name in (["centaur", "horse", "faust"] if which == "all" else [which]):
         rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
-               "budget_s": 30.0, **run_collection(name, n_crop)}
+               "command": "/work/venv/bin/python " + " ".join(["benchmarks/parts_figure8.py", *argv[1:]]),
+               "budget_s": 30.0, **run_collection(name, n_crop, auto="--no-auto" not in argv, params=params)}
         rec["note"] = "timings exclude the warm-up call (numba compilation); the budget is 30 s on the 2-core machine"
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
         suffix = f"_crop{n_crop}" if n_crop is not None else ""
-        (OUT / f"parts_{name}{suffix}.json").write_text(json.dumps(rec, indent=1, default=float))
+        (out / f"parts_{name}{suffix}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]
         print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
               "with tp>=0.94", r["first_n_distinct_meshes_tp_ge_0.94"],

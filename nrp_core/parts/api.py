@@ -8,12 +8,13 @@ from collections.abc import Callable
 import numpy as np
 
 from nrp_core.errors import NRPInputError
-from nrp_core.geodesics import farthest_point_sampling
+from nrp_core.geodesics import farthest_point_sampling, mean_edge_length
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.auto import auto_psi, scene_psi
 from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
 from nrp_core.parts.clusters import extract_clusters, ring_ball, vertex_adjacency
 from nrp_core.parts.consistency import consistency_matrix
+from nrp_core.parts.context import ContextSignatures, query_anchor_order
 from nrp_core.parts.discs import DiscStore, query_distances
 from nrp_core.parts.orientation import orientation_fraction, sparse_orientation
 from nrp_core.parts.params import PartsParams
@@ -70,14 +71,16 @@ def find_parts(
         raise NRPInputError("the query part has zero extent. Fix: select a part with some area.")
     delta = p.delta * diam
     report(0.0, "SHOT descriptors")
-    desc_q = shot_features(query, p.shot_radius * diam)
-    desc_t = shot_features(tgt, p.shot_radius * diam)
-    desc_qm = shot_features(mirrored_shape(query), p.shot_radius * diam)
+    shot_r = max(p.shot_radius * diam, p.shot_min_edges * mean_edge_length(query))
+    desc_q = shot_features(query, shot_r)
+    desc_t = shot_features(tgt, shot_r)
+    desc_qm = shot_features(mirrored_shape(query), shot_r)
     n_s = min(n_q, p.query_samples)
     fps = farthest_point_sampling(query, n_s)
     samples = np.sort(fps)
+    border_d = _border_distance(query)
     if p.interior_samples:
-        inner = _interior(query, p.shot_radius * diam)
+        inner = border_d > shot_r
         if inner[samples].sum() >= max(20, samples.size // 4):
             samples = samples[inner[samples]]
     m = candidates_per_vertex(n_q, n_t, p.r, p.min_candidates)
@@ -153,6 +156,8 @@ def find_parts(
             part = DensePart(np.where(ok, part.f, -1), np.where(ok, part.confidence, 0.0).astype(np.float32), part.rounds)
         return part
 
+    ctx = ContextSignatures(scene) if interleave and p.context_scale > 0 else None
+    anchor_order = query_anchor_order(np.minimum(border_d, 1e300))
     todo = _clusters_to_grow(clusters, ct, scene, n_try, p.scene_interleave)
     n_try = len(todo)
     for step, ci in enumerate(todo):
@@ -181,27 +186,47 @@ def find_parts(
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
         mirrored = ev_m > ev_q
         tied = min(ev_q, ev_m) > 0 and max(ev_q, ev_m) <= p.side_margin * min(ev_q, ev_m)
-        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()),
+        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()) / null_d2,
+                      "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
                       "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
-    found = rank_parts(found, interleave)
+    found = rank_parts(found, interleave, p.context_scale)
     # sparse support nearly tied (within side_margin) for a part that may be reported: let
     # the mirror image grow its own dense map there; the lower mean descriptor d2 decides
     retie = False
+
+    def grow_mirror(d):
+        # the mirrored query's own sparse cluster in the part's region, grown with the
+        # mirrored query's descriptors (the map a mirror-image part should carry)
+        if "mirror_map" not in d:
+            d["mirror_map"] = None
+            hits = [int(d["region"][c].sum()) for c in support_m]
+            if hits and max(hits) > 0:
+                cm = clusters_m[int(np.argmax(hits))]
+                dm = grow(cq_m[cm], ct_m[cm], desc_qm, 0.95)
+                mm = np.flatnonzero(dm.f >= 0)
+                if mm.size >= p.min_cluster:
+                    d["d2_m"] = float(descriptor_sq_dist(desc_qm[mm], desc_t[dm.f[mm]]).astype(np.float64).mean())
+                    d["mirror_map"] = dm
+        return d["mirror_map"]
+
     for d in found[: psi + len(scene.meshes)]:
         if not d["tied"]:
             continue
-        cm = clusters_m[int(np.argmax([int(d["region"][c].sum()) for c in support_m]))]
-        fm = grow(cq_m[cm], ct_m[cm], desc_qm, 0.95).f
-        mm = np.flatnonzero(fm >= 0)
-        if mm.size >= p.min_cluster:
-            d["d2_m"] = float(descriptor_sq_dist(desc_qm[mm], desc_t[fm[mm]]).astype(np.float64).mean())
+        if grow_mirror(d) is not None:
             retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
             d["mirrored"] = d["d2_m"] < d["d2"]
     if retie:
-        found = rank_parts(found, interleave)
+        found = rank_parts(found, interleave, p.context_scale)
     if k is None and interleave:
         psi = scene_psi(found)
     found = found[:psi]
+    for d in found:
+        d["from_mirror"] = False
+        if not (d["mirrored"] and p.mirror_maps):
+            continue
+        dm = grow_mirror(d)
+        if dm is not None and d["d2_m"] < d["d2"]:
+            d.update(f=dm.f, conf=dm.confidence, d2=d["d2_m"], from_mirror=True)
     parts_f = [d["f"] for d in found]
     parts_c = [d["conf"] for d in found]
     parts_score = [d["score"] for d in found]
@@ -214,9 +239,9 @@ def find_parts(
     report(1.0, "done")
     return _result(query, scene, parts_f, parts_c, parts_score, sizes_sparse, k is None, timings, p, {
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
-        "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(p.shot_radius * diam),
+        "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(shot_r),
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found],
+        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found], "part_context_dev": [d["context_dev"] for d in found], "part_map_from_mirror": [d["from_mirror"] for d in found],
     })
 
 
@@ -238,18 +263,19 @@ def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list
     return out
 
 
-def _interior(shape: Shape, radius: float) -> np.ndarray:
-    """``(n,) bool``: vertices farther than ``radius`` (Euclidean) from the mesh boundary,
-    whose SHOT support is complete (a cropped part's border descriptors are not)."""
+def _border_distance(shape: Shape) -> np.ndarray:
+    """``(n,) float64`` Euclidean distance of each vertex to the mesh boundary (model units;
+    inf for a closed mesh). Vertices farther than the SHOT radius have a complete SHOT
+    support (a cropped part's border descriptors are not)."""
     from scipy.spatial import cKDTree
 
     e = np.sort(shape.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     uniq, cnt = np.unique(e, axis=0, return_counts=True)
     border = np.unique(uniq[cnt == 1])
     if border.size == 0:
-        return np.ones(shape.n_vertices, dtype=bool)
+        return np.full(shape.n_vertices, np.inf)
     d, _ = cKDTree(shape.vertices[border]).query(shape.vertices)
-    return d > radius
+    return d
 
 
 def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings, p, info) -> PartsResult:

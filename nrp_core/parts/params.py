@@ -27,6 +27,9 @@ class PartsParams:
        we sample because |K| grows with |Q_s|^2 (dense stage always uses all).
     shot_radius: SHOT support radius as a fraction of D (absolute on both shapes so a
        part and a scene use the same scale).
+    shot_min_edges: lower bound on the SHOT radius in mean query edge lengths (a small
+       part, e.g. a 150-vertex hand, would otherwise get a support of ~2 edges: too few
+       points per histogram); the radius used is max(shot_radius D, shot_min_edges e).
     descriptor: raw-correspondence descriptor; only 'shot' today.
     tau_factor: the conflict-region rule tau = tau_factor sqrt(Area(Q)/Area(S)) rings.
     min_cluster: clusters with fewer sparse correspondences are ignored.
@@ -52,6 +55,14 @@ class PartsParams:
        query vertex in each mesh (the top m of every mesh) instead of over the whole scene.
     trim: drop dense correspondences whose squared SHOT distance exceeds ``trim`` times
        the median over random pairs of query vertices (chance level); 0 keeps all.
+    context_scale: in a scene, a part's place on its mesh (nrp_core.parts.context) is
+       compared with the other meshes' best parts; a deviation of ``context_scale``
+       sqrt(area) costs as much as chance-level SHOT agreement when choosing each mesh's
+       best part per side (0 disables; default 0.05, the usual true-positive radius).
+    mirror_maps: a reported mirror-image part carries the dense map grown from the
+       mirrored query's sparse cluster with the mirrored query's SHOT (query vertex i ->
+       the counterpart of i on the other side) when that map fits its descriptors better
+       than the map grown from the query's own cluster.
     side_margin: a part is a mirror image when the mirrored query's sparse clusters support
        its region more than the query's; when the two are within this factor, both grow a
        dense map there and the better descriptor fit decides (nrp_core.parts.chirality).
@@ -69,6 +80,7 @@ class PartsParams:
     h: int = 10
     query_samples: int = 250
     shot_radius: float = 0.12
+    shot_min_edges: float = 2.0
     descriptor: str = "shot"
     tau_factor: float = 1.5
     min_cluster: int = 4
@@ -89,13 +101,17 @@ class PartsParams:
     gate_proposals: bool = True
     verify_anchors: bool = True
     side_margin: float = 1.25
+    context_scale: float = 0.05
+    mirror_maps: bool = True
 
     def validate(self) -> "PartsParams":
         if not (0.0 <= self.c0 < 1.0):
             raise NRPInputError(f"c0 must lie in [0, 1), got {self.c0}. Fix: use e.g. c0=0.7.")
-        for name in ("delta", "r", "shot_radius", "tau_factor"):
+        for name in ("delta", "r", "shot_radius", "tau_factor", "shot_min_edges"):
             if not (float(getattr(self, name)) > 0):
                 raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
+        if not (self.context_scale >= 0):
+            raise NRPInputError(f"context_scale must be >= 0, got {self.context_scale}. Fix: use 0.05, or 0 to disable.")
         if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1) or not (self.side_margin >= 1):
             raise NRPInputError("dp_tolerance must lie in [0, 1) and overlap in (0, 1]. Fix: use the defaults 0.1 / 0.3 (side_margin >= 1, default 1.25).")
         for name in ("h", "query_samples", "min_candidates", "min_cluster", "max_rounds", "n_anchors", "link_samples", "max_parts_auto", "extra_clusters"):

@@ -2,38 +2,74 @@
 
 Tiers, in order: with ``interleave`` (a scene), each mesh's best same-side part, then
 each mesh's best mirror-image part (``mirrored``, see :mod:`nrp_core.parts.chirality`),
-then each mesh's second best same-side part, and so on; "best" within a mesh and side =
-the highest ``quality`` (the negated mean squared SHOT distance along the dense map:
-the part whose propagated correspondences look most like the query). Without
-``interleave``: all same-side parts, then all mirror images. Within a tier: by
-``size`` (sparse support, the seed's ranking).
+then each mesh's second best same-side part, and so on. Without ``interleave``: all
+same-side parts, then all mirror images. Within a tier: by ``size`` (sparse support,
+the seed's ranking).
+
+"Best" within a mesh and side = the highest ``quality`` (the negated mean squared SHOT
+distance along the dense map, per chance level: the part whose propagated
+correspondences look most like the query), less ``context deviation / context_scale``
+beyond the references' own spread, when the parts carry a ``signature`` (:mod:`nrp_core.parts.context`): how far the part's
+place on its mesh is from the consensus of the other meshes' best parts. A front leg
+whose SHOT happens to fit a back-leg query better than the deformed back leg itself
+then still loses (its anchor sits at another place of the body).
 """
 
 from __future__ import annotations
 
+import numpy as np
 
-def rank_parts(found: list[dict], interleave: bool) -> list[dict]:
-    """Sorted copy of ``found``; each entry gets ``tier`` and a descending ``score``.
+from nrp_core.parts.context import context_deviation
+
+#: deviations up to this multiple of the references' median deviation are free (pose
+#: noise among parts that do sit at the same place: 0.02-0.03 sqrt(area) on TOSCA)
+CONTEXT_SLACK = 1.5
+
+
+def _tiers(found, interleave, score):
+    tiers = []
+    for i, d in enumerate(found):
+        r = 0
+        if interleave:
+            peers = [j for j, e in enumerate(found) if e["mirrored"] == d["mirrored"] and e["mesh"] == d["mesh"]]
+            r = sum(1 for j in peers if (score[j], -found[j]["cluster"]) > (score[i], -d["cluster"]))
+        tiers.append((r, int(d["mirrored"])))
+    return tiers
+
+
+def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2) -> list[dict]:
+    """Sorted copy of ``found``; each entry gets ``tier``, ``context_dev`` and a descending ``score``.
 
     Entries need ``mirrored`` (bool), ``mesh`` (int), ``quality`` (float, higher is
-    better), ``size`` (float >= 0) and ``cluster`` (int, tie break). ``tier`` =
-    (rank within mesh and side, mirrored) numbered from 0; ``score`` = ``size`` shifted by
-    ``(n_tiers - 1 - tier) * max size`` so scores descend along the order.
+    better), ``size`` (float >= 0) and ``cluster`` (int, tie break); optionally
+    ``signature`` ((n_q,) float64). With ``interleave``, ``context_scale > 0`` and
+    signatures: the references are each mesh's best part per side (by quality, then by
+    the corrected quality, ``passes`` times), ``context_dev`` the median deviation from the
+    references on other meshes (sqrt(area) units) and the ranking quality
+    ``quality - max(0, context_dev - CONTEXT_SLACK * median reference deviation) / context_scale``. ``tier`` = (rank within mesh and side,
+    mirrored) numbered from 0; ``score`` = ``size`` shifted by ``(n_tiers - 1 - tier) * max
+    size`` so scores descend along the order.
     """
     if not found:
         return []
-    tiers = []
-    for d in found:
-        r = 0
-        if interleave:
-            peers = [e for e in found if e["mirrored"] == d["mirrored"] and e["mesh"] == d["mesh"]]
-            r = sum(1 for e in peers if (e["quality"], -e["cluster"]) > (d["quality"], -d["cluster"]))
-        tiers.append((r, int(d["mirrored"])))
+    score = [float(d["quality"]) for d in found]
+    dev = np.zeros(len(found))
+    use_ctx = interleave and context_scale > 0 and all(d.get("signature") is not None for d in found)
+    tiers = _tiers(found, interleave, score)
+    if use_ctx:
+        sig = np.stack([d["signature"] for d in found])
+        meshes = np.array([d["mesh"] for d in found])
+        for _ in range(passes):
+            ref = np.array([t[0] == 0 for t in tiers])
+            dev = context_deviation(sig, meshes, ref)
+            slack = CONTEXT_SLACK * float(np.median(dev[ref]))  # the references' own spread
+            score = [float(d["quality"]) - max(0.0, float(dev[i]) - slack) / context_scale for i, d in enumerate(found)]
+            tiers = _tiers(found, interleave, score)
     uniq = sorted(set(tiers))
     order = sorted(range(len(found)), key=lambda i: (tiers[i], -found[i]["size"], found[i]["cluster"]))
     top = max(max(d["size"] for d in found), 1.0)
     out = []
     for i in order:
         j = uniq.index(tiers[i])
-        out.append({**found[i], "tier": j, "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
+        out.append({**found[i], "tier": j, "context_dev": float(dev[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
     return out
