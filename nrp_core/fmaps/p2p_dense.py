@@ -17,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 
 from nrp_core.fmaps.p2p_sparse import geodesic_from
 from nrp_core.mesh.shape import Shape
@@ -67,20 +69,56 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float) -> tuple[np.ndarr
     return idx, cost
 
 
+def components_touching(shape: Shape, mask: np.ndarray, seeds: np.ndarray, min_seeds: int = 1) -> np.ndarray:
+    """``(n,) bool``: the vertices of ``mask (n,) bool`` whose connected component (edges with
+    both ends in the mask) holds at least ``min_seeds`` of ``seeds`` (internal ids)."""
+    e = shape.edges
+    e = e[mask[e[:, 0]] & mask[e[:, 1]]]
+    n = shape.n_vertices
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, lab = csgraph.connected_components(g, directed=False)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    seeds = seeds[mask[seeds]]
+    cnt = np.bincount(lab[seeds], minlength=lab.max() + 1)
+    return mask & (cnt[lab] >= min_seeds)
+
+
 def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.ndarray, scale: float, *,
-                         rho: float = 0.35, cycle_tol: float = 0.06) -> DenseP2P:
+                         rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045,
+                         cost_rel: float = 2.0, anchors: tuple[np.ndarray, np.ndarray] | None = None,
+                         min_anchors: int = 2, reach: float | None = None) -> DenseP2P:
     """Dense map and overlaps from landmark pairs ``src (L,)``/``tgt (L,)`` (internal ids).
 
-    ``rho`` and ``cycle_tol`` are fractions of ``scale`` (model units).
+    ``rho``, ``cycle_tol`` and ``cost_tol`` are fractions of ``scale`` (model units). A vertex is
+    in its shape's overlap when its round trip is within ``cycle_tol`` and the root of its
+    matching cost is below ``max(cost_tol, cost_rel * median over the landmarks)`` (a vertex
+    off the overlap matches the other piece's cut, with a large distance mismatch; the
+    landmarks' own cost measures how far from isometric the pair is). ``cost_tol=None``:
+    round trip only. ``anchors``: ``(source ids, target ids)`` of trusted matches (default the
+    landmarks): only the overlap components holding at least ``min_anchors`` of them are kept
+    (a far piece of one shape can pair up with a far piece of the other by chance).
+    ``reach`` (fraction of ``scale``): vertices farther than that from every landmark of their
+    shape are left out (the overlap then grows from the landmarks by at most ``reach`` per call).
     """
     A = geodesic_from(source, src).T  # (n_s, L)
     B = geodesic_from(target, tgt).T  # (n_t, L)
     fwd, cost = weighted_nearest(A, B, rho * scale)
-    back, _ = weighted_nearest(B, A, rho * scale)
+    back, cost_b = weighted_nearest(B, A, rho * scale)
     vs, vt = source.vertices, target.vertices
     cyc_s = np.linalg.norm(vs - vs[back[fwd]], axis=1) / scale
     cyc_t = np.linalg.norm(vt - vt[fwd[back]], axis=1) / scale
     src_region = cyc_s < cycle_tol
     tgt_region = cyc_t < cycle_tol
+    if cost_tol is not None:
+        rs, rt = np.sqrt(cost) / scale, np.sqrt(cost_b) / scale
+        lim = max(cost_tol, cost_rel * float(np.median(rs[np.asarray(src)])))
+        src_region &= rs < lim
+        tgt_region &= rt < lim
+    if reach is not None:
+        src_region &= np.min(A, axis=1) < reach * scale
+        tgt_region &= np.min(B, axis=1) < reach * scale
+    a_s, a_t = (src, tgt) if anchors is None else anchors
+    src_region = components_touching(source, src_region, a_s, min_anchors)
+    tgt_region = components_touching(target, tgt_region, a_t, min_anchors)
     T = np.where(src_region, fwd, -1)
     return DenseP2P(T, fwd, back, src_region, tgt_region, cyc_s, cost / scale ** 2)

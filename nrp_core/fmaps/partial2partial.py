@@ -35,7 +35,7 @@ SHOT_RADII = (0.08, 0.12, 0.2)
 
 def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[float, ...] = SHOT_RADII,
                           n_source: int = 300, n_target: int = 600, k_candidates: int = 6,
-                          rho: float = 0.35, cycle_tol: float = 0.06, n_refine: int = 1,
+                          rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045, n_refine: int = 3, reach: float | None = 0.15,
                           n_landmarks: int = 60, min_matches: int = 4, progress=None, **options) -> PartialResult:
     """Map ``source`` -> ``target`` on their estimated overlap; -1 elsewhere.
 
@@ -69,14 +69,16 @@ def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[flo
         return PartialResult(np.full(source.n_vertices, -1, np.int64), np.zeros(source.n_vertices),
                              np.zeros(target.n_vertices, bool), np.zeros((0, 0)), meta)
     report(0.5, "dense map")
-    d = dense_from_landmarks(source, target, sm.src, sm.tgt, scale, rho=rho, cycle_tol=cycle_tol)
+    d = dense_from_landmarks(source, target, sm.src, sm.tgt, scale, rho=rho, cycle_tol=cycle_tol, cost_tol=cost_tol,
+                             reach=reach)
     for it in range(n_refine):
         report(0.6 + 0.3 * it / max(n_refine, 1), "refining")
         idx = np.flatnonzero(d.source_region)
         if idx.size < min_matches:
             break
         pick = idx[farthest_point_samples(source.vertices[idx], n_landmarks)]
-        d = dense_from_landmarks(source, target, pick, d.T_full[pick], scale, rho=rho, cycle_tol=cycle_tol)
+        d = dense_from_landmarks(source, target, pick, d.T_full[pick], scale, rho=rho, cycle_tol=cycle_tol, cost_tol=cost_tol,
+                                 anchors=(sm.src, sm.tgt), reach=reach)
     timings["dense"] = time.perf_counter() - t0 - timings["shot"] - timings["sparse"]
     conf = np.where(d.source_region, np.exp(-0.5 * (d.cycle / cycle_tol) ** 2), 0.0)
     timings["total"] = time.perf_counter() - t0
