@@ -8,6 +8,11 @@ forward axis is the horizontal principal direction of the hoof points, oriented 
 the rear pair towards the torso (the highest vertices); "right" = forward x up. The
 crop is the ``n_crop`` vertices nearest (edge-graph geodesic) to the lowest vertex of
 the chosen hoof, faces kept where all three corners are kept.
+
+Hand crop (FAUST_r, y up): the tip of the hand with the larger x (``hand_seeds``), and
+the 440 vertices nearest to it (edge-graph geodesic): on tr_reg_000 the vertices within
+0.18 m of the tip number 439, i.e. the whole hand up to the wrist (fingertip to wrist
+~0.18-0.19 m for an adult). A 150-vertex crop holds only the fingers.
 """
 
 from __future__ import annotations

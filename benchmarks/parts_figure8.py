@@ -52,7 +52,9 @@ COLLECTIONS = {
     "centaur": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)], hoof_seeds, "back_right", 300),
     "horse": ("tosca_r_5k_iso", "horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"],
               hoof_seeds, "back_right", 300),
-    "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 150),
+    # the whole hand up to the wrist (what a user selects): 440 vertices nearest the tip
+    # (geodesic radius ~0.18 m on tr_reg_000, 439 vertices; 150 was only the fingers)
+    "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 440),
     # the seed's Table 1 sizes for Figure 8 (594-vertex query, 60k-vertex scene): the six
     # centaurs twice (12 meshes, 60,000 vertices) and a 594-vertex crop (leg and hip)
     "speed60k": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)] * 2, hoof_seeds, "back_right", 594),
@@ -91,9 +93,9 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
     warmup = time.perf_counter() - t0
     runs = {}
     for label, kk in (("k", k), ("auto", None)) if (name != "speed60k" and auto) else (("k", k),):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = find_parts(q, targets, kk, **params)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         parts = []
         for i in range(res.k):
             same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices, dataset)
@@ -106,7 +108,7 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
         n = len(names)
         first = parts[:n]
         runs[label] = {
-            "k_requested": kk, "k_found": res.k, "wall_s": round(wall, 3),
+            "k_requested": kk, "k_found": res.k, "wall_s": round(wall, 3), "process_cpu_s": round(cpu, 3),
             "timings_s": {a: round(b, 3) for a, b in res.timings.items()},
             "parts": parts,
             "first_n_same_limb_on_distinct_meshes": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.5}),

@@ -210,11 +210,15 @@ def find_parts(
         return d["mirror_map"]
 
     for d in found[: psi + len(scene.meshes)]:
-        if not d["tied"]:
+        # a near tie in side support, or a mesh's second same-side part in a scene (one
+        # object has one left and one right limb of a kind): the better descriptor fit decides
+        if not (d["tied"] or (interleave and not d["mirrored"] and d["side_rank"] >= 1)):
             continue
         if grow_mirror(d) is not None:
             retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
             d["mirrored"] = d["d2_m"] < d["d2"]
+            if d["mirrored"]:
+                d["quality"] = -d["d2_m"] / null_d2
     if retie:
         found = rank_parts(found, interleave, p.context_scale)
     if k is None and interleave:

@@ -91,7 +91,7 @@ class PartsParams:
     overlap: float = 0.3
     merge_sources: bool = False
     interior_samples: bool = True
-    extra_clusters: int = 6
+    extra_clusters: int = 12
     allow_mirrored: bool = True
     mirror_weight: float = 1e-3
     max_parts_auto: int = 30

@@ -38,7 +38,8 @@ def _tiers(found, interleave, score):
 
 
 def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2) -> list[dict]:
-    """Sorted copy of ``found``; each entry gets ``tier``, ``context_dev`` and a descending ``score``.
+    """Sorted copy of ``found``; each entry gets ``tier``, ``side_rank`` (rank within its mesh
+    and side, 0 = best), ``context_dev`` and a descending ``score``.
 
     Entries need ``mirrored`` (bool), ``mesh`` (int), ``quality`` (float, higher is
     better), ``size`` (float >= 0) and ``cluster`` (int, tie break); optionally
@@ -71,5 +72,5 @@ def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, 
     out = []
     for i in order:
         j = uniq.index(tiers[i])
-        out.append({**found[i], "tier": j, "context_dev": float(dev[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
+        out.append({**found[i], "tier": j, "side_rank": int(tiers[i][0]), "context_dev": float(dev[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
     return out
