@@ -321,3 +321,79 @@ def test_tosca_hard_centaurs_first_parts_are_the_leg(data_dir):
         d = dijkstra(edge_graph(targets[ti]), indices=u)
         tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
         assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
+
+
+def test_context_signature_is_isometry_invariant_and_place_specific(pose1):
+    """The same anchor on a rigid copy gives the same signature (deviation ~0); an anchor
+    at the far end of the mesh gives a clearly different one."""
+    from nrp_core.parts.context import ContextSignatures, context_deviation
+    from nrp_core.parts.scene import build_scene
+
+    scene = build_scene([pose1, _rigid(pose1, 4)])
+    cs = ContextSignatures(scene)
+    n = pose1.n_vertices
+    a = 0
+    b = int(np.argmax(np.linalg.norm(pose1.vertices - pose1.vertices[a], axis=1)))
+    order = np.arange(3)
+
+    def at(v):
+        return np.array([v, -1, -1])
+
+    sig = np.stack([cs.signature(at(a), order), cs.signature(at(n + a), order), cs.signature(at(n + b), order)])
+    assert np.all(np.isfinite(sig)) and np.all(np.diff(sig, axis=1) >= 0)  # quantiles ascend
+    assert np.abs(sig[0] - sig[1]).max() < 1e-9
+    assert np.abs(sig[0] - sig[2]).mean() > 0.05  # sqrt(area) units
+    # the anchor is the first matched vertex in ``order``
+    assert np.allclose(cs.signature(np.array([-1, n + a, n + b]), order), sig[1])
+    dev = context_deviation(sig, np.array([0, 1, 1]), np.array([True, True, False]))
+    assert dev[1] < 1e-9 and dev[2] > 0.05 and dev[0] < 1e-9
+    assert np.all(np.isnan(cs.signature(np.array([-1, -1, -1]), order)))
+
+
+def test_rank_parts_context_prefers_the_consensus_place():
+    """Mesh 2 holds a part that fits the descriptors better but sits elsewhere on its mesh
+    than the other meshes' parts: with the context term the consistent part wins there."""
+    from nrp_core.parts.rank import rank_parts
+
+    levels = np.linspace(0.0, 1.0, 16)
+
+    def part(mesh, quality, cluster, shift):
+        return {"mesh": mesh, "mirrored": False, "quality": quality, "size": 10.0, "cluster": cluster,
+                "signature": levels + shift}
+
+    found = [part(0, -0.5, 0, 0.0), part(1, -0.6, 1, 0.01), part(2, -0.7, 2, 0.005), part(2, -0.4, 3, 0.3)]
+    best2 = [d["cluster"] for d in rank_parts(found, True, 0.05) if d["mesh"] == 2][0]
+    assert best2 == 2
+    plain = [d["cluster"] for d in rank_parts(found, True, 0.0) if d["mesh"] == 2][0]
+    assert plain == 3
+    # small deviations (within the references' own spread) do not override the descriptor fit
+    found[3]["signature"] = levels + 0.012
+    assert [d["cluster"] for d in rank_parts(found, True, 0.05) if d["mesh"] == 2][0] == 3
+
+
+def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
+    """Real data: horse7's front leg fits a back-leg query's SHOT better than its own
+    (deformed) back leg; in a scene with two other horses the context term still makes the
+    first 3 parts the query's back-right leg on the 3 meshes, each >= 94 % true positives."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
+    from scipy.sparse.csgraph import dijkstra
+
+    from nrp_core.geodesics import edge_graph
+
+    src = load_tosca(data_dir, "horse0")
+    q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
+    names = ["horse5", "horse7", "horse14"]
+    targets = [load_tosca(data_dir, n) for n in names]
+    res = find_parts(q, targets, 3)
+    assert res.k == 3 and sorted(res.target_index.tolist()) == [0, 1, 2]
+    for i in range(3):
+        ti = int(res.target_index[i])
+        gt = gt_from_source(data_dir, "horse0", names[ti], src.n_vertices)[sel]
+        m = res.maps[i]
+        ok = (m >= 0) & (gt >= 0)
+        assert ok.sum() >= 50
+        u = np.unique(gt[ok])
+        d = dijkstra(edge_graph(targets[ti]), indices=u)
+        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
+        assert tp >= 0.94, (names[ti], tp, int(ok.sum()))

@@ -209,10 +209,12 @@ def find_parts(
                     d["mirror_map"] = dm
         return d["mirror_map"]
 
+    # a mesh's second same-side part in a scene is suspect (one object has one left and one
+    # right limb of a kind): when mirror images can be reported (psi > meshes), it is tested too
+    second = interleave and psi > len(scene.meshes)
     for d in found[: psi + len(scene.meshes)]:
-        # a near tie in side support, or a mesh's second same-side part in a scene (one
-        # object has one left and one right limb of a kind): the better descriptor fit decides
-        if not (d["tied"] or (interleave and not d["mirrored"] and d["side_rank"] >= 1)):
+        # a near tie in side support or a suspect second part: the better descriptor fit decides
+        if not (d["tied"] or (second and not d["mirrored"] and d["side_rank"] >= 1)):
             continue
         if grow_mirror(d) is not None:
             retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
