@@ -244,3 +244,79 @@ def test_zoomout_refine_keeps_a_correct_map(small_shape):
                          n_samples=300)
     assert out.shape == (n,) and out.dtype == np.int64
     assert np.mean(out == T) > 0.95  # the outliers are repaired, the rest kept
+
+
+# ---------------------------------------------------------------------- fused prediction, subnormals, incomplete training
+def test_forward_topk_equals_logits_then_softmax(small_shape):
+    from nrp_core.learn.model import forward_topk
+
+    rng = np.random.default_rng(11)
+    n = small_shape.n_vertices
+    model = random_model(diffusion_net(SPEC.n_inputs, 97, width=16, n_blocks=2, head=24), 97, rng)
+    feats = shape_features(small_shape, SPEC, cache=False)
+    i0, p0 = softmax_topk(forward_numpy(model, feats), 4)
+    for block in (7, 64, n + 5):  # blocks that do and do not divide n
+        i1, p1 = forward_topk(model, feats, None, 4, block=block)
+        np.testing.assert_array_equal(i1, i0)
+        np.testing.assert_allclose(p1, p0, rtol=1e-5, atol=1e-7)
+
+
+def test_spectral_diffusion_flushes_only_negligible_coefficients():
+    from nrp_core.learn.model import spectral_diffusion
+
+    rng = np.random.default_rng(12)
+    n, k, c = 300, 40, 8
+    basis = np.column_stack([np.ones(n), rng.normal(size=(n, k - 1))])
+    evecs = np.linalg.qr(basis)[0] * np.sqrt(n)  # M-orthonormal for mass 1/n, the first one constant
+    mass = np.full(n, 1.0 / n)
+    evals = np.linspace(0.0, 3000.0, k)  # large enough that exp(-lam t) reaches float32 subnormals
+    t = np.array([1e-3, 1e-2, 0.03, 0.1, 0.5, 1.0, 2.0, 5.0])
+    x = rng.normal(size=(n, c))
+    exact = evecs @ ((evecs.T @ (mass[:, None] * x)) * np.exp(-evals[:, None] * t[None, :]))
+    f32 = [a.astype(np.float32) for a in (x, evals, evecs, mass, t)]
+    got = spectral_diffusion(*f32)
+    pre = spectral_diffusion(*f32, evecs_mass_t=np.ascontiguousarray((f32[2] * f32[3][:, None]).T))
+    np.testing.assert_allclose(got, exact, atol=1e-4 * np.abs(x).max())
+    np.testing.assert_allclose(pre, got, rtol=1e-5, atol=1e-6)
+    # the long times keep only the constant: the mean of x
+    np.testing.assert_allclose(got[:, -1], x[:, -1].mean(), atol=1e-4)
+
+
+def test_training_schedule_is_deterministic_and_disjoint_from_the_benchmark():
+    from nrp_core.learn.incomplete import benchmark_schedule, make_incomplete, training_schedule
+
+    a, b = training_schedule(10, 2), training_schedule(10, 2)
+    assert a == b and len(a) == 20
+    assert {s for *_, s in a}.isdisjoint({s for *_, s in benchmark_schedule(20)})
+    assert all(0.10 <= f <= 0.45 and k in ("cut", "holes") for _, f, k, _ in a)
+    assert sorted({j for j, *_ in a}) == list(range(10))
+    v, f = bumpy(3, subdiv=3)
+    sh = make_shape(v, f, name="b")
+    j, frac, kind, seed = a[0]
+    p1, p2 = make_incomplete(sh, frac, kind, seed), make_incomplete(sh, frac, kind, seed)
+    np.testing.assert_array_equal(p1.kept, p2.kept)
+    assert frac - 0.03 <= p1.fraction_removed <= frac + 0.03
+
+
+def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
+    pytest.importorskip("torch")
+    from nrp_core.learn.data import LabelledShape
+    from nrp_core.learn.training import train_model
+    from nrp_core.mesh import save_mesh
+
+    base_v, f = bumpy(7, subdiv=2, amp=0.4)
+    n = len(base_v)
+    items = []
+    for s in range(2):
+        v, ff, perm = _deformed(s, base_v, f)
+        save_mesh(tmp_path / f"t{s}.ply", v, ff)
+        items.append(LabelledShape(f"t{s}", tmp_path / f"t{s}.ply", perm))
+    kw = dict(spec=SPEC, epochs=2, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
+    m0, r0 = train_model(items, n, "base", **kw)
+    m1, r1 = train_model(items, n, "base", **{**kw, "epochs": 1}, init=m0, incomplete_copies=1)
+    assert m1.layers == m0.layers and m1.config["features"] == m0.config["features"]
+    assert r1["init"]["epochs"] == 2 and r1["incomplete_copies"] == 1
+    assert r1["total_train_time_s"] >= r1["train_time_s"] + r0["train_time_s"] - 1e-9
+    assert any(not np.array_equal(m0.params[k], m1.params[k]) for k in m0.params)  # it did train
+    m1.save(tmp_path / "ft.npz")
+    assert LearnedModel.load(tmp_path / "ft.npz").config["training"]["init"]["epochs"] == 2

@@ -24,6 +24,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument("--rows", type=int, default=1500, help="labelled vertices per shape and step (default 1500)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--init", metavar="MODEL.npz", default=None,
+                        help="fine-tune this trained model (its architecture and features are kept; --arch is ignored)")
+    parser.add_argument("--incomplete-copies", type=int, default=0, metavar="N",
+                        help="add N incomplete versions (cuts/holes removing 10-45%%) of every training shape (default 0)")
 
 
 def _manifest(path: str):
@@ -66,12 +70,19 @@ def run(args, ctx) -> dict:
     for it in items:
         if it.labels.max(initial=-1) >= ref.n_original:
             raise NRPInputError(f"labels of '{it.name}' point past the reference's {ref.n_original} vertices. Fix: label with reference vertex ids.")
+    if args.incomplete_copies < 0:
+        raise NRPInputError(f"--incomplete-copies must be >= 0, got {args.incomplete_copies}. Fix: e.g. 1.")
+    init = None
+    if args.init:
+        from nrp_core.learn.model import LearnedModel
+
+        init = LearnedModel.load(args.init)
     model, rec = train_model(items, ref.n_original, ref_name, arch=args.arch, epochs=args.epochs, lr=args.lr,
                              n_rows=args.rows, seed=args.seed, threads=args.threads, time_limit_s=args.time_limit,
-                             log=ctx.progress)
+                             log=ctx.progress, incomplete_copies=args.incomplete_copies, init=init)
     model.save(args.output)
     if not ctx.json_output:
-        print(f"{args.output}: {args.arch}, {len(items)} shapes, {rec['epochs']} epochs, final loss {rec['loss'][-1]:.3f}, "
+        print(f"{args.output}: {model.config.get('arch')}, {len(items)} shapes, {rec['epochs']} epochs, final loss {rec['loss'][-1]:.3f}, "
               f"{rec['train_time_s']:.0f} s training ({rec['threads']} threads)")
-    return {"output": str(args.output), "arch": args.arch, "epochs": rec["epochs"], "loss": rec["loss"][-1],
+    return {"output": str(args.output), "arch": model.config.get("arch"), "epochs": rec["epochs"], "loss": rec["loss"][-1],
             "train_time_s": rec["train_time_s"], "threads": rec["threads"]}

@@ -96,3 +96,18 @@ def make_incomplete(shape: Shape, fraction: float, kind: str = "cut", seed: int 
 def benchmark_schedule(n_shapes: int) -> list[tuple[float, str, int]]:
     """``(fraction, kind, seed)`` per test shape: fractions spread over 0.10-0.40, cuts and holes alternating."""
     return [(round(0.10 + 0.30 * ((7 * j) % 10) / 9.0, 3), "cut" if j % 2 == 0 else "holes", j) for j in range(n_shapes)]
+
+
+def training_schedule(n_shapes: int, copies: int = 1, seed: int = 1000) -> list[tuple[int, float, str, int]]:
+    """``(shape index, fraction, kind, seed)`` of ``copies`` incomplete versions per training shape.
+
+    Fractions uniform in 0.10-0.45 from ``seed``; kinds alternate cut/holes; the maker's seeds
+    start at ``seed`` so they never equal :func:`benchmark_schedule`'s (0-19) on test shapes.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for c in range(int(copies)):
+        for j in range(int(n_shapes)):
+            q = len(out)
+            out.append((j, round(float(rng.uniform(0.10, 0.45)), 3), "cut" if (j + c) % 2 == 0 else "holes", seed + q))
+    return out

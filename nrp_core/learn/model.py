@@ -160,10 +160,18 @@ def rotation_stack(W: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(Ws.transpose(0, 2, 3, 1, 4).reshape(R * T * cin, T * cout))
 
 
-def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` (dtype of ``x``)."""
-    coef = evecs.T @ (mass[:, None] * x)
-    coef *= np.exp(-evals[:, None] * np.abs(t)[None, :])
+def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass: np.ndarray, t: np.ndarray, *,
+                       evecs_mass_t: np.ndarray | None = None) -> np.ndarray:
+    """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` (dtype of ``x``).
+
+    ``evecs_mass_t``: ``(k, n)`` C-contiguous ``(mass[:, None] * evecs).T``, precomputed once
+    per shape by :func:`forward_numpy` (``evecs`` then best C-contiguous too). Spectral
+    coefficients below 1e-30 (after the decay ``exp(-lam t)``) are set to zero: they are
+    otherwise float32 subnormals, which make the next matrix product ~10x slower.
+    """
+    coef = evecs.T @ (mass[:, None] * x) if evecs_mass_t is None else evecs_mass_t @ x  # (k, c)
+    coef = coef * np.exp(-evals[:, None] * np.abs(t)[None, :]).astype(x.dtype, copy=False)
+    coef[np.abs(coef) < 1e-30] = 0.0
     return (evecs @ coef).astype(x.dtype, copy=False)
 
 
@@ -173,8 +181,35 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
 
     ``feats``: :func:`~nrp_core.learn.features.shape_features` arrays (``x`` (n, in),
     ``evals``, ``evecs``, ``mass``); ``patch``: the ``(n * R * T, n)`` patch operator when the
-    model has ``ic`` layers.
+    model has ``ic`` layers. For the top-k only, :func:`forward_topk` is faster (no
+    ``(n, n_reference)`` array).
     """
+    h, W, b = _trunk(model, feats, patch, dtype)
+    return (h @ W + b).astype(dtype, copy=False)
+
+
+def forward_topk(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None, k: int = 5,
+                 *, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """``(topk_index (n, k) int64, topk_prob (n, k) float32)`` of the float32 forward pass, best first.
+
+    The same numbers as ``softmax_topk(forward_numpy(...), k)``, with the classifier, the
+    top-k and the log-sum-exp fused over blocks of ``block`` rows, so the ``(n, n_reference)``
+    logits never exist at once (they stay in cache; about 2x faster on 5k x 5k).
+    """
+    h, W, b = _trunk(model, feats, patch, np.float32)
+    n, m = h.shape[0], W.shape[1]
+    k = int(max(1, min(k, m)))
+    idx = np.empty((n, k), dtype=np.int64)
+    prob = np.empty((n, k), dtype=np.float32)
+    for s0 in range(0, n, int(block)):
+        z = h[s0:s0 + block] @ W
+        z += b
+        idx[s0:s0 + block], prob[s0:s0 + block] = _topk_inplace(z, k)
+    return idx, prob
+
+
+def _trunk(model: LearnedModel, feats: dict[str, np.ndarray], patch, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All layers but the classifier: ``(hidden (n, c), W (c, n_reference), b (n_reference,))`` in ``dtype``."""
     x = np.asarray(feats["x"], dtype=dtype)
     if x.ndim != 2 or x.shape[1] != model.n_inputs:
         raise NRPInputError(f"the features have {x.shape[-1] if x.ndim else 0} channels but the model expects "
@@ -186,9 +221,18 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
     if patch is not None:
         patch = patch.astype(dtype)
     ev, evec, mass = (np.asarray(feats[k], dtype=dtype) if k in feats else None for k in ("evals", "evecs", "mass"))
+    evec_mt = None
+    if any(L["type"] == "diffusion" for L in model.layers):  # the spectral operators, once per shape
+        evec = np.ascontiguousarray(evec)
+        evec_mt = np.ascontiguousarray((evec * mass[:, None]).T)
+    last = len(model.layers) - 1
     for i, L in enumerate(model.layers):
         t = L["type"]
-        if t in ("fc", "classifier"):
+        if t == "classifier":
+            if i != last:
+                raise NRPInputError("the classifier must be the last layer. Fix: retrain the model with this version of nrp.")
+            break
+        if t == "fc":
             x = x @ model.p(i, "W") + model.p(i, "b")
         elif t == "ic":
             if patch is None:
@@ -200,7 +244,7 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
             y = (X @ rotation_stack(W)).reshape(n, T, W.shape[3])
             x = y.max(axis=1) + model.p(i, "b")
         else:
-            d = spectral_diffusion(x, ev, evec, mass, model.p(i, "t"))
+            d = spectral_diffusion(x, ev, evec, mass, model.p(i, "t"), evecs_mass_t=evec_mt)
             h = np.maximum(np.concatenate([x, d], axis=1) @ model.p(i, "W1") + model.p(i, "b1"), 0.0)
             x = x + h @ model.p(i, "W2") + model.p(i, "b2")
         if t in ("fc", "ic"):
@@ -215,7 +259,25 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
             if L.get("relu", True):
                 x = np.maximum(x, 0.0)
         x = x.astype(dtype, copy=False)
-    return x
+    return x, model.p(last, "W"), model.p(last, "b")
+
+
+def _topk_inplace(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Top-``k`` indices and softmax probabilities of the rows of float32 ``z`` (overwritten)."""
+    n = z.shape[0]
+    r = np.arange(n)
+    idx = np.empty((n, k), dtype=np.int64)
+    top = np.empty((n, k), dtype=np.float32)
+    for j in range(k):
+        a = np.argmax(z, axis=1)
+        idx[:, j], top[:, j] = a, z[r, a]
+        z[r, a] = -np.inf
+    z[r[:, None], idx] = top  # restore
+    mx = top[:, :1]
+    z -= mx
+    np.exp(z, out=z)
+    lse = np.log(z.sum(axis=1, dtype=np.float64)).astype(np.float32)[:, None] + mx
+    return idx, np.exp(top - lse).astype(np.float32)
 
 
 def softmax_topk(logits: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -225,18 +287,5 @@ def softmax_topk(logits: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray
     log-sum-exp; ``logits`` is left unchanged.
     """
     z = np.array(logits, dtype=np.float32)
-    n, m = z.shape
-    k = int(max(1, min(k, m)))
-    r = np.arange(n)
-    mx = z.max(axis=1)
-    idx = np.empty((n, k), dtype=np.int64)
-    top = np.empty((n, k), dtype=np.float32)
-    for j in range(k):
-        a = np.argmax(z, axis=1)
-        idx[:, j], top[:, j] = a, z[r, a]
-        z[r, a] = -np.inf
-    z[r[:, None], idx] = top  # restore
-    z -= mx[:, None]
-    np.exp(z, out=z)
-    lse = np.log(z.sum(axis=1, dtype=np.float64)).astype(np.float32) + mx
-    return idx, np.exp(top - lse[:, None]).astype(np.float32)
+    k = int(max(1, min(k, z.shape[1])))
+    return _topk_inplace(z, k)

@@ -14,20 +14,26 @@ import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.learn.features import FeatureSpec, shape_features
-from nrp_core.learn.model import LearnedModel, forward_numpy, softmax_topk
+from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk
 from nrp_core.learn.patches import PatchSpec, patch_operator
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 
 
-def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np.ndarray, dict]:
-    """``(logits (n_internal, n_reference) float32, timings)`` for ``shape``'s internal vertices."""
+def _inputs(model: LearnedModel, shape: Shape, cache) -> tuple[dict, object]:
+    """The features (and the patch operator, for IC layers) of ``shape``."""
     if shape.is_point_cloud:
         raise NRPInputError(f"'{shape.name}' is a point cloud (no faces); the learned matcher needs a triangle surface. "
                             "Fix: reconstruct a surface first (e.g. Poisson reconstruction in MeshLab or Blender).")
-    t0 = time.perf_counter()
     feats = shape_features(shape, FeatureSpec.from_dict(model.config["features"]), cache=cache)
     P = patch_operator(shape, PatchSpec.from_dict(model.config["patches"]), cache=cache) if model.uses_patches else None
+    return feats, P
+
+
+def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np.ndarray, dict]:
+    """``(logits (n_internal, n_reference) float32, timings)`` for ``shape``'s internal vertices."""
+    t0 = time.perf_counter()
+    feats, P = _inputs(model, shape, cache)
     t1 = time.perf_counter()
     logits = forward_numpy(model, feats, P)
     t2 = time.perf_counter()
@@ -44,10 +50,10 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     ``map_network``.
     """
     t0 = time.perf_counter()
-    logits, times = predict_logits(model, shape, cache=cache)
+    feats, P = _inputs(model, shape, cache)
     t1 = time.perf_counter()
-    idx, prob = softmax_topk(logits, k)
-    t_soft = time.perf_counter() - t1
+    idx, prob = forward_topk(model, feats, P, k)  # network + softmax top-k, fused
+    times = {"time_features_s": t1 - t0, "time_network_s": time.perf_counter() - t1}
     extras = {}
     if refine_reference is not None:
         from nrp_core.learn.refine import zoomout_refine
@@ -81,7 +87,6 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
         mn = np.full(n_o, -1, dtype=np.int64)
         mn[ok] = net_map[o2i[ok]]
         extras["map_network"] = mn
-    times["time_softmax_topk_s"] = t_soft
     times["time_total_s"] = time.perf_counter() - t0
     meta = {"method": "learned", "arch": model.config.get("arch"), "reference": model.config.get("reference"),
             "k": int(idx.shape[1]), "refined": refine_reference is not None, **times}

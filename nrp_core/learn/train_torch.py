@@ -141,9 +141,10 @@ def tensors(sample: Sample, dtype=np.float32):
 
 def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 1e-3, n_rows: int = 2000,
           seed: int = 0, threads: int = 1, time_limit_s: float | None = None,
-          log: Callable[[str], None] | None = None) -> tuple[LearnedModel, dict]:
+          log: Callable[[str], None] | None = None, init: LearnedModel | None = None) -> tuple[LearnedModel, dict]:
     """Train ``config['layers']`` with Adam + cross-entropy, one shape per step, ``n_rows`` labelled vertices per step.
 
+    ``init``: start from this model's weights (same layers) instead of a random initialisation.
     Returns the exported model and a training record (epochs run, seconds, losses, threads).
     """
     torch = _torch()
@@ -152,7 +153,9 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
     rng = np.random.default_rng(seed)
     if not samples:
         raise NRPInputError("no training shapes. Fix: pass at least one mesh with labels.")
-    net = build_network(config["layers"])
+    if init is not None and init.layers != config["layers"]:
+        raise NRPInputError("the initial model's layers differ from the config's. Fix: fine-tune with the model's own config.")
+    net = build_network(config["layers"]) if init is None else network_from_model(init)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     data = [tensors(s) for s in samples]
     labelled = [np.flatnonzero(s.labels >= 0) for s in samples]
