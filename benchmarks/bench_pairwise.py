@@ -161,6 +161,9 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
     ious = [r["nrp_overlap"]["iou"] for r in per_pair if "nrp_overlap" in r]
     if ious:
         summary["mean_overlap_iou"] = float(np.mean(ious))
+    tious = [r["nrp_target_overlap"]["iou"] for r in per_pair if "nrp_target_overlap" in r]
+    if tious:  # the overlap estimated on the target side (partial2partial: both sides count)
+        summary["mean_target_overlap_iou"] = float(np.mean(tious))
     return {"summary": summary, "pairs": per_pair}
 
 

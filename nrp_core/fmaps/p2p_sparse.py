@@ -62,14 +62,15 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
                        n_source: int = 300, n_target: int = 600, k_candidates: int = 4,
                        sigma: float = 0.04, rel: float = 0.15, max_dist: float = 0.6,
                        min_dist: float = 0.05, thresh: float = 1.0, n_seeds: int = 40,
-                       seed: int = 0) -> SparseMatches:
+                       n_hypotheses: int = 1, seed: int = 0) -> SparseMatches | list[SparseMatches]:
     """The largest isometrically consistent set of SHOT matches (see the module docstring).
 
     ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).
     ``sigma``, ``max_dist``, ``min_dist``: fractions of ``scale``; ``rel``: relative tolerance on
     a geodesic distance (non-isometric pairs stretch distances by 10-20%). Pairs of kept
     matches closer than ``min_dist`` on either side are not used as evidence (too short to
-    tell), and one source sample keeps at most one match.
+    tell), and one source sample keeps at most one match. With ``n_hypotheses > 1`` returns a
+    list of up to that many distinct consistent sets, best (largest affinity sum) first.
     """
     scale = float(np.sqrt(max(source.area, target.area)))
     qs = farthest_point_samples(source.vertices, n_source, seed=seed)
@@ -98,14 +99,22 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     comp &= (ci[:, None] != ci[None, :]) & (cj[:, None] != cj[None, :])
     x = _leading_eigenvector(M)
     seeds = _seeds(x, aff, ci, n_seeds)
-    best, best_score = None, -1.0
+    hyps: list[tuple[float, np.ndarray]] = []
     for c0 in seeds:
-        kept = _grow(int(c0), M, comp)
-        sc = float(aff[kept].sum())
-        if sc > best_score:
-            best, best_score = kept, sc
-    kk = np.asarray(best, dtype=np.int64)
-    return SparseMatches(qs[ci[kk]], qt[cj[kk]], aff[kk], scale)
+        kept = np.asarray(_grow(int(c0), M, comp), dtype=np.int64)
+        hyps.append((float(aff[kept].sum()), kept))
+    hyps.sort(key=lambda h: -h[0])
+    out: list[SparseMatches] = []
+    taken: list[set] = []
+    for _, kk in hyps:
+        key = set(kk.tolist())
+        if any(len(key & t) > 0.5 * min(len(key), len(t)) for t in taken):
+            continue  # the same cluster grown from another seed
+        taken.append(key)
+        out.append(SparseMatches(qs[ci[kk]], qt[cj[kk]], aff[kk], scale))
+        if len(out) >= n_hypotheses:
+            break
+    return out if n_hypotheses > 1 else out[0]
 
 
 def _leading_eigenvector(M: np.ndarray, iters: int = 60) -> np.ndarray:
