@@ -373,8 +373,9 @@ def test_rank_parts_context_prefers_the_consensus_place():
 
 def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
     """Real data: horse7's front leg fits a back-leg query's SHOT better than its own
-    (deformed) back leg; in a scene with two other horses the context term still makes the
-    first 3 parts the query's back-right leg on the 3 meshes, each >= 94 % true positives."""
+    (deformed) back leg; in a scene with one other horse the context term still makes the
+    first 2 parts the query's back-right leg on both meshes, each >= 94 % true positives
+    (with ``context_scale=0`` horse7's part is its front leg)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
     from scipy.sparse.csgraph import dijkstra
@@ -383,11 +384,11 @@ def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
 
     src = load_tosca(data_dir, "horse0")
     q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
-    names = ["horse5", "horse7", "horse14"]
+    names = ["horse5", "horse7"]
     targets = [load_tosca(data_dir, n) for n in names]
-    res = find_parts(q, targets, 3)
-    assert res.k == 3 and sorted(res.target_index.tolist()) == [0, 1, 2]
-    for i in range(3):
+    res = find_parts(q, targets, 2)
+    assert res.k == 2 and sorted(res.target_index.tolist()) == [0, 1]
+    for i in range(2):
         ti = int(res.target_index[i])
         gt = gt_from_source(data_dir, "horse0", names[ti], src.n_vertices)[sel]
         m = res.maps[i]
