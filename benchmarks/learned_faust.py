@@ -5,10 +5,19 @@ tr_reg_000, ground truth through the template ``.vts`` rows. In the same run: ri
 (every test shape) and the axiomatic ``match_shapes`` pipeline (every ``--axiomatic-every``-th
 test shape, it is slow) onto the same reference, the Princeton curves of all three, the
 deterministic incomplete scans of :func:`nrp_core.learn.incomplete.benchmark_schedule`, and
-prediction timings (network after features; features from scratch; medians over repeats).
+prediction timings (network + top-k after features, fused as ``nrp predict`` runs it, beside the
+same-run unfused baseline ``forward_numpy`` + ``softmax_topk``; features from scratch; medians
+over repeats). ``--partial-refine`` adds the incomplete scans refined by
+:func:`nrp_core.learn.refine.partial_zoomout_refine` (~5-10 s per scan).
 
     python benchmarks/learned_faust.py --model MODEL.npz            # evaluate a model (~6-10 min loaded)
     python benchmarks/learned_faust.py --train --model MODEL.npz    # train first (--time-limit S)
+
+The incomplete-scan model (fine-tuned from the full one with one cut/hole piece per training
+shape, ~18 min on 1 thread after the base model's 39 min):
+
+    nrp train --faust DATA --init /work/models/learned_faust_diffusion.npz --incomplete-copies 1 \
+        --lr 5e-4 --rows 800 --time-limit 1080 -o /work/models/learned_faust_diffusion_incomplete.npz
 
 Writes ``benchmarks/results/learned_faust.json`` (``--out``) and a Princeton PNG beside it.
 """
@@ -35,7 +44,7 @@ from nrp_core.evaluate import GeodesicRows, geodesic_diameter, pointwise_geodesi
 from nrp_core.learn.data import FAUST_REFERENCE, FAUST_TEST, FAUST_TRAIN, faust_labelled, faust_root  # noqa: E402
 from nrp_core.learn.features import FeatureSpec, shape_features  # noqa: E402
 from nrp_core.learn.incomplete import benchmark_schedule, make_incomplete  # noqa: E402
-from nrp_core.learn.model import LearnedModel, forward_numpy, softmax_topk  # noqa: E402
+from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk, softmax_topk  # noqa: E402
 from nrp_core.learn.predict import predict_map  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 
@@ -82,6 +91,7 @@ def main() -> None:
     ap.add_argument("--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-refine", action="store_true", help="skip the ZoomOut-refined rows")
+    ap.add_argument("--partial-refine", action="store_true", help="also refine the incomplete scans (partial ZoomOut)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N test shapes (smoke runs)")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "learned_faust.json"))
     args = ap.parse_args()
@@ -159,33 +169,46 @@ def main() -> None:
     out["full"]["top5_hit_within_5pct_diameter"] = float(np.mean([r["top5_hit_within_5pct"] for r in per_shape]))
     out["per_shape"] = per_shape
     # incomplete scans
-    inc, inc_rows = [], []
+    inc, inc_ref, inc_rows = [], [], []
     for it, (frac, kind, seed) in zip(tests, benchmark_schedule(len(tests))):
         s = load_shape(it.mesh, name=it.name)
         piece = make_incomplete(s, frac, kind, seed)
-        m = predict_map(model, piece.shape)
-        e, _ = geo_err(m.target, it.labels[piece.kept])
+        m = predict_map(model, piece.shape, refine_reference=ref if args.partial_refine else None)
+        e, _ = geo_err(m.extras["map_network"] if args.partial_refine else m.target, it.labels[piece.kept])
         inc.append(e)
         inc_rows.append({"shape": it.name, "kind": kind, "fraction_requested": frac, "fraction_removed": piece.fraction_removed,
                          "x100": float(100 * e.mean()), "within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05))})
+        if args.partial_refine:
+            er, _ = geo_err(m.target, it.labels[piece.kept])
+            inc_ref.append(er)
+            inc_rows[-1].update({"refined_x100": float(100 * er.mean()), "refine": m.meta.get("refine"),
+                                 "refined_within_5pct": float(np.mean(er * ref.sqrt_area / diam <= 0.05)),
+                                 "refine_s": m.meta.get("time_refine_s")})
         print(json.dumps(inc_rows[-1]), file=sys.stderr, flush=True)
     out["incomplete"] = {**summary(np.concatenate(inc), ref.sqrt_area, diam), "per_shape": inc_rows,
                          "fraction_removed_range": [min(r["fraction_removed"] for r in inc_rows), max(r["fraction_removed"] for r in inc_rows)]}
+    if inc_ref:
+        out["incomplete_refined"] = summary(np.concatenate(inc_ref), ref.sqrt_area, diam)
     # speed on one 5k test shape: network after features, features from scratch, total
     s = load_shape(tests[0].mesh)
     spec = FeatureSpec.from_dict(model.config["features"])
-    t_feat, t_net, t_soft = [], [], []
+    t_feat, t_net, t_soft, t_fused = [], [], [], []
     for _ in range(args.repeats):
         fresh = load_shape(tests[0].mesh)
         t0 = time.perf_counter()
         feats = shape_features(fresh, spec, cache=False)
         t_feat.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        logits = forward_numpy(model, feats)
+        fused = forward_topk(model, feats, None, 5)  # what predict runs
+        t_fused.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        logits = forward_numpy(model, feats)  # the unfused baseline
         t_net.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        softmax_topk(logits, 5)
+        unfused = softmax_topk(logits, 5)
         t_soft.append(time.perf_counter() - t0)
+    out["fused_equals_unfused"] = {"topk_index_equal": bool(np.array_equal(fused[0], unfused[0])),
+                                   "max_abs_prob_diff": float(np.abs(fused[1] - unfused[1]).max())}
     # numpy (what predict runs) against torch's forward of the same weights, on this real shape
     try:
         from nrp_core.learn.train_torch import forward_torch, network_from_model
@@ -201,10 +224,12 @@ def main() -> None:
         out["numpy_vs_torch"] = "torch not installed"
     med = statistics.median
     out["speed"] = {"shape": tests[0].name, "n_vertices": s.n_vertices, "repeats": args.repeats,
-                    "predict_after_features_s": med(t_net) + med(t_soft), "network_s": med(t_net), "softmax_topk_s": med(t_soft),
-                    "features_s": med(t_feat), "total_with_features_s": med(t_feat) + med(t_net) + med(t_soft),
+                    "predict_after_features_s": med(t_fused), "baseline_unfused_s": med(t_net) + med(t_soft),
+                    "ratio_unfused_over_fused": (med(t_net) + med(t_soft)) / med(t_fused),
+                    "unfused_network_s": med(t_net), "unfused_softmax_topk_s": med(t_soft),
+                    "features_s": med(t_feat), "total_with_features_s": med(t_feat) + med(t_fused),
                     "baseline_rigid_icp_s": med(times_icp), "baseline_axiomatic_s": med(times_axi) if times_axi else None,
-                    "ratio_axiomatic_over_learned_total": (med(times_axi) / (med(t_feat) + med(t_net) + med(t_soft))) if times_axi else None,
+                    "ratio_axiomatic_over_learned_total": (med(times_axi) / (med(t_feat) + med(t_fused))) if times_axi else None,
                     "numpy_threads": "default (BLAS, all cores)"}
     out["targets"] = {}
     for k in ("learned", "learned_zoomout"):
@@ -212,10 +237,12 @@ def main() -> None:
             out["targets"][f"{k}_within_5pct_diameter"] = [0.97, out["full"][k]["fraction_within_5pct_diameter"] >= 0.97]
             out["targets"][f"{k}_mean_x100"] = [2.5, out["full"][k]["mean_error_x100_sqrt_area"] <= 2.5]
     out["targets"]["incomplete_within_5pct_diameter"] = [0.90, out["incomplete"]["fraction_within_5pct_diameter"] >= 0.90]
+    if "incomplete_refined" in out:
+        out["targets"]["incomplete_refined_within_5pct_diameter"] = [0.90, out["incomplete_refined"]["fraction_within_5pct_diameter"] >= 0.90]
     out["targets"]["predict_after_features_s"] = [0.5, out["speed"]["predict_after_features_s"] <= 0.5]
     tr = (model.config.get("training") or {})
     if tr:
-        out["targets"]["train_time_s"] = [2700, tr.get("train_time_s", 1e9) <= 2700]
+        out["targets"]["train_time_s"] = [2700, tr.get("total_train_time_s", tr.get("train_time_s", 1e9)) <= 2700]
     out["machine"]["load_average_end"] = os.getloadavg()
     out["benchmark_time_s"] = time.perf_counter() - t_run
     from nrp_core.fileio import atomic_write_text
@@ -231,6 +258,8 @@ def main() -> None:
         if "axiomatic" in out["full"]:
             curves["axiomatic (subset)"] = out["full"]["axiomatic"]
         curves["learned, incomplete scans"] = out["incomplete"]
+        if "incomplete_refined" in out:
+            curves["learned + partial ZoomOut, incomplete"] = out["incomplete_refined"]
         plot_princeton(curves, str(Path(args.out).with_suffix(".png")), "FAUST_r 5k onto tr_reg_000")
     except Exception as exc:  # plotting is optional
         print(f"no plot: {exc}", file=sys.stderr)

@@ -320,3 +320,28 @@ def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
     assert any(not np.array_equal(m0.params[k], m1.params[k]) for k in m0.params)  # it did train
     m1.save(tmp_path / "ft.npz")
     assert LearnedModel.load(tmp_path / "ft.npz").config["training"]["init"]["epochs"] == 2
+
+
+def test_partial_zoomout_refine_repairs_a_noisy_part_to_whole_map():
+    from nrp_core.learn.incomplete import make_incomplete
+    from nrp_core.learn.refine import partial_zoomout_refine
+
+    v, f = bumpy(4, subdiv=4, amp=0.3)
+    whole = make_shape(v, f, name="whole")
+    piece = make_incomplete(whole, 0.3, "cut", 2)
+    part = piece.shape
+    spec = FeatureSpec(0.0, 8, 60)
+    fw, fp = shape_features(whole, spec, cache=False), shape_features(part, spec, cache=False)
+    truth = whole.original_to_internal[piece.kept[part.internal_to_original]]  # part internal -> whole internal
+    rng = np.random.default_rng(8)
+    noisy = truth.copy()
+    bad = rng.choice(part.n_vertices, part.n_vertices // 10, replace=False)
+    noisy[bad] = rng.integers(0, whole.n_vertices, bad.size)  # 10% wrong, anywhere on the whole
+    conf = np.ones(part.n_vertices)
+    conf[bad] = 0.0  # the network is unsure where it is wrong
+    out = partial_zoomout_refine(noisy, conf, fp, fw, part.area, whole.area, part.vertices, whole.vertices,
+                                 k0=10, k_final=40, n_samples=400)
+    assert out.shape == (part.n_vertices,) and out.dtype == np.int64
+    err = np.linalg.norm(whole.vertices[out] - whole.vertices[truth], axis=1)
+    assert np.mean(err[bad] < 0.15) > 0.8  # the wrong ones come back near the truth (sphere radius ~1.2)
+    assert np.mean(err < 0.15) > 0.9

@@ -41,14 +41,19 @@ def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np
 
 
 def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, source_name: str = "",
-                refine_reference: Shape | None = None) -> Map:
+                refine_reference: Shape | None = None, refine_mode: str = "auto") -> Map:
     """The map file of ``shape`` onto the reference (see module doc); ``meta`` has timings.
 
     ``refine_reference``: the model's reference mesh; when given, the hard ``map`` is refined
-    by ZoomOut (:mod:`nrp_core.learn.refine`, for complete shapes); ``topk_*`` and
-    ``confidence`` stay the network's, and the unrefined map is kept in the extra key
-    ``map_network``.
+    (:mod:`nrp_core.learn.refine`): ``refine_mode`` ``"full"`` ZoomOut (complete shapes),
+    ``"partial"`` the part-to-whole rectangular ZoomOut (incomplete scans), ``"auto"`` the
+    partial one when the shape has a long boundary
+    (:func:`nrp_core.fmaps.detect.boundary_ratio` above ``BOUNDARY_RATIO``); ``topk_*`` and
+    ``confidence`` stay the network's, the unrefined map is kept in the extra key
+    ``map_network`` and ``meta["refine"]`` names the refinement used.
     """
+    if refine_mode not in ("auto", "full", "partial"):
+        raise NRPInputError(f"unknown refine mode '{refine_mode}'. Fix: 'auto', 'full' or 'partial'.")
     t0 = time.perf_counter()
     feats, P = _inputs(model, shape, cache)
     t1 = time.perf_counter()
@@ -56,7 +61,7 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     times = {"time_features_s": t1 - t0, "time_network_s": time.perf_counter() - t1}
     extras = {}
     if refine_reference is not None:
-        from nrp_core.learn.refine import zoomout_refine
+        from nrp_core.learn.refine import partial_zoomout_refine, zoomout_refine
 
         if refine_reference.n_vertices != model.n_reference:
             raise NRPInputError(f"the refinement reference has {refine_reference.n_vertices} vertices but the model maps onto "
@@ -65,8 +70,18 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
         spec = FeatureSpec.from_dict(model.config["features"])
         ref_i = refine_reference.original_to_internal
         T_int = ref_i[idx[:, 0]]
-        T_ref = zoomout_refine(T_int, prob[:, 0], shape_features(shape, spec, cache=cache),
-                               shape_features(refine_reference, spec, cache=cache), shape.vertices, refine_reference.vertices)
+        mode = refine_mode
+        if mode == "auto":
+            from nrp_core.fmaps.detect import BOUNDARY_RATIO, boundary_ratio
+
+            mode = "partial" if boundary_ratio(shape) > BOUNDARY_RATIO else "full"
+        f_ref = shape_features(refine_reference, spec, cache=cache)
+        if mode == "partial":
+            T_ref = partial_zoomout_refine(T_int, prob[:, 0], feats, f_ref, shape.area, refine_reference.area,
+                                           shape.vertices, refine_reference.vertices)
+        else:
+            T_ref = zoomout_refine(T_int, prob[:, 0], feats, f_ref, shape.vertices, refine_reference.vertices)
+        times["refine"] = mode
         net_map = idx[:, 0].copy()
         idx = idx.copy()
         idx_hard = refine_reference.internal_to_original[T_ref]
