@@ -116,6 +116,8 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
         row = {"pair": p.name, "n_source": s.n_original, "n_target": t.n_original, "time_nrp_s": t_nrp,
                "nrp": 100 * res["mean_error"], "nrp_auc": res["princeton_auc"],
                "nrp_matched_fraction": m.matched_fraction, "detected_mode": m.meta.get("mode")}
+        if "chosen" in m.meta:  # partial: rigid placement or spectral map
+            row["nrp_chosen"] = m.meta["chosen"]
         if "mean_error_symmetric" in res:
             row["nrp_sym"] = 100 * res["mean_error_symmetric"]
             row["nrp_flip_fraction"] = res["flip_fraction"]

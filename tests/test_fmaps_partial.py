@@ -80,7 +80,7 @@ def _partial_error(src: str, tgt: str, gt: str) -> tuple[float, object]:
 def test_partial_cut_into_another_pose_of_the_sample_creature():
     err, m = _partial_error("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose0.ply",
                             "gt/Creature_pose1_partial_cut__Creature_pose0.npz")
-    # measured 9.6 x100 (WKS-only initialisation: 35.9; a random map ~50)
+    # measured 1.4 x100 with the rigid placement (spectral map: 9.6; WKS-only initialisation: 35.9; random ~50)
     assert err < 0.15, err
     assert m.matched_fraction > 0.8
 
@@ -88,7 +88,7 @@ def test_partial_cut_into_another_pose_of_the_sample_creature():
 def test_partial_cut_of_the_sample_hand_into_another_pose():
     err, m = _partial_error("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply",
                             "gt/Hand_pose2_partial_cut__Hand_pose0.npz")
-    # measured 4.1 x100 (WKS-only initialisation: 27.7, a flipped map)
+    # measured 0.8 x100 with the rigid placement (spectral map: 4.1; WKS-only initialisation: 27.7, flipped)
     assert err < 0.10, err
 
 
@@ -110,3 +110,80 @@ def test_shrec16_cut_accuracy(data_dir):
     res = evaluate_map(m.target, np.where(keep, gt, -1), whole, partial=False)
     # WKS-only initialisation gave 13.4 x100 (flipped halves); with the SHOT C-step ~0.9-1.4
     assert res["mean_error"] < 0.05, res["mean_error"]
+
+
+def _rotation(seed: int) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.random(random_state=seed).as_matrix()
+
+
+def test_batched_kabsch_recovers_rotation_translation_and_scale():
+    from nrp_core.fmaps.partial_rigid import _batched_kabsch
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(2, 50, 3))
+    R = np.stack([_rotation(2), _rotation(3)])
+    t = rng.normal(size=(2, 3))
+    Y = 1.1 * np.einsum("bmj,bij->bmi", X, R) + t[:, None]
+    w = np.ones((2, 50))
+    Rs, ts = _batched_kabsch(X, Y, w, (0.5, 2.0))
+    assert np.allclose(Rs, 1.1 * R, atol=1e-10) and np.allclose(ts, t, atol=1e-10)
+    Rc, _ = _batched_kabsch(X, Y, w, (0.9, 1.05))  # scale clipped to the range
+    assert np.allclose(Rc, 1.05 * R, atol=1e-10)
+    Rr, _ = _batched_kabsch(X, Y, w)  # rigid: the rotation itself, det +1
+    assert np.allclose(Rr, R, atol=1e-10) and np.allclose(np.linalg.det(Rr), 1.0)
+
+
+def _bumpy_part(seed: int):
+    """An asymmetric closed surface, a cut of it (x > 0.2) moved by a random rotation, and the
+    cut's vertex ids on the whole."""
+    V, F = icosphere(4)
+    centres = np.random.default_rng(5).normal(size=(8, 3))
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    bumps = np.exp(-np.sum((V[:, None] - centres[None]) ** 2, axis=2) / 0.08) @ np.linspace(0.15, 0.4, 8)
+    V = V * np.array([1.0, 0.7, 0.5]) * (1 + bumps[:, None])
+    whole = make_shape(V, F, name="bumpy")
+    keep_v = V[:, 0] > 0.2
+    fk = F[keep_v[F].all(axis=1)]
+    ids = np.unique(fk)
+    remap = -np.ones(len(V), dtype=np.int64)
+    remap[ids] = np.arange(ids.size)
+    R = _rotation(seed)
+    part = make_shape(V[ids] @ R.T + np.array([3.0, -1.0, 2.0]), remap[fk], name="cut")
+    return part, whole, ids
+
+
+def test_rigid_placement_recovers_a_rotated_cut_exactly():
+    from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
+
+    part, whole, ids = _bumpy_part(4)
+    cands = rigid_candidate_maps(part, whole, n_keep=4)
+    best = cands[0]
+    assert best["residual"] < 1e-3 and abs(best["scale"] - 1.0) < 0.02
+    err = np.linalg.norm(whole.vertices[best["T"]] - whole.vertices[ids], axis=1) / whole.sqrt_area
+    assert np.mean(err) < 0.01, np.mean(err)
+    # the next distinct placement is worse: the cut is asymmetric
+    assert all(c["residual"] >= best["residual"] for c in cands)
+
+
+@pytest.mark.data
+def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
+    """A PFARM scan cut (different meshing and pose of the scan) into the SMPL template: the
+    rigid placement is chosen (trimmed residual below ``rigid_accept``) and accurate."""
+    from nrp_core.datasets import dataset_pairs
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    pair = [p for p in dataset_pairs(data_dir, "pfarm") if p.name.startswith("cut-1--19-tr-scan-094")][0]
+    s, t = load_shape(pair.source), load_shape(pair.target)
+    m = match_shapes(s, t, "partial")
+    assert m.meta["chosen"] == "rigid"
+    gt = pair.ground_truth(s.n_original)
+    keep = np.zeros(gt.size, dtype=bool)
+    keep[np.random.default_rng(0).choice(gt.size, 300, replace=False)] = True
+    res = evaluate_map(m.target, np.where(keep, gt, -1), t, partial=False)
+    # measured 1.0 x100 (the spectral map alone: 10.4; the nearest-point baseline 15.5)
+    assert res["mean_error"] < 0.04, res["mean_error"]
+    assert m.matched_fraction > 0.9

@@ -6,7 +6,15 @@ removing part of a surface raises its eigenvalues, and the part's first ``r`` ei
 correspond to the whole's first ``k``: the functional map ``C (k_part, k_whole)`` is
 "slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r`` (:func:`slanted_weight`).
 
-:func:`match_partial` alternates (field-notes 4.3 / 4.7, simplified):
+:func:`match_partial` first tries a global rigid placement of the part on the whole
+(:mod:`nrp_core.fmaps.partial_rigid`: multi-start trimmed point-to-plane ICP, proper
+rotations only, so never mirrored). When its trimmed residual is below ``rigid_accept``
+(0.02 sqrt(area): a near-rigid part such as a scan cut from a body; on PFARM 19 of 25
+pairs) its nearest whole vertices are the map and the spectral steps are skipped;
+otherwise the spectral partial functional map runs. Measured on PFARM (25 scan cuts ->
+SMPL template, different meshing): the spectral map alone 36.6 x100, with the rigid
+placement about 18 (benchmarks/results/pairwise_pfarm.json). The spectral map
+alternates (field-notes 4.3 / 4.7, simplified):
 1. C-step candidates: WKS with the orientation term (both signs), and SHOT (PFM's
    descriptor; :mod:`nrp_core.fmaps.partial_init`), once with the slanted-diagonal penalty
    ``||C o W||^2`` (exact row-wise solve) and once with the orientation term, at
@@ -117,13 +125,18 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                   n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
                   check_area: bool = True, shot_radius: float | None = 0.05,
-                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,)) -> PartialResult:
+                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 8,
+                  rigid_accept: float = 0.02) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
     candidates only, the behaviour before SHOT); ``shot_k_whole``: whole basis sizes of the
     SHOT C-steps; ``shot_orient``: orientation-term weights of the oriented SHOT C-steps
-    (each with both signs; ``()`` for none).
+    (each with both signs; ``()`` for none). ``rigid_candidates``: number of global rigid
+    placements tried (:mod:`nrp_core.fmaps.partial_rigid`; 0: off); the best one replaces the
+    spectral map when its trimmed residual is below ``rigid_accept`` x the whole's sqrt(area)
+    (a near-rigid part, e.g. a scan cut from a body, where the spectral map of the distorted
+    part basis is far less accurate).
     """
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
@@ -145,108 +158,137 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     k_part_max = int(min(max(k_whole, 10), source.n_vertices - 2))
     sn = _rescaled(source, k_part_max, A_whole)
     r = min(estimate_rank(sn.evals, sw.evals), sn.evals.shape[0])
-    stage(0.3, "descriptors")
-    lo = float(np.log(max(sw.evals[1], 1e-8)))
-    hi = float(np.log(sw.evals[-1]))
-    Dn = _wks_over_range(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
-    Dw = _wks_over_range(sw.evals, sw.evecs, 60, (lo, hi))
     solver, _ = _smoother(target, sw, t=0.002)
-    s_part = farthest_point_samples(sn.vertices, n_samples)
-    s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
-    kw0 = min(k_init_whole, k_whole)
-    kp0 = min(max(int(round(kw0 * r / k_whole)), 3), k_part_max)
-    # C-step candidates: commutativity with both spectra on one scale is itself slanted-diagonal
-    Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
-    A = Phn.T @ (sn.mass[:, None] * Dn)
-    B = Phw.T @ (sw.mass[:, None] * Dw)
-    nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
-    A, B = A / nrm, B / nrm
-    sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
-    O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
-    O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
-    orient = []
-    for o1, o2 in zip(O1, O2):
-        sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
-        orient.append((o1 / sc, o2 / sc))
-    C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                             w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
-    shot_rows = None
-    if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
-        from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
-                                                 shot_pair)
+    rigid_info, rigid_ok = None, False
+    if rigid_candidates:
+        from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
 
-        stage(0.35, "SHOT descriptors")
-        Sn, Sw = shot_pair(source, target, shot_radius)
-        inner = interior_mask(source, shot_radius * target.sqrt_area)
-        shot_rows = s_part[inner[s_part]]
-        if shot_rows.size < 20:
-            shot_rows = s_part
-        for kws in shot_k_whole:
-            kws = min(int(kws), k_whole)
-            kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
-            As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
-            C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
-                                                    r * kws / k_whole, part_weight=inner.astype(float))))
-            if shot_orient:
-                Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
-                fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
-                O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
-                O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
-                ors = [(o1 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300),
-                        o2 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300)) for o1, o2 in zip(O1s, O2s)]
-                for wo in shot_orient:
-                    for sg in (1.0, -1.0):
-                        C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
-                                                                    w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
-    stage(0.4, "partial functional maps (candidates)")
-    n2 = vertex_normals(sw.vertices, target.faces)
-    k_mid = min(k_coarse, k_whole)
-    cands = []
-    for wo, sg, C0 in C0s:
-        kpc, kwc = C0.shape
-        Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
-                                             r * max(k_mid, kwc) / k_whole, k_part_max)
-        Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
-        chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
-        kd_p, kd_w = min(kp0, kp), min(kw0, kw)
-        dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
-        cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
-        if shot_rows is not None:
-            cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
-        cands.append(cand)
-    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
-    best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
-    C, kp, kw = best["C"], best["kp"], best["kw"]
-    v = np.ones(target.n_vertices)
-    for outer in range(n_outer):
-        stage(0.55 + 0.4 * outer / n_outer, f"partial ZoomOut and region, round {outer + 1}")
-        reg_s = s_whole[v[s_whole] > 0.5]
-        if outer > 0:
-            kw, kp = kw0, kp0
-            C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
-        C, kp, kw, _, _ = _rect_zoomout(C, sn.evecs[s_part], sw.evecs[reg_s], kp, kw, k_whole, r, k_part_max)
-        whole_idx = np.flatnonzero(v > 0.5)
-        Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
-        T = whole_idx[Tl]
-        # region step: diffuse the hit indicator, keep the part's area (area term + smooth boundary)
-        hit = np.zeros(target.n_vertices)
-        np.add.at(hit, T, sn.mass)
-        dens = solver.solve(hit)
-        order = np.argsort(-dens)
-        cum = np.cumsum(sw.mass[order])
-        n_keep = int(np.searchsorted(cum, area_ratio * sw.mass.sum()))
-        v = np.zeros(target.n_vertices)
-        v[order[: n_keep + 1]] = 1.0
+        stage(0.2, "rigid placements")
+        rig = rigid_candidate_maps(source, target, n_keep=int(rigid_candidates))
+        rigid_info = [{"residual": c["residual"], "scale": c["scale"]} for c in rig]
+        rigid_ok = meta_chosen_rigid(rigid_info, rigid_accept)
+        if rigid_ok:  # a near-rigid part: the placement's nearest points are the map
+            T, dist = rig[0]["T"], rig[0]["dist"]
+            v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
+            C, kp, cands = np.zeros((0, 0)), 0, []
+    if not rigid_ok:  # spectral partial functional map
+        stage(0.3, "descriptors")
+        lo = float(np.log(max(sw.evals[1], 1e-8)))
+        hi = float(np.log(sw.evals[-1]))
+        Dn = _wks_over_range(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
+        Dw = _wks_over_range(sw.evals, sw.evecs, 60, (lo, hi))
+        s_part = farthest_point_samples(sn.vertices, n_samples)
+        s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
+        kw0 = min(k_init_whole, k_whole)
+        kp0 = min(max(int(round(kw0 * r / k_whole)), 3), k_part_max)
+        # C-step candidates: commutativity with both spectra on one scale is itself slanted-diagonal
+        Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
+        A = Phn.T @ (sn.mass[:, None] * Dn)
+        B = Phw.T @ (sw.mass[:, None] * Dw)
+        nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
+        A, B = A / nrm, B / nrm
+        sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
+        O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
+        O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
+        orient = []
+        for o1, o2 in zip(O1, O2):
+            sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
+            orient.append((o1 / sc, o2 / sc))
+        C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                                 w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
+        shot_rows = None
+        if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
+            from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
+                                                     shot_pair)
+
+            stage(0.35, "SHOT descriptors")
+            Sn, Sw = shot_pair(source, target, shot_radius)
+            inner = interior_mask(source, shot_radius * target.sqrt_area)
+            shot_rows = s_part[inner[s_part]]
+            if shot_rows.size < 20:
+                shot_rows = s_part
+            for kws in shot_k_whole:
+                kws = min(int(kws), k_whole)
+                kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
+                As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
+                C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
+                                                        r * kws / k_whole, part_weight=inner.astype(float))))
+                if shot_orient:
+                    Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
+                    fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
+                    O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
+                    O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
+                    ors = [(o1 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300),
+                            o2 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300)) for o1, o2 in zip(O1s, O2s)]
+                    for wo in shot_orient:
+                        for sg in (1.0, -1.0):
+                            C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
+                                                                        w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
+        stage(0.4, "partial functional maps (candidates)")
+        n2 = vertex_normals(sw.vertices, target.faces)
+        k_mid = min(k_coarse, k_whole)
+        cands = []
+        for wo, sg, C0 in C0s:
+            kpc, kwc = C0.shape
+            Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
+                                                 r * max(k_mid, kwc) / k_whole, k_part_max)
+            Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
+            chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
+            kd_p, kd_w = min(kp0, kp), min(kw0, kw)
+            dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
+            cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
+            if shot_rows is not None:
+                cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
+            cands.append(cand)
+        ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
+        best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
+        C, kp, kw = best["C"], best["kp"], best["kw"]
+        v = np.ones(target.n_vertices)
+        for outer in range(n_outer):
+            stage(0.55 + 0.4 * outer / n_outer, f"partial ZoomOut and region, round {outer + 1}")
+            reg_s = s_whole[v[s_whole] > 0.5]
+            if outer > 0:
+                kw, kp = kw0, kp0
+                C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
+            C, kp, kw, _, _ = _rect_zoomout(C, sn.evecs[s_part], sw.evecs[reg_s], kp, kw, k_whole, r, k_part_max)
+            whole_idx = np.flatnonzero(v > 0.5)
+            Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
+            T = whole_idx[Tl]
+            v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
     med = float(np.median(dist)) + 1e-12
     conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
-    T_out = np.where(dist > reject_factor * med, -1, T)
+    # rigid: dist is Euclidean (/ sqrt(area)); only points far off the whole's surface are unmatched
+    reject = max(reject_factor * med, 0.05) if rigid_ok else reject_factor * med
+    T_out = np.where(dist > reject, -1, T)
     region = v > 0.5
     meta = {"method": "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
                       "area-preserving region)", "shot_radius": shot_radius,
             "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
             "candidates": [{k: v_ for k, v_ in c.items() if k not in ("C", "T_mid")} for c in cands],
-            "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0}}
+            "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0},
+            "rigid_placements": rigid_info, "rigid_accept": rigid_accept,
+            "chosen": "rigid" if rigid_ok else "spectral"}
     return PartialResult(T_out, conf, region, C, meta)
+
+
+def meta_chosen_rigid(rigid_info: list | None, rigid_accept: float) -> bool:
+    """Whether the best rigid placement (``rigid_info`` best first) replaced the spectral map."""
+    return bool(rigid_info) and rigid_info[0]["residual"] < rigid_accept
+
+
+def _area_region(T: np.ndarray, mass_part: np.ndarray, mass_whole: np.ndarray, solver, area_ratio: float) -> np.ndarray:
+    """Region step: ``(n_whole,) float64`` 0/1 indicator of the part's image ``T (n_part,)``,
+    the hit mass diffused by ``solver`` (closes holes, smooths the boundary: the
+    boundary-length regulariser) and thresholded to the part's area share (area term)."""
+    hit = np.zeros(mass_whole.shape[0])
+    np.add.at(hit, T, mass_part)
+    dens = solver.solve(hit)
+    order = np.argsort(-dens)
+    cum = np.cumsum(mass_whole[order])
+    n_keep = int(np.searchsorted(cum, area_ratio * mass_whole.sum()))
+    v = np.zeros(mass_whole.shape[0])
+    v[order[: n_keep + 1]] = 1.0
+    return v
 
 
 def _fit(phi_src: np.ndarray, phi_tgt_at_T: np.ndarray) -> np.ndarray:
