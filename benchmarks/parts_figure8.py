@@ -10,6 +10,12 @@ JSON there instead of ``benchmarks/results`` (experiments that must not overwrit
 recorded results); ``--param`` passes a :class:`~nrp_core.parts.params.PartsParams` field
 (repeatable; values parsed as Python literals).
 
+Acceptance records (each writes ``benchmarks/results/parts_<name>[_crop<N>].json`` with the
+command inside): ``all`` (centaur, horse, faust; ~7 min wall at load 9 on the 2-core
+machine, each collection a K = 2N run and an ``--auto`` run), ``centaur --n-crop 594``
+(the seed's query size on the real 6-centaur scene, ~2 min) and ``speed60k`` (the seed's
+sizes: 594-vertex query, 60k-vertex scene, K = 12, ~2 min at load 9).
+
 Per run: target = all meshes of the collection as one scene, query = a back-right leg
 (centaur3 / the first horse) or right hand (FAUST tr_reg_000-like first shape)
 cropped by :mod:`benchmarks.parts_data` (deterministic, documented there), K = 2 x
