@@ -126,7 +126,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
                   check_area: bool = True, shot_radius: float | None = 0.05,
                   shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 8,
-                  rigid_accept: float = 0.02) -> PartialResult:
+                  rigid_accept: float = 0.02, rigid_reject: float = 0.15) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
@@ -136,7 +136,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     placements tried (:mod:`nrp_core.fmaps.partial_rigid`; 0: off); the best one replaces the
     spectral map when its trimmed residual is below ``rigid_accept`` x the whole's sqrt(area)
     (a near-rigid part, e.g. a scan cut from a body, where the spectral map of the distorted
-    part basis is far less accurate).
+    part basis is far less accurate); then part vertices farther than ``rigid_reject`` x
+    sqrt(area) from the whole's surface get -1.
     """
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
@@ -257,8 +258,9 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
             v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
     med = float(np.median(dist)) + 1e-12
     conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
-    # rigid: dist is Euclidean (/ sqrt(area)); only points far off the whole's surface are unmatched
-    reject = max(reject_factor * med, 0.05) if rigid_ok else reject_factor * med
+    # rigid: dist is Euclidean (/ sqrt(area)); only points far off the whole's surface (scan
+    # debris) are unmatched, a poorly fitting limb keeps its map with a low confidence
+    reject = max(reject_factor * med, rigid_reject) if rigid_ok else reject_factor * med
     T_out = np.where(dist > reject, -1, T)
     region = v > 0.5
     meta = {"method": "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "

@@ -196,7 +196,8 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
 
 def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placement: Placement, *,
                  levels: tuple[int, ...] = (4, 12, 36), n_points: int = 80, n_iter: int = 8, trim: float = 0.8,
-                 tree: cKDTree | None = None, seed: int = 0) -> tuple[np.ndarray, float]:
+                 tree: cKDTree | None = None, normals: np.ndarray | None = None,
+                 seed: int = 0) -> tuple[np.ndarray, float]:
     """Coarse-to-fine piecewise-rigid ICP from a global placement (articulated, non-rigid parts).
 
     The part is split into ``levels[i]`` patches (Voronoi cells of farthest-point centres) at
@@ -205,7 +206,8 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
     ``n_points`` of its vertices, all patches batched. Each part vertex is finally moved by the
     transforms of its 3 nearest patch centres, blended with Gaussian weights. Returns the moved
     part ``(n_p, 3) float64`` (whole coordinates) and its trimmed mean distance to the whole
-    (model units).
+    (model units). ``normals (n_w, 3)``: unit normals of the whole's vertices (point-to-plane
+    steps, see :func:`_icp`).
     """
     from nrp_core.fmaps.zoomout import farthest_point_samples
 
@@ -224,7 +226,7 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
         for j in range(K):  # K <= ~50 patches: one index draw each
             members = np.flatnonzero(lab == j)
             pts[j] = P[rng.choice(members, n_points, replace=members.size < n_points)]
-        R_prev, t_prev, _ = _icp(pts, tree, R_prev[parent].copy(), t_prev[parent].copy(), n_iter, trim)
+        R_prev, t_prev, _ = _icp(pts, tree, R_prev[parent].copy(), t_prev[parent].copy(), n_iter, trim, normals=normals)
         cen_prev = cen
     d, nn = cKDTree(cen_prev).query(P, k=min(3, len(cen_prev)))
     d, nn = d.reshape(len(P), -1), nn.reshape(len(P), -1)
