@@ -15,7 +15,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("-k", type=int, default=5, help="candidates per vertex in topk_index/topk_prob (default 5)")
     parser.add_argument("--refine", metavar="REFERENCE", default=None,
                         help="the model's reference mesh: refine the hard map by ZoomOut (complete shapes; "
-                             "FAUST_r: 3.6 -> 2.2 x100 mean error); top-k stays the network's")
+                             "FAUST_r: 3.6 -> 2.2 x100 mean error) or by part-to-whole ZoomOut (incomplete scans); "
+                             "top-k stays the network's")
+    parser.add_argument("--refine-mode", choices=["auto", "full", "partial"], default="auto",
+                        help="with --refine: full or partial ZoomOut; auto picks partial for a shape with a long boundary")
 
 
 def run(args, ctx) -> dict:
@@ -30,7 +33,8 @@ def run(args, ctx) -> dict:
     model = LearnedModel.load(args.model)
     shape = load_shape(args.shape)
     ref = load_shape(args.refine) if args.refine else None
-    m = predict_map(model, shape, k=args.k, source_name=str(args.shape), refine_reference=ref)
+    m = predict_map(model, shape, k=args.k, source_name=str(args.shape), refine_reference=ref,
+                    refine_mode=args.refine_mode)
     m.save(args.output)
     if not ctx.json_output:
         print(f"{args.output}: {m.n_source} vertices onto '{m.target_name}', mean confidence {m.mean_confidence:.2f}, "
