@@ -21,6 +21,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
 from nrp_core.fmaps.p2p_sparse import geodesic_from
+from nrp_core.geodesics.graph import edge_graph
 from nrp_core.mesh.shape import Shape
 
 _BLOCK = 1024
@@ -69,6 +70,18 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float) -> tuple[np.ndarr
     return idx, cost
 
 
+def boundary_distance(shape: Shape) -> np.ndarray:
+    """``(n,) float64`` graph geodesic distance (model units) of every vertex to the mesh
+    boundary (``inf`` on a closed mesh)."""
+    f = shape.faces
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    bd = np.unique(uniq[counts == 1].ravel())
+    if bd.size == 0:
+        return np.full(shape.n_vertices, np.inf)
+    return csgraph.dijkstra(edge_graph(shape), directed=False, indices=bd, min_only=True)
+
+
 def components_touching(shape: Shape, mask: np.ndarray, seeds: np.ndarray, min_seeds: int = 1) -> np.ndarray:
     """``(n,) bool``: the vertices of ``mask (n,) bool`` whose connected component (edges with
     both ends in the mask) holds at least ``min_seeds`` of ``seeds`` (internal ids)."""
@@ -86,7 +99,8 @@ def components_touching(shape: Shape, mask: np.ndarray, seeds: np.ndarray, min_s
 def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.ndarray, scale: float, *,
                          rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045,
                          cost_rel: float = 2.0, anchors: tuple[np.ndarray, np.ndarray] | None = None,
-                         min_anchors: int = 2, reach: float | None = None) -> DenseP2P:
+                         min_anchors: int = 2, reach: float | None = None, ratio: float = 1.0,
+                         edge_band: float = 0.03, edge_cycle_tol: float | None = 0.02) -> DenseP2P:
     """Dense map and overlaps from landmark pairs ``src (L,)``/``tgt (L,)`` (internal ids).
 
     ``rho``, ``cycle_tol`` and ``cost_tol`` are fractions of ``scale`` (model units). A vertex is
@@ -99,9 +113,14 @@ def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.
     (a far piece of one shape can pair up with a far piece of the other by chance).
     ``reach`` (fraction of ``scale``): vertices farther than that from every landmark of their
     shape are left out (the overlap then grows from the landmarks by at most ``reach`` per call).
+    ``ratio`` multiplies the target's geodesic distances (size difference of the two animals).
+    A vertex whose image lies within ``edge_band`` of the other shape's boundary must come
+    back within the tighter ``edge_cycle_tol`` (fractions of ``scale``): vertices just off
+    the overlap all land on the other piece's cut and return at the overlap's edge, so the
+    plain round trip would accept a band ``cycle_tol`` wide (``None``: no such test).
     """
     A = geodesic_from(source, src).T  # (n_s, L)
-    B = geodesic_from(target, tgt).T  # (n_t, L)
+    B = geodesic_from(target, tgt).T * ratio  # (n_t, L), in source units
     fwd, cost = weighted_nearest(A, B, rho * scale)
     back, cost_b = weighted_nearest(B, A, rho * scale)
     vs, vt = source.vertices, target.vertices
@@ -109,6 +128,11 @@ def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.
     cyc_t = np.linalg.norm(vt - vt[fwd[back]], axis=1) / scale
     src_region = cyc_s < cycle_tol
     tgt_region = cyc_t < cycle_tol
+    if edge_cycle_tol is not None:
+        near_s = boundary_distance(source) < edge_band * scale
+        near_t = boundary_distance(target) < edge_band * scale
+        src_region &= ~(near_t[fwd] & (cyc_s >= edge_cycle_tol))
+        tgt_region &= ~(near_s[back] & (cyc_t >= edge_cycle_tol))
     if cost_tol is not None:
         rs, rt = np.sqrt(cost) / scale, np.sqrt(cost_b) / scale
         lim = max(cost_tol, cost_rel * float(np.median(rs[np.asarray(src)])))

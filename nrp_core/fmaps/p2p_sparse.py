@@ -34,12 +34,15 @@ from nrp_core.mesh.shape import Shape
 @dataclass
 class SparseMatches:
     """``src (m,) int64`` / ``tgt (m,) int64`` internal vertex ids of the kept matches, best
-    first; ``score (m,) float64`` their eigenvector scores; ``scale`` the length unit used."""
+    first; ``score (m,) float64`` their descriptor affinities; ``scale`` the length unit used;
+    ``ratio`` the factor that brings target geodesic distances to the source's (the animals
+    of a pair may differ in size)."""
 
     src: np.ndarray
     tgt: np.ndarray
     score: np.ndarray
     scale: float
+    ratio: float = 1.0
 
 
 def geodesic_from(shape: Shape, sources: np.ndarray) -> np.ndarray:
@@ -62,7 +65,7 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
                        n_source: int = 300, n_target: int = 600, k_candidates: int = 4,
                        sigma: float = 0.04, rel: float = 0.15, max_dist: float = 0.6,
                        min_dist: float = 0.05, thresh: float = 1.0, n_seeds: int = 40,
-                       n_hypotheses: int = 1, seed: int = 0) -> SparseMatches | list[SparseMatches]:
+                       n_hypotheses: int = 1, ratios: tuple[float, ...] = (1.0,), seed: int = 0) -> SparseMatches | list[SparseMatches]:
     """The largest isometrically consistent set of SHOT matches (see the module docstring).
 
     ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).
@@ -71,6 +74,8 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     matches closer than ``min_dist`` on either side are not used as evidence (too short to
     tell), and one source sample keeps at most one match. With ``n_hypotheses > 1`` returns a
     list of up to that many distinct consistent sets, best (largest affinity sum) first.
+    ``ratios``: target distances are multiplied by each in turn (size differences between
+    the two animals); the best hypothesis over all of them wins.
     """
     scale = float(np.sqrt(max(source.area, target.area)))
     qs = farthest_point_samples(source.vertices, n_source, seed=seed)
@@ -87,31 +92,31 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     GS = geodesic_from(source, qs)[:, qs]
     GT = geodesic_from(target, qt)[:, qt]
     a = GS[ci[:, None], ci[None, :]]
-    b = GT[cj[:, None], cj[None, :]]
-    tol = sigma * scale + rel * np.minimum(a, b)
-    dif = np.abs(a - b)
-    M = np.exp(-0.5 * (dif / tol) ** 2)
-    usable = (np.minimum(a, b) < max_dist * scale) & np.isfinite(a) & np.isfinite(b) & (np.maximum(a, b) > min_dist * scale)
-    M = np.where(usable, M, 0.0) * np.outer(aff, aff)
-    M[ci[:, None] == ci[None, :]] = 0.0
-    M[cj[:, None] == cj[None, :]] = 0.0
-    comp = (dif <= tol * thresh) | ~(np.isfinite(a) & np.isfinite(b))
-    comp &= (ci[:, None] != ci[None, :]) & (cj[:, None] != cj[None, :])
-    x = _leading_eigenvector(M)
-    seeds = _seeds(x, aff, ci, n_seeds)
-    hyps: list[tuple[float, np.ndarray]] = []
-    for c0 in seeds:
-        kept = np.asarray(_grow(int(c0), M, comp), dtype=np.int64)
-        hyps.append((float(aff[kept].sum()), kept))
+    b0 = GT[cj[:, None], cj[None, :]]
+    same = (ci[:, None] == ci[None, :]) | (cj[:, None] == cj[None, :])
+    fin = np.isfinite(a) & np.isfinite(b0)
+    hyps: list[tuple[float, np.ndarray, float]] = []
+    for ratio in ratios:
+        b = b0 * ratio
+        tol = sigma * scale + rel * np.minimum(a, b)
+        dif = np.abs(a - b)
+        M = np.exp(-0.5 * (dif / tol) ** 2)
+        usable = (np.minimum(a, b) < max_dist * scale) & fin & (np.maximum(a, b) > min_dist * scale)
+        M = np.where(usable & ~same, M, 0.0) * np.outer(aff, aff)
+        comp = ((dif <= tol * thresh) | ~fin) & ~same
+        x = _leading_eigenvector(M)
+        for c0 in _seeds(x, aff, ci, n_seeds):
+            kept = np.asarray(_grow(int(c0), M, comp), dtype=np.int64)
+            hyps.append((float(aff[kept].sum()), kept, float(ratio)))
     hyps.sort(key=lambda h: -h[0])
     out: list[SparseMatches] = []
     taken: list[set] = []
-    for _, kk in hyps:
+    for _, kk, ratio in hyps:
         key = set(kk.tolist())
         if any(len(key & t) > 0.5 * min(len(key), len(t)) for t in taken):
             continue  # the same cluster grown from another seed
         taken.append(key)
-        out.append(SparseMatches(qs[ci[kk]], qt[cj[kk]], aff[kk], scale))
+        out.append(SparseMatches(qs[ci[kk]], qt[cj[kk]], aff[kk], scale, ratio))
         if len(out) >= n_hypotheses:
             break
     return out if n_hypotheses > 1 else out[0]
