@@ -36,7 +36,8 @@ def zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_src: dict, feats
 
 def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: dict, feats_ref: dict, area_part: float,
                            area_ref: float, pts_part: np.ndarray, pts_ref: np.ndarray, *, k0: int = 20, k_final: int = 60,
-                           n_samples: int = 1500, region_radius: float = 0.05, step: int = 2, seed: int = 0) -> np.ndarray:
+                           n_samples: int = 1500, region_radius: float = 0.05, step: int = 2, n_outer: int = 1,
+                           seed: int = 0) -> np.ndarray:
     """Refined map ``(n_part,) int64`` (internal indices) of an incomplete scan into the complete reference.
 
     Rectangular ZoomOut (the part-to-whole functional map is slanted, Rodola et al. 2017):
@@ -48,7 +49,8 @@ def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: di
     ``region_radius * sqrt(area_ref)`` (Euclidean) of a confident network target (top
     probability at least the median). ``C (kp, kw)`` is fitted on the confident vertices
     first, then grown by ``step`` on farthest-point samples; the final map is the nearest
-    region vertex in the spectral embedding. ``T``, ``confidence``: the network's map
+    region vertex in the spectral embedding. ``n_outer > 1`` repeats it with the region and the
+    first fit taken from the refined map (all vertices). ``T``, ``confidence``: the network's map
     ``(n_part,)`` in reference internal indices; ``pts_*``: ``(n, 3)`` positions.
     """
     from scipy.spatial import cKDTree
@@ -67,19 +69,23 @@ def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: di
     conf = np.asarray(confidence, dtype=np.float64)
     sure = np.flatnonzero(conf >= np.median(conf))
     pts_ref = np.asarray(pts_ref, dtype=np.float64)
-    near = cKDTree(pts_ref[np.unique(T[sure])]).query(pts_ref, distance_upper_bound=region_radius * np.sqrt(area_ref))[0]
-    region = np.flatnonzero(np.isfinite(near))
-    kw = int(min(k0, k_final))
-    kp = kp_of(kw)
-    C = np.linalg.lstsq(phi_r[T[sure], :kw], phi_p[sure, :kp], rcond=None)[0].T  # phi_r[T] C^T ~ phi_p
     sp_ = farthest_point_samples(np.asarray(pts_part, dtype=np.float64), min(n_samples, phi_p.shape[0]), seed)
-    sr = region[farthest_point_samples(pts_ref[region], min(n_samples, region.size), seed)]
-    while True:
-        Ts, _ = nearest_rows(phi_p[sp_, :kp], phi_r[sr, :kw] @ C.T)
-        if kw >= k_final:
-            break
-        kw = min(kw + step, k_final)
+    T = np.asarray(T, dtype=np.int64)
+    for _ in range(max(int(n_outer), 1)):
+        near = cKDTree(pts_ref[np.unique(T[sure])]).query(pts_ref, distance_upper_bound=region_radius * np.sqrt(area_ref))[0]
+        region = np.flatnonzero(np.isfinite(near))
+        kw = int(min(k0, k_final))
         kp = kp_of(kw)
-        C = np.linalg.lstsq(phi_r[sr[Ts], :kw], phi_p[sp_, :kp], rcond=None)[0].T
-    Tl, _ = nearest_rows(phi_p[:, :kp], phi_r[region, :kw] @ C.T)
-    return np.asarray(region[Tl], dtype=np.int64)
+        C = np.linalg.lstsq(phi_r[T[sure], :kw], phi_p[sure, :kp], rcond=None)[0].T  # phi_r[T] C^T ~ phi_p
+        sr = region[farthest_point_samples(pts_ref[region], min(n_samples, region.size), seed)]
+        while True:
+            Ts, _ = nearest_rows(phi_p[sp_, :kp], phi_r[sr, :kw] @ C.T)
+            if kw >= k_final:
+                break
+            kw = min(kw + step, k_final)
+            kp = kp_of(kw)
+            C = np.linalg.lstsq(phi_r[sr[Ts], :kw], phi_p[sp_, :kp], rcond=None)[0].T
+        Tl, _ = nearest_rows(phi_p[:, :kp], phi_r[region, :kw] @ C.T)
+        T = np.asarray(region[Tl], dtype=np.int64)
+        sure = np.arange(T.size)  # later rounds: the region and the first fit from the refined map
+    return T
