@@ -200,6 +200,10 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
                  seed: int = 0) -> tuple[np.ndarray, float]:
     """Coarse-to-fine piecewise-rigid ICP from a global placement (articulated, non-rigid parts).
 
+    Experimental, not used by :func:`~nrp_core.fmaps.partial.match_partial`: on PFARM it
+    helped articulated parts a little (13.7 -> 11.6, 7.7 -> 6.9 x100) but let well placed
+    small parts drift (5.1 -> 42, 1.0 -> 2.0), so it needs a regulariser first.
+
     The part is split into ``levels[i]`` patches (Voronoi cells of farthest-point centres) at
     each level; every patch starts from the transform of the patch of the previous level that
     holds its centre (level 0: ``placement``) and runs ``n_iter`` trimmed ICP iterations on
