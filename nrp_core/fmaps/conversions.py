@@ -13,12 +13,17 @@ from __future__ import annotations
 import numpy as np
 
 
-def nearest_rows(query: np.ndarray, data: np.ndarray, block: int = 2048) -> tuple[np.ndarray, np.ndarray]:
+def nearest_rows(query: np.ndarray, data: np.ndarray, block: int = 2048,
+                 dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
     """Exact Euclidean nearest row of ``data (N, d)`` for every row of ``query (Q, d)``.
 
     Brute force with BLAS (``|q|^2 - 2 q.x + |x|^2``) in blocks: faster than a kd-tree for the
     d = 30..200 spectral embeddings used here. Returns ``(index (Q,) int64, distance (Q,) float64)``.
+    ``dtype=np.float32`` halves the time; near-ties (relative distance gaps below ~1e-6) may
+    then resolve differently, which is harmless where the map is only scored.
     """
+    if dtype != np.float64:
+        query, data = np.asarray(query, dtype=dtype), np.asarray(data, dtype=dtype)
     dn = np.einsum("ij,ij->i", data, data)
     idx = np.empty(query.shape[0], dtype=np.int64)
     dist = np.empty(query.shape[0], dtype=np.float64)
@@ -43,16 +48,18 @@ def p2p_to_fm(T: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarr
     return np.linalg.lstsq(phi1, target_vals, rcond=None)[0]
 
 
-def fm_to_p2p(C: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *, return_dist: bool = False, adjoint: bool = True):
+def fm_to_p2p(C: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *, return_dist: bool = False, adjoint: bool = True,
+              dtype=np.float64):
     """Pointwise map ``(n1,) int64`` from a functional map ``C (k1, k2)``.
 
     ``adjoint=True`` (default, as ZoomOut/pyFM): source vertex ``i`` goes to the target vertex
     ``j`` minimising ``||Phi1[i, :k1] - Phi2[j, :k2] C^T||``; ``adjoint=False``: minimising
-    ``||Phi1[i] C - Phi2[j]||``. Equal for orthogonal ``C``.
+    ``||Phi1[i] C - Phi2[j]||``. Equal for orthogonal ``C``. ``dtype``: the precision of the
+    nearest-neighbour search (:func:`nearest_rows`).
     """
     k1, k2 = C.shape
     if adjoint:
-        idx, dist = nearest_rows(phi1[:, :k1], phi2[:, :k2] @ C.T)
+        idx, dist = nearest_rows(phi1[:, :k1], phi2[:, :k2] @ C.T, dtype=dtype)
     else:
-        idx, dist = nearest_rows(phi1[:, :k1] @ C, phi2[:, :k2])
+        idx, dist = nearest_rows(phi1[:, :k1] @ C, phi2[:, :k2], dtype=dtype)
     return (idx, dist) if return_dist else idx

@@ -9,11 +9,17 @@ Pipeline (:func:`match_full`):
    its symmetric flip;
    Candidates: the orientation-preserving and -reversing solves (for each ``w_orient``) and
    ZoomOut seeds ``diag(+-1)`` on the first ``n_sign_seeds`` eigenfunctions (all signs);
-4. each candidate is refined by ZoomOut to ``k_coarse`` on the samples and scored by
+   and SHOT nearest-neighbour maps on a few basis functions (:mod:`nrp_core.fmaps.shot_seeds`:
+   extrinsic and not mirror-symmetric, they reach pose pairs no spectral seed reaches);
+4. each candidate is refined by ZoomOut to ``k_pre`` on the samples; those whose WKS residual
+   exceeds ``prune_ratio`` x the best one's are dropped (mirror pairs have equal residuals);
+   the rest go on to ``k_coarse`` and are scored by
    :func:`nrp_core.fmaps.symmetry_scores.map_score` (per-face orientation agreement, the
    reversed area fraction and the target coverage: left/right flips, also partial ones,
    reverse orientation where they flip and map two sides onto one); the best score wins
-   (the descriptor residual cannot tell a map from its mirror: WKS is symmetric);
+   (the descriptor residual cannot tell a map from its mirror: WKS is symmetric), less
+   ``w_residual`` x the relative excess of its spectral nearest-neighbour residual over the
+   best candidate's (which separates right maps from consistently limb-swapped ones);
 5. the winner is refined by ZoomOut to ``k_final``; final full-resolution conversion.
 """
 
@@ -29,6 +35,7 @@ from nrp_core.fmaps.energies import multiplication_operator, orientation_operato
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, shot_seed_maps
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
@@ -129,7 +136,8 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
-               n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "zoomout") -> FullResult:
+               n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "zoomout",
+               shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -183,34 +191,55 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         c00 = float(np.sign(sp1.evecs[:, 0].sum()) * np.sign(sp2.evecs[:, 0].sum()))
         for sg_ in itertools.product([1.0, -1.0], repeat=n_sign_seeds):
             C0s.append(("signs", sg_, np.diag([c00, *sg_])))
+    s1 = farthest_point_samples(sp1.vertices, n_samples)
+    s2 = farthest_point_samples(sp2.vertices, n_samples)
+    if shot_seeds:  # extrinsic, chirality-aware seeds from SHOT matches on the samples
+        for seed, C in shot_seed_maps(source, target, sp1.evecs, sp2.evecs, s1, s2, shot_seeds):
+            C0s.append(("shot", seed, C))
     timings["fm_solve"] = time.perf_counter() - t
     stage(0.55, "ZoomOut: scoring candidates")
     t = time.perf_counter()
-    s1 = farthest_point_samples(sp1.vertices, n_samples)
-    s2 = farthest_point_samples(sp2.vertices, n_samples)
     c1, c2 = s1[:n_screen], s2[:n_screen]  # FPS prefixes are FPS samples too
     n2 = vertex_normals(sp2.vertices, target.faces)
     f1o = outward_faces(sp1.vertices, source.faces)
     fa1 = face_normals_areas(sp1.vertices, f1o)[1]
     k_mid = min(k_coarse, k_final)
-    cands = []
+    f32 = np.float32  # screening only scores maps: single-precision nearest neighbours suffice
+    # pre-screen: every candidate to k_pre; those whose descriptor residual is far above the
+    # best one's cannot be right (a map and its mirror have equal residuals, so no flip is lost)
+    k_pre = min(k_pre, k_mid)
+    pre = []
     for wo, sg, C0 in C0s:
-        Cm = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=c1, samples2=c2,
-                     return_p2p=False)
-        Tm, dm = fm_to_p2p(Cm, sp1.evecs[c1], sp2.evecs[c2], return_dist=True)
+        Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1, samples2=c2,
+                     return_p2p=False, dtype=f32)
+        k_d = min(ki, k_pre, Cp.shape[0])
+        pre.append((wo, sg, Cp, float(np.linalg.norm(Cp[:k_d, :k_d] @ B[:k_d] - A[:k_d]))))
+    best_pre = min(p[3] for p in pre)
+    cands = []
+    for wo, sg, Cp, res_pre in pre:
+        if prune_ratio and res_pre > prune_ratio * best_pre:
+            continue
+        Cm = zoomout(Cp, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=c1, samples2=c2,
+                     return_p2p=False, dtype=f32)
+        Tm, dm = fm_to_p2p(Cm, sp1.evecs[c1], sp2.evecs[c2], return_dist=True, dtype=f32)
         # full source against the target samples: cheap, and dense enough for the smooth tests
-        Tfull = s2[fm_to_p2p(Cm, sp1.evecs, sp2.evecs[s2])]
+        Tfull = s2[fm_to_p2p(Cm, sp1.evecs, sp2.evecs[s2], dtype=f32)]
         chir = chirality_score(Tfull, sp1, sp2, source.faces, n2)
         img = smooth_image(Tfull, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=30)
         lchir, lrev, _ = local_chirality(Tfull, f1o, img, n2, fa1)
-        cov = coverage(fm_to_p2p(Cm, sp1.evecs, sp2.evecs), sp2.mass)
+        cov = coverage(fm_to_p2p(Cm, sp1.evecs, sp2.evecs, dtype=f32), sp2.mass)
         k_d = min(ki, Cm.shape[0])
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
         cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
-                      "descr_residual": descr_res, "local_chirality": lchir, "reversed": lrev,
+                      "descr_residual": descr_res, "descr_residual_pre": res_pre, "local_chirality": lchir, "reversed": lrev,
                       "coverage": cov, "score": map_score(lchir, lrev, cov)})
-    # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can
-    best = max(cands, key=lambda c: c["score"])
+    # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can.
+    # Among orientation-keeping maps, a wrong one (limbs swapped consistently) fits the spectral
+    # embedding worse: its residual excess over the best candidate's is penalised.
+    res_min = max(min(c["residual"] for c in cands), 1e-12)
+    for c in cands:
+        c["selection"] = c["score"] - w_residual * (c["residual"] / res_min - 1.0)
+    best = max(cands, key=lambda c: c["selection"])
     stage(0.75, "ZoomOut refinement")
     if refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
         C12, C21 = zoomout_bijective(best["C"], best["C"].T.copy(), sp1.evecs, sp2.evecs, k_final=k_final,
@@ -226,7 +255,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
             "n_samples": n_samples, "refine": refine, "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
-            "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands],
+            "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands], "n_candidates": len(C0s),
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "timings": timings}
     return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands])

@@ -28,11 +28,12 @@ def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndar
 
 def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarray, *, k_final: int | None = None,
             step: int = 1, samples1: np.ndarray | None = None, samples2: np.ndarray | None = None,
-            return_p2p: bool = True):
+            return_p2p: bool = True, dtype=np.float64):
     """Refine ``C0 (k0, k0')`` to ``(k_final, k_final)``; return ``(C, T)`` with ``T (n1,) int64`` full-res.
 
     ``samples1``/``samples2``: optional sample indices on source/target (int64); when given
-    the iterations use them (``T`` maps samples1 -> positions in samples2).
+    the iterations use them (``T`` maps samples1 -> positions in samples2). ``dtype``: the
+    precision of the nearest-neighbour searches (:func:`nrp_core.fmaps.conversions.nearest_rows`).
     """
     kmax = min(phi1.shape[1], phi2.shape[1]) if k_final is None else min(k_final, phi1.shape[1], phi2.shape[1])
     C = C0
@@ -43,7 +44,7 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
         Q, R = np.linalg.qr(p1[:, :kmax])
     k = C0.shape[0]
     while True:
-        T = fm_to_p2p(C, p1, p2)
+        T = fm_to_p2p(C, p1, p2, dtype=dtype)
         if k >= kmax:
             break
         k = min(k + step, kmax)
