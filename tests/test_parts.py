@@ -398,3 +398,73 @@ def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
         d = dijkstra(edge_graph(targets[ti]), indices=u)
         tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
         assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
+
+
+def test_pair_distance_is_isometry_invariant_and_per_mesh(pose1):
+    """Anchor-to-anchor geodesic distance (per sqrt(area)) is the same on a rigid copy,
+    symmetric, 0 to itself, and NaN across meshes or for an unmatched anchor."""
+    from nrp_core.parts.context import ContextSignatures
+    from nrp_core.parts.scene import build_scene
+
+    scene = build_scene([pose1, _rigid(pose1, 5)])
+    cs = ContextSignatures(scene)
+    n = pose1.n_vertices
+    a, b = 0, int(np.argmax(np.linalg.norm(pose1.vertices - pose1.vertices[0], axis=1)))
+    d0 = cs.pair_distance(a, b)
+    assert d0 > 0.1 and abs(cs.pair_distance(n + a, n + b) - d0) < 1e-9
+    assert abs(cs.pair_distance(b, a) - d0) < 1e-9 and cs.pair_distance(a, a) == 0.0
+    assert np.isnan(cs.pair_distance(a, n + b)) and np.isnan(cs.pair_distance(-1, b))
+    assert cs.anchor(np.array([-1, n + a, b]), np.arange(3)) == n + a
+
+
+def test_rank_parts_pair_check_picks_the_consistent_mirror_image():
+    """Mesh 3's better-fitting mirror-image candidate sits at another distance from its
+    same-side part than the other meshes' mirror images (a head tip for the other hoof):
+    with the pair check the consistent candidate is mesh 3's best mirror image."""
+    from nrp_core.parts.rank import rank_parts
+
+    sig = np.linspace(0.0, 1.0, 16)
+    dist = {}  # (anchor, anchor) -> distance per sqrt(area)
+
+    def part(mesh, mirrored, quality, cluster, anchor):
+        return {"mesh": mesh, "mirrored": mirrored, "quality": quality, "size": 10.0, "cluster": cluster,
+                "signature": sig, "anchor": anchor}
+
+    found = []
+    for m in range(4):
+        found.append(part(m, False, -0.3, 10 * m, 100 * m))
+        found.append(part(m, True, -0.6, 10 * m + 1, 100 * m + 1))
+        dist[(100 * m + 1, 100 * m)] = 0.40 + 0.01 * m
+    found.append(part(3, True, -0.5, 39, 399))  # fits better, but far from mesh 3's part
+    dist[(399, 300)] = 1.2
+
+    def pair(a, b):
+        return dist.get((a, b), float("nan"))
+
+    def best_mirror(ranked):
+        return [d["cluster"] for d in ranked if d["mesh"] == 3 and d["mirrored"]][0]
+
+    assert best_mirror(rank_parts(found, True, 0.05)) == 39  # descriptors alone
+    ranked = rank_parts(found, True, 0.05, pair_distance=pair)
+    assert best_mirror(ranked) == 31
+    assert [d["cluster"] for d in ranked[:4]] == [0, 10, 20, 30]  # same-side parts untouched
+    # a small spread in the distance (pose noise) does not override the descriptor fit
+    dist[(399, 300)] = 0.415
+    assert best_mirror(rank_parts(found, True, 0.05, pair_distance=pair)) == 39
+
+
+def test_refill_gives_a_mesh_without_a_same_side_part_its_next_clusters():
+    """After the first pass, only meshes lacking a side get more clusters (largest first)."""
+    from types import SimpleNamespace
+
+    from nrp_core.parts.api import _refill
+
+    scene = SimpleNamespace(meshes=[0, 1, 2], mesh_of=np.repeat(np.arange(3), 10))
+    ct = np.arange(30)
+    clusters = [np.array([m * 10 + j]) for j in range(4) for m in range(3)]  # cluster i on mesh i % 3
+    todo = [0, 1, 2, 3, 4, 5]
+    found = [{"mesh": 0, "mirrored": False}, {"mesh": 1, "mirrored": True}, {"mesh": 2, "mirrored": False},
+             {"mesh": 2, "mirrored": True}]
+    assert _refill(clusters, ct, scene, todo, found, False, 2) == [7, 10]  # mesh 1 lacks a same-side part
+    assert _refill(clusters, ct, scene, todo, found, True, 1) == [6, 7]  # and mesh 0 a mirror image
+    assert _refill(clusters, ct, scene, todo, found[:1] + found[1:], False, 0) == []

@@ -159,20 +159,23 @@ def find_parts(
     ctx = ContextSignatures(scene) if interleave and p.context_scale > 0 else None
     anchor_order = query_anchor_order(np.minimum(border_d, 1e300))
     todo = _clusters_to_grow(clusters, ct, scene, n_try, p.scene_interleave)
-    n_try = len(todo)
-    for step, ci in enumerate(todo):
+    n_try = n_first = len(todo)
+
+    def consider(ci, step, out):
+        # grow sparse cluster ``ci`` densely; a new region is appended to ``out``
+        nonlocal skipped
         frac = 0.6 + 0.4 * step / max(n_try, 1)
         report(frac, f"dense correspondences, cluster {step + 1} of {n_try}")
         members = clusters[ci]
         if covered_mask[ct[members]].mean() > 0.5:
             skipped += 1
-            continue  # its sparse correspondences already lie in a found part: a duplicate
+            return  # its sparse correspondences already lie in a found part: a duplicate
         dense = grow(cq[members], ct[members], desc_q, frac)
         tv = np.unique(dense.f[dense.f >= 0])
         if tv.size < p.min_cluster:
-            continue
+            return
         if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
-            continue  # the same region again (seed Figure 6): report it once
+            return  # the same region again (seed Figure 6): report it once
         covered.append(tv)
         covered_mask[tv] = True
         mv = np.flatnonzero(dense.f >= 0)
@@ -180,19 +183,19 @@ def find_parts(
         orient = orientation_fraction(query, tgt, dense.f)
         orient_sparse = sparse_orientation(query, tgt, cq[members], ct[members])
         if orient < 0.5 and not p.allow_mirrored:
-            continue
+            return
         chir = chirality(dense.f, desc_q, desc_qm, desc_t)
         region = ring_ball(vertex_adjacency(tgt), tv, 1)
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
         mirrored = ev_m > ev_q
         tied = min(ev_q, ev_m) > 0 and max(ev_q, ev_m) <= p.side_margin * min(ev_q, ev_m)
-        found.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()) / null_d2,
+        out.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()) / null_d2,
                       "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
+                      "anchor": ctx.anchor(dense.f, anchor_order) if ctx is not None else None,
                       "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
-    found = rank_parts(found, interleave, p.context_scale)
-    # sparse support nearly tied (within side_margin) for a part that may be reported: let
-    # the mirror image grow its own dense map there; the lower mean descriptor d2 decides
-    retie = False
+    for step, ci in enumerate(todo):
+        consider(ci, step, found)
+    pair_d = ctx.pair_distance if ctx is not None and p.pair_check else None
 
     def grow_mirror(d):
         # the mirrored query's own sparse cluster in the part's region, grown with the
@@ -212,17 +215,36 @@ def find_parts(
     # a mesh's second same-side part in a scene is suspect (one object has one left and one
     # right limb of a kind): when mirror images can be reported (psi > meshes), it is tested too
     second = interleave and psi > len(scene.meshes)
-    for d in found[: psi + len(scene.meshes)]:
-        # a near tie in side support or a suspect second part: the better descriptor fit decides
-        if not (d["tied"] or (second and not d["mirrored"] and d["side_rank"] >= 1)):
-            continue
-        if grow_mirror(d) is not None:
-            retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
-            d["mirrored"] = d["d2_m"] < d["d2"]
-            if d["mirrored"]:
-                d["quality"] = -d["d2_m"] / null_d2
-    if retie:
-        found = rank_parts(found, interleave, p.context_scale)
+
+    def settle(parts):
+        # rank; then sparse support nearly tied (within side_margin) for a part that may be
+        # reported, or a suspect second part: the mirror image grows its own dense map
+        # there and the lower mean descriptor d2 decides the side; rank again if one flipped
+        parts = rank_parts(parts, interleave, p.context_scale, pair_distance=pair_d)
+        retie = False
+        for d in parts[: psi + len(scene.meshes)]:
+            if not (d["tied"] or (second and not d["mirrored"] and d["side_rank"] >= 1)):
+                continue
+            if grow_mirror(d) is not None:
+                retie |= d["mirrored"] != (d["d2_m"] < d["d2"])
+                d["mirrored"] = d["d2_m"] < d["d2"]
+                if d["mirrored"]:
+                    d["quality"] = -d["d2_m"] / null_d2
+        return rank_parts(parts, interleave, p.context_scale, pair_distance=pair_d) if retie else parts
+
+    found = settle(found)
+    if interleave and p.refill_clusters > 0:
+        # a mesh left without a part of a side: its next clusters get a turn (a copy whose
+        # true limb is only its 5th-largest cluster; seen on a 594-vertex crop)
+        extra = _refill(clusters, ct, scene, todo, found, second, p.refill_clusters)
+        if extra:
+            n_try = len(todo) + len(extra)
+            more: list[dict] = []
+            for j, ci in enumerate(extra):
+                consider(ci, len(todo) + j, more)
+            todo = todo + extra
+            if more:
+                found = settle(found + more)
     if k is None and interleave:
         psi = scene_psi(found)
     found = found[:psi]
@@ -247,7 +269,7 @@ def find_parts(
         **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
         "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(shot_r),
         "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found], "part_context_dev": [d["context_dev"] for d in found], "part_map_from_mirror": [d["from_mirror"] for d in found],
+        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_refilled": int(n_try - n_first), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found], "part_context_dev": [d["context_dev"] for d in found], "part_map_from_mirror": [d["from_mirror"] for d in found], "part_pair_penalty": [d.get("pair_penalty", 0.0) for d in found],
     })
 
 
@@ -264,6 +286,29 @@ def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list
     for ci, members in enumerate(clusters):  # clusters are sorted by size, descending
         mesh = int(np.bincount(scene.mesh_of[ct[members]]).argmax())
         if taken[mesh] < per:
+            taken[mesh] += 1
+            out.append(ci)
+    return out
+
+
+def _refill(clusters, ct, scene, todo, found, want_mirrored: bool, per: int) -> list[int]:
+    """Up to ``per`` more cluster indices (largest first, not in ``todo``) for each mesh of the
+    scene that has no found same-side part (or, with ``want_mirrored``, no mirror-image part)."""
+    n_mesh = len(scene.meshes)
+    has = np.zeros((n_mesh, 2), dtype=bool)
+    for d in found:
+        has[d["mesh"], int(d["mirrored"])] = True
+    lacking = ~has[:, 0] | (~has[:, 1] if want_mirrored else False)
+    if not lacking.any():
+        return []
+    done = set(todo)
+    taken = np.zeros(n_mesh, dtype=np.int64)
+    out = []
+    for ci, members in enumerate(clusters):
+        if ci in done:
+            continue
+        mesh = int(np.bincount(scene.mesh_of[ct[members]]).argmax())
+        if lacking[mesh] and taken[mesh] < per:
             taken[mesh] += 1
             out.append(ci)
     return out

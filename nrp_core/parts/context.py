@@ -43,6 +43,7 @@ class ContextSignatures:
         self.scene = scene
         self.levels = (np.arange(n_q, dtype=np.float64) + 0.5) / n_q
         self._mesh: dict[int, tuple] = {}
+        self._rows: dict[int, np.ndarray] = {}
 
     def _of(self, mesh: int):
         if mesh not in self._mesh:
@@ -50,18 +51,41 @@ class ContextSignatures:
             self._mesh[mesh] = (edge_graph(m), vertex_areas(m), m.sqrt_area)
         return self._mesh[mesh]
 
+    def anchor(self, f: np.ndarray, order: np.ndarray) -> int:
+        """Scene vertex of the part's anchor: ``f[a]`` for the first ``a`` in ``order`` with
+        ``f[a] >= 0``; -1 when nothing is matched."""
+        matched = order[f[order] >= 0]
+        return int(f[matched[0]]) if matched.size else -1
+
+    def _from(self, src: int) -> np.ndarray:
+        """``(n_mesh,) float64`` edge-graph geodesic distances (model units) from scene vertex
+        ``src`` to every vertex of its own mesh (cached per source)."""
+        if src not in self._rows:
+            graph = self._of(int(self.scene.mesh_of[src]))[0]
+            self._rows[src] = dijkstra(graph, indices=[int(self.scene.local[src])])[0]
+        return self._rows[src]
+
+    def pair_distance(self, a: int, b: int) -> float:
+        """Geodesic distance between scene vertices ``a`` and ``b`` per sqrt(area) of their
+        mesh (e.g. a left limb's anchor to the right limb's: a consistent quantity across
+        instances of one object, unlike head-to-limb); NaN when either is -1, they lie on
+        different meshes or in different components."""
+        if a < 0 or b < 0 or self.scene.mesh_of[a] != self.scene.mesh_of[b]:
+            return float("nan")
+        d = float(self._from(int(a))[int(self.scene.local[b])])
+        return d / self._of(int(self.scene.mesh_of[a]))[2] if np.isfinite(d) else float("nan")
+
     def signature(self, f: np.ndarray, order: np.ndarray) -> np.ndarray:
         """``(n_q,) float64`` quantiles of the area-weighted geodesic distances (per sqrt(area)
         of the mesh) from the part's anchor ``f[a]`` (``a`` = first matched vertex in
         ``order``) to every vertex of its mesh. ``f (n_q,) int64`` scene vertex per query
         vertex, -1 unmatched. NaNs when nothing is matched."""
-        matched = order[f[order] >= 0]
-        if matched.size == 0:
+        src = self.anchor(f, order)
+        if src < 0:
             return np.full(self.levels.size, np.nan)
-        src = int(f[matched[0]])
         mesh = int(self.scene.mesh_of[src])
-        graph, w, sqrt_area = self._of(mesh)
-        d = dijkstra(graph, indices=[int(self.scene.local[src])])[0]
+        _, w, sqrt_area = self._of(mesh)
+        d = self._from(src)
         ok = np.isfinite(d)  # a mesh with several components: only the anchor's
         d, w = d[ok] / sqrt_area, w[ok]
         o = np.argsort(d)

@@ -63,6 +63,13 @@ class PartsParams:
        mirrored query's sparse cluster with the mirrored query's SHOT (query vertex i ->
        the counterpart of i on the other side) when that map fits its descriptors better
        than the map grown from the query's own cluster.
+    pair_check: in a scene, a mirror-image part is also judged by the geodesic distance
+       from its anchor to its mesh's best same-side part, against the other meshes' (a
+       left-right limb distance is the same on every instance; nrp_core.parts.rank).
+    refill_clusters: in a scene, a mesh left without a same-side part (or, when mirror
+       images are wanted, without one) after the first pass grows up to this many of its
+       next sparse clusters (default 0, off: on the 594-vertex centaur crop, 3 gave
+       centaur1 a same-side part, but a wrong one; 5/6 either way).
     side_margin: a part is a mirror image when the mirrored query's sparse clusters support
        its region more than the query's; when the two are within this factor, both grow a
        dense map there and the better descriptor fit decides (nrp_core.parts.chirality).
@@ -103,6 +110,8 @@ class PartsParams:
     side_margin: float = 1.25
     context_scale: float = 0.05
     mirror_maps: bool = True
+    pair_check: bool = True
+    refill_clusters: int = 0
 
     def validate(self) -> "PartsParams":
         if not (0.0 <= self.c0 < 1.0):
@@ -110,6 +119,8 @@ class PartsParams:
         for name in ("delta", "r", "shot_radius", "tau_factor", "shot_min_edges"):
             if not (float(getattr(self, name)) > 0):
                 raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
+        if int(self.refill_clusters) < 0:
+            raise NRPInputError(f"refill_clusters must be >= 0, got {self.refill_clusters}. Fix: use 0 (off) or a small count such as 3.")
         if not (self.context_scale >= 0):
             raise NRPInputError(f"context_scale must be >= 0, got {self.context_scale}. Fix: use 0.05, or 0 to disable.")
         if not (0 <= self.dp_tolerance < 1) or not (0 < self.overlap <= 1) or not (self.side_margin >= 1):

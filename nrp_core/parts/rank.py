@@ -37,24 +37,53 @@ def _tiers(found, interleave, score):
     return tiers
 
 
-def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2) -> list[dict]:
+def _pair_penalty(found, tiers, meshes, pair_distance):
+    """``(p,) float64`` per mirror-image part, how far its anchor's geodesic distance to its
+    mesh's best same-side part (``pair_distance(anchor, anchor)``, sqrt(area) units) lies
+    from the median of the other meshes' best mirror-image parts, beyond
+    ``CONTEXT_SLACK`` x those references' own median deviation; 0 elsewhere. The left-right
+    distance of a pair of limbs is the same on every instance of an object; a region that
+    merely looks like the limb (a head tip for a hoof) sits at another distance."""
+    n = len(found)
+    pd = np.full(n, np.nan)
+    best = {d["mesh"]: i for i, d in enumerate(found) if not d["mirrored"] and tiers[i][0] == 0}
+    for i, d in enumerate(found):
+        j = best.get(d["mesh"])
+        if d["mirrored"] and j is not None:
+            pd[i] = pair_distance(d["anchor"], found[j]["anchor"])
+    ref = np.array([d["mirrored"] and tiers[i][0] == 0 and np.isfinite(pd[i]) for i, d in enumerate(found)])
+    dev = np.zeros(n)
+    for i in np.flatnonzero(np.isfinite(pd)):
+        other = ref & (meshes != meshes[i])
+        if other.any():
+            dev[i] = abs(pd[i] - float(np.median(pd[other])))
+    if not ref.any():
+        return dev
+    slack = CONTEXT_SLACK * float(np.median(dev[ref]))
+    return np.maximum(0.0, dev - slack)
+
+
+def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2, pair_distance=None) -> list[dict]:
     """Sorted copy of ``found``; each entry gets ``tier``, ``side_rank`` (rank within its mesh
-    and side, 0 = best), ``context_dev`` and a descending ``score``.
+    and side, 0 = best), ``context_dev``, ``pair_penalty`` and a descending ``score``.
 
     Entries need ``mirrored`` (bool), ``mesh`` (int), ``quality`` (float, higher is
     better), ``size`` (float >= 0) and ``cluster`` (int, tie break); optionally
-    ``signature`` ((n_q,) float64). With ``interleave``, ``context_scale > 0`` and
+    ``signature`` ((n_q,) float64) and ``anchor`` (int scene vertex). With ``interleave``, ``context_scale > 0`` and
     signatures: the references are each mesh's best part per side (by quality, then by
     the corrected quality, ``passes`` times), ``context_dev`` the median deviation from the
     references on other meshes (sqrt(area) units) and the ranking quality
     ``quality - max(0, context_dev - CONTEXT_SLACK * median reference deviation) / context_scale``. ``tier`` = (rank within mesh and side,
     mirrored) numbered from 0; ``score`` = ``size`` shifted by ``(n_tiers - 1 - tier) * max
-    size`` so scores descend along the order.
+    size`` so scores descend along the order. ``pair_distance(a, b)`` (optional, with
+    anchors): mirror-image parts are also judged by their anchor's distance to their mesh's
+    best same-side part against the other meshes' (:func:`_pair_penalty`, same scale).
     """
     if not found:
         return []
     score = [float(d["quality"]) for d in found]
     dev = np.zeros(len(found))
+    pen = np.zeros(len(found))
     use_ctx = interleave and context_scale > 0 and all(d.get("signature") is not None for d in found)
     tiers = _tiers(found, interleave, score)
     if use_ctx:
@@ -66,11 +95,16 @@ def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, 
             slack = CONTEXT_SLACK * float(np.median(dev[ref]))  # the references' own spread
             score = [float(d["quality"]) - max(0.0, float(dev[i]) - slack) / context_scale for i, d in enumerate(found)]
             tiers = _tiers(found, interleave, score)
+        if pair_distance is not None and all(d.get("anchor") is not None for d in found):
+            for _ in range(passes):
+                pen = _pair_penalty(found, tiers, meshes, pair_distance)
+                score2 = [score[i] - pen[i] / context_scale for i in range(len(found))]
+                tiers = _tiers(found, interleave, score2)
     uniq = sorted(set(tiers))
     order = sorted(range(len(found)), key=lambda i: (tiers[i], -found[i]["size"], found[i]["cluster"]))
     top = max(max(d["size"] for d in found), 1.0)
     out = []
     for i in order:
         j = uniq.index(tiers[i])
-        out.append({**found[i], "tier": j, "side_rank": int(tiers[i][0]), "context_dev": float(dev[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
+        out.append({**found[i], "tier": j, "side_rank": int(tiers[i][0]), "context_dev": float(dev[i]), "pair_penalty": float(pen[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
     return out
