@@ -41,8 +41,7 @@ def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[flo
 
     Returns a :class:`~nrp_core.fmaps.partial.PartialResult`: ``T (n_s,) int64`` internal target
     ids or -1, ``confidence (n_s,)`` in [0, 1], ``target_region (n_t,) bool``; ``C`` is an empty
-    ``(0, 0)`` array (no functional map is solved). ``meta['source_region']`` is not stored
-    (it is ``T >= 0``). Options of other modes (``k_final``, ``n_samples``, ...) are ignored and
+    ``(0, 0)`` array (no functional map is solved); the source overlap is ``T >= 0``. Options of other modes (``k_final``, ``n_samples``, ...) are ignored and
     listed in ``meta['ignored_options']``.
     """
     t0 = time.perf_counter()
