@@ -20,7 +20,9 @@ Pipeline (:func:`match_full`):
    (the descriptor residual cannot tell a map from its mirror: WKS is symmetric), less
    ``w_residual`` x the relative excess of its spectral nearest-neighbour residual over the
    best candidate's (which separates right maps from consistently limb-swapped ones);
-5. the winner is refined by ZoomOut to ``k_final``; final full-resolution conversion.
+5. the winner is refined to ``k_final`` by two-way ZoomOut (``refine='bijective'``, default: both
+   directions, each the other's inverse, which avoids the many-to-one patches that misplace a
+   transferred edit) or one-way ZoomOut (``refine='zoomout'``); final full-resolution conversion.
 """
 
 from __future__ import annotations
@@ -136,7 +138,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
-               n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "zoomout",
+               n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "bijective",
                shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring."""
     timings: dict[str, float] = {}
