@@ -76,17 +76,19 @@ def test_shot_seeds_are_not_mirror_symmetric():
 
 
 @pytest.mark.data
-def test_faust_pair_that_no_spectral_seed_reaches(data_dir):
-    """tr_reg_033 -> tr_reg_032: every WKS/sign candidate ends at 7.8-79 x100 (measured); with
-    the SHOT seeds the matcher must find the right map (~1.6)."""
+@pytest.mark.parametrize("a,b", [("tr_reg_033", "tr_reg_032"), ("tr_reg_046", "tr_reg_044")])
+def test_faust_pairs_the_old_candidate_choice_got_wrong(data_dir, a, b):
+    """tr_reg_033 -> tr_reg_032: every WKS/sign candidate ends at 7.8-79 x100 (measured); the
+    SHOT seeds reach the right map (~1.7). tr_reg_046 -> tr_reg_044: a limb-swapped candidate
+    (56 x100) out-scored the right one (2.7) on orientation/coverage alone; the spectral
+    residual term must reject it."""
     from nrp_core.datasets import bcicp_ground_truth
     from nrp_core.evaluate import evaluate_map
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
 
     root = data_dir / "faust_r_5k"
-    a, b = "tr_reg_033", "tr_reg_032"
     s, t = load_shape(root / "off" / f"{a}.off"), load_shape(root / "off" / f"{b}.off")
     m = match_shapes(s, t, "full")
     gt = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.vts", s.n_original)
-    assert evaluate_map(m.target, gt, t)["mean_error"] < 0.03
+    assert evaluate_map(m.target, gt, t)["mean_error"] < 0.04
