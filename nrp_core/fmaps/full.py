@@ -139,8 +139,15 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
                n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "bijective",
-               shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0) -> FullResult:
-    """Full-to-full functional map, flip-disambiguated; see the module docstring."""
+               shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0,
+               n_final_samples: int | None = None) -> FullResult:
+    """Full-to-full functional map, flip-disambiguated; see the module docstring.
+
+    ``n_samples``: farthest-point samples per shape for screening and refinement;
+    ``n_final_samples``: optionally more samples for the final refinement only (2500 on
+    FAUST_r 5k: mean error 1.77/1.21/1.53/1.59 -> 1.61/1.17/1.37/1.53 on four pairs, at
+    twice the time, so not the default).
+    """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
 
@@ -243,6 +250,9 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         c["selection"] = c["score"] - w_residual * (c["residual"] / res_min - 1.0)
     best = max(cands, key=lambda c: c["selection"])
     stage(0.75, "ZoomOut refinement")
+    if n_final_samples and n_final_samples > n_samples:  # a denser final refinement (FPS: the prefix is s1/s2)
+        s1 = farthest_point_samples(sp1.vertices, n_final_samples)
+        s2 = farthest_point_samples(sp2.vertices, n_final_samples)
     if refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
         C12, C21 = zoomout_bijective(best["C"], best["C"].T.copy(), sp1.evecs, sp2.evecs, k_final=k_final,
                                      step=final_step, samples1=s1, samples2=s2)
