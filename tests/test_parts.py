@@ -300,27 +300,14 @@ def test_tosca_hard_centaurs_first_parts_are_the_leg(data_dir):
     centaur5) beside the source: with K = 3 the first 3 parts are the query's back-right
     leg on the 3 distinct meshes, each with >= 94 % true positives (BCICP truth)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
-    from scipy.sparse.csgraph import dijkstra
-
-    from nrp_core.geodesics import edge_graph
+    from parts_data import crop, hoof_seeds, load_tosca
 
     src = load_tosca(data_dir, "centaur3")
     q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
     names = ["centaur1", "centaur3", "centaur5"]
     targets = [load_tosca(data_dir, n) for n in names]
     res = find_parts(q, targets, 3)
-    assert res.k == 3 and sorted(res.target_index.tolist()) == [0, 1, 2]
-    for i in range(3):
-        ti = int(res.target_index[i])
-        gt = gt_from_source(data_dir, "centaur3", names[ti], src.n_vertices)[sel]
-        m = res.maps[i]
-        ok = (m >= 0) & (gt >= 0)
-        assert ok.sum() >= 50
-        u = np.unique(gt[ok])
-        d = dijkstra(edge_graph(targets[ti]), indices=u)
-        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
-        assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
+    _assert_one_true_part_per_mesh(data_dir, res, "centaur3", src, sel, names, targets)
 
 
 def test_context_signature_is_isometry_invariant_and_place_specific(pose1):
@@ -377,27 +364,14 @@ def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
     first 2 parts the query's back-right leg on both meshes, each >= 94 % true positives
     (with ``context_scale=0`` horse7's part is its front leg)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from parts_data import crop, gt_from_source, hoof_seeds, load_tosca
-    from scipy.sparse.csgraph import dijkstra
-
-    from nrp_core.geodesics import edge_graph
+    from parts_data import crop, hoof_seeds, load_tosca
 
     src = load_tosca(data_dir, "horse0")
     q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
     names = ["horse5", "horse7"]
     targets = [load_tosca(data_dir, n) for n in names]
     res = find_parts(q, targets, 2)
-    assert res.k == 2 and sorted(res.target_index.tolist()) == [0, 1]
-    for i in range(2):
-        ti = int(res.target_index[i])
-        gt = gt_from_source(data_dir, "horse0", names[ti], src.n_vertices)[sel]
-        m = res.maps[i]
-        ok = (m >= 0) & (gt >= 0)
-        assert ok.sum() >= 50
-        u = np.unique(gt[ok])
-        d = dijkstra(edge_graph(targets[ti]), indices=u)
-        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
-        assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
+    _assert_one_true_part_per_mesh(data_dir, res, "horse0", src, sel, names, targets)
 
 
 def test_pair_distance_is_isometry_invariant_and_per_mesh(pose1):
@@ -468,3 +442,25 @@ def test_refill_gives_a_mesh_without_a_same_side_part_its_next_clusters():
     assert _refill(clusters, ct, scene, todo, found, False, 2) == [7, 10]  # mesh 1 lacks a same-side part
     assert _refill(clusters, ct, scene, todo, found, True, 1) == [6, 7]  # and mesh 0 a mirror image
     assert _refill(clusters, ct, scene, todo, found[:1] + found[1:], False, 0) == []
+
+
+def _assert_one_true_part_per_mesh(data_dir, res, source_name, src, sel, names, targets):
+    """Part i lies on a distinct mesh, maps >= 50 query vertices with ground truth, and
+    >= 94% of them within 0.05 sqrt(area) (edge-graph geodesic) of the BCICP ground truth."""
+    from parts_data import gt_from_source
+    from scipy.sparse.csgraph import dijkstra
+
+    from nrp_core.geodesics import edge_graph
+
+    n = len(names)
+    assert res.k == n and sorted(res.target_index.tolist()) == list(range(n))
+    for i in range(n):
+        ti = int(res.target_index[i])
+        gt = gt_from_source(data_dir, source_name, names[ti], src.n_vertices)[sel]
+        m = res.maps[i]
+        ok = (m >= 0) & (gt >= 0)
+        assert ok.sum() >= 50
+        u = np.unique(gt[ok])
+        d = dijkstra(edge_graph(targets[ti]), indices=u)
+        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
+        assert tp >= 0.94, (names[ti], tp, int(ok.sum()))
