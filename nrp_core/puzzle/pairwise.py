@@ -54,7 +54,10 @@ def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=
             # partner's part (an unrelated extra piece); match_partial would also run out of samples
             out[(i, j)] = None
             continue
-        out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **options)
+        # no global rigid placement: puzzle pieces are in different poses and overlap only in
+        # part, where a rigid fit can look good on a wrong place (sample puzzle: cycle
+        # consistency 94.0% with it, 95.0% without, and half the time)
+        out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **{"rigid_candidates": 0, **options})
     return out
 
 
