@@ -91,7 +91,12 @@ def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
 
 def set_worker_threads(threads: int | None, cache_dir: str | None, parent_pid: int | None = None) -> None:
     """Local worker initialiser: cap BLAS/OpenMP threads (so N workers do not oversubscribe the
-    cores), point the disk cache at ``cache_dir`` and exit when ``parent_pid`` is gone."""
+    cores), point the disk cache at ``cache_dir``, exit when ``parent_pid`` is gone, and exit
+    quietly on Ctrl-C (the parent reports the interruption; an idle worker would otherwise
+    print a KeyboardInterrupt traceback from its queue read)."""
+    import signal
+
+    signal.signal(signal.SIGINT, lambda signum, frame: os._exit(130))
     if parent_pid:
         _exit_with_parent(parent_pid)
     if cache_dir:
