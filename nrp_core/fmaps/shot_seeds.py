@@ -40,15 +40,14 @@ def two_nearest_ratio(query: np.ndarray, data: np.ndarray, block: int = 2048) ->
     Returns ``(index (Q,) int64, ratio (Q,) float64)``, ratio = distance to the nearest /
     distance to the second nearest (low = distinctive). Brute force with BLAS, in blocks.
     """
-    dn = np.einsum("ij,ij->i", data, data)
-    idx = np.empty(query.shape[0], dtype=np.int64)
+    idx = np.zeros(query.shape[0], dtype=np.int64)
     ratio = np.ones(query.shape[0], dtype=np.float64)
+    if data.shape[0] < 2:  # one data row: it is every query's nearest, with no second to compare
+        return idx, ratio
+    dn = np.einsum("ij,ij->i", data, data)
     for b0 in range(0, query.shape[0], block):
         q = query[b0:b0 + block]
         d2 = np.maximum(dn[None, :] - 2.0 * (q @ data.T) + np.einsum("ij,ij->i", q, q)[:, None], 0.0)
-        if data.shape[0] < 2:
-            idx[b0:b0 + block] = 0
-            continue
         two = np.argpartition(d2, 1, axis=1)[:, :2]
         rows = np.arange(q.shape[0])[:, None]
         dd = d2[rows, two]
