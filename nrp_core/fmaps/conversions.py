@@ -25,11 +25,15 @@ def nearest_rows(query: np.ndarray, data: np.ndarray, block: int = 2048,
     if dtype != np.float64:
         query, data = np.asarray(query, dtype=dtype), np.asarray(data, dtype=dtype)
     dn = np.einsum("ij,ij->i", data, data)
+    # -2 x^T once (scaling by a power of two is exact, so q @ (-2 x^T) == -2 (q @ x^T) bit for bit);
+    # one product and one in-place add per block instead of three full-size temporaries.
+    minus_two_dataT = np.ascontiguousarray((data * data.dtype.type(-2.0)).T)
     idx = np.empty(query.shape[0], dtype=np.int64)
     dist = np.empty(query.shape[0], dtype=np.float64)
     for b0 in range(0, query.shape[0], block):
         q = query[b0:b0 + block]
-        d2 = dn[None, :] - 2.0 * (q @ data.T)
+        d2 = q @ minus_two_dataT
+        d2 += dn
         j = np.argmin(d2, axis=1)
         idx[b0:b0 + block] = j
         dist[b0:b0 + block] = np.sqrt(np.maximum(d2[np.arange(q.shape[0]), j] + np.einsum("ij,ij->i", q, q), 0.0))
