@@ -92,3 +92,15 @@ def test_faust_pairs_the_old_candidate_choice_got_wrong(data_dir, a, b):
     m = match_shapes(s, t, "full")
     gt = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.vts", s.n_original)
     assert evaluate_map(m.target, gt, t)["mean_error"] < 0.04
+
+
+def test_nearest_rows_is_the_exact_argmin_across_blocks():
+    """The blocked BLAS search equals the plain argmin of all pairwise distances (any block size)."""
+    rng = np.random.default_rng(11)
+    data = rng.normal(size=(300, 25))
+    query = rng.normal(size=(170, 25))
+    dist = np.linalg.norm(query[:, None, :] - data[None, :, :], axis=2)
+    for block in (7, 64, 2048):
+        idx, d = nearest_rows(query, data, block=block)
+        assert np.array_equal(idx, np.argmin(dist, axis=1))
+        assert np.allclose(d, dist.min(axis=1), atol=1e-9)

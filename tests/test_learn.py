@@ -345,3 +345,24 @@ def test_partial_zoomout_refine_repairs_a_noisy_part_to_whole_map():
     err = np.linalg.norm(whole.vertices[out] - whole.vertices[truth], axis=1)
     assert np.mean(err[bad] < 0.15) > 0.8  # the wrong ones come back near the truth (sphere radius ~1.2)
     assert np.mean(err < 0.15) > 0.9
+
+
+def test_cosine_schedule_and_subnormal_flush_are_scoped_to_training():
+    """The cosine schedule ends near lr/50; subnormal flushing is on only while training."""
+    torch = pytest.importorskip("torch")
+    from nrp_core.errors import NRPInputError
+    from nrp_core.learn.train_torch import Sample, train
+    from nrp_core.learn.training import make_config
+
+    base_v, f = bumpy(5, subdiv=1, amp=0.4)
+    n = len(base_v)
+    sh = make_shape(base_v, f, name="one")
+    samples = [Sample(shape_features(sh, SPEC, cache=False), sh.internal_to_original.copy())]
+    cfg = make_config("diffusion", SPEC, n, "base", width=16, n_blocks=1, head=16, dropout=0.0)
+    _, rec = train(samples, cfg, epochs=5, lr=1e-2, n_rows=n, seed=0, lr_schedule="cosine")
+    assert rec["lr_schedule"] == "cosine" and rec["epochs"] == 5
+    assert rec["lr_final"] == pytest.approx(1e-2 / 50, rel=1e-6)
+    tiny = torch.tensor([1e-42], dtype=torch.float32)
+    assert float(tiny * 1.0) != 0.0  # flushing was switched off again after training
+    with pytest.raises(NRPInputError, match="schedule"):
+        train(samples, cfg, epochs=1, lr_schedule="step")

@@ -22,6 +22,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after the epoch that passes S seconds")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
+                        help="constant (default) or cosine decay to lr/50 over the epochs")
     parser.add_argument("--rows", type=int, default=1500, help="labelled vertices per shape and step (default 1500)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--init", metavar="MODEL.npz", default=None,
@@ -79,7 +81,8 @@ def run(args, ctx) -> dict:
         init = LearnedModel.load(args.init)
     model, rec = train_model(items, ref.n_original, ref_name, arch=args.arch, epochs=args.epochs, lr=args.lr,
                              n_rows=args.rows, seed=args.seed, threads=args.threads, time_limit_s=args.time_limit,
-                             log=ctx.progress, incomplete_copies=args.incomplete_copies, init=init)
+                             log=ctx.progress, incomplete_copies=args.incomplete_copies, init=init,
+                             lr_schedule=args.lr_schedule)
     model.save(args.output)
     if not ctx.json_output:
         print(f"{args.output}: {model.config.get('arch')}, {len(items)} shapes, {rec['epochs']} epochs, final loss {rec['loss'][-1]:.3f}, "

@@ -141,13 +141,30 @@ def tensors(sample: Sample, dtype=np.float32):
 
 def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 1e-3, n_rows: int = 2000,
           seed: int = 0, threads: int = 1, time_limit_s: float | None = None,
-          log: Callable[[str], None] | None = None, init: LearnedModel | None = None) -> tuple[LearnedModel, dict]:
+          log: Callable[[str], None] | None = None, init: LearnedModel | None = None,
+          lr_schedule: str = "constant") -> tuple[LearnedModel, dict]:
     """Train ``config['layers']`` with Adam + cross-entropy, one shape per step, ``n_rows`` labelled vertices per step.
 
     ``init``: start from this model's weights (same layers) instead of a random initialisation.
+    ``lr_schedule``: ``"constant"`` or ``"cosine"`` (per step from ``lr`` down to ``lr / 50`` over ``epochs``).
+    Float32 subnormals are flushed to zero while training (``exp(-lambda t)`` of the diffusion
+    layers underflows into them once ``t`` has grown, and each product touching them is several
+    times slower: a step of the trained FAUST network took 0.59 s instead of 0.23 s); the
+    default (off) is restored afterwards.
     Returns the exported model and a training record (epochs run, seconds, losses, threads).
     """
     torch = _torch()
+    if lr_schedule not in ("constant", "cosine"):
+        raise NRPInputError(f"unknown learning-rate schedule '{lr_schedule}'. Fix: 'constant' or 'cosine'.")
+    torch.set_flush_denormal(True)
+    try:
+        return _train(torch, samples, config, epochs=epochs, lr=lr, n_rows=n_rows, seed=seed, threads=threads,
+                      time_limit_s=time_limit_s, log=log, init=init, lr_schedule=lr_schedule)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(torch, samples, config, *, epochs, lr, n_rows, seed, threads, time_limit_s, log, init, lr_schedule):
     torch.set_num_threads(int(threads))
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -157,6 +174,8 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
         raise NRPInputError("the initial model's layers differ from the config's. Fix: fine-tune with the model's own config.")
     net = build_network(config["layers"]) if init is None else network_from_model(init)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs * len(samples)), eta_min=lr / 50)
+             if lr_schedule == "cosine" else None)
     data = [tensors(s) for s in samples]
     labelled = [np.flatnonzero(s.labels >= 0) for s in samples]
     labels = [torch.from_numpy(s.labels.astype(np.int64)) for s in samples]
@@ -175,6 +194,8 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
             opt.zero_grad()
             loss.backward()
             opt.step()
+            if sched is not None:
+                sched.step()
             tot += float(loss.detach())
             cnt += 1
         losses.append(tot / max(cnt, 1))
@@ -184,7 +205,8 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
             break
     net.eval()
     rec = {"epochs": ep, "train_time_s": time.perf_counter() - t0, "loss": losses, "threads": int(threads),
-           "lr": lr, "n_rows": n_rows, "seed": seed, "torch": torch.__version__, "n_shapes": len(samples)}
+           "lr": lr, "lr_schedule": lr_schedule,
+           "lr_final": float(opt.param_groups[0]["lr"]), "n_rows": n_rows, "seed": seed, "torch": torch.__version__, "n_shapes": len(samples)}
     config = {**config, "format": FORMAT, "version": VERSION, "training": rec}
     return export(net, config), rec
 

@@ -70,7 +70,7 @@ def train_model(items: Sequence[LabelledShape], n_reference: int, reference: str
                 spec: FeatureSpec = FeatureSpec(), patch_spec: PatchSpec | None = None, epochs: int = 10,
                 lr: float = 1e-3, n_rows: int = 2000, seed: int = 0, threads: int = 1, time_limit_s: float | None = None,
                 cache=None, log: Callable[[str], None] | None = None, arch_kwargs: dict | None = None,
-                incomplete_copies: int = 0, init: LearnedModel | None = None):
+                incomplete_copies: int = 0, init: LearnedModel | None = None, lr_schedule: str = "constant"):
     """Train a model on labelled meshes; returns ``(LearnedModel, record)`` (record: times, losses, threads).
 
     ``init``: a trained model to start from (fine-tuning; its config, features and layers
@@ -95,7 +95,7 @@ def train_model(items: Sequence[LabelledShape], n_reference: int, reference: str
     samples = load_samples(items, spec, ps, cache=cache, incomplete_copies=incomplete_copies, log=log)
     t_feat = time.perf_counter() - t0
     model, rec = train(samples, cfg, epochs=epochs, lr=lr, n_rows=n_rows, seed=seed, threads=threads,
-                       time_limit_s=time_limit_s, log=log, init=init)
+                       time_limit_s=time_limit_s, log=log, init=init, lr_schedule=lr_schedule)
     rec["features_time_s"] = t_feat
     rec["incomplete_copies"] = int(incomplete_copies)
     if init is not None:
