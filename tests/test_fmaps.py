@@ -214,3 +214,22 @@ def test_faust_partly_flipped_pair_is_not_flipped(data_dir):
     res = evaluate_map(m.target, gt, t, gt_sym=gs)
     assert res["flip_fraction"] < 0.1, res["flip_fraction"]
     assert res["mean_error"] < 0.05, res["mean_error"]
+
+
+def test_large_mesh_path_samples_coverage_and_still_maps_exactly():
+    """Above ``n_coverage`` vertices the coverage is measured on samples whose masses add up
+    to the target's area, and the large-mesh path (sampled coverage, single-precision final
+    conversion) still recovers a permuted rigid copy."""
+    from nrp_core.fmaps.full import coverage_points, match_full
+
+    V, F = _bumpy(3)
+    V2, F2, truth = _permuted_moved(V, F, seed=3)
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    sp1, sp2 = spectral(a, 20), spectral(b, 20)
+    i1, i2, m2 = coverage_points(sp1, sp2, 10 * a.n_vertices)  # small: every vertex, exact masses
+    assert np.array_equal(i1, np.arange(a.n_vertices)) and np.array_equal(m2, sp2.mass)
+    i1, i2, m2 = coverage_points(sp1, sp2, 200)
+    assert len(i1) == len(i2) == len(m2) == 200 and len(np.unique(i2)) == 200
+    assert m2.sum() == pytest.approx(sp2.mass.sum()) and np.all(m2 > 0)
+    r = match_full(a, b, k_final=40, n_samples=300, n_coverage=200)
+    assert np.mean(r.T == truth) > 0.9

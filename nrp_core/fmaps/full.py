@@ -134,19 +134,42 @@ class FullResult:
     candidates: list = field(default_factory=list)  # (label, C after coarse ZoomOut), for diagnostics
 
 
+def coverage_points(sp1: "SpectralShape", sp2: "SpectralShape", n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a candidate's target coverage is measured: ``(source idx, target idx, target mass)``.
+
+    Meshes of at most ``n`` vertices use every vertex (exact). Larger ones use ``n``
+    vertices drawn at random (fixed seed) on each side, each target sample weighted by the
+    lumped mass of the target vertices nearest to it, so the all-to-all search stays
+    ``n x n`` (a 50k pair would otherwise search 2.5e9 pairs per candidate). Random rather
+    than farthest-point samples: 10k farthest points on 50k vertices took 12 s a side.
+    """
+    n1, n2 = sp1.vertices.shape[0], sp2.vertices.shape[0]
+    if max(n1, n2) <= n:
+        return np.arange(n1), np.arange(n2), sp2.mass
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(0)
+    i1 = np.sort(rng.choice(n1, min(n, n1), replace=False))
+    i2 = np.sort(rng.choice(n2, min(n, n2), replace=False))
+    owner = cKDTree(sp2.vertices[i2]).query(sp2.vertices)[1]
+    return i1, i2, np.bincount(owner, weights=sp2.mass, minlength=len(i2))
+
+
 def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
                n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "bijective",
                shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0,
-               n_final_samples: int | None = None) -> FullResult:
+               n_final_samples: int | None = None, n_coverage: int = 10000) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring.
 
     ``n_samples``: farthest-point samples per shape for screening and refinement;
     ``n_final_samples``: optionally more samples for the final refinement only (2500 on
     FAUST_r 5k: mean error 1.77/1.21/1.53/1.59 -> 1.61/1.17/1.37/1.53 on four pairs, at
-    twice the time, so not the default).
+    twice the time, so not the default); ``n_coverage``: meshes above this many vertices
+    measure each candidate's coverage on that many samples (:func:`coverage_points`) and
+    convert the final map in single precision.
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -213,6 +236,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     f1o = outward_faces(sp1.vertices, source.faces)
     fa1 = face_normals_areas(sp1.vertices, f1o)[1]
     k_mid = min(k_coarse, k_final)
+    cov1, cov2, cov_mass = coverage_points(sp1, sp2, n_coverage)
     f32 = np.float32  # screening only scores maps: single-precision nearest neighbours suffice
     # pre-screen: every candidate to k_pre; those whose descriptor residual is far above the
     # best one's cannot be right (a map and its mirror have equal residuals, so no flip is lost)
@@ -236,7 +260,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         chir = chirality_score(Tfull, sp1, sp2, source.faces, n2)
         img = smooth_image(Tfull, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=30)
         lchir, lrev, _ = local_chirality(Tfull, f1o, img, n2, fa1)
-        cov = coverage(fm_to_p2p(Cm, sp1.evecs, sp2.evecs, dtype=f32), sp2.mass)
+        cov = coverage(fm_to_p2p(Cm, sp1.evecs[cov1], sp2.evecs[cov2], dtype=f32), cov_mass)
         k_d = min(ki, Cm.shape[0])
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
         cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
@@ -263,7 +287,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     else:
         raise NRPInputError(f"unknown refine '{refine}'. Fix: use 'zoomout' or 'bijective'.")
     timings["zoomout"] = time.perf_counter() - t
-    T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True)
+    # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
+    # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
+    large = max(sp1.vertices.shape[0], sp2.vertices.shape[0]) > n_coverage
+    T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True, dtype=np.float32 if large else np.float64)
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
             "n_samples": n_samples, "refine": refine, "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
