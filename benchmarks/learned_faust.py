@@ -84,8 +84,11 @@ def main() -> None:
     ap.add_argument("--model", default=str(Path.home() / ".cache" / "nrp" / "models" / "learned_faust_diffusion.npz"))
     ap.add_argument("--train", action="store_true", help="train first and save to --model")
     ap.add_argument("--arch", default="diffusion", choices=["diffusion", "gcnn"])
-    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--epochs", type=int, default=25)
     ap.add_argument("--time-limit", type=float, default=2400.0, help="training stops after the epoch passing this (s)")
+    ap.add_argument("--incomplete-copies", type=int, default=2, help="cut/holed copies of every training shape")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--lr-schedule", default="cosine", choices=["constant", "cosine"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rows", type=int, default=800, help="labelled vertices per shape and training step")
     ap.add_argument("--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)")
@@ -109,6 +112,7 @@ def main() -> None:
 
         model, rec = train_model(faust_labelled(D, FAUST_TRAIN), ref.n_original, FAUST_REFERENCE, arch=args.arch,
                                  epochs=args.epochs, threads=args.threads, time_limit_s=args.time_limit, n_rows=args.rows,
+                                 lr=args.lr, lr_schedule=args.lr_schedule, incomplete_copies=args.incomplete_copies,
                                  log=lambda s: print(s, file=sys.stderr, flush=True))
         Path(args.model).parent.mkdir(parents=True, exist_ok=True)
         model.save(args.model)
@@ -241,9 +245,15 @@ def main() -> None:
         out["targets"]["incomplete_refined_within_5pct_diameter"] = [0.90, out["incomplete_refined"]["fraction_within_5pct_diameter"] >= 0.90]
     out["targets"]["predict_after_features_s"] = [0.5, out["speed"]["predict_after_features_s"] <= 0.5]
     tr = (model.config.get("training") or {})
-    if tr:
-        out["targets"]["train_time_s"] = [2700, tr.get("total_train_time_s", tr.get("train_time_s", 1e9)) <= 2700]
+    if tr:  # wall time of training, features of the training shapes (and any base model's) included
+        chain, total = tr, 0.0
+        while chain:
+            total += float(chain.get("train_time_s", 1e9)) + float(chain.get("features_time_s", 0.0))
+            chain = chain.get("init") or {}
+        out["training_wall_s_with_features"] = total
+        out["targets"]["train_time_s"] = [2700, total <= 2700]
     out["machine"]["load_average_end"] = os.getloadavg()
+    out["command"] = " ".join([Path(sys.executable).name, *sys.argv])
     out["benchmark_time_s"] = time.perf_counter() - t_run
     from nrp_core.fileio import atomic_write_text
 
