@@ -366,3 +366,41 @@ def test_cosine_schedule_and_subnormal_flush_are_scoped_to_training():
     assert float(tiny * 1.0) != 0.0  # flushing was switched off again after training
     with pytest.raises(NRPInputError, match="schedule"):
         train(samples, cfg, epochs=1, lr_schedule="step")
+
+
+def test_saved_model_predicts_in_a_fresh_process_without_torch(tmp_path, small_shape):
+    """A trained (torch-exported) model file, loaded by a new interpreter in which importing
+    torch fails, gives the torch model's probabilities to 1e-5."""
+    pytest.importorskip("torch")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from nrp_core.learn.train_torch import build_network, export, forward_torch
+
+    layers = diffusion_net(SPEC.n_inputs, 30, width=16, n_blocks=2, head=24, dropout=0.0)
+    net = build_network(layers)
+    cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": 30, "reference": "ref",
+           "features": SPEC.to_dict()}
+    export(net, cfg).save(tmp_path / "model.npz")
+    feats = shape_features(small_shape, SPEC, cache=False)
+    np.savez(tmp_path / "feats.npz", **feats)
+    z = forward_torch(net, feats)
+    p_torch = np.exp(z - z.max(1, keepdims=True))
+    p_torch /= p_torch.sum(1, keepdims=True)
+    code = (
+        "import sys; sys.modules['torch'] = None\n"  # any 'import torch' now raises ImportError
+        "import numpy as np\n"
+        "from nrp_core.learn.model import LearnedModel, forward_numpy\n"
+        f"d = '{tmp_path.as_posix()}'\n"
+        "m = LearnedModel.load(d + '/model.npz')\n"
+        "f = dict(np.load(d + '/feats.npz'))\n"
+        "z = forward_numpy(m, f)\n"
+        "p = np.exp(z - z.max(1, keepdims=True)); p /= p.sum(1, keepdims=True)\n"
+        "np.save(d + '/p.npy', p)\n"
+        "assert 'torch' not in sys.modules or sys.modules['torch'] is None\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_allclose(np.load(tmp_path / "p.npy"), p_torch, atol=1e-5)

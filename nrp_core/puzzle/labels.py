@@ -50,7 +50,6 @@ def grow_labels(pieces: list[Shape], maps: dict, weights: np.ndarray, active: li
     (n_i,) internal), ``confidence`` (list of float64 (n_i,)), ``reference``, ``order``,
     ``founder (L,)`` and ``founder_vertex (L,)``.
     """
-    N = len(pieces)
     labels = [np.full(p.n_vertices, -1, dtype=np.int64) for p in pieces]
     conf = [np.zeros(p.n_vertices) for p in pieces]
     if not active:
