@@ -2,6 +2,7 @@
 
     /work/venv/bin/python benchmarks/bench_pairwise.py --set faust --every 15
     /work/venv/bin/python benchmarks/bench_pairwise.py --set all
+    /work/venv/bin/python benchmarks/bench_pairwise.py --set faust --pyfm-every 15 --tag _all   # all 300, pyFM on 20
 
 Writes ``benchmarks/results/pairwise_<set>.json``: machine, package versions, per-pair
 errors (mean geodesic error / sqrt(target area), x100), symmetric-aware errors where a
@@ -91,7 +92,7 @@ def versions() -> dict:
     return out
 
 
-def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_baselines: bool) -> dict:
+def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_baselines: bool, pyfm_every: int = 1) -> dict:
     pairs = datasets.dataset_pairs(data_dir(), name)[::every]
     if limit:
         pairs = pairs[:limit]
@@ -131,7 +132,7 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
                 T = s.vertex_map_to_original(fn(s, t), t)
                 row[f"time_{bname}_s"] = time.perf_counter() - tb
                 row[bname] = 100 * evaluate_map(T, gt, t, rows=rows)["mean_error"]
-        if with_pyfm and mode == "full":
+        if with_pyfm and mode == "full" and i % max(pyfm_every, 1) == 0:
             tb = time.perf_counter()
             try:
                 T = pyfm_map(p.source, p.target)
@@ -160,6 +161,12 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
             summary[f"ratio_error_nrp_over_{base}"] = summary["mean_nrp"] / summary[f"mean_{base}"]
     if "median_time_pyfm_s" in summary:
         summary["ratio_time_nrp_over_pyfm"] = summary["median_time_nrp_s"] / summary["median_time_pyfm_s"]
+    if pyfm_every > 1 and "mean_pyfm" in summary:  # pyFM on a subset: nrp on the same pairs, for a like-for-like ratio
+        sub = [r for r in per_pair if "pyfm" in r]
+        summary["pyfm_every"] = pyfm_every
+        summary["n_pairs_pyfm"] = len(sub)
+        summary["mean_nrp_on_pyfm_pairs"] = float(np.mean([r["nrp"] for r in sub]))
+        summary["ratio_error_nrp_over_pyfm"] = summary["mean_nrp_on_pyfm_pairs"] / summary["mean_pyfm"]
     ious = [r["nrp_overlap"]["iou"] for r in per_pair if "nrp_overlap" in r]
     if ious:
         summary["mean_overlap_iou"] = float(np.mean(ious))
@@ -176,18 +183,20 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=None)
     ap.add_argument("--no-pyfm", action="store_true")
     ap.add_argument("--no-baselines", action="store_true")
+    ap.add_argument("--pyfm-every", type=int, default=1, help="pyFM only on every N-th of the selected pairs (it takes ~20 s a pair)")
+    ap.add_argument("--tag", default="", help="write pairwise_<set><tag>.json (e.g. _all), keeping other runs' files")
     args = ap.parse_args()
     out_dir = REPO / "benchmarks" / "results"
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in SETS if args.set == "all" else [args.set]:
         t0 = time.perf_counter()
-        res = run_set(name, args.every, args.limit, not args.no_pyfm, not args.no_baselines)
+        res = run_set(name, args.every, args.limit, not args.no_pyfm, not args.no_baselines, args.pyfm_every)
         res["machine"] = {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
                           "load_average_at_end": os.getloadavg()}
         res["versions"] = versions()
         res["wall_s"] = time.perf_counter() - t0
         res["command"] = " ".join(sys.argv)
-        path = out_dir / f"pairwise_{name}.json"
+        path = out_dir / f"pairwise_{name}{args.tag}.json"
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(res, indent=1))
         tmp.replace(path)

@@ -18,6 +18,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.npz", help="model file to write (npz, no pickle)")
     parser.add_argument("--arch", default="diffusion", choices=["diffusion", "gcnn"],
                         help="diffusion (default): spectral diffusion net; gcnn: the seed's geodesic CNN")
+    parser.add_argument("--inputs", choices=["shot+wks", "shot"], default=None,
+                        help="per-vertex input: shot+wks (default for diffusion) or shot (default for gcnn, as the seed)")
     parser.add_argument("--epochs", type=int, default=30, help="passes over the shapes (default 30)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after the epoch that passes S seconds")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -79,7 +81,11 @@ def run(args, ctx) -> dict:
         from nrp_core.learn.model import LearnedModel
 
         init = LearnedModel.load(args.init)
-    model, rec = train_model(items, ref.n_original, ref_name, arch=args.arch, epochs=args.epochs, lr=args.lr,
+    from nrp_core.learn.features import FeatureSpec
+
+    inputs = args.inputs or ("shot" if args.arch == "gcnn" else "shot+wks")
+    spec = FeatureSpec(n_wks=0) if inputs == "shot" else FeatureSpec()
+    model, rec = train_model(items, ref.n_original, ref_name, arch=args.arch, spec=spec, epochs=args.epochs, lr=args.lr,
                              n_rows=args.rows, seed=args.seed, threads=args.threads, time_limit_s=args.time_limit,
                              log=ctx.progress, incomplete_copies=args.incomplete_copies, init=init,
                              lr_schedule=args.lr_schedule)
