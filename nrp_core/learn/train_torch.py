@@ -127,7 +127,9 @@ def sparse_tensor(P):
     torch = _torch()
     P = P.tocoo()
     idx = torch.from_numpy(np.vstack([P.row, P.col]).astype(np.int64))
-    return torch.sparse_coo_tensor(idx, torch.from_numpy(P.data.astype(np.float32)), P.shape).coalesce()
+    # indices come from a valid scipy matrix: say so, which also silences torch's invariant-check warning
+    return torch.sparse_coo_tensor(idx, torch.from_numpy(P.data.astype(np.float32)), P.shape,
+                                   check_invariants=False).coalesce()
 
 
 def tensors(sample: Sample, dtype=np.float32):

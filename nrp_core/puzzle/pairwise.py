@@ -39,10 +39,22 @@ class PairMap:
     flipped: bool
 
 
+PAIR_METHODS = ("partial2partial", "part_to_whole")
+
+
 def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, max_area_ratio: float = 5.0,
-                 **options) -> dict:
+                 method: str = "partial2partial", **options) -> dict:
     """``{(i, j): PartialResult or None}`` for every ordered pair in ``pairs`` (None: areas too
-    different, more than ``max_area_ratio``, to be pieces of one object)."""
+    different, more than ``max_area_ratio``, to be pieces of one object).
+
+    ``method``: ``partial2partial`` (default; :func:`nrp_core.fmaps.partial2partial.match_partial2partial`,
+    both pieces partial, overlap unknown) or ``part_to_whole`` (piece j treated as the whole,
+    :func:`nrp_core.fmaps.partial.match_partial`; ``options`` are its ``k_whole``/``n_samples``/``n_outer``).
+    """
+    if method not in PAIR_METHODS:
+        from nrp_core.errors import NRPInputError
+
+        raise NRPInputError(f"unknown pair method '{method}'. Fix: one of {', '.join(PAIR_METHODS)}.")
     out = {}
     n_samples = int(options.get("n_samples", 1500))
     for n, (i, j) in enumerate(pairs):
@@ -57,7 +69,12 @@ def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=
         # no global rigid placement: puzzle pieces are in different poses and overlap only in
         # part, where a rigid fit can look good on a wrong place (sample puzzle: cycle
         # consistency 94.0% with it, 95.0% without, and half the time)
-        out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **{"rigid_candidates": 0, **options})
+        if method == "partial2partial":
+            from nrp_core.fmaps.partial2partial import match_partial2partial
+
+            out[(i, j)] = match_partial2partial(pieces[i], pieces[j])
+        else:
+            out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **{"rigid_candidates": 0, **options})
     return out
 
 

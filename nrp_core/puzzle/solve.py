@@ -25,6 +25,7 @@ DEFAULTS: dict[str, Any] = {
     "k_whole": 60,          # partial fmap basis size on the "whole" side
     "n_samples": 800,       # ZoomOut samples per piece
     "n_outer": 2,           # partial fmap alternations
+    "pair_method": "partial2partial",  # pairwise maps: partial2partial or part_to_whole
 }
 
 
@@ -63,7 +64,7 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     report(0.0, f"{N} pieces")
     ordered = [(i, j) for i in range(N) for j in range(N) if i != j]
     opts = {"k_whole": int(P["k_whole"]), "n_samples": int(P["n_samples"]), "n_outer": int(P["n_outer"])}
-    raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), **opts)
+    raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), method=str(P["pair_method"]), **opts)
     t_pair = time.perf_counter() - t0
     report(0.85, "overlaps")
     pm: dict[tuple[int, int], PairMap] = {}
