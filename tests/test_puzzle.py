@@ -158,3 +158,24 @@ def test_cli_writes_contract(tmp_path):
     r = subprocess.run([sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), "-o", str(out)],
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 2 and "error:" in r.stderr
+
+
+def test_triangle_consistency_exposes_a_wrong_link():
+    """Exact maps close every triangle; scrambling one pair's maps makes its triangles fail."""
+    from nrp_core.puzzle.solve import triangle_consistency
+
+    V, F = icosphere(3)
+    cuts = [_cap(V, F, 0, -0.3), _cap(V, F, 1, -0.2), _cap(V, F, 2, 0.0)]
+    shapes, ids = [c[0] for c in cuts], [c[1] for c in cuts]
+    maps = _true_pairmaps(ids)
+    W = np.ones((3, 3)) - np.eye(3)
+    tri = triangle_consistency(shapes, maps, W, tol=0.05)
+    assert list(tri) == [(0, 1, 2)] and tri[(0, 1, 2)] == 1.0
+    rng = np.random.default_rng(0)
+    for a, b in ((0, 1), (1, 0)):  # a wrong link: both directions map to random vertices
+        m = maps[(a, b)]
+        T = np.where(m.T >= 0, rng.integers(0, shapes[b].n_vertices, m.T.size), -1)
+        maps[(a, b)] = PairMap(T, m.confidence, m.overlap, 1.0, False)
+    assert triangle_consistency(shapes, maps, W, tol=0.05)[(0, 1, 2)] < 0.2
+    W[0, 1] = W[1, 0] = 0.0  # without that link there is no triangle left to test
+    assert triangle_consistency(shapes, maps, W, tol=0.05) == {}

@@ -26,6 +26,7 @@ DEFAULTS: dict[str, Any] = {
     "n_samples": 800,       # ZoomOut samples per piece
     "n_outer": 2,           # partial fmap alternations
     "pair_method": "partial2partial",  # pairwise maps: partial2partial or part_to_whole
+    "min_cycle": 0.5,       # a triangle of links whose best i -> j -> k -> i round trip returns less than this share loses its weakest link
 }
 
 
@@ -49,6 +50,41 @@ def _inverse(T: np.ndarray, conf: np.ndarray, n_target: int) -> tuple[np.ndarray
         inv[T[order]] = order
         c[T[order]] = conf[order]
     return inv, c
+
+
+def _round_trip_share(pieces: list[Shape], pm: dict, i: int, j: int, k: int, tol: float) -> float | None:
+    """Share of piece i's vertices making the trip i -> j -> k -> i through ``pm`` that return
+    within ``tol * sqrt(area_i)`` (Euclidean on piece i); None when fewer than 10 make it."""
+    t1 = pm[(i, j)].T
+    ok = np.flatnonzero(t1 >= 0)
+    t2 = pm[(j, k)].T[t1[ok]]
+    t3 = np.full(ok.shape, -1, dtype=np.int64)
+    t3[t2 >= 0] = pm[(k, i)].T[t2[t2 >= 0]]
+    done = t3 >= 0
+    if done.sum() < 10:
+        return None
+    V = pieces[i].vertices
+    d = np.linalg.norm(V[ok[done]] - V[t3[done]], axis=1) / max(pieces[i].sqrt_area, 1e-300)
+    return float(np.mean(d < tol))
+
+
+def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: float) -> dict[tuple[int, int, int], float]:
+    """``{(i, j, k): share}`` for every triangle of linked pieces (``W > 0`` on its three
+    edges, i < j < k): the best over its rotations and directions of :func:`_round_trip_share`.
+    Triangles that no trip crosses are absent."""
+    N = len(pieces)
+    out: dict[tuple[int, int, int], float] = {}
+    for i in range(N):
+        for j in range(i + 1, N):
+            for k in range(j + 1, N):
+                if W[i, j] <= 0 or W[j, k] <= 0 or W[i, k] <= 0:
+                    continue
+                shares = [_round_trip_share(pieces, pm, a, b, c, tol)
+                          for a, b, c in ((i, j, k), (j, k, i), (k, i, j), (i, k, j), (k, j, i), (j, i, k))]
+                shares = [x for x in shares if x is not None]
+                if shares:
+                    out[(i, j, k)] = max(shares)
+    return out
 
 
 def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **params: Any) -> PuzzleResult:
@@ -87,6 +123,25 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
             W[i, j] = 0.0
     W[W < float(P["min_overlap"])] = 0.0
     np.fill_diagonal(W, 0.0)
+    # three pieces of one object whose pairwise maps disagree around the triangle: one of the
+    # links is wrong; the weakest one goes (an unrelated piece loses its links this way)
+    tri = triangle_consistency(pieces, pm, W, tol=float(P["cycle_tol"]))
+    first_tri = dict(tri)
+    dropped, in_failing = [], set()
+    while tri and min(tri.values()) < float(P["min_cycle"]):
+        i, j, k = min(tri, key=tri.get)
+        in_failing |= {i, j, k}
+        a, b = min(((i, j), (j, k), (i, k)), key=lambda e: W[e])
+        W[a, b] = W[b, a] = 0.0
+        dropped.append([int(a), int(b)])
+        tri = triangle_consistency(pieces, pm, W, tol=float(P["cycle_tol"]))
+    # where some pieces close consistent triangles, a piece that sat in a failing one and
+    # closes none is not part of the object: it keeps no link
+    in_consistent = {p for t in tri for p in t}
+    if in_consistent:
+        for p in sorted(in_failing - in_consistent):
+            W[p, :] = 0.0
+            W[:, p] = 0.0
     extra = [i for i in range(N) if not (W[i] > 0).any()]
     active = [i for i in range(N) if i not in extra]
     report(0.9, "growing the virtual template")
@@ -110,7 +165,9 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     lab_orig = [p.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64) for p, lab in zip(pieces, labels)]
     conf_orig = [p.values_to_original(c, fill=0.0).astype(np.float32) for p, c in zip(pieces, conf)]
     meta = {"params": P, "time_pairwise_s": t_pair, "time_total_s": time.perf_counter() - t0,
-            "flips_fixed": n_flip_fixed, "pair_strength": np.round(W, 4).tolist(),
+            "flips_fixed": n_flip_fixed, "triangle_consistency": {"-".join(map(str, t)): round(v, 3) for t, v in first_tri.items()},
+            "links_dropped": dropped,
+            "pair_strength": np.round(W, 4).tolist(),
             "orientation": {f"{i}__{j}": round(m.orientation, 3) for (i, j), m in pm.items()}}
     report(1.0, "done")
     return PuzzleResult(pairs, lab_orig, conf_orig, extra, ov, ref, order, int(founder.shape[0]), meta)
