@@ -45,6 +45,7 @@ from nrp_core.learn.data import FAUST_REFERENCE, FAUST_TEST, FAUST_TRAIN, faust_
 from nrp_core.learn.features import FeatureSpec, shape_features  # noqa: E402
 from nrp_core.learn.incomplete import benchmark_schedule, make_incomplete  # noqa: E402
 from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk, softmax_topk  # noqa: E402
+from nrp_core.learn.patches import PatchSpec, patch_operator  # noqa: E402
 from nrp_core.learn.predict import predict_map  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 
@@ -196,17 +197,19 @@ def main() -> None:
     # speed on one 5k test shape: network after features, features from scratch, total
     s = load_shape(tests[0].mesh)
     spec = FeatureSpec.from_dict(model.config["features"])
+    pspec = PatchSpec.from_dict(model.config["patches"]) if "patches" in model.config else None
     t_feat, t_net, t_soft, t_fused = [], [], [], []
     for _ in range(args.repeats):
         fresh = load_shape(tests[0].mesh)
         t0 = time.perf_counter()
         feats = shape_features(fresh, spec, cache=False)
+        patch = patch_operator(fresh, pspec, cache=False) if pspec is not None else None  # GCNN: patch operators too
         t_feat.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        fused = forward_topk(model, feats, None, 5)  # what predict runs
+        fused = forward_topk(model, feats, patch, 5)  # what predict runs
         t_fused.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        logits = forward_numpy(model, feats)  # the unfused baseline
+        logits = forward_numpy(model, feats, patch)  # the unfused baseline
         t_net.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         unfused = softmax_topk(logits, 5)
@@ -217,7 +220,7 @@ def main() -> None:
     try:
         from nrp_core.learn.train_torch import forward_torch, network_from_model
 
-        lt = forward_torch(network_from_model(model), feats)
+        lt = forward_torch(network_from_model(model), feats, patch)
         pn, pt = (np.exp(z - z.max(1, keepdims=True)) for z in (logits, lt))
         pn, pt = pn / pn.sum(1, keepdims=True), pt / pt.sum(1, keepdims=True)
         out["numpy_vs_torch"] = {"max_abs_prob_diff": float(np.abs(pn - pt).max()),
