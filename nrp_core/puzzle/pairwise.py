@@ -66,14 +66,14 @@ def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=
             # partner's part (an unrelated extra piece); match_partial would also run out of samples
             out[(i, j)] = None
             continue
-        # no global rigid placement: puzzle pieces are in different poses and overlap only in
-        # part, where a rigid fit can look good on a wrong place (sample puzzle: cycle
-        # consistency 94.0% with it, 95.0% without, and half the time)
         if method == "partial2partial":
             from nrp_core.fmaps.partial2partial import match_partial2partial
 
             out[(i, j)] = match_partial2partial(pieces[i], pieces[j])
         else:
+            # no global rigid placement: puzzle pieces are in different poses and overlap only in
+            # part, where a rigid fit can look good on a wrong place (sample puzzle: cycle
+            # consistency 94.0% with it, 95.0% without, and half the time)
             out[(i, j)] = match_partial(pieces[i], pieces[j], check_area=False, **{"rigid_candidates": 0, **options})
     return out
 

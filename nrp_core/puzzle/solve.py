@@ -134,7 +134,8 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
         a, b = min(((i, j), (j, k), (i, k)), key=lambda e: W[e])
         W[a, b] = W[b, a] = 0.0
         dropped.append([int(a), int(b)])
-        tri = triangle_consistency(pieces, pm, W, tol=float(P["cycle_tol"]))
+        # the maps are unchanged: only the triangles on the dropped link are gone
+        tri = {t: v for t, v in tri.items() if not (a in t and b in t)}
     # where some pieces close consistent triangles, a piece that sat in a failing one and
     # closes none is not part of the object: it keeps no link
     in_consistent = {p for t in tri for p in t}
