@@ -52,7 +52,33 @@ def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarra
              w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
              w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0,
              dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None, w_dcomm: float = 0.0) -> np.ndarray:
-    """Exact minimiser ``C (k1, k2)`` of the quadratic energy described in the module docstring.
+    """Exact minimiser ``C (k1, k2)`` of the quadratic energy described in the module docstring
+    (:func:`normal_equations`, then one dense solve)."""
+    H, g = normal_equations(A, B, evals1, evals2, w_descr=w_descr, w_lap=w_lap, orient=orient, w_orient=w_orient,
+                            orient_sign=orient_sign, w_ortho_prior=w_ortho_prior, dcomm=dcomm, w_dcomm=w_dcomm)
+    return solve_normal_equations(H, g, A.shape[0], B.shape[0])
+
+
+def solve_normal_equations(H: np.ndarray, g: np.ndarray, k1: int, k2: int) -> np.ndarray:
+    """``C (k1, k2)`` from the normal equations ``H vec_r(C) = g`` (tiny ridge for safety)."""
+    c = np.linalg.solve(H + 1e-10 * np.eye(H.shape[0]), g)
+    return c.reshape(k1, k2)
+
+
+def add_descriptor_terms(H: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray,
+                         w: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Normal equations with ``w ||C B - A||^2`` added for extra descriptor columns
+    ``A (k1, q)``, ``B (k2, q)``: new ``(H, g)``; the inputs are not modified."""
+    k1 = A.shape[0]
+    return H + w * np.kron(np.eye(k1), B @ B.T), g + w * (A @ B.T).reshape(-1)
+
+
+def normal_equations(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarray, *,
+                     w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                     w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0,
+                     dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                     w_dcomm: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Normal equations ``(H (k1 k2, k1 k2), g (k1 k2,))`` of the energy in the module docstring.
 
     ``A (k1, q)``, ``B (k2, q)``: descriptor coefficients; ``evals1 (k1,)``, ``evals2 (k2,)``;
     ``orient``: list of ``(O1 (k1,k1), O2 (k2,k2))`` pairs. Columns of A/B are expected to be
@@ -84,8 +110,7 @@ def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarra
         H += (w_dcomm / len(dcomm)) * _commutator_gram(dcomm, 1.0, I1, I2)
     if w_ortho_prior > 0:
         H[np.diag_indices(n)] += w_ortho_prior
-    c = np.linalg.solve(H + 1e-10 * np.eye(n), g)
-    return c.reshape(k1, k2)
+    return H, g
 
 
 def _commutator_gram(pairs: list[tuple[np.ndarray, np.ndarray]], sign: float, I1: np.ndarray, I2: np.ndarray) -> np.ndarray:

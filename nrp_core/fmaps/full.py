@@ -37,7 +37,8 @@ from nrp_core.fmaps.energies import multiplication_operator, orientation_operato
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, shot_seed_maps
+from nrp_core.fmaps.reorient import base_equations, reoriented_map
+from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
@@ -161,7 +162,9 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                use_rigid_candidate: bool = False, n_sign_seeds: int = 3,
                n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "bijective",
                shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0,
-               n_final_samples: int | None = None, n_coverage: int = 10000) -> FullResult:
+               n_final_samples: int | None = None, n_coverage: int = 10000, reorient_below: float | None = -0.3,
+               n_landmarks: int = 6, landmark_tol: float = 0.05, w_shot: float = 0.0, n_finalists: int = 3, finalist_margin: float = 0.45,
+               w_final_shot: float = 3.0) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring.
 
     ``n_samples``: farthest-point samples per shape for screening and refinement;
@@ -225,8 +228,12 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             C0s.append(("signs", sg_, np.diag([c00, *sg_])))
     s1 = farthest_point_samples(sp1.vertices, n_samples)
     s2 = farthest_point_samples(sp2.vertices, n_samples)
+    shot_desc = {}
+    if shot_seeds or w_shot:  # SHOT of the samples: seeds and the agreement score share them
+        radii = sorted({float(r) for r, _, _ in (shot_seeds or DEFAULT_SEEDS)})
+        shot_desc = sample_descriptors(source, target, s1, s2, radii)
     if shot_seeds:  # extrinsic, chirality-aware seeds from SHOT matches on the samples
-        for seed, C in shot_seed_maps(source, target, sp1.evecs, sp2.evecs, s1, s2, shot_seeds):
+        for seed, C in shot_seed_maps(source, target, sp1.evecs, sp2.evecs, s1, s2, shot_seeds, descriptors=shot_desc):
             C0s.append(("shot", seed, C))
     timings["fm_solve"] = time.perf_counter() - t
     stage(0.55, "ZoomOut: scoring candidates")
@@ -237,6 +244,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     fa1 = face_normals_areas(sp1.vertices, f1o)[1]
     k_mid = min(k_coarse, k_final)
     cov1, cov2, cov_mass = coverage_points(sp1, sp2, n_coverage)
+    shot_screen = {r: (D1_[:len(c1)], D2_[:len(c2)]) for r, (D1_, D2_) in shot_desc.items()}
     f32 = np.float32  # screening only scores maps: single-precision nearest neighbours suffice
     # pre-screen: every candidate to k_pre; those whose descriptor residual is far above the
     # best one's cannot be right (a map and its mirror have equal residuals, so no flip is lost)
@@ -248,10 +256,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         k_d = min(ki, k_pre, Cp.shape[0])
         pre.append((wo, sg, Cp, float(np.linalg.norm(Cp[:k_d, :k_d] @ B[:k_d] - A[:k_d]))))
     best_pre = min(p[3] for p in pre)
-    cands = []
-    for wo, sg, Cp, res_pre in pre:
-        if prune_ratio and res_pre > prune_ratio * best_pre:
-            continue
+    timings["screen_pre"] = time.perf_counter() - t
+
+    def evaluate(wo, sg, Cp, res_pre):
+        """ZoomOut to ``k_mid`` and every score of one candidate (a dict)."""
         Cm = zoomout(Cp, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_mid, step=zoomout_step, samples1=c1, samples2=c2,
                      return_p2p=False, dtype=f32)
         Tm, dm = fm_to_p2p(Cm, sp1.evecs[c1], sp2.evecs[c2], return_dist=True, dtype=f32)
@@ -263,29 +271,84 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         cov = coverage(fm_to_p2p(Cm, sp1.evecs[cov1], sp2.evecs[cov2], dtype=f32), cov_mass)
         k_d = min(ki, Cm.shape[0])
         descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
-        cands.append({"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
-                      "descr_residual": descr_res, "descr_residual_pre": res_pre, "local_chirality": lchir, "reversed": lrev,
-                      "coverage": cov, "score": map_score(lchir, lrev, cov)})
+        return {"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
+                "descr_residual": descr_res, "descr_residual_pre": res_pre, "local_chirality": lchir, "reversed": lrev,
+                "coverage": cov, "score": map_score(lchir, lrev, cov), "T_screen": Tm,
+                "shot_agreement": shot_agreement(Tm, shot_screen) if shot_screen else 0.0}
+
+    cands = []
+    for wo, sg, Cp, res_pre in pre:
+        if prune_ratio and res_pre > prune_ratio * best_pre:
+            continue
+        cands.append(evaluate(wo, sg, Cp, res_pre))
+    timings["screen"] = time.perf_counter() - t
+    if reorient_below is not None and n_landmarks > 0:
+        # orientation-reversed candidates (often a front/back reflection that keeps the
+        # extremities right): their landmark pairs, re-solved under orientation preservation
+        seen: list[np.ndarray] = []
+        base = None
+        for c in [c for c in cands if c["local_chirality"] < reorient_below]:
+            L1 = c1[:n_landmarks]
+            L2 = c2[c["T_screen"][:n_landmarks]]
+            P = sp2.vertices[L2]  # unit-area units
+            if any(np.all(np.linalg.norm(P - Q, axis=1) < landmark_tol) for Q in seen):
+                continue  # (nearly) the same landmark pairs as an earlier re-solve
+            seen.append(P)
+            base = base or base_equations(A, B, sp1, sp2, orient)
+            C0 = reoriented_map(A, B, sp1, sp2, L1, L2, orient, base=base)
+            Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1,
+                         samples2=c2, return_p2p=False, dtype=f32)
+            k_d = min(ki, k_pre, Cp.shape[0])
+            cands.append(evaluate("reoriented", (str(c["w_orient"]), str(c["sign"])), Cp,
+                                  float(np.linalg.norm(Cp[:k_d, :k_d] @ B[:k_d] - A[:k_d]))))
+    timings["reorient"] = time.perf_counter() - t
     # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can.
     # Among orientation-keeping maps, a wrong one (limbs swapped consistently) fits the spectral
-    # embedding worse: its residual excess over the best candidate's is penalised.
+    # embedding worse: its residual excess over the best candidate's is penalised; one turned
+    # half a turn about the body axis matches SHOT worse: its shortfall is penalised.
     res_min = max(min(c["residual"] for c in cands), 1e-12)
+    shot_max = max(max(c["shot_agreement"] for c in cands), 1e-12)
     for c in cands:
-        c["selection"] = c["score"] - w_residual * (c["residual"] / res_min - 1.0)
-    best = max(cands, key=lambda c: c["selection"])
+        c["selection"] = (c["score"] - w_residual * (c["residual"] / res_min - 1.0)
+                          + w_shot * (c["shot_agreement"] / shot_max - 1.0))
     stage(0.75, "ZoomOut refinement")
     if n_final_samples and n_final_samples > n_samples:  # a denser final refinement (FPS: the prefix is s1/s2)
         s1 = farthest_point_samples(sp1.vertices, n_final_samples)
         s2 = farthest_point_samples(sp2.vertices, n_final_samples)
-    if refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
-        C12, C21 = zoomout_bijective(best["C"], best["C"].T.copy(), sp1.evecs, sp2.evecs, k_final=k_final,
-                                     step=final_step, samples1=s1, samples2=s2)
-        C = 0.5 * (C12 + C21.T)
-    elif refine == "zoomout":
-        C = zoomout(best["C"], sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=final_step, samples1=s1,
-                    samples2=s2, return_p2p=False)
-    else:
+
+    def refine_final(C_mid):
+        if refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
+            C12, C21 = zoomout_bijective(C_mid, C_mid.T.copy(), sp1.evecs, sp2.evecs, k_final=k_final,
+                                         step=final_step, samples1=s1, samples2=s2)
+            return 0.5 * (C12 + C21.T)
+        if refine == "zoomout":
+            return zoomout(C_mid, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_final, step=final_step, samples1=s1,
+                           samples2=s2, return_p2p=False)
         raise NRPInputError(f"unknown refine '{refine}'. Fix: use 'zoomout' or 'bijective'.")
+
+    ranked = sorted(cands, key=lambda c: -c["selection"])
+    finalists = [ranked[0]]
+    for c in ranked[1:]:  # close runners-up whose maps differ from every finalist's
+        if len(finalists) >= n_finalists or c["selection"] < ranked[0]["selection"] - finalist_margin:
+            break
+        if all(np.mean(c["T_screen"] == f["T_screen"]) < 0.5 for f in finalists):
+            finalists.append(c)
+    for f in finalists:
+        f["C_final"] = refine_final(f["C"])
+    if len(finalists) > 1:
+        # at full bandwidth the right map keeps orientation better than a wrong one that
+        # scored as well on the coarse maps, and matches SHOT better than a half-turn
+        for f in finalists:
+            Tf = s2[fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs[s2], dtype=f32)]
+            img = smooth_image(Tf, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=60)
+            f["final_chirality"] = local_chirality(Tf, f1o, img, n2, fa1)[0]
+            Ts = fm_to_p2p(f["C_final"], sp1.evecs[c1], sp2.evecs[c2], dtype=f32)
+            f["final_shot"] = shot_agreement(Ts, shot_screen) if shot_screen else 0.0
+            f["final_score"] = f["final_chirality"] + w_final_shot * f["final_shot"]
+        best = max(finalists, key=lambda f: f["final_score"])
+    else:
+        best = finalists[0]
+    C = best["C_final"]
     timings["zoomout"] = time.perf_counter() - t
     # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
     # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
@@ -294,7 +357,9 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
             "n_samples": n_samples, "refine": refine, "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
-            "candidates": [{k: v for k, v in c.items() if k != "C"} for c in cands], "n_candidates": len(C0s),
+            "candidates": [{k: v for k, v in c.items() if k not in ("C", "T_screen", "C_final")} for c in cands], "n_candidates": len(C0s),
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
+            "finalists": [{"w_orient": f["w_orient"], "sign": f["sign"], "selection": f["selection"],
+                           **{k: f[k] for k in ("final_chirality", "final_shot", "final_score") if k in f}} for f in finalists],
             "timings": timings}
     return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands])

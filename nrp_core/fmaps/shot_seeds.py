@@ -58,8 +58,35 @@ def two_nearest_ratio(query: np.ndarray, data: np.ndarray, block: int = 2048) ->
     return idx, ratio
 
 
+def sample_descriptors(source: Shape, target: Shape, samples1: np.ndarray, samples2: np.ndarray,
+                       radii) -> dict[float, tuple[np.ndarray, np.ndarray]]:
+    """SHOT of both shapes' samples per support radius: ``{radius: (D1 (s1, 352), D2 (s2, 352))}``."""
+    return {float(r): (shot_on_samples(source, samples1, r), shot_on_samples(target, samples2, r)) for r in radii}
+
+
+def shot_agreement(T_samples: np.ndarray, by_radius: dict[float, tuple[np.ndarray, np.ndarray]]) -> float:
+    """Mean cosine similarity in [-1, 1] between the SHOT of each source sample and of its image.
+
+    ``T_samples (s1,) int64``: for each source sample, the index of its image among the
+    target samples; ``by_radius``: :func:`sample_descriptors`. Samples with an empty
+    descriptor on either side are skipped; the radii are averaged. SHOT is extrinsic and
+    right-handed, so it tells the face from the back of the head and the toes from the
+    heels, which a map rotated half a turn about the body axis (orientation-preserving,
+    nearly isometric at coarse scale) confuses.
+    """
+    sims = []
+    for D1, D2 in by_radius.values():
+        a, b = D1, D2[T_samples]
+        na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+        ok = (na > 0) & (nb > 0)
+        if ok.any():
+            sims.append(float(np.mean(np.einsum("ij,ij->i", a[ok], b[ok]) / (na[ok] * nb[ok]))))
+    return float(np.mean(sims)) if sims else 0.0
+
+
 def shot_seed_maps(source: Shape, target: Shape, evecs1: np.ndarray, evecs2: np.ndarray, samples1: np.ndarray,
-                   samples2: np.ndarray, seeds=DEFAULT_SEEDS) -> list[tuple[tuple[float, int, float], np.ndarray]]:
+                   samples2: np.ndarray, seeds=DEFAULT_SEEDS,
+                   descriptors: dict | None = None) -> list[tuple[tuple[float, int, float], np.ndarray]]:
     """Initial pull-back functional maps ``[(seed, C (k, k) float64), ...]`` from SHOT matches.
 
     ``evecs1 (n1, >=k)``, ``evecs2 (n2, >=k)``: the eigenbases of source and target;
@@ -67,14 +94,18 @@ def shot_seed_maps(source: Shape, target: Shape, evecs1: np.ndarray, evecs2: np.
     keep)``: every source sample goes to the target sample with the nearest SHOT descriptor;
     when ``keep < 1`` only the ``keep`` fraction with the lowest first/second-neighbour
     distance ratio is used; ``C`` is the least-squares fit ``Phi1[s1, :k] C ~ Phi2[T, :k]``
-    on those samples (the convention of :mod:`nrp_core.fmaps.conversions`).
+    on those samples (the convention of :mod:`nrp_core.fmaps.conversions`). ``descriptors``:
+    optional precomputed :func:`sample_descriptors` of the same samples (radii reused).
     """
     out = []
     by_radius: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     for radius, k, keep in seeds:
         if radius not in by_radius:
-            D1 = shot_on_samples(source, samples1, radius)
-            D2 = shot_on_samples(target, samples2, radius)
+            if descriptors is not None and float(radius) in descriptors:
+                D1, D2 = descriptors[float(radius)]
+            else:
+                D1 = shot_on_samples(source, samples1, radius)
+                D2 = shot_on_samples(target, samples2, radius)
             ok1 = np.linalg.norm(D1, axis=1) > 0
             T, ratio = two_nearest_ratio(D1, D2)
             ratio[~ok1] = np.inf
