@@ -404,3 +404,28 @@ def test_saved_model_predicts_in_a_fresh_process_without_torch(tmp_path, small_s
     r = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     np.testing.assert_allclose(np.load(tmp_path / "p.npy"), p_torch, atol=1e-5)
+
+
+def test_time_limit_stops_at_the_step_that_passes_it(tmp_path):
+    """``--time-limit`` is a wall-clock cap: with a limit of 0 s the first step passes it, so
+    training stops mid-epoch after one shape (3 shapes, 5 epochs asked), and says so."""
+    pytest.importorskip("torch")
+    from nrp_core.learn.data import LabelledShape
+    from nrp_core.learn.training import train_model
+    from nrp_core.mesh import save_mesh
+
+    base_v, f = bumpy(7, subdiv=2, amp=0.4)
+    n = len(base_v)
+    items = []
+    for s in range(3):
+        v, ff, perm = _deformed(s, base_v, f)
+        save_mesh(tmp_path / f"t{s}.ply", v, ff)
+        items.append(LabelledShape(f"t{s}", tmp_path / f"t{s}.ply", perm))
+    logs = []
+    kw = dict(spec=SPEC, epochs=5, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
+    _, rec = train_model(items, n, "base", time_limit_s=0.0, log=logs.append, **kw)
+    assert rec["epochs"] == 1 and rec["stopped_by_time_limit"]
+    assert any("stopped after 1 of 3 shapes" in m for m in logs), logs
+    _, rec2 = train_model(items, n, "base", epochs=1, time_limit_s=None,
+                          **{k: v for k, v in kw.items() if k != "epochs"})
+    assert rec2["epochs"] == 1 and not rec2["stopped_by_time_limit"]

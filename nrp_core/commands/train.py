@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--inputs", choices=["shot+wks", "shot"], default=None,
                         help="per-vertex input: shot+wks (default for diffusion) or shot (default for gcnn, as the seed)")
     parser.add_argument("--epochs", type=int, default=30, help="passes over the shapes (default 30)")
-    parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop after the epoch that passes S seconds")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop training at the first step after S seconds of training (mid-epoch; the model is saved)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],

@@ -20,9 +20,19 @@ Pipeline (:func:`match_full`):
    (the descriptor residual cannot tell a map from its mirror: WKS is symmetric), less
    ``w_residual`` x the relative excess of its spectral nearest-neighbour residual over the
    best candidate's (which separates right maps from consistently limb-swapped ones);
-5. the winner is refined to ``k_final`` by two-way ZoomOut (``refine='bijective'``, default: both
+   candidates that reverse orientation (local chirality below ``reorient_below``) are
+   re-solved from their extremity landmarks under orientation preservation
+   (:mod:`nrp_core.fmaps.reorient`) and scored the same way: on human bodies they are often a
+   front/back reflection whose left/right mirror (a half-turn about the body axis, wrong
+   everywhere) would otherwise win;
+5. up to ``n_finalists`` candidates within ``finalist_margin`` of the best selection (with
+   different maps) are refined to ``k_final``, and the one with the highest full-bandwidth
+   local chirality + ``w_final_shot`` x SHOT agreement (:func:`nrp_core.fmaps.shot_seeds.shot_agreement`)
+   wins: a half-turn keeps orientation but sends the face to the back of the head;
+6. the winner is refined to ``k_final`` by two-way ZoomOut (``refine='bijective'``, default: both
    directions, each the other's inverse, which avoids the many-to-one patches that misplace a
-   transferred edit) or one-way ZoomOut (``refine='zoomout'``); final full-resolution conversion.
+   transferred edit) or one-way ZoomOut (``refine='zoomout'``) (the finalists already are);
+   final full-resolution conversion.
 """
 
 from __future__ import annotations
@@ -164,6 +174,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0,
                n_final_samples: int | None = None, n_coverage: int = 10000, reorient_below: float | None = -0.3,
                n_landmarks: int = 6, landmark_tol: float = 0.05, w_shot: float = 0.0, n_finalists: int = 3, finalist_margin: float = 0.45,
+               finalist_overlap: float = 0.5,
                w_final_shot: float = 3.0) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring.
 
@@ -331,7 +342,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     for c in ranked[1:]:  # close runners-up whose maps differ from every finalist's
         if len(finalists) >= n_finalists or c["selection"] < ranked[0]["selection"] - finalist_margin:
             break
-        if all(np.mean(c["T_screen"] == f["T_screen"]) < 0.5 for f in finalists):
+        if all(np.mean(c["T_screen"] == f["T_screen"]) < finalist_overlap for f in finalists):
             finalists.append(c)
     for f in finalists:
         f["C_final"] = refine_final(f["C"])

@@ -182,7 +182,7 @@ def _train(torch, samples, config, *, epochs, lr, n_rows, seed, threads, time_li
     labelled = [np.flatnonzero(s.labels >= 0) for s in samples]
     labels = [torch.from_numpy(s.labels.astype(np.int64)) for s in samples]
     t0 = time.perf_counter()
-    losses, ep = [], 0
+    losses, ep, stopped = [], 0, False
     for ep in range(1, epochs + 1):
         net.train()
         tot, cnt = 0.0, 0
@@ -200,13 +200,17 @@ def _train(torch, samples, config, *, epochs, lr, n_rows, seed, threads, time_li
                 sched.step()
             tot += float(loss.detach())
             cnt += 1
+            if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
+                stopped = True  # a wall-clock cap: stop at the step that passes it, mid-epoch
+                break
         losses.append(tot / max(cnt, 1))
         if log:
-            log(f"epoch {ep}: loss {losses[-1]:.4f}, {time.perf_counter() - t0:.0f} s")
-        if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
+            log(f"epoch {ep}: loss {losses[-1]:.4f}, {time.perf_counter() - t0:.0f} s"
+                + (f" (time limit: stopped after {cnt} of {len(samples)} shapes)" if stopped else ""))
+        if stopped:
             break
     net.eval()
-    rec = {"epochs": ep, "train_time_s": time.perf_counter() - t0, "loss": losses, "threads": int(threads),
+    rec = {"epochs": ep, "stopped_by_time_limit": stopped, "train_time_s": time.perf_counter() - t0, "loss": losses, "threads": int(threads),
            "lr": lr, "lr_schedule": lr_schedule,
            "lr_final": float(opt.param_groups[0]["lr"]), "n_rows": n_rows, "seed": seed, "torch": torch.__version__, "n_shapes": len(samples)}
     config = {**config, "format": FORMAT, "version": VERSION, "training": rec}
