@@ -187,3 +187,22 @@ def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
     # measured 1.0 x100 (the spectral map alone: 10.4; the nearest-point baseline 15.5)
     assert res["mean_error"] < 0.04, res["mean_error"]
     assert m.matched_fraction > 0.9
+
+
+def test_rigid_path_returns_the_functional_map_of_its_pointwise_map():
+    """The rigid placement's result carries a functional map too (it was empty): the least-squares
+    fit of its pointwise map, so ``Phi_part C`` reproduces the whole's low frequencies at T."""
+    from nrp_core.fmaps.partial import match_partial
+
+    part, whole, ids = _bumpy_part(4)
+    res = match_partial(part, whole)
+    assert res.meta["chosen"] == "rigid"
+    k_part, k_whole = res.C.shape
+    assert k_part >= 3 and k_whole == res.meta["k_whole"]
+    from nrp_core.fmaps.partial import _rescaled
+
+    sw = _rescaled(whole, k_whole, whole.area)
+    sn = _rescaled(part, k_part, whole.area)
+    ok = res.T >= 0
+    lhs, rhs = (sn.evecs[:, :k_part] @ res.C)[ok, :3], sw.evecs[res.T[ok], :3]
+    assert np.linalg.norm(lhs - rhs) < 0.1 * np.linalg.norm(rhs), np.linalg.norm(lhs - rhs) / np.linalg.norm(rhs)

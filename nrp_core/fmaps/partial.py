@@ -53,7 +53,9 @@ from nrp_core.mesh.shape import Shape
 
 @dataclass
 class PartialResult:
-    """``T (n_part,) int64`` whole vertex or -1; ``confidence (n_part,)``; ``target_region (n_whole,) bool``."""
+    """``T (n_part,) int64`` whole vertex or -1; ``confidence (n_part,)``; ``target_region (n_whole,) bool``;
+    ``C (k_part, k_whole) float64``: the functional map (pull-back convention, ``Phi_part C ~
+    Phi_whole[T]``; on the rigid path fitted to the placement's pointwise map)."""
 
     T: np.ndarray
     confidence: np.ndarray
@@ -171,7 +173,10 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
         if rigid_ok:  # a near-rigid part: the placement's nearest points are the map
             T, dist = rig[0]["T"], rig[0]["dist"]
             v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
-            C, kp, cands = np.zeros((0, 0)), 0, []
+            # its functional map, fitted to the pointwise map on the part's first r functions
+            # against the whole's k_whole (the spectral path's final sizes)
+            kp = min(max(int(r), 3), k_part_max)
+            C, cands = _fit(sn.evecs[:, :kp], sw.evecs[T, :k_whole]), []
     if not rigid_ok:  # spectral partial functional map
         stage(0.3, "descriptors")
         lo = float(np.log(max(sw.evals[1], 1e-8)))
