@@ -298,19 +298,26 @@ def test_training_schedule_is_deterministic_and_disjoint_from_the_benchmark():
     assert frac - 0.03 <= p1.fraction_removed <= frac + 0.03
 
 
-def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
-    pytest.importorskip("torch")
+def _deformed_items(tmp_path, n_shapes: int):
+    """``n_shapes`` deformed, permuted copies of one bumpy sphere saved as PLY, labelled by
+    their permutation: ``(items, n_reference)``."""
     from nrp_core.learn.data import LabelledShape
-    from nrp_core.learn.training import train_model
     from nrp_core.mesh import save_mesh
 
     base_v, f = bumpy(7, subdiv=2, amp=0.4)
-    n = len(base_v)
     items = []
-    for s in range(2):
+    for s in range(n_shapes):
         v, ff, perm = _deformed(s, base_v, f)
         save_mesh(tmp_path / f"t{s}.ply", v, ff)
         items.append(LabelledShape(f"t{s}", tmp_path / f"t{s}.ply", perm))
+    return items, len(base_v)
+
+
+def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
+    pytest.importorskip("torch")
+    from nrp_core.learn.training import train_model
+
+    items, n = _deformed_items(tmp_path, 2)
     kw = dict(spec=SPEC, epochs=2, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
     m0, r0 = train_model(items, n, "base", **kw)
     m1, r1 = train_model(items, n, "base", **{**kw, "epochs": 1}, init=m0, incomplete_copies=1)
@@ -410,17 +417,9 @@ def test_time_limit_stops_at_the_step_that_passes_it(tmp_path):
     """``--time-limit`` is a wall-clock cap: with a limit of 0 s the first step passes it, so
     training stops mid-epoch after one shape (3 shapes, 5 epochs asked), and says so."""
     pytest.importorskip("torch")
-    from nrp_core.learn.data import LabelledShape
     from nrp_core.learn.training import train_model
-    from nrp_core.mesh import save_mesh
 
-    base_v, f = bumpy(7, subdiv=2, amp=0.4)
-    n = len(base_v)
-    items = []
-    for s in range(3):
-        v, ff, perm = _deformed(s, base_v, f)
-        save_mesh(tmp_path / f"t{s}.ply", v, ff)
-        items.append(LabelledShape(f"t{s}", tmp_path / f"t{s}.ply", perm))
+    items, n = _deformed_items(tmp_path, 3)
     logs = []
     kw = dict(spec=SPEC, epochs=5, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
     _, rec = train_model(items, n, "base", time_limit_s=0.0, log=logs.append, **kw)

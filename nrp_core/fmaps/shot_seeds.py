@@ -65,7 +65,9 @@ def sample_descriptors(source: Shape, target: Shape, samples1: np.ndarray, sampl
 
 
 def shot_agreement(T_samples: np.ndarray, by_radius: dict[float, tuple[np.ndarray, np.ndarray]]) -> float:
-    """Mean cosine similarity in [-1, 1] between the SHOT of each source sample and of its image.
+    """Mean cosine similarity in [-1, 1] between the SHOT of each source sample and of its image
+    (higher is better; the part-to-whole matcher's :func:`nrp_core.fmaps.partial_init.shot_agreement`
+    is a median descriptor distance, lower is better).
 
     ``T_samples (s1,) int64``: for each source sample, the index of its image among the
     target samples; ``by_radius``: :func:`sample_descriptors`. Samples with an empty
