@@ -183,7 +183,12 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     FAUST_r 5k: mean error 1.77/1.21/1.53/1.59 -> 1.61/1.17/1.37/1.53 on four pairs, at
     twice the time, so not the default); ``n_coverage``: meshes above this many vertices
     measure each candidate's coverage on that many samples (:func:`coverage_points`) and
-    convert the final map in single precision.
+    convert the final map in single precision. ``reorient_below``, ``n_landmarks``,
+    ``landmark_tol``: which candidates are re-oriented (local chirality below; ``None`` turns it
+    off), from how many extremity landmarks, and the unit-area distance under which two
+    landmark sets count as one; ``n_finalists``, ``finalist_margin``, ``finalist_overlap``,
+    ``w_final_shot``: the finalist round (how many, how close in selection score, the largest
+    shared fraction of sample matches between two finalists, the SHOT weight).
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -315,8 +320,9 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     timings["reorient"] = time.perf_counter() - t
     # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can.
     # Among orientation-keeping maps, a wrong one (limbs swapped consistently) fits the spectral
-    # embedding worse: its residual excess over the best candidate's is penalised; one turned
-    # half a turn about the body axis matches SHOT worse: its shortfall is penalised.
+    # embedding worse: its residual excess over the best candidate's is penalised. ``w_shot``
+    # (off by default) also penalises a SHOT-agreement shortfall here; measured, it helps less
+    # than the same score in the finalist round below, where the maps are sharp.
     res_min = max(min(c["residual"] for c in cands), 1e-12)
     shot_max = max(max(c["shot_agreement"] for c in cands), 1e-12)
     for c in cands:
