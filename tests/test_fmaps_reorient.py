@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nrp_core.fmaps.conversions import fm_to_p2p
-from nrp_core.fmaps.energies import orientation_operator
+from nrp_core.fmaps.energies import normalised_pairs, orientation_operator
 from nrp_core.fmaps.full import descriptors, spectral
 from nrp_core.fmaps.reorient import landmark_heat_coefficients, reoriented_map
 from nrp_core.fmaps.shot_seeds import sample_descriptors, shot_agreement
@@ -63,8 +63,7 @@ def test_reoriented_map_picks_the_orientation_preserving_map_when_landmarks_allo
     sel = np.linspace(0, D1.shape[1] - 1, 10).astype(int)
     O1 = orientation_operator(sp1.vertices, F, P1, sp1.mass, P1 @ A[:, sel])
     O2 = orientation_operator(sp2.vertices, F2, P2, sp2.mass, P2 @ B[:, sel])
-    orient = [(o1 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2))), o2 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2))))
-              for o1, o2 in zip(O1, O2)]
+    orient = normalised_pairs(O1, O2)
     C = reoriented_map(A, B, sp1, sp2, lm1, truth[lm1], orient)
     C = zoomout(C, sp1.evecs, sp2.evecs, sp1.mass, k_final=60, return_p2p=False)
     T = fm_to_p2p(C, sp1.evecs, sp2.evecs)

@@ -121,6 +121,16 @@ def _commutator_gram(pairs: list[tuple[np.ndarray, np.ndarray]], sign: float, I1
     return np.kron(I1, XtX) + np.kron(YtY, I2) - sign * (cross + cross.T)
 
 
+def normalised_pairs(ops1: list[np.ndarray], ops2: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Operator pairs ``[(O1 / s, O2 / s), ...]`` with ``s`` the pair's mean Frobenius norm, so
+    that energy weights are scale-free (``ops1``, ``ops2``: matching lists of square arrays)."""
+    out = []
+    for o1, o2 in zip(ops1, ops2):
+        sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
+        out.append((o1 / sc, o2 / sc))
+    return out
+
+
 def multiplication_operator(phi: np.ndarray, mass: np.ndarray, fields: np.ndarray) -> list[np.ndarray]:
     """Reduced multiplication operators ``D_f = Phi^T M diag(f) Phi``, one ``(k, k)`` per column of ``fields (n, q)``.
 

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nrp_core.fmaps.conversions import fm_to_p2p
-from nrp_core.fmaps.energies import multiplication_operator, orientation_operator, solve_fm
+from nrp_core.fmaps.energies import multiplication_operator, normalised_pairs, orientation_operator, solve_fm
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
@@ -214,15 +214,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     f2 = P2 @ B[:, sel]
     O1 = orientation_operator(sp1.vertices, source.faces, P1, sp1.mass, f1)
     O2 = orientation_operator(sp2.vertices, target.faces, P2, sp2.mass, f2)
-    orient = []
-    for o1, o2 in zip(O1, O2):  # scale-free: each operator pair normalised to unit mean Frobenius norm
-        sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
-        orient.append((o1 / sc, o2 / sc))
+    orient = normalised_pairs(O1, O2)  # scale-free: each pair at unit mean Frobenius norm
     dcomm = []
     if w_dcomm > 0:  # multiplication operators of the same descriptor functions, same normalisation
-        for d1, d2 in zip(multiplication_operator(P1, sp1.mass, f1), multiplication_operator(P2, sp2.mass, f2)):
-            sc = 0.5 * (np.linalg.norm(d1) + np.linalg.norm(d2)) + 1e-300
-            dcomm.append((d1 / sc, d2 / sc))
+        dcomm = normalised_pairs(multiplication_operator(P1, sp1.mass, f1), multiplication_operator(P2, sp2.mass, f2))
     timings["descriptors"] = time.perf_counter() - t
     stage(0.45, "functional maps (candidates)")
     t = time.perf_counter()
@@ -265,12 +260,16 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     # pre-screen: every candidate to k_pre; those whose descriptor residual is far above the
     # best one's cannot be right (a map and its mirror have equal residuals, so no flip is lost)
     k_pre = min(k_pre, k_mid)
+    def descr_residual(C, k_max):
+        """``||C B - A||`` on the leading ``min(ki, k_max, len(C))`` functions."""
+        k_d = min(ki, k_max, C.shape[0])
+        return float(np.linalg.norm(C[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
+
     pre = []
     for wo, sg, C0 in C0s:
         Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1, samples2=c2,
                      return_p2p=False, dtype=f32)
-        k_d = min(ki, k_pre, Cp.shape[0])
-        pre.append((wo, sg, Cp, float(np.linalg.norm(Cp[:k_d, :k_d] @ B[:k_d] - A[:k_d]))))
+        pre.append((wo, sg, Cp, descr_residual(Cp, k_pre)))
     best_pre = min(p[3] for p in pre)
     timings["screen_pre"] = time.perf_counter() - t
 
@@ -285,8 +284,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         img = smooth_image(Tfull, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=30)
         lchir, lrev, _ = local_chirality(Tfull, f1o, img, n2, fa1)
         cov = coverage(fm_to_p2p(Cm, sp1.evecs[cov1], sp2.evecs[cov2], dtype=f32), cov_mass)
-        k_d = min(ki, Cm.shape[0])
-        descr_res = float(np.linalg.norm(Cm[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
+        descr_res = descr_residual(Cm, Cm.shape[0])
         return {"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
                 "descr_residual": descr_res, "descr_residual_pre": res_pre, "local_chirality": lchir, "reversed": lrev,
                 "coverage": cov, "score": map_score(lchir, lrev, cov), "T_screen": Tm,
@@ -314,9 +312,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             C0 = reoriented_map(A, B, sp1, sp2, L1, L2, orient, base=base)
             Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1,
                          samples2=c2, return_p2p=False, dtype=f32)
-            k_d = min(ki, k_pre, Cp.shape[0])
-            cands.append(evaluate("reoriented", (str(c["w_orient"]), str(c["sign"])), Cp,
-                                  float(np.linalg.norm(Cp[:k_d, :k_d] @ B[:k_d] - A[:k_d]))))
+            cands.append(evaluate("reoriented", (str(c["w_orient"]), str(c["sign"])), Cp, descr_residual(Cp, k_pre)))
     timings["reorient"] = time.perf_counter() - t
     # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can.
     # Among orientation-keeping maps, a wrong one (limbs swapped consistently) fits the spectral

@@ -45,7 +45,7 @@ import scipy.sparse.linalg as sla
 from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.conversions import nearest_rows
-from nrp_core.fmaps.energies import solve_fm
+from nrp_core.fmaps.energies import normalised_pairs, solve_fm
 from nrp_core.fmaps.full import SpectralShape, spectral
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
@@ -196,10 +196,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
         sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
         O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
         O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
-        orient = []
-        for o1, o2 in zip(O1, O2):
-            sc = 0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300
-            orient.append((o1 / sc, o2 / sc))
+        orient = normalised_pairs(O1, O2)
         C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
                                  w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
         shot_rows = None
@@ -224,8 +221,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                     fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
                     O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
                     O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
-                    ors = [(o1 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300),
-                            o2 / (0.5 * (np.linalg.norm(o1) + np.linalg.norm(o2)) + 1e-300)) for o1, o2 in zip(O1s, O2s)]
+                    ors = normalised_pairs(O1s, O2s)
                     for wo in shot_orient:
                         for sg in (1.0, -1.0):
                             C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
