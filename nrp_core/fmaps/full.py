@@ -32,7 +32,10 @@ Pipeline (:func:`match_full`):
 6. the winner is refined to ``k_final`` by two-way ZoomOut (``refine='bijective'``, default: both
    directions, each the other's inverse, which avoids the many-to-one patches that misplace a
    transferred edit) or one-way ZoomOut (``refine='zoomout'``) (the finalists already are);
-   final full-resolution conversion.
+   final full-resolution conversion;
+7. elastic refinement (:mod:`nrp_core.fmaps.elastic`): the source is bent as rigidly as
+   possible onto the target, anchored at its images, and each source vertex takes the target
+   vertex nearest its deformed position (about a tenth lower error on FAUST_r).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from nrp_core.fmaps.energies import multiplication_operator, normalised_pairs, o
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.elastic import elastic_refine
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
@@ -173,9 +177,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                n_screen: int = 1000, final_step: int = 2, w_dcomm: float = 0.1, refine: str = "bijective",
                shot_seeds: tuple | None = DEFAULT_SEEDS, k_pre: int = 20, prune_ratio: float | None = 5.0, w_residual: float = 2.0,
                n_final_samples: int | None = None, n_coverage: int = 10000, reorient_below: float | None = -0.3,
-               n_landmarks: int = 6, landmark_tol: float = 0.05, w_shot: float = 0.0, n_finalists: int = 3, finalist_margin: float = 0.45,
+               n_landmarks: int | tuple = (6, 8), landmark_tol: float = 0.05, w_shot: float = 0.0, n_finalists: int = 3, finalist_margin: float = 0.45,
                finalist_overlap: float = 0.5,
-               w_final_shot: float = 3.0) -> FullResult:
+               w_final_shot: float = 3.0, elastic: bool = True,
+               w_final_distortion: float = 5.0) -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring.
 
     ``n_samples``: farthest-point samples per shape for screening and refinement;
@@ -185,10 +190,18 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     measure each candidate's coverage on that many samples (:func:`coverage_points`) and
     convert the final map in single precision. ``reorient_below``, ``n_landmarks``,
     ``landmark_tol``: which candidates are re-oriented (local chirality below; ``None`` turns it
-    off), from how many extremity landmarks, and the unit-area distance under which two
-    landmark sets count as one; ``n_finalists``, ``finalist_margin``, ``finalist_overlap``,
+    off), from how many extremity landmarks (one count or several: each count gives its own
+    re-solved candidate; 6 and 8 together fix more FAUST_r pairs than either alone, since the
+    6th-8th farthest-point samples are sometimes torso points that the reflection moves), and
+    the unit-area distance under which two landmark sets count as one; ``n_finalists``, ``finalist_margin``, ``finalist_overlap``,
     ``w_final_shot``: the finalist round (how many, how close in selection score, the largest
-    shared fraction of sample matches between two finalists, the SHOT weight).
+    shared fraction of sample matches between two finalists, the SHOT weight). ``elastic``:
+    refine the final vertex map by bending the source onto the target
+    (:func:`nrp_core.fmaps.elastic.elastic_refine`; surfaces only). ``C`` and the residual
+    stay those of the spectral map. ``w_final_distortion``: with ``elastic``, each finalist is
+    bent onto the target and its ARAP distortion, times this weight, is subtracted from its
+    final score (partial flips and twists stretch the source; a half-turn does not, which
+    SHOT agreement sees instead).
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -296,16 +309,17 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             continue
         cands.append(evaluate(wo, sg, Cp, res_pre))
     timings["screen"] = time.perf_counter() - t
-    if reorient_below is not None and n_landmarks > 0:
+    landmark_counts = [n for n in np.atleast_1d(n_landmarks).astype(int) if n > 0]
+    if reorient_below is not None and landmark_counts:
         # orientation-reversed candidates (often a front/back reflection that keeps the
         # extremities right): their landmark pairs, re-solved under orientation preservation
         seen: list[np.ndarray] = []
         base = None
-        for c in [c for c in cands if c["local_chirality"] < reorient_below]:
-            L1 = c1[:n_landmarks]
-            L2 = c2[c["T_screen"][:n_landmarks]]
+        for c, n_lm in [(c, n) for c in cands if c["local_chirality"] < reorient_below for n in landmark_counts]:
+            L1 = c1[:n_lm]
+            L2 = c2[c["T_screen"][:n_lm]]
             P = sp2.vertices[L2]  # unit-area units
-            if any(np.all(np.linalg.norm(P - Q, axis=1) < landmark_tol) for Q in seen):
+            if any(len(Q) == len(P) and np.all(np.linalg.norm(P - Q, axis=1) < landmark_tol) for Q in seen):
                 continue  # (nearly) the same landmark pairs as an earlier re-solve
             seen.append(P)
             base = base or base_equations(A, B, sp1, sp2, orient)
@@ -348,9 +362,27 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             finalists.append(c)
     for f in finalists:
         f["C_final"] = refine_final(f["C"])
+    timings["zoomout"] = time.perf_counter() - t
+    # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
+    # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
+    large = max(sp1.vertices.shape[0], sp2.vertices.shape[0]) > n_coverage
+    use_elastic = elastic and not (source.is_point_cloud or target.is_point_cloud)
+    t = time.perf_counter()
+
+    def final_map(f):
+        """The finalist's full-resolution map ``(T, dist)`` and, if on, its elastic refinement."""
+        if "T_full" not in f:
+            f["T_full"] = fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs, return_dist=True,
+                                    dtype=np.float32 if large else np.float64)
+            if use_elastic:
+                stage(0.95, "elastic refinement")
+                f["elastic"] = elastic_refine(source, target, f["T_full"][0])
+        return f["T_full"]
+
     if len(finalists) > 1:
         # at full bandwidth the right map keeps orientation better than a wrong one that
-        # scored as well on the coarse maps, and matches SHOT better than a half-turn
+        # scored as well on the coarse maps, and matches SHOT better than a half-turn; a
+        # partly flipped or twisted map must stretch the source to lay it onto the target
         for f in finalists:
             Tf = s2[fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs[s2], dtype=f32)]
             img = smooth_image(Tf, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=60)
@@ -358,21 +390,24 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             Ts = fm_to_p2p(f["C_final"], sp1.evecs[c1], sp2.evecs[c2], dtype=f32)
             f["final_shot"] = shot_agreement(Ts, shot_screen) if shot_screen else 0.0
             f["final_score"] = f["final_chirality"] + w_final_shot * f["final_shot"]
+            if use_elastic and w_final_distortion:
+                final_map(f)
+                f["final_distortion"] = f["elastic"].distortion
+                f["final_score"] -= w_final_distortion * f["final_distortion"]
         best = max(finalists, key=lambda f: f["final_score"])
     else:
         best = finalists[0]
     C = best["C_final"]
-    timings["zoomout"] = time.perf_counter() - t
-    # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
-    # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
-    large = max(sp1.vertices.shape[0], sp2.vertices.shape[0]) > n_coverage
-    T, dist = fm_to_p2p(C, sp1.evecs, sp2.evecs, return_dist=True, dtype=np.float32 if large else np.float64)
+    T, dist = final_map(best)
+    if use_elastic:
+        T = best["elastic"].T
+    timings["final"] = time.perf_counter() - t  # finalist scores, full-resolution maps, elastic
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
-            "n_samples": n_samples, "refine": refine, "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
-            "candidates": [{k: v for k, v in c.items() if k not in ("C", "T_screen", "C_final")} for c in cands], "n_candidates": len(C0s),
+            "n_samples": n_samples, "refine": refine, "elastic": bool(elastic), "w_dcomm": w_dcomm, "w_descr": w_descr, "w_lap": w_lap, "w_orient": w_orient,
+            "candidates": [{k: v for k, v in c.items() if k not in ("C", "T_screen", "C_final", "T_full", "elastic")} for c in cands], "n_candidates": len(C0s),
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "finalists": [{"w_orient": f["w_orient"], "sign": f["sign"], "selection": f["selection"],
-                           **{k: f[k] for k in ("final_chirality", "final_shot", "final_score") if k in f}} for f in finalists],
+                           **{k: f[k] for k in ("final_chirality", "final_shot", "final_distortion", "final_score") if k in f}} for f in finalists],
             "timings": timings}
     return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands])

@@ -1,0 +1,80 @@
+"""Elastic refinement: a jittered map of a bent, permuted copy is pulled back to the truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import icosphere
+from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.elastic import elastic_refine
+from nrp_core.mesh import make_shape
+from nrp_core.mesh.neighbourhoods import adjacency
+
+
+def _bumpy(subdiv=4):
+    V, F = icosphere(subdiv)
+    return V * (1 + 0.25 * V[:, [0]] + 0.15 * V[:, [1]] ** 2 + 0.1 * V[:, [2]] ** 3), F
+
+
+def _bent_permuted(V, F, seed=0, scale=2.0):
+    """An isometry-like bend (rotation growing along x), a permutation, a rigid motion and a
+    scale: ``(V2, F2, truth)`` with ``truth[i]`` the target vertex of source vertex ``i``."""
+    rng = np.random.default_rng(seed)
+    a = 0.6 * V[:, 0]
+    c, s = np.cos(a), np.sin(a)
+    B = np.stack([V[:, 0], c * V[:, 1] - s * V[:, 2], s * V[:, 1] + c * V[:, 2]], axis=1)
+    perm = rng.permutation(V.shape[0])
+    inv = np.argsort(perm)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q *= np.sign(np.linalg.det(Q))
+    return scale * B[perm] @ Q.T + 1.0, inv[F], inv
+
+
+def _jittered(truth, F2, n2, rings, seed):
+    """The true map with each image moved to a random vertex up to ``rings`` rings away."""
+    rng = np.random.default_rng(seed)
+    edges = np.unique(np.sort(np.concatenate([F2[:, [0, 1]], F2[:, [1, 2]], F2[:, [2, 0]]]), axis=1), axis=0)
+    Adj = adjacency(edges, n2)
+    T = truth.copy()
+    for _ in range(rings):
+        nbrs = Adj[T]
+        pick = (rng.random(T.shape[0]) * np.diff(nbrs.indptr)).astype(int)
+        T = nbrs.indices[nbrs.indptr[:-1] + pick]
+    return T
+
+
+def _error(T, truth, V2, b):
+    return np.linalg.norm(V2[T] - V2[truth], axis=1).mean() / b.sqrt_area
+
+
+def test_jittered_map_of_a_bent_copy_is_pulled_back_towards_the_truth():
+    V, F = _bumpy()
+    V2, F2, truth = _bent_permuted(V, F)
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    T0 = _jittered(truth, F2, b.n_vertices, rings=2, seed=1)
+    res = elastic_refine(a, b, T0)
+    before, after = _error(T0, truth, V2, b), _error(res.T, truth, V2, b)
+    assert after < 0.4 * before, (before, after)
+    assert np.mean(res.T == truth) > 3 * np.mean(T0 == truth)
+    # the deformed source lies on the target near the true images
+    assert np.linalg.norm(res.deformed - V2[truth], axis=1).mean() / b.sqrt_area < 0.5 * before
+
+
+def test_exact_map_stays_exact_and_source_scale_does_not_matter():
+    V, F = _bumpy(3)
+    V2, F2, truth = _bent_permuted(V, F, seed=2)
+    b = make_shape(V2, F2, "b")
+    small, large = make_shape(V, F, "a"), make_shape(1000.0 * V + 5.0, F, "a")
+    r1, r2 = elastic_refine(small, b, truth), elastic_refine(large, b, truth)
+    assert np.mean(r1.T == truth) > 0.99
+    assert np.array_equal(r1.T, r2.T)
+
+
+def test_incomplete_map_is_refused_with_a_fix():
+    V, F = _bumpy(2)
+    a = make_shape(V, F, "a")
+    T = np.arange(a.n_vertices)
+    T[3] = -1
+    with pytest.raises(NRPInputError, match="Fix"):
+        elastic_refine(a, a, T)
