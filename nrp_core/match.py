@@ -41,7 +41,10 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
     is called between stages and may raise :class:`~nrp_core.errors.NRPCancelled`.
     ``options`` are passed to the solver of the chosen mode (e.g. ``k_final``, ``n_samples``).
     In partial modes ``Map.extras['target_region']`` (uint8 per target original vertex) marks
-    the matched region on the target.
+    the matched region on the target. In full mode (elastic step on) ``Map.extras['surface_corners']``
+    ``(n_source_original, 3) int64`` and ``['surface_bary']`` ``(n_source_original, 3) float64``
+    give each image as a point on a target triangle (its corners' user ids, -1 none), which
+    transfer uses for surface-point precision.
     """
     if mode not in MODES:
         raise NRPInputError(f"unknown mode '{mode}'. Fix: use one of {', '.join(MODES)}.")
@@ -62,6 +65,10 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
         res = match_full(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
         T_int, conf_int, meta = res.T, _confidence(res.residual), res.meta
         region_int = None
+        if res.surface_face is not None:  # images as surface points, in the users' vertex ids
+            corners = target.internal_to_original[target.faces[res.surface_face]]
+            extras["surface_corners"] = source.values_to_original(corners, fill=-1).astype(np.int64)
+            extras["surface_bary"] = source.values_to_original(res.surface_bary, fill=0.0)
     elif detected == "partial":
         from nrp_core.fmaps.partial import match_partial
 

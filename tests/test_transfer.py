@@ -138,3 +138,33 @@ def test_cli_transfer(tmp_path: Path):
     (tmp_path / "bad.npy").write_bytes(b"not numpy")
     args[args.index(str(tmp_path / "field.npy"))] = str(tmp_path / "bad.npy")
     assert main(args) == 2
+
+
+def test_surface_points_stored_with_the_map_are_used_exactly():
+    """A map that carries its images as triangle corners + weights (the full matcher's
+    elastic step) transfers a linear field exactly, whatever the stored corner order, in the
+    users' vertex ids; corners that are no triangle of the source fall back to refinement."""
+    from nrp_core.transfer import surface_points_for
+    from nrp_core.transfer.surface_points import surface_points_from_corners
+
+    vs, fs = icosphere(3)
+    vt, ft = icosphere(2)
+    src, tgt = make_shape(vs, fs), make_shape(vt, ft)
+    rng = np.random.default_rng(3)
+    face = rng.integers(0, len(fs), len(vt))
+    w = rng.dirichlet(np.ones(3), len(vt))
+    order = np.argsort(rng.random((len(vt), 3)), axis=1)  # each row's corners shuffled
+    corners = np.take_along_axis(fs[face], order, 1)
+    bary = np.take_along_axis(w, order, 1)
+    linear = vs @ np.array([[1.0, 2.0], [-0.5, 0.3], [0.2, -1.0]])
+    expected = np.einsum("nj,njd->nd", w, linear[fs[face]])
+    m = Map(fs[face][:, 0], np.ones(len(vt)), extras={"surface_corners": corners, "surface_bary": bary})
+    pts, found = surface_points_from_corners(src, tgt, corners, bary)
+    assert found.all() and np.array_equal(pts.face, face)
+    np.testing.assert_allclose(transfer_field(m, src, tgt, linear), expected, atol=1e-12)
+    # a row whose corners are no source triangle (vertex 0 and the two farthest from it) is refined
+    bad = corners.copy()
+    bad[0] = [0, *np.argsort(np.linalg.norm(vs - vs[0], axis=1))[-2:]]
+    m.extras["surface_corners"] = bad
+    pts2 = surface_points_for(m, src, tgt)
+    assert pts2.face[0] >= 0 and np.array_equal(pts2.face[1:], face[1:])

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator, cg
@@ -67,13 +68,28 @@ def _rotations(rest_edges: np.ndarray, edges_now: np.ndarray, w: np.ndarray, inc
     return np.einsum("nji,nkj->nik", Vt, U)  # V U^T
 
 
+def surface_points_near(points: np.ndarray, target: Shape) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points on the target surface to ``points (n, 3)``: ``(face (n,) int64, bary (n, 3))``,
+    target internal faces and barycentric weights of their corners (rows sum to 1)."""
+    from nrp_core.transfer.surface_points import closest_point_barycentric
+
+    V = np.asarray(target.vertices, dtype=np.float64)
+    F = np.asarray(target.faces, dtype=np.int64)
+    _, face, closest = igl.point_mesh_squared_distance(np.asarray(points, dtype=np.float64), V, F)
+    face = np.asarray(face, dtype=np.int64).ravel()
+    corners = F[face]
+    bary = closest_point_barycentric(closest, V[corners[:, 0]], V[corners[:, 1]], V[corners[:, 2]])
+    return face, bary
+
+
 def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights: tuple = (0.2, 1.0, 5.0),
                    inner: int = 5, w_anchor: float = 0.01, min_normal_cos: float = 0.5, cg_tol: float = 1e-5,
-                   cg_maxiter: int = 200) -> ElasticResult:
+                   cg_maxiter: int = 200, scale: float | None = None) -> ElasticResult:
     """Refine ``T`` ``(n_source_internal,) int64`` (target internal vertex per source vertex,
     all matched) by deforming the source onto the target; see the module docstring.
 
-    The source is first scaled to the target's area, so shapes of any scale work.
+    The source is first scaled by ``scale`` (default: to the target's area, so whole shapes
+    of any scale work; a part needs the part-to-whole scale, e.g. its rigid placement's).
     ``data_weights``: the schedule of the data weight (per unit vertex area, relative to the
     dimensionless cotangent weights); ``inner``: alternations per weight; ``w_anchor``: the
     anchor term's share of the data weight; ``min_normal_cos``: point-to-plane pairs whose
@@ -87,7 +103,7 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
         raise NRPInputError("elastic refinement needs a complete vertex map (one target vertex per source vertex). "
                             "Fix: use it on full-mode maps only.")
     VT = np.asarray(target.vertices, dtype=np.float64)
-    scale = np.sqrt(target.area / source.area)
+    scale = np.sqrt(target.area / source.area) if scale is None else float(scale)
     VS = np.asarray(source.vertices, dtype=np.float64) * scale
     S, mass, _ = stiffness_and_mass(source)
     i, j, w = _edges(S)

@@ -50,7 +50,7 @@ from nrp_core.fmaps.energies import multiplication_operator, normalised_pairs, o
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.elastic import elastic_refine
+from nrp_core.fmaps.elastic import elastic_refine, surface_points_near
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
@@ -140,13 +140,17 @@ def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", f
 @dataclass
 class FullResult:
     """``T (n1,) int64`` internal target vertex per internal source vertex; ``C (k, k)``;
-    ``residual (n1,)`` spectral-embedding distance; ``meta`` dict."""
+    ``residual (n1,)`` spectral-embedding distance; ``meta`` dict; with the elastic step
+    ``surface_face (n1,) int64`` / ``surface_bary (n1, 3)``: each source vertex's image as a
+    point on the target surface (internal target face and barycentric weights), else None."""
 
     T: np.ndarray
     C: np.ndarray
     residual: np.ndarray
     meta: dict = field(default_factory=dict)
     candidates: list = field(default_factory=list)  # (label, C after coarse ZoomOut), for diagnostics
+    surface_face: np.ndarray | None = None
+    surface_bary: np.ndarray | None = None
 
 
 def coverage_points(sp1: "SpectralShape", sp2: "SpectralShape", n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -399,8 +403,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         best = finalists[0]
     C = best["C_final"]
     T, dist = final_map(best)
+    surface = (None, None)
     if use_elastic:
         T = best["elastic"].T
+        surface = surface_points_near(best["elastic"].deformed, target)
     timings["final"] = time.perf_counter() - t  # finalist scores, full-resolution maps, elastic
     timings["total"] = time.perf_counter() - t0
     meta = {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": ki, "k_final": int(C.shape[0]),
@@ -410,4 +416,4 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             "finalists": [{"w_orient": f["w_orient"], "sign": f["sign"], "selection": f["selection"],
                            **{k: f[k] for k in ("final_chirality", "final_shot", "final_distortion", "final_score") if k in f}} for f in finalists],
             "timings": timings}
-    return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands])
+    return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands], *surface)

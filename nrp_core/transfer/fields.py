@@ -13,7 +13,7 @@ from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map, map_to_internal
 from nrp_core.mesh.shape import Shape
 from nrp_core.transfer.offsets import carry_offsets
-from nrp_core.transfer.surface_points import SurfacePoints, refine_to_surface_points
+from nrp_core.transfer.surface_points import SurfacePoints, refine_to_surface_points, surface_points_from_corners
 
 PRECISIONS = ("surface", "vertex", "soft")
 
@@ -41,8 +41,22 @@ def _field_internal(field: np.ndarray, source: Shape) -> np.ndarray:
 
 def surface_points_for(vertex_map: Map | np.ndarray, source: Shape, target: Shape, *, k: int = 40,
                        precision: str = "surface") -> SurfacePoints:
-    """The :class:`SurfacePoints` on ``source`` of every target internal vertex."""
+    """The :class:`SurfacePoints` on ``source`` of every target internal vertex.
+
+    With ``precision='surface'`` a map that carries its own surface points (the full
+    matcher's elastic step stores them as ``extras['surface_corners']`` / ``['surface_bary']``)
+    uses them; other target vertices are refined in the spectral embedding.
+    """
     T = internal_map(vertex_map, source, target)
+    extras = vertex_map.extras if isinstance(vertex_map, Map) else {}
+    if precision != "vertex" and "surface_corners" in extras and "surface_bary" in extras:
+        own, found = surface_points_from_corners(source, target, extras["surface_corners"], extras["surface_bary"])
+        found &= T >= 0
+        if found.all():
+            return own
+        refined = refine_to_surface_points(source, target, T, k=k, embedding="spectral")
+        face = np.where(found, own.face, refined.face)
+        return SurfacePoints(face, np.where(found[:, None], own.bary, refined.bary))
     return refine_to_surface_points(source, target, T, k=k, embedding="vertex" if precision == "vertex" else "spectral")
 
 

@@ -146,3 +146,33 @@ def refine_to_surface_points(source: Shape, target: Shape, T: np.ndarray, *, k: 
     face[pt[best]] = fc[best]
     out_b[pt[best]] = bary[best]
     return SurfacePoints(face, out_b)
+
+
+def surface_points_from_corners(source: Shape, target: Shape, corners: np.ndarray,
+                                bary: np.ndarray) -> tuple[SurfacePoints, np.ndarray]:
+    """Surface points a matcher already found: ``(points, found)``.
+
+    ``corners`` ``(n_target_original, 3) int64``: for each target user vertex the SOURCE user
+    vertex ids of the triangle its image lies on (-1 none); ``bary`` ``(n_target_original, 3)``
+    the weights of those corners. Returns :class:`SurfacePoints` per target internal vertex and
+    ``found (n_target_internal,) bool``: where the triangle exists on ``source`` as given (a
+    map made on another version of the mesh finds none and must be refined instead).
+    """
+    corners = np.asarray(corners, dtype=np.int64)[target.internal_to_original]
+    bary = np.asarray(bary, dtype=np.float64)[target.internal_to_original]
+    inner = source.original_to_internal_indices(corners)
+    ok = np.all(inner >= 0, axis=1)
+    F = np.sort(source.faces, axis=1)
+    Q = np.sort(inner[ok], axis=1)
+    rows, inverse = np.unique(np.vstack([F, Q]), axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    face_of_row = np.full(rows.shape[0], -1, dtype=np.int64)
+    face_of_row[inverse[: F.shape[0]]] = np.arange(F.shape[0])
+    face = np.full(corners.shape[0], -1, dtype=np.int64)
+    face[ok] = face_of_row[inverse[F.shape[0]:]]
+    found = face >= 0
+    out = np.zeros((corners.shape[0], 3))
+    # reorder the weights to the face's own corner order
+    same = source.faces[face[found]][:, :, None] == inner[found][:, None, :]
+    out[found] = np.einsum("nkj,nj->nk", same, bary[found])
+    return SurfacePoints(face, out), found
