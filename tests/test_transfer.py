@@ -168,3 +168,35 @@ def test_surface_points_stored_with_the_map_are_used_exactly():
     m.extras["surface_corners"] = bad
     pts2 = surface_points_for(m, src, tgt)
     assert pts2.face[0] >= 0 and np.array_equal(pts2.face[1:], face[1:])
+
+
+def test_one_call_carries_a_field_and_an_edit_to_every_found_part():
+    """A target holding two copies of the query (one rotated and shifted, vertices shuffled)
+    and a PartsResult naming both: one call fills both copies exactly, leaves the rest NaN,
+    turns the edit with the rotated copy, and the better-ranked part wins an overlap."""
+    from nrp_core.parts import PartsResult
+    from nrp_core.transfer import transfer_to_parts
+
+    v, f = _bumpy_sphere(2)
+    n = len(v)
+    R = _rotation(7)
+    perm = np.random.default_rng(4).permutation(n)
+    inv = np.argsort(perm)
+    V = np.vstack([v, v[perm] @ R.T + 5.0, np.array([[9.0, 9.0, 9.0], [9.5, 9.0, 9.0], [9.0, 9.5, 9.0]])])
+    F = np.vstack([f, inv[f] + n, [[2 * n, 2 * n + 1, 2 * n + 2]]])
+    src, tgt = make_shape(v, f, "q"), make_shape(V, F, "scene")
+    maps = np.stack([np.arange(n), inv + n])  # part 0: the first copy; part 1: the rotated one
+    worse = np.full(n, -1)
+    worse[:10] = inv[:10] + n  # a worse third part claiming 10 vertices of the rotated copy wrongly shifted
+    worse[:10] = np.roll(worse[:10], 1)
+    parts = PartsResult(np.vstack([maps, worse]), np.zeros(3, np.int64), np.ones((3, n), np.float32),
+                        np.array([3.0, 2.0, 1.0]), np.array([n, n, 10]), np.array([3, 2, 1]), False)
+    field = _smooth(v)
+    (out,) = transfer_to_parts(parts, src, tgt, field)
+    np.testing.assert_allclose(out[:n], field, atol=1e-12)
+    np.testing.assert_allclose(out[n + inv], field, atol=1e-12)  # the better part 1 won its overlap
+    assert np.isnan(out[2 * n:]).all()
+    offsets = np.zeros((n, 3))
+    offsets[:, 2] = 0.1 * (v[:, 2] > 0.5)
+    (moved,) = transfer_to_parts(parts, src, tgt, offsets, offsets=True)
+    np.testing.assert_allclose(moved[n + inv], offsets @ R.T, atol=1e-6)
