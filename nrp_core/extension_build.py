@@ -154,7 +154,7 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
         f"{dist}/METADATA": (f"Metadata-Version: 2.1\nName: nrp_core\nVersion: {__version__}\n"
                              "Summary: nrp core library (bundled in the nrp Blender extension)\n"
                              "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
-                             "Requires-Dist: numpy>=1.24\nRequires-Dist: scipy>=1.11\n"
+                             "Requires-Dist: numpy>=1.24\nRequires-Dist: scipy>=1.12\n"
                              "Requires-Dist: trimesh>=4.0\nRequires-Dist: libigl>=2.5\n"),
         f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: nrp_core.extension_build\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
         f"{dist}/top_level.txt": "nrp_core\n",
