@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.maps import inverse_vertex_map
 
 from . import colors, mesh_io
 from .mesh_io import type_phrase
@@ -135,18 +136,6 @@ def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressF
     return cb
 
 
-def _inverse_map(match: np.ndarray, confidence: np.ndarray, n_target: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each target vertex, the most confident source vertex mapped to it (-1 none)."""
-    inv = np.full(n_target, -1, dtype=np.int64)
-    conf = np.zeros(n_target, dtype=np.float32)
-    ok = np.flatnonzero(match >= 0)
-    if ok.size:
-        order = ok[np.lexsort((confidence[ok], match[ok]))]  # by target, then confidence ascending
-        inv[match[order]] = order  # later (more confident) writes win
-        conf[match[order]] = confidence[order]
-    return inv, conf
-
-
 class _Task:
     """Shared apply machinery: write per-object results atomically, put back on failure."""
 
@@ -225,7 +214,8 @@ class MatchTask(_Task):
             fractions.append(m.matched_fraction)
             confs.append(m.mean_confidence)
             first = first or (name, match, conf)
-        inv, inv_conf = _inverse_map(first[1], first[2], ref.n_vertices)
+        inv, inv_conf = inverse_vertex_map(first[1], first[2], ref.n_vertices)
+        inv_conf = inv_conf.astype(np.float32)
         ref_part = np.where(inv >= 0, 0, -1)
         region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
         if region is not None and np.shape(region) == (ref.n_vertices,):

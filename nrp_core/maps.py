@@ -126,3 +126,17 @@ def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: s
                             "Fix: the map belongs to another mesh (or its direction is reversed).")
     o = t[from_shape.internal_to_original]
     return np.where(o >= 0, to_shape.original_to_internal[np.maximum(o, 0)], -1)
+
+
+def inverse_vertex_map(T: np.ndarray, confidence: np.ndarray, n_target: int) -> tuple[np.ndarray, np.ndarray]:
+    """Invert a vertex map ``T (n_source,) int64`` (-1 none): for each of the ``n_target``
+    target vertices, the most confident source vertex mapped to it (-1 none), and that
+    confidence. Returns ``(inverse (n_target,) int64, confidence (n_target,) float64)``."""
+    inv = np.full(n_target, -1, dtype=np.int64)
+    conf = np.zeros(n_target)
+    ok = np.flatnonzero(T >= 0)
+    if ok.size:
+        order = ok[np.lexsort((confidence[ok], T[ok]))]  # by target vertex, then confidence ascending
+        inv[T[order]] = order  # the most confident source vertex writes last
+        conf[T[order]] = confidence[order]
+    return inv, conf

@@ -13,6 +13,7 @@ from nrp_core.mesh.shape import Shape
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
 from nrp_core.puzzle.result import PuzzleResult
+from nrp_core.maps import inverse_vertex_map
 
 ProgressFn = Callable[[float, str], None]
 
@@ -38,18 +39,6 @@ def _check(pieces: list[Shape]) -> None:
         if p.n_vertices < 50:
             raise NRPInputError(f"piece '{p.name}' has only {p.n_vertices} vertices; the puzzle needs at least 50. "
                                 "Fix: subdivide it (Blender: Subdivide) or leave it out.")
-
-
-def _inverse(T: np.ndarray, conf: np.ndarray, n_target: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each target vertex the most confident source vertex mapped to it (-1 none)."""
-    inv = np.full(n_target, -1, dtype=np.int64)
-    c = np.zeros(n_target)
-    ok = np.flatnonzero(T >= 0)
-    if ok.size:
-        order = ok[np.lexsort((conf[ok], T[ok]))]
-        inv[T[order]] = order
-        c[T[order]] = conf[order]
-    return inv, c
 
 
 def _round_trip_share(pieces: list[Shape], pm: dict, i: int, j: int, k: int, tol: float) -> float | None:
@@ -111,7 +100,7 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     for i, j in ordered:  # explicit left/right: a mirrored map is replaced by the inverse of the other direction
         a, b = pm[(i, j)], pm[(j, i)]
         if a.flipped and not b.flipped:
-            inv, c = _inverse(b.T, b.confidence, pieces[i].n_vertices)
+            inv, c = inverse_vertex_map(b.T, b.confidence, pieces[i].n_vertices)
             pm[(i, j)] = PairMap(inv, c, a.overlap, 1.0 - a.orientation, False)
             n_flip_fixed += 1
     ov = np.zeros((N, N))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.maps import inverse_vertex_map
 from nrp_core.mesh.shape import Shape
 from nrp_core.transfer.fields import transfer_field
 
@@ -20,14 +21,11 @@ def part_pull_back_maps(parts, n_targets_original: list[int]) -> list[list[tuple
         if not 0 <= ti < len(n_targets_original):
             raise NRPInputError(f"part {k} names target mesh {ti}, but {len(n_targets_original)} were given. "
                                 "Fix: pass the target meshes in the order given to find_parts.")
-        match, conf = parts.maps[k], parts.confidence[k]
-        inv = np.full(n_targets_original[ti], -1, dtype=np.int64)
-        ok = np.flatnonzero(match >= 0)
-        if ok.size and match[ok].max() >= n_targets_original[ti]:
-            raise NRPInputError(f"part {k} maps to vertex {int(match[ok].max())}, beyond target {ti}'s "
+        match = parts.maps[k]
+        if match.max(initial=-1) >= n_targets_original[ti]:
+            raise NRPInputError(f"part {k} maps to vertex {int(match.max())}, beyond target {ti}'s "
                                 f"{n_targets_original[ti]} vertices. Fix: pass the meshes find_parts searched.")
-        order = ok[np.lexsort((conf[ok], match[ok]))]  # by target vertex, then confidence ascending
-        inv[match[order]] = order  # the most confident query vertex writes last
+        inv, _ = inverse_vertex_map(match, parts.confidence[k], n_targets_original[ti])
         out[ti].append((k, inv))
     return out
 
