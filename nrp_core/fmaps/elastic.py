@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 from nrp_core.spectral.laplacian import stiffness_and_mass
+from nrp_core.transfer.surface_points import closest_point_barycentric
 
 
 @dataclass
@@ -63,16 +64,17 @@ def _rotations(rest_edges: np.ndarray, edges_now: np.ndarray, w: np.ndarray, inc
     P = (w[:, None, None] * rest_edges[:, :, None] * edges_now[:, None, :]).reshape(-1, 9)
     cov = (inc_i @ P + inc_j @ P).reshape(n, 3, 3)
     U, _, Vt = np.linalg.svd(cov)
-    flip = np.linalg.det(np.einsum("nji,nkj->nik", Vt, U)) < 0
-    Vt[flip, 2, :] *= -1
-    return np.einsum("nji,nkj->nik", Vt, U)  # V U^T
+    R = np.einsum("nji,nkj->nik", Vt, U)  # V U^T
+    flip = np.linalg.det(R) < 0  # a reflection: flip the axis of the smallest singular value
+    if flip.any():
+        Vt[flip, 2, :] *= -1
+        R[flip] = np.einsum("nji,nkj->nik", Vt[flip], U[flip])
+    return R
 
 
 def surface_points_near(points: np.ndarray, target: Shape) -> tuple[np.ndarray, np.ndarray]:
     """Closest points on the target surface to ``points (n, 3)``: ``(face (n,) int64, bary (n, 3))``,
     target internal faces and barycentric weights of their corners (rows sum to 1)."""
-    from nrp_core.transfer.surface_points import closest_point_barycentric
-
     V = np.asarray(target.vertices, dtype=np.float64)
     F = np.asarray(target.faces, dtype=np.int64)
     _, face, closest = igl.point_mesh_squared_distance(np.asarray(points, dtype=np.float64), V, F)
