@@ -128,7 +128,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
                   check_area: bool = True, shot_radius: float | None = 0.05,
                   shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 8,
-                  rigid_accept: float = 0.02, rigid_reject: float = 0.15) -> PartialResult:
+                  rigid_accept: float = 0.02, rigid_reject: float = 0.15, select_candidates: bool = True,
+                  with_p2p: bool = True, remap: bool = True, rigid_tight: float = 0.01) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
@@ -140,14 +141,19 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     (a near-rigid part, e.g. a scan cut from a body, where the spectral map of the distorted
     part basis is far less accurate); then part vertices farther than ``rigid_reject`` x
     sqrt(area) from the whole's surface get -1.
+
+    ``select_candidates`` (with ``rigid_candidates > 0``): instead of trusting the best residual,
+    all placements, the spectral map (when it ran) and, with ``with_p2p``, the
+    partial-to-partial map are scored by SHOT agreement; the winner is re-mapped by geodesic
+    distances to its landmarks (``remap``; landmarks where a placement fits within
+    ``rigid_tight`` x sqrt(area)) and bent onto the whole
+    (:func:`nrp_core.fmaps.part_candidates.choose_part_map`); ``meta['chosen']`` names it
+    (``rigid<k>``, ``spectral`` or ``p2p``).
     """
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
             f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
             "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto).")
-    from nrp_core.fmaps.energies import orientation_operator
-    from nrp_core.fmaps.full import chirality_score, vertex_normals
-
     t0 = time.perf_counter()
 
     def stage(f, m):
@@ -178,100 +184,141 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
             kp = min(max(int(r), 3), k_part_max)
             C, cands = _fit(sn.evecs[:, :kp], sw.evecs[T, :k_whole]), []
     if not rigid_ok:  # spectral partial functional map
-        stage(0.3, "descriptors")
-        lo = float(np.log(max(sw.evals[1], 1e-8)))
-        hi = float(np.log(sw.evals[-1]))
-        Dn = _wks_over_range(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
-        Dw = _wks_over_range(sw.evals, sw.evecs, 60, (lo, hi))
-        s_part = farthest_point_samples(sn.vertices, n_samples)
-        s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
-        kw0 = min(k_init_whole, k_whole)
-        kp0 = min(max(int(round(kw0 * r / k_whole)), 3), k_part_max)
-        # C-step candidates: commutativity with both spectra on one scale is itself slanted-diagonal
-        Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
-        A = Phn.T @ (sn.mass[:, None] * Dn)
-        B = Phw.T @ (sw.mass[:, None] * Dw)
-        nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
-        A, B = A / nrm, B / nrm
-        sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
-        O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
-        O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
-        orient = normalised_pairs(O1, O2)
-        C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                                 w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
-        shot_rows = None
-        if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
-            from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
-                                                     shot_pair)
+        T, dist, C, kp, cands, v = _spectral_map(
+            source, target, sn, sw, r, k_part_max, solver, area_ratio, stage, k_whole=k_whole,
+            k_init_whole=k_init_whole, n_samples=n_samples, n_outer=n_outer, w_descr=w_descr, w_lap=w_lap,
+            w_orient=w_orient, n_orient=n_orient, k_coarse=k_coarse, shot_radius=shot_radius,
+            shot_k_whole=shot_k_whole, shot_orient=shot_orient)
+    chosen = "rigid" if rigid_ok else "spectral"
+    euclidean = rigid_ok
+    scores = None
+    if rigid_candidates and select_candidates:
+        from nrp_core.fmaps.part_candidates import PartCandidate, choose_part_map, p2p_candidate, rigid_pool
+        from nrp_core.fmaps.part_remap import map_scale
 
-            stage(0.35, "SHOT descriptors")
-            Sn, Sw = shot_pair(source, target, shot_radius)
-            inner = interior_mask(source, shot_radius * target.sqrt_area)
-            shot_rows = s_part[inner[s_part]]
-            if shot_rows.size < 20:
-                shot_rows = s_part
-            for kws in shot_k_whole:
-                kws = min(int(kws), k_whole)
-                kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
-                As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
-                C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
-                                                        r * kws / k_whole, part_weight=inner.astype(float))))
-                if shot_orient:
-                    Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
-                    fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
-                    O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
-                    O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
-                    ors = normalised_pairs(O1s, O2s)
-                    for wo in shot_orient:
-                        for sg in (1.0, -1.0):
-                            C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
-                                                                        w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
-        stage(0.4, "partial functional maps (candidates)")
-        n2 = vertex_normals(sw.vertices, target.faces)
-        k_mid = min(k_coarse, k_whole)
-        cands = []
-        for wo, sg, C0 in C0s:
-            kpc, kwc = C0.shape
-            Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
-                                                 r * max(k_mid, kwc) / k_whole, k_part_max)
-            Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
-            chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
-            kd_p, kd_w = min(kp0, kp), min(kw0, kw)
-            dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
-            cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
-            if shot_rows is not None:
-                cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
-            cands.append(cand)
-        ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
-        best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
-        C, kp, kw = best["C"], best["kp"], best["kw"]
-        v = np.ones(target.n_vertices)
-        for outer in range(n_outer):
-            stage(0.55 + 0.4 * outer / n_outer, f"partial ZoomOut and region, round {outer + 1}")
-            reg_s = s_whole[v[s_whole] > 0.5]
-            if outer > 0:
-                kw, kp = kw0, kp0
-                C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
-            C, kp, kw, _, _ = _rect_zoomout(C, sn.evecs[s_part], sw.evecs[reg_s], kp, kw, k_whole, r, k_part_max)
-            whole_idx = np.flatnonzero(v > 0.5)
-            Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
-            T = whole_idx[Tl]
-            v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
+        stage(0.8, "choosing among the candidate maps")
+        pool = rigid_pool(rig, rigid_tight)
+        if not rigid_ok:
+            trusted = dist < 2.0 * np.median(dist)
+            pool.append(PartCandidate("spectral", T, trusted, map_scale(source, target, T, trusted)))
+        if with_p2p:
+            c = p2p_candidate(source, target)
+            if c is not None:
+                pool.append(c)
+        pick = choose_part_map(source, target, pool, shot_radius=shot_radius or 0.05, remap=remap)
+        T, dist, chosen, scores, euclidean = pick.T, pick.dist, pick.chosen, pick.scores, True
+        v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
+        kp = min(max(int(r), 3), k_part_max)
+        C = _fit(sn.evecs[:, :kp], sw.evecs[T, :k_whole])
     med = float(np.median(dist)) + 1e-12
     conf = np.exp(-0.5 * (dist / (2 * med)) ** 2)
-    # rigid: dist is Euclidean (/ sqrt(area)); only points far off the whole's surface (scan
-    # debris) are unmatched, a poorly fitting limb keeps its map with a low confidence
-    reject = max(reject_factor * med, rigid_reject) if rigid_ok else reject_factor * med
+    # rigid or chosen: dist is Euclidean (/ sqrt(area)); only points far off the whole's surface
+    # (scan debris) are unmatched, a poorly fitting limb keeps its map with a low confidence
+    reject = max(reject_factor * med, rigid_reject) if euclidean else reject_factor * med
     T_out = np.where(dist > reject, -1, T)
     region = v > 0.5
-    meta = {"method": "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
-                      "area-preserving region)", "shot_radius": shot_radius,
+    meta = {"method": ("rigid placements, spectral and partial-to-partial candidates chosen by SHOT agreement, geodesic "
+                       "re-mapping, elastic fit" if scores is not None else
+                       "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
+                       "area-preserving region)"), "shot_radius": shot_radius,
             "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
             "candidates": [{k: v_ for k, v_ in c.items() if k not in ("C", "T_mid")} for c in cands],
             "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0},
             "rigid_placements": rigid_info, "rigid_accept": rigid_accept,
-            "chosen": "rigid" if rigid_ok else "spectral"}
+            "chosen": chosen, "candidate_scores": scores}
     return PartialResult(T_out, conf, region, C, meta)
+
+
+def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralShape, r: int, k_part_max: int,
+                  solver, area_ratio: float, stage, *, k_whole, k_init_whole, n_samples, n_outer, w_descr, w_lap,
+                  w_orient, n_orient, k_coarse, shot_radius, shot_k_whole, shot_orient):
+    """The spectral partial functional map (steps 1-3 of the module docstring).
+
+    Returns ``(T (n_part,) int64, dist (n_part,) float64 spectral residual, C, kp, cands, v (n_whole,))``."""
+    from nrp_core.fmaps.energies import orientation_operator
+    from nrp_core.fmaps.full import chirality_score, vertex_normals
+
+    stage(0.3, "descriptors")
+    lo = float(np.log(max(sw.evals[1], 1e-8)))
+    hi = float(np.log(sw.evals[-1]))
+    Dn = _wks_over_range(sn.evals[:r], sn.evecs[:, :r], 60, (lo, hi))
+    Dw = _wks_over_range(sw.evals, sw.evecs, 60, (lo, hi))
+    s_part = farthest_point_samples(sn.vertices, n_samples)
+    s_whole = farthest_point_samples(sw.vertices, int(n_samples / max(area_ratio, 0.2)))
+    kw0 = min(k_init_whole, k_whole)
+    kp0 = min(max(int(round(kw0 * r / k_whole)), 3), k_part_max)
+    # C-step candidates: commutativity with both spectra on one scale is itself slanted-diagonal
+    Phn, Phw = sn.evecs[:, :kp0], sw.evecs[:, :kw0]
+    A = Phn.T @ (sn.mass[:, None] * Dn)
+    B = Phw.T @ (sw.mass[:, None] * Dw)
+    nrm = np.linalg.norm(A, axis=0) + np.linalg.norm(B, axis=0) + 1e-300
+    A, B = A / nrm, B / nrm
+    sel = np.linspace(0, Dn.shape[1] - 1, n_orient).astype(int)
+    O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
+    O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
+    orient = normalised_pairs(O1, O2)
+    C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
+                             w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
+    shot_rows = None
+    if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
+        from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
+                                                 shot_pair)
+
+        stage(0.35, "SHOT descriptors")
+        Sn, Sw = shot_pair(source, target, shot_radius)
+        inner = interior_mask(source, shot_radius * target.sqrt_area)
+        shot_rows = s_part[inner[s_part]]
+        if shot_rows.size < 20:
+            shot_rows = s_part
+        for kws in shot_k_whole:
+            kws = min(int(kws), k_whole)
+            kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
+            As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
+            C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
+                                                    r * kws / k_whole, part_weight=inner.astype(float))))
+            if shot_orient:
+                Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
+                fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
+                O1s = orientation_operator(sn.vertices, source.faces, Pn, sn.mass, Pn @ As[:, fs])
+                O2s = orientation_operator(sw.vertices, target.faces, Pw, sw.mass, Pw @ Bs[:, fs])
+                ors = normalised_pairs(O1s, O2s)
+                for wo in shot_orient:
+                    for sg in (1.0, -1.0):
+                        C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
+                                                                    w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
+    stage(0.4, "partial functional maps (candidates)")
+    n2 = vertex_normals(sw.vertices, target.faces)
+    k_mid = min(k_coarse, k_whole)
+    cands = []
+    for wo, sg, C0 in C0s:
+        kpc, kwc = C0.shape
+        Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
+                                             r * max(k_mid, kwc) / k_whole, k_part_max)
+        Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
+        chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
+        kd_p, kd_w = min(kp0, kp), min(kw0, kw)
+        dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
+        cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
+        if shot_rows is not None:
+            cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
+        cands.append(cand)
+    ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
+    best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
+    C, kp, kw = best["C"], best["kp"], best["kw"]
+    v = np.ones(target.n_vertices)
+    T = None
+    for outer in range(n_outer):
+        stage(0.55 + 0.4 * outer / n_outer, f"partial ZoomOut and region, round {outer + 1}")
+        reg_s = s_whole[v[s_whole] > 0.5]
+        if outer > 0:
+            kw, kp = kw0, kp0
+            C = _fit(sn.evecs[s_part, :kp], sw.evecs[T[s_part], :kw])
+        C, kp, kw, _, _ = _rect_zoomout(C, sn.evecs[s_part], sw.evecs[reg_s], kp, kw, k_whole, r, k_part_max)
+        whole_idx = np.flatnonzero(v > 0.5)
+        Tl, dist = nearest_rows(sn.evecs[:, :kp], sw.evecs[whole_idx, :kw] @ C.T)
+        T = whole_idx[Tl]
+        v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
+    return T, dist, C, kp, cands, v
 
 
 def meta_chosen_rigid(rigid_info: list | None, rigid_accept: float) -> bool:

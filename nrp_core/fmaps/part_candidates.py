@@ -1,0 +1,93 @@
+"""Choosing a part -> whole map among rigid placements, a partial-to-partial map and the spectral map.
+
+The rigid placements of :mod:`nrp_core.fmaps.partial_rigid` are ranked by their trimmed
+residual, which cannot tell a lower leg on the template's leg from the same cylinder on an
+arm, nor a torso in a different pose from a good fit. Here every candidate is scored by how
+well it preserves SHOT descriptors on the part's interior
+(:func:`~nrp_core.fmaps.partial_init.shot_agreement`, median descriptor distance, lower is
+better), the partial-to-partial map of :mod:`nrp_core.fmaps.partial2partial` (SHOT matches
+kept by geodesic consistency: pose-independent) joins the pool, and the winner is then
+re-mapped by geodesic distances to its trusted landmarks
+(:func:`~nrp_core.fmaps.part_remap.geodesic_remap`) and bent onto the whole
+(:func:`~nrp_core.fmaps.elastic.elastic_refine`).
+
+Measured on the 25 PFARM pairs (scan cuts -> SMPL template, mean geodesic error x100 of the
+candidate before re-mapping): the best-residual placement 18.1 on the first 9 pairs, the
+SHOT-agreement choice 9.3 (`cut-2--20-michael5` 47.7 -> 3.9, `cut-1--SPRING0028` 44.5 -> 9.3),
+the best candidate in the pool 7.7.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nrp_core.fmaps.elastic import elastic_refine
+from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap, map_scale
+from nrp_core.fmaps.partial_init import interior_mask, shot_agreement, shot_pair
+from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.mesh.shape import Shape
+
+
+@dataclass
+class PartCandidate:
+    """A complete part -> whole map ``T (n_part,) int64`` (internal ids), the part vertices where
+    it is trusted ``trusted (n_part,) bool`` and its size ratio ``scale`` (whole units per part unit)."""
+
+    name: str
+    T: np.ndarray
+    trusted: np.ndarray
+    scale: float
+
+
+@dataclass
+class PartChoice:
+    """The refined map ``T (n_part,) int64``; ``dist (n_part,) float64``: distance of each deformed
+    part vertex to its image, per sqrt(whole area); ``chosen``: the winning candidate's name;
+    ``scores``: SHOT agreement per candidate name; ``distortion``: the elastic fit's ARAP energy."""
+
+    T: np.ndarray
+    dist: np.ndarray
+    chosen: str
+    scores: dict = field(default_factory=dict)
+    distortion: float = 0.0
+
+
+def rigid_pool(rigid_maps: list[dict], tight: float = 0.01) -> list[PartCandidate]:
+    """Candidates from :func:`~nrp_core.fmaps.partial_rigid.rigid_candidate_maps` output: trusted where
+    the placed part lies within ``tight`` x sqrt(whole area) of the whole."""
+    return [PartCandidate(f"rigid{k}", c["T"], c["dist"] < tight, float(c["scale"])) for k, c in enumerate(rigid_maps)]
+
+
+def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandidate | None:
+    """The partial-to-partial map as a candidate (trusted on its overlap, completed elsewhere);
+    ``None`` when it matches fewer than ``min_matched`` vertices."""
+    from nrp_core.fmaps.partial2partial import match_partial2partial
+
+    res = match_partial2partial(part, whole)
+    matched = res.T >= 0
+    if matched.sum() < min_matched:
+        return None
+    return PartCandidate("p2p", fill_unmatched(part, res.T), matched, map_scale(part, whole, res.T))
+
+
+def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, shot_radius: float = 0.05,
+                    n_rows: int = 1500, remap: bool = True, n_landmarks: int = 60) -> PartChoice:
+    """Score ``pool`` by SHOT agreement, re-map the winner geodesically and bend it onto the whole.
+
+    ``shot_radius``: SHOT support, fraction of the whole's sqrt(area); the agreement is taken on
+    ``n_rows`` farthest-point samples of the part's interior (farther than one support radius
+    from its boundary; all samples when fewer than 20 are interior). ``remap=False`` skips
+    :func:`~nrp_core.fmaps.part_remap.geodesic_remap`."""
+    radius = shot_radius * whole.sqrt_area
+    Sp, Sw = shot_pair(part, whole, radius)
+    rows = farthest_point_samples(part.vertices, min(n_rows, part.n_vertices))
+    inner = rows[interior_mask(part, radius)[rows]]
+    rows = inner if inner.size >= 20 else rows
+    scores = {c.name: shot_agreement(c.T, Sp, Sw, rows) for c in pool}
+    best = min(pool, key=lambda c: scores[c.name])
+    T = geodesic_remap(part, whole, best.T, best.trusted, scale=best.scale, n_landmarks=n_landmarks) if remap else best.T
+    fit = elastic_refine(part, whole, T, scale=best.scale)
+    dist = np.linalg.norm(fit.deformed - whole.vertices[fit.T], axis=1) / whole.sqrt_area
+    return PartChoice(fit.T, dist, best.name, scores, fit.distortion)
