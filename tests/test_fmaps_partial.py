@@ -180,7 +180,7 @@ def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
     pair = [p for p in dataset_pairs(data_dir, "pfarm") if p.name.startswith("cut-1--19-tr-scan-094")][0]
     s, t = load_shape(pair.source), load_shape(pair.target)
     m = match_shapes(s, t, "partial")
-    assert sorted(m.meta["candidate_scores"]) == sorted([f"rigid{k}" for k in range(8)] + ["p2p"])
+    assert sorted(k for k in m.meta["candidate_scores"] if ":" not in k) == sorted([f"rigid{k}" for k in range(8)] + ["p2p"])
     assert m.meta["chosen"] in ("rigid0", "p2p"), m.meta["candidate_scores"]
     gt = pair.ground_truth(s.n_original)
     keep = np.zeros(gt.size, dtype=bool)

@@ -73,21 +73,38 @@ def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandi
 
 
 def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, shot_radius: float = 0.05,
-                    n_rows: int = 1500, remap: bool = True, n_landmarks: int = 60) -> PartChoice:
-    """Score ``pool`` by SHOT agreement, re-map the winner geodesically and bend it onto the whole.
+                    n_rows: int = 1500, remap: bool = True, n_landmarks: int = 60, n_finalists: int = 4,
+                    w_distortion: float = 3.0, min_orientation: float = 0.5) -> PartChoice:
+    """Shortlist ``pool`` by SHOT agreement, refine the finalists, keep the best refined map.
 
-    ``shot_radius``: SHOT support, fraction of the whole's sqrt(area); the agreement is taken on
-    ``n_rows`` farthest-point samples of the part's interior (farther than one support radius
-    from its boundary; all samples when fewer than 20 are interior). ``remap=False`` skips
-    :func:`~nrp_core.fmaps.part_remap.geodesic_remap`."""
+    The ``n_finalists`` candidates of lowest SHOT agreement (plus ``p2p``, always) are each
+    re-mapped geodesically (``remap``) and bent onto the whole; a finalist's final score is the
+    SHOT agreement of its refined map plus ``w_distortion`` x its elastic distortion (a wrong
+    placement must stretch the part to lie on the whole). Finalists whose refined map reverses
+    the orientation on more than ``1 - min_orientation`` of the part's area (a mirrored
+    limb) are dropped unless all do. ``shot_radius``: SHOT support, fraction of the whole's
+    sqrt(area); agreements are taken on ``n_rows`` farthest-point samples of the part's
+    interior (farther than one support radius from its boundary; all samples when fewer
+    than 20 are interior)."""
+    from nrp_core.puzzle.chirality import orientation_score
+
     radius = shot_radius * whole.sqrt_area
     Sp, Sw = shot_pair(part, whole, radius)
     rows = farthest_point_samples(part.vertices, min(n_rows, part.n_vertices))
     inner = rows[interior_mask(part, radius)[rows]]
     rows = inner if inner.size >= 20 else rows
     scores = {c.name: shot_agreement(c.T, Sp, Sw, rows) for c in pool}
-    best = min(pool, key=lambda c: scores[c.name])
-    T = geodesic_remap(part, whole, best.T, best.trusted, scale=best.scale, n_landmarks=n_landmarks) if remap else best.T
-    fit = elastic_refine(part, whole, T, scale=best.scale)
+    ranked = sorted(pool, key=lambda c: scores[c.name])
+    finalists = ranked[:n_finalists] + [c for c in ranked[n_finalists:] if c.name == "p2p"]
+    results = []
+    for c in finalists:
+        T = geodesic_remap(part, whole, c.T, c.trusted, scale=c.scale, n_landmarks=n_landmarks) if remap else c.T
+        fit = elastic_refine(part, whole, T, scale=c.scale)
+        final = shot_agreement(fit.T, Sp, Sw, rows) + w_distortion * fit.distortion
+        results.append((c.name, fit, final, orientation_score(part, whole, fit.T)[0]))
+    kept = [r for r in results if r[3] >= min_orientation] or results
+    name, fit, _, _ = min(kept, key=lambda r: r[2])
     dist = np.linalg.norm(fit.deformed - whole.vertices[fit.T], axis=1) / whole.sqrt_area
-    return PartChoice(fit.T, dist, best.name, scores, fit.distortion)
+    scores.update({f"{n}:final": f for n, _, f, _ in results})
+    scores.update({f"{n}:orientation": o for n, _, _, o in results})
+    return PartChoice(fit.T, dist, name, scores, fit.distortion)

@@ -144,8 +144,7 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
                      n_points: int = 64, n_points_fine: int = 500, n_positions: int = 24, n_keep: int = 8,
                      trim: float = 0.8,
                      iters: tuple[int, int] = (6, 25), scale_range: tuple[float, float] | None = (0.8, 1.25),
-                     whole_faces: np.ndarray | None = None, seed: int = 0,
-                     start_scales: tuple[float, ...] = (1.0,)) -> list[Placement]:
+                     whole_faces: np.ndarray | None = None, seed: int = 0) -> list[Placement]:
     """Best rigid placements of a part on a whole, best (lowest residual) first.
 
     ``part_vertices (n_p, 3)``, ``whole_vertices (n_w, 3)`` float, same units (a scan and a
@@ -176,14 +175,10 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
     Rg = Rotation.create_group("I").as_matrix()  # (60, 3, 3)
     fps = W[farthest_point_samples(W, n_positions, seed=seed)]
     pos = np.vstack([W.mean(0), fps, W.mean(0) + 0.5 * (fps - W.mean(0))])  # on and inside the whole
-    scales = np.asarray(start_scales, dtype=np.float64)
-    if scales.ndim != 1 or scales.size == 0 or (scales <= 0).any():
-        raise NRPInputError(f"start_scales={start_scales!r}: need positive scales. Fix: pass e.g. (1.0,) or (0.85, 1.0, 1.18).")
-    R0 = np.concatenate([s_ * np.repeat(Rg, len(pos), axis=0) for s_ in scales])
-    t0 = np.tile(pos, (len(Rg) * scales.size, 1))
-    start_scale = np.repeat(scales, len(Rg) * len(pos))
+    R0 = np.repeat(Rg, len(pos), axis=0)
+    t0 = np.tile(pos, (len(Rg), 1))
     R1, t1, r1 = _icp(Pc[s1], tree, R0, t0, iters[0], trim, normals=normals)
-    order = np.argsort(r1 / start_scale)
+    order = np.argsort(r1)
     chosen: list[int] = []
     tol = 0.05 * whole_sqrt_area
     for i in order:  # distinct survivors: different translation or rotation
@@ -248,20 +243,17 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
     return X, float(np.mean(np.partition(dist, n_keep - 1)[:n_keep]))
 
 
-def rigid_candidate_maps(part, whole, *, n_keep: int = 8, refine: bool = False,
-                         start_scales: tuple[float, ...] = (1.0,)) -> list[dict]:
+def rigid_candidate_maps(part, whole, *, n_keep: int = 8, refine: bool = False) -> list[dict]:
     """Pointwise maps of the best rigid placements of ``part`` (a :class:`Shape`) on ``whole``.
 
     Returns dicts ``{"T": (n_part,) int64 nearest whole vertex, "dist": (n_part,) float64
     distance to it / whole.sqrt_area, "residual": float, "scale": float}``, best residual
-    first; ``refine`` adds :func:`patch_refine` (piecewise-rigid) before the nearest-vertex step;
-    ``start_scales``: see :func:`rigid_placements`.
+    first; ``refine`` adds :func:`patch_refine` (piecewise-rigid) before the nearest-vertex step.
     """
     Vp, Vw = part.vertices, whole.vertices
     tree = cKDTree(Vw)
     out = []
-    for pl in rigid_placements(Vp, Vw, whole.sqrt_area, n_keep=n_keep, whole_faces=whole.faces,
-                              start_scales=start_scales):
+    for pl in rigid_placements(Vp, Vw, whole.sqrt_area, n_keep=n_keep, whole_faces=whole.faces):
         X = patch_refine(Vp, Vw, pl, tree=tree)[0] if refine else pl.apply(Vp)
         d, T = tree.query(X, workers=-1)
         out.append({"T": T.astype(np.int64), "dist": d / whole.sqrt_area, "residual": pl.residual,
