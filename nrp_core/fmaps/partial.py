@@ -129,7 +129,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                   check_area: bool = True, shot_radius: float | None = 0.05,
                   shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 8,
                   rigid_accept: float = 0.02, rigid_reject: float = 0.15, select_candidates: bool = True,
-                  with_p2p: bool = True, remap: bool = True, rigid_tight: float = 0.01) -> PartialResult:
+                  with_p2p: bool = True, remap: bool = True, rigid_tight: float = 0.01,
+                  n_finalists: int = 4) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
@@ -148,7 +149,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     distances to its landmarks (``remap``; landmarks where a placement fits within
     ``rigid_tight`` x sqrt(area)) and bent onto the whole
     (:func:`nrp_core.fmaps.part_candidates.choose_part_map`); ``meta['chosen']`` names it
-    (``rigid<k>``, ``spectral`` or ``p2p``).
+    (``rigid<k>``, ``spectral`` or ``p2p``); ``n_finalists`` candidates are refined before the
+    final choice.
     """
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
@@ -205,7 +207,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
             c = p2p_candidate(source, target)
             if c is not None:
                 pool.append(c)
-        pick = choose_part_map(source, target, pool, shot_radius=shot_radius or 0.05, remap=remap)
+        pick = choose_part_map(source, target, pool, shot_radius=shot_radius or 0.05, remap=remap,
+                               n_finalists=n_finalists)
         T, dist, chosen, scores, euclidean = pick.T, pick.dist, pick.chosen, pick.scores, True
         v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
         kp = min(max(int(r), 3), k_part_max)
