@@ -127,10 +127,10 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
                   n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
                   check_area: bool = True, shot_radius: float | None = 0.05,
-                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 8,
+                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 30,
                   rigid_accept: float = 0.02, rigid_reject: float = 0.15, select_candidates: bool = True,
                   with_p2p: bool = True, remap: bool = True, rigid_tight: float = 0.01,
-                  n_finalists: int = 4) -> PartialResult:
+                  n_finalists: int = 8) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
