@@ -42,6 +42,19 @@ def test_weighted_nearest_recovers_a_permutation():
     assert np.allclose(cost, 0.0, atol=1e-9)
 
 
+def test_weighted_nearest_matches_the_brute_force_cost_in_both_precisions():
+    rng = np.random.default_rng(1)
+    A = rng.uniform(0.0, 2.0, (300, 9))
+    B = rng.uniform(0.0, 2.0, (250, 9))
+    W = np.exp(-(A / 0.7) ** 2)
+    W /= W.sum(1, keepdims=True)
+    full = np.einsum("al,abl->ab", W, (A[:, None, :] - B[None, :, :]) ** 2)  # (300, 250)
+    for dtype, tol in ((np.float64, 1e-12), (np.float32, 1e-5)):
+        idx, cost = weighted_nearest(A, B, rho=0.7, dtype=dtype)
+        assert np.allclose(cost, full.min(1), atol=tol)
+        assert np.allclose(full[np.arange(300), idx], full.min(1), atol=tol)
+
+
 def test_weighted_nearest_ignores_unreachable_landmarks():
     A = np.array([[1.0, np.inf], [2.0, np.inf]])
     B = np.array([[2.0, 5.0], [1.0, 7.0]])

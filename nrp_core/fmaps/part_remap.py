@@ -76,5 +76,5 @@ def geodesic_remap(part: Shape, whole: Shape, T: np.ndarray, trusted: np.ndarray
         pick = pool[farthest_point_samples(part.vertices[pool], min(n_landmarks, pool.size))]
         A = geodesic_from(part, pick).T  # (n_part, L), part units
         B = geodesic_from(whole, T[pick]).T / scale  # (n_whole, L), in part units
-        T, _ = weighted_nearest(A, B, rho_part)
+        T, _ = weighted_nearest(A, B, rho_part, dtype=np.float32)
     return T.astype(np.int64)
