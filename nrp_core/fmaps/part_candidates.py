@@ -5,16 +5,21 @@ residual, which cannot tell a lower leg on the template's leg from the same cyli
 arm, nor a torso in a different pose from a good fit. Here every candidate is scored by how
 well it preserves SHOT descriptors on the part's interior
 (:func:`~nrp_core.fmaps.partial_init.shot_agreement`, median descriptor distance, lower is
-better), the partial-to-partial map of :mod:`nrp_core.fmaps.partial2partial` (SHOT matches
-kept by geodesic consistency: pose-independent) joins the pool, and the winner is then
-re-mapped by geodesic distances to its trusted landmarks
+better), and the partial-to-partial map of :mod:`nrp_core.fmaps.partial2partial` (SHOT
+matches kept by geodesic consistency: pose-independent) joins the pool. The best few are
+each re-mapped by geodesic distances to their trusted landmarks
 (:func:`~nrp_core.fmaps.part_remap.geodesic_remap`) and bent onto the whole
-(:func:`~nrp_core.fmaps.elastic.elastic_refine`).
+(:func:`~nrp_core.fmaps.elastic.elastic_refine`); the final score is the SHOT agreement of
+the refined map plus 3 x its elastic distortion (a wrong placement must stretch the part).
 
-Measured on the 25 PFARM pairs (scan cuts -> SMPL template, mean geodesic error x100 of the
-candidate before re-mapping): the best-residual placement 18.1 on the first 9 pairs, the
-SHOT-agreement choice 9.3 (`cut-2--20-michael5` 47.7 -> 3.9, `cut-1--SPRING0028` 44.5 -> 9.3),
-the best candidate in the pool 7.7.
+Measured on the 25 PFARM pairs (scan cuts -> SMPL template, mean geodesic error x100,
+`benchmarks/bench_pairwise.py --set pfarm`): the best-residual placement 17.9; the best raw
+SHOT agreement, re-mapped, 19.0 on 24 pairs (it picked wrong placements where the residual
+had been right: `cut-2--victoria12` 5.4 -> 107); the refined score with 8 placements 11.9
+(on the first 19 pairs, offline over all candidates: distortion weight 0 17.1, 2 11.4,
+4 11.3); with 30
+placements 7.1 (the only right placement of `cut-3--20-michael5`, a lower leg that
+otherwise lands on an arm, is 4th of 30 by residual and not among the first 8).
 """
 
 from __future__ import annotations

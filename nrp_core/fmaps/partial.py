@@ -6,14 +6,18 @@ removing part of a surface raises its eigenvalues, and the part's first ``r`` ei
 correspond to the whole's first ``k``: the functional map ``C (k_part, k_whole)`` is
 "slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r`` (:func:`slanted_weight`).
 
-:func:`match_partial` first tries a global rigid placement of the part on the whole
+:func:`match_partial` first finds global rigid placements of the part on the whole
 (:mod:`nrp_core.fmaps.partial_rigid`: multi-start trimmed point-to-plane ICP, proper
-rotations only, so never mirrored). When its trimmed residual is below ``rigid_accept``
-(0.02 sqrt(area): a near-rigid part such as a scan cut from a body; on PFARM 19 of 25
-pairs) its nearest whole vertices are the map and the spectral steps are skipped;
-otherwise the spectral partial functional map runs. Measured on PFARM (25 scan cuts ->
-SMPL template, different meshing): the spectral map alone 36.6 x100, with the rigid
-placement about 18 (benchmarks/results/pairwise_pfarm.json). The spectral map
+rotations only, so never mirrored; 30 kept). When the best trimmed residual is above
+``rigid_accept`` (0.02 sqrt(area)) the spectral partial functional map below also runs.
+Then (:mod:`nrp_core.fmaps.part_candidates`) the placements, the spectral map and the
+partial-to-partial map are scored by SHOT agreement, the 8 best are re-mapped by geodesic
+distances to their trusted landmarks (:mod:`nrp_core.fmaps.part_remap`: follows a limb in
+another pose) and bent onto the whole, and the one with the best refined SHOT agreement
+plus elastic distortion wins. Measured on PFARM (25 scan cuts -> SMPL template, different
+meshing, mean geodesic error x100): the spectral map alone 36.6, the best-residual
+placement 17.9, the candidate choice 7.1 (benchmarks/results/pairwise_pfarm.json).
+The spectral map
 alternates (field-notes 4.3 / 4.7, simplified):
 1. C-step candidates: WKS with the orientation term (both signs), and SHOT (PFM's
    descriptor; :mod:`nrp_core.fmaps.partial_init`), once with the slanted-diagonal penalty
