@@ -167,6 +167,21 @@ def test_rigid_placement_recovers_a_rotated_cut_exactly():
     assert all(c["residual"] >= best["residual"] for c in cands)
 
 
+def test_a_rotated_exact_cut_comes_out_exact_and_is_not_re_mapped():
+    """A cut that is a rigid copy of its region: its placement fits everywhere, so it is not
+    re-mapped geodesically (on the SHREC'16 cut sample re-mapping moved exact images: error
+    0.0002 -> 0.005 x100), and the map is the identity on the cut's vertices."""
+    from nrp_core.fmaps.partial import match_partial
+    from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
+    from nrp_core.fmaps.part_candidates import rigid_pool
+
+    part, whole, ids = _bumpy_part(7)
+    pool = rigid_pool(rigid_candidate_maps(part, whole, n_keep=4))
+    assert not pool[0].remap and pool[0].trusted.mean() > 0.99
+    res = match_partial(part, whole)
+    assert np.mean(res.T == ids) > 0.99, np.mean(res.T == ids)
+
+
 @pytest.mark.data
 def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
     """A PFARM scan cut (different meshing and pose of the scan) into the SMPL template: every

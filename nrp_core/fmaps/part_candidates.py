@@ -38,12 +38,14 @@ from nrp_core.mesh.shape import Shape
 @dataclass
 class PartCandidate:
     """A complete part -> whole map ``T (n_part,) int64`` (internal ids), the part vertices where
-    it is trusted ``trusted (n_part,) bool`` and its size ratio ``scale`` (whole units per part unit)."""
+    it is trusted ``trusted (n_part,) bool``, its size ratio ``scale`` (whole units per part
+    unit) and whether a geodesic re-mapping can help it (``remap``)."""
 
     name: str
     T: np.ndarray
     trusted: np.ndarray
     scale: float
+    remap: bool = True
 
 
 @dataclass
@@ -59,10 +61,16 @@ class PartChoice:
     distortion: float = 0.0
 
 
-def rigid_pool(rigid_maps: list[dict], tight: float = 0.01) -> list[PartCandidate]:
+def rigid_pool(rigid_maps: list[dict], tight: float = 0.01, fits_everywhere: float = 0.95) -> list[PartCandidate]:
     """Candidates from :func:`~nrp_core.fmaps.partial_rigid.rigid_candidate_maps` output: trusted where
-    the placed part lies within ``tight`` x sqrt(whole area) of the whole."""
-    return [PartCandidate(f"rigid{k}", c["T"], c["dist"] < tight, float(c["scale"])) for k, c in enumerate(rigid_maps)]
+    the placed part lies within ``tight`` x sqrt(whole area) of the whole. A placement trusted
+    on at least ``fits_everywhere`` of the part is not re-mapped (nothing is in another pose;
+    the nearest points are already exact where the part is a rigid copy of its region)."""
+    out = []
+    for k, c in enumerate(rigid_maps):
+        trusted = c["dist"] < tight
+        out.append(PartCandidate(f"rigid{k}", c["T"], trusted, float(c["scale"]), bool(trusted.mean() < fits_everywhere)))
+    return out
 
 
 def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandidate | None:
@@ -83,9 +91,10 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     """Shortlist ``pool`` by SHOT agreement, refine the finalists, keep the best refined map.
 
     The ``n_finalists`` candidates of lowest SHOT agreement (plus ``p2p``, always) are each
-    re-mapped geodesically (``remap``) and bent onto the whole; a finalist's final score is the
-    SHOT agreement of its refined map plus ``w_distortion`` x its elastic distortion (a wrong
-    placement must stretch the part to lie on the whole). Finalists whose refined map reverses
+    re-mapped geodesically (``remap``; not a candidate whose own ``remap`` is False) and bent
+    onto the whole; a finalist's final score is the SHOT agreement of its refined map plus
+    ``w_distortion`` x its elastic distortion (a wrong placement must stretch the part to lie
+    on the whole). Finalists whose refined map reverses
     the orientation on more than ``1 - min_orientation`` of the part's area (a mirrored
     limb) are dropped unless all do. ``shot_radius``: SHOT support, fraction of the whole's
     sqrt(area); agreements are taken on ``n_rows`` farthest-point samples of the part's
@@ -103,7 +112,8 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     finalists = ranked[:n_finalists] + [c for c in ranked[n_finalists:] if c.name == "p2p"]
     results = []
     for c in finalists:
-        T = geodesic_remap(part, whole, c.T, c.trusted, scale=c.scale, n_landmarks=n_landmarks) if remap else c.T
+        redo = remap and c.remap
+        T = geodesic_remap(part, whole, c.T, c.trusted, scale=c.scale, n_landmarks=n_landmarks) if redo else c.T
         fit = elastic_refine(part, whole, T, scale=c.scale)
         final = shot_agreement(fit.T, Sp, Sw, rows) + w_distortion * fit.distortion
         results.append((c.name, fit, final, orientation_score(part, whole, fit.T)[0]))
