@@ -80,7 +80,8 @@ def _partial_error(src: str, tgt: str, gt: str) -> tuple[float, object]:
 def test_partial_cut_into_another_pose_of_the_sample_creature():
     err, m = _partial_error("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose0.ply",
                             "gt/Creature_pose1_partial_cut__Creature_pose0.npz")
-    # measured 1.4 x100 with the rigid placement (spectral map: 9.6; WKS-only initialisation: 35.9; random ~50)
+    # measured 0.73 x100 with the candidate choice (partial-to-partial map, re-mapped and bent; the best-residual
+    # placement alone 1.4; spectral map: 9.6; WKS-only initialisation: 35.9; random ~50)
     assert err < 0.15, err
     assert m.matched_fraction > 0.8
 
@@ -88,7 +89,8 @@ def test_partial_cut_into_another_pose_of_the_sample_creature():
 def test_partial_cut_of_the_sample_hand_into_another_pose():
     err, m = _partial_error("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply",
                             "gt/Hand_pose2_partial_cut__Hand_pose0.npz")
-    # measured 0.8 x100 with the rigid placement (spectral map: 4.1; WKS-only initialisation: 27.7, flipped)
+    # measured 0.70 x100 with the candidate choice (the best-residual placement alone 0.8; spectral map: 4.1;
+    # WKS-only initialisation: 27.7, flipped)
     assert err < 0.10, err
 
 
