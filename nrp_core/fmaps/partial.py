@@ -183,12 +183,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
         rigid_info = [{"residual": c["residual"], "scale": c["scale"]} for c in rig]
         rigid_ok = meta_chosen_rigid(rigid_info, rigid_accept)
         if rigid_ok:  # a near-rigid part: the placement's nearest points are the map
-            T, dist = rig[0]["T"], rig[0]["dist"]
-            v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
-            # its functional map, fitted to the pointwise map on the part's first r functions
-            # against the whole's k_whole (the spectral path's final sizes)
-            kp = min(max(int(r), 3), k_part_max)
-            C, cands = _fit(sn.evecs[:, :kp], sw.evecs[T, :k_whole]), []
+            T, dist, cands = rig[0]["T"], rig[0]["dist"], []
     if not rigid_ok:  # spectral partial functional map
         T, dist, C, kp, cands, v = _spectral_map(
             source, target, sn, sw, r, k_part_max, solver, area_ratio, stage, k_whole=k_whole,
@@ -214,6 +209,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
         pick = choose_part_map(source, target, pool, shot_radius=shot_radius or 0.05, remap=remap,
                                n_finalists=n_finalists)
         T, dist, chosen, scores, euclidean = pick.T, pick.dist, pick.chosen, pick.scores, True
+    if euclidean:  # rigid or chosen map: its region, and its functional map fitted to the pointwise
+        # map on the part's first r functions against the whole's k_whole (the spectral path's sizes)
         v = _area_region(T, sn.mass, sw.mass, solver, area_ratio)
         kp = min(max(int(r), 3), k_part_max)
         C = _fit(sn.evecs[:, :kp], sw.evecs[T, :k_whole])
