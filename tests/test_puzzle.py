@@ -16,7 +16,7 @@ from conftest import icosphere
 from nrp_core.errors import NRPCancelled, NRPInputError
 from nrp_core.mesh import load_shape, make_shape
 from nrp_core.puzzle import solve_puzzle
-from nrp_core.puzzle.chirality import orientation_score
+from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nrp_core.fmaps.elastic import elastic_refine
+from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap, map_scale
 from nrp_core.fmaps.partial_init import interior_mask, shot_agreement, shot_pair
 from nrp_core.fmaps.zoomout import farthest_point_samples
@@ -100,8 +101,6 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     sqrt(area); agreements are taken on ``n_rows`` farthest-point samples of the part's
     interior (farther than one support radius from its boundary; all samples when fewer
     than 20 are interior)."""
-    from nrp_core.puzzle.chirality import orientation_score
-
     radius = shot_radius * whole.sqrt_area
     Sp, Sw = shot_pair(part, whole, radius)
     rows = farthest_point_samples(part.vertices, min(n_rows, part.n_vertices))

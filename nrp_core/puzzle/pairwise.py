@@ -6,7 +6,7 @@ slanted C, region and area terms) maps piece i into piece j treated as the "whol
 unordered pair therefore costs two solves, shared by both directions. The overlap of i with
 j is where the round trip ``T_ji(T_ij(x))`` returns within ``cycle_tol * sqrt(area_i)`` of
 ``x`` (Euclidean on piece i), closed by ``close_radius * sqrt(area_i)`` so it is a surface
-patch, not scattered hits. A map whose :func:`~nrp_core.puzzle.chirality.orientation_score` is
+patch, not scattered hits. A map whose :func:`~nrp_core.fmaps.map_orientation.orientation_score` is
 below 0.5 is a mirrored (left/right swapped) map: it is rejected explicitly and the pair is
 solved again from the other direction (the inverse of ``T_ji``) before giving up on it.
 """
@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 
 from nrp_core.fmaps.partial import match_partial
 from nrp_core.mesh.shape import Shape
-from nrp_core.puzzle.chirality import orientation_score
+from nrp_core.fmaps.map_orientation import orientation_score
 
 
 @dataclass
