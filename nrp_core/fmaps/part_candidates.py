@@ -86,7 +86,7 @@ def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandi
     return PartCandidate("p2p", fill_unmatched(part, res.T), matched, map_scale(part, whole, res.T))
 
 
-def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, shot_radius: float = 0.05,
+def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, shot_radius: float = 0.0675,
                     n_rows: int = 1500, remap: bool = True, n_landmarks: int = 60, n_finalists: int = 4,
                     w_distortion: float = 3.0, min_orientation: float = 0.5) -> PartChoice:
     """Shortlist ``pool`` by SHOT agreement, refine the finalists, keep the best refined map.
@@ -95,14 +95,14 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     re-mapped geodesically (``remap``; not a candidate whose own ``remap`` is False) and bent
     onto the whole; a finalist's final score is the SHOT agreement of its refined map plus
     ``w_distortion`` x its elastic distortion (a wrong placement must stretch the part to lie
-    on the whole). Finalists whose refined map reverses
-    the orientation on more than ``1 - min_orientation`` of the part's area (a mirrored
-    limb) are dropped unless all do. ``shot_radius``: SHOT support, fraction of the whole's
-    sqrt(area); agreements are taken on ``n_rows`` farthest-point samples of the part's
-    interior (farther than one support radius from its boundary; all samples when fewer
-    than 20 are interior)."""
+    on the whole). Finalists whose refined map reverses the orientation on more than
+    ``1 - min_orientation`` of the part's area (a mirrored limb) are dropped unless all do.
+    ``shot_radius``: SHOT support, fraction of the whole's sqrt(area) (0.0675 is the support
+    the rule was tuned with on PFARM); agreements are taken on ``n_rows`` farthest-point
+    samples of the part's interior (farther than one support radius from its boundary; all
+    samples when fewer than 20 are interior)."""
     radius = shot_radius * whole.sqrt_area
-    Sp, Sw = shot_pair(part, whole, radius)
+    Sp, Sw = shot_pair(part, whole, shot_radius)  # takes the fraction
     rows = farthest_point_samples(part.vertices, min(n_rows, part.n_vertices))
     inner = rows[interior_mask(part, radius)[rows]]
     rows = inner if inner.size >= 20 else rows

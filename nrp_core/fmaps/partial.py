@@ -206,8 +206,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
             c = p2p_candidate(source, target)
             if c is not None:
                 pool.append(c)
-        pick = choose_part_map(source, target, pool, shot_radius=shot_radius or 0.05, remap=remap,
-                               n_finalists=n_finalists)
+        pick = choose_part_map(source, target, pool, remap=remap, n_finalists=n_finalists)
         T, dist, chosen, scores, euclidean = pick.T, pick.dist, pick.chosen, pick.scores, True
     if euclidean:  # rigid or chosen map: its region, and its functional map fitted to the pointwise
         # map on the part's first r functions against the whole's k_whole (the spectral path's sizes)
