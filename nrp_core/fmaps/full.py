@@ -45,12 +45,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nrp_core.fmaps.conversions import fm_to_p2p
+from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
 from nrp_core.fmaps.energies import multiplication_operator, normalised_pairs, orientation_operator, solve_fm
 from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score, outward_faces,
                                             smooth_image)
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.elastic import elastic_refine, surface_points_near
+from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
@@ -184,7 +185,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                n_landmarks: int | tuple = (6, 8), landmark_tol: float = 0.05, w_shot: float = 0.0, n_finalists: int = 3, finalist_margin: float = 0.45,
                finalist_overlap: float = 0.5,
                w_final_shot: float = 3.0, elastic: bool = True,
-               w_final_distortion: float = 5.0) -> FullResult:
+               w_final_distortion: float = 5.0, geodesic_candidate: str = "ambiguous") -> FullResult:
     """Full-to-full functional map, flip-disambiguated; see the module docstring.
 
     ``n_samples``: farthest-point samples per shape for screening and refinement;
@@ -205,8 +206,14 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     stay those of the spectral map. ``w_final_distortion``: with ``elastic``, each finalist is
     bent onto the target and its ARAP distortion, times this weight, is subtracted from its
     final score (partial flips and twists stretch the source; a half-turn does not, which
-    SHOT agreement sees instead).
+    SHOT agreement sees instead). ``geodesic_candidate``: when the pose-independent seed of
+    :mod:`nrp_core.fmaps.geodesic_seed` joins: ``'ambiguous'`` (default) as an extra finalist
+    whenever the coarse stage leaves more than one finalist, ``'always'`` into the candidate
+    pool, ``'never'``; meshes above ``n_coverage`` vertices never get it (its geodesic
+    distances cost too much there).
     """
+    if geodesic_candidate not in ("ambiguous", "always", "never"):
+        raise NRPInputError(f"geodesic_candidate={geodesic_candidate!r}. Fix: use 'ambiguous', 'always' or 'never'.")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
 
@@ -244,7 +251,6 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                             w_orient=wo, orient_sign=sg, dcomm=dcomm, w_dcomm=w_dcomm)) for wo in worients for sg in signs]
     if use_rigid_candidate:  # an extrinsic candidate: rigid ICP after alignment, as a pull-back
         from nrp_core.baselines import rigid_icp_map
-        from nrp_core.fmaps.conversions import p2p_to_fm
 
         T_r = rigid_icp_map(source, target, n_iter=15, n_points=1500)
         C0s.append(("rigid", 0.0, p2p_to_fm(T_r, P1, P2, sp1.mass)))
@@ -254,6 +260,16 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         c00 = float(np.sign(sp1.evecs[:, 0].sum()) * np.sign(sp2.evecs[:, 0].sum()))
         for sg_ in itertools.product([1.0, -1.0], repeat=n_sign_seeds):
             C0s.append(("signs", sg_, np.diag([c00, *sg_])))
+    large = max(sp1.vertices.shape[0], sp2.vertices.shape[0]) > n_coverage
+    if large:
+        geodesic_candidate = "never"
+
+    def geodesic_seeds():
+        """The pose-independent seeds as ``k_init`` functional maps (a list, maybe empty)."""
+        return [p2p_to_fm(T_g, P1, P2, sp1.mass) for T_g in geodesic_seed_maps(source, target)]
+
+    if geodesic_candidate == "always":
+        C0s.extend(("geodesic", float(i), C_g) for i, C_g in enumerate(geodesic_seeds()))
     s1 = farthest_point_samples(sp1.vertices, n_samples)
     s2 = farthest_point_samples(sp2.vertices, n_samples)
     shot_desc = {}
@@ -364,12 +380,22 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             break
         if all(np.mean(c["T_screen"] == f["T_screen"]) < finalist_overlap for f in finalists):
             finalists.append(c)
+    if geodesic_candidate == "ambiguous" and len(finalists) > 1:
+        # the coarse scores could not decide: a seed from another kind of evidence joins them
+        t_g = time.perf_counter()
+        for i, C_g in enumerate(geodesic_seeds()):
+            Cp = zoomout(C_g, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1,
+                         samples2=c2, return_p2p=False, dtype=f32)
+            g = evaluate("geodesic", float(i), Cp, descr_residual(Cp, k_pre))
+            g["selection"] = None  # not ranked with the coarse candidates
+            cands.append(g)
+            finalists.append(g)
+        timings["geodesic_seed"] = time.perf_counter() - t_g
     for f in finalists:
         f["C_final"] = refine_final(f["C"])
     timings["zoomout"] = time.perf_counter() - t
     # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
     # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
-    large = max(sp1.vertices.shape[0], sp2.vertices.shape[0]) > n_coverage
     use_elastic = elastic and not (source.is_point_cloud or target.is_point_cloud)
     t = time.perf_counter()
 

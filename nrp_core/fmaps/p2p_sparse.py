@@ -65,7 +65,8 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
                        n_source: int = 300, n_target: int = 600, k_candidates: int = 4,
                        sigma: float = 0.04, rel: float = 0.15, max_dist: float = 0.6,
                        min_dist: float = 0.05, thresh: float = 1.0, n_seeds: int = 40,
-                       n_hypotheses: int = 1, ratios: tuple[float, ...] = (1.0,), seed: int = 0) -> SparseMatches | list[SparseMatches]:
+                       n_hypotheses: int = 1, ratios: tuple[float, ...] = (1.0,), seed: int = 0,
+                       sample_geodesics: tuple[np.ndarray, np.ndarray] | None = None) -> SparseMatches | list[SparseMatches]:
     """The largest isometrically consistent set of SHOT matches (see the module docstring).
 
     ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).
@@ -75,7 +76,10 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     tell), and one source sample keeps at most one match. With ``n_hypotheses > 1`` returns a
     list of up to that many distinct consistent sets, best (largest affinity sum) first.
     ``ratios``: target distances are multiplied by each in turn (size differences between
-    the two animals); the best hypothesis over all of them wins.
+    the two animals); the best hypothesis over all of them wins. ``sample_geodesics``: the
+    geodesic rows ``(n_source, n_s)``, ``(n_target, n_t)`` of the farthest-point samples
+    (:func:`geodesic_from` of ``farthest_point_samples(vertices, n, seed)``), when the caller
+    has them already.
     """
     scale = float(np.sqrt(max(source.area, target.area)))
     qs = farthest_point_samples(source.vertices, n_source, seed=seed)
@@ -89,8 +93,9 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     cj = cand_t.reshape(-1)
     dd = D2[ci, cj]
     aff = np.exp(-dd / (np.median(dd) + 1e-12))
-    GS = geodesic_from(source, qs)[:, qs]
-    GT = geodesic_from(target, qt)[:, qt]
+    rows_s, rows_t = sample_geodesics or (geodesic_from(source, qs), geodesic_from(target, qt))
+    GS = rows_s[:, qs]
+    GT = rows_t[:, qt]
     a = GS[ci[:, None], ci[None, :]]
     b0 = GT[cj[:, None], cj[None, :]]
     same = (ci[:, None] == ci[None, :]) | (cj[:, None] == cj[None, :])

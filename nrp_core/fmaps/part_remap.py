@@ -54,14 +54,17 @@ def map_scale(part: Shape, whole: Shape, T: np.ndarray, mask: np.ndarray | None 
 
 
 def geodesic_remap(part: Shape, whole: Shape, T: np.ndarray, trusted: np.ndarray, *, scale: float = 1.0,
-                   n_landmarks: int = 60, n_pass: int = 2, rho: float = 0.35, min_trusted: int = 20) -> np.ndarray:
+                   n_landmarks: int = 60, n_pass: int = 2, rho: float = 0.35, min_trusted: int = 20,
+                   distances=geodesic_from) -> np.ndarray:
     """Re-map every part vertex by geodesic distances to landmarks; see the module docstring.
 
     ``T (n_part,) int64``: a complete part -> whole map (internal ids); ``trusted (n_part,) bool``:
     where it may be believed (e.g. a tight rigid fit); fewer than ``min_trusted`` trusted
     vertices: the map is returned unchanged. ``scale``: whole units per part unit; ``rho``
     (fraction of the whole's sqrt(area)): the landmark weights' fall-off. Returns the new
-    ``(n_part,) int64`` map.
+    ``(n_part,) int64`` map. ``distances(shape, ids) -> (len(ids), n_vertices)``: the geodesic
+    distance rows (default :func:`~nrp_core.fmaps.p2p_sparse.geodesic_from`; a caller holding
+    some rows already can serve them from a cache).
     """
     T = np.asarray(T, dtype=np.int64)
     trusted = np.asarray(trusted, dtype=bool)
@@ -74,7 +77,7 @@ def geodesic_remap(part: Shape, whole: Shape, T: np.ndarray, trusted: np.ndarray
     for p in range(n_pass):
         pool = idx if p == 0 else np.arange(part.n_vertices)
         pick = pool[farthest_point_samples(part.vertices[pool], min(n_landmarks, pool.size))]
-        A = geodesic_from(part, pick).T  # (n_part, L), part units
-        B = geodesic_from(whole, T[pick]).T / scale  # (n_whole, L), in part units
+        A = distances(part, pick).T  # (n_part, L), part units
+        B = distances(whole, T[pick]).T / scale  # (n_whole, L), in part units
         T, _ = weighted_nearest(A, B, rho_part, dtype=np.float32)
     return T.astype(np.int64)
