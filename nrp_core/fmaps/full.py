@@ -28,7 +28,12 @@ Pipeline (:func:`match_full`):
 5. up to ``n_finalists`` candidates within ``finalist_margin`` of the best selection (with
    different maps) are refined to ``k_final``, and the one with the highest full-bandwidth
    local chirality + ``w_final_shot`` x SHOT agreement (:func:`nrp_core.fmaps.shot_seeds.shot_agreement`)
-   wins: a half-turn keeps orientation but sends the face to the back of the head;
+   - ``w_final_distortion`` x elastic distortion wins: a half-turn keeps orientation but
+   sends the face to the back of the head; when there is more than one finalist, up to two
+   pose-independent seeds (:mod:`nrp_core.fmaps.geodesic_seed`: SHOT matches kept by
+   geodesic consistency) join them first, since the coarse scores could not decide
+   (measured on all 300 FAUST_r test pairs: the three pairs whose every spectral candidate
+   ended on a half-turn or a partial flip are right with them);
 6. the winner is refined to ``k_final`` by two-way ZoomOut (``refine='bijective'``, default: both
    directions, each the other's inverse, which avoids the many-to-one patches that misplace a
    transferred edit) or one-way ZoomOut (``refine='zoomout'``) (the finalists already are);
@@ -206,11 +211,11 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     stay those of the spectral map. ``w_final_distortion``: with ``elastic``, each finalist is
     bent onto the target and its ARAP distortion, times this weight, is subtracted from its
     final score (partial flips and twists stretch the source; a half-turn does not, which
-    SHOT agreement sees instead). ``geodesic_candidate``: when the pose-independent seed of
-    :mod:`nrp_core.fmaps.geodesic_seed` joins: ``'ambiguous'`` (default) as an extra finalist
-    whenever the coarse stage leaves more than one finalist, ``'always'`` into the candidate
-    pool, ``'never'``; meshes above ``n_coverage`` vertices never get it (its geodesic
-    distances cost too much there).
+    SHOT agreement sees instead). ``geodesic_candidate``: when the (up to two) pose-independent
+    seeds of :mod:`nrp_core.fmaps.geodesic_seed` join: ``'ambiguous'`` (default) as extra
+    finalists whenever the coarse stage leaves more than one finalist (about 3-6 s more on a
+    5k FAUST_r pair, one thread), ``'always'`` into the candidate pool, ``'never'``; meshes
+    above ``n_coverage`` vertices never get them (their geodesic distances cost too much there).
     """
     if geodesic_candidate not in ("ambiguous", "always", "never"):
         raise NRPInputError(f"geodesic_candidate={geodesic_candidate!r}. Fix: use 'ambiguous', 'always' or 'never'.")
