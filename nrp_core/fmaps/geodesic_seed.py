@@ -14,8 +14,8 @@ its dense map (:func:`nrp_core.fmaps.map_orientation.orientation_score`); the hy
 that keep it best are returned. These maps are rough (mean error about 4-12 x100 per
 sqrt(area) on FAUST_r) but in the right basin; ZoomOut then sharpens them like any seed.
 
-Measured on FAUST_r (`/work/diag`-style experiment, 4 hypotheses, mean geodesic error x100 of
-the dense map / its orientation score): `tr_reg_024 -> 043` 8.9/0.28, 8.3/0.33, 52.5/0.78,
+Measured on FAUST_r (4 hypotheses; mean geodesic error x100 of each dense map / its
+orientation score): `tr_reg_024 -> 043` 8.9/0.28, 8.3/0.33, 52.5/0.78,
 4.7/0.89 (the first two are mirrors, the third a half-turn: the right one is 4th by
 affinity and 1st by orientation); `032 -> 096` 4.4/0.95 first; `063 -> 071` 6.8/0.83 first.
 """
@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from nrp_core.descriptors.shot import shot
 from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.fmaps.p2p_sparse import consistent_matches, geodesic_from
 from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap
+from nrp_core.fmaps.shot_seeds import shot_on_samples
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 
@@ -54,7 +54,7 @@ def _sample_shot(shape: Shape, samples: np.ndarray, radii: tuple[float, ...]) ->
     """``(n_vertices, 352 * len(radii)) float64``: multi-radius SHOT on ``samples`` (the
     farthest-point samples :func:`consistent_matches` draws); zero rows elsewhere (never read)."""
     out = np.zeros((shape.n_vertices, 352 * len(radii)))
-    out[samples] = np.hstack([shot(shape, radius=r, units="sqrt_area", indices=samples) for r in radii])
+    out[samples] = np.hstack([shot_on_samples(shape, samples, r) for r in radii])
     return out
 
 
