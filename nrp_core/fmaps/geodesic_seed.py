@@ -14,7 +14,7 @@ its dense map (:func:`nrp_core.fmaps.map_orientation.orientation_score`); the hy
 that keep it best are returned. These maps are rough (mean error about 4-12 x100 per
 sqrt(area) on FAUST_r) but in the right basin; ZoomOut then sharpens them like any seed.
 
-Measured on FAUST_r (4 hypotheses; mean geodesic error x100 of each dense map / its
+Measured on FAUST_r (4 hypotheses; mean geodesic error x100 of each two-pass dense map / its
 orientation score): `tr_reg_024 -> 043` 8.9/0.28, 8.3/0.33, 52.5/0.78,
 4.7/0.89 (the first two are mirrors, the third a half-turn: the right one is 4th by
 affinity and 1st by orientation); `032 -> 096` 4.4/0.95 first; `063 -> 071` 6.8/0.83 first.
