@@ -39,6 +39,19 @@ def icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
+def permuted_moved(V: np.ndarray, F: np.ndarray, seed: int = 0, scale: float = 3.0):
+    """``scale`` x a rotated, shifted copy of ``(V, F)`` with shuffled vertices:
+    ``(V2 (n, 3), F2 (m, 3), truth (n,) int64)``, source vertex i -> target ``truth[i]``."""
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(V.shape[0])
+    inv = np.argsort(perm)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    V2 = scale * V[perm] @ Q.T + np.array([1.0, -2.0, 0.5])
+    return V2, inv[F], inv
+
+
 @pytest.fixture(scope="session")
 def sphere10k():
     return icosphere(5)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import icosphere
+from conftest import permuted_moved as _permuted_moved
 from nrp_core.fmaps import fm_to_p2p, p2p_to_fm, solve_fm, zoomout
 from nrp_core.fmaps.full import chirality_score, spectral, vertex_normals
 from nrp_core.fmaps.partial import estimate_rank, slanted_weight
@@ -17,17 +18,6 @@ def _bumpy(subdiv=3):
     # break the sphere's symmetry so the spectrum is simple and the map unique
     V = V * (1 + 0.25 * V[:, [0]] + 0.15 * V[:, [1]] ** 2 + 0.1 * V[:, [2]] ** 3)
     return V, F
-
-
-def _permuted_moved(V, F, seed=0, scale=3.0):
-    rng = np.random.default_rng(seed)
-    perm = rng.permutation(V.shape[0])
-    inv = np.argsort(perm)
-    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    if np.linalg.det(Q) < 0:
-        Q[:, 0] *= -1
-    V2 = scale * V[perm] @ Q.T + np.array([1.0, -2.0, 0.5])
-    return V2, inv[F], inv  # truth: source i -> target inv[i]
 
 
 def test_p2p_fm_round_trip_on_identity():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import icosphere
+from conftest import icosphere, permuted_moved
 from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.mesh import make_shape
@@ -17,23 +17,12 @@ def _asymmetric_blob(subdiv=4):
     return V, F
 
 
-def _moved_copy(V, F, scale, seed=0):
-    """``scale`` x a rotated, shifted copy with shuffled vertices; truth: source i -> target inv[i]."""
-    rng = np.random.default_rng(seed)
-    perm = rng.permutation(V.shape[0])
-    inv = np.argsort(perm)
-    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    if np.linalg.det(Q) < 0:
-        Q[:, 0] *= -1
-    return scale * V[perm] @ Q.T + np.array([0.3, -1.0, 2.0]), inv[F], inv
-
-
 @pytest.mark.parametrize("scale", [1.0, 2.5])
 def test_seed_of_a_moved_copy_is_close_to_the_truth_and_keeps_orientation(scale):
     """Supports and tolerances are relative to each shape's size, so a copy 2.5 x larger is
     matched as well as a same-size one."""
     V, F = _asymmetric_blob()
-    V2, F2, truth = _moved_copy(V, F, scale)
+    V2, F2, truth = permuted_moved(V, F, scale=scale)
     a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
     seeds = geodesic_seed_maps(a, b)
     assert 1 <= len(seeds) <= 2
