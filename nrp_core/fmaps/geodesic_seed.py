@@ -40,7 +40,7 @@ class _SampleGeodesics:
     (other ids are computed)."""
 
     def __init__(self, shape: Shape, samples: np.ndarray):
-        self.shape, self.samples = shape, samples
+        self.shape = shape
         self.rows = geodesic_from(shape, samples)  # (len(samples), n_vertices)
         self.position = np.full(shape.n_vertices, -1, np.int64)
         self.position[samples] = np.arange(samples.size)
@@ -73,16 +73,16 @@ def geodesic_seed_maps(source: Shape, target: Shape, *, n_hypotheses: int = 4, n
         return []
     qs = farthest_point_samples(source.vertices, min(n_source, source.n_vertices), seed=0)
     qt = farthest_point_samples(target.vertices, min(n_target, target.n_vertices), seed=0)
-    geo = {id(source): _SampleGeodesics(source, qs), id(target): _SampleGeodesics(target, qt)}
+    geo_s, geo_t = _SampleGeodesics(source, qs), _SampleGeodesics(target, qt)
 
-    def distances(shape, ids):
-        return geo[id(shape)](ids)
+    def distances(shape, ids):  # by identity, so a shape matched to itself still gets its own rows
+        return (geo_s if shape is source else geo_t)(ids)
 
     ratio = float(np.sqrt(source.area / target.area))  # target lengths -> source lengths
     hyps = consistent_matches(source, target, _sample_shot(source, qs, SEED_SHOT_RADII),
                               _sample_shot(target, qt, SEED_SHOT_RADII), n_source=n_source, n_target=n_target,
                               k_candidates=k_candidates, n_hypotheses=n_hypotheses, ratios=(ratio,),
-                              sample_geodesics=(geo[id(source)].rows, geo[id(target)].rows))
+                              sample_geodesics=(geo_s.rows, geo_t.rows))
     hyps = hyps if isinstance(hyps, list) else [hyps]
     maps = []
     for h in hyps:  # one pass from the matches themselves (sample rows, no new geodesics) ...
