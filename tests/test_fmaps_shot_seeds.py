@@ -100,7 +100,18 @@ def test_nearest_rows_is_the_exact_argmin_across_blocks():
     data = rng.normal(size=(300, 25))
     query = rng.normal(size=(170, 25))
     dist = np.linalg.norm(query[:, None, :] - data[None, :, :], axis=2)
-    for block in (7, 64, 2048):
+    for block in (7, 64, 2048, None):
         idx, d = nearest_rows(query, data, block=block)
         assert np.array_equal(idx, np.argmin(dist, axis=1))
         assert np.allclose(d, dist.min(axis=1), atol=1e-9)
+
+
+def test_distance_block_rows_fits_the_budget():
+    """Default blocks: a power of two in [64, 2048] whose distance block fits 16 MiB when it can."""
+    from nrp_core.fmaps.conversions import BLOCK_BYTES, distance_block_rows
+
+    for n_data, itemsize in [(1000, 4), (5000, 4), (5000, 8), (50000, 4), (10**7, 8), (1, 8)]:
+        rows = distance_block_rows(n_data, itemsize)
+        assert 64 <= rows <= 2048 and rows & (rows - 1) == 0
+        assert rows * n_data * itemsize <= BLOCK_BYTES or rows == 64
+        assert rows == 2048 or 2 * rows * n_data * itemsize > BLOCK_BYTES
