@@ -94,21 +94,37 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     dd = D2[ci, cj]
     aff = np.exp(-dd / (np.median(dd) + 1e-12))
     rows_s, rows_t = sample_geodesics or (geodesic_from(source, qs), geodesic_from(target, qt))
-    GS = rows_s[:, qs]
-    GT = rows_t[:, qt]
-    a = GS[ci[:, None], ci[None, :]]
-    b0 = GT[cj[:, None], cj[None, :]]
+    a = rows_s[:, qs][ci][:, ci]  # (c, c) source distances between the candidates' samples
+    b0 = rows_t[:, qt][cj][:, cj]  # (c, c) target distances
     same = (ci[:, None] == ci[None, :]) | (cj[:, None] == cj[None, :])
     fin = np.isfinite(a) & np.isfinite(b0)
+    aff2 = np.multiply.outer(aff, aff)
+    # the (c, c) float64 work arrays are allocated once and updated in place: on this VM a
+    # fresh 26 MB array (c = 1800) costs up to 0.3 s of page faults, more than the arithmetic
+    b, lo, dif, M = (np.empty_like(a) for _ in range(4))
     hyps: list[tuple[float, np.ndarray, float]] = []
     for ratio in ratios:
-        b = b0 * ratio
-        tol = sigma * scale + rel * np.minimum(a, b)
-        dif = np.abs(a - b)
-        M = np.exp(-0.5 * (dif / tol) ** 2)
-        usable = (np.minimum(a, b) < max_dist * scale) & fin & (np.maximum(a, b) > min_dist * scale)
-        M = np.where(usable & ~same, M, 0.0) * np.outer(aff, aff)
-        comp = ((dif <= tol * thresh) | ~fin) & ~same
+        np.multiply(b0, ratio, out=b)
+        np.minimum(a, b, out=lo)
+        np.subtract(a, b, out=dif)
+        np.abs(dif, out=dif)
+        usable = lo < max_dist * scale  # before lo becomes tol = sigma * scale + rel * min(a, b)
+        tol = lo
+        np.multiply(lo, rel, out=tol)
+        tol += sigma * scale
+        comp = dif <= tol * thresh
+        np.divide(dif, tol, out=M)
+        np.square(M, out=M)
+        M *= -0.5
+        np.exp(M, out=M)
+        np.maximum(a, b, out=b)
+        usable &= fin
+        usable &= b > min_dist * scale
+        usable &= ~same
+        M[~usable] = 0.0
+        M *= aff2
+        comp |= ~fin
+        comp &= ~same
         x = _leading_eigenvector(M)
         for c0 in _seeds(x, aff, ci, n_seeds):
             kept = np.asarray(_grow(int(c0), M, comp), dtype=np.int64)
