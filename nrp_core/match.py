@@ -10,6 +10,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
+from nrp_core.memory import without_hugepage_advice
 
 MODES = ("auto", "full", "partial", "partial2partial")
 
@@ -30,6 +31,7 @@ def _confidence(residual: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * (residual / (2.0 * med)) ** 2)
 
 
+@without_hugepage_advice
 def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: ProgressFn | None = None,
                  **options: Any) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.

@@ -25,6 +25,7 @@ from nrp_core.parts.pruning import query_disc_csr
 from nrp_core.parts.raw import descriptor_sq_dist, candidates_per_vertex, raw_correspondences, shot_features
 from nrp_core.parts.result import PartsResult
 from nrp_core.parts.scene import build_scene
+from nrp_core.memory import without_hugepage_advice
 
 
 def _check_k(k) -> int | None:
@@ -39,6 +40,7 @@ def _check_k(k) -> int | None:
     return ki
 
 
+@without_hugepage_advice
 def find_parts(
     query: Shape,
     target,

@@ -14,6 +14,7 @@ from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
 from nrp_core.puzzle.result import PuzzleResult
 from nrp_core.maps import inverse_vertex_map
+from nrp_core.memory import without_hugepage_advice
 
 ProgressFn = Callable[[float, str], None]
 
@@ -76,6 +77,7 @@ def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: f
     return out
 
 
+@without_hugepage_advice
 def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **params: Any) -> PuzzleResult:
     """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract."""
     unknown = set(params) - set(DEFAULTS)
