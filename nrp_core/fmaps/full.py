@@ -59,6 +59,7 @@ from nrp_core.fmaps.elastic import elastic_refine, surface_points_near
 from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
+from nrp_core.parallel import parallel_map
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
@@ -303,11 +304,13 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         k_d = min(ki, k_max, C.shape[0])
         return float(np.linalg.norm(C[:k_d, :k_d] @ B[:k_d] - A[:k_d]))
 
-    pre = []
-    for wo, sg, C0 in C0s:
+    def prescreen(candidate):
+        wo, sg, C0 = candidate
         Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1, samples2=c2,
                      return_p2p=False, dtype=f32)
-        pre.append((wo, sg, Cp, descr_residual(Cp, k_pre)))
+        return wo, sg, Cp, descr_residual(Cp, k_pre)
+
+    pre = parallel_map(prescreen, C0s)  # candidates are independent: one thread each (nrp_core.parallel)
     best_pre = min(p[3] for p in pre)
     timings["screen_pre"] = time.perf_counter() - t
 
@@ -328,18 +331,14 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                 "coverage": cov, "score": map_score(lchir, lrev, cov), "T_screen": Tm,
                 "shot_agreement": shot_agreement(Tm, shot_screen) if shot_screen else 0.0}
 
-    cands = []
-    for wo, sg, Cp, res_pre in pre:
-        if prune_ratio and res_pre > prune_ratio * best_pre:
-            continue
-        cands.append(evaluate(wo, sg, Cp, res_pre))
+    cands = parallel_map(lambda p: evaluate(*p), [p for p in pre if not (prune_ratio and p[3] > prune_ratio * best_pre)])
     timings["screen"] = time.perf_counter() - t
     landmark_counts = [n for n in np.atleast_1d(n_landmarks).astype(int) if n > 0]
     if reorient_below is not None and landmark_counts:
         # orientation-reversed candidates (often a front/back reflection that keeps the
         # extremities right): their landmark pairs, re-solved under orientation preservation
         seen: list[np.ndarray] = []
-        base = None
+        jobs = []
         for c, n_lm in [(c, n) for c in cands if c["local_chirality"] < reorient_below for n in landmark_counts]:
             L1 = c1[:n_lm]
             L2 = c2[c["T_screen"][:n_lm]]
@@ -347,11 +346,17 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             if any(len(Q) == len(P) and np.all(np.linalg.norm(P - Q, axis=1) < landmark_tol) for Q in seen):
                 continue  # (nearly) the same landmark pairs as an earlier re-solve
             seen.append(P)
-            base = base or base_equations(A, B, sp1, sp2, orient)
+            jobs.append((c, L1, L2))
+        base = base_equations(A, B, sp1, sp2, orient) if jobs else None
+
+        def reorient(job):
+            c, L1, L2 = job
             C0 = reoriented_map(A, B, sp1, sp2, L1, L2, orient, base=base)
             Cp = zoomout(C0, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1,
                          samples2=c2, return_p2p=False, dtype=f32)
-            cands.append(evaluate("reoriented", (str(c["w_orient"]), str(c["sign"])), Cp, descr_residual(Cp, k_pre)))
+            return evaluate("reoriented", (str(c["w_orient"]), str(c["sign"])), Cp, descr_residual(Cp, k_pre))
+
+        cands.extend(parallel_map(reorient, jobs))
     timings["reorient"] = time.perf_counter() - t
     # the descriptors cannot tell a map from its (partial) mirror; orientation and coverage can.
     # Among orientation-keeping maps, a wrong one (limbs swapped consistently) fits the spectral
@@ -388,16 +393,14 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     if geodesic_candidate == "ambiguous" and len(finalists) > 1:
         # the coarse scores could not decide: a seed from another kind of evidence joins them
         t_g = time.perf_counter()
-        for i, C_g in enumerate(geodesic_seeds()):
-            Cp = zoomout(C_g, sp1.evecs, sp2.evecs, sp1.mass, k_final=k_pre, step=zoomout_step, samples1=c1,
-                         samples2=c2, return_p2p=False, dtype=f32)
-            g = evaluate("geodesic", float(i), Cp, descr_residual(Cp, k_pre))
+        seeds = parallel_map(prescreen, [("geodesic", float(i), C_g) for i, C_g in enumerate(geodesic_seeds())])
+        for g in parallel_map(lambda p: evaluate(*p), seeds):
             g["selection"] = None  # not ranked with the coarse candidates
             cands.append(g)
             finalists.append(g)
         timings["geodesic_seed"] = time.perf_counter() - t_g
-    for f in finalists:
-        f["C_final"] = refine_final(f["C"])
+    for f, C_final in zip(finalists, parallel_map(lambda f: refine_final(f["C"]), finalists)):
+        f["C_final"] = C_final
     timings["zoomout"] = time.perf_counter() - t
     # the all-to-all final conversion dominates on large meshes (50k x 50k x k_final): single
     # precision there (near-ties below ~1e-6 relative may resolve differently); exact below
@@ -410,15 +413,16 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             f["T_full"] = fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs, return_dist=True,
                                     dtype=np.float32 if large else np.float64)
             if use_elastic:
-                stage(0.95, "elastic refinement")
                 f["elastic"] = elastic_refine(source, target, f["T_full"][0])
         return f["T_full"]
 
+    if use_elastic:
+        stage(0.95, "elastic refinement")
     if len(finalists) > 1:
         # at full bandwidth the right map keeps orientation better than a wrong one that
         # scored as well on the coarse maps, and matches SHOT better than a half-turn; a
         # partly flipped or twisted map must stretch the source to lay it onto the target
-        for f in finalists:
+        def score_finalist(f):  # fills f's final_* entries (each finalist in its own thread)
             Tf = s2[fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs[s2], dtype=f32)]
             img = smooth_image(Tf, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=60)
             f["final_chirality"] = local_chirality(Tf, f1o, img, n2, fa1)[0]
@@ -429,6 +433,8 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                 final_map(f)
                 f["final_distortion"] = f["elastic"].distortion
                 f["final_score"] -= w_final_distortion * f["final_distortion"]
+
+        parallel_map(score_finalist, finalists)
         best = max(finalists, key=lambda f: f["final_score"])
     else:
         best = finalists[0]
