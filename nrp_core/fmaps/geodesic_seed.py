@@ -30,6 +30,7 @@ from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap
 from nrp_core.fmaps.shot_seeds import shot_on_samples
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
+from nrp_core.parallel import parallel_map
 
 #: SHOT support radii, fractions of each shape's sqrt(area); their descriptors are concatenated
 SEED_SHOT_RADII = (0.08, 0.12, 0.2)
@@ -39,9 +40,9 @@ class _SampleGeodesics:
     """Geodesic rows of one shape's farthest-point samples, served for any subset of them
     (other ids are computed)."""
 
-    def __init__(self, shape: Shape, samples: np.ndarray):
+    def __init__(self, shape: Shape, samples: np.ndarray, rows: np.ndarray):
         self.shape = shape
-        self.rows = geodesic_from(shape, samples)  # (len(samples), n_vertices)
+        self.rows = rows  # (len(samples), n_vertices): geodesic_from(shape, samples)
         self.position = np.full(shape.n_vertices, -1, np.int64)
         self.position[samples] = np.arange(samples.size)
 
@@ -73,7 +74,10 @@ def geodesic_seed_maps(source: Shape, target: Shape, *, n_hypotheses: int = 4, n
         return []
     qs = farthest_point_samples(source.vertices, min(n_source, source.n_vertices), seed=0)
     qt = farthest_point_samples(target.vertices, min(n_target, target.n_vertices), seed=0)
-    geo_s, geo_t = _SampleGeodesics(source, qs), _SampleGeodesics(target, qt)
+    s_chunks, t_chunks = (np.array_split(q, max(1, q.size // 150)) for q in (qs, qt))
+    rows = parallel_map(lambda job: geodesic_from(*job), [(source, c) for c in s_chunks] + [(target, c) for c in t_chunks])
+    geo_s = _SampleGeodesics(source, qs, np.vstack(rows[:len(s_chunks)]))  # Dijkstra rows, computed in threads
+    geo_t = _SampleGeodesics(target, qt, np.vstack(rows[len(s_chunks):]))
 
     def distances(shape, ids):  # by identity, so a shape matched to itself still gets its own rows
         return (geo_s if shape is source else geo_t)(ids)
@@ -84,18 +88,17 @@ def geodesic_seed_maps(source: Shape, target: Shape, *, n_hypotheses: int = 4, n
                               k_candidates=k_candidates, n_hypotheses=n_hypotheses, ratios=(ratio,),
                               sample_geodesics=(geo_s.rows, geo_t.rows))
     hyps = hyps if isinstance(hyps, list) else [hyps]
-    maps = []
-    for h in hyps:  # one pass from the matches themselves (sample rows, no new geodesics) ...
-        if h.src.size < min_matches:
-            continue
+
+    def first_pass(h):  # one pass from the matches themselves (sample rows, no new geodesics) ...
         T = np.full(source.n_vertices, -1, np.int64)
         T[h.src] = h.tgt
         trusted = T >= 0
         T = geodesic_remap(source, target, fill_unmatched(source, T), trusted, scale=1.0 / ratio,
                            min_trusted=min_matches, n_pass=1, distances=distances)
-        score = orientation_score(source, target, T)[0]
-        if score >= min_orientation:
-            maps.append((score, T))
-    maps.sort(key=lambda m: -m[0])
+        return orientation_score(source, target, T)[0], T
+
+    scored = parallel_map(first_pass, [h for h in hyps if h.src.size >= min_matches])
+    maps = sorted([m for m in scored if m[0] >= min_orientation], key=lambda m: -m[0])
     everywhere = np.ones(source.n_vertices, bool)  # ... then landmarks spread over the whole source
-    return [geodesic_remap(source, target, T, everywhere, scale=1.0 / ratio, n_pass=1) for _, T in maps[:n_seeds]]
+    return parallel_map(lambda m: geodesic_remap(source, target, m[1], everywhere, scale=1.0 / ratio, n_pass=1),
+                        maps[:n_seeds])
