@@ -50,7 +50,9 @@ from parts_data import crop, gt_from_source, hand_seeds, hoof_seeds, load_tosca 
 from nrp_core.geodesics import edge_graph  # noqa: E402
 from nrp_core.parts import find_parts  # noqa: E402
 
-DATA = Path(os.environ.get("NRP_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
+
+DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 OUT = Path(__file__).resolve().parent / "results"
 
 # name: (dataset, source mesh, scene meshes, seed function, seed key, crop size)

@@ -26,7 +26,9 @@ from nrp_core.match import match_shapes  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 from nrp_core.puzzle import solve_puzzle  # noqa: E402
 
-DATA = Path(os.environ.get("NRP_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
+
+DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 OUT = Path(__file__).resolve().parent / "results"
 
 

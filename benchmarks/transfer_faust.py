@@ -50,7 +50,9 @@ from nrp_core.match import match_shapes  # noqa: E402
 from nrp_core.mesh import load_shape, make_shape  # noqa: E402
 from nrp_core.transfer import surface_points_for, transfer_field  # noqa: E402
 
-DATA = Path(os.environ.get("NRP_SHARED_DATA", "/work/shared/data"))
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
+
+DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 #: "the rest of the target" starts this many bump widths (sigma) from the true centre
 REST_SIGMAS = 5
 
