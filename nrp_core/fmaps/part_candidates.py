@@ -34,6 +34,7 @@ from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap, map_scale
 from nrp_core.fmaps.partial_init import interior_mask, shot_agreement, shot_pair
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
+from nrp_core.parallel import parallel_map
 
 
 @dataclass
@@ -109,13 +110,15 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     scores = {c.name: shot_agreement(c.T, Sp, Sw, rows) for c in pool}
     ranked = sorted(pool, key=lambda c: scores[c.name])
     finalists = ranked[:n_finalists] + [c for c in ranked[n_finalists:] if c.name == "p2p"]
-    results = []
-    for c in finalists:
+
+    def fit_finalist(c):  # one thread per finalist (nrp_core.parallel)
         redo = remap and c.remap
         T = geodesic_remap(part, whole, c.T, c.trusted, scale=c.scale, n_landmarks=n_landmarks) if redo else c.T
         fit = elastic_refine(part, whole, T, scale=c.scale)
         final = shot_agreement(fit.T, Sp, Sw, rows) + w_distortion * fit.distortion
-        results.append((c.name, fit, final, orientation_score(part, whole, fit.T)[0]))
+        return c.name, fit, final, orientation_score(part, whole, fit.T)[0]
+
+    results = parallel_map(fit_finalist, finalists)
     kept = [r for r in results if r[3] >= min_orientation] or results
     name, fit, _, _ = min(kept, key=lambda r: r[2])
     dist = np.linalg.norm(fit.deformed - whole.vertices[fit.T], axis=1) / whole.sqrt_area

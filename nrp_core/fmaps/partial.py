@@ -53,6 +53,7 @@ from nrp_core.fmaps.energies import normalised_pairs, solve_fm
 from nrp_core.fmaps.full import SpectralShape, spectral
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
+from nrp_core.parallel import parallel_map
 
 
 @dataclass
@@ -292,8 +293,9 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
     stage(0.4, "partial functional maps (candidates)")
     n2 = vertex_normals(sw.vertices, target.faces)
     k_mid = min(k_coarse, k_whole)
-    cands = []
-    for wo, sg, C0 in C0s:
+
+    def screen(candidate):  # one thread per candidate (nrp_core.parallel)
+        wo, sg, C0 = candidate
         kpc, kwc = C0.shape
         Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
                                              r * max(k_mid, kwc) / k_whole, k_part_max)
@@ -304,7 +306,9 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
         cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
         if shot_rows is not None:
             cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
-        cands.append(cand)
+        return cand
+
+    cands = parallel_map(screen, C0s)
     ok = [c for c in cands if c["chirality"] > 0.5] or [max(cands, key=lambda c: c["chirality"])]
     best = min(ok, key=lambda c: c["shot_agreement"] if shot_rows is not None else c["descr_residual"])
     C, kp, kw = best["C"], best["kp"], best["kw"]
