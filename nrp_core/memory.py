@@ -9,8 +9,9 @@ the advice and 11-14 ms without (``NUMPY_MADVISE_HUGEPAGE=0``); the full matcher
 arrays of that size by the dozen (ambiguous FAUST_r pairs: about 12 s -> 9.5 s).
 
 :func:`without_hugepage_advice` turns numpy's advice off for the duration of a call and
-restores the previous setting afterwards, so the host application (Blender, a pipeline) is
-left as it was. It changes no result, only where the pages come from. It does nothing where
+restores the previous setting when the last call running in the process is done
+(:class:`~nrp_core.process_setting.ProcessSetting`), so the host application (Blender, a
+pipeline) is left as it was. It changes no result, only where the pages come from. It does nothing where
 the kernel cannot stall (other systems, ``defrag`` ``defer`` or ``never``) or where the user
 chose explicitly through ``NUMPY_MADVISE_HUGEPAGE``. The setting is process-wide: another
 thread running numpy meanwhile also goes without the advice (a speed hint, never a result).
@@ -24,6 +25,8 @@ import os
 from pathlib import Path
 from typing import Callable, Iterator, TypeVar
 
+from nrp_core.process_setting import ProcessSetting
+
 try:  # numpy >= 2
     from numpy._core.multiarray import _set_madvise_hugepage
 except ImportError:  # numpy 1.x
@@ -33,6 +36,9 @@ THP_DEFRAG = Path("/sys/kernel/mm/transparent_hugepage/defrag")
 STALLING_DEFRAG = ("always", "madvise", "defer+madvise")  # modes that compact on a fault in advised memory
 
 F = TypeVar("F", bound=Callable)
+
+#: the advice is off while any thread is inside a guarded call (the setting is process-wide)
+_NO_ADVICE = ProcessSetting(lambda: _set_madvise_hugepage(False), _set_madvise_hugepage)
 
 
 def thp_defrag_mode(path: Path = THP_DEFRAG) -> str | None:
@@ -56,11 +62,8 @@ def no_hugepage_advice() -> Iterator[None]:
     if "NUMPY_MADVISE_HUGEPAGE" in os.environ or not advice_may_stall():
         yield
         return
-    previous = _set_madvise_hugepage(False)
-    try:
+    with _NO_ADVICE.held():
         yield
-    finally:
-        _set_madvise_hugepage(previous)
 
 
 def without_hugepage_advice(func: F) -> F:

@@ -20,8 +20,20 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
+from nrp_core.process_setting import ProcessSetting
+
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+def _limit_blas_to_one():
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+#: BLAS at one thread while any parallel_map runs (the limit is process-wide; the last one out restores it)
+_ONE_BLAS_THREAD = ProcessSetting(_limit_blas_to_one, lambda limiter: limiter.restore_original_limits())
 
 
 def blas_threads() -> int:
@@ -38,15 +50,13 @@ def parallel_map(func: Callable[[T], R], items: Iterable[T], *, workers: int | N
     """``[func(x) for x in items]``, on up to ``workers`` threads (default :func:`blas_threads`).
 
     With more than one worker, BLAS runs single-threaded until every item is done (then the
-    previous limits are restored). An exception in an item is raised here, after the others
+    previous limits are restored, once no other parallel_map of the process still runs). An exception in an item is raised here, after the others
     finished.
     """
     items = list(items)
     n = min(len(items), blas_threads() if workers is None else int(workers))
     if n <= 1:
         return [func(x) for x in items]
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=n) as pool:
+    with _ONE_BLAS_THREAD.held(), ThreadPoolExecutor(max_workers=n) as pool:
         futures = [pool.submit(func, x) for x in items]
         return [f.result() for f in futures]
