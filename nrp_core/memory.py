@@ -5,16 +5,18 @@ every array of 4 MiB or more. Where the kernel's THP ``defrag`` setting is ``mad
 ``defer+madvise`` or ``always`` (``madvise`` is the common distribution default), a page
 fault in such an array may compact memory before it returns. On the 2-core machine this
 project is measured on, the first write to a fresh 26 MB float64 array took 77-354 ms (most
-above 250) with the advice and 10-14 ms without (``NUMPY_MADVISE_HUGEPAGE=0``); the full matcher allocates
-arrays of that size by the dozen (ambiguous FAUST_r pairs: about 12 s -> 9.5 s).
+above 250) with the advice and 10-14 ms without (``NUMPY_MADVISE_HUGEPAGE=0``); the full
+matcher allocates arrays of that size by the dozen (ambiguous FAUST_r pairs: about 12 s ->
+9.5 s).
 
 :func:`without_hugepage_advice` turns numpy's advice off for the duration of a call and
 restores the previous setting when the last call running in the process is done
 (:class:`~nrp_core.process_setting.ProcessSetting`), so the host application (Blender, a
-pipeline) is left as it was. It changes no result, only where the pages come from. It does nothing where
-the kernel cannot stall (other systems, ``defrag`` ``defer`` or ``never``) or where the user
-chose explicitly through ``NUMPY_MADVISE_HUGEPAGE``. The setting is process-wide: another
-thread running numpy meanwhile also goes without the advice (a speed hint, never a result).
+pipeline) is left as it was. It changes no result, only where the pages come from. It does
+nothing where the kernel cannot stall (other systems, ``defrag`` ``defer`` or ``never``) or
+where the user chose explicitly through ``NUMPY_MADVISE_HUGEPAGE``. The setting is
+process-wide: another thread running numpy meanwhile also goes without the advice (a speed
+hint, never a result).
 """
 
 from __future__ import annotations

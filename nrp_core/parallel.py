@@ -20,28 +20,21 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
+from threadpoolctl import threadpool_info, threadpool_limits  # a core dependency
+
 from nrp_core.process_setting import ProcessSetting
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 
-def _limit_blas_to_one():
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
-
-
 #: BLAS at one thread while any parallel_map runs (the limit is process-wide; the last one out restores it)
-_ONE_BLAS_THREAD = ProcessSetting(_limit_blas_to_one, lambda limiter: limiter.restore_original_limits())
+_ONE_BLAS_THREAD = ProcessSetting(lambda: threadpool_limits(limits=1, user_api="blas"),
+                                  lambda limiter: limiter.restore_original_limits())
 
 
 def blas_threads() -> int:
-    """The largest thread count of the BLAS libraries loaded in this process (1 without threadpoolctl)."""
-    try:
-        from threadpoolctl import threadpool_info
-    except ImportError:
-        return 1
+    """The largest thread count of the BLAS libraries loaded in this process (1 if none is found)."""
     counts = [int(lib.get("num_threads") or 1) for lib in threadpool_info() if lib.get("user_api") == "blas"]
     return max(counts, default=1)
 
@@ -50,8 +43,8 @@ def parallel_map(func: Callable[[T], R], items: Iterable[T], *, workers: int | N
     """``[func(x) for x in items]``, on up to ``workers`` threads (default :func:`blas_threads`).
 
     With more than one worker, BLAS runs single-threaded until every item is done (then the
-    previous limits are restored, once no other parallel_map of the process still runs). An exception in an item is raised here, after the others
-    finished.
+    previous limits are restored, once no other parallel_map of the process still runs). An
+    exception in an item is raised here, after the others finished.
     """
     items = list(items)
     n = min(len(items), blas_threads() if workers is None else int(workers))

@@ -99,8 +99,8 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
     same = (ci[:, None] == ci[None, :]) | (cj[:, None] == cj[None, :])
     fin = np.isfinite(a) & np.isfinite(b0)
     aff2 = np.multiply.outer(aff, aff)
-    # the (c, c) float64 work arrays are allocated once and updated in place: on this VM a
-    # fresh 26 MB array (c = 1800) costs up to 0.3 s of page faults, more than the arithmetic
+    # the (c, c) float64 work arrays (26 MB each at c = 1800) are allocated once and updated in
+    # place: first writes to fresh memory cost more than the arithmetic (see nrp_core.memory)
     b, lo, dif, M = (np.empty_like(a) for _ in range(4))
     hyps: list[tuple[float, np.ndarray, float]] = []
     for ratio in ratios:
