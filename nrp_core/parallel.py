@@ -20,21 +20,32 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
-from threadpoolctl import threadpool_info, threadpool_limits  # a core dependency
-
 from nrp_core.process_setting import ProcessSetting
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 
+def _limit_blas_to_one():
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 #: BLAS at one thread while any parallel_map runs (the limit is process-wide; the last one out restores it)
-_ONE_BLAS_THREAD = ProcessSetting(lambda: threadpool_limits(limits=1, user_api="blas"),
-                                  lambda limiter: limiter.restore_original_limits())
+_ONE_BLAS_THREAD = ProcessSetting(_limit_blas_to_one, lambda limiter: limiter.restore_original_limits())
 
 
 def blas_threads() -> int:
-    """The largest thread count of the BLAS libraries loaded in this process (1 if none is found)."""
+    """The largest thread count of the BLAS libraries loaded in this process.
+
+    1 without threadpoolctl: the Blender extension does not bundle it, so there the items run
+    one after the other (``tests/test_addon_extension.py`` runs the add-on's code paths with
+    only the bundled packages)."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        return 1
     counts = [int(lib.get("num_threads") or 1) for lib in threadpool_info() if lib.get("user_api") == "blas"]
     return max(counts, default=1)
 
