@@ -12,7 +12,6 @@ Find Parts and Solve Puzzle register only when ``nrp_core.parts.find_parts`` /
 """
 
 import traceback
-import warnings
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
@@ -20,6 +19,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from nrp_core.errors import NRPCancelled, NRPInputError
 
 from . import jobs, mesh_io, prefs, tasks, transfer_tasks
+from . import estimate, viewport
 from .props import MODE_ITEMS
 
 _PROGRESS_STEPS = 1000
@@ -85,6 +85,7 @@ class _JobOperator:
         record_status(context, task.label, summary, task.notes)
         for note in task.notes:
             self.report({"WARNING"}, note)
+        viewport.show_result(context, getattr(task, "written", ()))  # Match / Find Parts / Puzzle: nrp_color at once
         self.report({"INFO"}, f"NRP {task.label}: {summary['message']} in {summary['seconds']:.1f} s, "
                               f"{100 * summary['matched_fraction']:.0f}% matched, "
                               f"mean confidence {summary['mean_confidence']:.2f}")
@@ -126,7 +127,7 @@ class _JobOperator:
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, _PROGRESS_STEPS)
         wm.modal_handler_add(self)
-        self._status(context, f"NRP {task.label}: starting (Esc cancels)")
+        self._status(context, f"NRP {task.label}: {estimate.status_phrase(task)} (Esc cancels)")
         return {"RUNNING_MODAL"}
 
     def _status(self, context, text: str | None) -> None:
@@ -382,46 +383,23 @@ class NRP_OT_show_colors(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     def execute(self, context):
-        spaces = [s for win in context.window_manager.windows for a in win.screen.areas if a.type == "VIEW_3D"
-                  for s in a.spaces if s.type == "VIEW_3D"]
+        spaces = viewport.view3d_spaces(context)
         if not spaces:
             self.report({"WARNING"}, "No 3D Viewport is open; nothing to switch")
             return {"CANCELLED"}
-        show = not any(s.shading.type == "SOLID" and s.shading.color_type == "VERTEX" for s in spaces)
-        for s in spaces:
-            if show:
-                s.shading.type = "SOLID"
-                s.shading.color_type = "VERTEX"
-            else:
+        show = not any(viewport.shows_attributes(s) for s in spaces)
+        if show:
+            viewport.show_attribute_shading(spaces)
+            viewport.activate_color(_selected_meshes(context))
+        else:
+            for s in spaces:
                 s.shading.color_type = "MATERIAL"
-        for ob in _selected_meshes(context):
-            ca = ob.data.color_attributes
-            if show and ca.get("nrp_color") is not None:
-                ca.active_color = ca.get("nrp_color")
         self.report({"INFO"}, "Showing nrp_color" if show else "Showing material colours")
         return {"FINISHED"}
 
 
-MATERIAL_NAME = "NRP Colours"
-
-
-def nrp_material() -> bpy.types.Material:
-    """A material that renders the ``nrp_color`` attribute (created once per file)."""
-    mat = bpy.data.materials.get(MATERIAL_NAME)
-    if mat is None:
-        mat = bpy.data.materials.new(MATERIAL_NAME)
-        if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                mat.use_nodes = True
-        nt = mat.node_tree
-        bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
-        attr = nt.nodes.new("ShaderNodeVertexColor")
-        attr.layer_name = "nrp_color"
-        attr.location = (bsdf.location.x - 300, bsdf.location.y)
-        nt.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
-        bsdf.inputs["Roughness"].default_value = 0.6
-    return mat
+MATERIAL_NAME = viewport.MATERIAL_NAME
+nrp_material = viewport.nrp_material  # a material that renders nrp_color (see viewport.py)
 
 
 class NRP_OT_color_material(bpy.types.Operator):
@@ -439,26 +417,12 @@ class NRP_OT_color_material(bpy.types.Operator):
         return True
 
     def execute(self, context):
-        mat = nrp_material()
         obs = _selected_meshes(context)
-        on = not all(any(sl.material == mat for sl in o.material_slots) for o in obs)
-        for ob in obs:
-            slots = ob.material_slots
-            if on:
-                if len(slots) == 0:
-                    ob.data.materials.append(mat)
-                else:  # object-level override: the mesh's own materials stay untouched
-                    slots[0].link = "OBJECT"
-                    slots[0].material = mat
-            else:
-                for i, sl in enumerate(slots):
-                    if sl.material == mat:
-                        if sl.link == "OBJECT":
-                            sl.material = None
-                            sl.link = "DATA"
-                        else:
-                            ob.data.materials.pop(index=i)
-                        break
+        on = not all(viewport.has_material(o) for o in obs)
+        if on:
+            viewport.assign_material(obs)
+        else:
+            viewport.remove_material(obs)
         self.report({"INFO"}, "NRP colour material on" if on else "NRP colour material off")
         return {"FINISHED"}
 

@@ -164,6 +164,7 @@ class _Task:
             for ob, snap in snaps:
                 mesh_io.restore(ob, snap)
             raise
+        self.written = [ob.name for ob, _ in objs]  # what viewport.show_result shows
 
 
 # ---------------------------------------------------------------------- match
@@ -200,7 +201,7 @@ class MatchTask(_Task):
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         ref = self.reference
-        ref_color = colors.coordinate_colors(ref.vertices)
+        ref_color = colors.region_colors(ref.vertices, ref.triangles)
         per_object: dict[str, dict[str, Any]] = {}
         fractions, confs = [], []
         first = None
@@ -220,7 +221,8 @@ class MatchTask(_Task):
         region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
         if region is not None and np.shape(region) == (ref.n_vertices,):
             ref_part = np.where(np.asarray(region) > 0, 0, -1)  # partial match: the region the piece covers
-        per_object[ref.name] = dict(color=ref_color, match=inv, confidence=inv_conf, part=ref_part, partner=first[0])
+        per_object[ref.name] = dict(color=colors.pull_colors(ref_color, np.where(inv >= 0, np.arange(ref.n_vertices), -1)),
+                                    match=inv, confidence=inv_conf, part=ref_part, partner=first[0])  # grey: no partner
         self._write_all(context, per_object)
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean(fractions)),
                 "mean_confidence": float(np.mean(confs)), "objects": len(per_object),
@@ -270,7 +272,7 @@ class FindPartsTask(_Task):
                 "scores": np.asarray(get("scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
-        qc = colors.coordinate_colors(self.query.vertices)
+        qc = colors.region_colors(self.query.vertices, self.query.triangles)
         maps, tidx, pconf = result["maps"], result["target_index"], result["confidence"]
         per_object: dict[str, dict[str, Any]] = {}
         for ti, tgt in enumerate(self.targets):

@@ -82,15 +82,17 @@ def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tm
     assert m.min() >= -1 and m.max() < len(Vr)
     assert np.all((conf >= 0) & (conf <= 1)) and np.all(conf[m < 0] == 0)
     assert np.array_equal(_attr(src, "nrp_part"), np.where(m >= 0, 0, -1))
-    # matched vertices share a colour; the reference is coloured smoothly by position
+    # matched vertices share a colour; the reference has the region palette where it has a
+    # partner and is grey where its nrp_match is -1
     sc, rc = _attr(src, "nrp_color"), _attr(ref, "nrp_color")
-    assert np.array_equal(sc[m >= 0], rc[m[m >= 0]])
-    from nrp_addon.colors import coordinate_colors
+    from nrp_addon.colors import UNMATCHED, region_colors
 
-    assert np.array_equal(rc, coordinate_colors(Vr))
+    palette = region_colors(Vr, F)
+    assert np.array_equal(sc[m >= 0], palette[m[m >= 0]])
     # the reference's match points back at a source vertex that maps to it
     inv = _attr(ref, "nrp_match")
     hit = inv >= 0
+    assert np.array_equal(rc[hit], palette[hit]) and np.all(rc[~hit] == UNMATCHED)
     assert hit.any() and np.array_equal(m[inv[hit]], np.flatnonzero(hit))
     # status line = the written result
     st = scene.nrp
