@@ -239,6 +239,19 @@ class _TransferOperator(_JobOperator):
             if not self.properties.is_property_set(prop):
                 setattr(self, prop, getattr(s, setting))
 
+    @classmethod
+    def input_problem(cls, context) -> str | None:
+        """Why the button is greyed out (the task raises the same text with the run's settings)."""
+        return cls.task_class.input_problem(context)
+
+    @classmethod
+    def poll(cls, context):
+        problem = cls.input_problem(context)
+        if problem:
+            cls.poll_message_set(problem)
+            return False
+        return True
+
     def core_options(self, context) -> dict:
         return {}
 
@@ -255,7 +268,7 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
     task_class = transfer_tasks.AttributeTask
 
     attribute: StringProperty(name="Attribute", default="",
-                              description="Name of a POINT attribute on the source (active) mesh")
+                              description="Name of a POINT attribute (or a vertex group) on the source (active) mesh")
 
     def sync_from_scene(self, context):
         super().sync_from_scene(context)
@@ -264,6 +277,28 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
 
     def core_options(self, context):
         return {"attribute": self.attribute}
+
+    def make_task(self, context):
+        """A vertex group of that name when the source has no attribute of that name."""
+        cls = transfer_tasks.task_for_attribute(context.active_object, self.attribute)
+        if cls is transfer_tasks.VertexGroupsTask:
+            return cls(context, all_matches=self.all_matches, precision=self.precision,
+                       cache_dir=prefs.cache_dir(context), group=self.attribute)
+        return super().make_task(context)
+
+
+class NRP_OT_transfer_vertex_groups(_TransferOperator, bpy.types.Operator):
+    """Carry the active mesh's vertex groups (skin weights) by name to the selected meshes matched to it"""
+
+    bl_idname = "nrp.transfer_vertex_groups"
+    bl_label = "Transfer Vertex Groups"
+    task_class = transfer_tasks.VertexGroupsTask
+
+    group: StringProperty(name="Vertex Group", default="",
+                          description="Only this vertex group of the source (empty: every vertex group)")
+
+    def core_options(self, context):
+        return {"group": self.group}
 
 
 class NRP_OT_transfer_colors(_TransferOperator, bpy.types.Operator):
@@ -428,7 +463,8 @@ class NRP_OT_color_material(bpy.types.Operator):
 
 
 BASE_CLASSES = (NRP_OT_match, NRP_OT_transfer, NRP_OT_transfer_colors, NRP_OT_transfer_uvs, NRP_OT_transfer_texture,
-                NRP_OT_transfer_edit, NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
+                NRP_OT_transfer_edit, NRP_OT_transfer_vertex_groups, NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors,
+                NRP_OT_color_material)
 
 
 def optional_classes() -> tuple:

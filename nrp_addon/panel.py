@@ -41,7 +41,8 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
         col = box.column(align=True)
         ops = (col.operator("nrp.transfer_colors", icon="COLOR"), col.operator("nrp.transfer_uvs", icon="UV"),
                col.operator("nrp.transfer_texture", icon="TEXTURE"),
-               col.operator("nrp.transfer_edit", icon="SHAPEKEY_DATA"))
+               col.operator("nrp.transfer_edit", icon="SHAPEKEY_DATA"),
+               col.operator("nrp.transfer_vertex_groups", icon="GROUP_VERTEX"))
         for op in ops:
             op.all_matches, op.precision = s.transfer_all_matches, s.transfer_precision
         row = box.row(align=True)
@@ -90,6 +91,7 @@ class VIEW3D_MT_nrp(bpy.types.Menu):
         layout.operator("nrp.transfer_uvs")
         layout.operator("nrp.transfer_texture")
         layout.operator("nrp.transfer_edit")
+        layout.operator("nrp.transfer_vertex_groups")
         layout.operator("nrp.transfer")
         layout.operator("nrp.deform")
         layout.separator()

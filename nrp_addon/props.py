@@ -19,7 +19,7 @@ class NRPSceneSettings(bpy.types.PropertyGroup):
     parts_k: IntProperty(name="Parts", default=0, min=0, max=64,
                          description="How many copies of the query part to find (0 = automatic)")
     transfer_attribute: StringProperty(name="Attribute", default="",
-                                       description="Point attribute of the reference to carry to the matched meshes")
+                                       description="Point attribute (or vertex group) of the source to carry to the matched meshes")
     transfer_all_matches: BoolProperty(name="All Matches", default=False,
                                        description="Transfer to every mesh matched to the active one (e.g. all parts "
                                                    "Find Parts found), selected or not")

@@ -112,6 +112,19 @@ def transfer_selection(context, all_matches: bool) -> tuple[Any, list]:
     return src, sorted(targets, key=lambda o: o.name)
 
 
+def _problem(fn, *args) -> str | None:
+    try:
+        fn(*args)
+    except NRPInputError as exc:
+        return str(exc)
+    return None
+
+
+def _scene_all_matches(context) -> bool:
+    settings = getattr(context.scene, "nrp", None)
+    return bool(getattr(settings, "transfer_all_matches", False))
+
+
 def _read_target(context, ob, n_source: int, positions=None) -> _Target:
     me = ob.data
     match = mesh_io.read_attribute(me, "nrp_match").astype(np.int64)
@@ -159,6 +172,9 @@ class _TransferTask:
                  cache_dir: str | None = None, **options) -> None:
         if precision not in ("surface", "vertex"):
             raise NRPInputError(f"unknown precision '{precision}'. Fix: use 'surface' or 'vertex'.")
+        problem = self.input_problem(context, all_matches=all_matches, options=options)
+        if problem:
+            raise NRPInputError(problem)
         src, targets = transfer_selection(context, all_matches)
         self.precision, self.cache_dir, self.options = precision, cache_dir, options
         self.notes: list[str] = []
@@ -168,6 +184,32 @@ class _TransferTask:
         for o in [src] + targets:
             if mesh_io._has_unapplied_transform(o):
                 self.notes.append(f"'{o.name}' has an unapplied rotation/scale; transferred on its world-space shape")
+
+    @classmethod
+    def input_problem(cls, context, all_matches: bool | None = None, options: dict | None = None) -> str | None:
+        """Why this transfer cannot run in ``context`` (the poll message, and the task's error), or None.
+
+        ``all_matches`` / ``options`` None (a poll: the operator's properties are not known
+        there): the selection passes when either All Matches setting would work, and only
+        inputs no property can supply are checked (no UV map at all, no shape key, ...)."""
+        if all_matches is None:
+            wanted = _scene_all_matches(context)
+            problem = _problem(transfer_selection, context, wanted)
+            if problem and _problem(transfer_selection, context, not wanted) is not None:
+                return problem  # neither setting works
+        else:
+            problem = _problem(transfer_selection, context, all_matches)
+            if problem:
+                return problem
+        payload = cls.source_problem(context.active_object, options)
+        if payload:  # the selection's problem first when there is one (its fix comes first)
+            return problem or payload
+        return None  # (a selection only the other All Matches setting fits: the run decides)
+
+    @classmethod
+    def source_problem(cls, src, options: dict | None) -> str | None:
+        """What the source lacks for this transfer (``options`` None: only what no option can supply)."""
+        return None
 
     # subclass hooks
     def read_payload(self, context, src) -> None:
@@ -256,11 +298,16 @@ class _FieldTask(_TransferTask):
 class ColorsTask(_FieldTask):
     label = "Transfer Colours"
 
+    @classmethod
+    def source_problem(cls, src, options):
+        ca = src.data.color_attributes
+        if len(ca) == 0 or (options is not None and not (options.get("color_name") or ca.active_color_name)):
+            return (f"'{src.name}' has no colour attribute. Fix: paint one (Vertex Paint mode) or add one "
+                    "under Object Data properties > Color Attributes")
+        return None
+
     def read_payload(self, context, src) -> None:
         name = self.options.get("color_name") or src.data.color_attributes.active_color_name
-        if not name:
-            raise NRPInputError(f"'{src.name}' has no colour attribute. Fix: paint one (Vertex Paint mode) or add one "
-                                "under Object Data properties > Color Attributes")
         self.name = name
         self.field, self.data_type = mesh_io.read_color_attribute(src.data, name)
 
@@ -307,11 +354,21 @@ class AttributeTask(_FieldTask):
 
     label = "Transfer Attribute"
 
+    @classmethod
+    def source_problem(cls, src, options):
+        if options is None:  # the attribute is a property: only the run knows it
+            return None
+        name = options.get("attribute", "")
+        if not name or name.startswith(".") or name in mesh_io.NRP_ATTRIBUTES or name == "position":
+            return (f"'{name}' cannot be transferred. Fix: name a point attribute of the source mesh "
+                    "(not position, not nrp_*), e.g. a weight or a colour attribute, or a vertex group")
+        if src.data.attributes.get(name) is None and src.vertex_groups.get(name) is None:
+            return (f"'{src.name}' has no attribute or vertex group '{name}'. Fix: pick one listed under Object Data "
+                    "properties > Attributes / Color Attributes / Vertex Groups")
+        return None
+
     def read_payload(self, context, src) -> None:
         name = self.options.get("attribute", "")
-        if not name or name.startswith(".") or name in mesh_io.NRP_ATTRIBUTES or name == "position":
-            raise NRPInputError(f"'{name}' cannot be transferred. Fix: name a point attribute of the source mesh "
-                                "(not position, not nrp_*), e.g. a weight or a colour attribute")
         self.name = name
         values, self.data_type = mesh_io.read_point_attribute(src.data, name)
         self.field = values.astype(np.float64)
@@ -351,11 +408,16 @@ class AttributeTask(_FieldTask):
 class UVsTask(_TransferTask):
     label = "Transfer UVs"
 
+    @classmethod
+    def source_problem(cls, src, options):
+        uvs = src.data.uv_layers
+        if len(uvs) == 0 or (options is not None and not (options.get("uv_name") or uvs.active)):
+            return f"'{src.name}' has no UV map. Fix: unwrap it first (Edit Mode > U > Smart UV Project)"
+        return None
+
     def read_payload(self, context, src) -> None:
         me = src.data
         name = self.options.get("uv_name") or (me.uv_layers.active.name if me.uv_layers.active else "")
-        if not name:
-            raise NRPInputError(f"'{src.name}' has no UV map. Fix: unwrap it first (Edit Mode > U > Smart UV Project)")
         self.name = name
         self.uv = mesh_io.read_uv(me, name)
 
@@ -398,15 +460,28 @@ class TextureTask(UVsTask):
 
     label = "Transfer Texture"
 
+    @classmethod
+    def source_problem(cls, src, options):
+        import bpy
+
+        problem = super().source_problem(src, options)
+        if problem:
+            return problem
+        name = (options or {}).get("image_name") or _material_image(src)
+        if options is None:  # any image could be named by the operator's image_name
+            ok = bool(name) or any(im.type not in ("RENDER_RESULT", "COMPOSITING") for im in bpy.data.images)
+        else:
+            ok = bool(name) and bpy.data.images.get(name) is not None
+        if not ok:
+            return (f"No image to transfer from '{src.name}'" + (f" ('{name}' does not exist)" if name else "")
+                    + ". Fix: give its material an Image Texture node, or name the image in the panel")
+        return None
+
     def read_payload(self, context, src) -> None:
         import bpy
 
         super().read_payload(context, src)
-        name = self.options.get("image_name") or _material_image(src)
-        img = bpy.data.images.get(name) if name else None
-        if img is None:
-            raise NRPInputError(f"No image to transfer from '{src.name}'" + (f" ('{name}' does not exist)" if name else "")
-                                + ". Fix: give its material an Image Texture node, or name the image in the panel")
+        img = bpy.data.images[self.options.get("image_name") or _material_image(src)]
         self.image_name = img.name
         self.image = mesh_io.image_pixels(img)
         size = int(self.options.get("size") or 0)
@@ -421,6 +496,7 @@ class TextureTask(UVsTask):
         if not name:
             raise NRPInputError(f"'{ob.name}' has no UV map of its own to bake into. Fix: unwrap it (Edit Mode > U > "
                                 "Smart UV Project), or use Transfer UVs instead")
+        self.__dict__.setdefault("target_uv_names", {})[ob.name] = name  # the material's UV Map node uses it
         return mesh_io.read_uv(me, name)
 
     def __init__(self, context, **kw) -> None:
@@ -452,12 +528,18 @@ class TextureTask(UVsTask):
         img, _ = self._result_images[t.mesh.name]
         name = f"{ob.name}_{self.image_name}"
         new = mesh_io.new_image(name, img)
+        old_prop = ob.get("nrp_texture")
         ob["nrp_texture"] = new.name
+        unwire = None
+        try:
+            unwire = wire_texture(ob, new, self.target_uv_names[ob.name])
+        finally:
+            if unwire is None:  # the wiring failed: this write is put back here
+                _undo_image(ob, new, old_prop)
 
         def undo():
-            bpy.data.images.remove(new)
-            if "nrp_texture" in ob.keys():
-                del ob["nrp_texture"]
+            unwire()
+            _undo_image(ob, new, old_prop)
         return undo
 
     def apply(self, context, result):
@@ -469,6 +551,96 @@ class TextureTask(UVsTask):
 
     def message(self, n):
         return f"baked '{self.image_name}' into {n} mesh(es)' own UVs"
+
+
+def _undo_image(ob, image, old_prop) -> None:
+    import bpy
+
+    if image.name in bpy.data.images:
+        bpy.data.images.remove(image)
+    if old_prop is None:
+        if "nrp_texture" in ob.keys():
+            del ob["nrp_texture"]
+    else:
+        ob["nrp_texture"] = old_prop
+
+
+#: Names of what :func:`wire_texture` makes: the material's custom property and its nodes.
+TEXTURE_MATERIAL_TAG = "nrp_texture_material"
+TEXTURE_NODE, UV_NODE = "NRP Texture", "NRP UV Map"
+
+
+def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
+    """Show ``image`` on ``ob`` through its UV map ``uv_name``; return a function that undoes it.
+
+    The first material slot gets (object-level link, so the mesh's own materials stay
+    as they were) a material ``"<object> NRP Texture"``: UV Map node -> Image Texture
+    node -> Principled BSDF Base Color. A second transfer onto the same object updates
+    that material's image and UV map instead of making another."""
+    import bpy
+
+    slots = ob.material_slots
+    cur = slots[0].material if len(slots) else None
+    if cur is not None and cur.get(TEXTURE_MATERIAL_TAG) and cur.node_tree is not None \
+            and cur.node_tree.nodes.get(TEXTURE_NODE) is not None:
+        tex, uvn = cur.node_tree.nodes[TEXTURE_NODE], cur.node_tree.nodes.get(UV_NODE)
+        old = (tex.image, uvn.uv_map if uvn is not None else None)
+        tex.image = image
+        if uvn is not None:
+            uvn.uv_map = uv_name
+
+        def undo_update():
+            tex.image = old[0]
+            if uvn is not None:
+                uvn.uv_map = old[1]
+        return undo_update
+
+    mat = bpy.data.materials.new(f"{ob.name} NRP Texture")
+    try:
+        if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                mat.use_nodes = True
+        mat[TEXTURE_MATERIAL_TAG] = True
+        nt = mat.node_tree
+        bsdf = next((n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"), None)
+        if bsdf is None:
+            bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+            out = next((n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"), None) or nt.nodes.new("ShaderNodeOutputMaterial")
+            nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.name = tex.label = TEXTURE_NODE
+        tex.image = image
+        tex.location = (bsdf.location.x - 320, bsdf.location.y)
+        uvn = nt.nodes.new("ShaderNodeUVMap")
+        uvn.name = uvn.label = UV_NODE
+        uvn.uv_map = uv_name
+        uvn.location = (tex.location.x - 220, tex.location.y)
+        nt.links.new(uvn.outputs["UV"], tex.inputs["Vector"])
+        nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+        if len(slots) == 0:
+            ob.data.materials.append(mat)
+
+            def undo_new():
+                ob.data.materials.pop(index=len(ob.data.materials) - 1)
+                bpy.data.materials.remove(mat)
+            return undo_new
+        slot = slots[0]
+        old_link = slot.link
+        slot.link = "OBJECT"
+        old_obj_mat = slot.material  # the object-level material (None unless one was set)
+        slot.material = mat
+    except BaseException:
+        bpy.data.materials.remove(mat)
+        raise
+
+    def undo_slot():
+        slot.material = old_obj_mat
+        slot.link = old_link
+        bpy.data.materials.remove(mat)
+    return undo_slot
 
 
 def _material_image(ob) -> str:
@@ -487,11 +659,16 @@ class EditTask(_TransferTask):
 
     label = "Transfer Edit"
 
-    def read_payload(self, context, src) -> None:
+    @classmethod
+    def source_problem(cls, src, options):
         me = src.data
         if me.shape_keys is None or len(me.shape_keys.key_blocks) < 2:
-            raise NRPInputError(f"'{src.name}' has no shape key to transfer. Fix: add one (Object Data > Shape Keys > +), "
-                                "sculpt the edit into it, and run again")
+            return (f"'{src.name}' has no shape key to transfer. Fix: add one (Object Data > Shape Keys > +), "
+                    "sculpt the edit into it, and run again")
+        return None
+
+    def read_payload(self, context, src) -> None:
+        me = src.data
         name = self.options.get("shape_key") or (src.active_shape_key.name if src.active_shape_key else "")
         kb = me.shape_keys.key_blocks.get(name)
         if kb is None or kb == kb.relative_key:
@@ -560,6 +737,115 @@ class EditTask(_TransferTask):
     def message(self, n):
         what = f"shape key '{self.name}'" if self.output == "SHAPE_KEY" else "attribute nrp_edit"
         return f"carried the edit '{self.name}' to {n} mesh(es) as {what}"
+
+
+# ------------------------------------------------------------- vertex groups
+def read_vertex_weights(ob, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(weights (n, G) float64, member (n, G) bool)`` of ``ob``'s vertex groups ``names``
+    (a vertex outside a group: weight 0, not a member; a missing group: all 0)."""
+    me = ob.data
+    col = {ob.vertex_groups[nm].index: j for j, nm in enumerate(names) if ob.vertex_groups.get(nm) is not None}
+    W = np.zeros((len(me.vertices), len(names)))
+    M = np.zeros((len(me.vertices), len(names)), dtype=bool)
+    if col:
+        for v in me.vertices:
+            for g in v.groups:
+                j = col.get(g.group)
+                if j is not None:
+                    W[v.index, j] = g.weight
+                    M[v.index, j] = True
+    return W, M
+
+
+def _add_weights(vg, ids: np.ndarray, weights: np.ndarray) -> None:
+    """``vg.add`` once per distinct weight (REPLACE)."""
+    if not len(ids):
+        return
+    w = np.asarray(weights, dtype=np.float32)
+    order = np.argsort(w, kind="stable")
+    w, ids = w[order], np.asarray(ids)[order]
+    cuts = np.flatnonzero(np.diff(w)) + 1
+    for grp_ids, grp_w in zip(np.split(ids, cuts), np.split(w, cuts)):
+        vg.add([int(i) for i in grp_ids], float(grp_w[0]), "REPLACE")
+
+
+def vertex_group_names(src, name: str = "") -> list[str]:
+    return [name] if name else [vg.name for vg in src.vertex_groups]
+
+
+class VertexGroupsTask(_FieldTask):
+    """Vertex groups (skin weights) carried by name; the weights interpolated like any field.
+
+    As Blender's Data Transfer (vertex group weights, by name) does: a group missing on
+    the target is created; a matched vertex with a weight above 0 is assigned with it; a
+    matched vertex already in the group gets its new weight even when that is 0; other
+    vertices are not added. Unmatched target vertices keep what they had.
+    """
+
+    label = "Transfer Vertex Groups"
+
+    @classmethod
+    def source_problem(cls, src, options):
+        if len(src.vertex_groups) == 0:
+            return (f"'{src.name}' has no vertex groups. Fix: add one (Object Data properties > Vertex Groups > +) "
+                    "or weight-paint it, then run again")
+        name = (options or {}).get("group", "")
+        if name and src.vertex_groups.get(name) is None:
+            have = ", ".join(f"'{g.name}'" for g in list(src.vertex_groups)[:8])
+            return f"'{src.name}' has no vertex group '{name}' (it has {have}). Fix: name one of them, or leave it empty for all"
+        return None
+
+    def read_payload(self, context, src) -> None:
+        self.groups = vertex_group_names(src, self.options.get("group", ""))
+        self.field = read_vertex_weights(src, self.groups)[0]
+
+    def write(self, ob, t, pieces):
+        vals = np.clip(self.gather(t, pieces, len(self.groups), self.field), 0.0, 1.0)  # NaN stays NaN
+        old_w, old_m = read_vertex_weights(ob, self.groups)
+        existed = [ob.vertex_groups.get(nm) is not None for nm in self.groups]
+        active = ob.vertex_groups.active_index
+        written = []
+
+        def undo():
+            for j, nm in reversed(written):
+                vg = ob.vertex_groups.get(nm)
+                if vg is None:
+                    continue
+                if not existed[j]:
+                    ob.vertex_groups.remove(vg)
+                    continue
+                vg.remove([int(i) for i in range(t.mesh.n)])
+                ids = np.flatnonzero(old_m[:, j])
+                _add_weights(vg, ids, old_w[ids, j])
+            if 0 <= active < len(ob.vertex_groups):
+                ob.vertex_groups.active_index = active
+
+        try:
+            for j, nm in enumerate(self.groups):
+                vg = ob.vertex_groups.get(nm) or ob.vertex_groups.new(name=nm)
+                written.append((j, vg.name))
+                w = vals[:, j]
+                ok = np.isfinite(w)
+                put = ok & ((w > 0) | old_m[:, j])
+                ids = np.flatnonzero(put)
+                _add_weights(vg, ids, w[ids])
+        except BaseException:
+            undo()
+            raise
+        ob.data.update()
+        return undo
+
+    def message(self, n):
+        what = f"vertex group '{self.groups[0]}'" if len(self.groups) == 1 else f"{len(self.groups)} vertex groups"
+        return f"carried {what} to {n} mesh(es) ({self.precision} precision)"
+
+
+def task_for_attribute(src, name: str):
+    """Transfer Attribute's task: a vertex group when ``name`` is one and no attribute is."""
+    if src is not None and src.type == "MESH" and name and src.data.attributes.get(name) is None \
+            and src.vertex_groups.get(name) is not None:
+        return VertexGroupsTask
+    return AttributeTask
 
 
 # ---------------------------------------------------------------- deformation
