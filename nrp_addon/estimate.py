@@ -3,12 +3,12 @@
 Above :data:`SHOW_ABOVE` vertices the status line says so before the job starts, e.g.
 ``NRP Match: about 40 s for 2 meshes of 80k vertices (Esc cancels)``.
 
-The model is a power law per method, fitted on measured end-to-end timings of
-nrp_core with a cold cache (see :data:`MEASURED`): a full match of a FAUST_r pair
-remeshed to 5k, 20k, 50k and 80k vertices. Find Parts and Solve Puzzle use the
-figures of their benchmarks (``benchmarks/results/parts_*.json``, ``puzzle_faust.json``).
-Machines differ by a factor of two or more, and a mesh's first run also fills the
-cache, so the figure is a rough "about", never a promise.
+The match model interpolates measured end-to-end timings of ``match_shapes(mode="full")``
+with a cold cache (:data:`MEASURED`) in log-log space, per pair of meshes; Find Parts
+and Solve Puzzle scale the figures of their benchmarks (``benchmarks/results/parts_*.json``,
+``puzzle_faust.json``) with the same growth. Machines differ by a factor of two or
+more, and a mesh's first run also fills the cache, so the figure is a rough "about",
+never a promise.
 """
 
 from __future__ import annotations
@@ -16,23 +16,41 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 #: Below this many vertices (the largest mesh of the run) no estimate is shown.
 SHOW_ABOVE = 20_000
 
 #: Measured seconds of ``match_shapes(mode="full")`` for a pair of meshes of about the
-#: given vertex count each (FAUST_r tr_reg_002 -> 007, remeshed; cold cache; the
-#: 2-core development machine, shared). 5k and 50k: benchmarks/results/pairwise_large.json.
-MEASURED = {"match": {5_000: 4.1, 50_000: 29.8}}
+#: given vertex count each: FAUST_r tr_reg_002 -> 007, remeshed by benchmarks/pairwise_large.py's
+#: ``remesh`` (subdivided, decimated), cold cache, the 2-core development machine. 5k and
+#: 50k: benchmarks/results/pairwise_large.json (quiet machine); 20k (load 1.9) and 80k
+#: (load 5.8: the machine was shared, so this one is high) measured once for this model.
+MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8, 80_000: 177.0}}
 
-#: ``seconds = scale * (n / 10_000) ** power`` per pair (match, puzzle) or per scene (parts)
-_MODEL = {
-    # fitted on MEASURED["match"] (least squares in log-log)
-    "match": (7.6, 0.86),
-    # parts: ~22-24 s for a 0.5k query in scenes of 50k-60k vertices (parts_faust, parts_speed60k)
-    "parts": (4.5, 1.0),
-    # puzzle: ~7 s per pair of ~3k-vertex pieces (puzzle_faust: 3 pieces, 3 pairs, ~21 s)
-    "puzzle": (19.0, 0.86),
-}
+#: Steepest growth (log-log slope) assumed beyond the largest measured mesh.
+_MAX_SLOPE = 2.0
+
+#: Find Parts: about 23 s for a 0.5k-vertex query in scenes of 50k-60k vertices
+#: (parts_faust, parts_speed60k), taken to grow in proportion to the scene.
+_PARTS = (23.0, 55_000)
+#: Solve Puzzle: about 7 s per pair of ~3k-vertex pieces (puzzle_faust: 3 pieces, ~21 s).
+_PUZZLE_PAIR = (7.0, 3_000)
+
+
+def _match_curve(n: float) -> float:
+    """Seconds of one full match of two meshes of ``n`` vertices each (log-log interpolation)."""
+    pts = sorted(MEASURED["match"].items())
+    x = np.log([k for k, _ in pts])
+    y = np.log([v for _, v in pts])
+    ln = math.log(max(n, 1.0))
+    if ln <= x[0]:
+        slope = (y[1] - y[0]) / (x[1] - x[0])
+        return float(math.exp(y[0] + slope * (ln - x[0])))
+    if ln >= x[-1]:
+        slope = min((y[-1] - y[-2]) / (x[-1] - x[-2]), _MAX_SLOPE)
+        return float(math.exp(y[-1] + slope * (ln - x[-1])))
+    return float(math.exp(np.interp(ln, x, y)))
 
 
 def estimate_seconds(method: str, vertex_counts: Sequence[int]) -> float | None:
@@ -42,25 +60,18 @@ def estimate_seconds(method: str, vertex_counts: Sequence[int]) -> float | None:
     parts -- the query first, then the meshes searched; puzzle -- every piece.
     """
     counts = [max(int(c), 0) for c in vertex_counts]
-    if method not in _MODEL or not counts:
-        return None
-    scale, power = _MODEL[method]
-
-    def f(n: float) -> float:
-        return scale * (max(n, 1.0) / 10_000) ** power
-
-    if method == "match":
-        if len(counts) < 2:
-            return None
+    if method == "match" and len(counts) >= 2:
         ref = counts[0]
-        return float(sum(f((ref + n) / 2) for n in counts[1:]))
-    if method == "parts":
-        return float(f(sum(counts[1:]) + counts[0]))
-    # puzzle: every pair of pieces is matched
-    p = len(counts)
-    if p < 2:
-        return None
-    return float(sum(f((counts[i] + counts[j]) / 2) for i in range(p) for j in range(i + 1, p)))
+        return float(sum(_match_curve((ref + n) / 2) for n in counts[1:]))
+    if method == "parts" and len(counts) >= 2:
+        sec, size = _PARTS
+        return float(sec * sum(counts) / size)
+    if method == "puzzle" and len(counts) >= 2:  # every pair of pieces is matched
+        sec, size = _PUZZLE_PAIR
+        p = len(counts)
+        return float(sum(sec * _match_curve((counts[i] + counts[j]) / 2) / _match_curve(size)
+                         for i in range(p) for j in range(i + 1, p)))
+    return None
 
 
 def format_seconds(seconds: float) -> str:

@@ -624,7 +624,7 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
             ob.data.materials.append(mat)
 
             def undo_new():
-                ob.data.materials.pop(index=len(ob.data.materials) - 1)
+                ob.data.materials.clear()  # it had none (pop would leave the object an empty slot)
                 bpy.data.materials.remove(mat)
             return undo_new
         slot = slots[0]

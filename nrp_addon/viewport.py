@@ -81,6 +81,8 @@ def remove_material(objects) -> None:
                     sl.link = "DATA"
                 else:
                     ob.data.materials.pop(index=i)
+                    if len(ob.data.materials) == 0:
+                        ob.data.materials.clear()  # pop alone leaves the object an empty slot
                 break
 
 
