@@ -4,8 +4,11 @@
 
 Opens sample_scenes/data/blend/creature.blend, lines up another pose (left) and the
 reference pose (right), matches the first onto the reference with bpy.ops.nrp.match
-(mode full), and renders them with Cycles on the CPU (nrp_color through the NRP
-material). ``--partial`` adds the partial cut of the pose, matched in partial mode.
+(mode full), and renders them straight away with Cycles on the CPU: no other step, the
+colours are the ones Match writes (nrp_color: the reference's region palette, pulled
+through the map; grey where a vertex has no partner), shown through the NRP material
+as headless.render_png does. ``--partial`` adds the partial cut of the pose, matched in
+partial mode.
 """
 
 from __future__ import annotations
