@@ -764,9 +764,10 @@ def _add_weights(vg, ids: np.ndarray, weights: np.ndarray) -> None:
     w = np.asarray(weights, dtype=np.float32)
     order = np.argsort(w, kind="stable")
     w, ids = w[order], np.asarray(ids)[order]
-    cuts = np.flatnonzero(np.diff(w)) + 1
-    for grp_ids, grp_w in zip(np.split(ids, cuts), np.split(w, cuts)):
-        vg.add([int(i) for i in grp_ids], float(grp_w[0]), "REPLACE")
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(w)) + 1, [len(w)]]).tolist()
+    ids, w = ids.tolist(), w.tolist()
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        vg.add(ids[a:b], w[a], "REPLACE")
 
 
 def vertex_group_names(src, name: str = "") -> list[str]:
