@@ -397,3 +397,21 @@ def test_material_button_off_leaves_no_empty_slot(scene):
     assert len(ob.material_slots) == 1
     bpy.ops.nrp.color_material()
     assert len(ob.material_slots) == 0
+
+
+def test_the_status_line_estimate_reads_the_real_tasks(scene):
+    """What invoke puts on the status line before the job starts (a UI-only path)."""
+    from nrp_addon import estimate
+    from nrp_addon.tasks import MatchTask
+    from nrp_addon.transfer_tasks import VertexGroupsTask
+
+    Vr, Vs, F = _pair()
+    add_mesh("Source", Vs, F)
+    add_mesh("Reference", Vr, F, active=True)
+    task = MatchTask(bpy.context, mode="full")
+    assert estimate.status_phrase(task) == "starting"  # 162 vertices: below 20k, nothing to say
+    text = estimate.status_phrase(task, threshold=100)
+    assert text.startswith("about ") and text.endswith(f"for 2 meshes of {len(Vr) / 1000:.1f}k vertices")
+    src, _, V, _ = _identity_scene()
+    _skin(src, V)
+    assert estimate.status_phrase(VertexGroupsTask(bpy.context), threshold=0) == "starting"  # not estimated
