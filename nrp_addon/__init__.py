@@ -7,7 +7,10 @@ operators (``bpy.ops.nrp.match``, ``find_parts``, ``solve_puzzle``, ``transfer``
 Object > NRP menu. All geometry work is done by ``nrp_core`` (bundled as a wheel).
 
 The bpy-free helpers (:mod:`.jobs`, :mod:`.colors`) import without Blender; the
-Blender modules are imported by :func:`register`.
+Blender modules are imported by :func:`register`. :mod:`.headless` (scripts) is an
+attribute of the package, imported on first use: ``nrp_addon.headless.match_blend(...)``
+works after a plain ``import nrp_addon``, and likewise for the installed
+``bl_ext.user_default.nrp``.
 """
 
 from __future__ import annotations
@@ -15,6 +18,14 @@ from __future__ import annotations
 import importlib
 
 _MODULES = ("props", "prefs", "ops", "panel")
+#: Submodules reachable as attributes without an explicit import (loaded on first use).
+_LAZY = ("headless",)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _modules():

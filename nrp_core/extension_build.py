@@ -5,10 +5,15 @@ Steps:
 1. stage ``nrp_addon/*`` into a temporary source folder;
 2. bundle the wheels the add-on needs into ``wheels/``: ``nrp_core`` itself (a
    ``py3-none-any`` wheel written here), and, downloaded with ``pip download
-   --only-binary=:all: --no-deps --python-version 3.11 --platform ...``, the
-   per-platform ``scipy`` and ``libigl`` wheels plus the pure ``trimesh`` wheel.
-   ``numpy`` is never bundled (Blender ships it); scipy is pinned to 1.15.3, the
-   newest that imports on Blender 4.2's numpy 1.24 (blender-notes §1.4);
+   --only-binary=:all: --no-deps --python-version 3.11 --platform ...``, one wheel
+   per core dependency of ``pyproject.toml`` (``[project].dependencies``, the one
+   source of truth, see :func:`wheel_specs`) except what Blender ships (``numpy``):
+   one ``cp311`` wheel per platform for the compiled ones (``scipy``, ``libigl``,
+   ``robust_laplacian``), one ``py3-none-any`` wheel for the pure ones
+   (``trimesh``, ``threadpoolctl``), plus the optional ``cholespy`` where a
+   ``cp311`` wheel exists for the platform. Versions are pinned in
+   :data:`WHEEL_PINS` (scipy 1.15.3 is the newest that imports on Blender 4.2's
+   numpy 1.24, blender-notes §1.4);
 3. write the manifest (the template ``nrp_addon/blender_manifest.toml`` plus the
    ``platforms`` and ``wheels`` lists) and run Blender's own standalone extension
    tool (``blender_ext.py build --split-platforms``, shipped in the bpy wheel);
@@ -55,12 +60,108 @@ PLATFORM_TAGS: dict[str, list[str]] = {
 }
 PLATFORMS = tuple(PLATFORM_TAGS)
 
-#: Compiled wheels, one per platform: (distribution, pip requirement).
-PLATFORM_WHEELS = [("scipy", "scipy==1.15.3"), ("libigl", "libigl==2.6.3")]
+PYPROJECT = REPO_ROOT / "pyproject.toml"
+#: ``[project].dependencies`` of pyproject.toml, used when that file is absent (nrp_core
+#: installed from a wheel, e.g. inside Blender); ``tests/test_addon_extension.py`` keeps
+#: it equal to pyproject.toml.
+CORE_DEPENDENCIES = ("numpy>=1.24", "scipy>=1.12", "trimesh>=4.0", "libigl>=2.5", "robust_laplacian>=1.0",
+                     "threadpoolctl>=3.1")
+#: Distributions Blender itself ships: never bundled (blender-notes §0.2).
+BLENDER_SHIPS = frozenset({"numpy"})
+#: The exact version bundled for each distribution, chosen for Blender 4.2-5.0 (CPython
+#: 3.11, numpy 1.24-1.26): scipy 1.15.3 is the newest that imports on Blender 4.2's
+#: numpy 1.24 (1.16 needs numpy >= 1.25, blender-notes §1.4). A core dependency without
+#: a pin is still bundled (its pyproject requirement, newest match), and a test fails.
+WHEEL_PINS = {
+    "scipy": "1.15.3",
+    "libigl": "2.6.3",
+    "trimesh": "5.2.4",
+    "robust_laplacian": "1.1.0",
+    "threadpoolctl": "3.8.0",
+    "cholespy": "2.2.0",
+}
+#: Pure-Python distributions: one ``py3-none-any`` wheel for every platform. Every
+#: other bundled distribution is compiled: one ``cp311`` wheel per platform.
+PURE = frozenset({"trimesh", "threadpoolctl"})
+#: Optional extras bundled where their ``cp311`` wheel exists for a platform and left
+#: out cleanly where it does not (the core falls back: SuperLU instead of CHOLMOD).
+#: cholespy 2.2.0 has wheels for all four platforms (checked with ``pip download``).
+OPTIONAL_BUNDLED = ("cholespy",)
+#: Distribution -> import name, where they differ.
+IMPORT_NAMES = {"libigl": "igl"}
+
+
+def normalize_name(requirement: str) -> str:
+    """The distribution name of a requirement (``"robust-laplacian>=1.0"`` -> ``"robust_laplacian"``),
+    spelled as in wheel file names."""
+    m = re.match(r"\s*([A-Za-z0-9][A-Za-z0-9._-]*)", requirement)
+    if not m:
+        raise NRPInputError(f"cannot read the requirement {requirement!r}. Fix: correct pyproject.toml.")
+    return re.sub(r"[-_.]+", "_", m.group(1)).lower()
+
+
+def core_dependencies(pyproject: str | os.PathLike | None = None) -> list[str]:
+    """``[project].dependencies`` of nrp's pyproject.toml, or :data:`CORE_DEPENDENCIES`
+    when that file is absent (or belongs to another project)."""
+    import tomllib
+
+    path = Path(pyproject) if pyproject is not None else PYPROJECT
+    if not path.is_file():
+        return list(CORE_DEPENDENCIES)
+    with open(path, "rb") as fh:
+        project = tomllib.load(fh).get("project", {})
+    if project.get("name") != "nrp":
+        return list(CORE_DEPENDENCIES)
+    return [str(r) for r in project.get("dependencies", [])]
+
+
+@dataclass(frozen=True)
+class WheelSpec:
+    """One bundled distribution: ``dist`` (wheel-file spelling), ``requirement`` (for pip),
+    ``pure`` (one wheel for all platforms), ``optional`` (skipped where no wheel exists),
+    ``pinned`` (an exact version from :data:`WHEEL_PINS`)."""
+
+    dist: str
+    requirement: str
+    pure: bool
+    optional: bool = False
+    pinned: bool = True
+
+    @property
+    def import_name(self) -> str:
+        return IMPORT_NAMES.get(self.dist, self.dist)
+
+
+def wheel_specs(dependencies: Sequence[str] | None = None) -> list[WheelSpec]:
+    """The wheels every zip bundles (besides ``nrp_core``): each core dependency (default:
+    :func:`core_dependencies`) minus :data:`BLENDER_SHIPS`, then :data:`OPTIONAL_BUNDLED`."""
+    deps = core_dependencies() if dependencies is None else list(dependencies)
+    specs: list[WheelSpec] = []
+    seen: set[str] = set()
+    for req, optional in [(r, False) for r in deps] + [(o, True) for o in OPTIONAL_BUNDLED]:
+        name = normalize_name(req)
+        if name in BLENDER_SHIPS or name in seen:
+            continue
+        seen.add(name)
+        if name in WHEEL_PINS:
+            specs.append(WheelSpec(name, f"{name}=={WHEEL_PINS[name]}", name in PURE, optional))
+        else:
+            specs.append(WheelSpec(name, req.strip(), name in PURE, optional, pinned=False))
+    return specs
+
+
+def wheel_plan(platforms: Sequence[str] | None = None, dependencies: Sequence[str] | None = None) -> dict[str, list[WheelSpec]]:
+    """{platform: the wheels its zip bundles (before optional ones are found missing)}."""
+    specs = wheel_specs(dependencies)
+    return {p: list(specs) for p in (platforms or PLATFORMS)}
+
+
+#: Compiled wheels, one per platform: (distribution, pip requirement); optional ones included.
+PLATFORM_WHEELS = [(s.dist, s.requirement) for s in wheel_specs() if not s.pure]
 #: Pure-Python wheels, one for all platforms.
-PURE_WHEELS = [("trimesh", "trimesh==5.2.4")]
+PURE_WHEELS = [(s.dist, s.requirement) for s in wheel_specs() if s.pure]
 #: Import names the add-on may use at run time -> where they come from inside Blender.
-RUNTIME_MODULES = {"numpy": "Blender", "scipy": "scipy", "igl": "libigl", "trimesh": "trimesh", "nrp_core": "nrp_core"}
+RUNTIME_MODULES = {"numpy": "Blender", **{s.import_name: s.dist for s in wheel_specs()}, "nrp_core": "nrp_core"}
 
 PYTHON_VERSION = "3.11"  # Blender 4.2 - 5.0
 
@@ -69,11 +170,13 @@ Log = Callable[[str], None]
 
 @dataclass
 class BuildResult:
-    """``zips``: {platform: path}; ``sizes``: {platform: bytes}; ``wheels``: {platform: [file names]}."""
+    """``zips``: {platform: path}; ``sizes``: {platform: bytes}; ``wheels``: {platform: [file names]};
+    ``skipped``: {platform: [optional distributions with no wheel for it]}."""
 
     zips: dict[str, Path] = field(default_factory=dict)
     sizes: dict[str, int] = field(default_factory=dict)
     wheels: dict[str, list[str]] = field(default_factory=dict)
+    skipped: dict[str, list[str]] = field(default_factory=dict)  # optional dists with no wheel there
     validated: dict[str, str] = field(default_factory=dict)
     seconds: float = 0.0
 
@@ -154,8 +257,7 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
         f"{dist}/METADATA": (f"Metadata-Version: 2.1\nName: nrp_core\nVersion: {__version__}\n"
                              "Summary: nrp core library (bundled in the nrp Blender extension)\n"
                              "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
-                             "Requires-Dist: numpy>=1.24\nRequires-Dist: scipy>=1.12\n"
-                             "Requires-Dist: trimesh>=4.0\nRequires-Dist: libigl>=2.5\n"),
+                             + "".join(f"Requires-Dist: {r}\n" for r in core_dependencies())),
         f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: nrp_core.extension_build\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
         f"{dist}/top_level.txt": "nrp_core\n",
     }
@@ -180,14 +282,25 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
     return path
 
 
-def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | None, log: Log) -> Path:
-    """Download one wheel (no dependencies) into ``dest``; return its path."""
+#: pip's words for "no wheel of that version for that platform" (as opposed to no network).
+_NO_WHEEL = "No matching distribution found"
+_NETWORK = ("NewConnectionError", "Max retries exceeded", "Network is unreachable", "Temporary failure in name resolution",
+            "ConnectionError", "ReadTimeoutError")
+
+
+def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | None, log: Log,
+                  optional: bool = False) -> Path | None:
+    """Download one wheel (no dependencies) into ``dest``; return its path.
+
+    ``optional``: return ``None`` instead of raising when pip finds no wheel for the
+    platform (a network failure still raises).
+    """
     dest.mkdir(parents=True, exist_ok=True)
-    dist = re.split(r"[=<>!~ ]", requirement, maxsplit=1)[0]
-    pattern = dist.replace("-", "_") + "-*.whl"
+    dist = normalize_name(requirement)
+    pattern = dist + "-*.whl"
     version = requirement.split("==", 1)[1] if "==" in requirement else None
     if version:
-        have = sorted(dest.glob(f"{dist.replace('-', '_')}-{version}-*.whl"))
+        have = sorted(dest.glob(f"{dist}-{version}-*.whl"))
         if have:
             return have[0]
     cmd = [sys.executable, "-m", "pip", "download", "--only-binary=:all:", "--no-deps", "--disable-pip-version-check",
@@ -199,6 +312,10 @@ def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | N
     log(f"downloading {requirement} ({platform_tags[0] if platform_tags else 'any platform'})")
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
+        text = proc.stdout + proc.stderr
+        if optional and _NO_WHEEL in text and not any(w in text for w in _NETWORK):
+            log(f"no {requirement} wheel for {platform_tags[0] if platform_tags else 'any platform'}: left out (optional)")
+            return None
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise NRPInputError(
             f"could not download the wheel {requirement} for {platform_tags or 'all platforms'}: {' / '.join(tail)}. "
@@ -273,16 +390,26 @@ def build(output_dir: str | os.PathLike, platforms: Sequence[str] | None = None,
         wheels_dir.mkdir(exist_ok=True)
         listed: list[str] = [build_core_wheel(wheels_dir).name]
         common = list(listed)
-        for _, req in PURE_WHEELS:
-            w = _pip_download(req, cache / "any", None, log)
+        plan = wheel_plan(platforms)
+        for spec in [s for s in wheel_specs() if not s.pinned]:
+            log(f"warning: {spec.dist} has no pin in WHEEL_PINS; bundling the newest {spec.requirement}")
+        for spec in [s for s in wheel_specs() if s.pure]:
+            w = _pip_download(spec.requirement, cache / "any", None, log, optional=spec.optional)
+            if w is None:
+                continue
             shutil.copy2(w, wheels_dir / w.name)
             listed.append(w.name)
             common.append(w.name)
         per_platform: dict[str, list[str]] = {}
+        # required wheels first: an optional one missing right after them is missing, not offline
         for plat in platforms:
             per_platform[plat] = []
-            for _, req in PLATFORM_WHEELS:
-                w = _pip_download(req, cache / plat, PLATFORM_TAGS[plat], log)
+            result.skipped[plat] = []
+            for spec in sorted((s for s in plan[plat] if not s.pure), key=lambda s: s.optional):
+                w = _pip_download(spec.requirement, cache / plat, PLATFORM_TAGS[plat], log, optional=spec.optional)
+                if w is None:
+                    result.skipped[plat].append(spec.dist)
+                    continue
                 shutil.copy2(w, wheels_dir / w.name)
                 if w.name not in listed:
                     listed.append(w.name)

@@ -104,7 +104,7 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     site.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(site))
-    for extra in ("numba", "potpourri3d", "robust_laplacian", "torch"):  # not in Blender, not bundled
+    for extra in ("numba", "potpourri3d", "torch"):  # not in Blender, not bundled
         sys.modules[extra] = None
     importlib.invalidate_caches()
     info["preloaded"] = sorted(m for m in ("scipy", "igl", "trimesh", "nrp_core") if m in sys.modules)

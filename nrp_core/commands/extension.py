@@ -34,4 +34,4 @@ def run(args, ctx) -> dict:
         for plat, z in res.zips.items():
             print(f"{z}  {res.sizes[plat] / 1e6:.1f} MB  ({', '.join(res.wheels[plat])})")
     return {"zips": {p: str(z) for p, z in res.zips.items()}, "sizes": res.sizes, "wheels": res.wheels,
-            "seconds": round(res.seconds, 2)}
+            "skipped": res.skipped, "seconds": round(res.seconds, 2)}
