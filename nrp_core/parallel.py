@@ -11,16 +11,19 @@ it computes alone.
 
 The worker count follows the BLAS thread setting in effect (``OMP_NUM_THREADS`` or
 ``threadpoolctl``), so a job told to use one thread (a shared machine, a Dask worker) stays
-on one core. Work items must not call back into Blender (progress reports stay on the
-calling thread).
+on one core. Work items must not call into Blender; their progress ticks
+(:mod:`nrp_core.progress`) call the caller's progress callback from the worker threads, so
+that callback must be thread-safe (the add-on's job only records the numbers).
 """
 
 from __future__ import annotations
 
+import contextvars
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
 from nrp_core.process_setting import ProcessSetting
+from nrp_core.progress import tick
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -55,12 +58,27 @@ def parallel_map(func: Callable[[T], R], items: Iterable[T], *, workers: int | N
 
     With more than one worker, BLAS runs single-threaded until every item is done (then the
     previous limits are restored, once no other parallel_map of the process still runs). An
-    exception in an item is raised here, after the others finished.
+    exception in an item is raised here once the items already running have ended; items
+    not yet started are dropped. The items run in copies of the caller's context, so their
+    :func:`nrp_core.progress.tick` calls reach the caller's progress reporter.
     """
     items = list(items)
     n = min(len(items), blas_threads() if workers is None else int(workers))
     if n <= 1:
-        return [func(x) for x in items]
-    with _ONE_BLAS_THREAD.held(), ThreadPoolExecutor(max_workers=n) as pool:
-        futures = [pool.submit(func, x) for x in items]
-        return [f.result() for f in futures]
+        out = []
+        for i, x in enumerate(items):
+            out.append(func(x))
+            tick(done=None, detail=f"{i + 1} of {len(items)}")
+        return out
+    with _ONE_BLAS_THREAD.held():
+        pool = ThreadPoolExecutor(max_workers=n)
+        # each item in a copy of this context: its progress ticks reach the caller's reporter
+        futures = [pool.submit(contextvars.copy_context().run, func, x) for x in items]
+        try:
+            return [f.result() for f in futures]
+        except BaseException:
+            for f in futures:  # items not started yet never start (a cancel takes effect at once)
+                f.cancel()
+            raise
+        finally:
+            pool.shutdown(wait=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nrp_core.progress import tick
 
 BLOCK_BYTES = 16 * 2**20  # one block of query-to-data squared distances: 16 MiB
 
@@ -54,6 +55,7 @@ def nearest_rows(query: np.ndarray, data: np.ndarray, block: int | None = None,
         j = np.argmin(d2, axis=1)
         idx[b0:b0 + block] = j
         dist[b0:b0 + block] = np.sqrt(np.maximum(d2[np.arange(q.shape[0]), j] + np.einsum("ij,ij->i", q, q), 0.0))
+        tick()
     return idx, dist
 
 

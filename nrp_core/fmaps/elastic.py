@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
+from nrp_core.progress import tick
 from nrp_core.spectral.laplacian import stiffness_and_mass
 from nrp_core.transfer.surface_points import closest_point_barycentric
 
@@ -137,7 +138,9 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
             rhs = b.T.ravel() + Nrow.T @ (wp * np.sum(normals * VT[near], axis=1)) + wa * anchors.T.ravel()
             d = A.diagonal()
             precond = LinearOperator(A.shape, matvec=lambda x, d=d: x / d)
-            x, _ = cg(A, rhs, x0=X.T.ravel(), rtol=cg_tol, maxiter=cg_maxiter, M=precond)
+            x, _ = cg(A, rhs, x0=X.T.ravel(), rtol=cg_tol, maxiter=cg_maxiter, M=precond,
+                      callback=lambda _x: tick())
+            tick(detail=f"elastic {mu:g}, {step + 1}/{inner}")
             X = x.reshape(3, n).T
     R = _rotations(rest, X[i] - X[j], w, inc_i, inc_j, n)
     resid = (X[i] - X[j]) - np.einsum("mab,mb->ma", R[i], rest)

@@ -60,6 +60,7 @@ from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.parallel import parallel_map
+from nrp_core.progress import reports_progress, stage
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
@@ -181,6 +182,7 @@ def coverage_points(sp1: "SpectralShape", sp2: "SpectralShape", n: int) -> tuple
     return i1, i2, np.bincount(owner, weights=sp2.mass, minlength=len(i2))
 
 
+@reports_progress
 def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int = 120, n_samples: int = 1000,
                w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: float | tuple = (0.1, 1.0), n_orient: int = 10, k_coarse: int = 50,
                zoomout_step: int = 1, progress=None, try_flip: bool = True,
@@ -223,14 +225,10 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
 
-    def stage(frac, msg):
-        if progress is not None:
-            progress(frac, msg)
-
-    stage(0.05, "eigenbases")
+    stage(progress, 0.0, 0.15, "eigenbases")
     sp1, sp2 = spectral(source, k_final), spectral(target, k_final)
     timings["eigen"] = time.perf_counter() - t0
-    stage(0.3, "descriptors")
+    stage(progress, 0.15, 0.22, "descriptors")
     t = time.perf_counter()
     D1, D2 = descriptors(sp1, sp2)
     ki = min(k_init, sp1.evals.shape[0], sp2.evals.shape[0])
@@ -249,7 +247,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     if w_dcomm > 0:  # multiplication operators of the same descriptor functions, same normalisation
         dcomm = normalised_pairs(multiplication_operator(P1, sp1.mass, f1), multiplication_operator(P2, sp2.mass, f2))
     timings["descriptors"] = time.perf_counter() - t
-    stage(0.45, "functional maps (candidates)")
+    stage(progress, 0.22, 0.32, "functional maps (candidates)")
     t = time.perf_counter()
     signs = [1.0, -1.0] if try_flip else [1.0]
     worients = tuple(w_orient) if isinstance(w_orient, (tuple, list)) else (w_orient,)
@@ -286,7 +284,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         for seed, C in shot_seed_maps(source, target, sp1.evecs, sp2.evecs, s1, s2, shot_seeds, descriptors=shot_desc):
             C0s.append(("shot", seed, C))
     timings["fm_solve"] = time.perf_counter() - t
-    stage(0.55, "ZoomOut: scoring candidates")
+    stage(progress, 0.32, 0.52, "ZoomOut: scoring candidates")
     t = time.perf_counter()
     c1, c2 = s1[:n_screen], s2[:n_screen]  # FPS prefixes are FPS samples too
     n2 = vertex_normals(sp2.vertices, target.faces)
@@ -368,7 +366,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     for c in cands:
         c["selection"] = (c["score"] - w_residual * (c["residual"] / res_min - 1.0)
                           + w_shot * (c["shot_agreement"] / shot_max - 1.0))
-    stage(0.75, "ZoomOut refinement")
+    stage(progress, 0.52, 0.7, "ZoomOut refinement")
     if n_final_samples and n_final_samples > n_samples:  # a denser final refinement (FPS: the prefix is s1/s2)
         s1 = farthest_point_samples(sp1.vertices, n_final_samples)
         s2 = farthest_point_samples(sp2.vertices, n_final_samples)
@@ -416,8 +414,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                 f["elastic"] = elastic_refine(source, target, f["T_full"][0])
         return f["T_full"]
 
-    if use_elastic:
-        stage(0.95, "elastic refinement")
+    stage(progress, 0.7, 1.0, "elastic refinement" if use_elastic else "full-resolution map")
     if len(finalists) > 1:
         # at full bandwidth the right map keeps orientation better than a wrong one that
         # scored as well on the coarse maps, and matches SHOT better than a half-turn; a

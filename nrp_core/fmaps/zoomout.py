@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
+from nrp_core.progress import tick
 
 
 def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
@@ -23,6 +24,8 @@ def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndar
     for i in range(1, n):  # n iterations of a vectorised O(N) update
         idx[i] = int(np.argmax(d))
         np.minimum(d, np.linalg.norm(points - points[idx[i]], axis=1), out=d)
+        if i % 64 == 0:
+            tick()
     return idx
 
 
@@ -45,6 +48,7 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
     k = C0.shape[0]
     while True:
         T = fm_to_p2p(C, p1, p2, dtype=dtype)
+        tick(detail=f"ZoomOut {k}/{kmax}")
         if k >= kmax:
             break
         k = min(k + step, kmax)
@@ -83,6 +87,7 @@ def zoomout_bijective(C12: np.ndarray, C21: np.ndarray, phi1: np.ndarray, phi2: 
     while True:
         T12 = fm_to_p2p(0.5 * (C12 + C21.T), p1, p2)
         T21 = fm_to_p2p(0.5 * (C21 + C12.T), p2, p1)
+        tick(detail=f"two-way ZoomOut {k}/{kmax}")
         if k >= kmax:
             return C12, C21
         k = min(k + step, kmax)

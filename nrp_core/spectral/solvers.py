@@ -56,6 +56,8 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from nrp_core.progress import tick
+
 
 #: Largest accepted ``max |Y^T Y - I|`` of the Ritz vectors (scaled basis); good runs give ~1e-14.
 ORTH_CHECK = 1e-10
@@ -442,6 +444,7 @@ def block_shift_invert(
                 clock.tick("other")
                 W = apply_inv(Q[:, a:filled])
                 clock.tick("solves")
+                tick(detail=f"eigenbasis, {filled} vectors")
                 lo = max(0, min(a - p, local_from))
                 C, R, Qn, drift = _block_gram_schmidt(Q[:, :filled], W, rng, lo=lo, full=blocks % every == 0, null=N)
                 blocks += 1
