@@ -91,9 +91,11 @@ class _JobOperator:
                               f"mean confidence {summary['mean_confidence']:.2f}")
         return {"FINISHED"}
 
-    # -- synchronous path (scripts, headless, redo panel)
+    # -- synchronous path (scripts, headless); the redo panel is handed to the worker thread
     def execute(self, context):
         self.sync_from_scene(context)
+        if self.options.is_repeat and not bpy.app.background and context.window is not None:
+            return self._rerun_in_worker(context)
         try:
             task = self.make_task(context)
         except NRPInputError as exc:
@@ -112,6 +114,30 @@ class _JobOperator:
             wm.progress_end()
         return self._finish(context, task, result)
 
+    def _rerun_in_worker(self, context) -> set:
+        """Redo (F9, Adjust Last Operation): Blender calls ``execute`` on the main thread, which
+        would freeze the UI for the whole computation. Instead this run ends at once with the
+        scene as the redo left it (the previous result undone), and a timer starts the same
+        operator with the new settings through ``invoke``: worker thread, progress bar, Esc."""
+        values = {p.identifier: getattr(self, p.identifier) for p in self.bl_rna.properties
+                  if not p.is_readonly and p.identifier != "rna_type"}
+        group, name = self.bl_idname.split(".")
+        op = getattr(getattr(bpy.ops, group), name)
+        window, area, region = context.window, context.area, context.region
+        label = self.task_class.label
+
+        def start():  # on the main thread, outside this operator (which Blender frees after execute)
+            try:
+                with bpy.context.temp_override(window=window, area=area, region=region):
+                    op("INVOKE_DEFAULT", **values)
+            except (RuntimeError, ReferenceError, TypeError) as exc:  # window closed, or the poll failed
+                print(f"NRP {label}: the redo could not start: {exc}")
+            return None  # run once
+
+        bpy.app.timers.register(start, first_interval=0.0)
+        self.report({"INFO"}, f"NRP {self.task_class.label}: running again with the new settings (Esc cancels)")
+        return {"FINISHED"}
+
     # -- interactive path: worker thread + modal timer
     def invoke(self, context, event):
         self.sync_from_scene(context)
@@ -122,7 +148,8 @@ class _JobOperator:
         except NRPInputError as exc:
             return self._fail(context, str(exc))
         self._task = task
-        self._job = jobs.Job(task.compute).start()
+        start = getattr(task, "start_job", None)  # long jobs: a worker process, so Blender never waits on them
+        self._job = start(prefs.use_process(context)) if start else jobs.Job(task.compute).start()
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, _PROGRESS_STEPS)

@@ -15,16 +15,17 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import inspect
 import os
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
+from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
-from nrp_core.maps import inverse_vertex_map
+from nrp_core.maps import fill_inverse_holes, inverse_vertex_map
 
 from . import colors, mesh_io
 from .mesh_io import type_phrase
@@ -104,30 +105,29 @@ def _read(context, objects, method: str) -> list[mesh_io.MeshArrays]:
     return out
 
 
+@dataclass(frozen=True)
+class CacheChoice:
+    """The cache one run gives nrp_core: its folder (None: the core's default) and size limit in bytes."""
+
+    directory: str | None = None
+    max_bytes: int | None = None
+
+
 @contextmanager
-def _cache_env(cache_dir: str | None):
-    """Give nrp_core the add-on's cache directory for one run via ``NRP_CACHE_DIR``."""
-    if not cache_dir:
+def _cache_env(cache: "CacheChoice | str | None"):
+    """Give nrp_core the add-on's cache (folder, size limit) for the calls in this block.
+
+    Through :func:`nrp_core.cache.cache_settings`, a context variable of the calling (worker)
+    thread: no environment variable is changed, and other threads are not affected.
+    """
+    if cache is None:
         yield
         return
-    old = os.environ.get("NRP_CACHE_DIR")
-    os.environ["NRP_CACHE_DIR"] = os.path.abspath(os.path.expanduser(cache_dir))
-    try:
+    if not isinstance(cache, CacheChoice):
+        cache = CacheChoice(str(cache))
+    directory = os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None
+    with cache_settings(directory, cache.max_bytes):
         yield
-    finally:
-        if old is None:
-            os.environ.pop("NRP_CACHE_DIR", None)
-        else:
-            os.environ["NRP_CACHE_DIR"] = old
-
-
-def _call_core(fn: Callable, *args, cache_dir: str | None, **kwargs):
-    """Call a core function, passing ``cache_dir`` explicitly when it takes one."""
-    params = inspect.signature(fn).parameters
-    if cache_dir and "cache_dir" in params:
-        return fn(*args, cache_dir=cache_dir, **kwargs)
-    with _cache_env(cache_dir):
-        return fn(*args, **kwargs)
 
 
 def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
@@ -136,11 +136,51 @@ def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressF
     return cb
 
 
+def _mesh_tuple(m: mesh_io.MeshArrays) -> tuple:
+    return (m.name, m.vertices, m.triangles)
+
+
 class _Task:
-    """Shared apply machinery: write per-object results atomically, put back on failure."""
+    """Shared machinery: the computation in a worker thread or process, and the apply step
+    that writes per-object results atomically and puts everything back on failure.
+
+    A task with a long computation defines :meth:`core_call`: a module-level nrp_core
+    function and its keyword arguments (arrays, no bpy), run by :meth:`compute` here or, by
+    :meth:`start_job`, in a child process.
+    """
 
     label = "NRP"
     method = "nrp"
+    cache_dir: "CacheChoice | str | None" = None
+
+    def core_call(self) -> tuple[Callable, dict[str, Any]] | None:
+        return None
+
+    def compute(self, progress: ProgressFn) -> dict[str, Any]:
+        """Run the computation in this thread (any thread but no bpy); may raise ``NRPCancelled``."""
+        fn, kwargs = self.core_call()
+        with _cache_env(self.cache_dir):
+            return fn(**kwargs, progress=progress)
+
+    def start_job(self, use_process: bool = True):
+        """Start the computation for the interactive path: in a child process when the task has
+        a :meth:`core_call` and ``use_process`` (Blender's interface then never waits on it),
+        else, or when no process can be started, in a worker thread."""
+        from . import jobs
+
+        call = self.core_call() if use_process else None
+        if call is not None:
+            from nrp_core.process_job import ProcessJob
+
+            cache = self.cache_dir if isinstance(self.cache_dir, CacheChoice) or self.cache_dir is None \
+                else CacheChoice(str(self.cache_dir))
+            settings = None if cache is None else (
+                os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None, cache.max_bytes)
+            try:
+                return ProcessJob(call[0], call[1], cache=settings).start()
+            except (OSError, RuntimeError, ValueError) as exc:
+                print(f"NRP {self.label}: no worker process ({exc}); computing in a thread instead")
+        return jobs.Job(self.compute).start()
 
     def _write_all(self, context, per_object: dict[str, dict[str, Any]]) -> None:
         objs = []
@@ -185,19 +225,11 @@ class MatchTask(_Task):
         self.cache_dir = cache_dir
         self.notes = [n for a in arrays for n in a.notes]
 
-    def compute(self, progress: ProgressFn) -> dict[str, Any]:
-        from nrp_core.match import match_shapes
-        from nrp_core.mesh import make_shape
+    def core_call(self) -> tuple[Callable, dict[str, Any]]:
+        from nrp_core.scene_calls import match_onto
 
-        t0 = time.perf_counter()
-        ref = make_shape(self.reference.vertices, self.reference.triangles, name=self.reference.name)
-        maps = {}
-        for i, src in enumerate(self.sources):
-            cb = _sub_progress(progress, i, len(self.sources), f"{src.name} -> {ref.name}")
-            shape = make_shape(src.vertices, src.triangles, name=src.name)
-            maps[src.name] = _call_core(match_shapes, shape, ref, mode=self.mode, progress=cb, cache_dir=self.cache_dir)
-        progress(1.0, "done")
-        return {"maps": maps, "seconds": time.perf_counter() - t0}
+        return match_onto, {"reference": _mesh_tuple(self.reference), "sources": [_mesh_tuple(m) for m in self.sources],
+                            "mode": self.mode}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         ref = self.reference
@@ -216,11 +248,14 @@ class MatchTask(_Task):
             confs.append(m.mean_confidence)
             first = first or (name, match, conf)
         inv, inv_conf = inverse_vertex_map(first[1], first[2], ref.n_vertices)
+        region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
+        covered = np.asarray(region) > 0 if region is not None and np.shape(region) == (ref.n_vertices,) else None
+        # the reference vertices between those the map hits take their nearest hit neighbour's partner
+        inv, inv_conf = fill_inverse_holes(inv, inv_conf, ref.triangles, allowed=covered)
         inv_conf = inv_conf.astype(np.float32)
         ref_part = np.where(inv >= 0, 0, -1)
-        region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
-        if region is not None and np.shape(region) == (ref.n_vertices,):
-            ref_part = np.where(np.asarray(region) > 0, 0, -1)  # partial match: the region the piece covers
+        if covered is not None:
+            ref_part = np.where(covered, 0, -1)  # partial match: the region the piece covers
         per_object[ref.name] = dict(color=colors.pull_colors(ref_color, np.where(inv >= 0, np.arange(ref.n_vertices), -1)),
                                     match=inv, confidence=inv_conf, part=ref_part, partner=first[0])  # grey: no partner
         self._write_all(context, per_object)
@@ -252,24 +287,11 @@ class FindPartsTask(_Task):
         self.cache_dir = cache_dir
         self.notes = [n for a in arrays for n in a.notes]
 
-    def compute(self, progress: ProgressFn) -> dict[str, Any]:
-        from nrp_core.mesh import make_shape
-        from nrp_core.parts import find_parts
+    def core_call(self) -> tuple[Callable, dict[str, Any]]:
+        from nrp_core.scene_calls import find_parts_in
 
-        t0 = time.perf_counter()
-        q = make_shape(self.query.vertices, self.query.triangles, name=self.query.name)
-        scene = [make_shape(t.vertices, t.triangles, name=t.name) for t in self.targets]
-        res = _call_core(find_parts, q, scene if len(scene) > 1 else scene[0], k=(self.k or None),
-                         progress=progress, cache_dir=self.cache_dir)
-        get = (lambda key: res[key]) if isinstance(res, dict) else (lambda key: getattr(res, key))
-        maps = np.atleast_2d(np.asarray(get("maps"), dtype=np.int64)).reshape(-1, self.query.n_vertices)
-        K = maps.shape[0]
-        tidx = np.asarray(get("target_index"), dtype=np.int64).reshape(-1) if _has(res, "target_index") else np.zeros(K, np.int64)
-        conf = (np.asarray(get("confidence"), dtype=np.float32).reshape(K, -1) if _has(res, "confidence")
-                else (maps >= 0).astype(np.float32))
-        progress(1.0, "done")
-        return {"maps": maps, "target_index": tidx, "confidence": conf,
-                "scores": np.asarray(get("scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
+        return find_parts_in, {"query": _mesh_tuple(self.query), "targets": [_mesh_tuple(t) for t in self.targets],
+                               "k": self.k}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         qc = colors.region_colors(self.query.vertices, self.query.triangles)
@@ -302,10 +324,6 @@ class FindPartsTask(_Task):
                 "message": f"found {maps.shape[0]} part(s) like '{self.query.name}'"}
 
 
-def _has(res, key: str) -> bool:
-    return (key in res) if isinstance(res, dict) else hasattr(res, key)
-
-
 # --------------------------------------------------------------------- puzzle
 class SolvePuzzleTask(_Task):
     """All selected meshes are pieces of one puzzle.
@@ -327,17 +345,10 @@ class SolvePuzzleTask(_Task):
         self.cache_dir = cache_dir
         self.notes = [n for a in self.pieces for n in a.notes]
 
-    def compute(self, progress: ProgressFn) -> dict[str, Any]:
-        from nrp_core import puzzle
-        from nrp_core.mesh import make_shape
+    def core_call(self) -> tuple[Callable, dict[str, Any]]:
+        from nrp_core.scene_calls import solve_puzzle_of
 
-        t0 = time.perf_counter()
-        shapes = [make_shape(p.vertices, p.triangles, name=p.name) for p in self.pieces]
-        res = _call_core(puzzle.solve_puzzle, shapes, progress=progress, cache_dir=self.cache_dir)
-        get = (lambda key: res[key]) if isinstance(res, dict) else (lambda key: getattr(res, key))
-        progress(1.0, "done")
-        return {"labels": [np.asarray(x, np.int64) for x in get("labels")], "pairs": dict(get("pairs")),
-                "seconds": time.perf_counter() - t0}
+        return solve_puzzle_of, {"pieces": [_mesh_tuple(p) for p in self.pieces]}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         per_object: dict[str, dict[str, Any]] = {}

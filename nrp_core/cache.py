@@ -4,7 +4,14 @@ Entries are ``.npz`` files named by a SHA-256 over the geometry bytes and the
 parameters. Writes are atomic; reads use ``allow_pickle=False`` and any entry that
 fails to load, misses a key or carries a different key hash is recomputed, never
 trusted. No global state: a :class:`DiskCache` is a small value object, and the
-directory comes from an argument, ``$NRP_CACHE_DIR``, or the per-user cache folder.
+directory comes from an argument, the enclosing :func:`cache_settings` block (a context
+variable: one call in one thread, carried into :func:`nrp_core.parallel.parallel_map`'s
+threads), ``$NRP_CACHE_DIR``, or the per-user cache folder.
+
+A cache may have a size limit (``max_bytes``): after each write the least recently used
+entries (by modification time; a hit refreshes it) are removed until the entries fit.
+Only files named like entries (``<kind>/<64 hex digits>.npz``) are ever counted or removed,
+so pointing the cache at a folder that holds other files is harmless.
 """
 
 from __future__ import annotations
@@ -12,10 +19,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import sys
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -23,9 +33,92 @@ from nrp_core.fileio import atomic_path
 
 CACHE_FORMAT = 1
 
+_ENTRY_NAME = re.compile(r"[0-9a-f]{64}\.npz")
+
+#: (directory or None, max_bytes or None) of the innermost :func:`cache_settings` block
+_SETTINGS: ContextVar[tuple[Path | None, int | None] | None] = ContextVar("nrp_cache_settings", default=None)
+
+
+@contextmanager
+def cache_settings(directory: str | os.PathLike | None = None, max_bytes: int | None = None) -> Iterator[None]:
+    """Within this block, caches created without an explicit directory (``cache=None``) use
+    ``directory`` (None: the usual default) and keep their entries under ``max_bytes`` bytes
+    (None: no limit). Affects only this thread's call and the threads it starts through
+    :func:`nrp_core.parallel.parallel_map`; no environment variable is changed."""
+    if max_bytes is not None and int(max_bytes) <= 0:
+        raise ValueError(f"max_bytes must be positive, got {max_bytes}")
+    token = _SETTINGS.set((Path(directory).expanduser() if directory else None,
+                           int(max_bytes) if max_bytes is not None else None))
+    try:
+        yield
+    finally:
+        _SETTINGS.reset(token)
+
+
+def _entries(directory: Path) -> list[tuple[float, int, Path]]:
+    """``(mtime, bytes, path)`` of every cache entry under ``directory`` (missing folder: none)."""
+    out = []
+    try:
+        kinds = [d for d in directory.iterdir() if d.is_dir()]
+    except OSError:
+        return out
+    for kind in kinds:
+        try:
+            files = list(kind.iterdir())
+        except OSError:
+            continue
+        for f in files:
+            if _ENTRY_NAME.fullmatch(f.name):
+                try:
+                    st = f.stat()
+                except OSError:
+                    continue
+                out.append((st.st_mtime, st.st_size, f))
+    return out
+
+
+def cache_usage(directory: str | os.PathLike | None = None) -> tuple[int, int]:
+    """``(bytes, entries)`` held by the cache in ``directory`` (default: :func:`default_cache_dir`)."""
+    entries = _entries(Path(directory) if directory else default_cache_dir())
+    return sum(e[1] for e in entries), len(entries)
+
+
+def prune_cache(directory: str | os.PathLike, max_bytes: int) -> int:
+    """Remove the least recently used entries until the rest fit in ``max_bytes``; returns bytes removed."""
+    entries = sorted(_entries(Path(directory)), key=lambda e: e[0])
+    total = sum(e[1] for e in entries)
+    removed = 0
+    for _, size, path in entries:
+        if total <= max_bytes:
+            break
+        try:
+            path.unlink()
+        except OSError:
+            continue
+        total -= size
+        removed += size
+    return removed
+
+
+def clear_cache(directory: str | os.PathLike | None = None) -> int:
+    """Remove every entry of the cache in ``directory`` (default: :func:`default_cache_dir`);
+    returns the bytes removed. Other files in the folder are left alone."""
+    removed = 0
+    for _, size, path in _entries(Path(directory) if directory else default_cache_dir()):
+        try:
+            path.unlink()
+            removed += size
+        except OSError:
+            pass
+    return removed
+
 
 def default_cache_dir() -> Path:
-    """The per-user cache directory: ``$NRP_CACHE_DIR`` or the platform's cache folder."""
+    """The cache directory: that of the enclosing :func:`cache_settings` block, else
+    ``$NRP_CACHE_DIR``, else the platform's per-user cache folder."""
+    settings = _SETTINGS.get()
+    if settings is not None and settings[0] is not None:
+        return settings[0]
     env = os.environ.get("NRP_CACHE_DIR")
     if env:
         return Path(env).expanduser()
@@ -60,6 +153,7 @@ class DiskCache:
 
     directory: Path | None = None
     enabled: bool = True
+    max_bytes: int | None = None
 
     def path_for(self, kind: str, key: str) -> Path:
         base = Path(self.directory) if self.directory is not None else default_cache_dir()
@@ -84,6 +178,11 @@ class DiskCache:
         for name in required:
             if out[name].dtype.kind in "fc" and not np.all(np.isfinite(out[name])):
                 return None
+        if self.max_bytes is not None:
+            try:
+                os.utime(path)  # a hit makes the entry the most recently used
+            except OSError:
+                pass
         return out
 
     def store(self, kind: str, key: str, arrays: Mapping[str, np.ndarray]) -> None:
@@ -95,7 +194,9 @@ class DiskCache:
             with atomic_path(path) as tmp:
                 np.savez(tmp, _key=np.array(key), **{k: np.asarray(v) for k, v in arrays.items()})
         except OSError:
-            pass
+            return
+        if self.max_bytes is not None:
+            prune_cache(path.parent.parent, self.max_bytes)
 
     def get_or_compute(
         self,
@@ -117,7 +218,8 @@ def as_disk_cache(cache: "DiskCache | str | os.PathLike | bool | None") -> DiskC
     """Normalise a ``cache`` argument: None/True = default directory, False = disabled,
     a :class:`DiskCache` as is, a path = that directory."""
     if cache is None or cache is True:
-        return DiskCache()
+        directory, max_bytes = _SETTINGS.get() or (None, None)
+        return DiskCache(directory, max_bytes=max_bytes)
     if cache is False:
         return DiskCache(enabled=False)
     if isinstance(cache, DiskCache):

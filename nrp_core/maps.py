@@ -128,6 +128,47 @@ def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: s
     return np.where(o >= 0, to_shape.original_to_internal[np.maximum(o, 0)], -1)
 
 
+def fill_inverse_holes(inverse: np.ndarray, confidence: np.ndarray, triangles: np.ndarray,
+                       allowed: np.ndarray | None = None, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Close the holes an inverted vertex map leaves between the vertices it hits.
+
+    A dense map onto a mesh hits only some of its vertices (several sources land on one
+    vertex, others on none), so ``inverse`` from :func:`inverse_vertex_map` is -1 on scattered
+    vertices inside matched regions. A vertex at -1 of which more than half the neighbours
+    (edges of ``triangles (m, 3)``) have a partner takes the partner and confidence of its most
+    confident such neighbour; ``passes`` rounds close holes up to that many vertices across.
+    The rule fills holes, not borders: a vertex just outside a matched region has at most
+    half its neighbours matched, so a partial match does not grow. ``allowed (n,) bool``:
+    only those vertices may be filled. Returns new ``(inverse (n,) int64, confidence (n,))``.
+    """
+    import scipy.sparse as sp
+
+    inverse = np.asarray(inverse, dtype=np.int64).copy()
+    confidence = np.asarray(confidence).copy()
+    n = inverse.shape[0]
+    F = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if n == 0 or F.shape[0] == 0:
+        return inverse, confidence
+    i = F[:, [0, 1, 2]].ravel()
+    j = F[:, [1, 2, 0]].ravel()
+    A = sp.coo_matrix((np.ones(2 * i.size), (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
+    A.data[:] = 1.0  # duplicate edges summed: back to 0/1
+    degree = np.asarray(A.sum(axis=1)).ravel()
+    may = np.ones(n, bool) if allowed is None else np.asarray(allowed, bool)
+    for _ in range(int(passes)):
+        hit = inverse >= 0
+        matched_neighbours = A @ hit.astype(np.float64)
+        fill = np.flatnonzero(~hit & may & (2 * matched_neighbours > degree))
+        if fill.size == 0:
+            break
+        # the most confident matched neighbour (confidence + 1, so a zero-confidence partner still counts)
+        W = A[fill].multiply((confidence + 1.0) * hit).tocsr()
+        best = np.asarray(W.argmax(axis=1)).ravel()
+        inverse[fill] = inverse[best]
+        confidence[fill] = confidence[best]
+    return inverse, confidence
+
+
 def inverse_vertex_map(T: np.ndarray, confidence: np.ndarray, n_target: int) -> tuple[np.ndarray, np.ndarray]:
     """Invert a vertex map ``T (n_source,) int64`` (-1 none): for each of the ``n_target``
     target vertices, the most confident source vertex mapped to it (-1 none), and that

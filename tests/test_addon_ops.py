@@ -89,11 +89,18 @@ def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tm
 
     palette = region_colors(Vr, F)
     assert np.array_equal(sc[m >= 0], palette[m[m >= 0]])
-    # the reference's match points back at a source vertex that maps to it
-    inv = _attr(ref, "nrp_match")
-    hit = inv >= 0
-    assert np.array_equal(rc[hit], palette[hit]) and np.all(rc[~hit] == UNMATCHED)
-    assert hit.any() and np.array_equal(m[inv[hit]], np.flatnonzero(hit))
+    # the reference's match points back at a source vertex that maps to it, or, between the
+    # vertices the map hits, to one that maps at most 3 edges away
+    inv = _attr(ref, "nrp_match").astype(np.int64)
+    has = inv >= 0
+    assert np.array_equal(rc[has], palette[has]) and np.all(rc[~has] == UNMATCHED)
+    assert has.mean() > 0.99  # a full match: (nearly) every reference vertex has a partner
+    hit = np.zeros(len(Vr), bool)
+    hit[m[m >= 0]] = True
+    assert np.array_equal(m[inv[hit]], np.flatnonzero(hit))
+    edge = np.linalg.norm(Vr[F[:, [1, 2, 0]]] - Vr[F], axis=2).max()
+    filled = has & ~hit
+    assert np.all(np.linalg.norm(Vr[m[inv[filled]]] - Vr[filled], axis=1) <= 3 * edge + 1e-9)
     # status line = the written result
     st = scene.nrp
     assert st.last_operator == "Match" and st.last_seconds > 0
@@ -428,28 +435,29 @@ def test_object_deleted_during_run_writes_nothing(scene):
     assert "nrp_match" not in bpy.data.objects["Source"].data.attributes and "nrp_match" not in ref2.data.attributes
 
 
-def test_cache_dir_reaches_the_core_explicitly_or_through_the_environment(tmp_path, monkeypatch):
+def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp_path, monkeypatch):
+    """The folder and size limit hold inside the block, in this thread and in parallel_map's
+    threads, and os.environ is never written (the old way set NRP_CACHE_DIR from a thread)."""
     import os
+    import threading
 
-    from nrp_addon.tasks import _call_core
+    from nrp_addon.tasks import CacheChoice, _cache_env
+    from nrp_core.cache import as_disk_cache, default_cache_dir
+    from nrp_core.parallel import parallel_map
 
     monkeypatch.setenv("NRP_CACHE_DIR", "/elsewhere")
-    seen = {}
-
-    def takes_it(x, *, cache_dir=None, progress=None):
-        seen["explicit"] = (cache_dir, os.environ["NRP_CACHE_DIR"])
-        return x
-
-    def reads_env(x, *, progress=None):
-        seen["env"] = os.environ["NRP_CACHE_DIR"]
-        return x
-
-    assert _call_core(takes_it, 1, cache_dir=str(tmp_path)) == 1
-    assert _call_core(reads_env, 2, cache_dir=str(tmp_path)) == 2
-    assert seen == {"explicit": (str(tmp_path), "/elsewhere"), "env": str(tmp_path)}
-    assert os.environ["NRP_CACHE_DIR"] == "/elsewhere"  # restored after the run
-    _call_core(reads_env, 3, cache_dir=None)
-    assert seen["env"] == "/elsewhere"
+    with _cache_env(CacheChoice(str(tmp_path), 4096)):
+        assert default_cache_dir() == tmp_path and os.environ["NRP_CACHE_DIR"] == "/elsewhere"
+        seen = parallel_map(lambda _: (as_disk_cache(None).directory, as_disk_cache(None).max_bytes), range(4), workers=2)
+        assert seen == [(tmp_path, 4096)] * 4
+        other = {}
+        t = threading.Thread(target=lambda: other.setdefault("dir", default_cache_dir()))
+        t.start()
+        t.join()
+        assert str(other["dir"]) == "/elsewhere"  # a thread of someone else's is not affected
+    assert str(default_cache_dir()) == "/elsewhere"
+    with _cache_env(str(tmp_path / "plain")):
+        assert default_cache_dir() == tmp_path / "plain"
 
 
 # ------------------------------------ Find Parts / Solve Puzzle result handling

@@ -45,3 +45,30 @@ def test_corrupt_and_foreign_files(tmp_path):
         Map.load(tmp_path / "obj.npz")
     with pytest.raises(NRPInputError, match="no such file"):
         Map.load(tmp_path / "missing.npz")
+
+
+def test_inverse_holes_are_closed_but_matched_regions_do_not_grow():
+    import trimesh
+
+    from nrp_core.maps import fill_inverse_holes
+
+    s = trimesh.creation.icosphere(4)
+    V, F = np.asarray(s.vertices), np.asarray(s.faces)
+    n = len(V)
+    rng = np.random.default_rng(3)
+    inv = np.where(V[:, 0] > 0.05, np.arange(n), -1)  # half the sphere matched ...
+    half = inv >= 0
+    holes = rng.choice(np.flatnonzero(V[:, 0] > 0.3), 40, replace=False)
+    inv[holes] = -1  # ... with scattered holes inside
+    conf = np.where(inv >= 0, 0.8, 0.0)
+    out, out_conf = fill_inverse_holes(inv, conf, F)
+    assert np.all(out[holes] >= 0) and np.all(out_conf[holes] == 0.8)
+    assert np.array_equal(out >= 0, half)  # every hole closed, nothing outside the half filled
+    # each filled vertex took the partner of one of its neighbours
+    nbrs = {int(h): set(F[np.any(F == h, axis=1)].ravel()) for h in holes}
+    assert all(int(out[h]) in nbrs[int(h)] for h in holes)
+    # only where allowed
+    allowed = np.ones(n, bool)
+    allowed[holes[:10]] = False
+    out2, _ = fill_inverse_holes(inv, conf, F, allowed=allowed)
+    assert np.all(out2[holes[:10]] == -1) and np.all(out2[holes[10:]] >= 0)

@@ -1,0 +1,91 @@
+"""The long computations of the Blender add-on, as plain functions of arrays.
+
+Each takes meshes as ``(name, vertices (n, 3) float64, triangles (m, 3) int64)`` tuples and
+returns a dict of numpy arrays and :class:`nrp_core.maps.Map` objects, so the same call can
+run in a worker thread or, pickled, in a child process (:mod:`nrp_core.process_job`), where
+the add-on package itself cannot be imported. ``progress(fraction, message)`` may raise to
+stop the computation.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from nrp_core.mesh import make_shape
+
+ProgressFn = Callable[[float, str], None]
+MeshTuple = tuple  # (name: str, vertices: (n, 3) float64, triangles: (m, 3) int64)
+
+
+def _shape(mesh: MeshTuple):
+    name, V, F = mesh
+    return make_shape(V, F, name=name)
+
+
+def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
+    def report(fraction: float, message: str) -> None:
+        progress((i + min(max(float(fraction), 0.0), 1.0)) / n, f"{label}: {message}")
+    return report
+
+
+def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn) -> dict[str, Any]:
+    """Match every source onto the reference: ``{"maps": {source name: Map}, "seconds": float}``."""
+    from nrp_core.match import match_shapes
+
+    t0 = time.perf_counter()
+    ref = _shape(reference)
+    maps = {}
+    for i, src in enumerate(sources):
+        shape = _shape(src)
+        report = _sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
+        maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report)
+    progress(1.0, "done")
+    return {"maps": maps, "seconds": time.perf_counter() - t0}
+
+
+def _get(res, key: str):
+    return res[key] if isinstance(res, dict) else getattr(res, key)
+
+
+def _has(res, key: str) -> bool:
+    return (key in res) if isinstance(res, dict) else hasattr(res, key)
+
+
+def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn) -> dict[str, Any]:
+    """The parts of the targets (one scene) like the query, best first.
+
+    Returns ``maps`` (K, n_query) int64 target vertex per query vertex (-1 none, in target
+    ``target_index[k]``'s numbering), ``target_index`` (K,) int64, ``confidence`` (K, n_query)
+    float32 in [0, 1], ``scores`` (K,) float64 and ``seconds``.
+    """
+    from nrp_core.parts import find_parts
+
+    t0 = time.perf_counter()
+    q = _shape(query)
+    scene = [_shape(t) for t in targets]
+    res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
+    n_query = q.n_vertices
+    maps = np.atleast_2d(np.asarray(_get(res, "maps"), dtype=np.int64)).reshape(-1, n_query)
+    K = maps.shape[0]
+    tidx = (np.asarray(_get(res, "target_index"), dtype=np.int64).reshape(-1) if _has(res, "target_index")
+            else np.zeros(K, np.int64))
+    conf = (np.asarray(_get(res, "confidence"), dtype=np.float32).reshape(K, -1) if _has(res, "confidence")
+            else (maps >= 0).astype(np.float32))
+    progress(1.0, "done")
+    return {"maps": maps, "target_index": tidx, "confidence": conf,
+            "scores": np.asarray(_get(res, "scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
+
+
+def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[str, Any]:
+    """A puzzle of the pieces: ``labels`` (one (n_i,) int64 array per piece, -1 none),
+    ``pairs`` ({(i, j): Map piece i -> piece j}) and ``seconds``."""
+    from nrp_core import puzzle
+
+    t0 = time.perf_counter()
+    res = puzzle.solve_puzzle([_shape(p) for p in pieces], progress=progress)
+    progress(1.0, "done")
+    return {"labels": [np.asarray(x, np.int64) for x in _get(res, "labels")], "pairs": dict(_get(res, "pairs")),
+            "seconds": time.perf_counter() - t0}
