@@ -154,7 +154,9 @@ class _JobOperator:
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, _PROGRESS_STEPS)
         wm.modal_handler_add(self)
-        self._status(context, f"NRP {task.label}: {estimate.status_phrase(task)} (Esc cancels)")
+        phrase = estimate.status_phrase(task)
+        self._estimate = "" if phrase == "starting" else f", {phrase}"  # kept on the status line while it runs
+        self._status(context, f"NRP {task.label}: {phrase} (Esc cancels)")
         return {"RUNNING_MODAL"}
 
     def _status(self, context, text: str | None) -> None:
@@ -178,7 +180,7 @@ class _JobOperator:
         frac, msg = job.status
         context.window_manager.progress_update(int(frac * _PROGRESS_STEPS))
         if not job.done:
-            self._status(context, f"NRP {self._task.label}: {100 * frac:.0f}% {msg} (Esc cancels)")
+            self._status(context, f"NRP {self._task.label}: {100 * frac:.0f}% {msg}{self._estimate} (Esc cancels)")
             return {"PASS_THROUGH"}
         self._cleanup(context)
         if isinstance(job.error, NRPCancelled):

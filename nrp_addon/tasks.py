@@ -25,7 +25,7 @@ import numpy as np
 
 from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
-from nrp_core.maps import fill_inverse_holes, inverse_vertex_map
+from nrp_core.scene_calls import reference_side
 
 from . import colors, mesh_io
 from .mesh_io import type_phrase
@@ -233,7 +233,9 @@ class MatchTask(_Task):
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
         ref = self.reference
-        ref_color = colors.region_colors(ref.vertices, ref.triangles)
+        ref_color = result.get("reference_colors")  # computed with the match, off the main thread
+        if ref_color is None:
+            ref_color = colors.region_colors(ref.vertices, ref.triangles)
         per_object: dict[str, dict[str, Any]] = {}
         fractions, confs = [], []
         first = None
@@ -246,18 +248,12 @@ class MatchTask(_Task):
                                     method=f"match ({used})" if used == self.mode else f"match ({self.mode}: {used})")
             fractions.append(m.matched_fraction)
             confs.append(m.mean_confidence)
-            first = first or (name, match, conf)
-        inv, inv_conf = inverse_vertex_map(first[1], first[2], ref.n_vertices)
-        region = (getattr(result["maps"][first[0]], "extras", None) or {}).get("target_region")
-        covered = np.asarray(region) > 0 if region is not None and np.shape(region) == (ref.n_vertices,) else None
-        # the reference vertices between those the map hits take their nearest hit neighbour's partner
-        inv, inv_conf = fill_inverse_holes(inv, inv_conf, ref.triangles, allowed=covered)
-        inv_conf = inv_conf.astype(np.float32)
-        ref_part = np.where(inv >= 0, 0, -1)
-        if covered is not None:
-            ref_part = np.where(covered, 0, -1)  # partial match: the region the piece covers
+            first = first or name
+        side = result.get("reference_side") or reference_side(result["maps"][first], ref.n_vertices, ref.triangles)
+        inv = side["inverse"]
         per_object[ref.name] = dict(color=colors.pull_colors(ref_color, np.where(inv >= 0, np.arange(ref.n_vertices), -1)),
-                                    match=inv, confidence=inv_conf, part=ref_part, partner=first[0])  # grey: no partner
+                                    match=inv, confidence=side["confidence"], part=side["part"],
+                                    partner=first)  # grey: no partner
         self._write_all(context, per_object)
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean(fractions)),
                 "mean_confidence": float(np.mean(confs)), "objects": len(per_object),
@@ -294,7 +290,9 @@ class FindPartsTask(_Task):
                                "k": self.k}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:
-        qc = colors.region_colors(self.query.vertices, self.query.triangles)
+        qc = result.get("query_colors")  # computed with the search, off the main thread
+        if qc is None:
+            qc = colors.region_colors(self.query.vertices, self.query.triangles)
         maps, tidx, pconf = result["maps"], result["target_index"], result["confidence"]
         per_object: dict[str, dict[str, Any]] = {}
         for ti, tgt in enumerate(self.targets):

@@ -11,6 +11,7 @@ from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 from nrp_core.memory import without_hugepage_advice
+from nrp_core.progress import reports_progress
 
 MODES = ("auto", "full", "partial", "partial2partial")
 
@@ -32,6 +33,7 @@ def _confidence(residual: np.ndarray) -> np.ndarray:
 
 
 @without_hugepage_advice
+@reports_progress
 def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: ProgressFn | None = None,
                  **options: Any) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
@@ -40,7 +42,8 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
     ``partial2partial`` (both partial, overlap unknown) or ``auto`` (decided from the shapes,
     see :func:`detect_mode`). The map covers the SOURCE's original vertices; ``target`` holds
     target original vertex ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)``
-    is called between stages and may raise :class:`~nrp_core.errors.NRPCancelled`.
+    is called at each stage and, from inside the stages, at least every few tenths of a second
+    (:mod:`nrp_core.progress`); it may raise :class:`~nrp_core.errors.NRPCancelled` to stop.
     ``options`` are passed to the solver of the chosen mode (e.g. ``k_final``, ``n_samples``).
     In partial modes ``Map.extras['target_region']`` (uint8 per target original vertex) marks
     the matched region on the target. In full mode (elastic step on) ``Map.extras['surface_corners']``

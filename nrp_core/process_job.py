@@ -46,6 +46,9 @@ def read():
     n, = header.unpack(sys.stdin.buffer.read(header.size))
     return sys.stdin.buffer.read(n)
 sys.path[:] = pickle.loads(read())
+note = pickle.dumps(("progress", 0.0, "worker process: loading nrp_core"))
+out.write(header.pack(len(note)) + note)
+out.flush()
 from nrp_core.process_job import child_main
 child_main(read(), out)
 """
@@ -78,6 +81,7 @@ def child_main(call: bytes, out: BinaryIO) -> None:
         send(out, ("progress", float(fraction), str(message)))
 
     try:
+        report(0.0, "worker process: reading the meshes")
         fn, kwargs, cache = pickle.loads(call)
         directory, max_bytes = cache if cache is not None else (None, None)
         with cache_settings(directory, max_bytes):

@@ -30,6 +30,8 @@ _CURRENT: ContextVar["Reporter | None"] = ContextVar("nrp_progress_reporter", de
 
 #: shortest time between two forwarded ticks, s (a cancel takes effect within about this)
 DEFAULT_INTERVAL = 0.2
+#: how far ticks may creep after a plain report whose stage end is unknown (share of the whole)
+OPEN_STAGE_SPAN = 0.05
 #: share of a stage that creeping ticks (those without a known fraction) may fill
 _CREEP_LIMIT = 0.9
 #: each creeping tick moves this share of the distance still left to the creep limit
@@ -65,12 +67,11 @@ class Reporter:
         self._fn(fraction, text)
 
     def __call__(self, fraction: float, message: str) -> None:
-        """Forward one report as it is (a nested computation reporting into this one's range)."""
-        with self._lock:
-            self._fraction = max(self._fraction, min(max(float(fraction), 0.0), 1.0))
-            self._last = time.monotonic()
-            fraction = self._fraction
-        self._fn(fraction, str(message))
+        """A plain ``progress(fraction, message)`` report (from this computation's own code or a
+        nested one's): a stage that starts at ``fraction`` and whose end is not known, so ticks
+        after it creep at most :data:`OPEN_STAGE_SPAN` further."""
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        self.stage(fraction, min(1.0, fraction + OPEN_STAGE_SPAN), message)
 
     def tick(self, done: float | None = None, detail: str = "") -> None:
         """Report progress inside the current stage, at most every ``interval`` seconds.

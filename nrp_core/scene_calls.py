@@ -14,7 +14,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from nrp_core.maps import Map, fill_inverse_holes, inverse_vertex_map
 from nrp_core.mesh import make_shape
+from nrp_core.palette import region_colors
 
 ProgressFn = Callable[[float, str], None]
 MeshTuple = tuple  # (name: str, vertices: (n, 3) float64, triangles: (m, 3) int64)
@@ -31,8 +33,28 @@ def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressF
     return report
 
 
+def reference_side(m: Map, n_reference: int, triangles: np.ndarray) -> dict[str, np.ndarray]:
+    """What the reference of a match shows: ``inverse`` (n,) int64, the source vertex of each
+    reference vertex (-1 none; :func:`nrp_core.maps.inverse_vertex_map` with its holes closed
+    by :func:`nrp_core.maps.fill_inverse_holes`), ``confidence`` (n,) float32, and ``part``
+    (n,) int64: 0 where the source covers the reference (a partial match's target region,
+    else where ``inverse`` is set), -1 elsewhere."""
+    inv, conf = inverse_vertex_map(np.asarray(m.target, np.int64), np.asarray(m.confidence, np.float32), n_reference)
+    region = (getattr(m, "extras", None) or {}).get("target_region")
+    covered = np.asarray(region) > 0 if region is not None and np.shape(region) == (n_reference,) else None
+    inv, conf = fill_inverse_holes(inv, conf, triangles, allowed=covered)
+    part = np.where((inv >= 0) if covered is None else covered, 0, -1).astype(np.int64)
+    return {"inverse": inv, "confidence": conf.astype(np.float32), "part": part}
+
+
 def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn) -> dict[str, Any]:
-    """Match every source onto the reference: ``{"maps": {source name: Map}, "seconds": float}``."""
+    """Match every source onto the reference.
+
+    Returns ``maps`` ({source name: Map}), ``seconds``, and what the reference shows, computed
+    here so the add-on's main thread only writes it: ``reference_colors`` ((n, 4) float32,
+    :func:`nrp_core.palette.region_colors`) and ``reference_side`` (:func:`reference_side` of
+    the first source's map).
+    """
     from nrp_core.match import match_shapes
 
     t0 = time.perf_counter()
@@ -42,8 +64,14 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
         shape = _shape(src)
         report = _sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
         maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report)
+    progress(1.0, "colours")
+    _, V, F = reference
+    out = {"maps": maps, "reference_colors": region_colors(V, F)}
+    if maps:
+        out["reference_side"] = reference_side(next(iter(maps.values())), len(V), F)
     progress(1.0, "done")
-    return {"maps": maps, "seconds": time.perf_counter() - t0}
+    out["seconds"] = time.perf_counter() - t0
+    return out
 
 
 def _get(res, key: str):
@@ -59,7 +87,8 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
 
     Returns ``maps`` (K, n_query) int64 target vertex per query vertex (-1 none, in target
     ``target_index[k]``'s numbering), ``target_index`` (K,) int64, ``confidence`` (K, n_query)
-    float32 in [0, 1], ``scores`` (K,) float64 and ``seconds``.
+    float32 in [0, 1], ``scores`` (K,) float64, ``query_colors`` ((n_query, 4) float32,
+    :func:`nrp_core.palette.region_colors`) and ``seconds``.
     """
     from nrp_core.parts import find_parts
 
@@ -67,6 +96,8 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     q = _shape(query)
     scene = [_shape(t) for t in targets]
     res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
+    progress(1.0, "colours")
+    query_colors = region_colors(query[1], query[2])
     n_query = q.n_vertices
     maps = np.atleast_2d(np.asarray(_get(res, "maps"), dtype=np.int64)).reshape(-1, n_query)
     K = maps.shape[0]
@@ -75,7 +106,7 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     conf = (np.asarray(_get(res, "confidence"), dtype=np.float32).reshape(K, -1) if _has(res, "confidence")
             else (maps >= 0).astype(np.float32))
     progress(1.0, "done")
-    return {"maps": maps, "target_index": tidx, "confidence": conf,
+    return {"maps": maps, "target_index": tidx, "confidence": conf, "query_colors": query_colors,
             "scores": np.asarray(_get(res, "scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
 
 

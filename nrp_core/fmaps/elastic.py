@@ -123,8 +123,10 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
     K3 = sp.block_diag([Lp, Lp, Lp], format="csr")
     anchors = VT[T]
     X = anchors.copy()
-    for mu in data_weights:
+    total = len(data_weights) * inner
+    for round_, mu in enumerate(data_weights):
         for step in range(inner):
+            done = round_ * inner + step  # alternations finished
             near = T if step == 0 and mu == data_weights[0] else tree.query(X)[1]
             normals = NT[near]
             agree = np.sum(area_weighted_vertex_normals(X, source.faces) * normals, axis=1) > min_normal_cos
@@ -138,9 +140,14 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
             rhs = b.T.ravel() + Nrow.T @ (wp * np.sum(normals * VT[near], axis=1)) + wa * anchors.T.ravel()
             d = A.diagonal()
             precond = LinearOperator(A.shape, matvec=lambda x, d=d: x / d)
-            x, _ = cg(A, rhs, x0=X.T.ravel(), rtol=cg_tol, maxiter=cg_maxiter, M=precond,
-                      callback=lambda _x: tick())
-            tick(detail=f"elastic {mu:g}, {step + 1}/{inner}")
+            iterations = [0]
+
+            def cg_tick(_x, done=done, iterations=iterations):  # within an alternation: halfway every 20 steps
+                iterations[0] += 1
+                tick(done=(done + 1.0 - 0.5 ** (iterations[0] / 20.0)) / total, detail=f"elastic {done + 1}/{total}")
+
+            x, _ = cg(A, rhs, x0=X.T.ravel(), rtol=cg_tol, maxiter=cg_maxiter, M=precond, callback=cg_tick)
+            tick(done=(done + 1.0) / total, detail=f"elastic {done + 1}/{total}")
             X = x.reshape(3, n).T
     R = _rotations(rest, X[i] - X[j], w, inc_i, inc_j, n)
     resid = (X[i] - X[j]) - np.einsum("mab,mb->ma", R[i], rest)

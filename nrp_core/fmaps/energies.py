@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from nrp_core.progress import tick
+
 
 def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarray, mass: np.ndarray,
                          fields: np.ndarray, grad: sp.spmatrix | None = None) -> list[np.ndarray]:
@@ -45,6 +47,7 @@ def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarra
         X = np.cross(normals, gf[:, :, c].T)  # (m, 3)
         xdot = np.einsum("md,dmk->mk", X, gphi)
         ops.append(weighted.T @ xdot)
+        tick(detail="orientation operators")
     return ops
 
 

@@ -60,7 +60,7 @@ from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.reorient import base_equations, reoriented_map
 from nrp_core.fmaps.shot_seeds import DEFAULT_SEEDS, sample_descriptors, shot_agreement, shot_seed_maps
 from nrp_core.parallel import parallel_map
-from nrp_core.progress import reports_progress, stage
+from nrp_core.progress import reports_progress, stage, tick
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout, zoomout_bijective
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 
@@ -105,6 +105,7 @@ def descriptors(sp1: SpectralShape, sp2: SpectralShape, n_energies: int = 100, k
     sigma = 7.0 * (e_max - e_min) / n_energies
     energies = np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n_energies)
     D1 = wks_from_spectrum(sp1.evals[:kd], sp1.evecs[:, :kd], energies, sigma, floor=floor)
+    tick(detail="WKS")
     D2 = wks_from_spectrum(sp2.evals[:kd], sp2.evecs[:, :kd], energies, sigma, floor=floor)
     return D1, D2
 
@@ -231,6 +232,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     stage(progress, 0.15, 0.22, "descriptors")
     t = time.perf_counter()
     D1, D2 = descriptors(sp1, sp2)
+    tick(detail="WKS")
     ki = min(k_init, sp1.evals.shape[0], sp2.evals.shape[0])
     P1, P2 = sp1.evecs[:, :ki], sp2.evecs[:, :ki]
     A = P1.T @ (sp1.mass[:, None] * D1)
@@ -246,6 +248,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     dcomm = []
     if w_dcomm > 0:  # multiplication operators of the same descriptor functions, same normalisation
         dcomm = normalised_pairs(multiplication_operator(P1, sp1.mass, f1), multiplication_operator(P2, sp2.mass, f2))
+        tick(detail="multiplication operators")
     timings["descriptors"] = time.perf_counter() - t
     stage(progress, 0.22, 0.32, "functional maps (candidates)")
     t = time.perf_counter()
@@ -414,7 +417,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
                 f["elastic"] = elastic_refine(source, target, f["T_full"][0])
         return f["T_full"]
 
-    stage(progress, 0.7, 1.0, "elastic refinement" if use_elastic else "full-resolution map")
+    stage(progress, 0.7, 0.97, "elastic refinement" if use_elastic else "full-resolution map")
     if len(finalists) > 1:
         # at full bandwidth the right map keeps orientation better than a wrong one that
         # scored as well on the coarse maps, and matches SHOT better than a half-turn; a
@@ -439,6 +442,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     T, dist = final_map(best)
     surface = (None, None)
     if use_elastic:
+        stage(progress, 0.97, 1.0, "surface points")
         T = best["elastic"].T
         surface = surface_points_near(best["elastic"].deformed, target)
     timings["final"] = time.perf_counter() - t  # finalist scores, full-resolution maps, elastic

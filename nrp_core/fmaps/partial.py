@@ -54,6 +54,7 @@ from nrp_core.fmaps.full import SpectralShape, spectral
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map
+from nrp_core.progress import reports_progress
 
 
 @dataclass
@@ -128,6 +129,7 @@ def _rect_zoomout(C, pn, pw, kp, kw, k_whole, r, kp_max, step=2):
         C = _fit(pn[:, :kp], pw[Ts, :kw])
 
 
+@reports_progress
 def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_whole: int = 30, n_samples: int = 1500,
                   n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
                   n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,

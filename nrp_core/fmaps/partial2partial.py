@@ -28,11 +28,13 @@ from nrp_core.fmaps.p2p_sparse import consistent_matches, shot_pair
 from nrp_core.fmaps.partial import PartialResult
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
+from nrp_core.progress import reports_progress
 
 #: SHOT support radii, fractions of sqrt(max area); their descriptors are concatenated
 SHOT_RADII = (0.08, 0.12, 0.2)
 
 
+@reports_progress
 def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[float, ...] = SHOT_RADII,
                           n_source: int = 300, n_target: int = 600, k_candidates: int = 6,
                           rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045, n_refine: int = 3, reach: float | None = 0.15,

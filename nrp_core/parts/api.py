@@ -26,6 +26,7 @@ from nrp_core.parts.raw import descriptor_sq_dist, candidates_per_vertex, raw_co
 from nrp_core.parts.result import PartsResult
 from nrp_core.parts.scene import build_scene
 from nrp_core.memory import without_hugepage_advice
+from nrp_core.progress import reports_progress
 
 
 def _check_k(k) -> int | None:
@@ -41,6 +42,7 @@ def _check_k(k) -> int | None:
 
 
 @without_hugepage_advice
+@reports_progress
 def find_parts(
     query: Shape,
     target,

@@ -15,6 +15,7 @@ from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
 from nrp_core.puzzle.result import PuzzleResult
 from nrp_core.maps import inverse_vertex_map
 from nrp_core.memory import without_hugepage_advice
+from nrp_core.progress import reports_progress
 
 ProgressFn = Callable[[float, str], None]
 
@@ -78,6 +79,7 @@ def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: f
 
 
 @without_hugepage_advice
+@reports_progress
 def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **params: Any) -> PuzzleResult:
     """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract."""
     unknown = set(params) - set(DEFAULTS)

@@ -25,6 +25,7 @@ from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
 from nrp_core.spectral import solvers
 from nrp_core.spectral.laplacian import stiffness_and_mass
+from nrp_core.progress import tick
 
 #: Meshes up to this many vertices are solved densely (LAPACK), exactly and quickly.
 DENSE_MAX = 1200
@@ -198,6 +199,7 @@ def eigenbasis(
         raise NRPInputError(f"k must be a positive whole number of eigenpairs, got {k!r}. Fix: pass e.g. k=100.")
     k = int(k)
     S, mass, lap = stiffness_and_mass(shape, method)
+    tick(detail="Laplacian")
     n = S.shape[0]
     k_eff = min(k, n)
     # Memo: any basis of this Laplacian with at least k_eff pairs serves.
@@ -213,6 +215,7 @@ def eigenbasis(
 
     def compute() -> dict[str, np.ndarray]:
         ev, X, solver = solve_eigenpairs(S, mass, k_eff)
+        tick(detail="eigenbasis solved")
         if np.any(np.diff(ev) < 0):  # the solvers return ascending values; reorder (an n x k copy) only if not
             order = np.argsort(ev)
             ev, X = ev[order], X[:, order]
@@ -225,6 +228,7 @@ def eigenbasis(
         return {"evals": ev, "evecs": X, "mass": mass, "solver": np.array(solver)}
 
     arrays, hit = store.get_or_compute("eigenbasis", ckey, compute, ("evals", "evecs", "mass"))
+    tick(detail="eigenbasis cached" if not hit else "eigenbasis read")
     evals = np.asarray(arrays["evals"], dtype=np.float64)
     evecs = np.asarray(arrays["evecs"], dtype=np.float64)
     if evals.shape != (k_eff,) or evecs.shape != (n, k_eff):  # a foreign or stale entry: recompute

@@ -384,6 +384,7 @@ def block_shift_invert(
     d = np.sqrt(mass)
     clock = _PhaseClock(profile)
     solve, used = factorise(S, mass, sigma, backend)
+    tick(detail="eigenbasis, factorised")
     N = null_vectors(S, d, k)  # (n, nz) scaled-basis null space, deflated
     nz = N.shape[1]
     k = k - nz  # the Krylov method finds the k - nz non-null pairs
