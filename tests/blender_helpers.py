@@ -123,8 +123,13 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
 
     tasks = importlib.import_module(module + ".tasks")
     addon_prefs = bpy.context.preferences.addons[module].preferences
+    prefs_mod = importlib.import_module(module + ".prefs")
+    # empty folder preference: the extension's own user folder, with the size limit
+    default = prefs_mod.cache_dir(bpy.context)
+    info["default_cache"] = [default.directory, default.max_bytes]
+    info["extension_user_cache"] = bpy.utils.extension_path_user(module, path="cache")
     addon_prefs.cache_dir = str(out / "cache")
-    info["prefs_cache_dir"] = importlib.import_module(module + ".prefs").cache_dir(bpy.context)
+    info["prefs_cache_dir"] = prefs_mod.cache_dir(bpy.context).directory
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from conftest import icosphere
 

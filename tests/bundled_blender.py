@@ -156,7 +156,22 @@ def _child(site: str, spec_path: str) -> None:
             rec["n_vertices"] = [len(o.data.vertices) for o in objs]
             t0 = time.perf_counter()
             try:
-                rec["ret"] = sorted(bpy.ops.nrp.match(mode=job.get("mode", "auto")))
+                if job.get("via") == "process":  # the UI's path: the add-on's worker process, then apply
+                    tasks = importlib.import_module(module + ".tasks")
+                    prefs = importlib.import_module(module + ".prefs")
+                    task = tasks.MatchTask(bpy.context, mode=job.get("mode", "auto"),
+                                           cache_dir=prefs.cache_dir(bpy.context))
+                    work = task.start_job(prefs.use_process(bpy.context))
+                    rec["job_class"] = type(work).__name__
+                    work.wait(600)
+                    if work.error is not None:
+                        raise work.error
+                    task.apply(bpy.context, work.result)
+                    rec["ret"] = ["FINISHED"]
+                    bpy.context.scene.nrp.last_matched_fraction = float(np.mean(
+                        [m.matched_fraction for m in work.result["maps"].values()]))
+                else:
+                    rec["ret"] = sorted(bpy.ops.nrp.match(mode=job.get("mode", "auto")))
             except RuntimeError as exc:  # the operator's error report
                 rec["error"] = str(exc)
             rec["seconds"] = time.perf_counter() - t0

@@ -295,6 +295,9 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
         assert ret == ["FINISHED"], (op, ret)
     assert info["after_clear"] == [] and info["disabled_ok"]
     assert info["prefs_cache_dir"] == str(out / "cache")  # the add-on preference reaches the core
+    # by default the cache lives in the extension's user folder, with a size limit
+    assert info["default_cache"] == [info["extension_user_cache"], 1024 * 2**20]
+    assert info["extension_user_cache"].startswith(str(ures))
 
     saved, reloaded = np.load(out / "saved.npz"), np.load(out / "reloaded.npz")
     assert sorted(saved.files) == sorted(reloaded.files)
@@ -391,6 +394,8 @@ def test_linux_zip_matches_faust_and_awkward_meshes_with_only_blenders_packages(
         {"name": "components", "source": save_mesh(meshes / "b.npz", Vb, Fb), "target": str(meshes / "t.npz")},
         {"name": "fin", "source": save_mesh(meshes / "fin.npz", Vfin, Ffin),
          "target": save_mesh(meshes / "sph.npz", Vsph, Fsph)},
+        # the interactive path: the worker process must find the zip's packages too
+        {"name": "fin_process", "source": str(meshes / "fin.npz"), "target": str(meshes / "sph.npz"), "via": "process"},
     ]
     Va, Fa = icosphere(2)
     readme = {"code": readme_snippet(), "a": save_mesh(meshes / "a.npz", Va * [1.3, 1.0, 0.8], Fa),
@@ -411,7 +416,11 @@ def test_linux_zip_matches_faust_and_awkward_meshes_with_only_blenders_packages(
     assert info["versions"]["scipy"] == eb.WHEEL_PINS["scipy"]
 
     n_t = len(Vt)
-    for name, n_src in (("faust", len(Vs)), ("components", len(Vb)), ("fin", len(Vfin))):
+    assert info["jobs"]["fin_process"]["job_class"] == "ProcessJob"
+    fin = np.load(tmp_path / "run" / "out" / "fin.npz")
+    fin_process = np.load(tmp_path / "run" / "out" / "fin_process.npz")
+    assert np.array_equal(fin["Source/nrp_match"], fin_process["Source/nrp_match"])  # the same computation
+    for name, n_src in (("faust", len(Vs)), ("components", len(Vb)), ("fin", len(Vfin)), ("fin_process", len(Vfin))):
         rec = info["jobs"][name]
         assert rec.get("ret") == ["FINISHED"], (name, rec)
         assert rec["n_vertices"][0] == n_src
