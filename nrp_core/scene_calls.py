@@ -58,9 +58,11 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
     from nrp_core.match import match_shapes
 
     t0 = time.perf_counter()
+    progress(0.0, f"checking {reference[0]}")
     ref = _shape(reference)
     maps = {}
     for i, src in enumerate(sources):
+        progress(i / len(sources), f"checking {src[0]}")
         shape = _shape(src)
         report = _sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
         maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report)
@@ -93,8 +95,12 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     from nrp_core.parts import find_parts
 
     t0 = time.perf_counter()
+    progress(0.0, f"checking {query[0]}")
     q = _shape(query)
-    scene = [_shape(t) for t in targets]
+    scene = []
+    for t in targets:
+        progress(0.0, f"checking {t[0]}")
+        scene.append(_shape(t))
     res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
     progress(1.0, "colours")
     query_colors = region_colors(query[1], query[2])
@@ -116,7 +122,11 @@ def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[s
     from nrp_core import puzzle
 
     t0 = time.perf_counter()
-    res = puzzle.solve_puzzle([_shape(p) for p in pieces], progress=progress)
+    shapes = []
+    for p in pieces:
+        progress(0.0, f"checking {p[0]}")
+        shapes.append(_shape(p))
+    res = puzzle.solve_puzzle(shapes, progress=progress)
     progress(1.0, "done")
     return {"labels": [np.asarray(x, np.int64) for x in _get(res, "labels")], "pairs": dict(_get(res, "pairs")),
             "seconds": time.perf_counter() - t0}

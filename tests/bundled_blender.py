@@ -190,6 +190,14 @@ def _child(site: str, spec_path: str) -> None:
             np.savez(out / f"{job['name']}.npz", **arrays)
             print(f"{job['name']}: {rec.get('ret', rec.get('error'))} {rec['seconds']:.1f} s", flush=True)
 
+        # the preferences' Clear Cache button empties the cache the runs above filled
+        from nrp_core.cache import cache_usage
+
+        folder = importlib.import_module(module + ".prefs").cache_folder(bpy.context.preferences.addons[module].preferences)
+        info["cache_before_clear"] = list(cache_usage(folder))
+        info["clear_cache"] = sorted(bpy.ops.nrp.clear_cache())
+        info["cache_after_clear"] = list(cache_usage(folder))
+
         if spec.get("readme"):
             r = spec["readme"]
             rec = info["readme"] = {}

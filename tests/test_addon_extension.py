@@ -417,6 +417,8 @@ def test_linux_zip_matches_faust_and_awkward_meshes_with_only_blenders_packages(
 
     n_t = len(Vt)
     assert info["jobs"]["fin_process"]["job_class"] == "ProcessJob"
+    assert info["cache_before_clear"][1] > 0 and info["clear_cache"] == ["FINISHED"]
+    assert info["cache_after_clear"] == [0, 0]
     fin = np.load(tmp_path / "run" / "out" / "fin.npz")
     fin_process = np.load(tmp_path / "run" / "out" / "fin_process.npz")
     assert np.array_equal(fin["Source/nrp_match"], fin_process["Source/nrp_match"])  # the same computation

@@ -223,3 +223,26 @@ def test_large_mesh_path_samples_coverage_and_still_maps_exactly():
     assert m2.sum() == pytest.approx(sp2.mass.sum()) and np.all(m2 > 0)
     r = match_full(a, b, k_final=40, n_samples=300, n_coverage=200)
     assert np.mean(r.T == truth) > 0.9
+
+
+def test_zoomout_survives_basis_functions_that_vanish_on_every_sample():
+    """A multi-component mesh: a small piece's constant function is zero on every sample, so the
+    sampled basis is rank-deficient; ZoomOut must fit in the least-squares sense, not fail
+    (a singular solve crashed SHREC'19 shape 15, a body with 10 small pieces)."""
+    from nrp_core.fmaps.zoomout import solve_upper, zoomout
+
+    rng = np.random.default_rng(0)
+    n = 400
+    phi = np.linalg.qr(rng.normal(size=(n, 12)))[0]
+    samples = np.arange(0, 300)
+    phi[samples, 5] = 0.0  # basis function 5 lives only off the samples (the small piece)
+    C0 = np.eye(4)
+    C = zoomout(C0, phi, phi, np.ones(n), k_final=12, samples1=samples, samples2=samples, return_p2p=False)
+    assert C.shape == (12, 12) and np.all(np.isfinite(C))
+    # the well-conditioned case is the plain solve, bit for bit
+    R = np.triu(rng.normal(size=(6, 6))) + 3 * np.eye(6)
+    b = rng.normal(size=(6, 3))
+    assert np.array_equal(solve_upper(R, b), np.linalg.solve(R, b))
+    R[2, 2] = 0.0
+    x = solve_upper(R, b)
+    assert np.all(np.isfinite(x)) and np.allclose(R @ x, R @ np.linalg.lstsq(R, b, rcond=None)[0])

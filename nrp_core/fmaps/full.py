@@ -411,9 +411,11 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
     def final_map(f):
         """The finalist's full-resolution map ``(T, dist)`` and, if on, its elastic refinement."""
         if "T_full" not in f:
+            stage(progress, 0.7, 0.74, "full-resolution map")
             f["T_full"] = fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs, return_dist=True,
                                     dtype=np.float32 if large else np.float64)
             if use_elastic:
+                stage(progress, 0.74, 0.97, "elastic refinement")
                 f["elastic"] = elastic_refine(source, target, f["T_full"][0])
         return f["T_full"]
 

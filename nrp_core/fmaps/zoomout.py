@@ -29,6 +29,20 @@ def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndar
     return idx
 
 
+def solve_upper(R: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``X`` with ``R X = rhs`` for the leading block ``R (k, k)`` of a QR factor, in the least-squares
+    sense when ``R`` is (numerically) singular.
+
+    ``R`` is singular when the sampled basis functions are linearly dependent, e.g. a mesh with
+    several components whose constant functions vanish on every sample (no sample on a small
+    piece). The minimum-norm solution then fits the samples as well as any, instead of failing.
+    """
+    d = np.abs(np.diag(R))
+    if d.size and d.min() > 1e-10 * max(d.max(), 1e-300):
+        return np.linalg.solve(R, rhs)
+    return np.linalg.lstsq(R, rhs, rcond=1e-10)[0]
+
+
 def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarray, *, k_final: int | None = None,
             step: int = 1, samples1: np.ndarray | None = None, samples2: np.ndarray | None = None,
             return_p2p: bool = True, dtype=np.float64):
@@ -53,7 +67,7 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
             break
         k = min(k + step, kmax)
         if sub:
-            C = np.linalg.solve(R[:k, :k], Q[:, :k].T @ p2[T, :k])
+            C = solve_upper(R[:k, :k], Q[:, :k].T @ p2[T, :k])
         else:
             C = p2p_to_fm(T, p1[:, :k], p2[:, :k], mass1)
     if not return_p2p:
@@ -91,5 +105,5 @@ def zoomout_bijective(C12: np.ndarray, C21: np.ndarray, phi1: np.ndarray, phi2: 
         if k >= kmax:
             return C12, C21
         k = min(k + step, kmax)
-        C12 = np.linalg.solve(R1[:k, :k], Q1[:, :k].T @ p2[T12, :k])
-        C21 = np.linalg.solve(R2[:k, :k], Q2[:, :k].T @ p1[T21, :k])
+        C12 = solve_upper(R1[:k, :k], Q1[:, :k].T @ p2[T12, :k])
+        C21 = solve_upper(R2[:k, :k], Q2[:, :k].T @ p1[T21, :k])
