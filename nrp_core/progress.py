@@ -32,6 +32,8 @@ _CURRENT: ContextVar["Reporter | None"] = ContextVar("nrp_progress_reporter", de
 DEFAULT_INTERVAL = 0.2
 #: how far ticks may creep after a plain report whose stage end is unknown (share of the whole)
 OPEN_STAGE_SPAN = 0.05
+#: least room a stage gets above the bar's position when it starts (share of the whole)
+_MIN_ROOM = 0.01
 #: share of a stage that creeping ticks (those without a known fraction) may fill
 _CREEP_LIMIT = 0.9
 #: each creeping tick moves this share of the distance still left to the creep limit
@@ -59,9 +61,12 @@ class Reporter:
     def stage(self, lo: float, hi: float, message: str) -> None:
         """Start a stage that spans ``[lo, hi]`` of the whole; reports ``lo`` at once."""
         with self._lock:
-            self._lo, self._hi = float(lo), max(float(hi), float(lo))
+            # a stage that starts below where the bar already is (ticks crept past its start)
+            # starts from there, with at least a sliver of room, so its ticks still move the bar
+            self._lo = max(float(lo), self._fraction)
+            self._hi = min(1.0, max(float(hi), self._lo + _MIN_ROOM))
             self._message, self._creep = str(message), 0.0
-            self._fraction = max(self._fraction, self._lo)
+            self._fraction = self._lo
             self._last = time.monotonic()
             fraction, text = self._fraction, self._message
         self._fn(fraction, text)

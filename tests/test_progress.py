@@ -149,3 +149,16 @@ def torus_pair():
     bent = V.copy()
     bent[:, 2] += 0.15 * np.sin(2 * V[:, 0])
     return make_shape(bent, F, name="bent"), make_shape(V, F, name="torus")
+
+
+def test_a_stage_that_starts_behind_the_bar_still_moves_it():
+    seen = []
+    rep = Reporter(lambda f, m: seen.append(f), interval=0.0)
+    rep.stage(0.0, 0.5, "first")
+    for _ in range(100):
+        rep.tick()
+    at = seen[-1]
+    rep.stage(0.1, 0.2, "second")  # starts below where the bar is
+    rep.tick()
+    rep.tick()
+    assert seen[-3] == at and seen[-1] > seen[-2] > at  # no jump back, and the ticks move it
