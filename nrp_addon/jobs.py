@@ -14,36 +14,27 @@ import time
 from typing import Any, Callable
 
 from nrp_core.errors import NRPCancelled
+from nrp_core.job_state import JobState
 
 ProgressFn = Callable[[float, str], None]
 
 
-class Job:
+class Job(JobState):
     """``fn(progress) -> result`` run in a daemon thread.
 
-    After :attr:`done` is true exactly one of ``result`` / ``error`` is meaningful:
+    After :attr:`done` exactly one of ``result`` / ``error`` is meaningful:
     ``error`` is the exception the function raised (``NRPCancelled`` after a cancel).
     """
 
     def __init__(self, fn: Callable[[ProgressFn], Any]) -> None:
+        super().__init__("starting")
         self._fn = fn
-        self._cancel = threading.Event()
-        self._done = threading.Event()
-        self._lock = threading.Lock()
-        self._fraction = 0.0
-        self._message = "starting"
-        self.result: Any = None
-        self.error: BaseException | None = None
-        self.started = 0.0
-        self.elapsed = 0.0
         self._thread = threading.Thread(target=self._run, name="nrp-job", daemon=True)
 
     # -- worker side
     def progress(self, fraction: float, message: str) -> None:
         """The core's progress callback: records progress, raises when cancelled."""
-        with self._lock:
-            self._fraction = min(max(float(fraction), 0.0), 1.0)
-            self._message = str(message)
+        self._set_status(fraction, message)
         if self._cancel.is_set():
             raise NRPCancelled("cancelled by the user")
 
@@ -62,22 +53,3 @@ class Job:
         self.started = time.perf_counter()
         self._thread.start()
         return self
-
-    def cancel(self) -> None:
-        self._cancel.set()
-
-    @property
-    def cancelled(self) -> bool:
-        return self._cancel.is_set()
-
-    @property
-    def done(self) -> bool:
-        return self._done.is_set()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        return self._done.wait(timeout)
-
-    @property
-    def status(self) -> tuple[float, str]:
-        with self._lock:
-            return self._fraction, self._message

@@ -22,7 +22,6 @@ these pipes between this process and its own child, never through files.
 
 from __future__ import annotations
 
-import os
 import pickle
 import struct
 import subprocess
@@ -32,6 +31,7 @@ import time
 from typing import Any, BinaryIO, Callable
 
 from nrp_core.errors import NRPCancelled
+from nrp_core.job_state import JobState
 
 _HEADER = struct.Struct("<Q")  # byte length of the pickled message that follows
 
@@ -97,7 +97,7 @@ def child_main(call: bytes, out: BinaryIO) -> None:
         send(out, ("error", RuntimeError(f"{type(exc).__name__}: {exc}" if exc else "the result could not be sent")))
 
 
-class ProcessJob:
+class ProcessJob(JobState):
     """``fn(**kwargs, progress=...)`` in a child process; see the module docstring.
 
     ``cache``: ``(directory or None, max_bytes or None)`` for :func:`nrp_core.cache.cache_settings`
@@ -107,17 +107,9 @@ class ProcessJob:
     """
 
     def __init__(self, fn: Callable, kwargs: dict[str, Any], cache: tuple | None = None) -> None:
+        super().__init__("starting a worker process")
         self._fn, self._kwargs, self._cache = fn, dict(kwargs), cache
-        self._cancel = threading.Event()
-        self._done = threading.Event()
-        self._lock = threading.Lock()
-        self._fraction, self._message = 0.0, "starting a worker process"
-        self.result: Any = None
-        self.error: BaseException | None = None
-        self.started = 0.0
-        self.elapsed = 0.0
         self._process = None
-        self._conn = None
 
     def start(self) -> "ProcessJob":
         """Start the child (raises ``OSError`` when no process can be started)."""
@@ -140,9 +132,7 @@ class ProcessJob:
             while True:
                 kind, *payload = receive(proc.stdout)
                 if kind == "progress":
-                    with self._lock:
-                        self._fraction = min(max(payload[0], 0.0), 1.0)
-                        self._message = payload[1]
+                    self._set_status(payload[0], payload[1])
                 elif kind == "result":
                     self.result = payload[0]
                     break
@@ -172,22 +162,6 @@ class ProcessJob:
 
     def cancel(self) -> None:
         """Stop the child at once; the job is done as soon as the process has ended."""
-        self._cancel.set()
+        super().cancel()
         if self._process is not None and self._process.poll() is None:
             self._process.kill()
-
-    @property
-    def cancelled(self) -> bool:
-        return self._cancel.is_set()
-
-    @property
-    def done(self) -> bool:
-        return self._done.is_set()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        return self._done.wait(timeout)
-
-    @property
-    def status(self) -> tuple[float, str]:
-        with self._lock:
-            return self._fraction, self._message
