@@ -221,3 +221,19 @@ if __name__ == "__main__":
         _install_check(*sys.argv[2:5])
     else:
         raise SystemExit("usage: python tests/blender_helpers.py install-check ZIP REPO_DIR OUT_DIR")
+
+
+def fail_on_second_write(monkeypatch, task_class) -> list:
+    """Make ``task_class.write`` raise ``RuntimeError("disk full")`` on its second object;
+    returns the list of object names it was called for."""
+    real = task_class.write
+    calls: list = []
+
+    def failing(self, ob, t, pieces):
+        calls.append(ob.name)
+        if len(calls) == 2:
+            raise RuntimeError("disk full")
+        return real(self, ob, t, pieces)
+
+    monkeypatch.setattr(task_class, "write", failing)
+    return calls

@@ -13,7 +13,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_helpers import add_mesh, float32_exact, scene_fingerprint, select  # noqa: E402
+from blender_helpers import add_mesh, fail_on_second_write, float32_exact, scene_fingerprint, select  # noqa: E402
 from conftest import icosphere  # noqa: E402
 
 pytestmark = pytest.mark.blender
@@ -230,16 +230,7 @@ def test_failed_vertex_group_write_changes_nothing(scene, monkeypatch):
     keep = t1.vertex_groups.new(name="Spine")
     keep.add([0, 1, 2], 0.25, "REPLACE")
     before, groups = scene_fingerprint(), {o.name: _groups(o) for o in (t1, t2)}
-    real = transfer_tasks.VertexGroupsTask.write
-    calls = []
-
-    def failing(self, ob, t, pieces):
-        calls.append(ob.name)
-        if len(calls) == 2:
-            raise RuntimeError("disk full")
-        return real(self, ob, t, pieces)
-
-    monkeypatch.setattr(transfer_tasks.VertexGroupsTask, "write", failing)
+    calls = fail_on_second_write(monkeypatch, transfer_tasks.VertexGroupsTask)
     with pytest.raises(RuntimeError, match="disk full"):
         bpy.ops.nrp.transfer_vertex_groups(precision="vertex")
     assert calls == ["T1", "T2"]

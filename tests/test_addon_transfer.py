@@ -14,7 +14,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_helpers import add_mesh, float32_exact, scene_fingerprint, select  # noqa: E402
+from blender_helpers import add_mesh, fail_on_second_write, float32_exact, scene_fingerprint, select  # noqa: E402
 from conftest import icosphere  # noqa: E402
 
 pytestmark = pytest.mark.blender
@@ -289,16 +289,7 @@ def test_failed_write_on_the_second_target_puts_the_first_back(scene, monkeypatc
     src, (t1, t2), V, F = _scene(targets=("T1", "T2"))
     _paint(src, V)
     before = scene_fingerprint()
-    real = transfer_tasks.ColorsTask.write
-    calls = []
-
-    def failing(self, ob, t, pieces):
-        calls.append(ob.name)
-        if len(calls) == 2:
-            raise RuntimeError("disk full")
-        return real(self, ob, t, pieces)
-
-    monkeypatch.setattr(transfer_tasks.ColorsTask, "write", failing)
+    calls = fail_on_second_write(monkeypatch, transfer_tasks.ColorsTask)
     with pytest.raises(RuntimeError, match="disk full"):
         bpy.ops.nrp.transfer_colors(precision="vertex")
     assert calls == ["T1", "T2"] and scene_fingerprint() == before
