@@ -126,7 +126,11 @@ def test_absurd_size():
 def test_corrupt_file(tmp_path):
     p = tmp_path / "broken.ply"
     p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\nend_header\n\x00\x01")
-    with pytest.raises(NRPInputError, match="corrupt or malformed"):
+    with pytest.raises(NRPInputError, match="declares 1000 'vertex' elements, which need at least 4000 bytes of data, "
+                                            "but the file holds 2"):
+        load_shape(p)
+    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n\x00\x01\x02\x03")
+    with pytest.raises(NRPInputError, match="corrupt or malformed"):  # consistent counts, but no faces or y, z
         load_shape(p)
 
 

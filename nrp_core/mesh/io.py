@@ -2,8 +2,10 @@
 
 OBJ, PLY, OFF, STL and glTF/GLB go through trimesh with ``process=False`` and
 ``maintain_order=True`` so that vertex ``i`` of the file is vertex ``i`` of the
-arrays: index-based ground truth and user attributes stay valid. Anything trimesh
-cannot parse becomes one :class:`NRPInputError` naming the file.
+arrays: index-based ground truth and user attributes stay valid. OFF, PLY and OBJ files are
+first checked against their own headers (:mod:`nrp_core.mesh.file_checks`: counts, OBJ's
+1-based indices). Anything trimesh cannot parse becomes one :class:`NRPInputError` naming
+the file.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.file_checks import CHECKS, check_mesh_file
 from nrp_core.mesh.shape import Shape
 from nrp_core.mesh.validate import MAX_VERTICES, make_shape
 
@@ -39,6 +42,8 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         )
     if p.stat().st_size == 0:
         raise NRPInputError(f"cannot read '{p}': the file is empty. Fix: export the mesh again.")
+    if suffix in CHECKS:  # content against its own header: trimesh would read a truncated file silently
+        check_mesh_file(p, p.read_bytes())
     try:
         loaded = trimesh.load(str(p), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises many types on malformed files

@@ -1,0 +1,156 @@
+"""Checks of a mesh file's content against what its own header promises, before parsing.
+
+trimesh reads a truncated or inconsistent file without a word: an ASCII PLY with fewer data
+lines than its header declares (face lines are then taken for vertices), an OFF that lost
+half its faces, an OBJ whose face indices start at 0 (read as the last vertex, every face
+rewired). These checks read the file once and raise one :class:`NRPInputError` naming the
+problem and the fix; a file that passes is handed to trimesh as before.
+
+- OFF: the counts line ``nV nF [nE]`` against the data lines that follow;
+- PLY ASCII: ``element`` counts against the data lines after ``end_header``;
+- PLY binary: the bytes after ``end_header`` against the fixed-size part (vertices, and
+  every element before the faces) that the header declares;
+- OBJ: face indices are 1-based (negative ones count back from the last vertex so far):
+  0 and indices beyond the vertices read so far are refused.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from nrp_core.errors import NRPInputError
+
+#: byte sizes of PLY scalar types
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+_FIX = "Fix: export the mesh again (the file is truncated or was written wrongly)."
+
+
+def _data_lines(text: str) -> list[str]:
+    """Non-empty lines without ``#`` comments."""
+    out = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            out.append(line)
+    return out
+
+
+def check_off(path: Path, data: bytes) -> None:
+    lines = _data_lines(data.decode("latin-1"))
+    if not lines:
+        return
+    head = lines[0]
+    rest = lines[1:]
+    if head.upper().endswith("OFF") and len(head.split()) == 1:
+        if not rest:
+            raise NRPInputError(f"cannot read '{path}': the OFF file ends after its first line. {_FIX}")
+        counts, body = rest[0].split(), rest[1:]
+    elif head.upper().startswith("OFF"):  # "OFF nV nF nE" on one line
+        counts, body = head.split()[1:], rest
+    else:
+        return  # not a plain OFF header: trimesh decides
+    try:
+        n_v, n_f = int(counts[0]), int(counts[1])
+    except (IndexError, ValueError):
+        raise NRPInputError(f"cannot read '{path}': the OFF counts line '{' '.join(counts)}' is not "
+                            f"'vertices faces edges'. {_FIX}") from None
+    if n_v < 0 or n_f < 0:
+        raise NRPInputError(f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces. {_FIX}")
+    if len(body) < n_v + n_f:
+        got_v = min(len(body), n_v)
+        got_f = max(0, len(body) - n_v)
+        raise NRPInputError(
+            f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces, but the file holds "
+            f"{got_v} vertices and {got_f} faces. {_FIX}")
+
+
+def _ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]], int] | None:
+    """``(format, [(element, count, properties)], header byte length)``, or None when no header end."""
+    end = re.search(rb"end_header[ \t]*\r?\n", data[: 1 << 20])
+    if end is None:
+        return None
+    fmt, elements = "", []
+    for raw in data[: end.start()].decode("latin-1").splitlines():
+        parts = raw.split()
+        if not parts:
+            continue
+        if parts[0] == "format" and len(parts) > 1:
+            fmt = parts[1]
+        elif parts[0] == "element" and len(parts) >= 3:
+            try:
+                elements.append((parts[1], int(parts[2]), []))
+            except ValueError:
+                return None
+        elif parts[0] == "property" and elements:
+            elements[-1][2].append(parts[1:])
+    return fmt, elements, end.end()
+
+
+def check_ply(path: Path, data: bytes) -> None:
+    header = _ply_header(data)
+    if header is None:
+        return  # trimesh reports a PLY without a header
+    fmt, elements, start = header
+    if any(count < 0 for _, count, _ in elements):
+        raise NRPInputError(f"cannot read '{path}': the PLY header declares a negative element count. {_FIX}")
+    declared = " and ".join(f"{count} '{name}'" for name, count, _ in elements) + " elements"
+    if fmt == "ascii":
+        lines = [ln for ln in data[start:].decode("latin-1").splitlines() if ln.strip()]
+        need = sum(count for _, count, _ in elements)
+        if len(lines) < need:
+            raise NRPInputError(
+                f"cannot read '{path}': the PLY header declares {declared} ({need} data lines), but the file holds "
+                f"{len(lines)} data lines. {_FIX}")
+        return
+    # binary: every element with only fixed-size properties, up to the first list element
+    fixed = 0
+    for name, count, props in elements:
+        if any(p and p[0] == "list" for p in props):
+            break
+        sizes = [_PLY_SIZES.get(p[0]) for p in props if p]
+        if None in sizes:
+            return  # an unknown type: trimesh decides
+        fixed += count * sum(sizes)
+    have = len(data) - start
+    if have < fixed:
+        raise NRPInputError(
+            f"cannot read '{path}': the PLY header declares {declared}, which need at least {fixed} bytes of "
+            f"data, but the file holds {have}. {_FIX}")
+
+
+def check_obj(path: Path, data: bytes) -> None:
+    n_vertices = 0
+    for number, raw in enumerate(data.decode("latin-1").splitlines(), start=1):
+        line = raw.strip()
+        if line.startswith("v ") or line.startswith("v\t"):
+            n_vertices += 1
+        elif line.startswith("f ") or line.startswith("f\t"):
+            for token in line.split()[1:]:
+                head = token.split("/", 1)[0]
+                try:
+                    index = int(head)
+                except ValueError:
+                    raise NRPInputError(f"cannot read '{path}': line {number} has the face index '{head}', which is "
+                                        f"not a whole number. {_FIX}") from None
+                if index == 0:
+                    raise NRPInputError(
+                        f"cannot read '{path}': line {number} has the face index 0, but OBJ counts vertices from 1, "
+                        "so every face would be rewired. Fix: export the mesh again with a tool that writes "
+                        "1-based indices (or add 1 to every face index).")
+                if index > n_vertices or -index > n_vertices:
+                    raise NRPInputError(
+                        f"cannot read '{path}': line {number} refers to vertex {index}, but only {n_vertices} "
+                        f"vertices come before it. {_FIX}")
+
+
+CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj}
+
+
+def check_mesh_file(path: Path, data: bytes) -> None:
+    """Raise :class:`NRPInputError` when the file's content contradicts its header (see the module docstring)."""
+    check = CHECKS.get(path.suffix.lower())
+    if check is not None:
+        check(path, data)
