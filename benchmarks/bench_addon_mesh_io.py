@@ -1,6 +1,6 @@
 """Speed of the add-on's Blender <-> numpy I/O (nrp_addon.mesh_io) on a large grid mesh.
 
-    /work/venv/bin/python benchmarks/bench_addon_mesh_io.py [--n 400] [--repeats 5]
+    .venv/bin/python benchmarks/bench_addon_mesh_io.py [--n 400] [--repeats 5]
 
 Reads a mesh (world-space positions + triangles) and writes the four nrp attributes,
 with the add-on's fast path (generic attribute API, exact float32/int32 buffers), and,

@@ -1,9 +1,9 @@
 """Benchmark of ``nrp batch`` on FAUST_r (5k-vertex scans): speed-up 2 vs 1 local workers, and
 throughput (scans per minute) of scans against one reference.
 
-    /work/venv/bin/python benchmarks/bench_batch.py                 # acceptance: 200 pairs (hours)
-    /work/venv/bin/python benchmarks/bench_batch.py --pairs 6 --check 2 --scans 4
-    /work/venv/bin/python benchmarks/bench_batch.py --skip-speedup --scans 20 --model MODEL.npz
+    .venv/bin/python benchmarks/bench_batch.py                 # acceptance: 200 pairs (hours)
+    .venv/bin/python benchmarks/bench_batch.py --pairs 6 --check 2 --scans 4
+    .venv/bin/python benchmarks/bench_batch.py --skip-speedup --scans 20 --model MODEL.npz
 
 Part 1 (speed-up): the first ``--pairs`` pairs of ``faust_r_5k/test_pairs.txt`` run as one batch
 with 1 worker and again with 2 workers, same run, each from a cold per-shape cache of its own;

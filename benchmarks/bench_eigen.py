@@ -12,7 +12,7 @@ solve times of both backends (CHOLMOD via ``cholespy`` when installed, SuperLU),
 block solver's time per phase with each backend, and the baseline with one BLAS
 thread (to separate the threading effect from the algorithm).
 
-    /work/venv/bin/python benchmarks/bench_eigen.py [--repeats 3] [--repeats-100k 3] [--sizes 5k,25k,100k] [--no-ideas]
+    .venv/bin/python benchmarks/bench_eigen.py [--repeats 3] [--repeats-100k 3] [--sizes 5k,25k,100k] [--no-ideas]
 
 Writes ``benchmarks/results/eigen.json``. Takes about 3 minutes on a quiet 2-core
 machine (100k: ~25 s per repeat, ~40 s of ideas).

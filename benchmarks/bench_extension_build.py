@@ -1,6 +1,6 @@
 """Build all four extension zips; record their sizes, wheels and build times.
 
-    /work/venv/bin/python benchmarks/bench_extension_build.py [--repeats 3] [--wheel-cache DIR]
+    .venv/bin/python benchmarks/bench_extension_build.py [--repeats 3] [--wheel-cache DIR]
 
 Writes benchmarks/results/extension_build.json. The first build downloads the wheels
 (PyPI or its mirror; without network the script exits 0 with a 'skipped' record);

@@ -1,6 +1,6 @@
 """Benchmark: heat-method geodesics, local geodesic discs, and scipy Dijkstra baselines.
 
-Run: ``/work/venv/bin/python benchmarks/bench_geodesics.py [--quick]``
+Run: ``.venv/bin/python benchmarks/bench_geodesics.py [--quick]``
 Writes ``benchmarks/results/geodesics.json``.
 
 Every measurement runs in a fresh subprocess (so peak RSS, ``ru_maxrss``, belongs to

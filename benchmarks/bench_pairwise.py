@@ -1,8 +1,8 @@
 """Pairwise benchmark: nrp vs the baselines (nearest point, rigid ICP) and pyFM, same run.
 
-    /work/venv/bin/python benchmarks/bench_pairwise.py --set faust --every 15
-    /work/venv/bin/python benchmarks/bench_pairwise.py --set all
-    /work/venv/bin/python benchmarks/bench_pairwise.py --set faust --pyfm-every 15 --tag _all   # all 300, pyFM on 20
+    .venv/bin/python benchmarks/bench_pairwise.py --set faust --every 15
+    .venv/bin/python benchmarks/bench_pairwise.py --set all
+    .venv/bin/python benchmarks/bench_pairwise.py --set faust --pyfm-every 15 --tag _all   # all 300, pyFM on 20
 
 Writes ``benchmarks/results/pairwise_<set>.json``: machine, package versions, per-pair
 errors (mean geodesic error / sqrt(target area), x100), symmetric-aware errors where a

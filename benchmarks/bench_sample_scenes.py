@@ -1,6 +1,6 @@
 """Benchmark: how isometric the sample poses are, and how long generating them takes.
 
-Run: ``/work/venv/bin/python benchmarks/bench_sample_scenes.py [--repeats 3] [--full]``
+Run: ``.venv/bin/python benchmarks/bench_sample_scenes.py [--repeats 3] [--full]``
 Writes ``benchmarks/results/sample_scenes.json``.
 
 Isometry (committed set ``sample_scenes/data``): for every ordered pair of full poses of

@@ -1,6 +1,6 @@
 """Benchmark: SHOT descriptors (radius 0.05 sqrt(area), 352-d) at 7k / 29k / 100k / 115k vertices.
 
-Run: ``/work/venv/bin/python benchmarks/bench_shot.py [--quick] [--repeats N]``
+Run: ``.venv/bin/python benchmarks/bench_shot.py [--quick] [--repeats N]``
 Writes ``benchmarks/results/shot.json``. Takes ~2 min on a quiet 2-core machine
 (~3x longer when the box is loaded); ``--quick`` (7k only, 1 repeat) ~10 s.
 

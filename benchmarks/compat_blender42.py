@@ -1,6 +1,6 @@
 """Does nrp_core run on Blender 4.2's stack (numpy 1.24.4) with the bundled wheels?
 
-    /work/venv/bin/python benchmarks/compat_blender42.py
+    .venv/bin/python benchmarks/compat_blender42.py
 
 Makes a throw-away venv with numpy 1.24.4 (what Blender 4.2/4.3 ship) plus exactly
 the wheels the extension bundles (scipy 1.15.3, libigl 2.6.3, trimesh 5.2.4), then

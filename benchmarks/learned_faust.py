@@ -16,8 +16,8 @@ over repeats). ``--partial-refine`` adds the incomplete scans refined by
 The incomplete-scan model (fine-tuned from the full one with one cut/hole piece per training
 shape, ~18 min on 1 thread after the base model's 39 min):
 
-    nrp train --faust DATA --init /work/models/learned_faust_diffusion.npz --incomplete-copies 1 \
-        --lr 5e-4 --rows 800 --time-limit 1080 -o /work/models/learned_faust_diffusion_incomplete.npz
+    nrp train --faust DATA --init models/learned_faust_diffusion.npz --incomplete-copies 1 \
+        --lr 5e-4 --rows 800 --time-limit 1080 -o models/learned_faust_diffusion_incomplete.npz
 
 Writes ``benchmarks/results/learned_faust.json`` (``--out``) and a Princeton PNG beside it.
 """

@@ -13,7 +13,7 @@ Timed end to end: ``load_shape`` of the two OFF files + ``match_shapes(mode="ful
 runs (each in a fresh cache folder). Beside it, in the same run: the original 5k pair,
 the same way, as the baseline the ratio is taken against.
 
-    /work/venv/bin/python benchmarks/pairwise_large.py            # ~2-4 min
+    .venv/bin/python benchmarks/pairwise_large.py            # ~2-4 min
 
 Writes ``benchmarks/results/pairwise_large.json``.
 """

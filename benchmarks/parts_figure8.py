@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|speed60k|all] [--n-crop N]
+    .venv/bin/python benchmarks/parts_figure8.py [centaur|horse|faust|speed60k|all] [--n-crop N]
         [--no-auto] [--out DIR] [--param NAME=VALUE ...]
 
 ``--no-auto`` skips the ``--auto`` run (quick experiments); ``--out DIR`` writes the
@@ -160,7 +160,7 @@ def main(argv):
     for name in (["centaur", "horse", "faust"] if which == "all" else [which]):
         rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
-               "command": "/work/venv/bin/python " + " ".join(["benchmarks/parts_figure8.py", *argv[1:]]),
+               "command": ".venv/bin/python " + " ".join(["benchmarks/parts_figure8.py", *argv[1:]]),
                "budget_s": 30.0, **run_collection(name, n_crop, auto="--no-auto" not in argv, params=params)}
         rec["note"] = "timings exclude the warm-up call (numba compilation); the budget is 30 s on the 2-core machine"
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)

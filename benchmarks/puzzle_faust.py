@@ -7,7 +7,7 @@ TOSCA animal cut in the same way). Dense ground truth between pieces: every vert
 nearest ``.vts``-listed vertex on its own shape, then through the template row to the other
 shape; a vertex whose image is not on the other piece has no counterpart (-1).
 
-Usage: ``/work/venv/bin/python benchmarks/puzzle_faust.py [--n 6] [--seed 0] [--write DIR]``;
+Usage: ``.venv/bin/python benchmarks/puzzle_faust.py [--n 6] [--seed 0] [--write DIR]``;
 writes ``benchmarks/results/puzzle_faust.json``. Metrics per ordered pair with a true overlap
 of at least 5% of the source piece: mean geodesic error on the target piece x100 / sqrt(area
 of the target piece) (and / sqrt(area of the full body)), overlap IoU on the source piece;

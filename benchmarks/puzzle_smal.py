@@ -1,7 +1,7 @@
 """Puzzle acceptance on partial_smal/train: each pair as a 2-piece puzzle, vs the pairwise
 partial-to-partial mode on the same pairs (same run).
 
-Usage: ``/work/venv/bin/python benchmarks/puzzle_smal.py [--every 10] [--limit N]``; writes
+Usage: ``.venv/bin/python benchmarks/puzzle_smal.py [--every 10] [--limit N]``; writes
 ``benchmarks/results/puzzle_smal.json``. Errors: mean geodesic error on the target piece /
 sqrt(target area) x 100 over the true overlap points that got a prediction; IoU of the
 predicted vs true overlap on the source piece.

@@ -23,7 +23,7 @@ Texture: both meshes get their own UV layout (Blender's Smart UV Project); an im
 painted on A's UVs is baked into B's layout through nrp's transferred UVs, through
 Data Transfer's UV transfer, and through the ground truth; PSNR against ground truth.
 
-    /work/venv/bin/python benchmarks/transfer_faust.py [--pairs 50] [--no-texture]
+    .venv/bin/python benchmarks/transfer_faust.py [--pairs 50] [--no-texture]
 
 Writes ``benchmarks/results/transfer_faust.json``.
 """

@@ -147,6 +147,8 @@ def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, 
     scene.render.image_settings.file_format = "PNG"
     scene.render.image_settings.color_mode = "RGB"
     scene.render.image_settings.compression = 90
+    for stamp in ("filename", "date", "time", "render_time", "hostname"):  # no machine's paths or clock in the PNG
+        setattr(scene.render, f"use_stamp_{stamp}", False)
     scene.render.filepath = str(Path(path).resolve())
     bpy.ops.render.render(write_still=True)
     return scene.render.filepath

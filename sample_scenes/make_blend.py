@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python sample_scenes/make_blend.py [--data sample_scenes/data] [--out DIR]
+    .venv/bin/python sample_scenes/make_blend.py [--data sample_scenes/data] [--out DIR]
 
 Reads ``DATA/scenes.json`` and writes, into ``DIR`` (default ``DATA/blend``):
 

@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python sample_scenes/render.py [--data sample_scenes/data] [--out docs/images/sample_scene.png]
+    .venv/bin/python sample_scenes/render.py [--data sample_scenes/data] [--out docs/images/sample_scene.png]
 
 Top row: the creature's four poses, each meshed on its own, and the leg query; bottom
 row: the hand's three poses and the finger query. Every mesh is coloured through its

@@ -1,6 +1,6 @@
 """Render docs/images/match_result.png: the sample creature matched by the add-on.
 
-    /work/venv/bin/python docs/images/render_match_result.py [OUT.png] [--partial]
+    .venv/bin/python docs/images/render_match_result.py [OUT.png] [--partial]
 
 Opens sample_scenes/data/blend/creature.blend, lines up another pose (left) and the
 reference pose (right), matches the first onto the reference with bpy.ops.nrp.match

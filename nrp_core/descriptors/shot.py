@@ -1,6 +1,6 @@
 """SHOT descriptors (Tombari, Salti, Di Stefano, ECCV 2010): vectorised numpy, optional numba.
 
-Definition (``/work/shared/docs/field-notes.md`` section 1.3), with ``R`` the support
+Definition (``../shared/docs/field-notes.md`` (beside the checkout) section 1.3), with ``R`` the support
 radius in model units:
 
 - support: every vertex within Euclidean distance ``R`` of the centre, centre excluded
