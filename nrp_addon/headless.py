@@ -98,7 +98,7 @@ def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, 
     """
     import numpy as np
 
-    from .ops import nrp_material
+    from .viewport import assign_material
 
     scene = bpy.context.scene
     obs = [o for o in scene.objects if o.type == "MESH" and "nrp_color" in o.data.attributes]
@@ -107,13 +107,7 @@ def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, 
     for o in scene.objects:  # render only the result
         if o.type == "MESH" and o not in obs:
             o.hide_render = True
-    mat = nrp_material()
-    for o in obs:
-        if o.material_slots:
-            o.material_slots[0].link = "OBJECT"
-            o.material_slots[0].material = mat
-        else:
-            o.data.materials.append(mat)
+    assign_material(obs)
     corners = np.array([o.matrix_world @ v.co for o in obs for v in o.data.vertices], dtype=np.float64)
     lo, hi = corners.min(0), corners.max(0)
     center, ext = (lo + hi) / 2, (hi - lo)

@@ -91,7 +91,7 @@ class _JobOperator:
                               f"mean confidence {summary['mean_confidence']:.2f}")
         return {"FINISHED"}
 
-    # -- synchronous path (scripts, headless); the redo panel is handed to the worker thread
+    # -- synchronous path (scripts, headless); a redo from the panel is handed to invoke
     def execute(self, context):
         self.sync_from_scene(context)
         if self.options.is_repeat and not bpy.app.background and context.window is not None:
@@ -118,7 +118,7 @@ class _JobOperator:
         """Redo (F9, Adjust Last Operation): Blender calls ``execute`` on the main thread, which
         would freeze the UI for the whole computation. Instead this run ends at once with the
         scene as the redo left it (the previous result undone), and a timer starts the same
-        operator with the new settings through ``invoke``: worker thread, progress bar, Esc."""
+        operator with the new settings through ``invoke``: worker process, progress bar, Esc."""
         values = {p.identifier: getattr(self, p.identifier) for p in self.bl_rna.properties
                   if not p.is_readonly and p.identifier != "rna_type"}
         group, name = self.bl_idname.split(".")
@@ -135,7 +135,7 @@ class _JobOperator:
             return None  # run once
 
         bpy.app.timers.register(start, first_interval=0.0)
-        self.report({"INFO"}, f"NRP {self.task_class.label}: running again with the new settings (Esc cancels)")
+        self.report({"INFO"}, f"NRP {label}: running again with the new settings (Esc cancels)")
         return {"FINISHED"}
 
     # -- interactive path: worker thread + modal timer

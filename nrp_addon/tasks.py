@@ -25,7 +25,7 @@ import numpy as np
 
 from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
-from nrp_core.scene_calls import reference_side
+from nrp_core.scene_calls import find_parts_in, match_onto, reference_side, solve_puzzle_of
 
 from . import colors, mesh_io
 from .mesh_io import type_phrase
@@ -113,6 +113,17 @@ class CacheChoice:
     max_bytes: int | None = None
 
 
+def _cache_arguments(cache: "CacheChoice | str | None") -> tuple[str | None, int | None] | None:
+    """``(absolute folder or None, max_bytes or None)`` for :func:`nrp_core.cache.cache_settings`,
+    or None for the core's default cache."""
+    if cache is None:
+        return None
+    if not isinstance(cache, CacheChoice):
+        cache = CacheChoice(str(cache))
+    directory = os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None
+    return directory, cache.max_bytes
+
+
 @contextmanager
 def _cache_env(cache: "CacheChoice | str | None"):
     """Give nrp_core the add-on's cache (folder, size limit) for the calls in this block.
@@ -120,20 +131,12 @@ def _cache_env(cache: "CacheChoice | str | None"):
     Through :func:`nrp_core.cache.cache_settings`, a context variable of the calling (worker)
     thread: no environment variable is changed, and other threads are not affected.
     """
-    if cache is None:
+    arguments = _cache_arguments(cache)
+    if arguments is None:
         yield
         return
-    if not isinstance(cache, CacheChoice):
-        cache = CacheChoice(str(cache))
-    directory = os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None
-    with cache_settings(directory, cache.max_bytes):
+    with cache_settings(*arguments):
         yield
-
-
-def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
-    def cb(fraction: float, message: str) -> None:
-        progress((i + min(max(float(fraction), 0.0), 1.0)) / n, f"{label}: {message}")
-    return cb
 
 
 def _mesh_tuple(m: mesh_io.MeshArrays) -> tuple:
@@ -172,12 +175,8 @@ class _Task:
         if call is not None:
             from nrp_core.process_job import ProcessJob
 
-            cache = self.cache_dir if isinstance(self.cache_dir, CacheChoice) or self.cache_dir is None \
-                else CacheChoice(str(self.cache_dir))
-            settings = None if cache is None else (
-                os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None, cache.max_bytes)
             try:
-                return ProcessJob(call[0], call[1], cache=settings).start()
+                return ProcessJob(call[0], call[1], cache=_cache_arguments(self.cache_dir)).start()
             except (OSError, RuntimeError, ValueError) as exc:
                 print(f"NRP {self.label}: no worker process ({exc}); computing in a thread instead")
         return jobs.Job(self.compute).start()
@@ -226,8 +225,6 @@ class MatchTask(_Task):
         self.notes = [n for a in arrays for n in a.notes]
 
     def core_call(self) -> tuple[Callable, dict[str, Any]]:
-        from nrp_core.scene_calls import match_onto
-
         return match_onto, {"reference": _mesh_tuple(self.reference), "sources": [_mesh_tuple(m) for m in self.sources],
                             "mode": self.mode}
 
@@ -284,8 +281,6 @@ class FindPartsTask(_Task):
         self.notes = [n for a in arrays for n in a.notes]
 
     def core_call(self) -> tuple[Callable, dict[str, Any]]:
-        from nrp_core.scene_calls import find_parts_in
-
         return find_parts_in, {"query": _mesh_tuple(self.query), "targets": [_mesh_tuple(t) for t in self.targets],
                                "k": self.k}
 
@@ -344,8 +339,6 @@ class SolvePuzzleTask(_Task):
         self.notes = [n for a in self.pieces for n in a.notes]
 
     def core_call(self) -> tuple[Callable, dict[str, Any]]:
-        from nrp_core.scene_calls import solve_puzzle_of
-
         return solve_puzzle_of, {"pieces": [_mesh_tuple(p) for p in self.pieces]}
 
     def apply(self, context, result: dict[str, Any]) -> dict[str, Any]:

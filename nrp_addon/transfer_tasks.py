@@ -24,9 +24,10 @@ from typing import Any, Callable
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.scene_calls import sub_progress
 
 from . import colors, mesh_io
-from .tasks import ProgressFn, _cache_env, _sub_progress
+from .tasks import ProgressFn, _cache_env
 
 PRECISION_ITEMS = [
     ("surface", "Surface", "Interpolate at surface points on the source (smooth; default)"),
@@ -236,7 +237,7 @@ class _TransferTask:
         src_shape = self.source.shape()
         out = {}
         for i, t in enumerate(self.targets):
-            cb = _sub_progress(progress, i, len(self.targets), f"{self.source.name} -> {t.mesh.name}")
+            cb = sub_progress(progress, i, len(self.targets), f"{self.source.name} -> {t.mesh.name}")
             pieces = split_pieces(t)
             res = []
             for j, p in enumerate(pieces):

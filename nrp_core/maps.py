@@ -141,7 +141,7 @@ def fill_inverse_holes(inverse: np.ndarray, confidence: np.ndarray, triangles: n
     half its neighbours matched, so a partial match does not grow. ``allowed (n,) bool``:
     only those vertices may be filled. Returns new ``(inverse (n,) int64, confidence (n,))``.
     """
-    import scipy.sparse as sp
+    from nrp_core.mesh.neighbourhoods import adjacency, triangle_edges
 
     inverse = np.asarray(inverse, dtype=np.int64).copy()
     confidence = np.asarray(confidence).copy()
@@ -149,10 +149,7 @@ def fill_inverse_holes(inverse: np.ndarray, confidence: np.ndarray, triangles: n
     F = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     if n == 0 or F.shape[0] == 0:
         return inverse, confidence
-    i = F[:, [0, 1, 2]].ravel()
-    j = F[:, [1, 2, 0]].ravel()
-    A = sp.coo_matrix((np.ones(2 * i.size), (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
-    A.data[:] = 1.0  # duplicate edges summed: back to 0/1
+    A = adjacency(triangle_edges(F, n), n)
     degree = np.asarray(A.sum(axis=1)).ravel()
     may = np.ones(n, bool) if allowed is None else np.asarray(allowed, bool)
     for _ in range(int(passes)):

@@ -1,4 +1,4 @@
-"""Colours that make a correspondence visible (numpy and scipy; no bpy), shared by the Blender add-on and the core.
+"""Colours that make a correspondence visible, shared by the Blender add-on and the core (no bpy).
 
 The reference mesh is cut into about a dozen regions around far-apart centres (along
 the surface when the triangles are given), each painted a saturated colour of its own
@@ -13,6 +13,8 @@ them.
 from __future__ import annotations
 
 import numpy as np
+
+from nrp_core.mesh.neighbourhoods import triangle_edges
 
 #: Linear RGBA for vertices without a counterpart.
 UNMATCHED = np.array([0.18, 0.18, 0.18, 1.0], dtype=np.float32)
@@ -75,16 +77,11 @@ def _farthest_points(v: np.ndarray, k: int) -> np.ndarray:
     return np.asarray(ids, dtype=np.int64)
 
 
-def _edges(triangles: np.ndarray, n: int) -> np.ndarray:
-    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    key = np.unique(e[:, 0] * n + e[:, 1])
-    return np.stack([key // n, key % n], axis=1)
-
-
 def region_labels(vertices: np.ndarray, triangles: np.ndarray | None = None,
-                  regions: int = DEFAULT_REGIONS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(labels (n,), distance to the region's centre (n,), centres (k,))``.
+                  regions: int = DEFAULT_REGIONS, *, edges: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(labels (n,), distance to the region's centre (n,), centres (k,))``; ``edges``: the
+    triangles' unique edges when the caller has them (:func:`triangle_edges`).
 
     Regions are the nearest-centre cells of far-apart centres, measured along the mesh
     edges when ``triangles`` are given (so two legs that nearly touch stay apart), else
@@ -95,12 +92,10 @@ def region_labels(vertices: np.ndarray, triangles: np.ndarray | None = None,
     straight = np.stack([np.linalg.norm(v - v[c], axis=1) for c in centres])
     labels, dist = np.argmin(straight, axis=0), straight.min(axis=0)
     if triangles is not None and len(triangles):
-        try:
-            from scipy.sparse import coo_matrix
-            from scipy.sparse.csgraph import dijkstra
-        except ImportError:  # pragma: no cover - scipy is bundled with the extension
-            return labels, dist, centres
-        e = _edges(triangles, n)
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        e = triangle_edges(triangles, n) if edges is None else edges
         w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1) + 1e-12  # explicit zeros are no edges
         g = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
         gd, _, src = dijkstra(g, directed=False, indices=centres, min_only=True, return_predecessors=True)
@@ -126,10 +121,10 @@ def region_colors(vertices: np.ndarray, triangles: np.ndarray | None = None,
     n = len(v)
     if n == 0:
         return np.ones((0, 4), dtype=np.float32)
-    labels, dist, centres = region_labels(v, triangles, regions)
-    k = len(centres)
     have_edges = triangles is not None and len(triangles) > 0
-    e = _edges(triangles, n) if have_edges else np.zeros((0, 2), np.int64)
+    e = triangle_edges(triangles, n) if have_edges else np.zeros((0, 2), np.int64)
+    labels, dist, centres = region_labels(v, triangles, regions, edges=e if have_edges else None)
+    k = len(centres)
     # neighbouring cells: across a mesh edge, else the 4 nearest centres
     nbrs = [set() for _ in range(k)]
     if have_edges:

@@ -54,11 +54,15 @@ child_main(read(), out)
 """
 
 
-def send(stream: BinaryIO, message: Any) -> None:
-    """Write one length-prefixed pickled message and flush."""
-    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+def write_frame(stream: BinaryIO, data: bytes) -> None:
+    """Write ``data`` with its length in front and flush."""
     stream.write(_HEADER.pack(len(data)) + data)
     stream.flush()
+
+
+def send(stream: BinaryIO, message: Any) -> None:
+    """Write one length-prefixed pickled message and flush."""
+    write_frame(stream, pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def receive(stream: BinaryIO) -> Any:
@@ -126,8 +130,8 @@ class ProcessJob(JobState):
         reads release the GIL)."""
         proc = self._process
         try:
-            for data in (pickle.dumps(list(sys.path)), call):
-                proc.stdin.write(_HEADER.pack(len(data)) + data)
+            send(proc.stdin, list(sys.path))
+            write_frame(proc.stdin, call)  # already pickled: a failure to pickle is raised by start()
             proc.stdin.close()
             while True:
                 kind, *payload = receive(proc.stdout)

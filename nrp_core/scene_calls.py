@@ -27,7 +27,8 @@ def _shape(mesh: MeshTuple):
     return make_shape(V, F, name=name)
 
 
-def _sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
+def sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
+    """``progress`` for item ``i`` of ``n``: its fraction scaled into the item's share, its message labelled."""
     def report(fraction: float, message: str) -> None:
         progress((i + min(max(float(fraction), 0.0), 1.0)) / n, f"{label}: {message}")
     return report
@@ -64,7 +65,7 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
     for i, src in enumerate(sources):
         progress(i / len(sources), f"checking {src[0]}")
         shape = _shape(src)
-        report = _sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
+        report = sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
         maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report)
     progress(1.0, "colours")
     _, V, F = reference
@@ -74,14 +75,6 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
     progress(1.0, "done")
     out["seconds"] = time.perf_counter() - t0
     return out
-
-
-def _get(res, key: str):
-    return res[key] if isinstance(res, dict) else getattr(res, key)
-
-
-def _has(res, key: str) -> bool:
-    return (key in res) if isinstance(res, dict) else hasattr(res, key)
 
 
 def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn) -> dict[str, Any]:
@@ -104,16 +97,12 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
     progress(1.0, "colours")
     query_colors = region_colors(query[1], query[2])
-    n_query = q.n_vertices
-    maps = np.atleast_2d(np.asarray(_get(res, "maps"), dtype=np.int64)).reshape(-1, n_query)
-    K = maps.shape[0]
-    tidx = (np.asarray(_get(res, "target_index"), dtype=np.int64).reshape(-1) if _has(res, "target_index")
-            else np.zeros(K, np.int64))
-    conf = (np.asarray(_get(res, "confidence"), dtype=np.float32).reshape(K, -1) if _has(res, "confidence")
-            else (maps >= 0).astype(np.float32))
+    maps = np.asarray(res.maps, dtype=np.int64).reshape(-1, q.n_vertices)
     progress(1.0, "done")
-    return {"maps": maps, "target_index": tidx, "confidence": conf, "query_colors": query_colors,
-            "scores": np.asarray(_get(res, "scores"), dtype=np.float64).reshape(-1), "seconds": time.perf_counter() - t0}
+    return {"maps": maps, "target_index": np.asarray(res.target_index, dtype=np.int64).reshape(-1),
+            "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape[0], -1),
+            "query_colors": query_colors, "scores": np.asarray(res.scores, dtype=np.float64).reshape(-1),
+            "seconds": time.perf_counter() - t0}
 
 
 def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[str, Any]:
@@ -128,5 +117,5 @@ def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[s
         shapes.append(_shape(p))
     res = puzzle.solve_puzzle(shapes, progress=progress)
     progress(1.0, "done")
-    return {"labels": [np.asarray(x, np.int64) for x in _get(res, "labels")], "pairs": dict(_get(res, "pairs")),
+    return {"labels": [np.asarray(x, np.int64) for x in res.labels], "pairs": dict(res.pairs),
             "seconds": time.perf_counter() - t0}

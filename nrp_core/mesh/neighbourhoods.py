@@ -6,6 +6,14 @@ import numpy as np
 import scipy.sparse as sp
 
 
+def triangle_edges(triangles: np.ndarray, n: int) -> np.ndarray:
+    """``(e, 2) int64`` unique undirected edges of ``triangles (m, 3)`` over ``n`` vertices, smaller id first."""
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    key = np.unique(e[:, 0] * n + e[:, 1])
+    return np.stack([key // n, key % n], axis=1)
+
+
 def adjacency(edges: np.ndarray, n: int) -> sp.csr_matrix:
     """Symmetric ``(n, n)`` 0/1 vertex adjacency from unique edges ``(e, 2)``."""
     rows = np.r_[edges[:, 0], edges[:, 1]]
