@@ -51,6 +51,19 @@ def select(objs, active=None) -> None:
     bpy.context.view_layer.objects.active = active
 
 
+def planar_uv(ob):
+    """Add a seamless UV map ``UVMap`` (u, v from x, y) per loop; returns it ``(n_loops, 2) float64``."""
+    me = ob.data
+    cv = np.empty(len(me.loops), np.int32)
+    me.loops.foreach_get("vertex_index", cv)
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    uv = 0.5 + 0.4 * co[cv, :2] / np.abs(co[:, :2]).max()
+    me.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.astype(np.float32).ravel())
+    return uv.astype(np.float64)
+
+
 def mesh_fingerprint(ob) -> str:
     """SHA-256 over every attribute (name, type, domain, bytes) of the mesh and the
     object's custom properties and active colour: equal iff nothing changed."""

@@ -13,7 +13,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_helpers import add_mesh, fail_on_second_write, float32_exact, scene_fingerprint, select  # noqa: E402
+from blender_helpers import add_mesh, fail_on_second_write, float32_exact, planar_uv, scene_fingerprint, select  # noqa: E402
 from conftest import icosphere  # noqa: E402
 
 pytestmark = pytest.mark.blender
@@ -298,14 +298,7 @@ def test_all_matches_from_a_script_is_not_blocked_by_the_poll(scene):
 # ------------------------------------------------------------ texture material
 def _uv_and_image(src, tgt):
     for ob in (src, tgt):
-        me = ob.data
-        cv = np.empty(len(me.loops), np.int32)
-        me.loops.foreach_get("vertex_index", cv)
-        co = np.empty(len(me.vertices) * 3, np.float32)
-        me.vertices.foreach_get("co", co)
-        co = co.reshape(-1, 3)
-        uv = 0.5 + 0.4 * co[cv, :2] / np.abs(co[:, :2]).max()
-        me.uv_layers.new(name="UVMap").data.foreach_set("uv", uv.astype(np.float32).ravel())
+        planar_uv(ob)
     im = bpy.data.images.new("Grad", 32, 32, float_buffer=True)
     px = np.ones((32, 32, 4), np.float32)
     px[..., 0] = np.linspace(0, 1, 32)[None]

@@ -14,7 +14,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_helpers import add_mesh, fail_on_second_write, float32_exact, scene_fingerprint, select  # noqa: E402
+from blender_helpers import add_mesh, fail_on_second_write, float32_exact, planar_uv, scene_fingerprint, select  # noqa: E402
 from conftest import icosphere  # noqa: E402
 
 pytestmark = pytest.mark.blender
@@ -69,20 +69,6 @@ def _paint(ob, V, name="Col", data_type="FLOAT_COLOR"):
     a.data.foreach_set("color", np.ascontiguousarray(_smooth_rgba(V), np.float32).ravel())
     ob.data.color_attributes.active_color = a
     return _colors(ob, name).astype(np.float64)
-
-
-def _planar_uv(ob):
-    """A seamless UV map (u, v from x, y) per loop; returns it ``(n_loops, 2)``."""
-    me = ob.data
-    cv = np.empty(len(me.loops), np.int32)
-    me.loops.foreach_get("vertex_index", cv)
-    co = np.empty(len(me.vertices) * 3, np.float32)
-    me.vertices.foreach_get("co", co)
-    co = co.reshape(-1, 3)
-    uv = 0.5 + 0.4 * co[cv, :2] / np.abs(co[:, :2]).max()
-    layer = me.uv_layers.new(name="UVMap")
-    layer.data.foreach_set("uv", uv.astype(np.float32).ravel())
-    return uv.astype(np.float64)
 
 
 def _uv(ob, name):
@@ -178,7 +164,7 @@ def test_attribute_float_is_interpolated_and_int_is_copied(scene):
 @pytest.mark.parametrize("precision", ["vertex", "surface"])
 def test_uvs_arrive_per_loop(scene, precision):
     src, (tgt,), V, F = _scene()
-    uv = _planar_uv(src)
+    uv = planar_uv(src)
     assert bpy.ops.nrp.transfer_uvs(precision=precision) == {"FINISHED"}
     assert tgt.data.uv_layers.active.name == "UVMap"
     got = _uv(tgt, "UVMap")
@@ -192,8 +178,8 @@ def test_uvs_arrive_per_loop(scene, precision):
 
 def test_texture_is_baked_into_the_targets_own_uvs(scene):
     src, (tgt,), V, F = _scene()
-    _planar_uv(src)
-    tuv = _planar_uv(tgt)  # the target's own layout (of its rotated shape)
+    planar_uv(src)
+    tuv = planar_uv(tgt)  # the target's own layout (of its rotated shape)
     h = w = 64
     yy, xx = np.mgrid[0:h, 0:w]
     img = np.ones((h, w, 4), np.float32)
@@ -273,7 +259,7 @@ def test_bad_selections_are_refused_and_change_nothing(scene):
     after = scene_fingerprint()
     del after["X"]
     assert after == before
-    _planar_uv(src)
+    planar_uv(src)
     select([src, tgt], active=src)
     with pytest.raises(RuntimeError, match="No image to transfer from 'S'"):
         bpy.ops.nrp.transfer_texture()
