@@ -455,20 +455,28 @@ def _printed_fraction(stdout: str) -> float:
     return float(nums[0])
 
 
-@pytest.mark.blender
-def test_readme_snippet_runs_from_a_checkout(tmp_path):
-    """The README's Headless Python block, as written, with the bpy module and this checkout."""
-    bpy = pytest.importorskip("bpy")
+def _save_sphere_pair(path, source: str, target: str) -> None:
+    """A .blend with a stretched icosphere ``source`` and the icosphere ``target``; the scene is left empty."""
+    import bpy
     from blender_helpers import add_mesh, fresh_scene
-    from bundled_blender import readme_snippet
     from conftest import icosphere
 
     fresh_scene()
     V, F = icosphere(2)
-    add_mesh("A", V * [1.3, 1.0, 0.8], F)
-    add_mesh("B", V, F)
-    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    add_mesh(source, V * [1.3, 1.0, 0.8], F)
+    add_mesh(target, V, F)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
     fresh_scene()
+
+
+@pytest.mark.blender
+def test_readme_snippet_runs_from_a_checkout(tmp_path):
+    """The README's Headless Python block, as written, with the bpy module and this checkout."""
+    bpy = pytest.importorskip("bpy")
+    from blender_helpers import fresh_scene
+    from bundled_blender import readme_snippet
+
+    _save_sphere_pair(tmp_path / "scene.blend", "A", "B")
     env = {**os.environ, "PYTHONPATH": str(REPO), "NRP_CACHE_DIR": str(tmp_path / "cache")}
     proc = subprocess.run([sys.executable, "-c", readme_snippet()], capture_output=True, text=True, timeout=600,
                           env=env, cwd=tmp_path)
@@ -497,16 +505,10 @@ def test_headless_is_an_attribute_of_the_package():
 @pytest.mark.blender
 def test_headless_entry_point_matches_a_saved_blend(tmp_path):
     bpy = pytest.importorskip("bpy")
-    from blender_helpers import add_mesh, fresh_scene
-    from conftest import icosphere
+    from blender_helpers import fresh_scene
 
-    fresh_scene()
-    V, F = icosphere(2)
-    add_mesh("Source", V * [1.3, 1.0, 0.8], F)
-    add_mesh("Reference", V, F)
     blend = tmp_path / "scene.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    fresh_scene()
+    _save_sphere_pair(blend, "Source", "Reference")
     out = tmp_path / "out.blend"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     cmd = [sys.executable, "-m", "nrp_addon.headless", str(blend), "--source", "Source", "--target", "Reference",
