@@ -156,12 +156,13 @@ def wheel_plan(platforms: Sequence[str] | None = None, dependencies: Sequence[st
     return {p: list(specs) for p in (platforms or PLATFORMS)}
 
 
+_SPECS = wheel_specs()  # pyproject.toml read once, at import
 #: Compiled wheels, one per platform: (distribution, pip requirement); optional ones included.
-PLATFORM_WHEELS = [(s.dist, s.requirement) for s in wheel_specs() if not s.pure]
+PLATFORM_WHEELS = [(s.dist, s.requirement) for s in _SPECS if not s.pure]
 #: Pure-Python wheels, one for all platforms.
-PURE_WHEELS = [(s.dist, s.requirement) for s in wheel_specs() if s.pure]
+PURE_WHEELS = [(s.dist, s.requirement) for s in _SPECS if s.pure]
 #: Import names the add-on may use at run time -> where they come from inside Blender.
-RUNTIME_MODULES = {"numpy": "Blender", **{s.import_name: s.dist for s in wheel_specs()}, "nrp_core": "nrp_core"}
+RUNTIME_MODULES = {"numpy": "Blender", **{s.import_name: s.dist for s in _SPECS}, "nrp_core": "nrp_core"}
 
 PYTHON_VERSION = "3.11"  # Blender 4.2 - 5.0
 
@@ -390,10 +391,10 @@ def build(output_dir: str | os.PathLike, platforms: Sequence[str] | None = None,
         wheels_dir.mkdir(exist_ok=True)
         listed: list[str] = [build_core_wheel(wheels_dir).name]
         common = list(listed)
-        plan = wheel_plan(platforms)
-        for spec in [s for s in wheel_specs() if not s.pinned]:
+        specs = wheel_specs()
+        for spec in [s for s in specs if not s.pinned]:
             log(f"warning: {spec.dist} has no pin in WHEEL_PINS; bundling the newest {spec.requirement}")
-        for spec in [s for s in wheel_specs() if s.pure]:
+        for spec in [s for s in specs if s.pure]:
             w = _pip_download(spec.requirement, cache / "any", None, log, optional=spec.optional)
             if w is None:
                 continue
@@ -405,7 +406,7 @@ def build(output_dir: str | os.PathLike, platforms: Sequence[str] | None = None,
         for plat in platforms:
             per_platform[plat] = []
             result.skipped[plat] = []
-            for spec in sorted((s for s in plan[plat] if not s.pure), key=lambda s: s.optional):
+            for spec in sorted((s for s in specs if not s.pure), key=lambda s: s.optional):
                 w = _pip_download(spec.requirement, cache / plat, PLATFORM_TAGS[plat], log, optional=spec.optional)
                 if w is None:
                     result.skipped[plat].append(spec.dist)
