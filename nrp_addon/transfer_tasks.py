@@ -596,14 +596,10 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
                 uvn.uv_map = old[1]
         return undo_update
 
-    mat = bpy.data.materials.new(f"{ob.name} NRP Texture")
-    try:
-        if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
-            import warnings
+    from .viewport import new_node_material
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                mat.use_nodes = True
+    mat = new_node_material(f"{ob.name} NRP Texture")
+    try:
         mat[TEXTURE_MATERIAL_TAG] = True
         nt = mat.node_tree
         bsdf = next((n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"), None)
@@ -816,7 +812,7 @@ class VertexGroupsTask(_FieldTask):
                 if not existed[j]:
                     ob.vertex_groups.remove(vg)
                     continue
-                vg.remove([int(i) for i in range(t.mesh.n)])
+                vg.remove(list(range(t.mesh.n)))
                 ids = np.flatnonzero(old_m[:, j])
                 _add_weights(vg, ids, old_w[ids, j])
             if 0 <= active < len(ob.vertex_groups):

@@ -33,15 +33,21 @@ def view3d_spaces(context) -> list:
     return [s for scr in screens for a in scr.areas if a.type == "VIEW_3D" for s in a.spaces if s.type == "VIEW_3D"]
 
 
+def new_node_material(name: str) -> bpy.types.Material:
+    """A new material with a node tree (the default Principled BSDF -> Material Output)."""
+    mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            mat.use_nodes = True
+    return mat
+
+
 def nrp_material() -> bpy.types.Material:
     """A material that renders the ``nrp_color`` attribute (created once per file)."""
     mat = bpy.data.materials.get(MATERIAL_NAME)
     if mat is None:
-        mat = bpy.data.materials.new(MATERIAL_NAME)
-        if mat.node_tree is None:  # Blender < 5.0: node trees are opt-in (use_nodes is deprecated in 5.0)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                mat.use_nodes = True
+        mat = new_node_material(MATERIAL_NAME)
         nt = mat.node_tree
         bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
         attr = nt.nodes.new("ShaderNodeVertexColor")
