@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Iterator
 
 from nrp_core.errors import NRPInputError
 
@@ -28,28 +29,26 @@ _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort"
 _FIX = "Fix: export the mesh again (the file is truncated or was written wrongly)."
 
 
-def _data_lines(text: str) -> list[str]:
-    """Non-empty lines without ``#`` comments."""
-    out = []
+def _data_lines(text: str) -> Iterator[str]:
+    """Non-empty lines without ``#`` comments, one at a time (a large file is not copied)."""
     for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
         if line:
-            out.append(line)
-    return out
+            yield line
 
 
 def check_off(path: Path, data: bytes) -> None:
     lines = _data_lines(data.decode("latin-1"))
-    if not lines:
+    head = next(lines, None)
+    if head is None:
         return
-    head = lines[0]
-    rest = lines[1:]
     if head.upper().endswith("OFF") and len(head.split()) == 1:
-        if not rest:
+        second = next(lines, None)
+        if second is None:
             raise NRPInputError(f"cannot read '{path}': the OFF file ends after its first line. {_FIX}")
-        counts, body = rest[0].split(), rest[1:]
+        counts = second.split()
     elif head.upper().startswith("OFF"):  # "OFF nV nF nE" on one line
-        counts, body = head.split()[1:], rest
+        counts = head.split()[1:]
     else:
         return  # not a plain OFF header: trimesh decides
     try:
@@ -59,9 +58,10 @@ def check_off(path: Path, data: bytes) -> None:
                             f"'vertices faces edges'. {_FIX}") from None
     if n_v < 0 or n_f < 0:
         raise NRPInputError(f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces. {_FIX}")
-    if len(body) < n_v + n_f:
-        got_v = min(len(body), n_v)
-        got_f = max(0, len(body) - n_v)
+    n_body = sum(1 for _ in lines)
+    if n_body < n_v + n_f:
+        got_v = min(n_body, n_v)
+        got_f = max(0, n_body - n_v)
         raise NRPInputError(
             f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces, but the file holds "
             f"{got_v} vertices and {got_f} faces. {_FIX}")
@@ -98,12 +98,12 @@ def check_ply(path: Path, data: bytes) -> None:
         raise NRPInputError(f"cannot read '{path}': the PLY header declares a negative element count. {_FIX}")
     declared = " and ".join(f"{count} '{name}'" for name, count, _ in elements) + " elements"
     if fmt == "ascii":
-        lines = [ln for ln in data[start:].decode("latin-1").splitlines() if ln.strip()]
+        n_lines = sum(1 for ln in data[start:].decode("latin-1").splitlines() if ln.strip())
         need = sum(count for _, count, _ in elements)
-        if len(lines) < need:
+        if n_lines < need:
             raise NRPInputError(
                 f"cannot read '{path}': the PLY header declares {declared} ({need} data lines), but the file holds "
-                f"{len(lines)} data lines. {_FIX}")
+                f"{n_lines} data lines. {_FIX}")
         return
     # binary: every element with only fixed-size properties, up to the first list element
     fixed = 0
