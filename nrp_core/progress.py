@@ -45,8 +45,8 @@ class Reporter:
 
     ``fraction`` is in [0, 1] and never decreases; ``interval`` (seconds, default
     :data:`DEFAULT_INTERVAL`) is the shortest time between two forwarded ticks (a stage start
-    is always forwarded). Thread-safe: items of a
-    parallel map tick the same reporter from several threads.
+    is always forwarded). Thread-safe: items of a parallel map tick the same reporter from
+    several threads.
     """
 
     def __init__(self, fn: ProgressFn, interval: float | None = None) -> None:
@@ -76,7 +76,7 @@ class Reporter:
         nested one's): a stage that starts at ``fraction`` and whose end is not known, so ticks
         after it creep at most :data:`OPEN_STAGE_SPAN` further."""
         fraction = min(max(float(fraction), 0.0), 1.0)
-        self.stage(fraction, min(1.0, fraction + OPEN_STAGE_SPAN), message)
+        self.stage(fraction, fraction + OPEN_STAGE_SPAN, message)
 
     def tick(self, done: float | None = None, detail: str = "") -> None:
         """Report progress inside the current stage, at most every ``interval`` seconds.
