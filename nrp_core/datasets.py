@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.input_files import read_input_text
 
 
 def find_shared_data(required: str = "") -> Path | None:
@@ -41,10 +42,9 @@ def find_shared_data(required: str = "") -> Path | None:
 
 def _read_ints(path: str | os.PathLike) -> np.ndarray:
     p = Path(path)
-    if not p.is_file():
-        raise NRPInputError(f"cannot read ground truth '{p}': no such file. Fix: check the path.")
+    text = read_input_text(p, "ground truth")
     try:
-        txt = p.read_text().split()
+        txt = text.split()
         vals = np.array([float(x) for x in txt], dtype=np.float64)
     except (ValueError, UnicodeDecodeError) as exc:
         raise NRPInputError(f"cannot read ground truth '{p}': not a list of integers ({exc}). Fix: pass a .vts/.map text file.") from None

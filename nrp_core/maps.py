@@ -12,13 +12,13 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import save_npz_deterministic
+from nrp_core.input_files import check_input_file
 
 
 _KEYS = {"map", "confidence", "source", "target", "meta", "topk_index", "topk_prob"}
@@ -82,9 +82,7 @@ class Map:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Map":
         """Read a map file; a corrupt or foreign file is one clear :class:`NRPInputError`."""
-        p = Path(path)
-        if not p.is_file():
-            raise NRPInputError(f"cannot read map '{p}': no such file. Fix: check the path (maps are written by 'nrp match').")
+        p = check_input_file(path, "map")
         try:
             with np.load(p, allow_pickle=False) as z:
                 files = set(z.files)

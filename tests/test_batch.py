@@ -90,7 +90,7 @@ def test_manifest_formats(tmp_path):
     assert jobs[0].job_id == "first_scan" and jobs[0].source.endswith("s1.ply") and jobs[0].target.endswith("ref.ply")
     assert jobs[1].options == {"k_final": 40}
     assert "not valid JSON" in jobs[2].problem and "expected a JSON object" in jobs[3].problem
-    with pytest.raises(NRPInputError, match="does not exist"):
+    with pytest.raises(NRPInputError, match="no such file"):
         read_manifest(tmp_path / "nope.csv")
     (tmp_path / "empty.csv").write_text("# nothing\n")
     with pytest.raises(NRPInputError, match="no jobs"):

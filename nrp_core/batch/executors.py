@@ -124,6 +124,9 @@ class LocalExecutor:
                             suspects.append(tid)
             finished = True
         finally:  # interrupted: do not wait for the jobs in flight
+            if not finished:  # SIGTERM reaches only this process: stop the workers' jobs too
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
             pool.shutdown(wait=finished, cancel_futures=True)
 
 

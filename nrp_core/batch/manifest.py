@@ -15,7 +15,10 @@ Manifest formats (paths relative to the manifest's folder):
   one object per line with the same keys; ``options`` is an object.
 
 Blank lines and lines starting with ``#`` are skipped. A malformed line does not stop the
-batch: it becomes a job whose ``problem`` says what is wrong, reported as an error row.
+batch: it becomes a job whose ``problem`` says what is wrong, reported as an error row. So
+are a line holding a NUL byte, a JSON line nested deeper than :data:`MAX_JSON_DEPTH`, and
+(:func:`check_job_inputs`, before anything is hashed) a row naming a file that is missing,
+a folder, a FIFO or device, unreadable or too large (:mod:`nrp_core.input_files`).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from nrp_core.errors import NRPInputError
+from nrp_core.input_files import check_input_file, read_input_text
 
 #: Mesh file suffixes a folder scan picks up (what :func:`nrp_core.mesh.load_shape` reads).
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
@@ -40,6 +44,8 @@ MODES = ("auto", "full", "partial", "partial2partial", "learned")
 MODEL_SUFFIX = ".npz"
 #: Bump when the meaning of a job key changes (old results are then recomputed).
 KEY_VERSION = 1
+#: Deepest nesting of brackets a JSON manifest line may have (a job record needs 2 or 3).
+MAX_JSON_DEPTH = 64
 
 
 @dataclass
@@ -77,7 +83,11 @@ def _safe_id(text: str) -> str:
 
 def _resolve(value: str, base: Path) -> str:
     p = Path(os.path.expanduser(value.strip()))
-    return str(p if p.is_absolute() else (base / p).resolve())
+    p = p if p.is_absolute() else base / p
+    try:
+        return str(p.resolve())
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, a NUL byte: check_job_inputs reports it
+        return os.path.abspath(p)
 
 
 def _job_from_record(rec: dict[str, Any], base: Path, line: int, defaults: dict[str, Any]) -> Job:
@@ -94,7 +104,10 @@ def _job_from_record(rec: dict[str, Any], base: Path, line: int, defaults: dict[
         problems.append("no target (column 'target' or 'model')")
     if isinstance(opts, str):
         try:
-            opts = json.loads(opts) if opts.strip() else {}
+            opts = _bounded_json(opts) if opts.strip() else {}
+        except _TooDeep as exc:
+            problems.append(f"options: {exc}")
+            opts = {}
         except json.JSONDecodeError as exc:
             problems.append(f"options are not valid JSON ({exc.msg})")
             opts = {}
@@ -125,14 +138,65 @@ def _looks_like_jsonl(path: Path, text: str) -> bool:
     return False
 
 
+def _json_depth(s: str) -> int:
+    """Deepest nesting of ``[``/``{`` in JSON text ``s``, brackets inside strings ignored."""
+    depth = deepest = 0
+    in_str = escaped = False
+    for ch in s:
+        if in_str:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
+class _TooDeep(ValueError):
+    """A JSON text nested deeper than :data:`MAX_JSON_DEPTH`."""
+
+
+def _bounded_json(s: str) -> Any:
+    """``json.loads(s)`` after a nesting check, so hostile input gives :class:`_TooDeep`, not RecursionError.
+
+    Raises ``json.JSONDecodeError`` for invalid JSON as ``json.loads`` does.
+    """
+    if s.count("[") + s.count("{") > MAX_JSON_DEPTH and _json_depth(s) > MAX_JSON_DEPTH:
+        raise _TooDeep(f"JSON nested more than {MAX_JSON_DEPTH} levels deep")
+    try:
+        return json.loads(s)
+    except RecursionError:  # belt and braces: the depth check should make this unreachable
+        raise _TooDeep("JSON nested too deeply") from None
+
+
+def _nul_problem(i: int) -> str:
+    return (f"manifest line {i}: it holds a NUL byte (binary data, not text). Fix: correct that line of the "
+            "manifest (or check that the manifest is the right file).")
+
+
 def _parse_jsonl(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
     jobs = []
     for i, raw in enumerate(text.splitlines(), start=1):
         s = raw.strip()
         if not s or s.startswith("#"):
             continue
+        if "\x00" in s:
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=_nul_problem(i)))
+            continue
         try:
-            rec = json.loads(s)
+            rec = _bounded_json(s)
+        except _TooDeep as exc:
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: {exc}. Fix: write one flat JSON "
+                            "object per line, e.g. {\"source\": \"a.ply\", \"target\": \"b.ply\"}."))
+            continue
         except json.JSONDecodeError as exc:
             jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: not valid JSON ({exc.msg}). "
                             "Fix: write one JSON object per line, e.g. {\"source\": \"a.ply\", \"target\": \"b.ply\"}."))
@@ -153,13 +217,24 @@ def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
     if not lines:
         return []
     delim = "\t" if "\t" in lines[0][1] else ","
-    rows = [(i, next(csv.reader(io.StringIO(raw), delimiter=delim, skipinitialspace=True))) for i, raw in lines]
+    jobs = [Job(f"line{i}", "", "", line=i, problem=_nul_problem(i)) for i, raw in lines if "\x00" in raw]
+    lines = [(i, raw) for i, raw in lines if "\x00" not in raw]
+    if not lines:
+        return jobs
+    rows = []
+    for i, raw in lines:
+        try:
+            rows.append((i, next(csv.reader(io.StringIO(raw), delimiter=delim, skipinitialspace=True))))
+        except csv.Error as exc:
+            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: not a CSV row ({exc}). "
+                            "Fix: correct that line of the manifest."))
+    if not rows:
+        return jobs
     first = [c.strip().lower() for c in rows[0][1]]
     if first and set(first) <= _HEADER_NAMES and ({"source", "scan"} & set(first)):
         header, rows = first, rows[1:]
     else:
         header = ["source", "target", "mode"]
-    jobs = []
     for i, cells in rows:
         if len(cells) > len(header):
             jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: {len(cells)} columns, the header has "
@@ -167,7 +242,7 @@ def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
             continue
         rec = {h: c.strip() for h, c in zip(header, cells) if c.strip()}
         jobs.append(_job_from_record(rec, base, i, defaults))
-    return jobs
+    return sorted(jobs, key=lambda j: j.line)
 
 
 def read_manifest(path: str | os.PathLike, *, mode: str = "auto", options: dict[str, Any] | None = None) -> list[Job]:
@@ -178,12 +253,7 @@ def read_manifest(path: str | os.PathLike, *, mode: str = "auto", options: dict[
     itself cannot be read; bad lines become jobs with ``problem`` set.
     """
     p = Path(path)
-    if not p.is_file():
-        raise NRPInputError(f"manifest '{p}' does not exist. Fix: pass a CSV or JSON-lines file listing source,target pairs.")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise NRPInputError(f"cannot read manifest '{p}' ({type(exc).__name__}: {exc}). Fix: pass a UTF-8 text file.") from None
+    text = read_input_text(p, "manifest", encoding="utf-8-sig")
     defaults = {"mode": mode, "options": dict(options or {})}
     base = p.resolve().parent
     jobs = _parse_jsonl(text, base, defaults) if _looks_like_jsonl(p, text) else _parse_csv(text, base, defaults)
@@ -226,9 +296,42 @@ def unique_ids(jobs: list[Job]) -> list[Job]:
     return jobs
 
 
+def check_job_inputs(jobs: Iterable[Job]) -> None:
+    """Give every job whose source or target cannot be read a ``problem`` (in place), reading no file.
+
+    Uses :func:`nrp_core.input_files.check_input_file` on both paths (a target ending in
+    :data:`MODEL_SUFFIX` is checked as a model file): a missing file, a folder, a FIFO or
+    device (which :func:`file_digest` would otherwise block on), an unreadable or too large
+    file becomes an error row of the batch instead of a job that runs or hangs.
+    """
+    memo: dict[tuple[str, str], str] = {}
+    for job in jobs:
+        if job.problem:
+            continue
+        found = []
+        for role, path in (("source", job.source), ("target", job.target)):
+            kind = "model" if role == "target" and path.lower().endswith(MODEL_SUFFIX) else "mesh"
+            if (path, kind) not in memo:
+                try:
+                    check_input_file(path, kind)
+                    memo[(path, kind)] = ""
+                except NRPInputError as exc:
+                    memo[(path, kind)] = str(exc)
+            if memo[(path, kind)]:
+                found.append(f"{role}: {memo[(path, kind)]}")
+        if found:
+            where = f"manifest line {job.line}" if job.line else f"job '{job.job_id}'"
+            job.problem = f"{where}: " + " ".join(found)
+
+
 def file_digest(path: str, memo: dict[str, str]) -> str:
     """SHA-256 of a file's bytes (memoised by path for this call); ``missing`` / ``unreadable``."""
     if path in memo:
+        return memo[path]
+    try:
+        check_input_file(path)  # never open a FIFO or device: it would block or never end
+    except NRPInputError:
+        memo[path] = "unreadable" if os.path.lexists(path) else "missing"
         return memo[path]
     try:
         h = hashlib.sha256()

@@ -20,7 +20,7 @@ import time
 from typing import Any, Callable, TextIO
 
 from nrp_core.batch.executors import DaskExecutor, LocalExecutor
-from nrp_core.batch.manifest import Job, assign_keys
+from nrp_core.batch.manifest import Job, assign_keys, check_job_inputs
 from nrp_core.batch.progress import ProgressBar
 from nrp_core.batch.store import OutputDir
 from nrp_core.batch.worker import run_job, set_worker_threads
@@ -39,8 +39,13 @@ def make_executor(*, workers: int | None = None, scheduler: str | None = None, c
     """A :class:`DaskExecutor` when ``scheduler`` is given, else a :class:`LocalExecutor`.
 
     Local workers get ``threads_per_worker`` BLAS threads (default: cores / workers, at
-    least 1) so that N workers do not oversubscribe the machine.
+    least 1) so that N workers do not oversubscribe the machine. Counts below 1 are one
+    :class:`NRPInputError`.
     """
+    for name, value in (("--workers", workers), ("--threads-per-worker", threads_per_worker),
+                        ("--max-attempts", max_attempts)):
+        if value is not None and int(value) < 1:
+            raise NRPInputError(f"{name} must be at least 1, got {value}. Fix: pass e.g. {name} 1.")
     if scheduler:
         return DaskExecutor(scheduler)
     n = int(workers or default_workers())
@@ -65,12 +70,21 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
     stream = stream or sys.stderr
     cache = str(cache_dir) if cache_dir else None
     t0 = time.perf_counter()
-    out = OutputDir(out_dir)
-    out.open()
     own_executor = executor is None
+    if executor is None:  # before the output folder: bad workers or an unreachable scheduler leave nothing behind
+        executor = make_executor(workers=workers, scheduler=scheduler, cache_dir=cache,
+                                 threads_per_worker=threads_per_worker, max_attempts=max_attempts)
+    out = OutputDir(out_dir)
+    try:
+        out.open()
+    except BaseException:
+        if own_executor and hasattr(executor, "close"):
+            executor.close()
+        raise
     rows: dict[str, dict[str, Any]] = {}
     ran = 0
     try:
+        check_job_inputs(jobs)  # FIFOs, devices, folders, missing files: error rows, never opened
         assign_keys(jobs)
         by_id = {j.job_id: j for j in jobs}
         pending: list[Job] = []
@@ -87,9 +101,6 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
         bar = ProgressBar(len(jobs), skipped=len(rows) - n_invalid, invalid=n_invalid, stream=stream, enabled=progress)
         desc = "nothing to run"
         if pending:
-            if executor is None:
-                executor = make_executor(workers=workers, scheduler=scheduler, cache_dir=cache,
-                                         threads_per_worker=threads_per_worker, max_attempts=max_attempts)
             desc = executor.description
             if progress:
                 stream.write(f"nrp batch: {len(pending)} job(s) to run on {desc}; {bar.skipped} finished earlier, "

@@ -7,12 +7,19 @@ Each job is exactly ``nrp match SOURCE TARGET`` (same loader, same matcher, same
 results go to ``DIR/maps/<job>.npz`` and ``DIR/summary.csv``. Running the same command again
 skips finished jobs and redoes only missing or failed ones. Exit code 0 when every job
 finished, 3 when the batch ran but some jobs are error rows, 2 for unusable arguments.
+SIGTERM (e.g. ``kill``, a cluster's job limit) stops the batch as Ctrl-C does: the jobs in
+flight are dropped, ``summary.csv`` is written with what finished, exit code 1.
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import json
+import signal
 import sys
+import threading
+from typing import Iterator
 
 from nrp_core.batch.manifest import MODES
 from nrp_core.errors import NRPInputError
@@ -21,6 +28,38 @@ NAME = "batch"
 HELP = "match many pairs (manifest or folder vs reference) on local workers or a Dask cluster; resumable"
 INTERRUPTED = ("interrupted; the jobs that finished are kept in the output folder and the ones in flight were "
                "dropped. Fix: run the same command again to resume (finished jobs are skipped)")
+
+
+def _count(text: str) -> int:
+    """argparse type: a whole number of at least 1 (so ``--workers -2`` is a usage error)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: the batch stops as on Ctrl-C (the CLI reports :data:`INTERRUPTED`)."""
+
+
+@contextlib.contextmanager
+def sigterm_stops() -> Iterator[None]:
+    """While active (main thread only), SIGTERM raises :class:`Terminated`; the old handler comes back after."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def add_arguments(parser) -> None:
@@ -35,14 +74,14 @@ def add_arguments(parser) -> None:
                              "a trained model from 'nrp train': the job is a learned prediction)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80")
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU cores)")
-    parser.add_argument("--threads-per-worker", type=int, default=None,
+    parser.add_argument("--workers", type=_count, default=None, help="local worker processes (default: CPU cores)")
+    parser.add_argument("--threads-per-worker", type=_count, default=None,
                         help="BLAS threads per local worker (default: cores / workers)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs nrp[cluster])")
     parser.add_argument("--cache-dir", default=None,
                         help="per-shape cache shared by all workers (default: $NRP_CACHE_DIR or the user cache)")
-    parser.add_argument("--max-attempts", type=int, default=3, help="runs of a job whose worker died (default 3)")
+    parser.add_argument("--max-attempts", type=_count, default=3, help="runs of a job whose worker died (default 3)")
 
 
 def _options(pairs: list[str]) -> dict:
@@ -72,9 +111,10 @@ def run(args, ctx) -> dict:
         raise NRPInputError("nothing to match. Fix: pass a MANIFEST file, or --reference REF --folder SCANS/.")
     if args.scheduler and args.workers:
         raise NRPInputError("--workers is for local runs; a Dask cluster has its own workers. Fix: drop --workers.")
-    rep = run_batch(jobs, args.output, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
-                    threads_per_worker=args.threads_per_worker, max_attempts=args.max_attempts,
-                    progress=not ctx.quiet, stream=sys.stderr)
+    with sigterm_stops():
+        rep = run_batch(jobs, args.output, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
+                        threads_per_worker=args.threads_per_worker, max_attempts=args.max_attempts,
+                        progress=not ctx.quiet, stream=sys.stderr)
     if not ctx.quiet:
         print(format_report(rep), file=sys.stderr, flush=True)
     if rep["errors"] or rep["not_run"]:

@@ -13,6 +13,7 @@ import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_path, atomic_write_text
+from nrp_core.input_files import check_input_file, read_input_text
 from nrp_core.maps import Map
 from nrp_core.mesh import load_shape
 
@@ -38,14 +39,14 @@ def add_arguments(parser) -> None:
 
 
 def _read_int_list(path: str, what: str) -> np.ndarray:
-    p = Path(path)
-    if not p.is_file():
-        raise NRPInputError(f"cannot read {what} '{p}': no such file. Fix: check the path.")
+    p = check_input_file(path, "field")
     try:
         if p.suffix == ".npy":
             arr = np.load(p, allow_pickle=False)
         else:
-            arr = np.array([float(x) for x in p.read_text().replace(",", " ").split()])
+            arr = np.array([float(x) for x in read_input_text(p, "field").replace(",", " ").split()])
+    except NRPInputError:
+        raise
     except Exception as exc:
         raise NRPInputError(f"cannot read {what} '{p}': {type(exc).__name__}: {exc}. Fix: one integer per line, or a .npy array.") from None
     arr = np.asarray(arr).reshape(-1)

@@ -11,11 +11,13 @@ error, 2 bad manifest.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from pathlib import Path
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_write_text
+from nrp_core.input_files import read_input_text
 
 NAME = "deform-batch"
 HELP = "deformation reports for every row of a manifest; list the pairs out of tolerance"
@@ -30,11 +32,12 @@ def add_arguments(parser) -> None:
 
 def read_manifest(path: str) -> list[dict[str, str]]:
     p = Path(path)
-    if not p.is_file():
-        raise NRPInputError(f"cannot read manifest '{p}': no such file. Fix: check the path.")
+    text = read_input_text(p, "manifest")
+    if "\x00" in text:
+        raise NRPInputError(f"cannot read manifest '{p}': it holds a NUL byte (binary data, not CSV text). "
+                            "Fix: pass a CSV text file with a header line map,source,target.")
     try:
-        with p.open(newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
     except (csv.Error, UnicodeDecodeError) as exc:
         raise NRPInputError(f"cannot read manifest '{p}': {exc}. Fix: a CSV with a header line map,source,target.") from None
     if not rows or not {"map", "source", "target"} <= set(rows[0]):

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_path
+from nrp_core.input_files import check_input_file
 from nrp_core.maps import Map
 from nrp_core.mesh import load_shape
 
@@ -30,9 +29,7 @@ def add_arguments(parser) -> None:
 def run(args, ctx) -> dict:
     from nrp_core.transfer import transfer_field
 
-    p = Path(args.field)
-    if not p.is_file():
-        raise NRPInputError(f"cannot read field '{p}': no such file. Fix: check the path.")
+    p = check_input_file(args.field, "field")
     try:
         field = np.load(p, allow_pickle=False)
     except Exception as exc:

@@ -28,13 +28,13 @@ import json
 import os
 import zipfile
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import save_npz_deterministic
+from nrp_core.input_files import check_input_file
 
 FORMAT = "nrp-learned-correspondence"
 VERSION = 1
@@ -78,10 +78,8 @@ class LearnedModel:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LearnedModel":
         """Read and validate a model file; any problem is one :class:`NRPInputError` with the fix."""
-        p = Path(path)
         fix = "Fix: train one with 'nrp train ... -o MODEL.npz' (or pass the right file)."
-        if not p.is_file():
-            raise NRPInputError(f"cannot read model '{p}': no such file. {fix}")
+        p = check_input_file(path, "model")
         try:
             with np.load(p, allow_pickle=False) as z:
                 if "config" not in z.files:

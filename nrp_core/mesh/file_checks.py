@@ -11,7 +11,13 @@ problem and the fix; a file that passes is handed to trimesh as before.
 - PLY binary: the bytes after ``end_header`` against the fixed-size part (vertices, and
   every element before the faces) that the header declares;
 - OBJ: face indices are 1-based (negative ones count back from the last vertex so far):
-  0 and indices beyond the vertices read so far are refused.
+  0 and indices beyond the vertices read so far are refused;
+- binary STL: the triangle count in its header against the bytes that follow.
+
+Every check also refuses a file whose declared (PLY, OFF, STL) or counted (OBJ) vertices or
+faces exceed the size limits (``max_vertices`` / ``max_faces``, see
+:func:`nrp_core.mesh.validate.size_limits`), before trimesh spends minutes and gigabytes
+parsing it.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from pathlib import Path
 from typing import Iterator
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.validate import size_limits, too_many
 
 #: byte sizes of PLY scalar types
 _PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
@@ -37,7 +44,14 @@ def _data_lines(text: str) -> Iterator[str]:
             yield line
 
 
-def check_off(path: Path, data: bytes) -> None:
+def _limit(path: Path, n_v: int, n_f: int, max_vertices: int, max_faces: int) -> None:
+    if n_v > max_vertices:
+        raise too_many(path.name, n_v, max_vertices, "vertices")
+    if n_f > max_faces:
+        raise too_many(path.name, n_f, max_faces, "faces")
+
+
+def check_off(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
     lines = _data_lines(data.decode("latin-1"))
     head = next(lines, None)
     if head is None:
@@ -58,6 +72,7 @@ def check_off(path: Path, data: bytes) -> None:
                             f"'vertices faces edges'. {_FIX}") from None
     if n_v < 0 or n_f < 0:
         raise NRPInputError(f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces. {_FIX}")
+    _limit(path, n_v, n_f, max_vertices, max_faces)
     n_body = sum(1 for _ in lines)
     if n_body < n_v + n_f:
         got_v = min(n_body, n_v)
@@ -89,13 +104,15 @@ def _ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]
     return fmt, elements, end.end()
 
 
-def check_ply(path: Path, data: bytes) -> None:
+def check_ply(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
     header = _ply_header(data)
     if header is None:
         return  # trimesh reports a PLY without a header
     fmt, elements, start = header
     if any(count < 0 for _, count, _ in elements):
         raise NRPInputError(f"cannot read '{path}': the PLY header declares a negative element count. {_FIX}")
+    counts = {name: count for name, count, _ in elements}
+    _limit(path, counts.get("vertex", 0), counts.get("face", 0), max_vertices, max_faces)
     declared = " and ".join(f"{count} '{name}'" for name, count, _ in elements) + " elements"
     if fmt == "ascii":
         n_lines = sum(1 for ln in data[start:].decode("latin-1").splitlines() if ln.strip())
@@ -121,13 +138,18 @@ def check_ply(path: Path, data: bytes) -> None:
             f"data, but the file holds {have}. {_FIX}")
 
 
-def check_obj(path: Path, data: bytes) -> None:
-    n_vertices = 0
+def check_obj(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
+    n_vertices = n_faces = 0
     for number, raw in enumerate(data.decode("latin-1").splitlines(), start=1):
         line = raw.strip()
         if line.startswith("v ") or line.startswith("v\t"):
             n_vertices += 1
+            if n_vertices > max_vertices:
+                raise too_many(path.name, n_vertices, max_vertices, "vertices")
         elif line.startswith("f ") or line.startswith("f\t"):
+            n_faces += 1
+            if n_faces > max_faces:
+                raise too_many(path.name, n_faces, max_faces, "faces")
             for token in line.split()[1:]:
                 head = token.split("/", 1)[0]
                 try:
@@ -146,11 +168,25 @@ def check_obj(path: Path, data: bytes) -> None:
                         f"vertices come before it. {_FIX}")
 
 
-CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj}
+def check_stl(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
+    if data[:5].lower() == b"solid" and b"facet" in data[:4096]:
+        return  # ASCII STL: trimesh parses it; its size is bounded by the file limit
+    if len(data) < 84:
+        raise NRPInputError(f"cannot read '{path}': the binary STL file is {len(data)} bytes, shorter than its "
+                            f"84-byte header. {_FIX}")
+    n_f = int.from_bytes(data[80:84], "little")
+    _limit(path, 0, n_f, max_vertices, max_faces)
+    if len(data) < 84 + 50 * n_f:
+        raise NRPInputError(f"cannot read '{path}': the STL header declares {n_f} triangles ({84 + 50 * n_f} bytes), "
+                            f"but the file holds {len(data)} bytes. {_FIX}")
 
 
-def check_mesh_file(path: Path, data: bytes) -> None:
-    """Raise :class:`NRPInputError` when the file's content contradicts its header (see the module docstring)."""
+CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj, ".stl": check_stl}
+
+
+def check_mesh_file(path: Path, data: bytes, *, max_vertices: int | None = None, max_faces: int | None = None) -> None:
+    """Raise :class:`NRPInputError` when the file's content contradicts its header or its declared
+    size exceeds the limits (see the module docstring). ``data``: the file's bytes."""
     check = CHECKS.get(path.suffix.lower())
     if check is not None:
-        check(path, data)
+        check(path, data, *size_limits(max_vertices, max_faces))

@@ -16,24 +16,29 @@ from pathlib import Path
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.input_files import check_input_file, read_input_bytes
 from nrp_core.mesh.file_checks import CHECKS, check_mesh_file
 from nrp_core.mesh.shape import Shape
-from nrp_core.mesh.validate import MAX_VERTICES, make_shape
+from nrp_core.mesh.validate import make_shape, size_limits
 
 SUPPORTED_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 
 
-def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None,
+                     max_faces: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(vertices (n, 3) float64, faces (m, 3) int64)`` in file order.
 
     Point clouds come back with ``faces`` of shape ``(0, 3)``. Several meshes in one
     glTF scene are concatenated in the scene's order, with node transforms applied.
+    The file is checked first (:func:`nrp_core.input_files.check_input_file`: a regular,
+    readable file within ``MAX_BYTES['mesh']``), and the counts its header declares against
+    ``max_vertices`` / ``max_faces`` (default :func:`~nrp_core.mesh.validate.size_limits`)
+    before it is parsed.
     """
     import trimesh  # local: keeps `import nrp_core` light
 
-    p = Path(path)
-    if not p.is_file():
-        raise NRPInputError(f"cannot read '{p}': no such file. Fix: check the path.")
+    p = check_input_file(path, "mesh")
+    max_vertices, max_faces = size_limits(max_vertices, max_faces)
     suffix = p.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise NRPInputError(
@@ -43,9 +48,14 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     if p.stat().st_size == 0:
         raise NRPInputError(f"cannot read '{p}': the file is empty. Fix: export the mesh again.")
     if suffix in CHECKS:  # content against its own header: trimesh would read a truncated file silently
-        check_mesh_file(p, p.read_bytes())
+        check_mesh_file(p, read_input_bytes(p, "mesh"), max_vertices=max_vertices, max_faces=max_faces)
     try:
         loaded = trimesh.load(str(p), process=False, maintain_order=True)
+    except FileNotFoundError as exc:  # a glTF whose buffer or image file is missing
+        missing = Path(exc.filename).name if getattr(exc, "filename", None) else str(exc)
+        raise NRPInputError(
+            f"cannot read '{p}': the {suffix[1:].upper()} file refers to a file that is missing ({missing}). "
+            "Fix: put the .bin/texture files next to it, or export a single-file .glb.") from None
     except Exception as exc:  # trimesh raises many types on malformed files
         raise NRPInputError(
             f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or malformed ({type(exc).__name__}: {exc}). "
@@ -75,10 +85,11 @@ def read_mesh_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return verts, faces
 
 
-def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices: int = MAX_VERTICES) -> Shape:
+def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices: int | None = None,
+               max_faces: int | None = None) -> Shape:
     """Read, validate and repair a mesh file; see :func:`nrp_core.mesh.validate.make_shape`."""
-    v, f = read_mesh_arrays(path)
-    return make_shape(v, f, name=name or Path(path).name, max_vertices=max_vertices)
+    v, f = read_mesh_arrays(path, max_vertices=max_vertices, max_faces=max_faces)
+    return make_shape(v, f, name=name or Path(path).name, max_vertices=max_vertices, max_faces=max_faces)
 
 
 def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None) -> None:

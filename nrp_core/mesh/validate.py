@@ -10,6 +10,8 @@ Delaunay) operator, and each method decides how to treat components.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -22,8 +24,67 @@ from nrp_core.mesh.shape import Shape
 #: 24 GB machine runs out of memory and each step takes minutes. Decimate first.
 MAX_VERTICES = 2_000_000
 
-#: Triangles whose area is below this fraction of the mean are treated as zero-area.
+#: Largest accepted number of triangles (after fan triangulation; a file's own face count
+#: is checked against it before parsing). A 2-million-face mesh took 7.6 GB and over ten
+#: minutes in matching; one million faces (about 500k vertices) is the most a run handles
+#: in minutes. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
+MAX_FACES = 1_000_000
+
+#: A triangle whose doubled area ``|e1 x e2|`` is below this fraction of its own longest
+#: edge squared is degenerate (zero area, or collinear corners to float precision). The
+#: test is per face, so it does not depend on the mesh's scale or on other faces: one far
+#: vertex cannot make good faces count as zero-area.
 ZERO_AREA_REL = 1e-12
+
+#: Coordinates of larger magnitude are refused: triangle areas (products of two
+#: coordinates) and the Laplacian's squared lengths would overflow float64 (~1.8e308).
+MAX_COORDINATE = 1e100
+
+#: A mesh whose extent (largest side of its bounding box) is below this is refused: squared areas
+#: would underflow float64. Scale-free otherwise: 1e-30-sized meshes work.
+MIN_EXTENT = 1e-100
+
+#: A vertex used by a face (any vertex of a point cloud) farther from the vertices' median
+#: than this many times their median distance to it is a stray vertex (e.g. one coordinate
+#: typed as 1e30): refused with its index, since every step downstream would be driven by it.
+OUTLIER_RATIO = 1e6
+
+
+def size_limits(max_vertices: int | None = None, max_faces: int | None = None) -> tuple[int, int]:
+    """``(max_vertices, max_faces)``: the given values, else ``$NRP_MAX_VERTICES`` /
+    ``$NRP_MAX_FACES``, else :data:`MAX_VERTICES` / :data:`MAX_FACES`."""
+    out = []
+    for given, env, default in ((max_vertices, "NRP_MAX_VERTICES", MAX_VERTICES), (max_faces, "NRP_MAX_FACES", MAX_FACES)):
+        if given is not None:
+            out.append(int(given))
+            continue
+        raw = os.environ.get(env, "").strip().replace("_", "")
+        if not raw:
+            out.append(default)
+            continue
+        try:
+            value = int(raw)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise NRPInputError(f"${env}='{os.environ[env]}' is not a positive whole number. Fix: set it to e.g. "
+                                f"{default} or unset it.")
+        out.append(value)
+    return out[0], out[1]
+
+
+def too_many(name: str, n: int, limit: int, what: str) -> NRPInputError:
+    """The error for a mesh with ``n`` ``what`` (``"vertices"`` / ``"faces"``) above ``limit``."""
+    env, arg = ("NRP_MAX_VERTICES", "max_vertices") if what == "vertices" else ("NRP_MAX_FACES", "max_faces")
+    return NRPInputError(
+        f"'{name}' has {n:,} {what}; the limit is {limit:,} because eigenbases and their factorisation need "
+        f"about 2.5 KB per vertex and minutes per step above it. Fix: decimate the mesh (Blender: Decimate "
+        f"modifier) and match the decimated copies, or raise the limit (${env}, or {arg}= in Python) if "
+        "this machine can take it.")
+
+
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
 
 
 def _as_vertices(vertices: object, name: str) -> np.ndarray:
@@ -42,7 +103,45 @@ def _as_vertices(vertices: object, name: str) -> np.ndarray:
             f"'{name}': {int(bad.sum())} vertices have NaN or infinite coordinates (first: vertex {first}). "
             "Fix: remove or repair those vertices (in Blender: Mesh > Clean Up) and export again."
         )
+    huge = (np.abs(v) > MAX_COORDINATE).any(axis=1)
+    if huge.any():
+        first = int(np.flatnonzero(huge)[0])
+        raise NRPInputError(
+            f"'{name}': {_count(int(huge.sum()), 'vertex has', 'vertices have')} coordinates beyond +-{MAX_COORDINATE:g} (first: vertex {first} "
+            f"at {np.abs(v[first]).max():.3g}), where areas overflow. Fix: rescale the mesh to ordinary units "
+            "(e.g. metres) and export again, or remove the stray vertices.")
     return v
+
+
+def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
+    """Refuse a mesh too small for float64 areas, or one whose used vertices include a far stray.
+
+    ``v`` (n, 3) float64 original vertices, ``f`` (m, 3) int64 triangles (empty: point cloud).
+    """
+    used = v if f.shape[0] == 0 else v[np.unique(f)]
+    extent = float((used.max(axis=0) - used.min(axis=0)).max())  # no squares: they underflow
+    if 0.0 < extent < MIN_EXTENT:
+        raise NRPInputError(f"'{name}' is {extent:.3g} across, below {MIN_EXTENT:g}, where areas underflow to 0. "
+                            "Fix: rescale the mesh (e.g. by 1e6) and export again.")
+    if used.shape[0] < 3:
+        return
+    centre = np.median(used, axis=0)
+    d = np.linalg.norm(used - centre, axis=1)
+    typical = float(np.median(d))
+    if typical <= 0.0:
+        nz = d[d > 0]
+        typical = float(nz.min()) if nz.size else 0.0
+    if typical <= 0.0:
+        return
+    far = d > OUTLIER_RATIO * typical
+    if far.any():
+        ids = np.flatnonzero(far) if f.shape[0] == 0 else np.unique(f)[far]
+        worst = int(ids[int(np.argmax(d[far]))])
+        raise NRPInputError(
+            f"'{name}': {_count(int(far.sum()), 'vertex lies', 'vertices lie')} more than {OUTLIER_RATIO:g} times the typical distance "
+            f"({typical:.3g}) from the mesh's centre (vertex {worst} at {float(d[far].max()):.3g}): stray vertices, "
+            "not part of the surface. Fix: delete them (Blender: select the vertex in Edit Mode, X) or correct "
+            "their coordinates, and export again.")
 
 
 def _polygons(faces: object, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -91,7 +190,8 @@ def make_shape(
     faces: object | None = None,
     name: str = "shape",
     *,
-    max_vertices: int = MAX_VERTICES,
+    max_vertices: int | None = None,
+    max_faces: int | None = None,
 ) -> Shape:
     """Validate and repair a mesh given as arrays.
 
@@ -102,26 +202,28 @@ def make_shape(
         ``(corner_verts (c,), face_sizes (p,))`` of flat polygons (Blender's
         ``corner_vert`` / ``loop_total``); ``None`` or empty for a point cloud.
     name : used in messages.
-    max_vertices : the size limit (see :data:`MAX_VERTICES`).
+    max_vertices, max_faces : the size limits (default: :func:`size_limits`, i.e.
+        ``$NRP_MAX_VERTICES`` / ``$NRP_MAX_FACES`` or :data:`MAX_VERTICES` / :data:`MAX_FACES`).
+        Coordinates beyond :data:`MAX_COORDINATE`, an extent below :data:`MIN_EXTENT` and
+        stray far vertices (:data:`OUTLIER_RATIO`) are refused.
 
     Returns
     -------
     Shape, whose ``original_to_internal`` maps the given vertex order to the repaired one.
     """
+    max_vertices, max_faces = size_limits(max_vertices, max_faces)
     v = _as_vertices(vertices, name)
     n_orig = v.shape[0]
     if n_orig > max_vertices:
-        raise NRPInputError(
-            f"'{name}' has {n_orig:,} vertices; the limit is {max_vertices:,} because eigenbases and "
-            "their factorisation need about 2.5 KB per vertex and minutes per step above it. "
-            "Fix: decimate the mesh (Blender: Decimate modifier) and match the decimated copies."
-        )
+        raise too_many(name, n_orig, max_vertices, "vertices")
     warnings: list[str] = []
     if faces is None or (hasattr(faces, "__len__") and len(faces) == 0):
         f = np.zeros((0, 3), dtype=np.int64)
         corners = np.zeros((0, 3), dtype=np.int64)
     else:
         f, corners, n_poly = _triangulate(faces, name)
+        if f.shape[0] > max_faces:
+            raise too_many(name, f.shape[0], max_faces, "faces")
         if n_poly:
             warnings.append(f"triangulated {n_poly} polygon faces")
         if f.size and (f.min() < 0 or f.max() >= n_orig):
@@ -131,6 +233,7 @@ def make_shape(
                 f"found {int(f.min())}..{int(f.max())}). Fix: the file is inconsistent; re-export it, "
                 "and note OBJ/OFF indices must match the vertex list."
             )
+    _check_extent(v, f, name)
 
     # Merge exact duplicates, keeping first-occurrence order (no repairs: identity map).
     _, first_idx, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
@@ -148,10 +251,11 @@ def make_shape(
     if f.shape[0]:
         f = orig_to_int[f]
         repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        area2 = np.linalg.norm(cross, axis=1)
-        mean_area = area2[~repeated].mean() if (~repeated).any() else 0.0
-        zero = ~repeated & (area2 <= ZERO_AREA_REL * max(mean_area, np.finfo(float).tiny))
+        e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+        area2 = np.linalg.norm(np.cross(e1, e2), axis=1)
+        longest2 = np.maximum(np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
+                              np.einsum("ij,ij->i", e2 - e1, e2 - e1))
+        zero = ~repeated & (area2 <= ZERO_AREA_REL * longest2)
         drop = repeated | zero
         if drop.any():
             warnings.append(f"dropped {int(drop.sum())} degenerate faces ({int(repeated.sum())} with repeated corners, {int(zero.sum())} of zero area)")
