@@ -79,3 +79,78 @@ def test_files_that_contradict_their_header_are_refused(tmp_path, sphere, case):
         read_mesh_arrays(path)
     msg = str(err.value)
     assert msg.startswith(f"cannot read '{path}'") and words in msg and "Fix:" in msg, msg
+
+
+def _binary_ply_header(n_v: int, n_f: int) -> bytes:
+    return (f"ply\nformat binary_little_endian 1.0\nelement vertex {n_v}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {n_f}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+
+
+def test_a_two_million_face_file_is_refused_before_parsing(tmp_path):
+    """A real 2M-face binary PLY (1M vertices, 38 MB, written by numpy in well under a second)."""
+    import time
+
+    n_f, n_v = 2_000_000, 1_000_000
+    rng = np.random.default_rng(0)
+    faces = np.zeros(n_f, dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    faces["n"] = 3
+    faces["i"] = rng.integers(0, n_v, size=(n_f, 3))
+    path = tmp_path / "big.ply"
+    with open(path, "wb") as fh:
+        fh.write(_binary_ply_header(n_v, n_f))
+        fh.write(rng.random((n_v, 3), dtype=np.float32).tobytes())
+        fh.write(faces.tobytes())
+    t0 = time.perf_counter()
+    with pytest.raises(NRPInputError) as err:
+        read_mesh_arrays(path)
+    assert time.perf_counter() - t0 < 5.0
+    msg = str(err.value)
+    assert "2,000,000 faces" in msg and "limit is 1,000,000" in msg and "decimate" in msg and "NRP_MAX_FACES" in msg
+
+
+@pytest.mark.parametrize("fmt", ["ply", "off", "obj", "stl"])
+def test_declared_or_counted_sizes_above_the_limits_are_refused(tmp_path, sphere, fmt, monkeypatch):
+    V, F = sphere
+    path = tmp_path / f"s.{fmt}"
+    if fmt == "ply":
+        path.write_text(_ascii_ply(V, F))
+    elif fmt == "off":
+        path.write_text(_off(V, F))
+    elif fmt == "obj":
+        path.write_text(_obj(V, F))
+    else:
+        trimesh.Trimesh(V, F, process=False).export(path)
+    assert read_mesh_arrays(path)[1].shape == F.shape
+    monkeypatch.setenv("NRP_MAX_FACES", str(len(F) - 1))  # the CLI's way to change the limit
+    with pytest.raises(NRPInputError, match=f"limit is {len(F) - 1:,}.*NRP_MAX_FACES"):
+        read_mesh_arrays(path)
+    monkeypatch.delenv("NRP_MAX_FACES")
+    if fmt != "stl":  # STL stores triangles only
+        with pytest.raises(NRPInputError, match="vertices; the limit is 100"):
+            read_mesh_arrays(path, max_vertices=100)
+    monkeypatch.setenv("NRP_MAX_FACES", "many")
+    with pytest.raises(NRPInputError, match="NRP_MAX_FACES='many' is not a positive whole number"):
+        read_mesh_arrays(path)
+
+
+def test_truncated_binary_stl_and_broken_gltf_are_named(tmp_path, sphere):
+    V, F = sphere
+    stl = tmp_path / "t.stl"
+    trimesh.Trimesh(V, F, process=False).export(stl)
+    stl.write_bytes(stl.read_bytes()[:84 + 50 * 10])
+    with pytest.raises(NRPInputError, match=f"declares {len(F)} triangles"):
+        read_mesh_arrays(stl)
+    good = tmp_path / "g.gltf"
+    trimesh.Trimesh(V, F, process=False).export(good)
+    assert read_mesh_arrays(good)[0].shape == V.shape
+    for name, text, words in (
+            ("truncated.gltf", good.read_text()[:40], "not valid JSON"),
+            ("nested.gltf", "[" * 100000 + "]" * 100000, "corrupt or malformed"),
+            ("list.gltf", "[1, 2]", "not an object"),
+            ("nobin.gltf", '{"asset": {"version": "2.0"}, "buffers": [{"uri": "gone.bin", "byteLength": 8}]}',
+             "'gone.bin', which is missing")):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(NRPInputError) as err:
+            read_mesh_arrays(tmp_path / name)
+        assert words in str(err.value) and "Fix:" in str(err.value), str(err.value)
+        assert "FileNotFoundError" not in str(err.value)

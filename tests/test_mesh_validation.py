@@ -174,3 +174,75 @@ def test_flat_polygons_and_face_corners():
     ragged = make_shape(v, [[0, 1, 2, 3], [1, 4, 5, 2]])
     np.testing.assert_array_equal(ragged.faces, s.faces)
     np.testing.assert_array_equal(ragged.face_corners, s.face_corners)
+
+
+def test_one_far_vertex_is_named_not_allowed_to_erase_faces():
+    v, f = icosphere(3)
+    far = v.copy()
+    far[17] = [1e30, 0.0, 0.0]
+    with pytest.raises(NRPInputError) as err:
+        make_shape(far, f, name="far")
+    msg = str(err.value)
+    assert "1 vertex lies" in msg and "vertex 17" in msg and "1e+30" in msg and "Fix:" in msg
+    # an unused stray vertex is harmless: dropped with the usual warning
+    s = make_shape(np.vstack([v, [[1e30, 0, 0]]]), f)
+    assert s.n_faces == len(f) and any("no face uses" in w for w in s.warnings)
+
+
+def test_degenerate_face_test_is_per_face(monkeypatch):
+    """A huge far triangle made 677 of 682 good faces 'zero-area' under the old mean-area test."""
+    from nrp_core.mesh import validate
+
+    v, f = icosphere(3)
+    monkeypatch.setattr(validate, "OUTLIER_RATIO", np.inf)  # allow the far component for this test
+    big = np.array([[1e9, 0, 0], [2e9, 0, 0], [1e9, 1e9, 0]])
+    s = make_shape(np.vstack([v, big]), np.vstack([f, [[len(v), len(v) + 1, len(v) + 2]]]))
+    assert s.n_faces == len(f) + 1 and not any("degenerate" in w for w in s.warnings)
+    # a needle (collinear to float precision) is still dropped, whatever the scale
+    for scale in (1.0, 1e-30, 1e30):
+        needle = np.vstack([v, np.array([[3, 0, 0], [4, 0, 0], [5, 1e-14, 0]]) * scale]) * 1.0
+        needle[: len(v)] *= scale
+        s = make_shape(needle, np.vstack([f, [[len(v), len(v) + 1, len(v) + 2]]]))
+        assert s.n_faces == len(f) and any("1 of zero area" in w for w in s.warnings), (scale, s.warnings)
+
+
+@pytest.mark.parametrize("scale", [1e-30, 1e-12, 1e30, 1e45])
+def test_tiny_and_huge_but_finite_scales_work(scale):
+    v, f = icosphere(2)
+    s = make_shape(v * scale, f)
+    assert s.warnings == [] and s.n_faces == len(f)
+    assert np.isclose(s.area, make_shape(v, f).area * scale**2, rtol=1e-9)
+
+
+@pytest.mark.parametrize("scale,words", [(1e200, "areas overflow"), (1e60, "areas overflow"), (1e-60, "areas underflow")])
+def test_scales_where_areas_overflow_are_refused(scale, words):
+    v, f = icosphere(2)
+    with pytest.raises(NRPInputError, match=words):
+        make_shape(v * scale, f)
+
+
+def test_face_limit_and_env_override(monkeypatch):
+    v, f = icosphere(2)
+    with pytest.raises(NRPInputError, match=f"has {len(f):,} faces; the limit is 100.*decimate"):
+        make_shape(v, f, max_faces=100)
+    monkeypatch.setenv("NRP_MAX_VERTICES", "50")
+    with pytest.raises(NRPInputError, match="limit is 50.*NRP_MAX_VERTICES"):
+        make_shape(v, f)
+    assert make_shape(v, f, max_vertices=len(v)).n_vertices == len(v)  # an explicit limit wins
+
+
+@pytest.mark.parametrize("case", ["far", "huge", "nan"])
+def test_info_command_refuses_bad_geometry_with_one_error_line(tmp_path, capsys, case):
+    from nrp_core.cli import main
+
+    v, f = icosphere(2)
+    v = v.copy()
+    v[5] = {"far": [1e30, 0, 0], "huge": [1e200, 1, 1], "nan": [np.nan, 0, 0]}[case]
+    path = tmp_path / f"{case} mesh é.obj"  # spaces and unicode in the path
+    path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
+    before = path.read_bytes()
+    assert main(["--quiet", "info", str(path)]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "vertex 5" in lines[0] and "Fix:" in lines[0] and "Traceback" not in err, err
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [path.name]

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import save_npz_deterministic
 from nrp_core.input_files import check_input_file
+from nrp_core.learn.model_config import check_config
 
 FORMAT = "nrp-learned-correspondence"
 VERSION = 1
@@ -84,27 +85,23 @@ class LearnedModel:
             with np.load(p, allow_pickle=False) as z:
                 if "config" not in z.files:
                     raise NRPInputError(f"'{p}' is not an nrp learned model (no 'config' entry). {fix}")
-                config = json.loads(str(z["config"]))
+                config = json.loads(str(z["config"]))  # a config nested too deeply: RecursionError below
                 params = {k: np.array(z[k], dtype=np.float32) for k in z.files if k != "config"}
         except NRPInputError:
             raise
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, RecursionError) as exc:
             raise NRPInputError(f"cannot read model '{p}': the file is corrupt ({type(exc).__name__}: {exc}). {fix}") from None
         m = cls(config, params)
         m.validate(str(p))
         return m
 
     def validate(self, where: str = "model") -> None:
-        """Check the config and every parameter's shape; raise :class:`NRPInputError` naming the first problem."""
+        """Check the config (:func:`~nrp_core.learn.model_config.check_config`: every field's type,
+        range and the layer chaining) and every parameter's shape; raise :class:`NRPInputError`
+        naming the first problem."""
         fix = "Fix: retrain the model with this version of nrp ('nrp train')."
-        c = self.config
-        if not isinstance(c, dict) or c.get("format") != FORMAT:
-            raise NRPInputError(f"'{where}' is not an nrp learned model (format {c.get('format') if isinstance(c, dict) else None!r}). {fix}")
-        if int(c.get("version", -1)) > VERSION:
-            raise NRPInputError(f"'{where}' was written by a newer nrp (model version {c.get('version')}). Fix: update nrp.")
-        layers = c.get("layers")
-        if not layers or not isinstance(layers, list):
-            raise NRPInputError(f"'{where}' has no layers. {fix}")
+        check_config(self.config, where, newest_version=VERSION, model_format=FORMAT)
+        layers = self.config["layers"]
         for i, shapes in enumerate(expected_shapes(layers)):
             for name, shp in shapes.items():
                 a = self.params.get(f"{i}.{name}")

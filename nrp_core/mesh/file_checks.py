@@ -12,7 +12,9 @@ problem and the fix; a file that passes is handed to trimesh as before.
   every element before the faces) that the header declares;
 - OBJ: face indices are 1-based (negative ones count back from the last vertex so far):
   0 and indices beyond the vertices read so far are refused;
-- binary STL: the triangle count in its header against the bytes that follow.
+- binary STL: the triangle count in its header against the bytes that follow;
+- glTF (``.gltf``): valid JSON (nesting bounded), and every buffer or image file it names
+  present beside it (trimesh would report a missing one as ``FileNotFoundError``).
 
 Every check also refuses a file whose declared (PLY, OFF, STL) or counted (OBJ) vertices or
 faces exceed the size limits (``max_vertices`` / ``max_faces``, see
@@ -181,7 +183,33 @@ def check_stl(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
                             f"but the file holds {len(data)} bytes. {_FIX}")
 
 
-CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj, ".stl": check_stl}
+def check_gltf(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
+    import json
+
+    try:
+        doc = json.loads(data.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        what = "nested too deeply" if isinstance(exc, RecursionError) else f"{type(exc).__name__}: {exc}"
+        raise NRPInputError(f"cannot read '{path}': the GLTF file is corrupt or malformed (not valid JSON: {what}). "
+                            f"{_FIX}") from None
+    if not isinstance(doc, dict):
+        raise NRPInputError(f"cannot read '{path}': the GLTF file is corrupt or malformed (its JSON is not an "
+                            f"object). {_FIX}")
+    for group in ("buffers", "images"):
+        entries = doc.get(group) or []
+        for entry in entries if isinstance(entries, list) else []:
+            uri = entry.get("uri") if isinstance(entry, dict) else None
+            if not isinstance(uri, str) or uri.startswith("data:") or "://" in uri:
+                continue
+            from urllib.parse import unquote
+
+            if not (path.parent / unquote(uri)).is_file():
+                raise NRPInputError(
+                    f"cannot read '{path}': the GLTF file refers to '{uri}', which is missing beside it. Fix: put the "
+                    ".bin/texture files next to the .gltf, or export a single-file .glb.")
+
+
+CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj, ".stl": check_stl, ".gltf": check_gltf}
 
 
 def check_mesh_file(path: Path, data: bytes, *, max_vertices: int | None = None, max_faces: int | None = None) -> None:

@@ -51,11 +51,11 @@ def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None
         check_mesh_file(p, read_input_bytes(p, "mesh"), max_vertices=max_vertices, max_faces=max_faces)
     try:
         loaded = trimesh.load(str(p), process=False, maintain_order=True)
-    except FileNotFoundError as exc:  # a glTF whose buffer or image file is missing
-        missing = Path(exc.filename).name if getattr(exc, "filename", None) else str(exc)
+    except FileNotFoundError as exc:  # trimesh's resolver: a file the mesh refers to (or guessed) is missing
         raise NRPInputError(
-            f"cannot read '{p}': the {suffix[1:].upper()} file refers to a file that is missing ({missing}). "
-            "Fix: put the .bin/texture files next to it, or export a single-file .glb.") from None
+            f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or refers to a missing file "
+            f"({Path(exc.filename).name if getattr(exc, 'filename', None) else exc}). Fix: re-export it "
+            "(glTF: as a single-file .glb).") from None
     except Exception as exc:  # trimesh raises many types on malformed files
         raise NRPInputError(
             f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or malformed ({type(exc).__name__}: {exc}). "

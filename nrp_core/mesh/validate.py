@@ -36,13 +36,14 @@ MAX_FACES = 1_000_000
 #: vertex cannot make good faces count as zero-area.
 ZERO_AREA_REL = 1e-12
 
-#: Coordinates of larger magnitude are refused: triangle areas (products of two
-#: coordinates) and the Laplacian's squared lengths would overflow float64 (~1.8e308).
-MAX_COORDINATE = 1e100
+#: Coordinates of larger magnitude are refused: areas are products of two coordinates and
+#: their norms and the Laplacian's weights square them again (coordinate**4), which must stay
+#: below float64's 1.8e308 with room to spare.
+MAX_COORDINATE = 1e50
 
-#: A mesh whose extent (largest side of its bounding box) is below this is refused: squared areas
-#: would underflow float64. Scale-free otherwise: 1e-30-sized meshes work.
-MIN_EXTENT = 1e-100
+#: A mesh whose extent (largest side of its bounding box) is below this is refused: the same
+#: fourth powers would underflow to 0. Scale-free otherwise: 1e-30-sized meshes work.
+MIN_EXTENT = 1e-50
 
 #: A vertex used by a face (any vertex of a point cloud) farther from the vertices' median
 #: than this many times their median distance to it is a stray vertex (e.g. one coordinate
