@@ -464,3 +464,125 @@ def test_batch_result_equals_nrp_match_command(tmp_path):
     np.testing.assert_array_equal(batch.target, single.target)
     np.testing.assert_array_equal(batch.confidence, single.confidence)
     assert batch.source_name == single.source_name and batch.target_name == single.target_name
+
+
+# ---------------------------------------------------------------------- hostile manifests (#23)
+def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
+    """Bad rows are error rows at once: nothing hangs on a FIFO or /dev/zero (they are never opened)."""
+    paths = _meshes(tmp_path / "in", 2)
+    fifo = tmp_path / "pipe.ply"
+    os.mkfifo(fifo)
+    (tmp_path / "folder.ply").mkdir()
+    good = {"source": str(paths[0]), "target": str(paths[1]), "mode": "full", "options": OPTS}
+    lines = [json.dumps(good),
+             json.dumps({"source": str(fifo), "target": str(paths[1])}),
+             json.dumps({"source": "/dev/zero", "target": str(paths[1])}),
+             json.dumps({"source": str(paths[0]), "target": str(tmp_path / "folder.ply")}),
+             '{"source": "a\x00.ply", "target": "b.ply"}',
+             "[" * 100000 + "]" * 100000,
+             '{"source": "a.ply", "target": "b.ply", "options": ' + "[" * 5000 + "]" * 5000 + "}",
+             json.dumps({"source": str(paths[0]), "target": "\u0000.ply"})]
+    manifest = tmp_path / "m.jsonl"
+    manifest.write_text("\n".join(lines) + "\n")
+    t0 = time.monotonic()
+    jobs = read_manifest(manifest)
+    rep = run_batch(jobs, tmp_path / "out", workers=1, progress=False)
+    assert time.monotonic() - t0 < 60
+    assert (rep["ok"], rep["errors"], rep["not_run"]) == (1, 7, 0)
+    rows = read_summary(tmp_path / "out" / "summary.csv")
+    expect = [None, "FIFO", "character device", "is a folder", "NUL byte", "nested more than 64 levels",
+              "nested more than 64 levels", "NUL byte"]
+    for row, words in zip(rows, expect):
+        if words is None:
+            assert row["status"] == "ok"
+        else:
+            assert row["status"] == "error" and words in row["message"] and "Fix:" in row["message"], row
+    # the same for a CSV manifest with a NUL byte in one row (csv.Error before)
+    deep = "[" * 5000 + "]" * 5000
+    (tmp_path / "m.csv").write_text(f"source,target,options\n{paths[0]},{paths[1]}\n{paths[0]}\x00,{paths[1]}\n"
+                                    f"{paths[0]},{paths[1]},{deep}\n")
+    jobs = read_manifest(tmp_path / "m.csv")
+    assert [bool(j.problem) for j in jobs] == [False, True, True]
+    assert "line 3" in jobs[1].problem and "NUL byte" in jobs[1].problem
+    assert "line 4" in jobs[2].problem and "options: JSON nested more than 64" in jobs[2].problem
+
+
+def _batch_cli(tmp_path, *extra: str) -> subprocess.CompletedProcess:
+    paths = _meshes(tmp_path / "in", 2)
+    manifest = _jsonl(tmp_path / "m.jsonl", [{"source": str(paths[0]), "target": str(paths[1]), "options": OPTS}])
+    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(manifest), "-o", str(tmp_path / "out"), *extra]
+    return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("extra,words", [(["--workers", "-2"], "--workers: must be at least 1, got -2"),
+                                         (["--workers", "0"], "--workers: must be at least 1, got 0"),
+                                         (["--max-attempts", "x"], "'x' is not a whole number"),
+                                         (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler")])
+def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, extra, words):
+    if "--scheduler" in extra:
+        from nrp_core.batch import runner
+
+        # the library path (the CLI waits the full 30 s connect timeout): nothing may be created either
+        import functools
+
+        orig = runner.DaskExecutor
+        runner.DaskExecutor = functools.partial(orig, timeout=1.0)
+        try:
+            paths = _meshes(tmp_path / "in", 2)
+            with pytest.raises(NRPInputError, match=words):
+                run_batch(read_manifest(_jsonl(tmp_path / "m.jsonl", [{"source": str(paths[0]), "target": str(paths[1])}])),
+                          tmp_path / "out", scheduler=extra[1], progress=False)
+        finally:
+            runner.DaskExecutor = orig
+    else:
+        done = _batch_cli(tmp_path, *extra)
+        lines = [ln for ln in done.stderr.splitlines() if ln.startswith("error:")]
+        assert done.returncode == 2 and len(lines) == 1 and words in lines[0], done.stderr
+    assert not (tmp_path / "out").exists()  # no .lock, no summary.csv, no folder
+    with pytest.raises(NRPInputError, match="--workers must be at least 1"):
+        run_batch(read_manifest(tmp_path / "m.jsonl"), tmp_path / "out", workers=-2, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_sigterm_writes_the_summary_of_what_finished(tmp_path):
+    paths = _meshes(tmp_path / "in", 5)
+    opts = {"k_final": 40, "n_samples": 160, "k_init": 10}
+    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 5]), "mode": "full", "options": opts} for i in range(5)]
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(_jsonl(tmp_path / "m.jsonl", rows)), "-o", str(out),
+           "--workers", "1"]
+    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not _finished_maps(out):
+        time.sleep(0.01)
+    assert proc.poll() is None, "the batch finished before it could be stopped; make the jobs slower"
+    kids_file = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    kids = [int(x) for x in kids_file.read_text().split()] if kids_file.exists() else []
+    os.kill(proc.pid, signal.SIGTERM)  # the batch process only, as 'kill PID' or a cluster's job limit does
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "finished are kept" in lines[0] and "Traceback" not in err, err
+    summary = read_summary(out / "summary.csv")
+    finished = {p.name for p in _finished_maps(out)}
+    assert len(summary) == 5 and 1 <= len(finished) < 5
+    assert {r["map_file"].split("/")[-1] for r in summary if r["status"] == "ok"} == finished
+    assert all(r["status"] == "not_run" for r in summary if r["status"] != "ok")
+    assert [p.name for p in out.rglob("*") if ".tmp" in p.name] == []
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    stop = time.monotonic() + 10  # the worker and the resource tracker end with the batch
+    while any(alive(p) for p in kids) and time.monotonic() < stop:
+        time.sleep(0.1)
+    assert not any(alive(p) for p in kids)
