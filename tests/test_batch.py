@@ -400,7 +400,8 @@ def test_dask_cluster_on_localhost(tmp_path):
         assert "no such file" in summary[4]["message"]
         assert len(list((cache / "eigenbasis").glob("*.npz"))) == 4  # per-shape work shared through the cache dir
         rep2 = run_batch(read_manifest(tmp_path / "m.jsonl"), tmp_path / "out", scheduler=addr, progress=False)
-        assert (rep2["reused"], rep2["ran"]) == (4, 1)
+        # the missing source is an error row at planning (check_job_inputs), not a job sent to the cluster
+        assert (rep2["reused"], rep2["ran"], rep2["errors"]) == (4, 0, 1)
         # a worker that dies mid-job: the scheduler reruns the job on another worker
         vic = read_manifest(_jsonl(tmp_path / "v.jsonl", [{**rows[0], "id": "victim"}, {**rows[1], "id": "other"}]))
         rep3 = run_batch(vic, tmp_path / "out_v", scheduler=addr, progress=False, task=crash_once_task)
