@@ -37,15 +37,17 @@ def add_arguments(parser) -> None:
 def _manifest(path: str):
     import numpy as np
 
+    from nrp_core.input_files import check_input_file, read_input_text
     from nrp_core.learn.data import LabelledShape
 
     items = []
-    for k, line in enumerate(Path(path).read_text().splitlines()):
+    for k, line in enumerate(read_input_text(path, "manifest").splitlines()):
         parts = [p.strip() for p in line.split(",")]
         if not line.strip() or parts[0].lower() == "mesh":
             continue
         if len(parts) < 2:
             raise NRPInputError(f"{path}:{k + 1}: expected 'mesh,labels.npy'. Fix: one training shape per row.")
+        check_input_file(parts[1], "field")
         try:
             lab = np.load(parts[1], allow_pickle=False)
         except Exception as exc:
