@@ -119,7 +119,13 @@ def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
 
     ``v`` (n, 3) float64 original vertices, ``f`` (m, 3) int64 triangles (empty: point cloud).
     """
-    used = v if f.shape[0] == 0 else v[np.unique(f)]
+    if f.shape[0]:
+        mask = np.zeros(v.shape[0], dtype=bool)
+        mask[f.ravel()] = True
+        ids = np.flatnonzero(mask)
+    else:
+        ids = np.arange(v.shape[0])
+    used = v[ids]
     extent = float((used.max(axis=0) - used.min(axis=0)).max())  # no squares: they underflow
     if 0.0 < extent < MIN_EXTENT:
         raise NRPInputError(f"'{name}' is {extent:.3g} across, below {MIN_EXTENT:g}, where areas underflow to 0. "
@@ -136,8 +142,7 @@ def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
         return
     far = d > OUTLIER_RATIO * typical
     if far.any():
-        ids = np.flatnonzero(far) if f.shape[0] == 0 else np.unique(f)[far]
-        worst = int(ids[int(np.argmax(d[far]))])
+        worst = int(ids[far][int(np.argmax(d[far]))])
         raise NRPInputError(
             f"'{name}': {_count(int(far.sum()), 'vertex lies', 'vertices lie')} more than {OUTLIER_RATIO:g} times the typical distance "
             f"({typical:.3g}) from the mesh's centre (vertex {worst} at {float(d[far].max()):.3g}): stray vertices, "
