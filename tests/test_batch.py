@@ -470,6 +470,8 @@ def test_batch_result_equals_nrp_match_command(tmp_path):
 # ---------------------------------------------------------------------- hostile manifests (#23)
 def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
     """Bad rows are error rows at once: nothing hangs on a FIFO or /dev/zero (they are never opened)."""
+    if not hasattr(os, "mkfifo"):
+        pytest.skip("needs POSIX FIFOs")
     paths = _meshes(tmp_path / "in", 2)
     fifo = tmp_path / "pipe.ply"
     os.mkfifo(fifo)

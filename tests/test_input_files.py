@@ -30,6 +30,8 @@ def _sphere(path: Path) -> Path:
 @pytest.fixture()
 def bad_paths(tmp_path) -> dict[str, tuple[Path, str]]:
     """name -> (path, words the message must hold)."""
+    if not hasattr(os, "mkfifo") or not Path("/dev/zero").exists():
+        pytest.skip("needs POSIX FIFOs and /dev/zero")
     folder = tmp_path / "a_folder.ply"
     folder.mkdir()
     fifo = tmp_path / "pipe.ply"

@@ -145,8 +145,8 @@ def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
         worst = int(ids[far][int(np.argmax(d[far]))])
         raise NRPInputError(
             f"'{name}': {_count(int(far.sum()), 'vertex lies', 'vertices lie')} more than {OUTLIER_RATIO:g} times the typical distance "
-            f"({typical:.3g}) from the mesh's centre (vertex {worst} at {float(d[far].max()):.3g}): stray vertices, "
-            "not part of the surface. Fix: delete them (Blender: select the vertex in Edit Mode, X) or correct "
+            f"({typical:.3g}) from the mesh's centre (vertex {worst} at {float(d[far].max()):.3g}): "
+            f"{'a stray vertex' if far.sum() == 1 else 'stray vertices'}, not part of the surface. Fix: delete them (Blender: select the vertex in Edit Mode, X) or correct "
             "their coordinates, and export again.")
 
 
