@@ -112,13 +112,15 @@ class Pair:
     target: Path
     kind: str  # "full", "partial" (part -> whole) or "partial2partial"
     gt_path: Path
-    gt_format: str  # "bcicp" | "map0"
+    gt_format: str  # "bcicp" | "map0" | "npy0" (an int .npy, one 0-based target vertex per source vertex)
     gt_b_path: Path | None = None
     sym_b_path: Path | None = None
 
     def ground_truth(self, n_source: int) -> np.ndarray:
         if self.gt_format == "bcicp":
             return bcicp_ground_truth(self.gt_path, self.gt_b_path, n_source)
+        if self.gt_format == "npy0":
+            return np.load(self.gt_path, allow_pickle=False).astype(np.int64).reshape(-1)
         return read_map_0based(self.gt_path)
 
     def symmetric_ground_truth(self, n_source: int) -> np.ndarray | None:
@@ -133,7 +135,8 @@ _SMAL = re.compile(r"^(cuts_\d+_[a-z]+_\d+)_(cuts_\d+_[a-z]+_\d+)$")
 def dataset_pairs(data_dir: str | os.PathLike, name: str) -> list[Pair]:
     """All evaluation pairs of one set in ``data_dir`` (the shared data folder).
 
-    ``name``: ``faust``, ``tosca``, ``pfarm``, ``smal``, ``shrec16``, ``catlion``.
+    ``name``: ``faust``, ``tosca``, ``pfarm``, ``smal``, ``shrec16``, ``catlion``, ``shrec19``
+    (the dev half, ``shrec19_dev``: 62 full pairs of differently meshed humans).
     """
     d = Path(data_dir)
     if name in ("faust", "tosca"):
@@ -169,4 +172,9 @@ def dataset_pairs(data_dir: str | os.PathLike, name: str) -> list[Pair]:
     if name == "catlion":
         root = d / "pyfm_cat_lion"
         return [Pair("lion__cat", root / "lion-00.off", root / "cat-00.off", "full", root / "lion2cat", "map0")]
-    raise NRPInputError(f"unknown data set '{name}'. Fix: one of faust, tosca, pfarm, smal, shrec16, catlion.")
+    if name == "shrec19":
+        root = d / "shrec19_dev"
+        pairs = [tuple(line.strip().split(",")) for line in (root / "pairs.txt").read_text().splitlines() if line.strip()]
+        return [Pair(f"{a}_{b}", root / "off" / f"{a}.off", root / "off" / f"{b}.off", "full",
+                     root / "gt_pairs" / f"{a}_{b}.npy", "npy0") for a, b in pairs]
+    raise NRPInputError(f"unknown data set '{name}'. Fix: one of faust, tosca, pfarm, smal, shrec16, catlion, shrec19.")

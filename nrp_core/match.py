@@ -66,12 +66,16 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
     extras: dict[str, np.ndarray] = {}
     if detected == "full":
         from nrp_core.fmaps.full import match_full
+        from nrp_core.fmaps.full_components import match_full_components
 
-        res = match_full(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        several = source.n_components > 1 or target.n_components > 1
+        solver = match_full_components if several else match_full
+        res = solver(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
         T_int, conf_int, meta = res.T, _confidence(res.residual), res.meta
         region_int = None
         if res.surface_face is not None:  # images as surface points, in the users' vertex ids
             corners = target.internal_to_original[target.faces[res.surface_face]]
+            corners[T_int < 0] = -1
             extras["surface_corners"] = source.values_to_original(corners, fill=-1).astype(np.int64)
             extras["surface_bary"] = source.values_to_original(res.surface_bary, fill=0.0)
     elif detected == "partial":

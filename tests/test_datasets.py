@@ -37,7 +37,7 @@ def test_landmarks_and_pairs(tmp_path):
 def test_real_sets_are_consistent(data_dir):
     from nrp_core.mesh import read_mesh_arrays
 
-    counts = {"faust": 300, "tosca": 284, "pfarm": 25, "smal": 304, "shrec16": 2, "catlion": 1}
+    counts = {"faust": 300, "tosca": 284, "pfarm": 25, "smal": 304, "shrec16": 2, "catlion": 1, "shrec19": 62}
     for name, n in counts.items():
         pairs = datasets.dataset_pairs(data_dir, name)
         assert len(pairs) == n, name
