@@ -4,7 +4,11 @@ Each sub-command lives in its own module under :mod:`nrp_core.commands` and expo
 ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args, ctx) -> dict``; this
 file only dispatches. Exit codes: 0 success, 2 bad input or usage (one ``error: ...``
 line on stderr naming the problem and the fix), 1 internal failure; a command may
-return ``{"exit_code": 3, ...}`` for "ran, but out of tolerance".
+return ``{"exit_code": 3, ...}`` for "ran, but out of tolerance", and ``{"warnings": [...]}``
+for results that are empty or partly not finite: each is printed as one ``warning: ...``
+line on stderr and kept in the ``--json`` line (always present there, ``[]`` when none).
+Non-finite numbers in a result become ``null`` with a warning naming them, so the JSON
+line never holds a bare ``NaN``.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 from nrp_core import __version__
+from nrp_core.cli_checks import flag_non_finite
 from nrp_core.errors import NRPCancelled, NRPInputError
 
 #: Sub-command modules, in the order ``nrp --help`` lists them.
@@ -57,7 +62,8 @@ class Context:
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # usage errors: exit 2 with one 'error:' line
         self.print_usage(sys.stderr)
-        print(f"error: {message}. Fix: see '{self.prog} --help'.", file=sys.stderr)
+        fix = "" if "Fix:" in message else f". Fix: see '{self.prog} --help'."
+        print(f"error: {message}{fix}", file=sys.stderr)
         raise SystemExit(2)
 
 
@@ -105,8 +111,12 @@ def main(argv: Sequence[str] | None = None) -> int:
               "Fix: rerun with --debug and report the traceback.", file=sys.stderr)
         return 1
     code = int(result.pop("exit_code", 0)) if isinstance(result, dict) else 0
+    result = flag_non_finite(result if isinstance(result, dict) else {})
+    result["warnings"] = list(result.get("warnings", []))
+    for message in result["warnings"]:
+        print(f"warning: {message}", file=sys.stderr)
     if ctx.json_output:
-        print(json.dumps({"command": args.command, "ok": code == 0, **result}, default=str))
+        print(json.dumps({"command": args.command, "ok": code == 0, **result}, default=str, allow_nan=False))
     return code
 
 

@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.limits import require_min_vertices
 from nrp_core.learn.features import FeatureSpec, shape_features
 from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk
 from nrp_core.learn.patches import PatchSpec, patch_operator
@@ -32,6 +33,7 @@ def _inputs(model: LearnedModel, shape: Shape, cache) -> tuple[dict, object]:
 
 def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np.ndarray, dict]:
     """``(logits (n_internal, n_reference) float32, timings)`` for ``shape``'s internal vertices."""
+    require_min_vertices(shape, "prediction")
     t0 = time.perf_counter()
     feats, P = _inputs(model, shape, cache)
     t1 = time.perf_counter()
@@ -54,6 +56,7 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     """
     if refine_mode not in ("auto", "full", "partial"):
         raise NRPInputError(f"unknown refine mode '{refine_mode}'. Fix: 'auto', 'full' or 'partial'.")
+    require_min_vertices(shape, "prediction")
     t0 = time.perf_counter()
     feats, P = _inputs(model, shape, cache)
     t1 = time.perf_counter()

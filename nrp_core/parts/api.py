@@ -9,6 +9,7 @@ import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import farthest_point_sampling, mean_edge_length
+from nrp_core.limits import require_min_vertices
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.auto import auto_psi, scene_psi
 from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
@@ -61,6 +62,7 @@ def find_parts(
     if not isinstance(query, Shape):
         raise NRPInputError("the query must be a Shape. Fix: load it with nrp_core.mesh.load_shape.")
     query.require_faces("finding parts")
+    require_min_vertices(query, "finding parts", "pass a query part of at least that many vertices (subdivide it in Blender)")
     k = _check_k(k)
     p = PartsParams.from_kwargs(**params)
     report = progress if progress is not None else (lambda f, m: None)

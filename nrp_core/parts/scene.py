@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.limits import require_min_vertices
 from nrp_core.mesh import make_shape
 from nrp_core.mesh.shape import Shape
 
@@ -53,6 +54,7 @@ def build_scene(target) -> Scene:
         raise NRPInputError("the target must be a Shape or a non-empty list of Shapes. Fix: load meshes with nrp_core.mesh.load_shape.")
     for m in meshes:
         m.require_faces("finding parts")
+        require_min_vertices(m, "finding parts in it")
     sizes = np.array([m.n_vertices for m in meshes], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     mesh_of = np.repeat(np.arange(len(meshes), dtype=np.int64), sizes)

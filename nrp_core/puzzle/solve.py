@@ -8,6 +8,7 @@ from typing import Any, Callable
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.limits import require_min_vertices
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
@@ -38,9 +39,7 @@ def _check(pieces: list[Shape]) -> None:
         raise NRPInputError(f"a puzzle needs at least 2 pieces, got {len(pieces)}. Fix: pass two or more meshes.")
     for p in pieces:
         p.require_faces("puzzle solving")
-        if p.n_vertices < 50:
-            raise NRPInputError(f"piece '{p.name}' has only {p.n_vertices} vertices; the puzzle needs at least 50. "
-                                "Fix: subdivide it (Blender: Subdivide) or leave it out.")
+        require_min_vertices(p, "the puzzle", "subdivide it (Blender: Subdivide) or leave it out")
 
 
 def _round_trip_share(pieces: list[Shape], pm: dict, i: int, j: int, k: int, tol: float) -> float | None:
