@@ -44,13 +44,13 @@ def finite_float(lo: float | None = None, hi: float | None = None, *, lo_open: b
     :class:`argparse.ArgumentTypeError` (argparse then names the option).
     """
     rng = _range_text(lo, hi, lo_open, hi_open)
-    fix = f"Fix: pass a number {rng}" + (f", e.g. {example:g}" if example is not None else "") + "."
+    fix = "Fix: pass a number in that range" + (f", e.g. {example:g}" if example is not None else "") + "."
 
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"'{text}' is not a number. {fix}") from None
+            raise argparse.ArgumentTypeError(f"'{text}' is not a number (allowed: {rng}). {fix}") from None
         bad = (not math.isfinite(value)
                or (lo is not None and (value <= lo if lo_open else value < lo))
                or (hi is not None and (value >= hi if hi_open else value > hi)))
@@ -65,13 +65,13 @@ def finite_float(lo: float | None = None, hi: float | None = None, *, lo_open: b
 def int_range(lo: int | None = None, hi: int | None = None, *, example: int | None = None) -> Callable[[str], int]:
     """An argparse ``type`` that accepts an integer in ``[lo, hi]`` (None: unbounded)."""
     rng = _range_text(lo, hi, False, False)
-    fix = f"Fix: pass a whole number {rng}" + (f", e.g. {example}" if example is not None else "") + "."
+    fix = "Fix: pass a whole number in that range" + (f", e.g. {example}" if example is not None else "") + "."
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"'{text}' is not a whole number. {fix}") from None
+            raise argparse.ArgumentTypeError(f"'{text}' is not a whole number (allowed: {rng}). {fix}") from None
         if (lo is not None and value < lo) or (hi is not None and value > hi):
             raise argparse.ArgumentTypeError(f"must be a whole number {rng}, got '{text}'. {fix}")
         return value
@@ -135,7 +135,7 @@ def check_output_path(path: str | os.PathLike, suffixes: Iterable[str] | None = 
     """
     text = os.fspath(path)
     p = Path(text)
-    eg = f" e.g. {option} {example}" if example else ""
+    eg = f", e.g. {option} {example}" if example else ""
     if not text.strip():
         _fail(option, text, "the path is empty", f"name the output{eg}")
     root = _under_special_root(p)

@@ -191,6 +191,10 @@ def deformation_report(
     """
     source.require_faces("a deformation report")
     target.require_faces("a deformation report")
+    if not (np.isfinite(stretch_radius) and 0 < stretch_radius <= 1):
+        raise NRPInputError(f"stretch_radius must lie in (0, 1] (a fraction of sqrt(area)), got {stretch_radius}. Fix: use e.g. 0.08.")
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance >= 0):
+        raise NRPInputError(f"tolerance must be a finite number >= 0, got {tolerance}. Fix: pass the allowed displacement in model units.")
     t_int = map_to_internal(vertex_map, source, target,
                             "pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order.")
     conf_orig = (vertex_map.confidence.astype(np.float64) if isinstance(vertex_map, Map)

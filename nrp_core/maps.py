@@ -103,9 +103,67 @@ class Map:
             raise
         except Exception as exc:
             raise NRPInputError(f"cannot read map '{p}': the file is corrupt ({type(exc).__name__}: {exc}). Fix: write it again with 'nrp match'.") from None
-        if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
-            raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. Fix: write it again with 'nrp match'.")
+        target, conf, topk_i, topk_p = validate_map_arrays(p, target, conf, topk_i, topk_p)
         return cls(target, conf, src, tgt, meta, topk_i, topk_p, extras)
+
+
+_REWRITE = "Fix: write the map again with 'nrp match' (or 'nrp predict')."
+_PROB_TOL = 1e-5  # float32 round-off allowed outside [0, 1]
+
+
+def _is_real(a: np.ndarray) -> bool:
+    """Whether ``a`` holds real numbers (integer or floating; not bool, complex, str, object)."""
+    return np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)
+
+
+def _check_probabilities(p: Path, key: str, a: np.ndarray) -> None:
+    """``a`` must be real, finite and in [0, 1] (to float32 round-off)."""
+    if not _is_real(a):
+        raise NRPInputError(f"'{p}': '{key}' must hold numbers, found {a.dtype}. {_REWRITE}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise NRPInputError(f"'{p}': '{key}' holds {int(bad.sum())} non-finite value(s) (NaN or inf). {_REWRITE}")
+    if a.size and (a.min() < -_PROB_TOL or a.max() > 1 + _PROB_TOL):
+        raise NRPInputError(f"'{p}': '{key}' must lie in [0, 1], found {float(a.min()):g} to {float(a.max()):g}. {_REWRITE}")
+
+
+def validate_map_arrays(p: Path, target: np.ndarray, conf: np.ndarray, topk_i: np.ndarray | None,
+                        topk_p: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Check the arrays of map file ``p`` against the contract (docs/contracts.md).
+
+    ``target`` (n,) integer >= -1; ``confidence`` (n,) real, finite, in [0, 1];
+    ``topk_index`` (n, k) integer >= -1 and ``topk_prob`` (n, k) real, finite, in [0, 1],
+    both or neither. Returns ``(target int64, confidence float32 clipped to [0, 1],
+    topk_index int64 | None, topk_prob float32 | None)``; any breach is one
+    :class:`NRPInputError` naming the key, the problem and the fix. Indices are checked
+    against the meshes later (:func:`map_to_internal`), where their sizes are known.
+    """
+    if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
+        raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. {_REWRITE}")
+    target = target.astype(np.int64)
+    if target.size and target.min() < -1:
+        raise NRPInputError(f"'{p}': 'map' holds {int((target < -1).sum())} value(s) below -1 (smallest {int(target.min())}); "
+                            f"-1 is the only 'no counterpart' value. {_REWRITE}")
+    if conf.shape != target.shape:
+        raise NRPInputError(f"'{p}': 'confidence' has shape {conf.shape} but 'map' has {target.shape}; they must match. {_REWRITE}")
+    _check_probabilities(p, "confidence", conf)
+    conf = np.clip(conf.astype(np.float32), 0.0, 1.0)
+    if (topk_i is None) != (topk_p is None):
+        have, miss = ("topk_index", "topk_prob") if topk_p is None else ("topk_prob", "topk_index")
+        raise NRPInputError(f"'{p}': '{have}' is present without '{miss}'; the two go together. {_REWRITE}")
+    if topk_i is not None:
+        if topk_i.ndim != 2 or topk_i.shape[0] != target.shape[0] or topk_i.shape[1] < 1 \
+                or not np.issubdtype(topk_i.dtype, np.integer):
+            raise NRPInputError(f"'{p}': 'topk_index' must be an integer array of shape ({target.shape[0]}, k), found "
+                                f"{topk_i.dtype} {topk_i.shape}. {_REWRITE}")
+        if topk_p.shape != topk_i.shape:
+            raise NRPInputError(f"'{p}': 'topk_prob' has shape {topk_p.shape} but 'topk_index' has {topk_i.shape}; "
+                                f"they must match. {_REWRITE}")
+        if topk_i.min() < -1:
+            raise NRPInputError(f"'{p}': 'topk_index' holds values below -1 (smallest {int(topk_i.min())}). {_REWRITE}")
+        _check_probabilities(p, "topk_prob", topk_p)
+        topk_i, topk_p = topk_i.astype(np.int64), np.clip(topk_p.astype(np.float32), 0.0, 1.0)
+    return target, conf, topk_i, topk_p
 
 
 def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: str) -> np.ndarray:
@@ -124,6 +182,13 @@ def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: s
     if t.max(initial=-1) >= to_shape.n_original:
         raise NRPInputError(f"the map points to vertex {int(t.max())} but '{to_shape.name}' has {to_shape.n_original}. "
                             "Fix: the map belongs to another mesh (or its direction is reversed).")
+    if t.min(initial=0) < -1:
+        raise NRPInputError(f"the map holds values below -1 (smallest {int(t.min())}). "
+                            "Fix: -1 is the only 'no counterpart' value; write the map again with 'nrp match'.")
+    topk = vertex_map.topk_index if isinstance(vertex_map, Map) else None
+    if topk is not None and topk.max(initial=-1) >= to_shape.n_original:
+        raise NRPInputError(f"the map's 'topk_index' points to vertex {int(topk.max())} but '{to_shape.name}' has "
+                            f"{to_shape.n_original}. Fix: the map belongs to another mesh (or its direction is reversed).")
     o = t[from_shape.internal_to_original]
     return np.where(o >= 0, to_shape.original_to_internal[np.maximum(o, 0)], -1)
 

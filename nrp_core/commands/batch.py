@@ -15,6 +15,7 @@ import json
 import sys
 
 from nrp_core.batch.manifest import MODES
+from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
 
 NAME = "batch"
@@ -35,14 +36,16 @@ def add_arguments(parser) -> None:
                              "a trained model from 'nrp train': the job is a learned prediction)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80")
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU cores)")
-    parser.add_argument("--threads-per-worker", type=int, default=None,
+    parser.add_argument("--workers", type=positive_int(1, 1024, example=2), default=None,
+                        help="local worker processes, 1-1024 (default: CPU cores)")
+    parser.add_argument("--threads-per-worker", type=positive_int(1, 1024, example=1), default=None,
                         help="BLAS threads per local worker (default: cores / workers)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs nrp[cluster])")
     parser.add_argument("--cache-dir", default=None,
                         help="per-shape cache shared by all workers (default: $NRP_CACHE_DIR or the user cache)")
-    parser.add_argument("--max-attempts", type=int, default=3, help="runs of a job whose worker died (default 3)")
+    parser.add_argument("--max-attempts", type=positive_int(1, 100, example=3), default=3,
+                        help="runs of a job whose worker died, 1-100 (default 3)")
 
 
 def _options(pairs: list[str]) -> dict:
@@ -61,6 +64,7 @@ def _options(pairs: list[str]) -> dict:
 def run(args, ctx) -> dict:
     from nrp_core.batch import folder_jobs, format_report, read_manifest, run_batch
 
+    check_output_path(args.output, folder=True, example="batch_out")
     opts = _options(args.option)
     if args.manifest and (args.reference or args.folder):
         raise NRPInputError("give either a MANIFEST or --reference with --folder, not both. Fix: drop one of them.")

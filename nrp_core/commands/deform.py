@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nrp_core.cli_checks import MESH_OUTPUT_SUFFIXES, check_output_path, finite_float, json_safe
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_path, atomic_write_text
 from nrp_core.maps import Map
@@ -26,13 +27,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("target", metavar="TARGET", help="target mesh (the scan / later stage)")
     parser.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid",
                         help="best alignment of the matched points before measuring (default rigid)")
-    parser.add_argument("--tolerance", type=float, default=None, help="allowed displacement, model units")
+    parser.add_argument("--tolerance", type=finite_float(0.0, example=0.01), default=None,
+                        help="allowed displacement, model units (>= 0)")
     parser.add_argument("--critical", metavar="FILE", default=None,
                         help="source vertex ids that must stay within tolerance (.npy or text, one per line)")
     parser.add_argument("--regions", metavar="FILE", default=None,
                         help="per-source-vertex integer labels (.npy or text; -1 none) summarised separately")
-    parser.add_argument("--stretch-radius", type=float, default=0.08, help="stretch neighbourhood / sqrt(area)")
-    parser.add_argument("--ply", metavar="OUT.ply", default=None, help="also write the source coloured by displacement")
+    parser.add_argument("--stretch-radius", type=finite_float(0.0, 1.0, lo_open=True, example=0.08), default=0.08,
+                        help="stretch neighbourhood / sqrt(area), in (0, 1] (default 0.08)")
+    parser.add_argument("--ply", metavar="OUT.ply", default=None,
+                        help=f"also write the source coloured by displacement ({', '.join(MESH_OUTPUT_SUFFIXES)})")
     parser.add_argument("--histogram", metavar="OUT.png", default=None, help="also write a histogram of displacements")
     parser.add_argument("-o", "--output", metavar="REPORT.json", required=True, help="report file")
 
@@ -66,9 +70,72 @@ def heat_colors(values: np.ndarray, vmax: float | None) -> np.ndarray:
     return np.concatenate([(rgb * 255).round().astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
 
 
+def check_outputs(args) -> None:
+    """Check every path ``nrp deform`` will write before any work starts (report, side arrays,
+    ``--ply``, ``--histogram``)."""
+    out = check_output_path(args.output, (".json",), example="report.json")
+    for key in ARRAYS:
+        check_output_path(f"{out.with_suffix('')}_{key}.npy", (".npy",), option="-o (side file)")
+    if args.ply:
+        check_output_path(args.ply, MESH_OUTPUT_SUFFIXES, option="--ply", example="moved.ply")
+    if args.histogram:
+        check_output_path(args.histogram, (".png",), option="--histogram", example="hist.png")
+
+
+#: Per-vertex arrays written beside the report as ``<report stem>_<key>.npy``.
+ARRAYS = ("displacement", "magnitude", "normal_displacement", "stretch", "area_change", "edge_change")
+
+
+def _write_histogram(path: str, magnitude: np.ndarray, tolerance: float | None) -> None:
+    """A PNG histogram of the finite displacement magnitudes ``(n,) float64``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    ax.hist(magnitude[np.isfinite(magnitude)], bins=50, color="#4a7bd0")
+    if tolerance is not None:
+        ax.axvline(tolerance, color="#d03030", label=f"tolerance {tolerance:g}")
+        ax.legend()
+    ax.set_xlabel("displacement (model units)")
+    ax.set_ylabel("vertices")
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def _write_files(args, rep, out: Path) -> dict[str, str]:
+    """Write the side arrays, ``--ply`` and ``--histogram``; return ``{key: path}``. On a
+    failure the files this call already wrote are removed (no half set is left behind)."""
+    written: dict[str, str] = {}
+    try:
+        for key in ARRAYS:
+            path = Path(f"{out.with_suffix('')}_{key}.npy")
+            with atomic_path(path, suffix=".npy") as tmp:
+                np.save(tmp, getattr(rep, key), allow_pickle=False)
+            written[key] = str(path)
+        if args.ply:
+            from nrp_core.mesh import read_mesh_arrays, save_mesh
+
+            v, f = read_mesh_arrays(args.source)
+            save_mesh(args.ply, v, f, vertex_colors=heat_colors(rep.magnitude, args.tolerance))
+            written["ply"] = args.ply
+        if args.histogram:
+            _write_histogram(args.histogram, rep.magnitude, args.tolerance)
+            written["histogram"] = args.histogram
+    except BaseException:
+        for path in written.values():
+            Path(path).unlink(missing_ok=True)
+        raise
+    return written
+
+
 def run(args, ctx) -> dict:
     from nrp_core.deform import deformation_report
 
+    check_outputs(args)
     vmap = Map.load(args.map)
     source = load_shape(args.source)
     target = load_shape(args.target)
@@ -78,43 +145,17 @@ def run(args, ctx) -> dict:
     rep = deformation_report(source, target, vmap, align=args.align, tolerance=args.tolerance,
                              critical=critical, regions=regions, stretch_radius=args.stretch_radius)
     out = Path(args.output)
-    stem = out.with_suffix("")
-    arrays = {"displacement": rep.displacement, "magnitude": rep.magnitude,
-              "normal_displacement": rep.normal_displacement, "stretch": rep.stretch,
-              "area_change": rep.area_change, "edge_change": rep.edge_change}
-    written = {}
-    for key, arr in arrays.items():
-        path = Path(f"{stem}_{key}.npy")
-        with atomic_path(path) as tmp:
-            np.save(tmp, arr, allow_pickle=False)
-        written[key] = str(path)
-    if args.ply:
-        from nrp_core.mesh import read_mesh_arrays, save_mesh
-
-        v, f = read_mesh_arrays(args.source)
-        save_mesh(args.ply, v, f, vertex_colors=heat_colors(rep.magnitude, args.tolerance))
-        written["ply"] = args.ply
-    if args.histogram:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
-        vals = rep.magnitude[np.isfinite(rep.magnitude)]
-        ax.hist(vals, bins=50, color="#4a7bd0")
-        if args.tolerance is not None:
-            ax.axvline(args.tolerance, color="#d03030", label=f"tolerance {args.tolerance:g}")
-            ax.legend()
-        ax.set_xlabel("displacement (model units)")
-        ax.set_ylabel("vertices")
-        fig.tight_layout()
-        with atomic_path(args.histogram) as tmp:
-            fig.savefig(tmp, format="png")
-        plt.close(fig)
-        written["histogram"] = args.histogram
-    report = {**rep.to_json(), "files": written}
-    atomic_write_text(out, json.dumps(report, indent=2, default=float))
+    written = _write_files(args, rep, out)
+    report, not_finite = json_safe({**rep.to_json(), "files": written})
+    warnings = [f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"
+                + (f" and {len(not_finite) - 5} more" if len(not_finite) > 5 else "")] if not_finite else []
+    report["warnings"] = warnings
+    try:
+        atomic_write_text(out, json.dumps(report, indent=2, default=float, allow_nan=False))
+    except BaseException:
+        for path in written.values():
+            Path(path).unlink(missing_ok=True)
+        raise
     s = rep.summary["magnitude"]
     if not ctx.json_output:
         print(f"displacement: mean {s.get('mean', float('nan')):.4g}, max {s.get('max', float('nan')):.4g} "
@@ -126,4 +167,4 @@ def run(args, ctx) -> dict:
                   f"({t['n_failed']} of {t['n_checked']} out)")
     code = 0 if rep.within_tolerance else 3
     return {"exit_code": code, "report": str(out), "within_tolerance": rep.within_tolerance,
-            "summary": {"magnitude": s, "matched_fraction": rep.summary["matched_fraction"]}}
+            "summary": {"magnitude": s, "matched_fraction": rep.summary["matched_fraction"]}, "warnings": warnings}

@@ -14,6 +14,7 @@ import csv
 import json
 from pathlib import Path
 
+from nrp_core.cli_checks import check_output_path, finite_float, json_safe
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_write_text
 
@@ -24,7 +25,8 @@ HELP = "deformation reports for every row of a manifest; list the pairs out of t
 def add_arguments(parser) -> None:
     parser.add_argument("manifest", metavar="MANIFEST", help="CSV with columns map,source,target[,id,critical]")
     parser.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid")
-    parser.add_argument("--tolerance", type=float, default=None, help="allowed displacement, model units")
+    parser.add_argument("--tolerance", type=finite_float(0.0, example=0.01), default=None,
+                        help="allowed displacement, model units (>= 0)")
     parser.add_argument("-o", "--output", metavar="REPORT.json", required=True)
 
 
@@ -55,6 +57,7 @@ def run(args, ctx) -> dict:
     from nrp_core.maps import Map
     from nrp_core.mesh import load_shape
 
+    check_output_path(args.output, (".json",), example="report.json")
     rows = read_manifest(args.manifest)
     entries, out_of_tol, errors = [], [], []
     for i, r in enumerate(rows):
@@ -78,7 +81,10 @@ def run(args, ctx) -> dict:
     report = {"manifest": args.manifest, "align": args.align, "tolerance": args.tolerance,
               "n_pairs": len(rows), "n_out_of_tolerance": len(out_of_tol), "n_errors": len(errors),
               "out_of_tolerance": out_of_tol, "errors": errors, "pairs": entries}
-    atomic_write_text(args.output, json.dumps(report, indent=2, default=float))
+    report, not_finite = json_safe(report)
+    warnings = [f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"] if not_finite else []
+    report["warnings"] = warnings
+    atomic_write_text(args.output, json.dumps(report, indent=2, default=float, allow_nan=False))
     if not ctx.json_output:
         print(f"{len(rows)} pairs: {len(out_of_tol)} out of tolerance, {len(errors)} errors; report {args.output}")
         for o in out_of_tol:
@@ -87,4 +93,4 @@ def run(args, ctx) -> dict:
             print(f"  error: {e['id']}: {e['error']}")
     code = 3 if (out_of_tol or errors) else 0
     return {"exit_code": code, "report": args.output, "n_pairs": len(rows),
-            "n_out_of_tolerance": len(out_of_tol), "n_errors": len(errors)}
+            "n_out_of_tolerance": len(out_of_tol), "n_errors": len(errors), "warnings": warnings}

@@ -45,6 +45,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args, ctx) -> dict:
+    from nrp_core.cli_checks import check_output_path
     from nrp_core.align import robust_alignment
     from nrp_core.evaluate import evaluate_map
     from nrp_core.maps import Map
@@ -53,8 +54,8 @@ def run(args, ctx) -> dict:
     from nrp_core.render import colors_through_map, correspondence_colors, plot_curves, render_meshes
     from nrp_core.transfer import transfer_field
 
+    out = check_output_path(args.output, folder=True, example="demo_out")
     data = sample_data_dir()
-    out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     results = []
     curves = []

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nrp_core.cli_checks import check_output_path, json_safe
 from nrp_core.errors import NRPInputError
 
 NAME = "evaluate"
@@ -51,16 +52,29 @@ def run(args, ctx) -> dict:
     from nrp_core.maps import Map
     from nrp_core.mesh import load_shape
 
+    if args.output:
+        check_output_path(args.output, (".json",), example="metrics.json")
+    if args.plot:
+        check_output_path(args.plot, (".png",), option="--plot", example="curve.png")
     m = Map.load(args.map)
+    if not (m.target >= 0).any():
+        raise NRPInputError(f"the map '{args.map}' matches no vertex (every entry is -1): there is nothing to evaluate. "
+                            "Fix: evaluate a map that matches some vertices (check the 'nrp match' run that wrote it).")
     tgt = load_shape(args.target)
     gt = read_ground_truth(args.gt, m.n_source)
     if gt.shape[0] != m.n_source:
         raise NRPInputError(f"the ground truth has {gt.shape[0]} entries but the map {m.n_source}. "
                             "Fix: pass the ground truth of the map's source mesh (BCICP: SOURCE.vts:TARGET.vts).")
+    if not (gt >= 0).any():
+        raise NRPInputError(f"the ground truth '{args.gt}' has no vertex with a counterpart (every entry is -1 or NaN). "
+                            "Fix: pass a ground truth with 0-based target vertex ids.")
     sym = read_ground_truth(args.sym, m.n_source) if args.sym else None
     region = m.extras.get("target_region") if m.extras else None
     ctx.progress("geodesic distances on the target")
     res = evaluate_map(m.target, gt, tgt, gt_sym=sym, normalize=args.normalize, pred_target_region=region)
+    if res["n_evaluated"] == 0:
+        raise NRPInputError("no source vertex is matched in both the map and the ground truth, so no error can be measured. "
+                            "Fix: check that the map and the ground truth belong to the same pair of meshes.")
     res["x100"] = {"mean_error": 100 * res["mean_error"]}
     if "mean_error_symmetric" in res:
         res["x100"]["mean_error_symmetric"] = 100 * res["mean_error_symmetric"]
@@ -68,7 +82,10 @@ def run(args, ctx) -> dict:
         from nrp_core.evaluate.plot import plot_princeton
 
         plot_princeton({Path(args.map).stem: res}, args.plot)
-    text = json.dumps(res)
+    res, not_finite = json_safe(res)
+    warnings = [f"not a finite number, reported as null: {', '.join(not_finite[:5])}"] if not_finite else []
+    res["warnings"] = warnings
+    text = json.dumps(res, allow_nan=False)
     if args.output:
         from nrp_core.fileio import atomic_path
 
@@ -76,8 +93,11 @@ def run(args, ctx) -> dict:
             Path(tmp).write_text(text)
     if not ctx.json_output:
         if args.output:
-            print(f"mean error x100 {100 * res['mean_error']:.2f}, Princeton AUC {res['princeton_auc']:.3f} -> {args.output}")
+            err, auc = res["mean_error"], res["princeton_auc"]
+            print(f"mean error x100 {'n/a' if err is None else f'{100 * err:.2f}'}, "
+                  f"Princeton AUC {'n/a' if auc is None else f'{auc:.3f}'} -> {args.output}")
         else:
             print(text)
     sys.stdout.flush()
-    return {"mean_error": res["mean_error"], "princeton_auc": res["princeton_auc"], "output": args.output}
+    return {"mean_error": res["mean_error"], "princeton_auc": res["princeton_auc"], "output": args.output,
+            "warnings": warnings}

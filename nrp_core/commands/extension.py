@@ -23,12 +23,14 @@ def add_arguments(parser) -> None:
 
 def run(args, ctx) -> dict:
     from nrp_core import extension_build as eb
+    from nrp_core.cli_checks import check_output_path
 
     if args.extension_command == "validate":
         out = eb.validate(args.path, eb.find_blender_ext(args.blender_ext))
         if not ctx.json_output:
             print(out)
         return {"path": args.path, "valid": True}
+    check_output_path(args.output, folder=True, example="dist")
     res = eb.build(args.output, args.platform, wheel_cache=args.wheel_cache, blender_ext=args.blender_ext, log=ctx.progress)
     if not ctx.json_output:
         for plat, z in res.zips.items():

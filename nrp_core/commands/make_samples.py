@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nrp_core.cli_checks import check_output_path, int_range
 from nrp_core.errors import NRPInputError
 
 NAME = "make-samples"
@@ -19,7 +20,7 @@ HELP = "generate the sample scenes (posed creatures, hands, partial pieces) with
 
 def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created; existing sample files are replaced)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0, the committed set)")
+    parser.add_argument("--seed", type=int_range(0, example=0), default=0, help="random seed (default 0, the committed set)")
     parser.add_argument("--size", choices=("small", "full"), default="small",
                         help="small: ~2.4-3.3k vertices per full pose (the committed set); full: ~4x the vertices")
 
@@ -29,11 +30,7 @@ def run(args, ctx) -> dict:
         from sample_scenes.generate import generate
     except ImportError as exc:  # pragma: no cover - broken install
         raise NRPInputError(f"the sample generator is not installed ({exc}). Fix: reinstall nrp with 'pip install -e .'.") from None
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise NRPInputError(f"'{out}' exists and is not a folder. Fix: pass a folder path to -o.")
-    if args.seed < 0:
-        raise NRPInputError(f"--seed must be >= 0, got {args.seed}. Fix: pass a non-negative integer.")
+    out = check_output_path(args.output, folder=True, example="samples")
     index = generate(out, seed=args.seed, size=args.size, progress=ctx.progress)
     n_mesh, n_gt = len(index["meshes"]), len(index["ground_truth"])
     if not ctx.json_output:

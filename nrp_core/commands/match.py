@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
 
 NAME = "match"
@@ -15,24 +16,30 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
                         help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
                              "auto (default): decided from the shapes")
-    parser.add_argument("--k", type=int, default=None, metavar="K", help="final spectral basis size (default per mode)")
+    parser.add_argument("--k", type=positive_int(30, 1000, example=120), default=None, metavar="K",
+                        help="final spectral basis size, 30-1000 (default per mode)")
 
 
 def run(args, ctx) -> dict:
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
 
-    if not str(args.output).endswith(".npz"):
-        raise NRPInputError(f"output '{args.output}' must end in .npz. Fix: e.g. -o map.npz")
+    check_output_path(args.output, (".npz",), example="map.npz")
     src = load_shape(args.source)
     tgt = load_shape(args.target)
     opts = {}
     if args.k is not None:
+        smallest = min((src, tgt), key=lambda s: s.n_vertices)
+        if args.k >= smallest.n_vertices:
+            raise NRPInputError(f"--k {args.k} asks for more eigenfunctions than '{smallest.name}' has vertices "
+                                f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k.")
         opts["k_final" if args.mode in ("full",) else "k_whole"] = args.k
     m = match_shapes(src, tgt, args.mode, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **opts)
     m.save(args.output)
     if not ctx.json_output:
         print(f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
               f"mean confidence {m.mean_confidence:.2f}, {m.meta['time_total_s']:.1f} s")
+    warnings = [] if m.matched_fraction > 0 else [f"the map matches no vertex of '{src.name}' (every entry is -1). "
+                                                  "Fix: check that the shapes overlap, or try another --mode."]
     return {"output": str(args.output), "mode": m.meta["mode"], "matched_fraction": m.matched_fraction,
-            "mean_confidence": m.mean_confidence, "time_s": m.meta["time_total_s"]}
+            "mean_confidence": m.mean_confidence, "time_s": m.meta["time_total_s"], "warnings": warnings}

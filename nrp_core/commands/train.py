@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nrp_core.cli_checks import check_output_path, finite_float, int_range, positive_int
 from nrp_core.errors import NRPInputError
 
 NAME = "train"
@@ -20,17 +21,17 @@ def add_arguments(parser) -> None:
                         help="diffusion (default): spectral diffusion net; gcnn: the seed's geodesic CNN")
     parser.add_argument("--inputs", choices=["shot+wks", "shot"], default=None,
                         help="per-vertex input: shot+wks (default for diffusion) or shot (default for gcnn, as the seed)")
-    parser.add_argument("--epochs", type=int, default=30, help="passes over the shapes (default 30)")
-    parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="stop training at the first step after S seconds of training (mid-epoch; the model is saved)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--epochs", type=positive_int(1, 100000, example=30), default=30, help="passes over the shapes (default 30)")
+    parser.add_argument("--time-limit", type=finite_float(0.0, lo_open=True, example=600), default=None, metavar="S", help="stop training at the first step after S seconds of training (mid-epoch; the model is saved)")
+    parser.add_argument("--threads", type=positive_int(1, 1024, example=1), default=1, help="torch threads (default 1)")
+    parser.add_argument("--lr", type=finite_float(0.0, 1.0, lo_open=True, example=1e-3), default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
                         help="constant (default) or cosine decay to lr/50 over the epochs")
-    parser.add_argument("--rows", type=int, default=1500, help="labelled vertices per shape and step (default 1500)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rows", type=positive_int(1, example=1500), default=1500, help="labelled vertices per shape and step (default 1500)")
+    parser.add_argument("--seed", type=int_range(0, example=0), default=0)
     parser.add_argument("--init", metavar="MODEL.npz", default=None,
                         help="fine-tune this trained model (its architecture and features are kept; --arch is ignored)")
-    parser.add_argument("--incomplete-copies", type=int, default=0, metavar="N",
+    parser.add_argument("--incomplete-copies", type=int_range(0, 100, example=1), default=0, metavar="N",
                         help="add N incomplete versions (cuts/holes removing 10-45%%) of every training shape (default 0)")
 
 
@@ -61,8 +62,7 @@ def run(args, ctx) -> dict:
     from nrp_core.learn.training import train_model
     from nrp_core.mesh import load_shape
 
-    if not str(args.output).endswith(".npz"):
-        raise NRPInputError(f"output '{args.output}' must end in .npz. Fix: e.g. -o model.npz")
+    check_output_path(args.output, (".npz",), example="model.npz")
     if args.faust:
         items = faust_labelled(args.faust)
         ref_path, ref_name = faust_root(args.faust) / "off" / f"{FAUST_REFERENCE}.off", FAUST_REFERENCE

@@ -119,6 +119,11 @@ class PartsParams:
         for name in ("delta", "r", "shot_radius", "tau_factor", "shot_min_edges"):
             if not (float(getattr(self, name)) > 0):
                 raise NRPInputError(f"{name} must be positive, got {getattr(self, name)}. Fix: see PartsParams for defaults.")
+        if not (self.delta <= 1.0):
+            raise NRPInputError(f"delta must be at most 1 (a disc as wide as the query), got {self.delta}. Fix: use e.g. delta=0.25.")
+        if not (self.r <= 10.0):
+            raise NRPInputError(f"r must be at most 10 (percent of the query's vertices; the seed's range is 1-10), got {self.r}. "
+                                "Fix: use e.g. r=2.")
         if int(self.refill_clusters) < 0:
             raise NRPInputError(f"refill_clusters must be >= 0, got {self.refill_clusters}. Fix: use 0 (off) or a small count such as 3.")
         if not (self.context_scale >= 0):

@@ -85,6 +85,8 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     if unknown:
         raise NRPInputError(f"unknown puzzle parameter(s) {sorted(unknown)}. Fix: use only {sorted(DEFAULTS)}.")
     P = {**DEFAULTS, **params}
+    if not (0.0 < float(P["min_overlap"]) < 1.0):
+        raise NRPInputError(f"min_overlap must lie in (0, 1) (an area fraction), got {P['min_overlap']}. Fix: use e.g. 0.05.")
     _check(pieces)
     report = progress or (lambda f, m: None)
     t0 = time.perf_counter()
