@@ -65,6 +65,9 @@ def run(args, ctx) -> dict:
     check_output_path(args.output, (".npy",), example="out.npy")
     field, warnings = read_field(args.field)
     vmap = Map.load(args.map)
+    if not (vmap.target >= 0).any():
+        raise NRPInputError(f"the map '{args.map}' matches no vertex (every entry is -1), so nothing can be carried. "
+                            "Fix: pass a map TARGET -> SOURCE that matches some vertices ('nrp match TARGET SOURCE').")
     source = load_shape(args.source)
     target = load_shape(args.target)
     ctx.progress("transferring")
