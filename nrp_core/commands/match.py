@@ -16,8 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
                         help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
                              "auto (default): decided from the shapes")
-    parser.add_argument("--k", type=positive_int(30, 1000, example=120), default=None, metavar="K",
-                        help="final spectral basis size, 30-1000 (default per mode)")
+    parser.add_argument("--k", type=positive_int(10, 1000, example=120), default=None, metavar="K",
+                        help="final spectral basis size, 10-1000 (default per mode)")
 
 
 def run(args, ctx) -> dict:
