@@ -16,3 +16,10 @@ class NRPInputError(NRPError, ValueError):
 
 class NRPCancelled(NRPError):
     """The user (or a caller's progress callback) cancelled a running job."""
+
+
+class NRPOutputError(NRPInputError, OSError):
+    """An output path that cannot be written (read-only folder, a file where a folder
+    should be, a system folder). An :class:`NRPInputError` for the CLI and the add-on,
+    and still an :class:`OSError` for callers that treat a failed write as optional
+    (the cache)."""

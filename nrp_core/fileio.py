@@ -35,9 +35,15 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     plain ``open`` would give it (``0o666`` less the umask), not ``mkstemp``'s ``0o600``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix if suffix is None else suffix
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    except OSError as exc:  # read-only folder, a file where a folder should be, /proc ...
+        from nrp_core.errors import NRPOutputError
+
+        raise NRPOutputError(f"cannot write '{path}': {exc.strerror or exc}. "
+                            "Fix: choose an output path in a folder you can write to.") from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:

@@ -423,3 +423,15 @@ def test_json_safe_replaces_every_non_finite_number():
     flagged = flag_non_finite({"x": float("nan")})
     assert flagged["x"] is None and "x" in flagged["warnings"][0]
     json.dumps(flagged, allow_nan=False)
+
+
+def test_atomic_writes_turn_an_unwritable_path_into_one_input_error(tmp_path):
+    from nrp_core.fileio import atomic_write_text
+
+    (tmp_path / "f").write_text("x")
+    for bad in (tmp_path / "f" / "out.json", Path("/proc/nrp_out.json")):
+        with pytest.raises(NRPInputError, match="cannot write"):
+            atomic_write_text(bad, "{}")
+    assert (tmp_path / "f").read_text() == "x"
+    with pytest.raises(OSError):  # still an OSError for callers that may skip a write (the cache)
+        atomic_write_text(tmp_path / "f" / "x.json", "{}")
