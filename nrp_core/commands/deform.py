@@ -70,20 +70,20 @@ def heat_colors(values: np.ndarray, vmax: float | None) -> np.ndarray:
     return np.concatenate([(rgb * 255).round().astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
 
 
+#: Per-vertex arrays written beside the report as ``<report stem>_<key>.npy``.
+ARRAYS = ("displacement", "magnitude", "normal_displacement", "stretch", "area_change", "edge_change")
+
+
 def check_outputs(args) -> None:
     """Check every path ``nrp deform`` will write before any work starts (report, side arrays,
     ``--ply``, ``--histogram``)."""
     out = check_output_path(args.output, (".json",), example="report.json")
     for key in ARRAYS:
-        check_output_path(f"{out.with_suffix('')}_{key}.npy", (".npy",), option="-o (side file)")
+        check_output_path(f"{out.with_suffix('')}_{key}.npy", (".npy",), option="-o's side file")
     if args.ply:
         check_output_path(args.ply, MESH_OUTPUT_SUFFIXES, option="--ply", example="moved.ply")
     if args.histogram:
         check_output_path(args.histogram, (".png",), option="--histogram", example="hist.png")
-
-
-#: Per-vertex arrays written beside the report as ``<report stem>_<key>.npy``.
-ARRAYS = ("displacement", "magnitude", "normal_displacement", "stretch", "area_change", "edge_change")
 
 
 def _write_histogram(path: str, magnitude: np.ndarray, tolerance: float | None) -> None:
