@@ -518,8 +518,8 @@ def _batch_cli(tmp_path, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("extra,words", [(["--workers", "-2"], "--workers: must be at least 1, got -2"),
-                                         (["--workers", "0"], "--workers: must be at least 1, got 0"),
+@pytest.mark.parametrize("extra,words", [(["--workers", "-2"], "--workers: must be a whole number >= 1"),
+                                         (["--workers", "0"], "--workers: must be a whole number >= 1"),
                                          (["--max-attempts", "x"], "'x' is not a whole number"),
                                          (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler")])
 def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, extra, words):
