@@ -1,0 +1,109 @@
+"""Multi-component full matching: sub-shapes keep user ids, the body is matched as if alone,
+small pieces go to their partner pieces or to -1 with a note."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import icosphere
+from nrp_core.mesh import make_shape
+from nrp_core.mesh.components import component_areas, main_component, subshape
+
+
+def _ball(center, radius, level=1):
+    V, F = icosphere(level)
+    return V * radius + np.asarray(center, float), F
+
+
+def _join(*parts):
+    Vs, Fs, n = [], [], 0
+    for V, F in parts:
+        Vs.append(V)
+        Fs.append(F + n)
+        n += len(V)
+    return np.vstack(Vs), np.vstack(Fs)
+
+
+def test_subshape_keeps_user_ids_and_faces():
+    V, F = _join(_ball([0, 0, 0], 1.0, 2), _ball([3, 0, 0], 0.2), _ball([-3, 0, 0], 0.3))
+    s = make_shape(V, F)
+    assert s.n_components == 3
+    areas = component_areas(s)
+    assert np.isclose(areas.sum(), s.area)
+    main = main_component(s)
+    keep = s.component_labels == main
+    body = subshape(s, keep)
+    assert body.n_vertices == int(keep.sum()) and body.n_original == s.n_original
+    assert body.n_components == 1 and np.isclose(body.area, areas[main])
+    inside = body.original_to_internal >= 0
+    # every kept user vertex points at the same coordinates as in the parent
+    np.testing.assert_array_equal(body.vertices[body.original_to_internal[inside]],
+                                  s.vertices[s.original_to_internal[inside]])
+    np.testing.assert_array_equal(body.internal_to_original, s.internal_to_original[keep])
+
+
+def _faust(data_dir, name):
+    from nrp_core.mesh.io import read_mesh_arrays
+
+    return read_mesh_arrays(data_dir / "faust_r_5k" / "off" / f"{name}.off")
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
+    """FAUST_r tr_reg_010 -> tr_reg_000, each with two small spheres as eyes and a loose
+    button, placed at corresponding points (the ground truth's images): the body's map is the
+    map of the bare bodies, each eye goes to the same eye, the button to the button; a piece
+    only the source has maps to -1 and is named in the result."""
+    if not (data_dir / "faust_r_5k").is_dir():
+        pytest.skip("FAUST_r is not in the shared data")
+    from nrp_core.datasets import bcicp_ground_truth
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+
+    root = data_dir / "faust_r_5k"
+    Vs, Fs = _faust(data_dir, "tr_reg_010")
+    Vt, Ft = _faust(data_dir, "tr_reg_000")
+    gt = bcicp_ground_truth(root / "corres" / "tr_reg_010.vts", root / "corres" / "tr_reg_000.vts", len(Vs))
+    head = int(np.argmax(Vs[:, 1]))  # FAUST_r is y-up: the top of the head
+    anchors = [i for i in np.argsort(-Vs[:, 1]) if gt[i] >= 0]
+    src_pts = {"eye_a": None, "eye_b": None, "button": None}
+    # two points near the top of the head, well apart in x, and one at mid-height
+    top = [i for i in anchors[:400]]
+    src_pts["eye_a"] = min(top, key=lambda i: Vs[i, 0])
+    src_pts["eye_b"] = max(top, key=lambda i: Vs[i, 0])
+    mid = np.flatnonzero((np.abs(Vs[:, 1] - np.median(Vs[:, 1])) < 0.02) & (gt >= 0))
+    src_pts["button"] = int(mid[0])
+    radius = {"eye_a": 0.012, "eye_b": 0.012, "button": 0.02}
+    n_s = make_shape(Vs, Fs).vertex_normals
+    n_t = make_shape(Vt, Ft).vertex_normals
+
+    def pieces(V, N, idx):
+        return [_ball(V[i] + 0.03 * N[i], radius[k]) for k, i in idx.items()]
+
+    tgt_pts = {k: int(gt[i]) for k, i in src_pts.items()}
+    Vs2, Fs2 = _join((Vs, Fs), *pieces(Vs, n_s, src_pts))
+    Vt2, Ft2 = _join((Vt, Ft), *pieces(Vt, n_t, tgt_pts))
+    src, tgt = make_shape(Vs2, Fs2, "s"), make_shape(Vt2, Ft2, "t")
+    assert src.n_components == 4 and tgt.n_components == 4 and head >= 0
+    bare = match_shapes(make_shape(Vs, Fs, "s"), make_shape(Vt, Ft, "t"), "full")
+    m = match_shapes(src, tgt, "full")
+    n = len(Vs)
+    np.testing.assert_array_equal(m.target[:n], bare.target)  # the body's map is the bare bodies' map
+    err = evaluate_map(m.target[:n], gt, make_shape(Vt, Ft))["mean_error"]
+    assert err < 0.03
+    nb = len(_ball([0, 0, 0], 1.0)[0])
+    for j, k in enumerate(src_pts):  # piece j of the source -> piece j of the target
+        images = m.target[n + j * nb: n + (j + 1) * nb]
+        lo = len(Vt) + j * nb
+        assert np.mean((images >= lo) & (images < lo + nb)) == 1.0, k
+    info = m.meta["components"]
+    assert len(info["matched"]) == 3 and not info["left_out"]
+
+    # the button only on the source: it is left out (-1) and named, the eyes still pair up
+    Vt3, Ft3 = _join((Vt, Ft), *pieces(Vt, n_t, {k: tgt_pts[k] for k in ("eye_a", "eye_b")}))
+    m3 = match_shapes(src, make_shape(Vt3, Ft3, "t3"), "full")
+    assert (m3.target[n + 2 * nb:] == -1).all()
+    assert (m3.target[n:n + 2 * nb] >= len(Vt)).all()
+    assert [p["vertices"] for p in m3.meta["components"]["left_out"]] == [nb]
