@@ -107,3 +107,25 @@ def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
     assert (m3.target[n + 2 * nb:] == -1).all()
     assert (m3.target[n:n + 2 * nb] >= len(Vt)).all()
     assert [p["vertices"] for p in m3.meta["components"]["left_out"]] == [nb]
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_placement_scale_and_units_never_change_the_map(data_dir):
+    """FAUST_r tr_reg_010 -> tr_reg_000 with the default pipeline (elastic step on): the
+    source rotated, scaled by 1000 and translated, and the target rotated, scaled by 1/1000
+    and translated, give exactly the same vertex map as the shapes as stored."""
+    if not (data_dir / "faust_r_5k").is_dir():
+        pytest.skip("FAUST_r is not in the shared data")
+    from scipy.spatial.transform import Rotation
+
+    from nrp_core.match import match_shapes
+
+    Vs, Fs = _faust(data_dir, "tr_reg_010")
+    Vt, Ft = _faust(data_dir, "tr_reg_000")
+    Q = Rotation.from_euler("xyz", [40, -70, 110], degrees=True).as_matrix()
+    plain = match_shapes(make_shape(Vs, Fs), make_shape(Vt, Ft), "full")
+    moved = match_shapes(make_shape(1000.0 * Vs @ Q.T + [5e3, -2e3, 7e2], Fs),
+                         make_shape(0.001 * Vt @ Q + [1.0, 2.0, 3.0], Ft), "full")
+    np.testing.assert_array_equal(moved.target, plain.target)
+    np.testing.assert_allclose(moved.confidence, plain.confidence, atol=1e-6)

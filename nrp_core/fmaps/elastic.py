@@ -21,6 +21,7 @@ a wrong map (a flip stays a flip: the anchors hold it).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import igl
@@ -85,6 +86,36 @@ def surface_points_near(points: np.ndarray, target: Shape) -> tuple[np.ndarray, 
     return face, bary
 
 
+def canonical_frame(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(centre (3,), axes (3, 3), scale)`` of a surface: its area-weighted centroid, its
+    principal axes as columns (largest variance first, each signed so that the third moment
+    along it is positive, right-handed) and ``sqrt(area)``.
+
+    ``(V - centre) @ axes / scale`` is the same (up to rounding) for any rotation,
+    translation and uniform scaling of ``V``, so a computation run in that frame, such as the
+    elastic step's iterative solve (its Jacobi preconditioner and stopping rule see the
+    coordinates), gives the same answer whatever the input's placement and units.
+    """
+    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
+    a = 0.5 * np.linalg.norm(np.cross(v1 - v0, v2 - v0), axis=1)
+    centroids = (v0 + v1 + v2) / 3.0
+    total = float(a.sum())
+    centre = (a[:, None] * centroids).sum(0) / total
+    X = centroids - centre
+    _, axes = np.linalg.eigh((a[:, None] * X).T @ X / total)
+    axes = axes[:, ::-1]
+    skew = (a[:, None] * (X @ axes) ** 3).sum(0)
+    axes = axes * np.where(skew < 0, -1.0, 1.0)
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1.0
+    return centre, axes, float(np.sqrt(total))
+
+
+def _on_grid(X: np.ndarray, bits: int = 30) -> np.ndarray:
+    """``X`` rounded to multiples of ``2**-bits`` (same shape, float64)."""
+    return np.round(X * 2.0**bits) / 2.0**bits
+
+
 def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights: tuple = (0.2, 1.0, 5.0),
                    inner: int = 5, w_anchor: float = 0.01, min_normal_cos: float = 0.5, cg_tol: float = 1e-5,
                    cg_maxiter: int = 200, scale: float | None = None) -> ElasticResult:
@@ -105,10 +136,16 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
     if T.shape != (n,) or (T < 0).any() or (T >= target.n_vertices).any():
         raise NRPInputError("elastic refinement needs a complete vertex map (one target vertex per source vertex). "
                             "Fix: use it on full-mode maps only.")
-    VT = np.asarray(target.vertices, dtype=np.float64)
+    # both shapes in their canonical frames (unit = the target's sqrt area), on a 2^-30 grid:
+    # a moved or rescaled input then gives bit-identical coordinates (the alternations below,
+    # with their nearest-vertex and normal tests, would amplify even rounding differences)
+    centre, axes, unit = canonical_frame(np.asarray(target.vertices, dtype=np.float64), target.faces)
+    VT = _on_grid((np.asarray(target.vertices, dtype=np.float64) - centre) @ axes / unit)
     scale = np.sqrt(target.area / source.area) if scale is None else float(scale)
-    VS = np.asarray(source.vertices, dtype=np.float64) * scale
-    S, mass, _ = stiffness_and_mass(source)
+    c_s, axes_s, _ = canonical_frame(np.asarray(source.vertices, dtype=np.float64), source.faces)
+    VS = _on_grid((np.asarray(source.vertices, dtype=np.float64) - c_s) @ axes_s * (scale / unit))
+    # the weights from the canonical coordinates too (the user's would differ by rounding)
+    S, mass, _ = stiffness_and_mass(dataclasses.replace(source, vertices=VS, _memo={}))
     i, j, w = _edges(S)
     m = i.shape[0]
     Lp = sp.coo_matrix((np.r_[-w, -w], (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
@@ -153,4 +190,5 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
     resid = (X[i] - X[j]) - np.einsum("mab,mb->ma", R[i], rest)
     distortion = float(np.sum(w * np.sum(resid**2, axis=1)) / np.sum(w * np.sum(rest**2, axis=1)))
     dist, near = tree.query(X)
-    return ElasticResult(near.astype(np.int64), X, distortion, float(np.mean(dist) / np.sqrt(target.area)))
+    deformed = X * unit @ axes.T + centre  # back in the target's units and placement
+    return ElasticResult(near.astype(np.int64), deformed, distortion, float(np.mean(dist)))
