@@ -8,6 +8,9 @@ from nrp_core.errors import NRPInputError
 NAME = "match"
 HELP = "dense correspondence SOURCE -> TARGET, written as a map file"
 
+#: the solver option ``--k`` sets, per resolved mode
+K_OPTION = {"full": "k_final", "partial": "k_whole", "partial2partial": "k_whole"}
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("source", metavar="SOURCE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
@@ -33,7 +36,12 @@ def run(args, ctx) -> dict:
         if args.k >= smallest.n_vertices:
             raise NRPInputError(f"--k {args.k} asks for more eigenfunctions than '{smallest.name}' has vertices "
                                 f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k.")
-        opts["k_final" if args.mode in ("full",) else "k_whole"] = args.k
+        mode = args.mode
+        if mode == "auto":  # the solver's option name depends on the mode auto picks (cheap: boundary and area)
+            from nrp_core.fmaps.detect import detect_mode
+
+            mode = detect_mode(src, tgt)[0]
+        opts[K_OPTION[mode]] = args.k
     m = match_shapes(src, tgt, args.mode, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **opts)
     m.save(args.output)
     if not ctx.json_output:
