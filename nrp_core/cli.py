@@ -5,7 +5,8 @@ Each sub-command lives in its own module under :mod:`nrp_core.commands` and expo
 file only dispatches. Exit codes: 0 success, 2 bad input or usage (one ``error: ...``
 line on stderr naming the problem and the fix), 1 internal failure; a command may
 return ``{"exit_code": 3, ...}`` for "ran, but out of tolerance", and ``{"warnings": [...]}``
-for results that are empty or partly not finite: each is printed as one ``warning: ...``
+for results that are empty or partly not finite (and every mesh repair,
+:class:`~nrp_core.errors.MeshRepairWarning`, comes first): each is printed as one ``warning: ...``
 line on stderr and kept in the ``--json`` line (always present there, ``[]`` when none).
 Non-finite numbers in a result become ``null`` with a warning naming them, so the JSON
 line never holds a bare ``NaN``.
@@ -19,12 +20,13 @@ import json
 import sys
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 from nrp_core import __version__
 from nrp_core.cli_checks import flag_non_finite
-from nrp_core.errors import NRPCancelled, NRPInputError
+from nrp_core.errors import MeshRepairWarning, NRPCancelled, NRPInputError
 
 #: Sub-command modules, in the order ``nrp --help`` lists them.
 COMMAND_MODULES = [
@@ -92,7 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     ctx = Context(json_output=bool(getattr(args, "json", False)), quiet=args.quiet)
     try:
-        result = modules[args.command].run(args, ctx) or {}
+        with warnings.catch_warnings(record=True) as caught:  # mesh repairs, said once each
+            warnings.simplefilter("always", MeshRepairWarning)
+            result = modules[args.command].run(args, ctx) or {}
     except NRPInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -112,7 +116,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     code = int(result.pop("exit_code", 0)) if isinstance(result, dict) else 0
     result = flag_non_finite(result if isinstance(result, dict) else {})
-    result["warnings"] = list(result.get("warnings", []))
+    repairs = [str(w.message) for w in caught if issubclass(w.category, MeshRepairWarning)]
+    result["warnings"] = list(dict.fromkeys(repairs)) + list(result.get("warnings", []))
     for message in result["warnings"]:
         print(f"warning: {message}", file=sys.stderr)
     if ctx.json_output:

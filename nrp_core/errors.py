@@ -23,3 +23,9 @@ class NRPOutputError(NRPInputError, OSError):
     should be, a system folder). An :class:`NRPInputError` for the CLI and the add-on,
     and still an :class:`OSError` for callers that treat a failed write as optional
     (the cache)."""
+
+
+class MeshRepairWarning(UserWarning):
+    """A mesh file was read and repaired (duplicate vertices merged, degenerate faces
+    dropped, ...): the message names the file and the repair. Emitted by
+    :func:`nrp_core.mesh.io.load_shape`; the CLI prints each as one ``warning:`` line."""

@@ -11,11 +11,12 @@ the file.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from nrp_core.errors import NRPInputError
+from nrp_core.errors import MeshRepairWarning, NRPInputError
 from nrp_core.input_files import check_input_file, read_input_bytes
 from nrp_core.mesh.file_checks import CHECKS, check_mesh_file
 from nrp_core.mesh.shape import Shape
@@ -87,9 +88,15 @@ def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None
 
 def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices: int | None = None,
                max_faces: int | None = None) -> Shape:
-    """Read, validate and repair a mesh file; see :func:`nrp_core.mesh.validate.make_shape`."""
+    """Read, validate and repair a mesh file; see :func:`nrp_core.mesh.validate.make_shape`.
+
+    Each repair (``Shape.warnings``) is also emitted as a :class:`~nrp_core.errors.MeshRepairWarning`
+    naming the file, so the CLI can say that the input was changed."""
     v, f = read_mesh_arrays(path, max_vertices=max_vertices, max_faces=max_faces)
-    return make_shape(v, f, name=name or Path(path).name, max_vertices=max_vertices, max_faces=max_faces)
+    shape = make_shape(v, f, name=name or Path(path).name, max_vertices=max_vertices, max_faces=max_faces)
+    for note in shape.warnings:
+        warnings.warn(MeshRepairWarning(f"'{Path(path).name}': {note}"), stacklevel=2)
+    return shape
 
 
 def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None) -> None:
