@@ -131,12 +131,17 @@ def _icp(P: np.ndarray, tree: cKDTree, R: np.ndarray, t: np.ndarray, n_iter: int
         J = np.concatenate([np.cross(X, N), N], axis=2)  # (B, m, 6): d/d(omega, tau) of (X' - Y).N
         r = np.einsum("bmi,bmi->bm", Y - X, N)
         Jw = J * w[..., None]
-        H = Jw.transpose(0, 2, 1) @ J + 1e-12 * np.eye(6)[None]
+        H = Jw.transpose(0, 2, 1) @ J
+        # relative damping: a flat or line-like whole leaves some motions unconstrained (H singular)
+        lam = 1e-9 * np.trace(H, axis1=1, axis2=2) / 6 + 1e-300
+        H = H + lam[:, None, None] * np.eye(6)[None]
         g = np.einsum("bmi,bm->bi", Jw, r)
         x = _solve_spd(H, g)
         dR = _rotvec_matrices(x[:, :3])
-        R = np.einsum("bij,bjk->bik", dR, R)
-        t = np.einsum("bij,bj->bi", dR, t) + x[:, 3:]
+        R_new = np.einsum("bij,bjk->bik", dR, R)
+        t_new = np.einsum("bij,bj->bi", dR, t) + x[:, 3:]
+        ok = np.isfinite(R_new).all(axis=(1, 2)) & np.isfinite(t_new).all(axis=1)
+        R, t = np.where(ok[:, None, None], R_new, R), np.where(ok[:, None], t_new, t)  # a failed step keeps the start
     return R, t, res
 
 
@@ -166,6 +171,25 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
     if P.ndim != 2 or P.shape[1] != 3 or W.ndim != 2 or W.shape[1] != 3 or len(P) < 3 or len(W) < 3:
         raise NRPInputError("rigid placement needs (n, 3) vertex arrays with at least 3 points each. "
                             "Fix: pass the part's and the whole's vertices.")
+    # work in the whole's units (centred, sqrt(area) = 1): the ICP steps stay well conditioned at any
+    # scale (1e30 or 1e-30 coordinates); placements are mapped back: x -> s x' + o on both sides
+    o, s = W.mean(0), float(whole_sqrt_area)
+    if not (np.isfinite(s) and s > 0):
+        s = float(np.ptp(W, axis=0).max()) or 1.0
+    unit = _placements_unit((P - o) / s, (W - o) / s, whole_faces=whole_faces, n_points=n_points,
+                            n_points_fine=n_points_fine, n_positions=n_positions, n_keep=n_keep, trim=trim,
+                            iters=iters, scale_range=scale_range, seed=seed)
+    return [Placement(pl.R, s * pl.t + o - pl.R @ o, pl.residual) for pl in unit]
+
+
+def _placements_unit(P: np.ndarray, W: np.ndarray, *, whole_faces, n_points, n_points_fine, n_positions,
+                     n_keep, trim, iters, scale_range, seed) -> list[Placement]:
+    """:func:`rigid_placements` on coordinates where the whole has sqrt(area) 1 (residuals in those units)."""
+    from scipy.spatial.transform import Rotation
+
+    from nrp_core.fmaps.zoomout import farthest_point_samples
+
+    whole_sqrt_area = 1.0
     c = P.mean(0)
     Pc = P - c
     s1 = farthest_point_samples(Pc, min(n_points, len(P)), seed=seed)
