@@ -148,6 +148,14 @@ def check_obj(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
             n_vertices += 1
             if n_vertices > max_vertices:
                 raise too_many(path.name, n_vertices, max_vertices, "vertices")
+            coords = line.split()[1:4]
+            try:
+                if len(coords) < 3:
+                    raise ValueError
+                [float(c) for c in coords]
+            except ValueError:  # a cut-off last line, or text where a number belongs
+                raise NRPInputError(f"cannot read '{path}': line {number} is a vertex with the coordinates "
+                                    f"'{' '.join(coords)}', not three numbers (the file may be cut off). {_FIX}") from None
         elif line.startswith("f ") or line.startswith("f\t"):
             n_faces += 1
             if n_faces > max_faces:

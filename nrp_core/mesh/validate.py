@@ -307,6 +307,8 @@ def make_shape(
             warnings.append(f"{n_comp} disconnected components (sizes {sorted(sizes.tolist(), reverse=True)[:8]})")
         if not np.isfinite(v).all() or float(np.linalg.norm(v.max(0) - v.min(0))) == 0.0:
             raise NRPInputError(f"'{name}': all vertices coincide. Fix: the mesh has no extent; check its scale.")
+    else:
+        warnings.append("no faces: a point cloud (matching, parts, puzzles and predictions need a surface)")
 
     return Shape(
         vertices=np.ascontiguousarray(v),
