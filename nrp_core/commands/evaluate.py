@@ -31,8 +31,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plot", metavar="PNG", default=None, help="plot the Princeton curve (needs matplotlib)")
 
 
-def read_ground_truth(spec: str, n_source: int) -> np.ndarray:
-    """Ground truth ``(n_source,) int64`` from any supported form (see module docstring)."""
+def read_ground_truth(spec: str, n_source: int, target=None) -> np.ndarray:
+    """Ground truth ``(n_source,) int64`` from any supported form (see module docstring); a map
+    file's ``topk_index`` is checked against the ``target`` Shape when given."""
     from nrp_core import datasets
     from nrp_core.maps import Map
 
@@ -40,11 +41,21 @@ def read_ground_truth(spec: str, n_source: int) -> np.ndarray:
         a, b = spec.split(":", 1)
         return datasets.bcicp_ground_truth(a, b, n_source)
     if spec.endswith(".npz"):
-        return Map.load(spec).target
+        gm = Map.load(spec)
+        if target is not None:
+            _topk_fits(gm, spec, target)
+        return gm.target
     try:
         return datasets.read_map_0based(spec)
     except NRPInputError:
         raise
+
+
+def _topk_fits(m, path: str, target) -> None:
+    """A map file's ``topk_index`` must point at vertices of ``target`` (a Shape), as in every other reader."""
+    if m.topk_index is not None and m.topk_index.max(initial=-1) >= target.n_original:
+        raise NRPInputError(f"'{path}': 'topk_index' points to vertex {int(m.topk_index.max())} but '{target.name}' has "
+                            f"{target.n_original}. Fix: the map belongs to another mesh (or its direction is reversed).")
 
 
 def run(args, ctx) -> dict:
@@ -52,23 +63,24 @@ def run(args, ctx) -> dict:
     from nrp_core.maps import Map
     from nrp_core.mesh import load_shape
 
-    if args.output:
+    if args.output is not None:  # an empty -o '' is a bad path, not "no output"
         check_output_path(args.output, (".json",), example="metrics.json")
-    if args.plot:
+    if args.plot is not None:
         check_output_path(args.plot, (".png",), option="--plot", example="curve.png")
     m = Map.load(args.map)
     if not (m.target >= 0).any():
         raise NRPInputError(f"the map '{args.map}' matches no vertex (every entry is -1): there is nothing to evaluate. "
                             "Fix: evaluate a map that matches some vertices (check the 'nrp match' run that wrote it).")
     tgt = load_shape(args.target)
-    gt = read_ground_truth(args.gt, m.n_source)
+    _topk_fits(m, args.map, tgt)
+    gt = read_ground_truth(args.gt, m.n_source, tgt)
     if gt.shape[0] != m.n_source:
         raise NRPInputError(f"the ground truth has {gt.shape[0]} entries but the map {m.n_source}. "
                             "Fix: pass the ground truth of the map's source mesh (BCICP: SOURCE.vts:TARGET.vts).")
     if not (gt >= 0).any():
         raise NRPInputError(f"the ground truth '{args.gt}' has no vertex with a counterpart (every entry is -1 or NaN). "
                             "Fix: pass a ground truth with 0-based target vertex ids.")
-    sym = read_ground_truth(args.sym, m.n_source) if args.sym else None
+    sym = read_ground_truth(args.sym, m.n_source, tgt) if args.sym else None
     region = m.extras.get("target_region") if m.extras else None
     ctx.progress("geodesic distances on the target")
     res = evaluate_map(m.target, gt, tgt, gt_sym=sym, normalize=args.normalize, pred_target_region=region)
