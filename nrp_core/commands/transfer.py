@@ -44,6 +44,9 @@ def read_field(path: str) -> tuple[np.ndarray, list[str]]:
         kind = f"{field.dtype} {field.shape}" if isinstance(field, np.ndarray) else type(field).__name__
         raise NRPInputError(f"field '{p}' must be an (n_source, ...) array of numbers, found {kind}. "
                             "Fix: save per-vertex values with numpy.save.")
+    if len(field) == 0:
+        raise NRPInputError(f"field '{p}' holds no values (shape {field.shape}). "
+                            "Fix: save one row per source vertex with numpy.save.")
     if np.issubdtype(field.dtype, np.floating):
         inf = np.isinf(field)
         if inf.any():
