@@ -116,7 +116,7 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
                 info["total_s"] = float(info["load_s"] or 0.0) + float(info["match_s"] or 0.0)
                 if res.get("status") == "ok" and res.get("map") is not None:
                     m = res["map"]
-                    out.write_result(job, m, info)
+                    out.write_result(job, m, {**info, "message": res.get("message", "")})  # "repaired: ..." or ""
                     rows[tid] = out.row(job, m, reused=False)
                     bar.update(True)
                 else:

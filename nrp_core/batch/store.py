@@ -118,7 +118,7 @@ class OutputDir:
                 "reused": int(reused)}
         if m is not None:
             b = m.meta.get("batch") or {}
-            return {**base, "status": "ok", "message": "", "mode": m.meta.get("mode", ""),
+            return {**base, "status": "ok", "message": b.get("message", ""), "mode": m.meta.get("mode", ""),
                     "attempts": b.get("attempts", 1), "load_s": _f(b.get("load_s")), "match_s": _f(b.get("match_s")),
                     "total_s": _f(b.get("total_s")), "matched_fraction": f"{m.matched_fraction:.6f}",
                     "mean_confidence": f"{m.mean_confidence:.6f}", "n_source": m.n_source, "worker": b.get("worker", ""),

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from typing import Any
+
+from nrp_core.errors import MeshRepairWarning
 
 
 def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]:
@@ -25,17 +28,31 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     error), ``map`` (:class:`nrp_core.maps.Map` when ok), ``load_s``, ``match_s`` (float
     seconds), ``worker`` (host:pid). ``cache_dir`` points the per-shape disk cache
     (eigenbases) at a folder shared by all workers; ``None`` keeps the worker's default
-    (``$NRP_CACHE_DIR`` or the per-user cache).
+    (``$NRP_CACHE_DIR`` or the per-user cache). A job whose meshes were repaired on loading
+    (:class:`~nrp_core.errors.MeshRepairWarning`) is ok with ``message`` ``"repaired: ..."``.
     """
     import socket
-
-    from nrp_core.errors import NRPInputError
 
     if cache_dir:
         os.environ["NRP_CACHE_DIR"] = str(cache_dir)  # the worker process serves one batch at a time
     out: dict[str, Any] = {"status": "error", "message": "", "load_s": 0.0, "match_s": 0.0,
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:  # mesh repairs: kept in the row's message
+        warnings.simplefilter("always", MeshRepairWarning)
+        _run_job(job, out, t0)
+    repairs = list(dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, MeshRepairWarning)))
+    if out["status"] == "ok" and repairs:
+        out["message"] = "repaired: " + "; ".join(repairs)
+    if out["status"] == "error" and not out["load_s"]:
+        out["load_s"] = time.perf_counter() - t0
+    return out
+
+
+def _run_job(job: dict, out: dict[str, Any], t0: float) -> None:
+    """Load and match (or predict) one job, filling ``out`` (status, message, timings, map)."""
+    from nrp_core.errors import NRPInputError
+
     try:
         from nrp_core.batch.manifest import MODEL_SUFFIX
         from nrp_core.mesh import load_shape
@@ -70,9 +87,6 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     except Exception as exc:  # any other failure stays one error row; the batch goes on
         out["message"] = (f"internal failure: {type(exc).__name__}: {exc}. Fix: run 'nrp --debug match' on this pair "
                           "and report the traceback.")
-    if out["status"] == "error" and not out["load_s"]:
-        out["load_s"] = time.perf_counter() - t0
-    return out
 
 
 def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
