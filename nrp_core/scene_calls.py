@@ -97,10 +97,10 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
     progress(1.0, "colours")
     query_colors = region_colors(query[1], query[2])
-    maps = np.asarray(res.maps, dtype=np.int64).reshape(-1, q.n_vertices)
+    maps = np.asarray(res.maps, dtype=np.int64).reshape(-1, q.n_original)  # per original query vertex
     progress(1.0, "done")
     return {"maps": maps, "target_index": np.asarray(res.target_index, dtype=np.int64).reshape(-1),
-            "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape[0], -1),
+            "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape),
             "query_colors": query_colors, "scores": np.asarray(res.scores, dtype=np.float64).reshape(-1),
             "seconds": time.perf_counter() - t0}
 
