@@ -136,7 +136,11 @@ def _read_target(context, ob, n_source: int, positions=None) -> _Target:
     part = np.where(match >= 0, 0, -1) if part is None else np.where(match >= 0, part.astype(np.int64), -1)
     conf = mesh_io.read_attribute(me, "nrp_confidence")
     conf = np.where(match >= 0, 1.0, 0.0).astype(np.float32) if conf is None else conf
-    return _Target(_read_mesh(context, ob, positions), match, part, conf)
+    mesh = _read_mesh(context, ob, positions)
+    if len(mesh.loop_totals) == 0:  # nothing to carry onto: say so instead of finishing with no change
+        raise NRPInputError(f"'{ob.name}' is a point cloud (no faces), but a transfer needs a surface to carry onto. "
+                            "Fix: reconstruct a surface first, or select a mesh with faces")
+    return _Target(mesh, match, part, conf)
 
 
 def split_pieces(t: _Target) -> list[_Piece]:
@@ -144,7 +148,7 @@ def split_pieces(t: _Target) -> list[_Piece]:
     from nrp_core.mesh import make_shape
 
     m = t.mesh
-    starts = np.concatenate([[0], np.cumsum(m.loop_totals)[:-1]])
+    starts = np.cumsum(m.loop_totals) - m.loop_totals  # first loop of each polygon; empty without polygons
     poly_of_loop = np.repeat(np.arange(len(m.loop_totals)), m.loop_totals)
     lab_c = t.part[m.corner_verts]
     # a polygon's label when all its corners agree, else -1
