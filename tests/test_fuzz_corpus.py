@@ -389,7 +389,7 @@ def test_output_path(cmd, name, base, tmp_path, capsys, tally, monkeypatch):
 
 
 # ------------------------------------------------------------------ the counts
-def test_corpus_summary(tally, request):
+def test_corpus_summary(tally, capsys):
     """Counts per input kind and class, written to the test log; the corpus holds at least 300 inputs."""
     import tempfile
 
@@ -404,11 +404,8 @@ def test_corpus_summary(tally, request):
     for k in kinds:
         lines.append(f"  {k:9s} " + "  ".join(f"{c} {tally[(k, c)]}" for c in classes))
     lines.append("  total     " + "  ".join(f"{c} {sum(tally[(k, c)] for k in kinds)}" for c in classes))
-    reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    for ln in lines:
-        print(ln)
-        if reporter is not None:
-            reporter.write_line(ln)
+    with capsys.disabled():  # into the test log, whatever the capture mode
+        print("\n" + "\n".join(lines))
     assert n_inputs >= 300
     assert tally[("runs", "all")] > 0, "run the whole module for the counts"
     assert all(sum(tally[(k, c)] for k in kinds) == 0 for c in ("crashed", "silent", "hung"))
