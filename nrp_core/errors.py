@@ -5,6 +5,8 @@ names the problem *and* the fix. The CLI prints it as ``error: <message>`` and e
 the Blender add-on shows it as an operator report.
 """
 
+import warnings
+
 
 class NRPError(Exception):
     """Base class of nrp's own exceptions."""
@@ -28,4 +30,10 @@ class NRPOutputError(NRPInputError, OSError):
 class MeshRepairWarning(UserWarning):
     """A mesh file was read and repaired (duplicate vertices merged, degenerate faces
     dropped, ...): the message names the file and the repair. Emitted by
-    :func:`nrp_core.mesh.io.load_shape`; the CLI prints each as one ``warning:`` line."""
+    :func:`nrp_core.mesh.io.load_shape`; the CLI prints each as one ``warning:`` line.
+    Ignored by default elsewhere (library callers read ``Shape.warnings``); catch it with
+    ``warnings.catch_warnings(record=True)`` and ``simplefilter("always", MeshRepairWarning)``."""
+
+
+# library use stays as quiet as before; the CLI and the batch workers record them explicitly
+warnings.filterwarnings("ignore", category=MeshRepairWarning)
