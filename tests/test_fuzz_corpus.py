@@ -398,6 +398,8 @@ def test_corpus_summary(tally, capsys):
         n_inputs = (len(MESH_CASES) + len(fc.map_cases("map")) + len(fc.map_cases("gt")) + len(fc.field_cases())
                     + len(fc.model_cases(p / "m.npz")) + len(fc.manifest_cases(p)) + len(OPTION_PARAMS)
                     + len(fc.output_cases()))
+    if not tally[("runs", "all")]:
+        pytest.skip("the counts need the whole module (run without -k)")
     classes = ("refused", "warned", "accepted", "crashed", "silent", "hung")
     kinds = sorted({k for k, _ in tally if k != "runs"})
     lines = [f"fuzz corpus: {n_inputs} inputs, {tally[('runs', 'all')]} runs"]
@@ -407,5 +409,4 @@ def test_corpus_summary(tally, capsys):
     with capsys.disabled():  # into the test log, whatever the capture mode
         print("\n" + "\n".join(lines))
     assert n_inputs >= 300
-    assert tally[("runs", "all")] > 0, "run the whole module for the counts"
     assert all(sum(tally[(k, c)] for k in kinds) == 0 for c in ("crashed", "silent", "hung"))
