@@ -14,6 +14,7 @@ from __future__ import annotations
 import collections
 import csv
 import hashlib
+import json
 import signal
 import time
 from pathlib import Path
@@ -205,8 +206,8 @@ def test_mesh_input(case, cmd, base, tmp_path, capsys, tally, monkeypatch):
 
 @pytest.fixture(scope="module")
 def batch_of_meshes(base, tmp_path_factory):
-    """One ``nrp batch`` over a manifest with one row per mesh case (source = the case, target
-    = ``b``): ``(exit code, stderr, {row id: (status, message)}, out folder)``."""
+    """One ``nrp batch`` manifest: a row per mesh case (source = the case, target = ``b``) and a
+    learned row per model case (source = ``a``, target = the model): ``(folder, manifest, [(row id, case, path)])``."""
     d = tmp_path_factory.mktemp("fuzz_batch")
     rows = []
     for i, case in enumerate(MESH_CASES):
@@ -216,15 +217,20 @@ def batch_of_meshes(base, tmp_path_factory):
         sub = d / f"c{i:03d}"
         sub.mkdir()
         rows.append((f"c{i:03d}", case, case.build(sub)))
+    lines = [{"id": rid, "source": str(p), "target": str(base["b"]), "mode": "full", "options": {"k_final": 20}}
+             for rid, _, p in rows]
+    for i, case in enumerate(fc.model_cases(base["model"])):  # learned rows: a scan against each bad model
+        sub = d / f"m{i:03d}"
+        sub.mkdir()
+        rows.append((f"m{i:03d}", case, case.build(sub)))
+        lines.append({"id": f"m{i:03d}", "source": str(base["a"]), "target": str(rows[-1][2]), "mode": "learned"})
     manifest = d / "manifest.jsonl"
-    import json
-    manifest.write_text("".join(json.dumps({"id": rid, "source": str(p), "target": str(base["b"]), "mode": "full",
-                                            "options": {"k_final": 20}}) + "\n" for rid, _, p in rows))
+    manifest.write_text("".join(json.dumps(row) + "\n" for row in lines))
     return d, manifest, rows
 
 
-def test_mesh_inputs_as_batch_rows(batch_of_meshes, capsys, tally):
-    """Every mesh case as a batch row: the batch finishes (exit 0 or 3), each row is done or an
+def test_mesh_and_model_inputs_as_batch_rows(batch_of_meshes, capsys, tally):
+    """Every mesh case and every model case as a batch row: the batch finishes (exit 0 or 3), each row is done or an
     error row with a message that is not an internal failure; the run leaves no temp file."""
     d, manifest, rows = batch_of_meshes
     out = d / "out"
@@ -239,17 +245,17 @@ def test_mesh_inputs_as_batch_rows(batch_of_meshes, capsys, tally):
         msg = (r or {}).get("message", "")
         if status == "missing" or "internal" in msg or "Traceback" in msg:
             bad.append((case.name, status, msg))
-            tally[("mesh", "crashed")] += 1
+            tally[(case.kind, "crashed")] += 1
         elif status == "ok":  # a repaired input says so in its row's message
             if msg.startswith("repaired:"):
-                tally[("mesh", "warned")] += 1
+                tally[(case.kind, "warned")] += 1
             elif case.valid:
-                tally[("mesh", "accepted")] += 1
+                tally[(case.kind, "accepted")] += 1
             else:
                 bad.append((case.name, "silent", msg))
-                tally[("mesh", "silent")] += 1
+                tally[(case.kind, "silent")] += 1
         else:
-            tally[("mesh", "refused")] += 1
+            tally[(case.kind, "refused")] += 1
         tally[("runs", "all")] += 1
     assert not bad, bad[:20]
     assert not [p for p in out.rglob("*") if ".tmp" in p.name]
