@@ -117,6 +117,8 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
         row = {"pair": p.name, "n_source": s.n_original, "n_target": t.n_original, "time_nrp_s": t_nrp,
                "nrp": 100 * res["mean_error"], "nrp_auc": res["princeton_auc"],
                "nrp_matched_fraction": m.matched_fraction, "detected_mode": m.meta.get("mode")}
+        if isinstance(m.meta.get("quality"), dict):  # full maps: the map's own quality score and its factors
+            row["nrp_quality"] = m.meta["quality"]
         if "chosen" in m.meta:  # partial: rigid placement or spectral map
             row["nrp_chosen"] = m.meta["chosen"]
         if "mean_error_symmetric" in res:

@@ -72,7 +72,8 @@ def match_blend(blend: str | os.PathLike, sources: list[str], target: str, outpu
     bpy.ops.nrp.match(mode=mode)
     s = bpy.context.scene.nrp
     status = {"seconds": s.last_seconds, "matched_fraction": s.last_matched_fraction,
-              "mean_confidence": s.last_mean_confidence, "message": s.last_message, "notes": s.last_notes}
+              "mean_confidence": s.last_mean_confidence, "quality": s.last_quality,
+              "message": s.last_message, "notes": s.last_notes}
     if deform is not None:  # Deformation Report on every source (nrp_displacement + heat map)
         objs = bpy.context.scene.objects
         for o in bpy.context.view_layer.objects:

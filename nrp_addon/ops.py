@@ -31,6 +31,7 @@ def record_status(context, label: str, summary: dict, notes: list[str]) -> None:
     s.last_seconds = float(summary.get("seconds", 0.0))
     s.last_matched_fraction = float(summary.get("matched_fraction", 0.0))
     s.last_mean_confidence = float(summary.get("mean_confidence", 0.0))
+    s.last_quality = float(summary.get("quality", -1.0))
     s.last_message = str(summary.get("message", ""))
     s.last_notes = "\n".join(notes)
 
@@ -88,7 +89,8 @@ class _JobOperator:
         viewport.show_result(context, getattr(task, "written", ()))  # Match / Find Parts / Puzzle: nrp_color at once
         self.report({"INFO"}, f"NRP {task.label}: {summary['message']} in {summary['seconds']:.1f} s, "
                               f"{100 * summary['matched_fraction']:.0f}% matched, "
-                              f"mean confidence {summary['mean_confidence']:.2f}")
+                              f"mean confidence {summary['mean_confidence']:.2f}"
+                              + (f", quality {summary['quality']:.2f}" if summary.get("quality", -1.0) >= 0 else ""))
         return {"FINISHED"}
 
     # -- synchronous path (scripts, headless); a redo from the panel is handed to invoke

@@ -69,7 +69,8 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
             col = box.column(align=True)
             col.label(text=f"{s.last_operator}: {s.last_seconds:.1f} s", icon="INFO")
             col.label(text=f"matched {100 * s.last_matched_fraction:.0f}%, "
-                           f"confidence {s.last_mean_confidence:.2f}")
+                           f"confidence {s.last_mean_confidence:.2f}"
+                           + (f", quality {s.last_quality:.2f}" if s.last_quality >= 0 else ""))
             if s.last_message:
                 col.label(text=s.last_message)
             for line in s.last_notes.splitlines()[:3]:

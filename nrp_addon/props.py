@@ -38,6 +38,8 @@ class NRPSceneSettings(bpy.types.PropertyGroup):
     last_seconds: FloatProperty(name="Time (s)", default=0.0, precision=2)
     last_matched_fraction: FloatProperty(name="Matched", default=0.0, subtype="FACTOR", min=0.0, max=1.0)
     last_mean_confidence: FloatProperty(name="Mean confidence", default=0.0, subtype="FACTOR", min=0.0, max=1.0)
+    last_quality: FloatProperty(name="Map quality", default=-1.0, min=-1.0, max=1.0,
+                                description="How far the last full map can be trusted (0 to 1; -1: not scored)")
     last_message: StringProperty(name="Message", default="")
     last_notes: StringProperty(name="Notes", default="", description="Warnings of the last run, one per line")
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.quality import low_quality_warning, quality_of
 from nrp_core.scene_calls import find_parts_in, match_onto, reference_side, solve_puzzle_of
 
 from . import colors, mesh_io
@@ -234,7 +235,7 @@ class MatchTask(_Task):
         if ref_color is None:
             ref_color = colors.region_colors(ref.vertices, ref.triangles)
         per_object: dict[str, dict[str, Any]] = {}
-        fractions, confs = [], []
+        fractions, confs, qualities = [], [], []
         first = None
         for name, m in result["maps"].items():
             match = np.asarray(m.target, dtype=np.int64)
@@ -245,6 +246,12 @@ class MatchTask(_Task):
                                     method=f"match ({used})" if used == self.mode else f"match ({self.mode}: {used})")
             fractions.append(m.matched_fraction)
             confs.append(m.mean_confidence)
+            q = quality_of(m.meta)
+            if q is not None:
+                qualities.append(q)
+            low = low_quality_warning(m.meta, name)
+            if low:
+                self.notes.append(low)
             first = first or name
         side = result.get("reference_side") or reference_side(result["maps"][first], ref.n_vertices, ref.triangles)
         inv = side["inverse"]
@@ -254,6 +261,7 @@ class MatchTask(_Task):
         self._write_all(context, per_object)
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean(fractions)),
                 "mean_confidence": float(np.mean(confs)), "objects": len(per_object),
+                "quality": min(qualities) if qualities else -1.0,
                 "message": f"matched {len(self.sources)} mesh(es) to '{ref.name}'"}
 
 

@@ -129,3 +129,20 @@ def test_placement_scale_and_units_never_change_the_map(data_dir):
                          make_shape(0.001 * Vt @ Q + [1.0, 2.0, 3.0], Ft), "full")
     np.testing.assert_array_equal(moved.target, plain.target)
     np.testing.assert_allclose(moved.confidence, plain.confidence, atol=1e-6)
+
+
+def test_quality_factors_and_the_warning():
+    """The score is the product of its factors, each in [0, 1], monotone in its measure; a
+    mirrored or undecided map is flagged with the reason, a clear one is not."""
+    from nrp_core.fmaps.quality import LOW_QUALITY, low_quality_warning, map_quality
+
+    good = map_quality(0.8, 1.0, 0.02)
+    assert good["quality"] == pytest.approx(good["orientation"] * good["decisiveness"] * good["stretch"])
+    assert good["quality"] > LOW_QUALITY and low_quality_warning({"quality": good}, "a") is None
+    mirrored = map_quality(-0.7, 1.0, 0.02)
+    assert mirrored["quality"] == 0.0 and "orientation" in low_quality_warning({"quality": mirrored}, "a")
+    undecided = map_quality(0.8, 0.02, 0.02)
+    assert undecided["quality"] < LOW_QUALITY and "scored almost as well" in low_quality_warning({"quality": undecided}, "a")
+    assert map_quality(0.8, None, None)["quality"] == 1.0
+    qs = [map_quality(c, m, d)["quality"] for c, m, d in [(0.2, 0.5, 0.05), (0.4, 0.5, 0.05), (0.4, 0.8, 0.05), (0.4, 0.8, 0.01)]]
+    assert qs == sorted(qs)

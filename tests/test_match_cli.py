@@ -31,6 +31,12 @@ def test_match_writes_a_valid_map_and_evaluate_reads_it(tmp_path, capsys):
     assert m.target.min() >= 0 and m.target.max() < V.shape[0]
     assert np.all((m.confidence >= 0) & (m.confidence <= 1))
     assert np.mean(m.target == np.arange(V.shape[0])) > 0.9
+    q = m.meta["quality"]  # the map's own quality score travels in the map file
+    assert 0.0 <= q["quality"] <= 1.0 and q["quality"] >= 0.3, q  # a right map is not flagged
+    capsys.readouterr()
+    assert main(["--json", "--quiet", "match", str(a), str(b), "-o", str(out), "--mode", "full", "--k", "40"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["quality"] == pytest.approx(q["quality"]) and line["low_quality"] is False
     gt = tmp_path / "gt.npz"
     Map(np.arange(V.shape[0]), np.ones(V.shape[0])).save(gt)
     capsys.readouterr()

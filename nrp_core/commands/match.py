@@ -24,6 +24,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args, ctx) -> dict:
+    from nrp_core.fmaps.quality import low_quality_warning, quality_of
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
 
@@ -44,10 +45,20 @@ def run(args, ctx) -> dict:
         opts[K_OPTION[mode]] = args.k
     m = match_shapes(src, tgt, args.mode, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **opts)
     m.save(args.output)
+    quality = quality_of(m.meta)
     if not ctx.json_output:
+        q = "" if quality is None else f", quality {quality:.2f}"
         print(f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
-              f"mean confidence {m.mean_confidence:.2f}, {m.meta['time_total_s']:.1f} s")
+              f"mean confidence {m.mean_confidence:.2f}{q}, {m.meta['time_total_s']:.1f} s")
     warnings = [] if m.matched_fraction > 0 else [f"the map matches no vertex of '{src.name}' (every entry is -1). "
                                                   "Fix: check that the shapes overlap, or try another --mode."]
+    low = low_quality_warning(m.meta, src.name)
+    if low:
+        warnings.append(low)
+    left_out = (m.meta.get("components") or {}).get("left_out") or []
+    if left_out:
+        warnings.append(f"{len(left_out)} small piece(s) of '{src.name}' ({sum(p['vertices'] for p in left_out)} vertices) "
+                        "have no partner piece on the target and map to -1 (the main body is matched).")
     return {"output": str(args.output), "mode": m.meta["mode"], "matched_fraction": m.matched_fraction,
-            "mean_confidence": m.mean_confidence, "time_s": m.meta["time_total_s"], "warnings": warnings}
+            "mean_confidence": m.mean_confidence, "quality": quality, "low_quality": bool(low),
+            "time_s": m.meta["time_total_s"], "warnings": warnings}

@@ -146,6 +146,33 @@ def chirality_score(T: np.ndarray, sp1: "SpectralShape", sp2: "SpectralShape", f
     return float(s1 * np.sum(np.einsum("ij,ij->i", cr, nn)) / max(den, 1e-300))
 
 
+def _final_chirality(C, sp1: "SpectralShape", sp2: "SpectralShape", s2: np.ndarray, f1o: np.ndarray,
+                     n2: np.ndarray, fa1: np.ndarray) -> float:
+    """Local chirality of the full-bandwidth map ``C`` (the finalists' round measure)."""
+    Tf = s2[fm_to_p2p(C, sp1.evecs, sp2.evecs[s2], dtype=np.float32)]
+    img = smooth_image(Tf, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=60)
+    return float(local_chirality(Tf, f1o, img, n2, fa1)[0])
+
+
+def _quality(best: dict, finalists: list, cands: list, overlap: float, use_elastic: bool, chirality) -> dict:
+    """:func:`nrp_core.fmaps.quality.map_quality` of the chosen candidate ``best``: its final
+    chirality (``chirality()`` computes it when the finalists' round did not), its margin over
+    the other finalists, or else over the best coarse candidate with a different map, and its
+    elastic distortion."""
+    from nrp_core.fmaps.quality import map_quality
+
+    chir = best["final_chirality"] if "final_chirality" in best else chirality()
+    others = [f for f in finalists if f is not best and "final_score" in f]
+    if others:
+        margin = best["final_score"] - max(f["final_score"] for f in others)
+    else:
+        rivals = [c["selection"] for c in cands if c is not best and c.get("selection") is not None
+                  and np.mean(c["T_screen"] == best["T_screen"]) < overlap]
+        margin = best["selection"] - max(rivals) if rivals and best.get("selection") is not None else None
+    distortion = best["elastic"].distortion if use_elastic and "elastic" in best else None
+    return map_quality(chir, margin, distortion)
+
+
 @dataclass
 class FullResult:
     """``T (n1,) int64`` internal target vertex per internal source vertex; ``C (k, k)``;
@@ -442,6 +469,8 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         best = finalists[0]
     C = best["C_final"]
     T, dist = final_map(best)
+    quality = _quality(best, finalists, cands, finalist_overlap, use_elastic,
+                       lambda: _final_chirality(best["C_final"], sp1, sp2, s2, f1o, n2, fa1))
     surface = (None, None)
     if use_elastic:
         stage(progress, 0.97, 1.0, "surface points")
@@ -455,5 +484,5 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
             "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
             "finalists": [{"w_orient": f["w_orient"], "sign": f["sign"], "selection": f["selection"],
                            **{k: f[k] for k in ("final_chirality", "final_shot", "final_distortion", "final_score") if k in f}} for f in finalists],
-            "timings": timings}
+            "timings": timings, "quality": quality}
     return FullResult(T, C, dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands], *surface)
