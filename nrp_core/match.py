@@ -68,9 +68,14 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
         from nrp_core.fmaps.full import match_full
         from nrp_core.fmaps.full_components import match_full_components
 
+        from nrp_core.fmaps.two_way import with_second_opinion
+
         several = source.n_components > 1 or target.n_components > 1
-        solver = match_full_components if several else match_full
-        res = solver(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        progress_full = lambda f, m: report(0.05 + 0.9 * f, m)  # noqa: E731
+        if several:  # the main bodies get the second opinion there
+            res = match_full_components(source, target, progress=progress_full, **options)
+        else:
+            res = with_second_opinion(match_full, source, target, progress=progress_full, **options)
         T_int, conf_int, meta = res.T, _confidence(res.residual), res.meta
         region_int = None
         if res.surface_face is not None:  # images as surface points, in the users' vertex ids

@@ -21,6 +21,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from nrp_core.fmaps.full import FullResult, match_full
+from nrp_core.fmaps.two_way import with_second_opinion
 from nrp_core.mesh.components import component_areas, component_labels, main_component, subshape
 from nrp_core.mesh.shape import Shape
 
@@ -85,7 +86,7 @@ def match_full_components(source: Shape, target: Shape, **options: Any) -> FullR
     ms, mt = main_component(source), main_component(target)
     body_s, body_t = lab_s == ms, lab_t == mt
     S, Tg = subshape(source, body_s, f"{source.name} (main body)"), subshape(target, body_t, f"{target.name} (main body)")
-    res = match_full(S, Tg, **options)
+    res = with_second_opinion(match_full, S, Tg, **options)
     idx_s, idx_t = np.flatnonzero(body_s), np.flatnonzero(body_t)
     n1 = source.n_vertices
     T = np.full(n1, -1, dtype=np.int64)

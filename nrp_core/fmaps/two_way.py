@@ -1,0 +1,74 @@
+"""A second opinion for doubtful full maps: match the other way round and compare.
+
+When the chosen map's quality (:mod:`nrp_core.fmaps.quality`) is below
+:data:`RECHECK_BELOW`, the target is matched onto the source as well. The two maps should
+be each other's inverse: the cycle source -> target -> source should come back near where it
+started. When it does not (mean cycle distance above :data:`MAX_CYCLE` sqrt(source area)),
+one of the two maps is wrong; the one with the higher quality is kept. A kept reverse map is
+turned around (each source vertex takes the target vertex whose reverse image lies nearest
+to it) and bent onto the target by the elastic step like any full map.
+Measured on SHREC'19 dev ``14 -> 1`` (a body with raised arms onto one with lowered arms):
+forward 65.5 x100 (quality 0.22), reverse 3.0 (quality 0.35), cycle 38 x100.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from nrp_core.fmaps.elastic import elastic_refine, surface_points_near
+from nrp_core.fmaps.full import FullResult
+from nrp_core.fmaps.quality import quality_of
+from nrp_core.mesh.shape import Shape
+
+#: maps of a lower quality get the reverse match
+RECHECK_BELOW = 0.5
+#: a mean cycle distance above this (x the source's sqrt area) means the two directions disagree
+MAX_CYCLE = 0.1
+
+
+def cycle_distance(source: Shape, T_forward: np.ndarray, T_reverse: np.ndarray) -> float:
+    """Mean distance ``|x[T_reverse[T_forward[i]]] - x[i]|`` over the source vertices, per sqrt(source area)."""
+    X = source.vertices
+    return float(np.mean(np.linalg.norm(X[T_reverse[T_forward]] - X, axis=1)) / source.sqrt_area)
+
+
+def turned_around(source: Shape, T_reverse: np.ndarray) -> np.ndarray:
+    """``(n_source,) int64``: for each source vertex the target vertex whose image under
+    ``T_reverse (n_target,)`` (target -> source, internal ids) lies nearest to it."""
+    _, j = cKDTree(source.vertices[T_reverse]).query(source.vertices)
+    return np.asarray(j, dtype=np.int64)
+
+
+def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target: Shape, **options: Any) -> FullResult:
+    """``solver(source, target, **options)``, checked against ``solver(target, source)`` when doubtful.
+
+    ``meta['two_way']`` records the check (both qualities, the cycle distance, which map was
+    kept) whenever it ran.
+    """
+    res = solver(source, target, **options)
+    q = quality_of(res.meta)
+    if q is None or q >= RECHECK_BELOW:
+        return res
+    opts = {k: v for k, v in options.items() if k != "progress"}
+    rev = solver(target, source, **opts)
+    q_rev = quality_of(rev.meta)
+    cycle = cycle_distance(source, res.T, rev.T)
+    info = {"quality_forward": q, "quality_reverse": q_rev, "cycle": cycle, "kept": "forward"}
+    meta = dict(res.meta)
+    meta["two_way"] = info
+    if cycle <= MAX_CYCLE or q_rev is None or q_rev <= q:
+        res.meta = meta
+        return res
+    info["kept"] = "reverse"
+    meta["quality"] = dict(rev.meta["quality"])
+    T0 = turned_around(source, rev.T)
+    if options.get("elastic", True) and not (source.is_point_cloud or target.is_point_cloud):
+        fit = elastic_refine(source, target, T0)
+        face, bary = surface_points_near(fit.deformed, target)
+        residual = np.linalg.norm(fit.deformed - target.vertices[fit.T], axis=1) / target.sqrt_area
+        return FullResult(fit.T, rev.C.T.copy(), residual, meta, [], face, bary)
+    residual = np.linalg.norm(source.vertices[rev.T[T0]] - source.vertices, axis=1) / source.sqrt_area
+    return FullResult(T0, rev.C.T.copy(), residual, meta, [], None, None)
