@@ -52,7 +52,10 @@ def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target
     q = quality_of(res.meta)
     if q is None or q >= RECHECK_BELOW:
         return res
-    opts = {k: v for k, v in options.items() if k != "progress"}
+    opts = dict(options)
+    outer = options.get("progress")
+    if outer is not None:  # the reverse match reports through the same channel (a monotone bar rebases it)
+        opts["progress"] = lambda f, m: outer(f, f"second opinion, target onto source: {m}")
     rev = solver(target, source, **opts)
     q_rev = quality_of(rev.meta)
     cycle = cycle_distance(source, res.T, rev.T)
