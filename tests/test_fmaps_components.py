@@ -146,3 +146,26 @@ def test_quality_factors_and_the_warning():
     assert map_quality(0.8, None, None)["quality"] == 1.0
     qs = [map_quality(c, m, d)["quality"] for c, m, d in [(0.2, 0.5, 0.05), (0.4, 0.5, 0.05), (0.4, 0.8, 0.05), (0.4, 0.8, 0.01)]]
     assert qs == sorted(qs)
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_a_doubtful_map_is_overruled_by_the_reverse_match(data_dir):
+    """SHREC'19 dev 14 -> 1 (raised arms onto lowered arms, 15000 onto 4706 vertices): the
+    forward map is a confident-looking mistake (65 x100) that scores as undecided; the reverse
+    match closes no cycle with it and scores better, so it is kept, turned around."""
+    root = data_dir / "shrec19_dev"
+    if not root.is_dir():
+        pytest.skip("shrec19_dev is not in the shared data")
+    from nrp_core.evaluate import evaluate_map
+    from nrp_core.match import match_shapes
+    from nrp_core.mesh import load_shape
+
+    s, t = load_shape(root / "off" / "14.off"), load_shape(root / "off" / "1.off")
+    m = match_shapes(s, t, "full")
+    gt = np.load(root / "gt_pairs" / "14_1.npy").astype(np.int64)
+    err = evaluate_map(m.target, gt, t)["mean_error"]
+    two = m.meta["two_way"]
+    assert two["kept"] == "reverse" and two["cycle"] > 0.1 and two["quality_reverse"] > two["quality_forward"]
+    assert err < 0.05, err
+    assert m.meta["quality"]["quality"] == pytest.approx(two["quality_reverse"])
