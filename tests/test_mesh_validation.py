@@ -239,7 +239,7 @@ def test_info_command_refuses_bad_geometry_with_one_error_line(tmp_path, capsys,
     v = v.copy()
     v[5] = {"far": [1e30, 0, 0], "huge": [1e200, 1, 1], "nan": [np.nan, 0, 0]}[case]
     path = tmp_path / f"{case} mesh é.obj"  # spaces and unicode in the path
-    path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
+    path.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
     before = path.read_bytes()
     assert main(["--quiet", "info", str(path)]) == 2
     err = capsys.readouterr().err
