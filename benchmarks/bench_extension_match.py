@@ -80,6 +80,18 @@ REFERENCE = "tr_reg_000"
 SOURCES = ["tr_reg_001"] + [f"tr_reg_{i:03d}" for i in range(5, 100, 5)]  # 20, tr_reg_010 among them
 
 
+def _portable(value, work: Path):
+    """``value`` (a path string, or a list or dict of them) with the run's temporary folder
+    written ``<work>`` and this Python's installation prefix ``<python>``."""
+    if isinstance(value, list):
+        return [_portable(v, work) for v in value]
+    if isinstance(value, dict):
+        return {k: _portable(v, work) for k, v in value.items()}
+    if not isinstance(value, str):
+        return value
+    return value.replace(str(work), "<work>").replace(sys.base_prefix, "<python>")
+
+
 def _versions_here() -> dict:
     out = {}
     for mod in ("numpy", "scipy", "igl", "trimesh", "robust_laplacian", "threadpoolctl", "cholespy", "bpy"):
@@ -153,6 +165,8 @@ def main() -> int:
                 maps[s] = np.load(f)["Source/nrp_match"].astype(np.int64)
         from_zip = bool(info.get("modules")) and all(
             p and p.startswith(info["site"]) for m, p in info["modules"].items() if m not in (build.get("skipped") or []))
+        for key in ("sys_path_at_start", "modules"):  # recorded without this machine's folders
+            info[key] = _portable(info.get(key), tmp)
 
         print(f"nrp match (match_shapes in this venv, the zip's nrp_core) on {len(sources)} pairs ...", flush=True)
         core = _core_from_zip(zip_path, tmp / "core")

@@ -347,12 +347,13 @@ def main(argv=None):
     ap.add_argument("--pairs", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-texture", action="store_true")
-    ap.add_argument("-o", "--output", default=str(ROOT / "benchmarks" / "results" / "transfer_faust.json"))
+    ap.add_argument("-o", "--output", default="benchmarks/results/transfer_faust.json",
+                    help="the JSON to write (relative paths: from the repository root)")
     ap.add_argument("--map-cache", metavar="DIR", help="keep nrp's maps here and reuse them (match_s is then the load time)")
     ap.add_argument("--resummarise", action="store_true", help="recompute the summary of the existing output file")
     args = ap.parse_args(argv)
     if args.resummarise:
-        doc = json.loads(Path(args.output).read_text())
+        doc = json.loads((ROOT / args.output).read_text())
         write(doc["pairs"], argparse.Namespace(**{**doc["settings"], "output": args.output}), machine=doc["machine"])
         return 0
     pairs = dataset_pairs(DATA, "faust")[: args.pairs]
@@ -413,7 +414,7 @@ def write(rows, args, machine=None):
     machine = machine or {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_avg": os.getloadavg()}
     doc = {"benchmark": "transfer_faust", "machine": machine,
            "versions": _versions(), "settings": vars(args), "summary": summary, "pairs": rows}
-    out = Path(args.output)
+    out = ROOT / args.output  # an absolute path stays itself
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=2, default=float))
