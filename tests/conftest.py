@@ -39,6 +39,17 @@ def icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
+def join_meshes(*meshes: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Several ``(V (n_i, 3), F (m_i, 3))`` meshes as one: ``(V (sum n_i, 3), F (sum m_i, 3))``,
+    each mesh's faces re-indexed after the vertices before it (separate components)."""
+    vs, fs, off = [], [], 0
+    for V, F in meshes:
+        vs.append(V)
+        fs.append(np.asarray(F) + off)
+        off += len(V)
+    return np.concatenate(vs), np.concatenate(fs)
+
+
 def permuted_moved(V: np.ndarray, F: np.ndarray, seed: int = 0, scale: float = 3.0):
     """``scale`` x a rotated, shifted copy of ``(V, F)`` with shuffled vertices:
     ``(V2 (n, 3), F2 (m, 3), truth (n,) int64)``, source vertex i -> target ``truth[i]``."""

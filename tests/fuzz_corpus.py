@@ -21,6 +21,8 @@ from typing import Callable
 
 import numpy as np
 
+from conftest import join_meshes
+
 #: good base inputs every case may refer to (written by :func:`write_base`)
 BASE_NAMES = ("a.ply", "b.ply", "half.ply", "map.npz", "field.npy", "model.npz")
 
@@ -63,15 +65,6 @@ def _tetra(offset=(0.0, 0.0, 0.0), size: float = 0.1) -> tuple[np.ndarray, np.nd
     return V, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], dtype=np.int64)
 
 
-def _join(*meshes) -> tuple[np.ndarray, np.ndarray]:
-    vs, fs, off = [], [], 0
-    for V, F in meshes:
-        vs.append(V)
-        fs.append(F + off)
-        off += len(V)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
 def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
     """name -> ``(V, F, valid)``: broken or unusual geometry, independent of the file format."""
     V, F = sphere()
@@ -100,8 +93,8 @@ def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
     G2 = np.where(G == b, a - n, G)  # the touching vertex is shared: a bow tie
     out["bow_tie_vertex"] = (np.vstack([V, W]), np.concatenate([F, G2 + n]), False)
     out["isolated_vertices"] = (np.vstack([V, [[3, 3, 3], [4, 4, 4]]]), F, False)
-    out["many_components"] = (_join((V, F), *[_tetra((3 + i % 8, 3 + i // 8, 0)) for i in range(40)]), None, False)
-    out["only_small_components"] = (_join(*[_tetra((i, 0, 0)) for i in range(30)]), None, False)
+    out["many_components"] = (join_meshes((V, F), *[_tetra((3 + i % 8, 3 + i // 8, 0)) for i in range(40)]), None, False)
+    out["only_small_components"] = (join_meshes(*[_tetra((i, 0, 0)) for i in range(30)]), None, False)
     out["scale_1e30"] = (V * 1e30, F, True)
     out["scale_1e-30"] = (V * 1e-30, F, True)
     out["scale_1e200"] = (V * 1e200, F, False)

@@ -301,10 +301,13 @@ def test_rerun_suspect_is_never_in_flight_beside_a_new_job(tmp_path):
     assert summary["poison"]["status"] == "error"
 
 
-def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
-    paths = _meshes(tmp_path / "in", 4)
+def _batch_after_first_map(tmp_path, n_jobs: int) -> tuple[subprocess.Popen, Path]:
+    """``nrp batch`` of ``n_jobs`` small full matches in its own process group (stderr piped),
+    returned once its first map is written (or after 120 s), with its output folder."""
+    paths = _meshes(tmp_path / "in", n_jobs)
     opts = {"k_final": 40, "n_samples": 160, "k_init": 10}
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": opts} for i in range(4)]
+    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % n_jobs]), "mode": "full", "options": opts}
+            for i in range(n_jobs)]
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(_jsonl(tmp_path / "m.jsonl", rows)), "-o", str(out),
            "--workers", "1"]
@@ -313,6 +316,11 @@ def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not _finished_maps(out):
         time.sleep(0.01)
+    return proc, out
+
+
+def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
+    proc, out = _batch_after_first_map(tmp_path, 4)
     assert proc.poll() is None, "the batch finished before it could be interrupted; make the jobs slower"
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
     _, err = proc.communicate(timeout=60)
@@ -549,17 +557,7 @@ def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, ext
 
 
 def test_sigterm_writes_the_summary_of_what_finished(tmp_path):
-    paths = _meshes(tmp_path / "in", 5)
-    opts = {"k_final": 40, "n_samples": 160, "k_init": 10}
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 5]), "mode": "full", "options": opts} for i in range(5)]
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(_jsonl(tmp_path / "m.jsonl", rows)), "-o", str(out),
-           "--workers", "1"]
-    env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None and not _finished_maps(out):
-        time.sleep(0.01)
+    proc, out = _batch_after_first_map(tmp_path, 5)
     assert proc.poll() is None, "the batch finished before it could be stopped; make the jobs slower"
     kids_file = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
     kids = [int(x) for x in kids_file.read_text().split()] if kids_file.exists() else []

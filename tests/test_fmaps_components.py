@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import icosphere
+from conftest import icosphere, join_meshes
 from nrp_core.mesh import make_shape
 from nrp_core.mesh.components import component_areas, main_component, subshape
 
@@ -16,17 +16,8 @@ def _ball(center, radius, level=1):
     return V * radius + np.asarray(center, float), F
 
 
-def _join(*parts):
-    Vs, Fs, n = [], [], 0
-    for V, F in parts:
-        Vs.append(V)
-        Fs.append(F + n)
-        n += len(V)
-    return np.vstack(Vs), np.vstack(Fs)
-
-
 def test_subshape_keeps_user_ids_and_faces():
-    V, F = _join(_ball([0, 0, 0], 1.0, 2), _ball([3, 0, 0], 0.2), _ball([-3, 0, 0], 0.3))
+    V, F = join_meshes(_ball([0, 0, 0], 1.0, 2), _ball([3, 0, 0], 0.2), _ball([-3, 0, 0], 0.3))
     s = make_shape(V, F)
     assert s.n_components == 3
     areas = component_areas(s)
@@ -83,8 +74,8 @@ def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
         return [_ball(V[i] + 0.03 * N[i], radius[k]) for k, i in idx.items()]
 
     tgt_pts = {k: int(gt[i]) for k, i in src_pts.items()}
-    Vs2, Fs2 = _join((Vs, Fs), *pieces(Vs, n_s, src_pts))
-    Vt2, Ft2 = _join((Vt, Ft), *pieces(Vt, n_t, tgt_pts))
+    Vs2, Fs2 = join_meshes((Vs, Fs), *pieces(Vs, n_s, src_pts))
+    Vt2, Ft2 = join_meshes((Vt, Ft), *pieces(Vt, n_t, tgt_pts))
     src, tgt = make_shape(Vs2, Fs2, "s"), make_shape(Vt2, Ft2, "t")
     assert src.n_components == 4 and tgt.n_components == 4 and head >= 0
     bare = match_shapes(make_shape(Vs, Fs, "s"), make_shape(Vt, Ft, "t"), "full")
@@ -102,7 +93,7 @@ def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
     assert len(info["matched"]) == 3 and not info["left_out"]
 
     # the button only on the source: it is left out (-1) and named, the eyes still pair up
-    Vt3, Ft3 = _join((Vt, Ft), *pieces(Vt, n_t, {k: tgt_pts[k] for k in ("eye_a", "eye_b")}))
+    Vt3, Ft3 = join_meshes((Vt, Ft), *pieces(Vt, n_t, {k: tgt_pts[k] for k in ("eye_a", "eye_b")}))
     m3 = match_shapes(src, make_shape(Vt3, Ft3, "t3"), "full")
     assert (m3.target[n + 2 * nb:] == -1).all()
     assert (m3.target[n:n + 2 * nb] >= len(Vt)).all()

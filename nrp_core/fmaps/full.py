@@ -452,9 +452,7 @@ def match_full(source: Shape, target: Shape, *, k_init: int = 30, k_final: int =
         # scored as well on the coarse maps, and matches SHOT better than a half-turn; a
         # partly flipped or twisted map must stretch the source to lay it onto the target
         def score_finalist(f):  # fills f's final_* entries (each finalist in its own thread)
-            Tf = s2[fm_to_p2p(f["C_final"], sp1.evecs, sp2.evecs[s2], dtype=f32)]
-            img = smooth_image(Tf, sp1.evecs, sp2.evecs, sp1.mass, sp2.mass, sp2.vertices, k=60)
-            f["final_chirality"] = local_chirality(Tf, f1o, img, n2, fa1)[0]
+            f["final_chirality"] = _final_chirality(f["C_final"], sp1, sp2, s2, f1o, n2, fa1)
             Ts = fm_to_p2p(f["C_final"], sp1.evecs[c1], sp2.evecs[c2], dtype=f32)
             f["final_shot"] = shot_agreement(Ts, shot_screen) if shot_screen else 0.0
             f["final_score"] = f["final_chirality"] + w_final_shot * f["final_shot"]
