@@ -112,20 +112,20 @@ def match_full_components(source: Shape, target: Shape, **options: Any) -> FullR
                         cost[i, j] = dist
         finite = np.where(np.isfinite(cost), cost, 1e6)
         rows, cols = linear_sum_assignment(finite) if pieces_t else (np.zeros(0, int), np.zeros(0, int))
-        partner = {pieces_s[i]: pieces_t[j] for i, j in zip(rows, cols) if np.isfinite(cost[i, j])}
+        partner = {pieces_s[i]: (pieces_t[j], float(cost[i, j])) for i, j in zip(rows, cols) if np.isfinite(cost[i, j])}
         for c in pieces_s:
             src_idx = np.flatnonzero(lab_s == c)
             if c not in partner:
                 why = "no target piece of a similar size where the body map puts it" if pieces_t else "the target has no pieces"
                 info["left_out"].append({"label": c, "vertices": int(src_idx.size), "why": why})
                 continue
-            d = partner[c]
+            d, landing = partner[c]
             tgt_idx = np.flatnonzero(lab_t == d)
             moved, near = rigid_icp(landed[c], target.vertices[tgt_idx])
             T[src_idx] = tgt_idx[near]
             residual[src_idx] = np.linalg.norm(moved - target.vertices[tgt_idx[near]], axis=1) / scale_t
             info["matched"].append({"source_label": c, "target_label": d, "vertices": int(src_idx.size),
-                                    "landing_distance": float(cost[pieces_s.index(c), pieces_t.index(d)])})
+                                    "landing_distance": landing})
     meta = dict(res.meta)
     meta["components"] = info
     surface_face = surface_bary = None
