@@ -29,6 +29,7 @@ if __package__ in (None, ""):  # run as a file: `blender -b --python nrp_addon/h
 import bpy  # noqa: E402
 
 from nrp_core.errors import NRPInputError  # noqa: E402
+from nrp_core.modes import MATCH_MODES  # noqa: E402
 
 
 def ensure_registered() -> None:
@@ -157,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--source", action="append", required=True, help="object to match (repeatable)")
     p.add_argument("--target", required=True, help="reference object every source is matched onto")
     p.add_argument("-o", "--output", required=True, help="output .blend file")
-    p.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"])
+    p.add_argument("--mode", default="auto", choices=list(MATCH_MODES))
     p.add_argument("--render", metavar="PNG", help="also render the result (Cycles, CPU) into this PNG")
     p.add_argument("--deform", metavar="TOL", type=float, default=None,
                    help="also run the Deformation Report on each source (tolerance in scene units, 0 = no verdict)")

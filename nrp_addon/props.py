@@ -1,6 +1,7 @@
 """Per-scene settings and the status line of the last result (``scene.nrp``)."""
 
 import bpy
+from nrp_core.modes import MATCH_MODES
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 MODE_ITEMS = [
@@ -9,6 +10,7 @@ MODE_ITEMS = [
     ("partial", "Partial", "The source is a part of the reference (cut, scan, piece)"),
     ("partial2partial", "Partial to Partial", "Both meshes are parts that overlap somewhere"),
 ]
+assert tuple(item[0] for item in MODE_ITEMS) == MATCH_MODES, "the panel's modes must be nrp_core.modes.MATCH_MODES"
 
 
 class NRPSceneSettings(bpy.types.PropertyGroup):

@@ -25,6 +25,7 @@ import numpy as np
 
 from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
+from nrp_core.modes import MATCH_MODES
 from nrp_core.fmaps.quality import low_quality_warning, quality_of
 from nrp_core.scene_calls import find_parts_in, match_onto, reference_side, solve_puzzle_of
 
@@ -216,7 +217,7 @@ class MatchTask(_Task):
     HINT = "select the mesh(es) to match, then Shift-click the reference mesh so it is active"
 
     def __init__(self, context, mode: str = "auto", cache_dir: str | None = None) -> None:
-        if mode not in ("auto", "full", "partial", "partial2partial"):
+        if mode not in MATCH_MODES:
             raise NRPInputError(f"unknown mode '{mode}'. Fix: use 'auto', 'full', 'partial' or 'partial2partial'.")
         active, others = _require_selection(context, need_active=True, min_count=2, what=self.HINT)
         arrays = _read(context, [active] + others, "match")

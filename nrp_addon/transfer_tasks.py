@@ -27,6 +27,7 @@ from nrp_core.errors import NRPInputError
 from nrp_core.scene_calls import sub_progress
 
 from . import colors, mesh_io
+from nrp_core.palette import heat_colors
 from .tasks import ProgressFn, _cache_env
 
 PRECISION_ITEMS = [
@@ -935,17 +936,6 @@ class DeformTask:
         context.scene.nrp.last_deform_summary = line
         return {"seconds": result["seconds"], "matched_fraction": float(np.mean([r.summary["matched_fraction"] for r in reps])),
                 "mean_confidence": float(np.mean(self.confidences)), "objects": len(reps), "message": line}
-
-
-def heat_colors(values: np.ndarray, vmax: float) -> np.ndarray:
-    """``(n,)`` values (NaN = unmatched) -> ``(n, 4) float32`` linear RGBA, blue (0) to red (vmax)."""
-    x = np.clip(np.nan_to_num(values, nan=0.0) / max(vmax, 1e-300), 0.0, 1.0)
-    rgb = np.stack([np.clip(1.5 - np.abs(4 * x - 3), 0, 1), np.clip(1.5 - np.abs(4 * x - 2), 0, 1),
-                    np.clip(1.5 - np.abs(4 * x - 1), 0, 1)], 1)  # jet-like
-    out = np.ones((len(x), 4), np.float32)
-    out[:, :3] = colors.srgb_to_linear(rgb)
-    out[~np.isfinite(values)] = colors.UNMATCHED
-    return out
 
 
 def _write_deformation(ob, rep, tolerance: float) -> Callable[[], None]:

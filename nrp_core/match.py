@@ -13,7 +13,7 @@ from nrp_core.mesh.shape import Shape
 from nrp_core.memory import without_hugepage_advice
 from nrp_core.progress import reports_progress
 
-MODES = ("auto", "full", "partial", "partial2partial")
+from nrp_core.modes import MATCH_MODES as MODES
 
 ProgressFn = Callable[[float, str], None]
 

@@ -26,6 +26,30 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
+    """``(n,)`` float values -> ``(n, 4) float32`` linear RGBA: blue at 0, white at ``vmax / 2``, red at
+    ``vmax`` and above; NaN or infinite (unmatched) -> :data:`UNMATCHED`. ``vmax`` ``None`` or not
+    positive: the largest finite value (1 when there is none). The one heat colour map of the CLI's
+    coloured PLY files and the add-on's attributes."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    finite = np.isfinite(v)
+    top = float(vmax) if vmax is not None and np.isfinite(vmax) and vmax > 0 else (float(v[finite].max()) if finite.any() else 1.0)
+    t = np.clip(np.where(finite, v, 0.0) / (top if top > 0 else 1.0), 0.0, 1.0)[:, None]
+    blue, white, red = np.array([0.2, 0.3, 1.0]), np.ones(3), np.array([0.9, 0.1, 0.1])
+    srgb = np.where(t < 0.5, blue + (white - blue) * (2 * t), white + (red - white) * (2 * t - 1))
+    out = np.ones((v.size, 4), dtype=np.float32)
+    out[:, :3] = srgb_to_linear(srgb)
+    out[~finite] = UNMATCHED
+    return out
+
+
+def linear_to_srgb8(rgba: np.ndarray) -> np.ndarray:
+    """``(n, 4)`` linear RGBA in [0, 1] -> ``(n, 4) uint8`` sRGB-encoded (alpha kept linear), for files."""
+    c = np.clip(np.asarray(rgba, dtype=np.float64), 0.0, 1.0)
+    rgb = np.where(c[:, :3] <= 0.0031308, 12.92 * c[:, :3], 1.055 * c[:, :3] ** (1 / 2.4) - 0.055)
+    return np.concatenate([rgb, c[:, 3:4]], axis=1).__mul__(255).round().astype(np.uint8)
+
+
 def coordinate_colors(vertices: np.ndarray) -> np.ndarray:
     """``(n, 3)`` positions -> ``(n, 4) float32`` linear RGBA, smooth over the surface.
 

@@ -38,7 +38,7 @@ from nrp_core.input_files import check_input_file, read_input_text
 
 #: Mesh file suffixes a folder scan picks up (what :func:`nrp_core.mesh.load_shape` reads).
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
-MODES = ("auto", "full", "partial", "partial2partial", "learned")
+from nrp_core.modes import BATCH_MODES as MODES
 #: A target with this suffix is a trained model (``nrp train``), not a mesh: the job runs
 #: ``nrp predict`` (mode ``learned``; ``auto`` picks it from the suffix).
 MODEL_SUFFIX = ".npz"

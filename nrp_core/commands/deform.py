@@ -17,6 +17,7 @@ from nrp_core.fileio import atomic_path, atomic_write_text
 from nrp_core.input_files import check_input_file, read_input_text
 from nrp_core.maps import Map
 from nrp_core.mesh import load_shape
+from nrp_core.palette import heat_colors, linear_to_srgb8
 
 NAME = "deform"
 HELP = "measure how each point moved between matched shapes; check a tolerance"
@@ -57,18 +58,6 @@ def _read_int_list(path: str, what: str) -> np.ndarray:
     if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr))):
         raise NRPInputError(f"{what} '{p}' holds non-integer values. Fix: list vertex indices.")
     return arr.astype(np.int64)
-
-
-def heat_colors(values: np.ndarray, vmax: float | None) -> np.ndarray:
-    """``(n, 4) uint8`` blue -> white -> red colours for ``values`` in [0, vmax]; grey for NaN."""
-    v = np.asarray(values, dtype=np.float64)
-    top = vmax if vmax and vmax > 0 else (np.nanmax(v) if np.isfinite(v).any() else 1.0) or 1.0
-    t = np.clip(np.nan_to_num(v / top, nan=0.0), 0, 1)
-    rgb = np.where(t[:, None] < 0.5,
-                   np.array([0.2, 0.3, 1.0]) + (np.array([1.0, 1.0, 1.0]) - [0.2, 0.3, 1.0]) * (2 * t[:, None]),
-                   np.array([1.0, 1.0, 1.0]) + (np.array([0.9, 0.1, 0.1]) - 1.0) * (2 * t[:, None] - 1))
-    rgb[~np.isfinite(v)] = 0.5
-    return np.concatenate([(rgb * 255).round().astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
 
 
 #: Per-vertex arrays written beside the report as ``<report stem>_<key>.npy``.
@@ -121,7 +110,7 @@ def _write_files(args, rep, out: Path) -> dict[str, str]:
             from nrp_core.mesh import read_mesh_arrays, save_mesh
 
             v, f = read_mesh_arrays(args.source)
-            save_mesh(args.ply, v, f, vertex_colors=heat_colors(rep.magnitude, args.tolerance))
+            save_mesh(args.ply, v, f, vertex_colors=linear_to_srgb8(heat_colors(rep.magnitude, args.tolerance)))
             written["ply"] = args.ply
         if args.histogram:
             _write_histogram(args.histogram, rep.magnitude, args.tolerance)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
+from nrp_core.modes import MATCH_MODES
 
 NAME = "match"
 HELP = "dense correspondence SOURCE -> TARGET, written as a map file"
@@ -16,7 +17,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("source", metavar="SOURCE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
     parser.add_argument("target", metavar="TARGET", help="mesh file")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="map file to write")
-    parser.add_argument("--mode", default="auto", choices=["auto", "full", "partial", "partial2partial"],
+    parser.add_argument("--mode", default="auto", choices=list(MATCH_MODES),
                         help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
                              "auto (default): decided from the shapes")
     parser.add_argument("--k", type=positive_int(10, 1000, example=120), default=None, metavar="K",
