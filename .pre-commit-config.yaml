@@ -1,0 +1,8 @@
+# Run `pre-commit install` once; every commit is then linted and formatted like CI does (.ci/run).
+repos:
+  - repo: https://github.com/astral-sh/ruff-pre-commit
+    rev: v0.17.7
+    hooks:
+      - id: ruff
+        args: [--fix]
+      - id: ruff-format
