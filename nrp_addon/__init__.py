@@ -6,8 +6,9 @@ operators (``bpy.ops.nrp.match``, ``find_parts``, ``solve_puzzle``, ``transfer``
 ``clear``, ``show_colors``, ``color_material``), the "NRP" sidebar tab and the
 Object > NRP menu. All geometry work is done by ``nrp_core`` (bundled as a wheel).
 
-The bpy-free helpers (:mod:`.jobs`, :mod:`.colors`) import without Blender; the
-Blender modules are imported by :func:`register`. :mod:`.headless` (scripts) is an
+The bpy-free helpers (:mod:`.jobs`, :mod:`.colors`, :mod:`.tasks.base`,
+:mod:`.tasks.core_call`) import without Blender; the Blender modules are imported by
+:func:`register`. What each operator computes lives in :mod:`.tasks`, one module per job. :mod:`.headless` (scripts) is an
 attribute of the package, imported on first use: ``nrp_addon.headless.match_blend(...)``
 works after a plain ``import nrp_addon``, and likewise for the installed
 ``bl_ext.user_default.nrp``.

@@ -102,23 +102,9 @@ def describe(method: str, vertex_counts: Sequence[int], threshold: int = SHOW_AB
     return f"{format_seconds(sec)} for {len(counts)} meshes of {size} vertices"
 
 
-def task_vertex_counts(task) -> tuple[str, list[int]] | None:
-    """``(method, vertex counts)`` of an add-on task (:mod:`.tasks`), duck-typed; None if unknown."""
-    method = getattr(task, "method", None)
-    try:
-        if method == "match":
-            return method, [task.reference.n_vertices] + [s.n_vertices for s in task.sources]
-        if method == "parts":
-            return method, [task.query.n_vertices] + [t.n_vertices for t in task.targets]
-        if method == "puzzle":
-            return method, [p.n_vertices for p in task.pieces]
-    except AttributeError:
-        return None
-    return None
-
-
-def status_phrase(task, threshold: int = SHOW_ABOVE) -> str:
-    """What the status line says as a job starts: the estimate above ``threshold``, else ``starting``."""
-    got = task_vertex_counts(task)
-    text = describe(*got, threshold=threshold) if got else None
+def status_phrase(method: str, counts: Sequence[int] | None, threshold: int = SHOW_ABOVE) -> str:
+    """What the status line says as a job starts: the estimate for ``method`` ("match", "parts",
+    "puzzle") on meshes of ``counts`` vertices above ``threshold``, else ``starting`` (also for
+    ``counts`` None: a task that is not estimated, see ``Task.vertex_counts``)."""
+    text = describe(method, list(counts), threshold=threshold) if counts else None
     return text or "starting"

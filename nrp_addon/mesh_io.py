@@ -89,7 +89,7 @@ def _triangles(me: bpy.types.Mesh) -> np.ndarray:
     return buf.reshape(-1, 3).astype(np.int64)
 
 
-def _has_unapplied_transform(obj: bpy.types.Object, tol: float = 1e-6) -> bool:
+def has_unapplied_transform(obj: bpy.types.Object, tol: float = 1e-6) -> bool:
     """True when the world matrix rotates, scales or shears (a translation alone is harmless)."""
     m = np.array(obj.matrix_world, dtype=np.float64)
     return not np.allclose(m[:3, :3], np.eye(3), atol=tol)
@@ -134,7 +134,7 @@ def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
     else:
         V = _positions(me)
         T = _triangles(me)
-    if _has_unapplied_transform(obj):
+    if has_unapplied_transform(obj):
         notes.append(f"'{obj.name}' has an unapplied rotation/scale; matched its world-space shape "
                      "(Object > Apply > Rotation & Scale silences this)")
     M = np.array(obj.matrix_world, dtype=np.float64)
@@ -267,7 +267,7 @@ def restore(obj: bpy.types.Object, snap: _Snapshot) -> None:
 
 # ------------------------------------------------------- generic point attributes
 #: data_type -> (foreach key, numpy dtype, values per element) for transferable types
-_POINT_TYPES = {
+POINT_TYPES = {
     "FLOAT": ("value", np.float32, 1),
     "INT": ("value", np.int32, 1),
     "FLOAT_VECTOR": ("vector", np.float32, 3),
@@ -284,10 +284,10 @@ def read_point_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str
     if a is None:
         raise NRPInputError(f"'{me.name}' has no attribute '{name}'. Fix: pick one listed under "
                             "Object Data properties > Attributes / Color Attributes.")
-    if a.domain != "POINT" or a.data_type not in _POINT_TYPES:
+    if a.domain != "POINT" or a.data_type not in POINT_TYPES:
         raise NRPInputError(f"attribute '{name}' is {a.data_type} on {a.domain}; NRP transfers per-vertex (POINT) "
-                            f"attributes of types {', '.join(_POINT_TYPES)}. Fix: convert it (Mesh > Convert Attribute).")
-    key, dtype, width = _POINT_TYPES[a.data_type]
+                            f"attributes of types {', '.join(POINT_TYPES)}. Fix: convert it (Mesh > Convert Attribute).")
+    key, dtype, width = POINT_TYPES[a.data_type]
     buf = np.empty(len(a.data) * width, dtype=dtype)
     a.data.foreach_get(key, buf)
     return buf.reshape(-1, width), a.data_type
@@ -295,7 +295,7 @@ def read_point_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str
 
 def write_point_attribute(me: bpy.types.Mesh, name: str, data_type: str, values: np.ndarray) -> None:
     """Get-or-create a POINT attribute of ``data_type`` and fill it with ``(n, width)`` values."""
-    key, dtype, width = _POINT_TYPES[data_type]
+    key, dtype, width = POINT_TYPES[data_type]
     a = me.attributes.get(name)
     if a is not None and (a.data_type != data_type or a.domain != "POINT"):
         me.attributes.remove(a)

@@ -2,13 +2,12 @@
 
 Every operator does its full work in ``execute``, so scripts, ``blender --background``
 and the bpy module get the same result as the UI. From the UI, ``invoke`` runs the
-same :mod:`.tasks` step in a worker thread (:mod:`.jobs`) and a modal timer keeps the
-progress bar moving; Esc cancels. Nothing is written before the computation has
-finished, so a cancelled or failed run leaves the scene as it was; a successful one
-is a single undo step (``bl_options = {'REGISTER', 'UNDO'}``, with a redo panel).
-
-Find Parts and Solve Puzzle register only when ``nrp_core.parts.find_parts`` /
-``nrp_core.puzzle.solve_puzzle`` import (see :func:`optional_classes`).
+same task (:mod:`.tasks`) with its computation in a worker process or thread
+(:func:`.tasks.base.start_job`) and a modal timer keeps the progress bar moving; Esc
+cancels. Both paths run the task's three steps: ``read`` and ``apply`` on the main thread,
+``compute`` off it. Nothing is written before the computation has finished, so a cancelled
+or failed run leaves the scene as it was; a successful one is a single undo step
+(``bl_options = {'REGISTER', 'UNDO'}``, with a redo panel).
 """
 
 import traceback
@@ -18,43 +17,57 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 
 from nrp_core.errors import NRPCancelled, NRPInputError
 
-from . import jobs, mesh_io, prefs, tasks, transfer_tasks
-from . import estimate, viewport
+from . import estimate, mesh_io, prefs, viewport
 from .props import MODE_ITEMS
+from .tasks import base
+from .tasks.deform import DeformTask
+from .tasks.fields import AttributeTask, ColorsTask
+from .tasks.match import MatchTask
+from .tasks.parts import FindPartsTask
+from .tasks.puzzle import SolvePuzzleTask
+from .tasks.shape_keys import EditTask
+from .tasks.texture import TextureTask
+from .tasks.transfer import PRECISION_ITEMS
+from .tasks.uvs import UVsTask
+from .tasks.vertex_groups import VertexGroupsTask, task_for_attribute
 
 _PROGRESS_STEPS = 1000
 
 
-def record_status(context, label: str, summary: dict, notes: list[str]) -> None:
+def record_status(context, label: str, summary: base.Summary) -> None:
+    """The panel's status line (``scene.nrp.last_*``) from a task's :class:`~.tasks.base.Summary`."""
     s = context.scene.nrp
     s.last_operator = label
-    s.last_seconds = float(summary.get("seconds", 0.0))
-    s.last_matched_fraction = float(summary.get("matched_fraction", 0.0))
-    s.last_mean_confidence = float(summary.get("mean_confidence", 0.0))
-    s.last_quality = float(summary.get("quality", -1.0))
-    s.last_message = str(summary.get("message", ""))
-    s.last_notes = "\n".join(notes)
+    s.last_seconds = float(summary.seconds)
+    s.last_matched_fraction = float(summary.matched_fraction)
+    s.last_mean_confidence = float(summary.mean_confidence)
+    s.last_quality = float(summary.quality)
+    s.last_message = str(summary.message)
+    s.last_notes = "\n".join(summary.notes)
 
 
 class _JobOperator:
     """Mixin: poll with explanations, synchronous execute, threaded modal invoke."""
 
     bl_options = {"REGISTER", "UNDO"}
-    task_class = tasks.MatchTask
-    #: keyword arguments of :func:`tasks.selection_problem`
-    selection = {}
+    task_class: type[base.Task] = MatchTask
 
     @classmethod
     def poll(cls, context):
-        problem = tasks.selection_problem(context, what=cls.task_class.HINT, **cls.selection)
+        problem = cls.task_class.poll_problem(context)
         if problem:
             cls.poll_message_set(problem)
             return False
         return True
 
-    # subclasses: build the task from the operator's properties
-    def make_task(self, context):
+    # subclasses: build the task (its settings) from the operator's properties
+    def make_task(self, context) -> base.Task:
         raise NotImplementedError
+
+    def _read(self, context):
+        """``(task, data)`` of this run (main thread); ``NRPInputError`` for bad input."""
+        task = self.make_task(context)
+        return task, task.read(context)
 
     def sync_from_scene(self, context) -> None:
         """Properties the caller did not set take the panel's scene settings (``scene.nrp``).
@@ -76,21 +89,21 @@ class _JobOperator:
                                "Fix: see the system console (Window > Toggle System Console) and report the traceback")
         return {"CANCELLED"}
 
-    def _finish(self, context, task, result) -> set:
+    def _finish(self, context, task, data, result) -> set:
         try:
-            summary = task.apply(context, result)
+            summary = task.apply(context, data, result)
         except NRPInputError as exc:
             return self._fail(context, str(exc))
         except Exception as exc:
             return self._internal(exc)
-        record_status(context, task.label, summary, task.notes)
-        for note in task.notes:
+        record_status(context, task.label, summary)
+        for note in summary.notes:
             self.report({"WARNING"}, note)
-        viewport.show_result(context, getattr(task, "written", ()))  # Match / Find Parts / Puzzle: nrp_color at once
-        self.report({"INFO"}, f"NRP {task.label}: {summary['message']} in {summary['seconds']:.1f} s, "
-                              f"{100 * summary['matched_fraction']:.0f}% matched, "
-                              f"mean confidence {summary['mean_confidence']:.2f}"
-                              + (f", quality {summary['quality']:.2f}" if summary.get("quality", -1.0) >= 0 else ""))
+        viewport.show_result(context, summary.written)  # Match / Find Parts / Puzzle: nrp_color at once
+        self.report({"INFO"}, f"NRP {task.label}: {summary.message} in {summary.seconds:.1f} s, "
+                              f"{100 * summary.matched_fraction:.0f}% matched, "
+                              f"mean confidence {summary.mean_confidence:.2f}"
+                              + (f", quality {summary.quality:.2f}" if summary.quality >= 0 else ""))
         return {"FINISHED"}
 
     # -- synchronous path (scripts, headless); a redo from the panel is handed to invoke
@@ -99,13 +112,13 @@ class _JobOperator:
         if self.options.is_repeat and not bpy.app.background and context.window is not None:
             return self._rerun_in_worker(context)
         try:
-            task = self.make_task(context)
+            task, data = self._read(context)
         except NRPInputError as exc:
             return self._fail(context, str(exc))
         wm = context.window_manager
         wm.progress_begin(0, _PROGRESS_STEPS)
         try:
-            result = task.compute(lambda f, msg: wm.progress_update(int(f * _PROGRESS_STEPS)))
+            result = task.compute(data, lambda f, msg: wm.progress_update(int(f * _PROGRESS_STEPS)))
         except NRPCancelled:
             return self._cancelled(context)
         except NRPInputError as exc:
@@ -114,7 +127,7 @@ class _JobOperator:
             return self._internal(exc)
         finally:
             wm.progress_end()
-        return self._finish(context, task, result)
+        return self._finish(context, task, data, result)
 
     def _rerun_in_worker(self, context) -> set:
         """Redo (F9, Adjust Last Operation): Blender calls ``execute`` on the main thread, which
@@ -146,17 +159,16 @@ class _JobOperator:
         if bpy.app.background or context.window is None:
             return self.execute(context)
         try:
-            task = self.make_task(context)
+            task, data = self._read(context)
         except NRPInputError as exc:
             return self._fail(context, str(exc))
-        self._task = task
-        start = getattr(task, "start_job", None)  # long jobs: a worker process, so Blender never waits on them
-        self._job = start(prefs.use_process(context)) if start else jobs.Job(task.compute).start()
+        self._task, self._data = task, data
+        self._job = base.start_job(task, data, prefs.use_process(context))  # a worker process where it can
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, _PROGRESS_STEPS)
         wm.modal_handler_add(self)
-        phrase = estimate.status_phrase(task)
+        phrase = estimate.status_phrase(task.method, task.vertex_counts(data))
         self._estimate = "" if phrase == "starting" else f", {phrase}"  # kept on the status line while it runs
         self._status(context, f"NRP {task.label}: {phrase} (Esc cancels)")
         return {"RUNNING_MODAL"}
@@ -191,7 +203,7 @@ class _JobOperator:
             return self._fail(context, str(job.error))
         if job.error is not None:
             return self._internal(job.error)
-        return self._finish(context, self._task, job.result)
+        return self._finish(context, self._task, self._data, job.result)
 
     def cancel(self, context):  # Blender closes the window / file while running
         if getattr(self, "_job", None) is not None:
@@ -204,8 +216,7 @@ class NRP_OT_match(_JobOperator, bpy.types.Operator):
 
     bl_idname = "nrp.match"
     bl_label = "Match"
-    task_class = tasks.MatchTask
-    selection = {"need_active": True, "min_count": 2}
+    task_class = MatchTask
 
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="auto",
                        description="Full or partial matching, or decide automatically")
@@ -215,7 +226,7 @@ class NRP_OT_match(_JobOperator, bpy.types.Operator):
             self.mode = context.scene.nrp.mode
 
     def make_task(self, context):
-        return tasks.MatchTask(context, mode=self.mode, cache_dir=prefs.cache_dir(context))
+        return MatchTask(mode=self.mode, cache=prefs.cache_dir(context))
 
 
 class NRP_OT_find_parts(_JobOperator, bpy.types.Operator):
@@ -223,8 +234,7 @@ class NRP_OT_find_parts(_JobOperator, bpy.types.Operator):
 
     bl_idname = "nrp.find_parts"
     bl_label = "Find Parts"
-    task_class = tasks.FindPartsTask
-    selection = {"need_active": True, "min_count": 2}
+    task_class = FindPartsTask
 
     k: IntProperty(name="Parts", default=0, min=0, max=64, description="How many parts to find (0 = automatic)")
 
@@ -233,7 +243,7 @@ class NRP_OT_find_parts(_JobOperator, bpy.types.Operator):
             self.k = context.scene.nrp.parts_k
 
     def make_task(self, context):
-        return tasks.FindPartsTask(context, k=self.k, cache_dir=prefs.cache_dir(context))
+        return FindPartsTask(k=self.k, cache=prefs.cache_dir(context))
 
 
 class NRP_OT_solve_puzzle(_JobOperator, bpy.types.Operator):
@@ -241,11 +251,10 @@ class NRP_OT_solve_puzzle(_JobOperator, bpy.types.Operator):
 
     bl_idname = "nrp.solve_puzzle"
     bl_label = "Solve Puzzle"
-    task_class = tasks.SolvePuzzleTask
-    selection = {"need_active": False, "min_count": 2}
+    task_class = SolvePuzzleTask
 
     def make_task(self, context):
-        return tasks.SolvePuzzleTask(context, cache_dir=prefs.cache_dir(context))
+        return SolvePuzzleTask(cache=prefs.cache_dir(context))
 
 
 # ---------------------------------------------------------------- small ops
@@ -254,14 +263,12 @@ def _selected_meshes(context) -> list:
 
 
 class _TransferOperator(_JobOperator):
-    """Shared by the Transfer operators: the active mesh is the source (see :mod:`.transfer_tasks`)."""
-
-    selection = {"need_active": True, "min_count": 1}
+    """Shared by the Transfer operators: the active mesh is the source (see :mod:`.tasks.transfer`)."""
 
     all_matches: BoolProperty(name="All Matches", default=False,
                               description="Send to every mesh matched to the active one (e.g. every part Find Parts "
                                           "found), selected or not")
-    precision: EnumProperty(name="Precision", items=transfer_tasks.PRECISION_ITEMS, default="surface",
+    precision: EnumProperty(name="Precision", items=PRECISION_ITEMS, default="surface",
                             description="Interpolate at surface points, or copy matched vertices")
 
     def sync_from_scene(self, context):
@@ -270,25 +277,12 @@ class _TransferOperator(_JobOperator):
             if not self.properties.is_property_set(prop):
                 setattr(self, prop, getattr(s, setting))
 
-    @classmethod
-    def input_problem(cls, context) -> str | None:
-        """Why the button is greyed out (the task raises the same text with the run's settings)."""
-        return cls.task_class.input_problem(context)
-
-    @classmethod
-    def poll(cls, context):
-        problem = cls.input_problem(context)
-        if problem:
-            cls.poll_message_set(problem)
-            return False
-        return True
-
     def core_options(self, context) -> dict:
         return {}
 
     def make_task(self, context):
-        return self.task_class(context, all_matches=self.all_matches, precision=self.precision,
-                               cache_dir=prefs.cache_dir(context), **self.core_options(context))
+        return self.task_class(all_matches=self.all_matches, precision=self.precision,
+                               cache=prefs.cache_dir(context), **self.core_options(context))
 
 
 class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
@@ -296,7 +290,7 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer"
     bl_label = "Transfer Attribute"
-    task_class = transfer_tasks.AttributeTask
+    task_class = AttributeTask
 
     attribute: StringProperty(name="Attribute", default="",
                               description="Name of a POINT attribute (or a vertex group) on the source (active) mesh")
@@ -311,10 +305,10 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
 
     def make_task(self, context):
         """A vertex group of that name when the source has no attribute of that name."""
-        cls = transfer_tasks.task_for_attribute(context.active_object, self.attribute)
-        if cls is transfer_tasks.VertexGroupsTask:
-            return cls(context, all_matches=self.all_matches, precision=self.precision,
-                       cache_dir=prefs.cache_dir(context), group=self.attribute)
+        cls = task_for_attribute(context.active_object, self.attribute)
+        if cls is VertexGroupsTask:
+            return cls(all_matches=self.all_matches, precision=self.precision,
+                       cache=prefs.cache_dir(context), group=self.attribute)
         return super().make_task(context)
 
 
@@ -323,7 +317,7 @@ class NRP_OT_transfer_vertex_groups(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer_vertex_groups"
     bl_label = "Transfer Vertex Groups"
-    task_class = transfer_tasks.VertexGroupsTask
+    task_class = VertexGroupsTask
 
     group: StringProperty(name="Vertex Group", default="",
                           description="Only this vertex group of the source (empty: every vertex group)")
@@ -337,7 +331,7 @@ class NRP_OT_transfer_colors(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer_colors"
     bl_label = "Transfer Colours"
-    task_class = transfer_tasks.ColorsTask
+    task_class = ColorsTask
 
     color_name: StringProperty(name="Colour Attribute", default="",
                                description="Colour attribute of the source (empty: its active one)")
@@ -351,7 +345,7 @@ class NRP_OT_transfer_uvs(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer_uvs"
     bl_label = "Transfer UVs"
-    task_class = transfer_tasks.UVsTask
+    task_class = UVsTask
 
     uv_name: StringProperty(name="UV Map", default="", description="UV map of the source (empty: its active one)")
 
@@ -364,7 +358,7 @@ class NRP_OT_transfer_texture(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer_texture"
     bl_label = "Transfer Texture"
-    task_class = transfer_tasks.TextureTask
+    task_class = TextureTask
 
     image_name: StringProperty(name="Image", default="",
                                description="Image to transfer (empty: the first Image Texture of the source's material)")
@@ -380,7 +374,7 @@ class NRP_OT_transfer_edit(_TransferOperator, bpy.types.Operator):
 
     bl_idname = "nrp.transfer_edit"
     bl_label = "Transfer Edit"
-    task_class = transfer_tasks.EditTask
+    task_class = EditTask
 
     shape_key: StringProperty(name="Shape Key", default="", description="Source shape key (empty: the active one)")
     output: EnumProperty(name="As", items=[("SHAPE_KEY", "Shape Key", "A shape key of the same name on each target"),
@@ -398,8 +392,7 @@ class NRP_OT_deform(_JobOperator, bpy.types.Operator):
 
     bl_idname = "nrp.deform"
     bl_label = "Deformation Report"
-    task_class = transfer_tasks.DeformTask
-    selection = {"need_active": False, "min_count": 1}
+    task_class = DeformTask
 
     align: EnumProperty(name="Align", items=[("none", "None", "Objects where they are"),
                                              ("rigid", "Rigid", "Best rotation and translation first"),
@@ -414,7 +407,7 @@ class NRP_OT_deform(_JobOperator, bpy.types.Operator):
                 setattr(self, prop, getattr(s, setting))
 
     def make_task(self, context):
-        return transfer_tasks.DeformTask(context, align=self.align, tolerance=self.tolerance)
+        return DeformTask(align=self.align, tolerance=self.tolerance)
 
 
 class NRP_OT_clear(bpy.types.Operator):
@@ -493,27 +486,17 @@ class NRP_OT_color_material(bpy.types.Operator):
         return {"FINISHED"}
 
 
-BASE_CLASSES = (NRP_OT_match, NRP_OT_transfer, NRP_OT_transfer_colors, NRP_OT_transfer_uvs, NRP_OT_transfer_texture,
-                NRP_OT_transfer_edit, NRP_OT_transfer_vertex_groups, NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors,
-                NRP_OT_color_material)
-
-
-def optional_classes() -> tuple:
-    """Operators whose nrp_core half exists: they appear as soon as the core lands."""
-    out = []
-    if tasks.core_available("parts", "find_parts"):
-        out.append(NRP_OT_find_parts)
-    if tasks.core_available("puzzle", "solve_puzzle"):
-        out.append(NRP_OT_solve_puzzle)
-    return tuple(out)
+CLASSES = (NRP_OT_match, NRP_OT_find_parts, NRP_OT_solve_puzzle, NRP_OT_transfer, NRP_OT_transfer_colors,
+           NRP_OT_transfer_uvs, NRP_OT_transfer_texture, NRP_OT_transfer_edit, NRP_OT_transfer_vertex_groups,
+           NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
 
 
 def register() -> None:
-    for c in BASE_CLASSES + optional_classes():
+    for c in CLASSES:
         bpy.utils.register_class(c)
 
 
 def unregister() -> None:
-    for c in reversed(BASE_CLASSES + (NRP_OT_find_parts, NRP_OT_solve_puzzle)):
+    for c in reversed(CLASSES):
         if c.is_registered:
             bpy.utils.unregister_class(c)

@@ -3,11 +3,6 @@
 import bpy
 
 
-def _has(idname: str) -> bool:
-    mod, name = idname.split(".")
-    return hasattr(bpy.types, f"{mod.upper()}_OT_{name}")
-
-
 class VIEW3D_PT_nrp(bpy.types.Panel):
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
@@ -25,13 +20,11 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
         op = box.operator("nrp.match", icon="PLAY")
         op.mode = s.mode
 
-        if _has("nrp.find_parts"):
-            box = layout.box()
-            box.label(text="Find Parts: active part in selected", icon="VIEWZOOM")
-            box.prop(s, "parts_k")
-            box.operator("nrp.find_parts").k = s.parts_k
-        if _has("nrp.solve_puzzle"):
-            layout.operator("nrp.solve_puzzle", icon="MOD_BUILD")
+        box = layout.box()
+        box.label(text="Find Parts: active part in selected", icon="VIEWZOOM")
+        box.prop(s, "parts_k")
+        box.operator("nrp.find_parts").k = s.parts_k
+        layout.operator("nrp.solve_puzzle", icon="MOD_BUILD")
 
         box = layout.box()
         box.label(text="Transfer: active -> matched", icon="PASTEDOWN")
@@ -84,10 +77,8 @@ class VIEW3D_MT_nrp(bpy.types.Menu):
     def draw(self, context):
         layout = self.layout
         layout.operator("nrp.match")
-        if _has("nrp.find_parts"):
-            layout.operator("nrp.find_parts")
-        if _has("nrp.solve_puzzle"):
-            layout.operator("nrp.solve_puzzle")
+        layout.operator("nrp.find_parts")
+        layout.operator("nrp.solve_puzzle")
         layout.operator("nrp.transfer_colors")
         layout.operator("nrp.transfer_uvs")
         layout.operator("nrp.transfer_texture")

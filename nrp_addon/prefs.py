@@ -6,7 +6,7 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from nrp_core.cache import cache_usage, clear_cache
 
-from .tasks import CacheChoice
+from .tasks.core_call import CacheChoice
 
 ADDON_PACKAGE = __package__  # "nrp_addon" from a checkout, "bl_ext.<repo>.nrp" when installed
 

@@ -134,7 +134,7 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     info["site"] = str(site)
     info["registered"] = sorted(n for n in dir(bpy.ops.nrp))
 
-    tasks = importlib.import_module(module + ".tasks")
+    match_tasks = importlib.import_module(module + ".tasks.match")
     addon_prefs = bpy.context.preferences.addons[module].preferences
     prefs_mod = importlib.import_module(module + ".prefs")
     # empty folder preference: the extension's own user folder, with the size limit
@@ -156,9 +156,10 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     bpy.ops.wm.open_mainfile(filepath=str(out / "input.blend"))
     select([bpy.data.objects["Source"], bpy.data.objects["Reference"]], bpy.data.objects["Reference"])
     # 1. the operator's steps with the core's Map kept, to compare exactly
-    task = tasks.MatchTask(bpy.context, mode="full")
-    result = task.compute(lambda f, m: None)
-    task.apply(bpy.context, result)
+    task = match_tasks.MatchTask(mode="full")
+    data = task.read(bpy.context)
+    result = task.compute(data, lambda f, m: None)
+    task.apply(bpy.context, data, result)
     core = result["maps"]["Source"]
     src_me = bpy.data.objects["Source"].data
     written_m = np.empty(len(src_me.vertices), np.int32)
@@ -242,11 +243,11 @@ def fail_on_second_write(monkeypatch, task_class) -> list:
     real = task_class.write
     calls: list = []
 
-    def failing(self, ob, t, pieces):
+    def failing(self, ob, *args):
         calls.append(ob.name)
         if len(calls) == 2:
             raise RuntimeError("disk full")
-        return real(self, ob, t, pieces)
+        return real(self, ob, *args)
 
     monkeypatch.setattr(task_class, "write", failing)
     return calls

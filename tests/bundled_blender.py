@@ -157,16 +157,17 @@ def _child(site: str, spec_path: str) -> None:
             t0 = time.perf_counter()
             try:
                 if job.get("via") == "process":  # the UI's path: the add-on's worker process, then apply
-                    tasks = importlib.import_module(module + ".tasks")
+                    match_tasks = importlib.import_module(module + ".tasks.match")
+                    base = importlib.import_module(module + ".tasks.base")
                     prefs = importlib.import_module(module + ".prefs")
-                    task = tasks.MatchTask(bpy.context, mode=job.get("mode", "auto"),
-                                           cache_dir=prefs.cache_dir(bpy.context))
-                    work = task.start_job(prefs.use_process(bpy.context))
+                    task = match_tasks.MatchTask(mode=job.get("mode", "auto"), cache=prefs.cache_dir(bpy.context))
+                    data = task.read(bpy.context)
+                    work = base.start_job(task, data, prefs.use_process(bpy.context))
                     rec["job_class"] = type(work).__name__
                     work.wait(600)
                     if work.error is not None:
                         raise work.error
-                    task.apply(bpy.context, work.result)
+                    task.apply(bpy.context, data, work.result)
                     rec["ret"] = ["FINISHED"]
                     bpy.context.scene.nrp.last_matched_fraction = float(np.mean(
                         [m.matched_fraction for m in work.result["maps"].values()]))

@@ -321,8 +321,11 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
 def test_zip_ships_the_checkouts_add_on_sources(linux_zip):
     z = linux_zip.zips["linux-x64"]
     with zipfile.ZipFile(z) as zf:
-        for p in (REPO / "nrp_addon").glob("*.py"):
-            assert zf.read(p.name) == p.read_bytes(), p.name
+        shipped = [p for p in (REPO / "nrp_addon").rglob("*.py") if "__pycache__" not in p.parts]
+        assert any(p.parent.name == "tasks" for p in shipped)  # the tasks subpackage too
+        for p in shipped:
+            name = p.relative_to(REPO / "nrp_addon").as_posix()
+            assert zf.read(name) == p.read_bytes(), name
 
 
 # ------------------------------- the linux zip in a Blender that has only numpy

@@ -151,17 +151,18 @@ def test_reference_is_grey_where_it_has_no_partner(scene):
     """A source covering half the reference: the other half of the reference is grey and
     -1; the covered half keeps the palette, which the source's vertices share."""
     from nrp_addon.colors import UNMATCHED, region_colors
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
     from nrp_core.maps import Map
 
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vs, F)
     ref = add_mesh("Reference", Vr, F, active=True)
-    task = MatchTask(bpy.context, mode="full")
+    task = MatchTask(mode="full")
+    data = task.read(bpy.context)
     n = len(Vr)
     target = np.where(Vr[:, 0] > 0, np.arange(n), -1)  # source i -> reference i on one side only
     m = Map(target=target, confidence=np.where(target >= 0, 0.9, 0).astype(np.float32), meta={"mode": "full"})
-    task.apply(bpy.context, {"maps": {"Source": m}, "seconds": 0.1})
+    task.apply(bpy.context, data, {"maps": {"Source": m}, "seconds": 0.1})
     inv = _attr(ref, "nrp_match", dtype=np.int32)
     rc, sc = _attr(ref, "nrp_color", 4, "color"), _attr(src, "nrp_color", 4, "color")
     assert (inv < 0).sum() == (Vr[:, 0] <= 0).sum()
@@ -223,14 +224,14 @@ def test_existing_target_weights_are_replaced_like_data_transfer(scene):
 
 
 def test_failed_vertex_group_write_changes_nothing(scene, monkeypatch):
-    from nrp_addon import transfer_tasks
+    from nrp_addon.tasks.vertex_groups import VertexGroupsTask
 
     src, (t1, t2), V, F = _identity_scene(targets=("T1", "T2"))
     _skin(src, V)
     keep = t1.vertex_groups.new(name="Spine")
     keep.add([0, 1, 2], 0.25, "REPLACE")
     before, groups = scene_fingerprint(), {o.name: _groups(o) for o in (t1, t2)}
-    calls = fail_on_second_write(monkeypatch, transfer_tasks.VertexGroupsTask)
+    calls = fail_on_second_write(monkeypatch, VertexGroupsTask)
     with pytest.raises(RuntimeError, match="disk full"):
         bpy.ops.nrp.transfer_vertex_groups(precision="vertex")
     assert calls == ["T1", "T2"]
@@ -245,7 +246,7 @@ def _refused(idname: str, match: str) -> None:
     op = getattr(bpy.ops.nrp, idname)
     assert not op.poll(), idname
     cls = getattr(bpy.types, f"NRP_OT_{idname}")
-    assert match in cls.input_problem(bpy.context)  # the same text as the poll message ...
+    assert match in cls.task_class.poll_problem(bpy.context)  # the same text as the poll message ...
     before = scene_fingerprint()
     with pytest.raises(RuntimeError, match=match):  # ... which a script gets as its error
         op()
@@ -346,7 +347,7 @@ def test_texture_transfer_onto_a_mesh_without_material(scene):
 
 
 def test_failed_texture_wiring_changes_nothing(scene, monkeypatch):
-    from nrp_addon import transfer_tasks
+    from nrp_addon.tasks import texture
 
     src, (t1, t2), V, F = _identity_scene(targets=("T1", "T2"))
     _uv_and_image(src, t1)
@@ -355,7 +356,7 @@ def test_failed_texture_wiring_changes_nothing(scene, monkeypatch):
     before = scene_fingerprint()
     mats, imgs = sorted(bpy.data.materials.keys()), sorted(bpy.data.images.keys())
     slots = {o.name: [(s.link, s.material) for s in o.material_slots] for o in (t1, t2)}
-    real = transfer_tasks.wire_texture
+    real = texture.wire_texture
     calls = []
 
     def failing(ob, image, uv_name):
@@ -364,7 +365,7 @@ def test_failed_texture_wiring_changes_nothing(scene, monkeypatch):
             raise RuntimeError("no more memory")
         return real(ob, image, uv_name)
 
-    monkeypatch.setattr(transfer_tasks, "wire_texture", failing)
+    monkeypatch.setattr(texture, "wire_texture", failing)
     with pytest.raises(RuntimeError, match="no more memory"):
         bpy.ops.nrp.transfer_texture(precision="vertex")
     assert calls == ["T1", "T2"]
@@ -386,16 +387,18 @@ def test_material_button_off_leaves_no_empty_slot(scene):
 def test_the_status_line_estimate_reads_the_real_tasks(scene):
     """What invoke puts on the status line before the job starts (a UI-only path)."""
     from nrp_addon import estimate
-    from nrp_addon.tasks import MatchTask
-    from nrp_addon.transfer_tasks import VertexGroupsTask
+    from nrp_addon.tasks.match import MatchTask
+    from nrp_addon.tasks.vertex_groups import VertexGroupsTask
 
     Vr, Vs, F = _pair()
     add_mesh("Source", Vs, F)
     add_mesh("Reference", Vr, F, active=True)
-    task = MatchTask(bpy.context, mode="full")
-    assert estimate.status_phrase(task) == "starting"  # 162 vertices: below 20k, nothing to say
-    text = estimate.status_phrase(task, threshold=100)
+    task = MatchTask(mode="full")
+    counts = task.vertex_counts(task.read(bpy.context))
+    assert estimate.status_phrase(task.method, counts) == "starting"  # 162 vertices: below 20k, nothing to say
+    text = estimate.status_phrase(task.method, counts, threshold=100)
     assert text.startswith("about ") and text.endswith(f"for 2 meshes of {len(Vr) / 1000:.1f}k vertices")
     src, _, V, _ = _identity_scene()
     _skin(src, V)
-    assert estimate.status_phrase(VertexGroupsTask(bpy.context), threshold=0) == "starting"  # not estimated
+    vg = VertexGroupsTask()
+    assert estimate.status_phrase(vg.method, vg.vertex_counts(vg.read(bpy.context)), threshold=0) == "starting"  # not estimated

@@ -47,18 +47,19 @@ def _attr(ob, name):
 
 # --------------------------------------------------------------- the good path
 def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene):
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
 
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vs, F)
     add_mesh("Reference", Vr, F, active=True)
-    task = MatchTask(bpy.context, mode="full")  # the operator's own steps, with the result kept
+    task = MatchTask(mode="full")  # the operator's own steps, with the result kept
+    data = task.read(bpy.context)
     # the core sees exactly the meshes that were put into Blender ...
-    assert np.array_equal(task.sources[0].vertices, Vs) and np.array_equal(task.reference.vertices, Vr)
-    assert {tuple(np.roll(t, -int(np.argmin(t)))) for t in task.sources[0].triangles} == \
+    assert np.array_equal(data.sources[0].vertices, Vs) and np.array_equal(data.reference.vertices, Vr)
+    assert {tuple(np.roll(t, -int(np.argmin(t)))) for t in data.sources[0].triangles} == \
         {tuple(np.roll(t, -int(np.argmin(t)))) for t in F}
-    result = task.compute(lambda f, m: None)
-    task.apply(bpy.context, result)
+    result = task.compute(data, lambda f, m: None)
+    task.apply(bpy.context, data, result)
     core = result["maps"]["Source"]  # ... and its Map lands unchanged on Blender's vertices
     assert np.array_equal(_attr(src, "nrp_match"), core.target)
     assert np.array_equal(_attr(src, "nrp_confidence"), core.confidence)
@@ -160,10 +161,10 @@ def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
     Pw = P.reshape(-1, 3).astype(np.float64) @ Mw[:3, :3].T + Mw[:3, 3]
     assert not np.allclose(Pw, Vr, atol=1e-3)
 
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
 
-    task = MatchTask(bpy.context, mode="full")
-    assert np.array_equal(task.sources[0].vertices, Pw)  # nrp matches what the viewport shows
+    data = MatchTask(mode="full").read(bpy.context)
+    assert np.array_equal(data.sources[0].vertices, Pw)  # nrp matches what the viewport shows
     scene.nrp.mode = "full"  # the panel's setting: what F3 / the menu (INVOKE_DEFAULT) use
     assert bpy.ops.nrp.match("INVOKE_DEFAULT") == {"FINISHED"}  # headless: invoke runs execute
     assert src["nrp_method"] == "match (full)"
@@ -228,12 +229,12 @@ def test_panel_uses_real_icons_operators_and_properties(addon):
     assert named <= settings, named - settings
 
 
-def test_optional_operators_follow_the_core():
-    from nrp_addon import ops, tasks
+def test_every_operator_is_registered():
+    from nrp_addon import ops
 
-    for module, fn, cls in (("parts", "find_parts", ops.NRP_OT_find_parts), ("puzzle", "solve_puzzle", ops.NRP_OT_solve_puzzle)):
-        assert (cls in ops.optional_classes()) == tasks.core_available(module, fn)
-    assert not tasks.core_available("no_such_module", "x")
+    for cls in ops.CLASSES:
+        assert cls.is_registered, cls.__name__
+    assert {"match", "find_parts", "solve_puzzle", "transfer", "deform"} <= set(dir(bpy.ops.nrp))
 
 
 # ---------------------------------------------------------- bad selections
@@ -294,33 +295,33 @@ def test_topology_changing_modifier(scene):
 
 
 def test_deforming_modifier_is_evaluated_and_said(scene):
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
 
     V, F = icosphere(2)
     a = add_mesh("A", V, F)
     a.modifiers.new("Wobble", "DISPLACE")
     add_mesh("B", V, F, active=True)
-    task = MatchTask(bpy.context, mode="full")
-    assert any("'A': used the evaluated mesh (modifiers Wobble applied for matching" in n for n in task.notes)
+    data = MatchTask(mode="full").read(bpy.context)
+    assert any("'A': used the evaluated mesh (modifiers Wobble applied for matching" in n for n in data.notes)
 
 
 def test_unapplied_transform_is_said(scene):
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
 
     V, F = icosphere(2)
     a = add_mesh("A", V, F)
     a.rotation_euler = (0.3, 0.0, 0.0)
     b = add_mesh("B", V, F, active=True)
     b.location = (3.0, 0.0, 0.0)  # a translation alone is harmless: no note
-    task = MatchTask(bpy.context)
-    assert any("'A' has an unapplied rotation/scale" in n for n in task.notes)
-    assert not any("'B'" in n for n in task.notes)
-    assert not np.allclose(task.sources[0].vertices, V)  # world space was read
-    assert b.name == task.reference.name
+    data = MatchTask().read(bpy.context)
+    assert any("'A' has an unapplied rotation/scale" in n for n in data.notes)
+    assert not any("'B'" in n for n in data.notes)
+    assert not np.allclose(data.sources[0].vertices, V)  # world space was read
+    assert b.name == data.reference.name
 
 
 def test_mesh_too_large_for_the_method(scene):
-    from nrp_addon.tasks import vertex_limit
+    from nrp_addon.tasks.common import vertex_limit
 
     n = int(np.ceil(np.sqrt(vertex_limit("match") + 1)))
     x, y = np.meshgrid(np.arange(n, dtype=np.float64), np.arange(n, dtype=np.float64))
@@ -363,7 +364,7 @@ def test_failing_run_leaves_meshes_byte_identical(scene):
 
 def test_cancelled_run_leaves_meshes_byte_identical(scene):
     from nrp_addon.jobs import Job
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
     from nrp_core.errors import NRPCancelled
 
     Vr, Vs, F = _pair()
@@ -371,8 +372,9 @@ def test_cancelled_run_leaves_meshes_byte_identical(scene):
     add_mesh("Reference", Vr, F, active=True)
     before = scene_fingerprint()
     # exactly what the modal operator does on Esc: the worker stops at the next progress call
-    task = MatchTask(bpy.context, mode="full")
-    job = Job(task.compute)
+    task = MatchTask(mode="full")
+    data = task.read(bpy.context)
+    job = Job(lambda progress: task.compute(data, progress))
     job.cancel()
     job.start()
     assert job.wait(60)
@@ -386,7 +388,7 @@ def test_cancelled_run_leaves_meshes_byte_identical(scene):
         if len(calls) == 3:
             raise NRPCancelled("user pressed Esc")
     with pytest.raises(NRPCancelled):
-        task.compute(cancel_later)
+        task.compute(data, cancel_later)
     assert len(calls) == 3
     assert scene_fingerprint() == before
 
@@ -409,19 +411,20 @@ def test_failed_write_is_rolled_back(scene):
 
 
 def test_object_deleted_during_run_writes_nothing(scene):
-    from nrp_addon.tasks import MatchTask
+    from nrp_addon.tasks.match import MatchTask
 
     Vr, Vs, F = _pair()
     add_mesh("Source", Vs, F)
     ref = add_mesh("Reference", Vr, F, active=True)
-    task = MatchTask(bpy.context, mode="full")
-    result = task.compute(lambda f, m: None)
+    task = MatchTask(mode="full")
+    data = task.read(bpy.context)
+    result = task.compute(data, lambda f, m: None)
     bpy.data.objects.remove(ref)
     before = scene_fingerprint()
     from nrp_core.errors import NRPInputError
 
     with pytest.raises(NRPInputError, match="'Reference' was deleted or renamed while NRP was running"):
-        task.apply(bpy.context, result)
+        task.apply(bpy.context, data, result)
     assert scene_fingerprint() == before
     # the source switched to Edit Mode meanwhile: refused too, nothing written
     ref2 = add_mesh("Reference", Vr, F, active=True)
@@ -429,24 +432,25 @@ def test_object_deleted_during_run_writes_nothing(scene):
     bpy.ops.object.mode_set(mode="EDIT")
     try:
         with pytest.raises(NRPInputError, match="'Source' was switched to Edit Mode while NRP was running"):
-            task.apply(bpy.context, result)
+            task.apply(bpy.context, data, result)
     finally:
         bpy.ops.object.mode_set(mode="OBJECT")
     assert "nrp_match" not in bpy.data.objects["Source"].data.attributes and "nrp_match" not in ref2.data.attributes
 
 
 def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp_path, monkeypatch):
-    """The folder and size limit hold inside the block, in this thread and in parallel_map's
-    threads, and os.environ is never written (the old way set NRP_CACHE_DIR from a thread)."""
+    """The folder and size limit hold inside the core call, in this thread and in parallel_map's
+    threads, and os.environ is never written."""
     import os
     import threading
 
-    from nrp_addon.tasks import CacheChoice, _cache_env
+    from nrp_addon.tasks.core_call import CacheChoice, core_call
     from nrp_core.cache import as_disk_cache, default_cache_dir
     from nrp_core.parallel import parallel_map
 
     monkeypatch.setenv("NRP_CACHE_DIR", "/elsewhere")
-    with _cache_env(CacheChoice(str(tmp_path), 4096)):
+
+    def inside():
         assert default_cache_dir() == tmp_path and os.environ["NRP_CACHE_DIR"] == "/elsewhere"
         seen = parallel_map(lambda _: (as_disk_cache(None).directory, as_disk_cache(None).max_bytes), range(4), workers=2)
         assert seen == [(tmp_path, 4096)] * 4
@@ -455,27 +459,31 @@ def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp
         t.start()
         t.join()
         assert str(other["dir"]) == "/elsewhere"  # a thread of someone else's is not affected
+        return "done"
+
+    assert core_call(inside, {}, CacheChoice(str(tmp_path), 4096)).run() == "done"
     assert str(default_cache_dir()) == "/elsewhere"
-    with _cache_env(str(tmp_path / "plain")):
-        assert default_cache_dir() == tmp_path / "plain"
+    assert core_call(default_cache_dir, {}, str(tmp_path / "plain")).run() == tmp_path / "plain"
+    assert str(core_call(default_cache_dir, {}, None).run()) == "/elsewhere"
 
 
 # ------------------------------------ Find Parts / Solve Puzzle result handling
 # Their nrp_core halves do not exist yet; these check how the add-on turns results in
 # the `nrp parts` / `nrp puzzle` contract shapes into attributes.
 def test_find_parts_results_become_attributes_best_part_winning(scene):
-    from nrp_addon.tasks import FindPartsTask
+    from nrp_addon.tasks.parts import FindPartsTask
 
     V, F = icosphere(1)
     q = add_mesh("Query", V, F, active=True)
     t = add_mesh("Target", np.concatenate([V, V + [3, 0, 0]]), np.concatenate([F, F + len(V)]))
-    task = FindPartsTask(bpy.context, k=2)
+    task = FindPartsTask(k=2)
+    data = task.read(bpy.context)
     n = len(V)
     maps = np.stack([np.arange(n), np.arange(n) + n])  # part 0 = first copy, part 1 = second
     maps[1, :5] = np.arange(5)  # part 1 also claims 5 vertices of part 0: the better part keeps them
     conf = np.stack([np.full(n, 0.9, np.float32), np.full(n, 0.6, np.float32)])
-    task.apply(bpy.context, {"maps": maps, "target_index": np.zeros(2, np.int64), "confidence": conf,
-                             "scores": np.array([40.0, 30.0]), "seconds": 0.1})
+    task.apply(bpy.context, data, {"maps": maps, "target_index": np.zeros(2, np.int64), "confidence": conf,
+                                   "scores": np.array([40.0, 30.0]), "seconds": 0.1})
     part, match = _attr(t, "nrp_part"), _attr(t, "nrp_match")
     assert np.all(part[:n] == 0) and np.all(part[n + 5:] == 1) and np.all(part[n:n + 5] == -1)
     assert np.array_equal(match[:n], np.arange(n))
@@ -485,7 +493,6 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
     assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5:], qc[5:])
 
 
-@pytest.mark.skipif("not __import__('nrp_addon.tasks', fromlist=['x']).core_available('parts', 'find_parts')")
 def test_find_parts_operator_on_the_real_core(scene):
     """Copies of a leg in the sample creature (nrp_core.parts is the real method)."""
     from nrp_core.mesh import load_shape
@@ -506,17 +513,18 @@ def test_find_parts_operator_on_the_real_core(scene):
 
 
 def test_puzzle_results_become_attributes(scene):
-    from nrp_addon.tasks import SolvePuzzleTask
+    from nrp_addon.tasks.puzzle import SolvePuzzleTask
     from nrp_core.maps import Map
 
     V, F = icosphere(1)
     a = add_mesh("PieceA", V, F)
     b = add_mesh("PieceB", V + [3, 0, 0], F, active=True)
-    task = SolvePuzzleTask(bpy.context)
+    task = SolvePuzzleTask()
+    data = task.read(bpy.context)
     n = len(V)
     labels = [np.where(np.arange(n) < 20, 0, 1), np.where(np.arange(n) < 10, 1, -1)]
     ab = Map(np.where(np.arange(n) < 20, np.arange(n), -1), np.full(n, 0.5))
-    task.apply(bpy.context, {"labels": labels, "pairs": {(0, 1): ab}, "seconds": 0.1})
+    task.apply(bpy.context, data, {"labels": labels, "pairs": {(0, 1): ab}, "seconds": 0.1})
     assert np.array_equal(_attr(a, "nrp_part"), labels[0]) and np.array_equal(_attr(b, "nrp_part"), labels[1])
     assert np.array_equal(_attr(a, "nrp_match"), ab.target) and a["nrp_partner"] == "PieceB"
     ca = _attr(a, "nrp_color")

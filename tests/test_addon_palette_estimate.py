@@ -121,22 +121,8 @@ def test_estimate_phrase_above_20k_only():
     assert estimate.format_seconds(42) == "about 40 s" and estimate.format_seconds(185) == "about 3 min"
 
 
-def test_status_phrase_reads_the_task():
-    class Mesh:
-        def __init__(self, n):
-            self.n_vertices = n
-
-    class FakeMatch:
-        method = "match"
-        reference, sources = Mesh(60_000), [Mesh(60_000)]
-
-    class Small(FakeMatch):
-        reference, sources = Mesh(5_000), [Mesh(5_000)]
-
-    class Transfer:
-        pass
-
-    assert estimate.status_phrase(FakeMatch()).startswith("about ")
-    assert "2 meshes of 60k vertices" in estimate.status_phrase(FakeMatch())
-    assert estimate.status_phrase(Small()) == "starting"
-    assert estimate.status_phrase(Transfer()) == "starting"
+def test_status_phrase_of_a_method_and_its_vertex_counts():
+    assert estimate.status_phrase("match", [60_000, 60_000]).startswith("about ")
+    assert "2 meshes of 60k vertices" in estimate.status_phrase("match", [60_000, 60_000])
+    assert estimate.status_phrase("match", [5_000, 5_000]) == "starting"
+    assert estimate.status_phrase("transfer", None) == "starting"  # a task that is not estimated

@@ -270,36 +270,37 @@ def test_bad_selections_are_refused_and_change_nothing(scene):
 
 
 def test_failed_write_on_the_second_target_puts_the_first_back(scene, monkeypatch):
-    from nrp_addon import transfer_tasks
+    from nrp_addon.tasks.fields import ColorsTask
 
     src, (t1, t2), V, F = _scene(targets=("T1", "T2"))
     _paint(src, V)
     before = scene_fingerprint()
-    calls = fail_on_second_write(monkeypatch, transfer_tasks.ColorsTask)
+    calls = fail_on_second_write(monkeypatch, ColorsTask)
     with pytest.raises(RuntimeError, match="disk full"):
         bpy.ops.nrp.transfer_colors(precision="vertex")
     assert calls == ["T1", "T2"] and scene_fingerprint() == before
 
 
 def test_cancel_before_writing_changes_nothing(scene):
-    from nrp_addon.transfer_tasks import ColorsTask
+    from nrp_addon.tasks.fields import ColorsTask
     from nrp_core.errors import NRPCancelled
 
     src, (tgt,), V, F = _scene()
     _paint(src, V)
     before = scene_fingerprint()
-    task = ColorsTask(bpy.context, precision="surface")
+    task = ColorsTask(precision="surface")
+    data = task.read(bpy.context)
 
     def cancel(f, m):
         raise NRPCancelled("Esc")
 
     with pytest.raises(NRPCancelled):
-        task.compute(cancel)
+        task.compute(data, cancel)
     assert scene_fingerprint() == before
 
 
 def test_failed_edit_write_removes_the_keys_it_added(scene, monkeypatch):
-    from nrp_addon import transfer_tasks
+    from nrp_addon.tasks.shape_keys import EditTask
 
     src, (t1, t2), V, F = _scene(targets=("T1", "T2"))
     src.shape_key_add(name="Basis", from_mix=False)
@@ -310,18 +311,18 @@ def test_failed_edit_write_removes_the_keys_it_added(scene, monkeypatch):
     t2.shape_key_add(name="Edit", from_mix=False)  # already there: its old values must come back
     old = np.empty(len(V) * 3, np.float32)
     t2.data.shape_keys.key_blocks["Edit"].data.foreach_get("co", old)
-    real = transfer_tasks.EditTask.write
+    real = EditTask.write
     state = {"n": 0}
 
-    def flaky(self, ob, t, pieces):
-        undo = real(self, ob, t, pieces)
+    def flaky(self, ob, *args):
+        undo = real(self, ob, *args)
         state["n"] += 1
         if state["n"] == 2:
             undo()  # its own part written, then the failure: both must be put back
             raise RuntimeError("no more memory")
         return undo
 
-    monkeypatch.setattr(transfer_tasks.EditTask, "write", flaky)
+    monkeypatch.setattr(EditTask, "write", flaky)
     with pytest.raises(RuntimeError, match="no more memory"):
         bpy.ops.nrp.transfer_edit(precision="vertex")
     assert t1.data.shape_keys is None
