@@ -47,7 +47,10 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 from blender_helpers import add_mesh, fresh_scene, scene_fingerprint, select  # noqa: E402
-from nrp_addon import jobs, tasks  # noqa: E402
+from nrp_addon import jobs  # noqa: E402
+from nrp_addon.tasks.base import start_job  # noqa: E402
+from nrp_addon.tasks.core_call import CacheChoice  # noqa: E402
+from nrp_addon.tasks.match import MatchTask  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 
@@ -87,9 +90,10 @@ def drive(cache_dir: str, use_process: bool, cancel_at: float | None = None) -> 
     before = scene_fingerprint()
     steps: dict[str, float] = {}
     t = time.perf_counter()
-    task = tasks.MatchTask(ctx, mode="full", cache_dir=tasks.CacheChoice(cache_dir))
+    task = MatchTask(mode="full", cache=CacheChoice(cache_dir))
+    data = task.read(ctx)
     steps["read"] = time.perf_counter() - t
-    job = task.start_job(use_process)
+    job = start_job(task, data, use_process)
     t0 = time.perf_counter()
     last_status, last_change, max_gap, max_late = job.status, t0, 0.0, 0.0
     next_timer = t0 + TIMER
@@ -122,7 +126,7 @@ def drive(cache_dir: str, use_process: bool, cancel_at: float | None = None) -> 
         raise job.error
     max_gap = max(max_gap, t_done - last_change)
     t = time.perf_counter()
-    task.apply(ctx, job.result)
+    task.apply(ctx, data, job.result)
     steps["apply"] = time.perf_counter() - t
     out.update(max_progress_gap_s=max_gap, max_hitch_s=max(max_late, *steps.values()),
                progress_updates=len(timeline), timeline=timeline)
