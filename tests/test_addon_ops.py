@@ -468,8 +468,8 @@ def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp
 
 
 # ------------------------------------ Find Parts / Solve Puzzle result handling
-# Their nrp_core halves do not exist yet; these check how the add-on turns results in
-# the `nrp parts` / `nrp puzzle` contract shapes into attributes.
+# How the add-on's apply step turns results in the `nrp parts` / `nrp puzzle` contract
+# shapes into attributes (hand-made results, no core call).
 def test_find_parts_results_become_attributes_best_part_winning(scene):
     from nrp_addon.tasks.parts import FindPartsTask
 
