@@ -216,8 +216,8 @@ def deformation_report(
     rings = int(np.clip(np.ceil(stretch_radius * source.sqrt_area / mean_edge), 1, 12))
     # Stretch is rotation-free (singular values); with "similarity" the uniform scale it is
     # measured against is the one the local Jacobians agree on, not the positional fit's:
-    # when limbs articulate, a least-squares similarity shrinks its scale (FAUST_r 007 -> 006:
-    # 1.022 where the area ratio says 1.145), which would show as 12% stretch everywhere.
+    # when limbs articulate, a least-squares similarity shrinks its scale below the area ratio's,
+    # which would show as a uniform stretch everywhere.
     stretch, area_change, edge_change, metric_scale = local_stretch(
         src_al, np.where(valid[:, None], dst, 0.0), normals, source.edges, rings, valid,
         free_scale=(al.mode == "similarity"), order=stretch_order)

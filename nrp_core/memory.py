@@ -3,11 +3,9 @@
 numpy asks the Linux kernel for transparent huge pages (``madvise(MADV_HUGEPAGE)``) on
 every array of 4 MiB or more. Where the kernel's THP ``defrag`` setting is ``madvise``,
 ``defer+madvise`` or ``always`` (``madvise`` is the common distribution default), a page
-fault in such an array may compact memory before it returns. On the 2-core machine this
-project is measured on, the first write to a fresh 26 MB float64 array took 77-354 ms (most
-above 250) with the advice and 10-14 ms without (``NUMPY_MADVISE_HUGEPAGE=0``); the full
-matcher allocates arrays of that size by the dozen (ambiguous FAUST_r pairs: about 12 s ->
-9.5 s).
+fault in such an array may compact memory before it returns, so the first write to a
+fresh array of tens of megabytes can stall many times longer than without the advice
+(``NUMPY_MADVISE_HUGEPAGE=0``); the full matcher allocates arrays of that size by the dozen.
 
 :func:`without_hugepage_advice` turns numpy's advice off for the duration of a call and
 restores the previous setting when the last call running in the process is done

@@ -3,8 +3,8 @@
 The full matcher scores a dozen or more candidate maps and refines several finalists, each
 independently of the others. Their work is numpy (nearest neighbours by BLAS products,
 ``argmin``, element-wise passes) and scipy sparse products, which release the GIL; but only
-the BLAS products use more than one core on their own, and on the 2-core machine a whole
-FAUST_r match ran 4.9 s with one BLAS thread against 4.6 s with two. :func:`parallel_map`
+the BLAS products use more than one core on their own, so a whole match gains little from
+multi-threaded BLAS. :func:`parallel_map`
 therefore runs the items on as many threads as BLAS would use, with BLAS held to one thread
 per item meanwhile, and returns the results in input order: each item computes exactly what
 it computes alone.

@@ -51,7 +51,7 @@ class Grid:
     """Points bucketed in a uniform grid of cell size ``h = radius / cells_per_radius``.
 
     A query visits the cells within ``cells_per_radius`` cells whose box is within
-    ``radius`` of the query point (2 cells per radius measured fastest).
+    ``radius`` of the query point (default 2 cells per radius).
 
     ``pts (n, 3) float64`` / ``nrm (n, 3) float64`` in sorted order, ``keys (k,) int64``
     unique occupied cell keys, ``starts (k + 1,) int64`` their ranges in the sorted order.

@@ -1,9 +1,8 @@
 """Numba helpers for the SHOT kernel: a branch-free ``atan2`` and the per-neighbour bin pass.
 
 Imported lazily by :mod:`._shot_numba_kernel` (needs numba). Both are written so that
-LLVM vectorises the loop over neighbours (measured ~2.7x less CPU than the scalar loop
-calling libm ``atan2`` / ``acos`` at 115k vertices, ~4000 neighbours per centre): no
-calls, no Python exceptions (``error_model='numpy'``), selects instead of branches,
+LLVM vectorises the loop over neighbours (unlike a scalar loop calling libm ``atan2`` /
+``acos``): no calls, no Python exceptions (``error_model='numpy'``), selects instead of branches,
 and the scatter into the histogram is a separate loop (:mod:`._shot_numba_kernel`).
 """
 
@@ -13,8 +12,8 @@ import math
 
 from numba import njit
 
-# Cephes ``atan`` rational approximation on |t| <= 0.66 (double precision); measured
-# against numpy.arctan2 over 2e6 random pairs spanning 10 decades: max error 4.4e-16.
+# Cephes ``atan`` rational approximation on |t| <= 0.66, accurate to double-precision
+# rounding (the tests compare it with numpy.arctan2).
 _P0, _P1, _P2, _P3, _P4 = (
     -8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
     -1.228866684490136173410e2, -6.485021904942025371773e1,

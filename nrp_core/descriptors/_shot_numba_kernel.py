@@ -5,7 +5,7 @@ One fused pass per centre, parallel over centres (``prange``; threads set by the
 1. grid neighbour search (cells of the uniform grid within reach of the ball), the
    neighbours' offsets and distances compacted into per-centre scratch arrays without
    branches, then the LRF's weighted covariance in a vectorised loop;
-2. the 3x3 ``eigh`` (LAPACK; ~1 us per centre, <1% of the time at any size measured);
+2. the 3x3 ``eigh`` (LAPACK; a negligible share of the time);
 3. the histogram entries of every neighbour in the *unflipped* eigenvector frame, in
    a loop LLVM vectorises (:func:`._shot_numba_bins.bin_pass`: own ``atan2``, no libm
    calls), which also yields the projections the sign rule needs;
@@ -20,7 +20,7 @@ One fused pass per centre, parallel over centres (``prange``; threads set by the
    may land on the other side, as rounding decides in any SHOT implementation).
 
 Same definition, layout and sign rule as the numpy path; float64 throughout.
-``cache=True``: compiled once per install (~20-40 s), then loaded.
+``cache=True``: compiled once per install, then loaded from numba's cache.
 """
 
 from __future__ import annotations
@@ -47,8 +47,7 @@ def _lrf_moments(qxs, qys, qzs, ds, m, r_lrf, r):
 
     Returns ``(c00, c01, c02, c11, c12, c22, sum of weights, LRF count, support
     count)`` with weights ``max(r_lrf - d, 0)``. ``reassoc`` lets LLVM vectorise the
-    sums (~1e-16 relative change in rounding, measured 1.6x faster than the scalar
-    loop fused into the search).
+    sums (a rounding-level change against the scalar loop fused into the search).
     """
     c00 = c01 = c02 = c11 = c12 = c22 = sw = 0.0
     n_lrf = 0
@@ -224,7 +223,7 @@ def shot_kernel(
             if bal_z == 0:
                 flip_z = _canonical_flip(zx, zy, zz) if abs(mz) <= noise else mz < 0
         # scatter into two interleaved copies (consecutive neighbours often hit the
-        # same bin: one copy would chain every add on the previous store; -30% time)
+        # same bin: one copy would chain every add on the previous store)
         hist2 = np.zeros(2 * length)
         for k in range(5):
             ik = ibuf[k + 1]

@@ -1,10 +1,10 @@
-"""The Laplace-Beltrami eigenvalue descriptor of the "Non-Rigid Puzzles without Template" seed.
+"""The Laplace-Beltrami eigenvalue descriptor of the "Non-Rigid Puzzles without Template" thesis.
 
-What the seed says (thesis, section 4.3 and abstract): following "Learning Spectral
+What the thesis says (section 4.3 and abstract): following "Learning Spectral
 Unions of Partial Deformable 3D Shapes", eigenvalues carry shape information, and
 "only adding the diagonalized matrix of eigenvalues as one of the descriptors was
 decided"; it is used beside SHOT, HKS, Gaussian curvature and geodesic distance.
-The seed gives no formula, so we expose the readings of that sentence, all on the
+The thesis gives no formula, so this module exposes the readings of that sentence, all on the
 *unit-area* spectrum (``lam~ = lam A``, ``phi~ = phi sqrt(A)``) so they are
 invariant under rigid motion and uniform scaling:
 

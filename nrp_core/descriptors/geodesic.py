@@ -2,7 +2,7 @@
 
 Definition
 ----------
-``L`` landmarks are taken by geodesic farthest-point sampling (seed vertex 0), which
+``L`` landmarks are taken by geodesic farthest-point sampling (starting at vertex 0), which
 spreads them evenly over the surface; each landmark ``l`` gets the weight ``w_l`` =
 area of its geodesic Voronoi cell (sum of lumped vertex areas nearest to it) / total
 area. For a vertex ``x`` the distances ``d(x, l)`` (heat method, by symmetry one solve
@@ -16,12 +16,11 @@ all divided by ``sqrt(area)``.
 Output ``(n, q + 1) float64``, unitless. Invariances: rigid motions exactly (intrinsic
 distances, landmark choice independent of pose), uniform scale exactly after the
 ``sqrt(area)`` normalisation, near-isometric deformation approximately (geodesics
-change little; a flat strip rolled onto a cylinder: 0.01 % change). On mirror-symmetric
-meshes FPS ties may flip the landmark set between poses, which costs ~1 % (64
-landmarks) to ~5 % (32). It does not depend on vertex order beyond the seed. It is a global
-descriptor: on partial shapes (cuts, holes) the distribution changes, so weight it low
-for partial matching. Cost: ``L`` heat solves (``L=64`` at 100k: ~2-3 s) and
-``L * n * 4`` bytes for the fields.
+change little under bending). On mirror-symmetric meshes FPS ties may flip the landmark
+set between poses, which perturbs the descriptor more with fewer landmarks. It does not
+depend on vertex order beyond the first landmark. It is a global descriptor: on partial
+shapes (cuts, holes) the distribution changes, so weight it low for partial matching.
+Cost: ``L`` heat solves and ``L * n * 4`` bytes for the fields.
 """
 
 from __future__ import annotations

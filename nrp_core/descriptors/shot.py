@@ -52,8 +52,7 @@ __all__ = ["shot", "shot_local_frames", "shot_length", "ShotInfo"]
 
 #: Target number of (centre, neighbour) pairs per chunk of the numpy path: bounds the
 #: temporary memory (about 300 bytes per pair, so ~8 MB) whatever the mesh size, and
-#: keeps the pair arrays cache-sized (measured CPU per vertex on the cat at 7k / 29k:
-#: 10k pairs 61-86 / 239-333 us, 25k 56-64 / 228-254 us, 100k 80-85 / 364-393 us).
+#: keeps the pair arrays cache-sized.
 PAIRS_PER_CHUNK = 25_000
 
 
@@ -253,11 +252,10 @@ def shot(
         called with the fraction done (0..1] after each chunk; may raise
         :class:`~nrp_core.errors.NRPCancelled` to stop.
     backend:
-        ``'numpy'`` (always available), ``'numba'`` (needs ``pip install numba``; about
-        an order of magnitude faster per core and multi-threaded, see ``threads``;
-        the first call after install compiles for ~30 s, later processes load
-        numba's cache in ~1 s) or ``'auto'`` (numba when importable). Measured on the
-        2-core machine: ``benchmarks/results/shot.json``.
+        ``'numpy'`` (always available), ``'numba'`` (needs ``pip install numba``; faster
+        per core and multi-threaded, see ``threads``; the first call after install
+        compiles the kernel, later processes load numba's cache) or ``'auto'`` (numba
+        when importable). Timings: ``docs/benchmarks.md`` (``benchmarks/bench_shot.py``).
         Both compute in float64 and agree to ~1e-12, except rows with a neighbour
         exactly on a bin border or a mirror-symmetric neighbourhood (sign tie), where
         rounding decides (as it does in any SHOT implementation).
@@ -407,7 +405,7 @@ def _describe_chunk(tree, v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_
         ii, jj, dd, q = ii[m], jj[m], dd[m], q[:, m]
     # float64 throughout: SHOT's interpolation is discontinuous at bin borders (the own
     # bin also gets the other dimensions' shares), so float32 rounding would move
-    # neighbours across borders and change rows by ~1e-2 (measured; not worth ~10%).
+    # neighbours across borders and change rows visibly.
     f_t = np.ascontiguousarray(frames.reshape(c, 9).T)  # (9, c): x0 x1 x2 y0 .. z2
     g = [f_t[k].take(ii) for k in range(9)]
     local = np.empty((3, len(ii)))

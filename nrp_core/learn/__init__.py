@@ -1,4 +1,4 @@
-"""Learned correspondence to a reference shape (issue #7).
+"""Learned correspondence to a reference shape.
 
 Modules: :mod:`~nrp_core.learn.data` (labelled training shapes), :mod:`~nrp_core.learn.features`
 (cached SHOT/WKS/eigenbasis inputs), :mod:`~nrp_core.learn.patches` (geodesic-polar patch

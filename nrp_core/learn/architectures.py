@@ -1,4 +1,4 @@
-"""Layer lists (see :mod:`nrp_core.learn.model`) of the two networks: the seed's GCNN and a diffusion net."""
+"""Layer lists (see :mod:`nrp_core.learn.model`) of the two networks: Huang et al.'s GCNN and a diffusion net."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from nrp_core.errors import NRPInputError
 
 def seed_gcnn(n_inputs: int, n_reference: int, *, n_rho: int = 5, n_theta: int = 16, dropout: float = 0.5,
               widths: tuple[int, ...] = (64, 64, 128, 256, 1024, 512)) -> list[dict]:
-    """The seed's network: FC64 + IC64 + IC128 + IC256 + FC1024 + FC512 + softmax (bn, ReLU; dropout on the last FCs)."""
+    """The GCNN of Huang et al. (shape correspondence for mass customisation): FC64 + IC64 + IC128 + IC256 + FC1024 + FC512 + softmax (bn, ReLU; dropout on the last FCs)."""
     if len(widths) != 6:
         raise NRPInputError(f"seed_gcnn needs 6 widths (FC, IC, IC, IC, FC, FC), got {len(widths)}. Fix: e.g. (64, 64, 128, 256, 1024, 512).")
     fc0, ic1, ic2, ic3, fc4, fc5 = widths

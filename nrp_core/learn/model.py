@@ -12,7 +12,7 @@ Layers (``x`` is ``(n, c)`` float32, one row per vertex):
   batch norm with the running statistics (``bn_gamma, bn_beta, bn_mean, bn_var``, eps 1e-5),
   then ReLU. Dropout acts in training only.
 - ``ic`` (``in``, ``out``, ``n_rho``, ``n_theta``, ``bn``, ``relu``, ``dropout``): intrinsic
-  convolution over geodesic-polar patches (Masci et al. 2015, the seed's IC layer):
+  convolution over geodesic-polar patches (Masci et al. 2015, the IC layer of Huang et al.'s GCNN):
   ``y_i = max_s sum_{r,t} X_i[r, t] W[r, (t + s) mod T] + b`` where ``X_i[r, t] = (P x)`` is
   the patch of vertex ``i`` (``P`` from :func:`~nrp_core.learn.patches.patch_operator`) and
   the maximum runs over the ``T`` rotations; ``W (R, T, in, out)``; then bn / ReLU as ``fc``.
@@ -162,7 +162,7 @@ def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass
     ``evecs_mass_t``: ``(k, n)`` C-contiguous ``(mass[:, None] * evecs).T``, precomputed once
     per shape by :func:`forward_numpy` (``evecs`` then best C-contiguous too). Spectral
     coefficients below 1e-30 (after the decay ``exp(-lam t)``) are set to zero: they are
-    otherwise float32 subnormals, which make the next matrix product ~10x slower.
+    otherwise float32 subnormals, which make the next matrix product much slower.
     """
     coef = evecs.T @ (mass[:, None] * x) if evecs_mass_t is None else evecs_mass_t @ x  # (k, c)
     coef = coef * np.exp(-evals[:, None] * np.abs(t)[None, :]).astype(x.dtype, copy=False)
@@ -189,7 +189,7 @@ def forward_topk(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.sp
 
     The same numbers as ``softmax_topk(forward_numpy(...), k)``, with the classifier, the
     top-k and the log-sum-exp fused over blocks of ``block`` rows, so the ``(n, n_reference)``
-    logits never exist at once (they stay in cache; about 2x faster on 5k x 5k).
+    logits never exist at once (each block stays in cache).
     """
     h, W, b = _trunk(model, feats, patch, np.float32)
     n, m = h.shape[0], W.shape[1]

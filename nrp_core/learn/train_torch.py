@@ -151,7 +151,7 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
     ``lr_schedule``: ``"constant"`` or ``"cosine"`` (per step from ``lr`` down to ``lr / 50`` over ``epochs``).
     Float32 subnormals are flushed to zero while training (``exp(-lambda t)`` of the diffusion
     layers underflows into them once ``t`` has grown, and each product touching them is several
-    times slower: a step of the trained FAUST network took 0.59 s instead of 0.23 s); the
+    times slower); the
     default (off) is restored afterwards.
     Returns the exported model and a training record (epochs run, seconds, losses, threads).
     """

@@ -23,7 +23,7 @@ pruning with source tracing (:mod:`.pruning`), tau conflict regions, sorting ->
 -> overlapping parts reported once.
 
 Ranking: orientation-preserving parts (:mod:`.orientation`) before mirrored ones, then
-by sparse cluster size |C'_i| (the seed's order). ``psi + max(extra_clusters, psi/2)``
+by sparse cluster size |C'_i| (Tam et al. 2014's order). ``psi + max(extra_clusters, psi/2)``
 clusters are propagated so duplicates can be replaced; a cluster whose sparse
 correspondences already lie in a found part is skipped. With numba installed (the
 optional 'fast' extra) the greedy pruning loop, K's pair enumeration and disc lookups

@@ -19,7 +19,7 @@ def _greedy_py(order, cq, ct, k_indptr, k_indices, qd_indptr, qd_indices, n_q, n
     Visits ``order`` (decreasing consistency score). ``a = (q, t)`` is accepted when q and
     t are still free, at most ``tol`` of the accepted correspondences whose query vertex
     lies in the query disc of q are K-inconsistent with it, and its K-consistent accepted
-    neighbours all trace to one source (several sources: rejected, the seed's
+    neighbours all trace to one source (several sources: rejected, Tam et al. 2014's
     "more than one source"). With no accepted neighbour it starts a new source, except
     that ``seeded`` correspondences (the current set during propagation) all share source 0.
     With ``merge``, a correspondence consistent with several sources joins them into one

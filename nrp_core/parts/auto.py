@@ -1,4 +1,4 @@
-"""Choosing psi (the number of parts) from the jumps in sparse cluster sizes (seed Figure 9, Section 9)."""
+"""Choosing psi (the number of parts) from the jumps in sparse cluster sizes (Tam et al. 2014, Figure 9, Section 9)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 
 def auto_psi(cluster_sizes: np.ndarray, max_parts: int, floor: float = 1.0) -> int:
     """``psi`` = the position of the largest size ratio ``s_i / s_{i+1}`` among the first
-    ``max_parts`` sorted sizes (the seed's "sudden jumps", scale free).
+    ``max_parts`` sorted sizes (Tam et al. 2014's "sudden jumps", scale free).
 
     ``cluster_sizes``: ``(c,)`` sparse cluster sizes, any order; ``floor``: the size below
     which clusters were discarded as noise (the list is padded with it, so a lone cluster,

@@ -1,4 +1,4 @@
-"""The sparse isometric-consistency matrix K (seed Eqns 1-3), never dense |C| x |C|.
+"""The sparse isometric-consistency matrix K (Tam et al. 2014, Eqns 1-3), never dense |C| x |C|.
 
 For correspondences ``a = (q_i, t_u)``, ``b = (q_j, t_v)``:
 ``k_ab = min(dq/dt, dt/dq)`` with ``dq = d_g(q_i, q_j)``, ``dt = d_g(t_u, t_v)``;

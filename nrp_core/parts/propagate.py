@@ -1,8 +1,8 @@
-"""Algorithm 2 of the seed: dense correspondences grown from a sparse cluster.
+"""Algorithm 2 of Tam et al. 2014: dense correspondences grown from a sparse cluster.
 
 Each round: Propose (Section 6.1) ``h`` candidates for every unmatched query vertex
-that has matched query vertices within ``delta`` (the ``n_anchors`` nearest of them, the
-seed uses all): target vertices inside *all* the anchors' target discs, ranked by
+that has matched query vertices within ``delta`` (the ``n_anchors`` nearest of them; the
+paper uses all): target vertices inside *all* the anchors' target discs, ranked by
 ``mu(v, k) = sum_a |d_g(v, q_a) - d_g(k, t_a)|``; rebuild K over current + proposed
 correspondences with the SHOT similarity on its diagonal (Section 6.2); diffusion
 pruning keeps the largest single-source group. Stops when the matched set repeats.
@@ -162,7 +162,7 @@ def propagate(
             break
         f = g
         size = int((f >= 0).sum())
-        # |C| stopped changing (seed: "while |C| is changing"), up to 1 % of the query
+        # |C| stopped changing (Tam et al. 2014: "while |C| is changing"), up to 1 % of the query
         stale = stale + 1 if size <= best + max(1, min_growth * n_q) else 0
         best = max(best, size)
         if stale >= 1:

@@ -1,4 +1,4 @@
-"""Diffusion pruning with source tracing ([TMRL14] as modified in the seed, Section 5.2).
+"""Diffusion pruning with source tracing ([TMRL14] as modified in Tam et al. 2014, Section 5.2).
 
 ``pi(a) = sum_b K(a, b) (+ K(a, a))`` ranks correspondences; a greedy pass accepts
 locally consistent ones (:mod:`nrp_core.parts._greedy`), recording for each accepted

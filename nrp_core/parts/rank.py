@@ -4,7 +4,7 @@ Tiers, in order: with ``interleave`` (a scene), each mesh's best same-side part,
 each mesh's best mirror-image part (``mirrored``, see :mod:`nrp_core.parts.chirality`),
 then each mesh's second best same-side part, and so on. Without ``interleave``: all
 same-side parts, then all mirror images. Within a tier: by ``size`` (sparse support,
-the seed's ranking).
+Tam et al. 2014's ranking).
 
 "Best" within a mesh and side = the highest ``quality`` (the negated mean squared SHOT
 distance along the dense map, per chance level: the part whose propagated
@@ -22,7 +22,7 @@ import numpy as np
 from nrp_core.parts.context import context_deviation
 
 #: deviations up to this multiple of the references' median deviation are free (pose
-#: noise among parts that do sit at the same place: 0.02-0.03 sqrt(area) on TOSCA)
+#: noise among parts that do sit at the same place)
 CONTEXT_SLACK = 1.5
 
 

@@ -1,8 +1,8 @@
-"""Raw correspondences C (seed Section 5.1): for each sampled query vertex, the target
+"""Raw correspondences C (Tam et al. 2014, Section 5.1): for each sampled query vertex, the target
 vertices most similar by descriptor (SHOT by default).
 
 ``|C| = m |Q_s|`` with ``m = max(min_candidates, ceil(r% |Q|))`` candidates per sampled
-query vertex (the seed's ``r% |Q|^2`` when every query vertex is sampled).
+query vertex (the paper's ``r% |Q|^2`` when every query vertex is sampled).
 """
 
 from __future__ import annotations

@@ -17,11 +17,11 @@ class PartsResult:
     - ``target_index (K,) int64``: which target mesh (position in the list; 0 for one Shape);
     - ``confidence (K, n) float32`` in [0, 1]: local isometric agreement of each
       correspondence (0 where unmatched);
-    - ``scores (K,) float64``: sparse cluster size |C'_i| (the seed's ranking), descending;
+    - ``scores (K,) float64``: sparse cluster size |C'_i| (Tam et al. 2014's ranking), descending;
     - ``sizes (K,) int64``: matched query vertices of each dense part;
-    - ``cluster_sizes (c,) int64``: every sparse cluster size, descending (seed Figure 9);
+    - ``cluster_sizes (c,) int64``: every sparse cluster size, descending (Tam et al. 2014, Figure 9);
     - ``psi_auto``: whether K was chosen automatically; ``timings``: seconds per stage
-      (the seed's Table 1 rows); ``params``: the parameters used; ``info``: counts.
+      (the rows of Tam et al. 2014's Table 1); ``params``: the parameters used; ``info``: counts.
     """
 
     maps: np.ndarray

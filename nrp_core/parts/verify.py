@@ -1,7 +1,7 @@
 """Part-level isometric check of a dense part map against anchors in its trusted core.
 
 Propagation checks consistency only inside discs of radius ``delta``, so a region far
-from the seed can drift onto a wrong but locally consistent place (where isometry broke,
+from the sparse cluster it grew from can drift onto a wrong but locally consistent place (where isometry broke,
 e.g. near a hip). Within one part geodesic distances are nearly preserved, so each
 matched vertex ``v`` is compared with a few well-spread anchors ``c`` of the sparse
 seed cluster: ``|d_T(f(v), f(c)) - d_Q(v, c)| / max(d_Q(v, c), delta)``; ``v`` is kept

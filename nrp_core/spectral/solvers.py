@@ -10,32 +10,17 @@ evecs (n, k) M-orthonormal)``:
   Ritz pairs of the inverse are the answer. Its speed comes from (a) one sparse
   factorisation of the SPD matrix ``S - sigma M`` (:func:`factorise`): CHOLMOD's
   supernodal Cholesky when the optional ``cholespy`` package is installed
-  (multi-right-hand-side solves ~2x faster than SuperLU's), else SuperLU with a
-  symmetric minimum-degree ordering (``MMD_AT_PLUS_A``, no pivoting; at 100k vertices
-  9.6 M factor entries instead of COLAMD's 22 M, the ordering ``eigsh`` uses);
+  (multi-right-hand-side solves faster than SuperLU's), else SuperLU with a
+  symmetric minimum-degree ordering (``MMD_AT_PLUS_A``, no pivoting; far fewer factor
+  entries than COLAMD, the ordering ``eigsh`` uses);
   (b) solves and Gram-Schmidt on blocks of vectors (level-3 BLAS, Cholesky QR) instead
   of ARPACK's one vector at a time, with a full pass against the whole basis on every
   other block only (local passes between; guarded, see ``reorth_every``); (c)
   convergence checks scheduled from the residual's decay and no Rayleigh-Ritz with
-  ``S`` at the end; (d) one BLAS thread (see ``eigen.SOLVER_BLAS_THREADS``).
-  Measured and dropped: ARPACK with the better LU alone (little gain: its
-  one-vector-at-a-time orthogonalisation and solves dominate), block sizes 12-32 (more
-  solves than they save: 5k vertices, k=100: 336 solves at 8, 396 at 12, 480 at 16),
-  a looser residual tolerance (1e-6 instead of 1e-8 saves only 7% of the solves),
-  Rayleigh-Ritz with ``S`` instead of the inverse (residuals in the ``S`` norm stagnate
-  at 1e-6: high frequencies are amplified), a single-precision Cholesky (solves
-  accurate to only 1e-4 at this shift), a row-major basis (its strided products are
-  ~1.4x slower than the column-major ones), partial re-orthogonalisation (without the
-  full pass orthogonality is lost by a factor 100-1000 per block, so it would be
-  needed nearly every block; with the null space deflated, skipping it on every other
-  block is safe and kept, on two blocks in a row it is not), other shifts below the
-  spectrum (5k vertices: 336 solves for sigma = -0.001 to -1 times ``4 pi / area``,
-  344 at -5). Not tried: a shift inside the spectrum (better gaps for the top
-  eigenvalues, but an indefinite matrix: no Cholesky, SuperLU solves at twice the
-  cost, and an inertia count to prove no eigenvalue was missed); a coarse-mesh start
-  subspace (block Krylov needs ~3.4 solves per pair from a random start, and subspace
-  iteration or LOBPCG from a prolonged coarse basis needs more than that per accuracy
-  digit at this gap ratio, so it was not expected to pay).
+  ``S`` at the end (residuals in the ``S`` norm stagnate: high frequencies are
+  amplified); (d) one BLAS thread (see ``eigen.SOLVER_BLAS_THREADS``). The shift
+  stays below the spectrum so that ``S - sigma M`` is SPD and has a Cholesky factor.
+  Design alternatives and their measurements are in ``CHANGELOG.md``.
 - :func:`arpack_shift_invert`: ``scipy.sparse.linalg.eigsh`` in shift-invert mode
   with the same factorisation; the first fallback.
 - :func:`dense`: LAPACK on the dense matrix, for tiny meshes and as the last fallback.
@@ -104,9 +89,8 @@ def factorise(S: sp.spmatrix, mass: np.ndarray, sigma: float, backend: str = "au
     and returns ``(S - sigma M)^{-1} b`` of the same shape.
 
     Backends: ``"cholmod"``: a supernodal sparse Cholesky (CHOLMOD through the optional
-    ``cholespy`` package, with its own fill-reducing ordering); at 100k vertices its
-    multi-right-hand-side solves are about 2x faster than SuperLU's (measured 8 RHS:
-    0.078 s vs 0.148 s; 100 RHS: 2.0 s vs 3.2 s; see ``benchmarks/bench_eigen.py``).
+    ``cholespy`` package, with its own fill-reducing ordering), whose
+    multi-right-hand-side solves are faster than SuperLU's (``benchmarks/bench_eigen.py``).
     ``"superlu"``: scipy's sparse LU with a symmetric minimum-degree ordering and no
     pivoting (``diag_pivot_thresh=0``, stable for SPD matrices). ``"auto"``: CHOLMOD
     when importable and the matrix is numerically positive definite, else SuperLU.
@@ -201,7 +185,7 @@ def _single_thread_blas():
 
     SuperLU's triangular solves call BLAS on small supernodal blocks; a multi-threaded
     OpenBLAS spends more time waking and synchronising its threads than computing
-    there (measured: 5-10x slower solves on a busy 2-core machine), so the solves run
+    there, so the solves run
     with one BLAS thread. Dense block operations elsewhere keep all threads.
     """
     try:
@@ -239,8 +223,8 @@ def _tall_qr(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Two passes of ``W R^{-1}`` with ``R`` from the Cholesky factor of the ``p x p``
     Gram matrix (CholQR2) are orthogonal to rounding when ``cond(W) < 1e6`` and cost
-    four level-3 products, against Householder QR's level-2 sweeps over the tall block
-    (measured at n = 100k, p = 8: about 5x faster). Ill-conditioned or rank-deficient
+    four level-3 products, against Householder QR's level-2 sweeps over the tall block.
+    Ill-conditioned or rank-deficient
     blocks, where the Cholesky factor is unreliable, use Householder QR.
     """
     R = np.eye(W.shape[1])
@@ -280,9 +264,9 @@ def _block_gram_schmidt(
     block keeps (~1e-13 once the null space is deflated) is removed from the next
     block by its full pass. ``drift``: the largest component of the locally
     orthogonalised ``W`` along ``Q[:, :lo]`` relative to its smallest column norm, as
-    the first full pass found it (0 without one): ~1e-14 when every block gets a full
-    pass, 1e-12 to 5e-11 when every other one does (k = 100), growing by ~100x per
-    block when two in a row skip it (measured; that is why the caller never does).
+    the first full pass found it (0 without one). It stays at rounding level when every
+    other block gets a full pass and grows by orders of magnitude per block when two in a
+    row skip it, which is why the caller never skips two in a row.
     """
     C = np.zeros((Q.shape[1], W.shape[1]))
     norms0 = np.linalg.norm(W, axis=0)
@@ -364,8 +348,8 @@ def block_shift_invert(
     max_dim : basis size per cycle (default ``3 k + 8 block``, less when the basis would
         exceed :data:`MAX_BASIS_BYTES`; at most ``n // 2``). The basis grows block by
         block and stops as soon as all ``k`` pairs converge, usually well before this.
-    tol : relative residual on the inverse operator (default 1e-8: eigenvalues then
-        agree with ARPACK's to ~1e-13 relative). seed : start block seed (results are
+    tol : relative residual on the inverse operator (default 1e-8, ARPACK's criterion on
+        the same operator). seed : start block seed (results are
         deterministic). backend : the factorisation (:func:`factorise`; ``"auto"``).
     profile : a dict to receive wall seconds per phase (``factorise``, ``solves``,
         ``orthogonalise``, ``ritz_checks``, ``ritz_vectors``, ``other``), or None.
@@ -411,8 +395,8 @@ def block_shift_invert(
     def ritz(m: int, want: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The ``want`` Ritz pairs of the first ``m`` columns with largest theta (first), residual blocks.
 
-        A full divide-and-conquer eigensolve (measured at m = 336, one thread: 16 ms,
-        against 31 ms for MRRR on the wanted subset and 38 ms for a banded solver).
+        A full divide-and-conquer eigensolve (``driver="evd"``), cheaper here than MRRR on the
+        wanted subset or a banded solver.
         """
         Hs = H[:m, :m]
         theta, Z = la.eigh(0.5 * (Hs + Hs.T), driver="evd")
