@@ -5,7 +5,7 @@ Pairs: for each of the 10 people, 10 pose pairs (i -> j) with the ground-truth m
 ``nrp deform-batch`` with rigid alignment and a tolerance, and writes the report to
 ``benchmarks/results/deform_faust_batch.json``.
 
-    NRP_DATA_DIR=../shared/data python benchmarks/deform_faust_batch.py [--tolerance 0.25]
+    NRP_DATA_DIR=../shared/data .venv/bin/python benchmarks/deform_faust_batch.py [--tolerance 0.25]
 """
 
 from __future__ import annotations

@@ -10,8 +10,8 @@ same-run unfused baseline ``forward_numpy`` + ``softmax_topk``; features from sc
 over repeats). ``--partial-refine`` adds the incomplete scans refined by
 :func:`nrp_core.learn.refine.partial_zoomout_refine` (~5-10 s per scan).
 
-    python benchmarks/learned_faust.py --model MODEL.npz            # evaluate a model (~6-10 min loaded)
-    python benchmarks/learned_faust.py --train --model MODEL.npz    # train first (--time-limit S)
+    .venv/bin/python benchmarks/learned_faust.py --model MODEL.npz            # evaluate a model (~6-10 min loaded)
+    .venv/bin/python benchmarks/learned_faust.py --train --model MODEL.npz    # train first (--time-limit S)
 
 The incomplete-scan model (fine-tuned from the full one with one cut/hole piece per training
 shape, ~18 min on 1 thread after the base model's 39 min):

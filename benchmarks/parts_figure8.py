@@ -13,7 +13,7 @@ recorded results); ``--param`` passes a :class:`~nrp_core.parts.params.PartsPara
 Acceptance records (each writes ``benchmarks/results/parts_<name>[_crop<N>].json`` with the
 command inside): ``all`` (centaur, horse, faust; ~7 min wall at load 9 on the 2-core
 machine, each collection a K = 2N run and an ``--auto`` run), ``centaur --n-crop 594``
-(the seed's query size on the real 6-centaur scene, ~2 min) and ``speed60k`` (the seed's
+(Tam et al. 2014's query size on the real 6-centaur scene, ~2 min) and ``speed60k`` (Tam et al. 2014's
 sizes: 594-vertex query, 60k-vertex scene, K = 12, ~2 min at load 9).
 
 Per run: target = all meshes of the collection as one scene, query = a back-right leg
@@ -22,8 +22,8 @@ cropped by :mod:`benchmarks.parts_data` (deterministic, documented there), K = 2
 #meshes. Each part is judged with the BCICP ground truth: true positive when the
 predicted vertex lies within 0.05 sqrt(area) (edge-graph geodesic) of the truth, both
 for the same limb (``.vts``) and the mirrored one (``.sym.vts``). Also ``--auto``.
-Writes ``benchmarks/results/parts_<name>.json`` with the per-stage timings (seed
-Table 1), machine and versions. Baseline for the timing ratio: the seed's reported
+Writes ``benchmarks/results/parts_<name>.json`` with the per-stage timings (Tam et al.
+2014, Table 1), machine and versions. Baseline for the timing ratio: Tam et al. 2014's reported
 Figure 8 total (86 s, MATLAB, 4-core i7), scaled by scene size is NOT attempted: the
 ratio is against the 30 s budget on this machine.
 """
@@ -63,7 +63,7 @@ COLLECTIONS = {
     # the whole hand up to the wrist (what a user selects): 440 vertices nearest the tip
     # (geodesic radius ~0.18 m on tr_reg_000, 439 vertices; 150 was only the fingers)
     "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 440),
-    # the seed's Table 1 sizes for Figure 8 (594-vertex query, 60k-vertex scene): the six
+    # Tam et al. 2014's Table 1 sizes for Figure 8 (594-vertex query, 60k-vertex scene): the six
     # centaurs twice (12 meshes, 60,000 vertices) and a 594-vertex crop (leg and hip)
     "speed60k": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)] * 2, hoof_seeds, "back_right", 594),
 }
@@ -94,7 +94,7 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
     source = load_tosca(DATA, src, dataset)
     q, sel = crop(source, seed_fn(source)[key], n_crop, name=f"{src}_{key}")
     targets = [load_tosca(DATA, n, dataset) for n in names]
-    k = (12 if name == "speed60k" else 2 * len(names)) if k is None else k  # speed60k: the seed's K = 12
+    k = (12 if name == "speed60k" else 2 * len(names)) if k is None else k  # speed60k: Tam et al. 2014's K = 12
     t0 = time.perf_counter()
     params = params or {}
     find_parts(q, [targets[0]], 1, **params)  # warm-up: numba compilation / caches, reported separately

@@ -7,7 +7,7 @@ session-7 matcher). Writes ``benchmarks/results/speed_full_seeds.json``: machine
 per-pair times and errors, both medians and their ratio. One untimed match first (numba
 compilation and imports would otherwise land on the first timed call).
 
-    NRP_DATA_DIR=../shared/data python benchmarks/speed_full_seeds.py --every 15
+    NRP_DATA_DIR=../shared/data .venv/bin/python benchmarks/speed_full_seeds.py --every 15
 """
 
 from __future__ import annotations
