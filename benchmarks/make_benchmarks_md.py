@@ -39,7 +39,7 @@ SKIP_KEYS = {"timeline", "princeton", "runs_s", "baseline_s", "ours_s", "baselin
              "loadavg_before", "loadavg_after", "sys_path_at_start", "modules", "traceback", "wheels"}
 #: Keys that look like headline numbers (preferred when a row table has too many columns).
 HEADLINE = re.compile(r"(^|[._])(mean|median|max|ratio|fraction|tp|psnr|error|within|accuracy|n_vertices|vertices)")
-_PATH = re.compile(r"(/work/|/home/|/tmp/|/Users/|[A-Za-z]:\\)")
+_PATH = re.compile(r"(^|[\s'\"(=])/(work|home|tmp|Users|root)/|[A-Za-z]:\\")
 
 #: ``file stem: (title, what it measures, script)``, in page order.
 SECTIONS: dict[str, tuple[str, str, str]] = {
