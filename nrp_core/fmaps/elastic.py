@@ -14,9 +14,8 @@ onto the target, with
 
 The data weight grows over ``data_weights`` (stiff first, then closer to the data), with
 ``inner`` alternations of rotations and a conjugate-gradient global solve per weight. The
-refined map sends each source vertex to the target vertex nearest its deformed position.
-Measured on FAUST_r pairs it lowers the mean geodesic error by about a tenth; it cannot repair
-a wrong map (a flip stays a flip: the anchors hold it).
+refined map sends each source vertex to the target vertex nearest its deformed position. It
+cannot repair a wrong map (a flip stays a flip: the anchors hold it).
 """
 
 from __future__ import annotations
@@ -31,10 +30,10 @@ from scipy.sparse.linalg import LinearOperator, cg
 from scipy.spatial import cKDTree
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.closest_point import closest_point_barycentric
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 from nrp_core.progress import tick
 from nrp_core.spectral.laplacian import stiffness_and_mass
-from nrp_core.transfer.surface_points import closest_point_barycentric
 
 
 @dataclass
