@@ -16,12 +16,11 @@ all divided by ``sqrt(area)``.
 Output ``(n, q + 1) float64``, unitless. Invariances: rigid motions exactly (intrinsic
 distances, landmark choice independent of pose), uniform scale exactly after the
 ``sqrt(area)`` normalisation, near-isometric deformation approximately (geodesics
-change little; a flat strip rolled onto a cylinder: 0.01 % change). On mirror-symmetric
-meshes FPS ties may flip the landmark set between poses, which costs ~1 % (64
-landmarks) to ~5 % (32). It does not depend on vertex order beyond the seed. It is a global
-descriptor: on partial shapes (cuts, holes) the distribution changes, so weight it low
-for partial matching. Cost: ``L`` heat solves (``L=64`` at 100k: ~2-3 s) and
-``L * n * 4`` bytes for the fields.
+change little). On mirror-symmetric meshes FPS ties may flip the landmark set between
+poses, which changes the descriptor a little, more with fewer landmarks. It does not depend
+on vertex order beyond the first landmark. It is a global descriptor: on partial shapes
+(cuts, holes) the distribution changes, so weight it low for partial matching. Cost: ``L``
+heat solves and ``L * n * 4`` bytes for the fields.
 """
 
 from __future__ import annotations
@@ -32,16 +31,11 @@ import numpy as np
 
 from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
+from nrp_core.geodesics.fps import fps_with_fields
+from nrp_core.mesh.areas import vertex_areas
 from nrp_core.mesh.shape import Shape
 
 ALGORITHM_VERSION = 1
-
-
-def _vertex_areas(shape: Shape) -> np.ndarray:
-    """``(n,) float64`` barycentric (one third of incident faces) vertex areas."""
-    a = np.zeros(shape.n_vertices)
-    np.add.at(a, shape.faces.ravel(), np.repeat(shape.face_areas / 3.0, 3))
-    return a
 
 
 def geodesic_descriptor(
@@ -60,8 +54,6 @@ def geodesic_descriptor(
     Memoised on the shape per parameters, and stored in the content-keyed disk cache
     (``cache``: None/True = the per-user cache, a directory, a DiskCache, or False).
     """
-    from nrp_core.geodesics.fps import fps_with_fields
-
     shape.require_faces("the geodesic descriptor")
     if int(n_quantiles) < 1:
         raise NRPInputError(f"n_quantiles must be >= 1, got {n_quantiles}. Fix: use e.g. 16.")
@@ -85,7 +77,7 @@ def geodesic_descriptor(
         finite = np.isfinite(fields)
         # landmark weights: area of each landmark's Voronoi cell
         owner = np.argmin(np.where(finite, fields, np.inf), axis=1)
-        w = np.bincount(owner, weights=_vertex_areas(shape), minlength=L)
+        w = np.bincount(owner, weights=vertex_areas(shape), minlength=L)
         w = w / w.sum()
 
         # unreachable landmarks (other components) are dropped per vertex

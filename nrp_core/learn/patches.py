@@ -25,6 +25,8 @@ import scipy.sparse as sp
 
 from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
+from nrp_core.geodesics.discs import geodesic_discs
+from nrp_core.mesh.areas import vertex_areas
 from nrp_core.mesh.shape import Shape
 
 PATCH_VERSION = 1
@@ -97,8 +99,6 @@ def polar_coordinates(shape: Shape, radius: float, frame_angle: float = 0.0):
 
     ``frame_angle`` rotates every tangent frame (radians) - a test hook for rotation equivariance.
     """
-    from nrp_core.geodesics.discs import geodesic_discs
-
     D = geodesic_discs(shape, radius).to_csr().tocoo()
     rows, cols, rho = D.row.astype(np.int64), D.col.astype(np.int64), D.data.astype(np.float64)
     nrm = shape.vertex_normals
@@ -106,11 +106,6 @@ def polar_coordinates(shape: Shape, radius: float, frame_angle: float = 0.0):
     d = shape.vertices[cols] - shape.vertices[rows]
     theta = np.arctan2(np.sum(d * e2[rows], axis=1), np.sum(d * e1[rows], axis=1)) - frame_angle
     return rows, cols, rho, theta
-
-
-def vertex_areas(shape: Shape) -> np.ndarray:
-    """``(n,)`` one third of the incident triangle areas (model units squared)."""
-    return np.bincount(shape.faces.ravel(), weights=np.repeat(shape.face_areas / 3.0, 3), minlength=shape.n_vertices)
 
 
 def patch_operator(shape: Shape, spec: PatchSpec = PatchSpec(), *, frame_angle: float = 0.0,

@@ -1,4 +1,4 @@
-"""Algorithm 1 of the seed: connected components of G(C, K), repeated diffusion pruning
+"""Algorithm 1 of Tam et al. 2014: connected components of G(C, K), repeated diffusion pruning
 inside each component with conflict-region removal (the tau rule), aggregation and
 sorting by cluster size.
 """
@@ -11,14 +11,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from nrp_core.mesh.areas import vertex_areas
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.pruning import diffusion_prune
-
-
-def vertex_areas(shape: Shape) -> np.ndarray:
-    """``(n,) float64`` barycentric vertex areas (a third of each incident face), model units^2."""
-    fa = shape.face_areas / 3.0
-    return np.bincount(shape.faces.reshape(-1), weights=np.repeat(fa, 3), minlength=shape.n_vertices)
 
 
 def vertex_adjacency(shape: Shape) -> sp.csr_matrix:

@@ -16,14 +16,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from nrp_core.geodesics import edge_graph
-from nrp_core.mesh.shape import Shape
-
-
-def vertex_areas(shape: Shape) -> np.ndarray:
-    """``(n,) float64`` one third of the area of the faces around each vertex (model units^2)."""
-    a = np.zeros(shape.n_vertices, dtype=np.float64)
-    np.add.at(a, shape.faces.reshape(-1), np.repeat(shape.face_areas / 3.0, 3))
-    return a
+from nrp_core.mesh.areas import vertex_areas
 
 
 def query_anchor_order(interior_distance: np.ndarray) -> np.ndarray:
