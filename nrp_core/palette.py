@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nrp_core.geodesics.fps import farthest_point_order, squared_euclidean_field
 from nrp_core.mesh.neighbourhoods import triangle_edges
 
 #: Linear RGBA for vertices without a counterpart.
@@ -87,18 +88,15 @@ DEFAULT_REGIONS = 12
 
 
 def _farthest_points(v: np.ndarray, k: int) -> np.ndarray:
-    """``k`` vertex ids spread over ``v``: farthest-point sampling from the vertex farthest
-    from the centroid (deterministic: ties go to the lowest index)."""
-    d = np.einsum("ij,ij->i", v - v.mean(axis=0), v - v.mean(axis=0))
-    ids = [int(np.argmax(d))]
-    d = np.full(len(v), np.inf)
-    for _ in range(k - 1):
-        d = np.minimum(d, np.einsum("ij,ij->i", v - v[ids[-1]], v - v[ids[-1]]))
-        i = int(np.argmax(d))
-        if d[i] <= 0:
-            break
-        ids.append(i)
-    return np.asarray(ids, dtype=np.int64)
+    """Up to ``k`` vertex ids spread over ``v (n, 3)``: farthest-point sampling
+    (:func:`~nrp_core.geodesics.fps.farthest_point_order`, squared straight-line distances, ties
+    to the lowest index) from the vertex farthest from the centroid, stopping early once every
+    vertex coincides with a centre."""
+    c = v - v.mean(axis=0)
+    first = int(np.argmax(np.einsum("ij,ij->i", c, c)))
+    ids, radii, _ = farthest_point_order(squared_euclidean_field(v), len(v), k, first)
+    covered = np.flatnonzero(radii[: k - 1] <= 0)
+    return ids[: covered[0] + 1] if covered.size else ids
 
 
 def region_labels(vertices: np.ndarray, triangles: np.ndarray | None = None,

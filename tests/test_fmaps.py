@@ -9,7 +9,7 @@ from conftest import icosphere
 from conftest import permuted_moved as _permuted_moved
 from nrp_core.fmaps import fm_to_p2p, p2p_to_fm, solve_fm, zoomout
 from nrp_core.fmaps.full import chirality_score, spectral, vertex_normals
-from nrp_core.fmaps.partial import estimate_rank, slanted_weight
+from nrp_core.fmaps.slanted import estimate_rank, slanted_weight
 from nrp_core.mesh import make_shape
 
 
@@ -164,7 +164,8 @@ def test_symmetry_scores_rank_map_half_flip_and_flip():
 
 
 def test_bijective_zoomout_keeps_exact_map_and_is_consistent():
-    from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout_bijective
+    from nrp_core.fmaps.zoomout import zoomout_bijective
+    from nrp_core.geodesics.fps import farthest_point_samples
 
     V, F = _bumpy(3)
     V2, F2, truth = _permuted_moved(V, F, seed=2)

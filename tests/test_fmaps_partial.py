@@ -25,7 +25,7 @@ def _grid(n: int = 21):
 
 
 def test_interior_mask_excludes_exactly_the_border_band():
-    from nrp_core.fmaps.partial_init import interior_mask
+    from nrp_core.fmaps.shot_pairs import interior_mask
 
     g = _grid()
     m = interior_mask(g, 0.2)
@@ -34,14 +34,14 @@ def test_interior_mask_excludes_exactly_the_border_band():
 
 
 def test_interior_mask_is_all_true_on_a_closed_surface():
-    from nrp_core.fmaps.partial_init import interior_mask
+    from nrp_core.fmaps.shot_pairs import interior_mask
 
     v, f = icosphere(2)
     assert interior_mask(make_shape(v, f, name="sphere"), 0.5).all()
 
 
 def test_shot_agreement_zero_for_identity_and_positive_for_a_shuffle():
-    from nrp_core.fmaps.partial_init import shot_agreement
+    from nrp_core.fmaps.shot_pairs import shot_agreement
 
     rng = np.random.default_rng(0)
     D = rng.random((200, 352)).astype(np.float32)
@@ -53,12 +53,13 @@ def test_shot_agreement_zero_for_identity_and_positive_for_a_shuffle():
 def test_shot_candidate_on_a_shape_and_itself_is_near_identity():
     """Part = whole: the SHOT C-step alone must recover C ~ diag(+-1) on the low frequencies."""
     from nrp_core.fmaps.full import spectral
-    from nrp_core.fmaps.partial_init import shot_candidate, shot_pair
+    from nrp_core.fmaps.partial_init import shot_candidate
+    from nrp_core.fmaps.shot_pairs import shot_pair
     from nrp_core.mesh import load_shape
 
     s = load_shape(SAMPLES / "creature" / "Creature_pose1_partial_cut.ply")
     sp1 = spectral(s, 20)
-    Dp, Dw = shot_pair(s, s, 0.05)
+    Dp, Dw = shot_pair(s, s, 0.05 * s.sqrt_area)
     C = shot_candidate(Dp, Dw, sp1.evecs, sp1.mass, sp1.evecs, sp1.mass, 10, 10, 10.0)
     assert np.min(np.abs(np.diag(C))) > 0.7
     off = C - np.diag(np.diag(C))

@@ -10,7 +10,8 @@ from nrp_core.fmaps.energies import normalised_pairs, orientation_operator
 from nrp_core.fmaps.full import descriptors, spectral
 from nrp_core.fmaps.reorient import landmark_heat_coefficients, reoriented_map
 from nrp_core.fmaps.shot_seeds import sample_descriptors, shot_agreement
-from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout
+from nrp_core.fmaps.zoomout import zoomout
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh import make_shape
 from conftest import icosphere
 from test_fmaps import _bumpy, _permuted_moved

@@ -1,8 +1,8 @@
-"""Pose-independent seeds for the full matcher: SHOT matches kept by geodesic consistency.
+"""Pose-independent starting maps for the full matcher: SHOT matches kept by geodesic consistency.
 
 The spectral candidates of :mod:`nrp_core.fmaps.full` start from intrinsic information (WKS
-solves, ZoomOut sign seeds) or from SHOT nearest neighbours projected on a few basis
-functions. On some FAUST_r pairs all of them end on a half-turn (front and back exchanged
+solves, ZoomOut sign starts) or from SHOT nearest neighbours projected on a few basis
+functions. On some pose pairs all of them end on a half-turn (front and back exchanged
 together with left and right: orientation kept, nearly isometric at coarse scale) or on a
 partial flip. Sparse matching reaches these pairs from another side: SHOT matches
 (right-handed, so not mirror-symmetric) kept only where they preserve geodesic distances to
@@ -11,13 +11,9 @@ hypotheses); each hypothesis becomes a dense map by geodesic distances to its ma
 (:func:`nrp_core.fmaps.part_remap.geodesic_remap`). A mirrored hypothesis (the left arm's
 matches on the right arm are as consistent as the right ones) reverses the orientation of
 its dense map (:func:`nrp_core.fmaps.map_orientation.orientation_score`); the hypotheses
-that keep it best are returned. These maps are rough (mean error about 4-12 x100 per
-sqrt(area) on FAUST_r) but in the right basin; ZoomOut then sharpens them like any seed.
-
-Measured on FAUST_r (4 hypotheses; mean geodesic error x100 of each two-pass dense map / its
-orientation score): `tr_reg_024 -> 043` 8.9/0.28, 8.3/0.33, 52.5/0.78,
-4.7/0.89 (the first two are mirrors, the third a half-turn: the right one is 4th by
-affinity and 1st by orientation); `032 -> 096` 4.4/0.95 first; `063 -> 071` 6.8/0.83 first.
+that keep it best are returned. These maps are rough but in the right basin; ZoomOut then
+sharpens them like any starting map. The right hypothesis need not be the most affine one:
+a mirror or a half-turn can rank first by affinity and last by orientation.
 """
 
 from __future__ import annotations
@@ -28,7 +24,7 @@ from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.fmaps.p2p_sparse import consistent_matches, geodesic_from
 from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap
 from nrp_core.fmaps.shot_seeds import shot_on_samples
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map
 

@@ -25,8 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.csgraph as csgraph
 
-from nrp_core.descriptors.shot import shot
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.geodesics.graph import edge_graph
 from nrp_core.mesh.shape import Shape
 
@@ -48,12 +47,6 @@ class SparseMatches:
 def geodesic_from(shape: Shape, sources: np.ndarray) -> np.ndarray:
     """``(len(sources), n) float64`` graph geodesic distances (edges + unfolded shortcuts), model units."""
     return csgraph.dijkstra(edge_graph(shape), directed=False, indices=np.asarray(sources, dtype=np.int64))
-
-
-def shot_pair(source: Shape, target: Shape, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """SHOT ``(n_s, 352)``, ``(n_t, 352)`` float32 of both shapes with one absolute ``radius`` (model units)."""
-    return (shot(source, radius=radius, units="absolute", dtype=np.float32),
-            shot(target, radius=radius, units="absolute", dtype=np.float32))
 
 
 def _sq_dists(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -4,22 +4,16 @@ The rigid placements of :mod:`nrp_core.fmaps.partial_rigid` are ranked by their 
 residual, which cannot tell a lower leg on the template's leg from the same cylinder on an
 arm, nor a torso in a different pose from a good fit. Here every candidate is scored by how
 well it preserves SHOT descriptors on the part's interior
-(:func:`~nrp_core.fmaps.partial_init.shot_agreement`, median descriptor distance, lower is
+(:func:`~nrp_core.fmaps.shot_pairs.shot_agreement`, median descriptor distance, lower is
 better), and the partial-to-partial map of :mod:`nrp_core.fmaps.partial2partial` (SHOT
 matches kept by geodesic consistency: pose-independent) joins the pool. The best few are
 each re-mapped by geodesic distances to their trusted landmarks
 (:func:`~nrp_core.fmaps.part_remap.geodesic_remap`) and bent onto the whole
 (:func:`~nrp_core.fmaps.elastic.elastic_refine`); the final score is the SHOT agreement of
 the refined map plus 3 x its elastic distortion (a wrong placement must stretch the part).
-
-Measured on the 25 PFARM pairs (scan cuts -> SMPL template, mean geodesic error x100,
-`benchmarks/bench_pairwise.py --set pfarm`): the best-residual placement 17.9; the best raw
-SHOT agreement, re-mapped, 19.0 on 24 pairs (it picked wrong placements where the residual
-had been right: `cut-2--victoria12` 5.4 -> 107); the refined score with 8 placements 11.9
-(on the first 19 pairs, offline over all candidates: distortion weight 0 17.1, 2 11.4,
-4 11.3); with 30
-placements 7.1 (the only right placement of `cut-3--20-michael5`, a lower leg that
-otherwise lands on an arm, is 4th of 30 by residual and not among the first 8).
+The raw SHOT agreement alone can prefer a wrong placement that the residual ranked right;
+the refined score needs many placements, since the one right placement of a limb can be far
+down the residual order.
 """
 
 from __future__ import annotations
@@ -31,8 +25,9 @@ import numpy as np
 from nrp_core.fmaps.elastic import elastic_refine
 from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.fmaps.part_remap import fill_unmatched, geodesic_remap, map_scale
-from nrp_core.fmaps.partial_init import interior_mask, shot_agreement, shot_pair
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.fmaps.partial2partial import match_partial2partial
+from nrp_core.fmaps.shot_pairs import interior_mask, shot_agreement, shot_pair
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map
 
@@ -78,8 +73,6 @@ def rigid_pool(rigid_maps: list[dict], tight: float = 0.01, fits_everywhere: flo
 def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandidate | None:
     """The partial-to-partial map as a candidate (trusted on its overlap, completed elsewhere);
     ``None`` when it matches fewer than ``min_matched`` vertices."""
-    from nrp_core.fmaps.partial2partial import match_partial2partial
-
     res = match_partial2partial(part, whole)
     matched = res.T >= 0
     if matched.sum() < min_matched:
@@ -99,11 +92,11 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     on the whole). Finalists whose refined map reverses the orientation on more than
     ``1 - min_orientation`` of the part's area (a mirrored limb) are dropped unless all do.
     ``shot_radius``: SHOT support, fraction of the whole's sqrt(area) (0.0675 is the support
-    the rule was tuned with on PFARM); agreements are taken on ``n_rows`` farthest-point
+    the rule was tuned with); agreements are taken on ``n_rows`` farthest-point
     samples of the part's interior (farther than one support radius from its boundary; all
     samples when fewer than 20 are interior)."""
     radius = shot_radius * whole.sqrt_area
-    Sp, Sw = shot_pair(part, whole, shot_radius)  # takes the fraction
+    Sp, Sw = shot_pair(part, whole, radius)
     rows = farthest_point_samples(part.vertices, min(n_rows, part.n_vertices))
     inner = rows[interior_mask(part, radius)[rows]]
     rows = inner if inner.size >= 20 else rows

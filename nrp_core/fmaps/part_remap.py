@@ -7,11 +7,8 @@ change when a limb bends. :func:`geodesic_remap` keeps the placement's images on
 landmarks where the placement fits tightly, and maps every part vertex to the whole vertex
 whose geodesic distances to the landmarks' images match its own distances to the landmarks
 (near landmarks weighted more, :func:`nrp_core.fmaps.p2p_dense.weighted_nearest`). A second
-pass takes farthest-point landmarks over the whole part with the first pass's images.
-
-Measured on PFARM scan cuts -> SMPL template (mean geodesic error x100): `cut-2--SPRING0028`
-14.9 -> 3.8, `cut-3--SPRING0028` 12.9 -> 3.4, `cut-3--19-tr-scan-094` 14.3 -> 4.0,
-`cut-1--13-2` 8.9 -> 3.7 (a placement already right stays right: `cut-4--13-2` 1.2 -> 1.1).
+pass takes farthest-point landmarks over the whole part with the first pass's images. A
+placement that is already right stays right.
 
 :func:`fill_unmatched` completes a map with -1 rows (a partial-to-partial map used as a
 part -> whole candidate) and :func:`map_scale` estimates the part -> whole size ratio of a map.
@@ -25,7 +22,7 @@ from scipy.spatial import cKDTree
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.p2p_dense import weighted_nearest
 from nrp_core.fmaps.p2p_sparse import geodesic_from
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 
 

@@ -2,9 +2,10 @@
 
 Both shapes are scaled by the WHOLE's sqrt(area), so their spectra are comparable:
 removing part of a surface raises its eigenvalues, and the part's first ``r`` eigenfunctions,
-``r = #{lambda_part_i < lambda_whole_k}`` (:func:`estimate_rank`, about ``k * area ratio``),
-correspond to the whole's first ``k``: the functional map ``C (k_part, k_whole)`` is
-"slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r`` (:func:`slanted_weight`).
+``r = #{lambda_part_i < lambda_whole_k}`` (:func:`~nrp_core.fmaps.slanted.estimate_rank`, about
+``k * area ratio``), correspond to the whole's first ``k``: the functional map ``C (k_part,
+k_whole)`` is "slanted diagonal", ``C[i, j]`` large only near ``j = i * k / r``
+(:mod:`nrp_core.fmaps.slanted`).
 
 :func:`match_partial` first finds global rigid placements of the part on the whole
 (:mod:`nrp_core.fmaps.partial_rigid`: multi-start trimmed point-to-plane ICP, proper
@@ -14,11 +15,9 @@ Then (:mod:`nrp_core.fmaps.part_candidates`) the placements, the spectral map an
 partial-to-partial map are scored by SHOT agreement, the 8 best are re-mapped by geodesic
 distances to their trusted landmarks (:mod:`nrp_core.fmaps.part_remap`: follows a limb in
 another pose) and bent onto the whole, and the one with the best refined SHOT agreement
-plus elastic distortion wins. Measured on PFARM (25 scan cuts -> SMPL template, different
-meshing, mean geodesic error x100): the spectral map alone 36.6, the best-residual
-placement 17.9, the candidate choice 7.1 (benchmarks/results/pairwise_pfarm.json).
-The spectral map
-alternates (field-notes 4.3 / 4.7, simplified):
+plus elastic distortion wins: on scans cut from a body and matched to a template the
+candidate choice is far more accurate than the spectral map alone or the best-residual
+placement. The spectral map alternates:
 1. C-step candidates: WKS with the orientation term (both signs), and SHOT (PFM's
    descriptor; :mod:`nrp_core.fmaps.partial_init`), once with the slanted-diagonal penalty
    ``||C o W||^2`` (exact row-wise solve) and once with the orientation term, at
@@ -27,7 +26,7 @@ alternates (field-notes 4.3 / 4.7, simplified):
    radius of it. Each candidate is refined by rectangular ZoomOut to ``k_coarse``; among
    those whose mapped triangles keep their orientation (chirality > 0.5, else the most
    orientation-preserving) the one whose pointwise map best preserves SHOT on the part's
-   interior wins (:func:`~nrp_core.fmaps.partial_init.shot_agreement`; the WKS residual
+   interior wins (:func:`~nrp_core.fmaps.shot_pairs.shot_agreement`; the WKS residual
    ``||C B - A||`` when ``shot_radius=None``);
 2. pointwise step: rectangular ZoomOut on farthest-point samples (``k_part`` grows with
    ``k_whole * r / k``), adjoint nearest neighbours;
@@ -40,7 +39,6 @@ Part vertices whose spectral residual is far above the typical one get -1.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -49,25 +47,21 @@ import scipy.sparse.linalg as sla
 from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.conversions import nearest_rows
-from nrp_core.fmaps.energies import normalised_pairs, solve_fm
+from nrp_core.fmaps.energies import normalised_pairs, orientation_operator, solve_fm
 from nrp_core.fmaps.full import SpectralShape, spectral
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.fmaps.full import chirality_score, vertex_normals
+from nrp_core.fmaps.part_candidates import PartCandidate, choose_part_map, p2p_candidate, rigid_pool
+from nrp_core.fmaps.part_remap import map_scale
+from nrp_core.fmaps.partial_init import shot_candidate, shot_coefficients
+from nrp_core.fmaps.partial_result import PartialResult
+from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
+from nrp_core.fmaps.shot_pairs import interior_mask, shot_agreement, shot_pair
+from nrp_core.fmaps.slanted import estimate_rank
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map
 from nrp_core.progress import reports_progress
-
-
-@dataclass
-class PartialResult:
-    """``T (n_part,) int64`` whole vertex or -1; ``confidence (n_part,)``; ``target_region (n_whole,) bool``;
-    ``C (k_part, k_whole) float64``: the functional map (pull-back convention, ``Phi_part C ~
-    Phi_whole[T]``; on the rigid path fitted to the placement's pointwise map)."""
-
-    T: np.ndarray
-    confidence: np.ndarray
-    target_region: np.ndarray
-    C: np.ndarray
-    meta: dict = field(default_factory=dict)
+from nrp_core.spectral import laplacian
 
 
 def _wks_over_range(evals: np.ndarray, evecs: np.ndarray, n_energies: int = 100,
@@ -87,21 +81,6 @@ def _wks_over_range(evals: np.ndarray, evecs: np.ndarray, n_energies: int = 100,
     return wks_from_spectrum(evals, evecs, energies, sigma, floor=floor)
 
 
-def estimate_rank(evals_part: np.ndarray, evals_whole: np.ndarray) -> int:
-    """Number of part eigenvalues below the largest whole eigenvalue (both on the same scale)."""
-    return max(int(np.sum(evals_part < evals_whole.max())), 1)
-
-
-def slanted_weight(k_part: int, k_whole: int, rank: int, width: float = 0.03) -> np.ndarray:
-    """``(k_part, k_whole)`` penalty, 0 on the slanted diagonal ``j = i * k_whole / rank`` and
-    growing with the distance to it (PFM's W; ``width`` is the damping of ``calcW.m``)."""
-    i = np.arange(k_part)[:, None]
-    j = np.arange(k_whole)[None, :]
-    slope = k_whole / max(rank, 1)
-    d = np.abs(j - slope * i) / np.sqrt(1 + slope**2)
-    return 1.0 - np.exp(-width * d**2)
-
-
 def _rescaled(shape: Shape, k: int, scale_area: float) -> SpectralShape:
     """Spectral data with vertices/evals/mass expressed in units of ``sqrt(scale_area)``."""
     sp1 = spectral(shape, k)  # unit-area of its own; convert to the common scale
@@ -111,8 +90,6 @@ def _rescaled(shape: Shape, k: int, scale_area: float) -> SpectralShape:
 
 
 def _smoother(whole: Shape, sw: SpectralShape, t: float) -> sla.SuperLU:
-    from nrp_core.spectral import laplacian
-
     S, M = laplacian(whole)
     Mn = sp.diags(sw.mass)
     return sla.splu(sp.csc_matrix(Mn + t * S)), Mn
@@ -141,7 +118,7 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
-    candidates only, the behaviour before SHOT); ``shot_k_whole``: whole basis sizes of the
+    candidates only); ``shot_k_whole``: whole basis sizes of the
     SHOT C-steps; ``shot_orient``: orientation-term weights of the oriented SHOT C-steps
     (each with both signs; ``()`` for none). ``rigid_candidates``: number of global rigid
     placements tried (:mod:`nrp_core.fmaps.partial_rigid`; 0: off); the best one replaces the
@@ -179,8 +156,6 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     solver, _ = _smoother(target, sw, t=0.002)
     rigid_info, rigid_ok = None, False
     if rigid_candidates:
-        from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
-
         stage(0.2, "rigid placements")
         rig = rigid_candidate_maps(source, target, n_keep=int(rigid_candidates))
         rigid_info = [{"residual": c["residual"], "scale": c["scale"]} for c in rig]
@@ -197,9 +172,6 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     euclidean = rigid_ok
     scores = None
     if rigid_candidates and select_candidates:
-        from nrp_core.fmaps.part_candidates import PartCandidate, choose_part_map, p2p_candidate, rigid_pool
-        from nrp_core.fmaps.part_remap import map_scale
-
         stage(0.8, "choosing among the candidate maps")
         pool = rigid_pool(rig, rigid_tight)
         if not rigid_ok:
@@ -241,9 +213,6 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
     """The spectral partial functional map (steps 1-3 of the module docstring).
 
     Returns ``(T (n_part,) int64, dist (n_part,) float64 spectral residual, C, kp, cands, v (n_whole,))``."""
-    from nrp_core.fmaps.energies import orientation_operator
-    from nrp_core.fmaps.full import chirality_score, vertex_normals
-
     stage(0.3, "descriptors")
     lo = float(np.log(max(sw.evals[1], 1e-8)))
     hi = float(np.log(sw.evals[-1]))
@@ -267,11 +236,8 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
                              w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
     shot_rows = None
     if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
-        from nrp_core.fmaps.partial_init import (interior_mask, shot_agreement, shot_candidate, shot_coefficients,
-                                                 shot_pair)
-
         stage(0.35, "SHOT descriptors")
-        Sn, Sw = shot_pair(source, target, shot_radius)
+        Sn, Sw = shot_pair(source, target, float(shot_radius) * target.sqrt_area)
         inner = interior_mask(source, shot_radius * target.sqrt_area)
         shot_rows = s_part[inner[s_part]]
         if shot_rows.size < 20:
@@ -353,16 +319,3 @@ def _area_region(T: np.ndarray, mass_part: np.ndarray, mass_whole: np.ndarray, s
 def _fit(phi_src: np.ndarray, phi_tgt_at_T: np.ndarray) -> np.ndarray:
     """Least-squares pull-back ``C (k_src, k_tgt)`` on samples."""
     return np.linalg.lstsq(phi_src, phi_tgt_at_T, rcond=None)[0]
-
-
-def _solve_slanted(A: np.ndarray, B: np.ndarray, W: np.ndarray, w_descr: float, w_slant: float) -> np.ndarray:
-    """Exact minimiser of ``w_descr ||C B - A||^2 + w_slant ||C o W||^2`` (row-separable)."""
-    k1, k2 = A.shape[0], B.shape[0]
-    BBt = B @ B.T
-    C = np.empty((k1, k2))
-    AB = A @ B.T
-    scale = np.trace(BBt) / k2 + 1e-300
-    for i in range(k1):  # k1 small (<= 100) independent k2 x k2 solves
-        H = w_descr * BBt + w_slant * scale * np.diag(W[i] ** 2) + 1e-9 * scale * np.eye(k2)
-        C[i] = np.linalg.solve(H, w_descr * AB[i])
-    return C

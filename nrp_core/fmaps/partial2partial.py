@@ -24,9 +24,10 @@ import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.p2p_dense import dense_from_landmarks
-from nrp_core.fmaps.p2p_sparse import consistent_matches, shot_pair
-from nrp_core.fmaps.partial import PartialResult
-from nrp_core.fmaps.zoomout import farthest_point_samples
+from nrp_core.fmaps.p2p_sparse import consistent_matches
+from nrp_core.fmaps.partial_result import PartialResult
+from nrp_core.fmaps.shot_pairs import shot_pair
+from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.progress import reports_progress
 
@@ -41,7 +42,7 @@ def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[flo
                           n_landmarks: int = 60, min_matches: int = 4, ratios: tuple[float, ...] = (1.0,), progress=None, **options) -> PartialResult:
     """Map ``source`` -> ``target`` on their estimated overlap; -1 elsewhere.
 
-    Returns a :class:`~nrp_core.fmaps.partial.PartialResult`: ``T (n_s,) int64`` internal target
+    Returns a :class:`~nrp_core.fmaps.partial_result.PartialResult`: ``T (n_s,) int64`` internal target
     ids or -1, ``confidence (n_s,)`` in [0, 1], ``target_region (n_t,) bool``; ``C`` is an empty
     ``(0, 0)`` array (no functional map is solved); the source overlap is ``T >= 0``. Options of other modes (``k_final``, ``n_samples``, ...) are ignored and
     listed in ``meta['ignored_options']``.

@@ -1,10 +1,9 @@
 """Global rigid placement of a part on a whole: multi-start trimmed ICP (no features).
 
 PFARM-like parts (scans cut from a body, re-meshed, in an arbitrary rigid pose) are often
-close to a rigid copy of their region on the whole: measured on the 25 PFARM pairs, the
-ground-truth rigid fit leaves a mean residual of 0.01-0.05 sqrt(area) on 17 of them. The
-spectral C-step of :mod:`nrp_core.fmaps.partial` sees none of that: the part's
-eigenfunctions are distorted by the cut and by the scan's meshing. A rigid placement, found
+close to a rigid copy of their region on the whole. The spectral C-step of
+:mod:`nrp_core.fmaps.partial` sees none of that: the part's eigenfunctions are distorted by
+the cut and by the scan's meshing. A rigid placement, found
 without any correspondence, is a good initial map for the rectangular ZoomOut.
 
 :func:`rigid_placements` runs trimmed point-to-point ICP from many starts at once (all
@@ -22,8 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from nrp_core.errors import NRPInputError
+from nrp_core.geodesics.fps import farthest_point_samples
+from nrp_core.mesh.shape import area_weighted_vertex_normals
 
 
 @dataclass
@@ -44,8 +46,6 @@ class Placement:
 
 def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """``(n, 3)`` unit area-weighted vertex normals (sign irrelevant for point-to-plane)."""
-    from nrp_core.mesh.shape import area_weighted_vertex_normals
-
     n = area_weighted_vertex_normals(vertices, faces)
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
@@ -162,10 +162,6 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
     given, the rotation/translation steps are point-to-plane (recommended). ``trim``: fraction of the closest pairs used each iteration (the
     part's boundary and noise are outliers).
     """
-    from scipy.spatial.transform import Rotation
-
-    from nrp_core.fmaps.zoomout import farthest_point_samples
-
     P = np.asarray(part_vertices, dtype=np.float64)
     W = np.asarray(whole_vertices, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or W.ndim != 2 or W.shape[1] != 3 or len(P) < 3 or len(W) < 3:
@@ -185,10 +181,6 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
 def _placements_unit(P: np.ndarray, W: np.ndarray, *, whole_faces, n_points, n_points_fine, n_positions,
                      n_keep, trim, iters, scale_range, seed) -> list[Placement]:
     """:func:`rigid_placements` on coordinates where the whole has sqrt(area) 1 (residuals in those units)."""
-    from scipy.spatial.transform import Rotation
-
-    from nrp_core.fmaps.zoomout import farthest_point_samples
-
     whole_sqrt_area = 1.0
     c = P.mean(0)
     Pc = P - c
@@ -224,9 +216,8 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
                  seed: int = 0) -> tuple[np.ndarray, float]:
     """Coarse-to-fine piecewise-rigid ICP from a global placement (articulated, non-rigid parts).
 
-    Experimental, not used by :func:`~nrp_core.fmaps.partial.match_partial`: on PFARM it
-    helped articulated parts a little (13.7 -> 11.6, 7.7 -> 6.9 x100) but let well placed
-    small parts drift (5.1 -> 42, 1.0 -> 2.0), so it needs a regulariser first.
+    Not used by :func:`~nrp_core.fmaps.partial.match_partial`: without a regulariser the
+    patches of a well placed small part can drift away from it.
 
     The part is split into ``levels[i]`` patches (Voronoi cells of farthest-point centres) at
     each level; every patch starts from the transform of the patch of the previous level that
@@ -237,8 +228,6 @@ def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placemen
     (model units). ``normals (n_w, 3)``: unit normals of the whole's vertices (point-to-plane
     steps, see :func:`_icp`).
     """
-    from nrp_core.fmaps.zoomout import farthest_point_samples
-
     P = np.asarray(part_vertices, dtype=np.float64)
     tree = cKDTree(np.asarray(whole_vertices, dtype=np.float64)) if tree is None else tree
     rng = np.random.default_rng(seed)

@@ -9,24 +9,10 @@ resolution. Conventions as in :mod:`nrp_core.fmaps.conversions`.
 from __future__ import annotations
 
 import numpy as np
+
 from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
+from nrp_core.geodesics.fps import farthest_point_samples  # noqa: F401  (imported from here by nrp_core.fmaps.full)
 from nrp_core.progress import tick
-
-
-def farthest_point_samples(points: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
-    """``(min(n, len(points)),) int64`` indices of Euclidean farthest-point samples of ``points (N, d)``."""
-    N = points.shape[0]
-    if n >= N:
-        return np.arange(N, dtype=np.int64)
-    idx = np.empty(n, dtype=np.int64)
-    idx[0] = seed % N
-    d = np.linalg.norm(points - points[idx[0]], axis=1)
-    for i in range(1, n):  # n iterations of a vectorised O(N) update
-        idx[i] = int(np.argmax(d))
-        np.minimum(d, np.linalg.norm(points - points[idx[i]], axis=1), out=d)
-        if i % 64 == 0:
-            tick()
-    return idx
 
 
 def solve_upper(R: np.ndarray, rhs: np.ndarray) -> np.ndarray:

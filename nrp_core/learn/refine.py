@@ -11,8 +11,12 @@ shapes (ZoomOut assumes both surfaces are whole); bases are the unit-area eigenb
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout
+from nrp_core.fmaps.conversions import nearest_rows
+from nrp_core.fmaps.slanted import estimate_rank
+from nrp_core.fmaps.zoomout import zoomout
+from nrp_core.geodesics.fps import farthest_point_samples
 
 
 def zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_src: dict, feats_ref: dict, pts_src: np.ndarray,
@@ -53,11 +57,6 @@ def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: di
     first fit taken from the refined map (all vertices). ``T``, ``confidence``: the network's map
     ``(n_part,)`` in reference internal indices; ``pts_*``: ``(n, 3)`` positions.
     """
-    from scipy.spatial import cKDTree
-
-    from nrp_core.fmaps.conversions import nearest_rows
-    from nrp_core.fmaps.partial import estimate_rank
-
     ratio = float(area_part) / float(area_ref)
     phi_p = np.asarray(feats_part["evecs"], dtype=np.float64) / np.sqrt(ratio)
     ev_p = np.asarray(feats_part["evals"], dtype=np.float64) / ratio
