@@ -37,12 +37,14 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
 from nrp_core import __version__
+from nrp_core.cache import default_cache_dir
 from nrp_core.errors import NRPInputError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -103,8 +105,6 @@ def normalize_name(requirement: str) -> str:
 def core_dependencies(pyproject: str | os.PathLike | None = None) -> list[str]:
     """``[project].dependencies`` of nrp's pyproject.toml, or :data:`CORE_DEPENDENCIES`
     when that file is absent (or belongs to another project)."""
-    import tomllib
-
     path = Path(pyproject) if pyproject is not None else PYPROJECT
     if not path.is_file():
         return list(CORE_DEPENDENCIES)
@@ -331,8 +331,6 @@ def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | N
 
 
 def default_wheel_cache() -> Path:
-    from nrp_core.cache import default_cache_dir
-
     return default_cache_dir() / "extension-wheels"
 
 

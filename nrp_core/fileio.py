@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Callable, Iterator
+
+import numpy as np
+
+from nrp_core.errors import NRPOutputError
 
 
 def current_umask() -> int:
@@ -40,8 +46,6 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
     except OSError as exc:  # read-only folder, a file where a folder should be, /proc ...
-        from nrp_core.errors import NRPOutputError
-
         raise NRPOutputError(f"cannot write '{path}': {exc.strerror or exc}. "
                             "Fix: choose an output path in a folder you can write to.") from None
     os.close(fd)
@@ -80,11 +84,6 @@ def save_npz_deterministic(path: str | os.PathLike, arrays: dict, compress: bool
     ``numpy.savez`` stamps each zip entry with the current time; here every entry gets a
     fixed timestamp and the keys are written in sorted order. ``np.load`` reads it as usual.
     """
-    import io
-    import zipfile
-
-    import numpy as np
-
     with atomic_path(path, suffix=".npz") as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED) as zf:
             for key in sorted(arrays):

@@ -19,6 +19,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import save_npz_deterministic
 from nrp_core.input_files import check_input_file
+from nrp_core.mesh.neighbourhoods import adjacency, triangle_edges
 
 
 _KEYS = {"map", "confidence", "source", "target", "meta", "topk_index", "topk_prob"}
@@ -204,8 +205,6 @@ def fill_inverse_holes(inverse: np.ndarray, confidence: np.ndarray, triangles: n
     half its neighbours matched, so a partial match does not grow. ``allowed (n,) bool``:
     only those vertices may be filled. Returns new ``(inverse (n,) int64, confidence (n,))``.
     """
-    from nrp_core.mesh.neighbourhoods import adjacency, triangle_edges
-
     inverse = np.asarray(inverse, dtype=np.int64).copy()
     confidence = np.asarray(confidence).copy()
     n = inverse.shape[0]

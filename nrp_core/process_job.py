@@ -30,6 +30,7 @@ import threading
 import time
 from typing import Any, BinaryIO, Callable
 
+from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPCancelled
 from nrp_core.job_state import JobState
 
@@ -79,8 +80,6 @@ def receive(stream: BinaryIO) -> Any:
 
 def child_main(call: bytes, out: BinaryIO) -> None:
     """In the child: run the pickled ``(fn, kwargs, cache)``; send progress, then the result or the error."""
-    from nrp_core.cache import cache_settings
-
     def report(fraction: float, message: str) -> None:
         send(out, ("progress", float(fraction), str(message)))
 

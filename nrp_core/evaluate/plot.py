@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from nrp_core.errors import NRPInputError
+from nrp_core.fileio import atomic_path
 
 
 def plot_princeton(results: dict[str, dict], path: str | os.PathLike, title: str = "Princeton benchmark") -> None:
@@ -17,8 +18,6 @@ def plot_princeton(results: dict[str, dict], path: str | os.PathLike, title: str
     except ImportError:
         raise NRPInputError("plotting needs matplotlib, which is not installed. Fix: pip install matplotlib "
                             "(or pip install 'nrp[plot]'), or drop --plot.") from None
-    from nrp_core.fileio import atomic_path
-
     fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
     for label, res in results.items():
         pc = res["princeton"]

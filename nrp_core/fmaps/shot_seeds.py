@@ -1,12 +1,11 @@
 """Initial functional maps from SHOT nearest neighbours, for the full matcher's candidate pool.
 
-The spectral candidates of :mod:`nrp_core.fmaps.full` (WKS solves and ZoomOut sign seeds)
+The spectral candidates of :mod:`nrp_core.fmaps.full` (WKS solves and ZoomOut sign starts)
 all start from intrinsic, symmetric information; on some pose pairs none of them lands in
-the basin of the right map (measured on FAUST_r: ``tr_reg_033 -> tr_reg_032`` and
-``tr_reg_038 -> tr_reg_030``, every spectral candidate ends above 7 x100 per sqrt(area)).
-SHOT is extrinsic and local, and its reference frame is right-handed, so its nearest
-neighbours are noisy but not mirror-symmetric. A SHOT nearest-neighbour map projected on a
-few basis functions (8-20) is a smooth, roughly right map that ZoomOut then sharpens.
+the basin of the right map. SHOT is extrinsic and local, and its reference frame is
+right-handed, so its nearest neighbours are noisy but not mirror-symmetric. A SHOT
+nearest-neighbour map projected on a few basis functions (8-20) is a smooth, roughly right
+map that ZoomOut then sharpens.
 
 Everything runs on farthest-point samples (``samples1``, ``samples2``), so the cost does not
 grow with the mesh: SHOT of ``len(samples)`` centres and one brute-force nearest-neighbour
@@ -17,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nrp_core.descriptors.shot import shot
 from nrp_core.mesh.shape import Shape
 
 #: default seeds: (SHOT radius x sqrt(area) of each shape, number of basis functions, fraction of
@@ -28,8 +28,6 @@ DEFAULT_SEEDS: tuple[tuple[float, int, float], ...] = (
 def shot_on_samples(shape: Shape, samples: np.ndarray, radius: float) -> np.ndarray:
     """``(len(samples), 352) float64`` SHOT of the sample vertices, support ``radius * sqrt(area)``
     (neighbours from the whole mesh); zero rows where the support is too small."""
-    from nrp_core.descriptors.shot import shot
-
     return np.asarray(shot(shape, radius=float(radius), units="sqrt_area", indices=np.asarray(samples, np.int64)),
                       dtype=np.float64)
 
@@ -66,7 +64,7 @@ def sample_descriptors(source: Shape, target: Shape, samples1: np.ndarray, sampl
 
 def shot_agreement(T_samples: np.ndarray, by_radius: dict[float, tuple[np.ndarray, np.ndarray]]) -> float:
     """Mean cosine similarity in [-1, 1] between the SHOT of each source sample and of its image
-    (higher is better; the part-to-whole matcher's :func:`nrp_core.fmaps.partial_init.shot_agreement`
+    (higher is better; the part-to-whole matcher's :func:`nrp_core.fmaps.shot_pairs.shot_agreement`
     is a median descriptor distance, lower is better).
 
     ``T_samples (s1,) int64``: for each source sample, the index of its image among the

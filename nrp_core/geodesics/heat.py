@@ -4,21 +4,14 @@ Time step
 ---------
 ``t = t_factor * h**2`` with ``h`` the mean edge length (model units), so ``t`` is in
 model units squared and scales with the mesh. ``t_factor = 1`` (the default) is the
-value of Crane et al. and libigl. Measured (see ``tests/test_geodesics.py``,
-``benchmarks/bench_geodesics.py``):
+value of Crane et al. and libigl. On smooth, regular meshes a larger factor is a little more
+accurate; on curved, detailed surfaces a *smaller* factor is (larger ``t`` smooths the
+distance across bumps). Most of the error is a constant under-estimate of a fraction of
+``h`` that comes from the source's 1-ring (``tests/test_geodesics.py`` checks the accuracy).
 
-- unit icosphere, 10,242 vertices, vs great-circle distance: mean relative error 0.79 %
-  (``t_factor=1``), 0.53 % (``2``), 0.44 % (``4``); max absolute error 0.026 (0.83 % of
-  the diameter pi), almost all of it a constant under-estimate of ~0.14 h that comes
-  from the source's 1-ring;
-- bumpy sphere, 2,562 vertices, vs ``igl.exact_geodesic``: mean relative error 2.2 %
-  (``t_factor=1``), 1.7 % (``0.5``), 2.7 % (``2``): on curved, detailed surfaces a
-  *smaller* factor is more accurate (larger ``t`` smooths the distance across bumps).
-
-``calibrate=True`` removes the constant offset: it shifts each source's field so that
-its 1-ring neighbours get their Euclidean edge lengths on average (mean relative error
-on the unit sphere 0.79 % -> 0.43 %; on the bumpy sphere 2.2 % -> 2.5 %, i.e. it only
-helps on smooth, regular meshes; off by default).
+``calibrate=True`` removes that constant offset: it shifts each source's field so that
+its 1-ring neighbours get their Euclidean edge lengths on average. It only helps on smooth,
+regular meshes, so it is off by default.
 
 Precomputation (two sparse Cholesky factorisations) happens once per solver and is
 reused by every call; :func:`heat_geodesics` memoises one solver per shape and
@@ -28,6 +21,8 @@ parameters in ``shape._memo``.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
@@ -125,8 +120,6 @@ class HeatGeodesics:
     # ------------------------------------------------------------------ internals
     def _adjacency(self):
         if self._adj is None:
-            import scipy.sparse as sp
-
             e = self.shape.edges
             n = self.shape.n_vertices
             a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
@@ -142,8 +135,6 @@ class HeatGeodesics:
             nb = np.unique(adj[src].indices)
             nb = nb[~np.isin(nb, src)]
             if nb.size:
-                from scipy.spatial import cKDTree
-
                 v = self.shape.vertices
                 ref = cKDTree(v[src]).query(v[nb])[0]  # Euclidean distance to nearest source
                 d = d + float(np.mean(ref - d[nb]))

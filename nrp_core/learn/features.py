@@ -14,8 +14,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from nrp_core.cache import DiskCache, as_disk_cache, content_key
+from nrp_core.descriptors.shot import shot
+from nrp_core.descriptors.wks import wks
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
+from nrp_core.spectral.eigen import eigenbasis
 
 FEATURE_VERSION = 1
 
@@ -46,10 +49,6 @@ class FeatureSpec:
 
 
 def _compute(shape: Shape, spec: FeatureSpec) -> dict[str, np.ndarray]:
-    from nrp_core.descriptors.shot import shot
-    from nrp_core.descriptors.wks import wks
-    from nrp_core.spectral.eigen import eigenbasis
-
     basis = eigenbasis(shape, spec.n_eig, cache=False)
     blocks = []
     if spec.shot_radius > 0:

@@ -13,10 +13,12 @@ import time
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.detect import BOUNDARY_RATIO, boundary_ratio
 from nrp_core.limits import require_min_vertices
 from nrp_core.learn.features import FeatureSpec, shape_features
 from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk
 from nrp_core.learn.patches import PatchSpec, patch_operator
+from nrp_core.learn.refine import partial_zoomout_refine, zoomout_refine
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 
@@ -64,8 +66,6 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     times = {"time_features_s": t1 - t0, "time_network_s": time.perf_counter() - t1}
     extras = {}
     if refine_reference is not None:
-        from nrp_core.learn.refine import partial_zoomout_refine, zoomout_refine
-
         if refine_reference.n_vertices != model.n_reference:
             raise NRPInputError(f"the refinement reference has {refine_reference.n_vertices} vertices but the model maps onto "
                                 f"{model.n_reference}. Fix: pass the mesh the model was trained on ('{model.config.get('reference')}').")
@@ -75,8 +75,6 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
         T_int = ref_i[idx[:, 0]]
         mode = refine_mode
         if mode == "auto":
-            from nrp_core.fmaps.detect import BOUNDARY_RATIO, boundary_ratio
-
             mode = "partial" if boundary_ratio(shape) > BOUNDARY_RATIO else "full"
         f_ref = shape_features(refine_reference, spec, cache=cache)
         if mode == "partial":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from typing import Callable, Sequence
 
 import numpy as np
@@ -11,8 +12,10 @@ from nrp_core.errors import NRPInputError
 from nrp_core.learn.architectures import ARCHITECTURES
 from nrp_core.learn.data import LabelledShape
 from nrp_core.learn.features import FeatureSpec, shape_features
+from nrp_core.learn.incomplete import make_incomplete, training_schedule
 from nrp_core.learn.model import LearnedModel
 from nrp_core.learn.patches import PatchSpec, patch_operator
+from nrp_core.learn.train_torch import Sample, train
 from nrp_core.mesh import load_shape
 
 
@@ -39,9 +42,6 @@ def load_samples(items: Sequence[LabelledShape], spec: FeatureSpec, patch_spec: 
     :func:`nrp_core.learn.incomplete.make_incomplete` on :func:`~nrp_core.learn.incomplete.training_schedule`
     (features computed on the piece, as prediction does on a scan with holes or a cut).
     """
-    from nrp_core.learn.incomplete import make_incomplete, training_schedule
-    from nrp_core.learn.train_torch import Sample
-
     def sample(shape, lab):
         feats = shape_features(shape, spec, cache=cache)
         P = patch_operator(shape, patch_spec, cache=cache) if patch_spec is not None else None
@@ -78,10 +78,6 @@ def train_model(items: Sequence[LabelledShape], n_reference: int, reference: str
     kept under ``record["init"]`` and ``record["total_train_time_s"]`` adds both).
     ``incomplete_copies``: incomplete versions per mesh added to the samples (see :func:`load_samples`).
     """
-    import time
-
-    from nrp_core.learn.train_torch import train
-
     if init is not None:
         cfg = {k: v for k, v in init.config.items() if k not in ("training", "format", "version")}
         if int(cfg["n_reference"]) != int(n_reference):

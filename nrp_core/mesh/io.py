@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from nrp_core.errors import MeshRepairWarning, NRPInputError
+from nrp_core.fileio import atomic_path
 from nrp_core.input_files import check_input_file, read_input_bytes
 from nrp_core.mesh.file_checks import CHECKS, check_mesh_file
 from nrp_core.mesh.shape import Shape
@@ -102,8 +103,6 @@ def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices
 def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None) -> None:
     """Write a mesh atomically in the format given by the suffix, keeping vertex order."""
     import trimesh
-
-    from nrp_core.fileio import atomic_path
 
     mesh = trimesh.Trimesh(vertices=np.asarray(vertices), faces=np.asarray(faces), process=False)
     if vertex_colors is not None:

@@ -9,6 +9,7 @@ windings define their orientation (consistently wound meshes, e.g. outward norma
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from nrp_core.mesh.shape import Shape
 
@@ -41,8 +42,6 @@ def sparse_orientation(query: Shape, target: Shape, cq: np.ndarray, ct: np.ndarr
     sign of its normal against the query vertex normal equals the sign of the mapped
     triangle against the target normal. Returns the fraction preserved (0.5 if undecided).
     """
-    from scipy.spatial import cKDTree
-
     cq = np.asarray(cq, dtype=np.int64)
     ct = np.asarray(ct, dtype=np.int64)
     if cq.size < 3:
