@@ -31,16 +31,11 @@ import numpy as np
 
 from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
+from nrp_core.geodesics.fps import fps_with_fields
+from nrp_core.mesh.areas import vertex_areas
 from nrp_core.mesh.shape import Shape
 
 ALGORITHM_VERSION = 1
-
-
-def _vertex_areas(shape: Shape) -> np.ndarray:
-    """``(n,) float64`` barycentric (one third of incident faces) vertex areas."""
-    a = np.zeros(shape.n_vertices)
-    np.add.at(a, shape.faces.ravel(), np.repeat(shape.face_areas / 3.0, 3))
-    return a
 
 
 def geodesic_descriptor(
@@ -59,8 +54,6 @@ def geodesic_descriptor(
     Memoised on the shape per parameters, and stored in the content-keyed disk cache
     (``cache``: None/True = the per-user cache, a directory, a DiskCache, or False).
     """
-    from nrp_core.geodesics.fps import fps_with_fields
-
     shape.require_faces("the geodesic descriptor")
     if int(n_quantiles) < 1:
         raise NRPInputError(f"n_quantiles must be >= 1, got {n_quantiles}. Fix: use e.g. 16.")
@@ -84,7 +77,7 @@ def geodesic_descriptor(
         finite = np.isfinite(fields)
         # landmark weights: area of each landmark's Voronoi cell
         owner = np.argmin(np.where(finite, fields, np.inf), axis=1)
-        w = np.bincount(owner, weights=_vertex_areas(shape), minlength=L)
+        w = np.bincount(owner, weights=vertex_areas(shape), minlength=L)
         w = w / w.sum()
 
         # unreachable landmarks (other components) are dropped per vertex
