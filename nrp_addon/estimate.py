@@ -6,9 +6,8 @@ Above :data:`SHOW_ABOVE` vertices the status line says so before the job starts,
 The match model interpolates measured end-to-end timings of ``match_shapes(mode="full")``
 with a cold cache (:data:`MEASURED`) in log-log space, per pair of meshes; Find Parts
 and Solve Puzzle scale the figures of their benchmarks (``benchmarks/results/parts_*.json``,
-``puzzle_faust.json``) with the same growth. Machines differ by a factor of two or
-more, and a mesh's first run also fills the cache, so the figure is a rough "about",
-never a promise.
+``puzzle_faust.json``) with the same growth. Machines differ widely, and a mesh's first
+run also fills the cache, so the figure is a rough "about", never a promise.
 """
 
 from __future__ import annotations
@@ -23,9 +22,8 @@ SHOW_ABOVE = 20_000
 
 #: Measured seconds of ``match_shapes(mode="full")`` for a pair of meshes of about the
 #: given vertex count each: FAUST_r tr_reg_002 -> 007, remeshed by benchmarks/pairwise_large.py's
-#: ``remesh`` (subdivided, decimated), cold cache, the 2-core development machine. 5k and
-#: 50k: benchmarks/results/pairwise_large.json (quiet machine); 20k (load 1.9) and 80k
-#: (load 5.8: the machine was shared, so this one is high) measured once for this model.
+#: ``remesh`` (subdivided, decimated), cold cache, on a 2-core machine. 5k and 50k:
+#: benchmarks/results/pairwise_large.json; 20k and 80k: one run each.
 MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8, 80_000: 177.0}}
 
 #: Steepest growth (log-log slope) assumed beyond the largest measured mesh.

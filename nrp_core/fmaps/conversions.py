@@ -20,9 +20,8 @@ BLOCK_BYTES = 16 * 2**20  # one block of query-to-data squared distances: 16 MiB
 def distance_block_rows(n_data: int, itemsize: int, budget: int = BLOCK_BYTES) -> int:
     """Query rows per block so that one ``(rows, n_data)`` distance block fits ``budget`` bytes.
 
-    A power of two in [64, 2048]. Measured on the 2-core machine (5000 x 5000 rows, 50 float32
-    columns): 2048-row blocks (40 MB) took 39-75 ms, 512-row blocks (10 MB) 26 ms; the argmin
-    pass over a block that has left the cache is what the smaller block saves.
+    A power of two in [64, 2048]. A block small enough to stay in cache keeps the argmin pass
+    over it from re-reading memory; hence the modest default budget.
     """
     rows = budget // max(1, n_data * itemsize)
     return int(min(2048, max(64, 2 ** int(np.floor(np.log2(max(rows, 1)))))))
@@ -33,9 +32,9 @@ def nearest_rows(query: np.ndarray, data: np.ndarray, block: int | None = None,
     """Exact Euclidean nearest row of ``data (N, d)`` for every row of ``query (Q, d)``.
 
     Brute force with BLAS (``|q|^2 - 2 q.x + |x|^2``) in blocks of ``block`` query rows
-    (default: :func:`distance_block_rows`): faster than a kd-tree for the d = 30..200 spectral
-    embeddings used here. Returns ``(index (Q,) int64, distance (Q,) float64)``.
-    ``dtype=np.float32`` halves the time; near-ties (relative distance gaps below ~1e-6) may
+    (default: :func:`distance_block_rows`), rather than a kd-tree, which gains nothing in the d = 30..200
+    dimensional spectral embeddings used here. Returns ``(index (Q,) int64, distance (Q,) float64)``.
+    ``dtype=np.float32`` halves the memory traffic; near-ties (relative distance gaps below ~1e-6) may
     then resolve differently, which is harmless where the map is only scored.
     """
     if dtype != np.float64:

@@ -3,7 +3,7 @@
 All terms are linear in ``C (k1, k2)`` (pull-back convention, see
 :mod:`nrp_core.fmaps.conversions`), so ``E(C) = sum_t w_t ||C P_t - Q_t C - R_t||_F^2``
 plus a diagonal Laplacian-commutativity term is minimised exactly by one dense normal-
-equation solve in ``k1*k2`` unknowns (k <= 60 keeps that under ~0.3 s).
+equation solve in ``k1*k2`` unknowns (a dense ``(k1*k2)^2`` system, hence the small k, k <= 60).
 
 Terms:
 - descriptor preservation ``||C B - A||``: ``A (k1, q)`` source, ``B (k2, q)`` target

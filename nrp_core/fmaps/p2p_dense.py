@@ -50,7 +50,7 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float, dtype=np.float64)
     Returns ``(idx (n_a,) int64, cost (n_a,) float64)``. Infinite entries (unreachable
     landmarks) get weight 0 on the A side and a large finite value on the B side. The cost
     expands to ``sum_l w_l a_l^2 + [w, -2 w a] . [b^2, b]``: one ``(block, 2L) x (2L, n_b)``
-    product per row block, in ``dtype`` (``np.float32``: about 3x faster, for callers that
+    product per row block, in ``dtype`` (``np.float32``: less memory traffic, for callers that
     only need the argmin; the returned cost is then accurate to ~1e-7 relative).
     """
     finA = np.isfinite(A)

@@ -64,7 +64,7 @@ def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t:
 
     ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).
     ``sigma``, ``max_dist``, ``min_dist``: fractions of ``scale``; ``rel``: relative tolerance on
-    a geodesic distance (non-isometric pairs stretch distances by 10-20%). Pairs of kept
+    a geodesic distance (non-isometric pairs stretch distances, so it cannot be tight). Pairs of kept
     matches closer than ``min_dist`` on either side are not used as evidence (too short to
     tell), and one source sample keeps at most one match. With ``n_hypotheses > 1`` returns a
     list of up to that many distinct consistent sets, best (largest affinity sum) first.

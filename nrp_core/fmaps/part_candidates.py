@@ -91,8 +91,8 @@ def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, sho
     ``w_distortion`` x its elastic distortion (a wrong placement must stretch the part to lie
     on the whole). Finalists whose refined map reverses the orientation on more than
     ``1 - min_orientation`` of the part's area (a mirrored limb) are dropped unless all do.
-    ``shot_radius``: SHOT support, fraction of the whole's sqrt(area) (0.0675 is the support
-    the rule was tuned with); agreements are taken on ``n_rows`` farthest-point
+    ``shot_radius``: SHOT support, fraction of the whole's sqrt(area) (the rule's weights suit
+    0.0675); agreements are taken on ``n_rows`` farthest-point
     samples of the part's interior (farther than one support radius from its boundary; all
     samples when fewer than 20 are interior)."""
     radius = shot_radius * whole.sqrt_area

@@ -15,8 +15,7 @@ Then (:mod:`nrp_core.fmaps.part_candidates`) the placements, the spectral map an
 partial-to-partial map are scored by SHOT agreement, the 8 best are re-mapped by geodesic
 distances to their trusted landmarks (:mod:`nrp_core.fmaps.part_remap`: follows a limb in
 another pose) and bent onto the whole, and the one with the best refined SHOT agreement
-plus elastic distortion wins: on scans cut from a body and matched to a template the
-candidate choice is far more accurate than the spectral map alone or the best-residual
+plus elastic distortion wins, rather than the spectral map alone or the best-residual
 placement. The spectral map alternates:
 1. C-step candidates: WKS with the orientation term (both signs), and SHOT (PFM's
    descriptor; :mod:`nrp_core.fmaps.partial_init`), once with the slanted-diagonal penalty

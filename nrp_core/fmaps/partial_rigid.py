@@ -55,7 +55,7 @@ def _batched_kabsch(X: np.ndarray, Y: np.ndarray, w: np.ndarray,
     """Weighted best rotations/translations ``Y ~ X R^T + t`` for ``X, Y (B, m, 3)``, ``w (B, m)``.
 
     With ``scale_range = (lo, hi)`` the returned ``R`` is ``s * rotation`` with the Umeyama
-    scale ``s`` clipped to ``[lo, hi]`` (scans and templates of one body differ by ~10%)."""
+    scale ``s`` clipped to ``[lo, hi]`` (a scan and a template of one body differ slightly in scale)."""
     ws = w.sum(axis=1, keepdims=True) + 1e-300
     mx = (w[..., None] * X).sum(1) / ws
     my = (w[..., None] * Y).sum(1) / ws

@@ -1,17 +1,16 @@
 """Re-oriented candidates: keep a candidate's landmarks, force the orientation.
 
 On human bodies the low-frequency spectrum has, besides the left/right mirror, a second
-near-symmetry: the front/back reflection that keeps left and right. Spectral and SHOT seeds
-then often end in the *reflected* map (orientation reversed, error ~8 x100 per sqrt(area) on
-FAUST_r), whose left/right mirror is a half-turn about the body axis: orientation-preserving,
-nearly isometric at coarse scale, and wrong everywhere (error ~60). The right map is often in
-no seed's basin (measured on ``tr_reg_043 -> 065`` and ``016 -> 020``).
+near-symmetry: the front/back reflection that keeps left and right. Spectral and SHOT initial
+maps then can end in the *reflected* map (orientation reversed), whose left/right mirror is a
+half-turn about the body axis: orientation-preserving, nearly isometric at coarse scale, and
+wrong everywhere. The right map can lie in the basin of none of the initial maps.
 
 The reflected map still sends the extremities (hands, feet, head: the first farthest-point
 samples) to the right places, because a reflection of a thin limb barely moves its tip. A
 new functional map that preserves heat kernels around those landmark pairs together with the
-descriptors, under the orientation-PRESERVING term, lands in the right map's basin: on those
-two pairs, 8.2 -> 3.7 and 8.6 -> 3.5 after ZoomOut to 120.
+descriptors, under the orientation-PRESERVING term, lands in the right map's basin, from
+which ZoomOut refines it.
 """
 
 from __future__ import annotations

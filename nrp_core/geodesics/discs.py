@@ -4,13 +4,10 @@ Metric
 ------
 Exact shortest paths on :func:`nrp_core.geodesics.graph.edge_graph` (mesh edges plus
 unfolded 2-ring shortcuts), i.e. radius-limited Dijkstra. Graph distances are upper
-bounds of the polyhedral geodesic: mean overestimate ~1.7 % (max ~5 %, at short range)
-against ``igl.exact_geodesic``. Against heat-method distances (``delta = 0.1
-sqrt(area)``, 2.5k-10k vertices, tests/test_geodesics.py): max |disc - heat| 6-7 % of
-``delta`` on a unit sphere (heat under-, graph overestimates), 12 % on a bumpy sphere;
-every vertex with heat distance < 0.95 delta (sphere) / 0.91 delta (bumpy) is in the
-disc, i.e. the sets differ only in a boundary band of width 5-9 % of ``delta``.
-``shortcuts=False`` gives the plain edge graph (overestimate ~10 %, max ~25 %).
+bounds of the polyhedral geodesic (see :mod:`nrp_core.geodesics.graph` for the bound);
+the heat method underestimates instead, so a disc and the heat-distance ball of the same
+radius differ only in a band at the boundary (tests/test_geodesics.py checks how narrow).
+``shortcuts=False`` gives the plain edge graph, a looser upper bound.
 
 Memory (never dense ``n x n``)
 ------------------------------
@@ -24,9 +21,8 @@ Dijkstra on the region's subgraph is exact. Each block keeps its region
 So a stored (centre, vertex) pair costs **4 bytes** (6-8 otherwise), and the working
 memory of the build is one block (``block x region`` float64, kept under ~64 MB).
 Example: 100k vertices, ``delta = 0.1 sqrt(area)`` -> ~3,200 vertices per disc,
-3.2e8 pairs, 1.25 GB stored; measured peak RSS 1.44 GB, build 180-280 s for all
-100k centres on a (loaded) 2-core VM, ~1.5-2.5 ms per centre, all in scipy's Dijkstra
-(benchmarks/bench_geodesics.py). Ask for the centres you need when you can.
+3.2e8 pairs, 1.25 GB stored. The build time is one scipy Dijkstra per centre, so ask
+for the centres you need when you can.
 """
 
 from __future__ import annotations
@@ -246,9 +242,8 @@ def geodesic_discs(
     discs = GeodesicDiscs(n, radius, c_ids, quantize)
     if block_size is None:
         # Blocks whose extent is ~half a disc radius keep the region (hence each
-        # Dijkstra's working set) near 2x a disc: ~disc/12 centres per block. Measured at
-        # 100k / 0.1 sqrt(area): 1.4-1.8 ms per centre with 64-256 centres per block,
-        # 2.2 ms with 1024.
+        # Dijkstra's working set) near 2x a disc: ~disc/12 centres per block; much larger
+        # blocks grow the region, and with it every per-centre Dijkstra.
         area = shape.area if shape.area > 0 else 1.0
         est_disc = min(float(n), max(16.0, n * np.pi * radius**2 / area))
         cap = _BLOCK_ELEMENTS / min(float(n), 3.0 * est_disc)

@@ -1,8 +1,8 @@
 """Exact polyhedral geodesic distances (libigl's MMP implementation), for small meshes.
 
-Cost grows roughly quadratically with the mesh size (about 0.5 s per source at 2.5k
-vertices), so this is a reference for tests and accuracy studies, not a production
-path; the size guard ``max_vertices`` makes that explicit.
+Cost per source grows roughly quadratically with the mesh size, so this is a reference for
+tests and accuracy studies, not a production path; the size guard ``max_vertices`` makes
+that explicit.
 """
 
 from __future__ import annotations

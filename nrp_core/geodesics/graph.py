@@ -7,10 +7,8 @@ opposite vertices ``c`` and ``d``, the edge ``(c, d)`` weighted by the length of
 straight segment from ``c`` to ``d`` in the unfolding of the two triangles, when that
 segment crosses ``(a, b)``. That segment lies on the surface, so graph distances stay
 upper bounds of the exact polyhedral geodesic, and path directions refine to 30 deg
-steps (overestimate at most 1/cos(15 deg) - 1 = 3.5 %). Measured against
-``igl.exact_geodesic`` for vertices within 0.1 sqrt(area) of 3 sources: relative
-overestimate mean 9.9 % -> 1.7 %, max 23.5 % -> 5.0 % on the unit icosphere (2,562 v);
-mean 9.8 % -> 1.7 %, max 29 % -> 5.9 % on a bumpy sphere (2,562 v). The graph has ~12
+steps (overestimate at most 1/cos(15 deg) - 1 = 3.5 % on a regular triangulation;
+tests/test_geodesics.py compares it with ``igl.exact_geodesic``). The graph has ~12
 stored entries per vertex with shortcuts (6 without).
 """
 

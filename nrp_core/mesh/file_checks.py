@@ -4,7 +4,7 @@ trimesh reads a truncated or inconsistent file without a word: an ASCII PLY with
 lines than its header declares (face lines are then taken for vertices), an OFF that lost
 half its faces, an OBJ whose face indices start at 0 (read as the last vertex, every face
 rewired). These checks read the file once and raise one :class:`NRPInputError` naming the
-problem and the fix; a file that passes is handed to trimesh as before.
+problem and the fix; a file that passes is handed to trimesh unchanged.
 
 - OFF: the counts line ``nV nF [nE]`` against the data lines that follow;
 - PLY ASCII: ``element`` counts against the data lines after ``end_header``;

@@ -19,15 +19,15 @@ from scipy.sparse.csgraph import connected_components
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
 
-#: Largest accepted mesh. An eigenbasis of k=100 functions costs 800 bytes per vertex
-#: and its sparse factorisation roughly 1-2 KB more; above two million vertices a
-#: 24 GB machine runs out of memory and each step takes minutes. Decimate first.
+#: Largest accepted mesh. An eigenbasis of k=100 float64 functions costs 800 bytes per
+#: vertex, plus the sparse factorisation of the Laplacian; above two million vertices a
+#: workstation's memory no longer holds both shapes. Decimate first.
 MAX_VERTICES = 2_000_000
 
 #: Largest accepted number of triangles (after fan triangulation; a file's own face count
-#: is checked against it before parsing). A 2-million-face mesh took 7.6 GB and over ten
-#: minutes in matching; one million faces (about 500k vertices) is the most a run handles
-#: in minutes. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
+#: is checked against it before parsing). One million faces (about 500k vertices) keeps a
+#: match within a workstation's memory and an interactive wait; matching cost grows faster
+#: than the mesh. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
 MAX_FACES = 1_000_000
 
 #: A triangle whose doubled area ``|e1 x e2|`` is below this fraction of its own longest
