@@ -1,13 +1,39 @@
-"""Shared fixtures: analytic meshes made here, and the path to ../shared/data."""
+"""Shared fixtures: analytic meshes made here, and the path to ../shared/data; the automatic
+``data`` / ``blender`` markers (see tests/README.md)."""
 
 from __future__ import annotations
 
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# Fixtures whose users get a marker automatically: ``data_dir`` reads ../shared/data,
+# ``addon`` / ``scene`` register the add-on on bpy.
+DATA_FIXTURES = frozenset({"data_dir"})
+BLENDER_FIXTURES = frozenset({"addon", "scene"})
+
+
+def module_imports_bpy(module: types.ModuleType | None) -> bool:
+    """True when a test module holds the bpy module as its global ``bpy`` (imported at the top)."""
+    return isinstance(getattr(module, "bpy", None), types.ModuleType)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark ``data`` every test that uses a fixture of ``DATA_FIXTURES`` (directly or through other
+    fixtures) and ``blender`` every test that uses one of ``BLENDER_FIXTURES`` or lives in a module
+    importing bpy at its top. Tests that reach the data or bpy another way carry the marker
+    themselves (tests/test_markers.py checks that they do)."""
+    for item in items:
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if fixtures & DATA_FIXTURES and item.get_closest_marker("data") is None:
+            item.add_marker(pytest.mark.data)
+        needs_bpy = fixtures & BLENDER_FIXTURES or module_imports_bpy(getattr(item, "module", None))
+        if needs_bpy and item.get_closest_marker("blender") is None:
+            item.add_marker(pytest.mark.blender)
 
 
 def shared_data_dir() -> Path | None:

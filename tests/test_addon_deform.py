@@ -110,6 +110,7 @@ def test_bad_input_changes_nothing(scene):
     assert scene_fingerprint() == before
 
 
+@pytest.mark.slow
 def test_headless_match_then_deformation_report(scene, tmp_path):
     """``python -m nrp_addon.headless ... --deform TOL``: match, report, save; the attributes survive the file."""
     from nrp_addon import headless

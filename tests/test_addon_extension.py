@@ -41,6 +41,7 @@ def _tool():
 
 
 # ------------------------------------------------------------------ manifest
+@pytest.mark.blender
 def test_manifests_are_one_and_blender_accepts_them():
     top = (REPO / "blender_manifest.toml").read_bytes()
     assert top == (REPO / "nrp_addon" / "blender_manifest.toml").read_bytes(), \
@@ -123,6 +124,8 @@ def test_core_wheel_metadata_requires_the_core_dependencies(tmp_path):
     assert got == _pyproject_dependencies()
 
 
+@pytest.mark.blender
+@pytest.mark.slow
 def test_build_leaves_out_an_optional_wheel_with_no_platform_wheel(tmp_path, monkeypatch):
     """No network (downloads faked): cholespy missing for one platform is left out of that
     zip only, and reported; the required wheels are in every zip."""
@@ -222,6 +225,7 @@ print("ok", sys.path)
 """
 
 
+@pytest.mark.slow
 def test_add_on_code_paths_need_only_the_bundled_packages(tmp_path):
     """The core's matching runs with only what Blender has: the standard library,
     Blender's numpy and the bundled wheels (scipy, libigl, trimesh, nrp_core)."""
@@ -260,6 +264,7 @@ def linux_zip(tmp_path_factory):
 
 
 @pytest.mark.blender
+@pytest.mark.slow
 def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
     pytest.importorskip("bpy")
     z = linux_zip.zips["linux-x64"]
@@ -318,6 +323,7 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
 
 
 @pytest.mark.blender
+@pytest.mark.slow
 def test_zip_ships_the_checkouts_add_on_sources(linux_zip):
     z = linux_zip.zips["linux-x64"]
     with zipfile.ZipFile(z) as zf:
@@ -470,6 +476,7 @@ def _save_sphere_pair(path, source: str, target: str) -> None:
 
 
 @pytest.mark.blender
+@pytest.mark.slow
 def test_readme_snippet_runs_from_a_checkout(tmp_path):
     """The README's Headless Python block, as written, with the bpy module and this checkout."""
     bpy = pytest.importorskip("bpy")
@@ -489,6 +496,7 @@ def test_readme_snippet_runs_from_a_checkout(tmp_path):
 
 
 @pytest.mark.blender
+@pytest.mark.slow
 def test_headless_is_an_attribute_of_the_package():
     """``nrp_addon.headless`` works after a plain ``import nrp_addon`` (the README's one-call form)."""
     pytest.importorskip("bpy")
@@ -503,6 +511,7 @@ def test_headless_is_an_attribute_of_the_package():
 
 # ------------------------------------------------------------------ headless
 @pytest.mark.blender
+@pytest.mark.slow
 def test_headless_entry_point_matches_a_saved_blend(tmp_path):
     bpy = pytest.importorskip("bpy")
     from blender_helpers import fresh_scene

@@ -92,6 +92,7 @@ def _skin(src, V):
 
 
 # ------------------------------------------------------------ the result at once
+@pytest.mark.slow
 def test_match_shows_nrp_color_in_the_viewport_without_another_click(scene):
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vs, F)
@@ -107,6 +108,7 @@ def test_match_shows_nrp_color_in_the_viewport_without_another_click(scene):
         assert len(ob.material_slots) == 0  # Solid view needs no material
 
 
+@pytest.mark.slow
 def test_material_preview_gets_the_nrp_material(scene):
     from nrp_addon import viewport
 

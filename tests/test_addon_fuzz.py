@@ -130,6 +130,7 @@ def tally() -> collections.Counter:
 
 @pytest.mark.parametrize("op", OPERATORS)
 @pytest.mark.parametrize("name", sorted(MESHES))
+@pytest.mark.slow
 def test_corpus_mesh_through_operator(scene, name, op, capsys, tally):
     V, F = MESHES[name]
     bad = add_mesh("Bad", V, F, select=False)

@@ -46,6 +46,7 @@ def _attr(ob, name):
 
 
 # --------------------------------------------------------------- the good path
+@pytest.mark.slow
 def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene):
     from nrp_addon.tasks import MatchTask
 
@@ -66,6 +67,7 @@ def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene
     assert core.meta.get("n_source", len(Vs)) == len(Vs)
 
 
+@pytest.mark.slow
 def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tmp_path):
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vs, F)
@@ -141,6 +143,7 @@ def test_match_operator_writes_contract_attributes_that_survive_reload(scene, tm
         assert "nrp_partner" not in ob.keys()
 
 
+@pytest.mark.slow
 def test_modifiers_and_transforms_match_the_evaluated_world_space_shape(scene):
     Vr, Vs, F = _pair()
     src = add_mesh("Source", Vr, F)  # the rest shape; a modifier and a transform deform it
@@ -408,6 +411,7 @@ def test_failed_write_is_rolled_back(scene):
     assert mesh_fingerprint(a) == before
 
 
+@pytest.mark.slow
 def test_object_deleted_during_run_writes_nothing(scene):
     from nrp_addon.tasks import MatchTask
 
@@ -486,6 +490,7 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
 
 
 @pytest.mark.skipif("not __import__('nrp_addon.tasks', fromlist=['x']).core_available('parts', 'find_parts')")
+@pytest.mark.slow
 def test_find_parts_operator_on_the_real_core(scene):
     """Copies of a leg in the sample creature (nrp_core.parts is the real method)."""
     from nrp_core.mesh import load_shape

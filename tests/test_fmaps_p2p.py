@@ -80,6 +80,7 @@ def smal_pairs():
     return datasets.dataset_pairs(d, "smal")
 
 
+@pytest.mark.data
 def test_two_overlapping_cuts_of_one_piece(smal_pairs):
     """Two cuts of one real SMAL piece, overlapping on a known band: exact ground truth."""
     whole = load_shape(smal_pairs[60].source)
@@ -105,6 +106,7 @@ def test_two_overlapping_cuts_of_one_piece(smal_pairs):
     assert np.mean(r.T[gt_int < 0] >= 0) < 0.1  # few vertices off the overlap get a match
 
 
+@pytest.mark.data
 def test_real_pair_meets_the_issue_bar(smal_pairs):
     """A dog-dog pair of partial_smal/train (different cuts, different dogs)."""
     p = smal_pairs[60]
