@@ -109,6 +109,7 @@ def test_folder_jobs(tmp_path):
         folder_jobs(scans / "ref.ply", scans, pattern="*.stl")
 
 
+@pytest.mark.slow
 def test_local_batch_equals_single_matches_and_resumes(tmp_path):
     paths = _meshes(tmp_path / "in", 4)
     rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS} for i in range(4)]
@@ -179,6 +180,7 @@ def _bad_inputs(folder: Path, good: Path) -> list[dict]:
     ]
 
 
+@pytest.mark.slow
 def test_corrupt_inputs_become_error_rows(tmp_path):
     paths = _meshes(tmp_path / "in", 8)
     good = [{"source": str(a), "target": str(b), "mode": "full", "options": OPTS} for a in paths for b in paths if a != b][:40]
@@ -205,6 +207,7 @@ def _finished_maps(out: Path) -> list[Path]:
     return [p for p in maps.glob("*.npz") if not p.name.startswith(".")] if maps.is_dir() else []
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume(tmp_path):
     paths = _meshes(tmp_path / "in", 5)
     opts = {"k_final": 40, "n_samples": 160, "k_init": 10}  # about a second per job: time to kill mid-run
@@ -270,6 +273,7 @@ def crash_once_task(job: dict, cache_dir=None) -> dict:
     return run_job(job, cache_dir)
 
 
+@pytest.mark.slow
 def test_dead_local_worker_is_retried(tmp_path):
     paths = _meshes(tmp_path / "in", 4)
     rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS,
@@ -287,6 +291,7 @@ def test_dead_local_worker_is_retried(tmp_path):
             np.testing.assert_array_equal(m.target, _direct(r["source"], r["target"], "full", OPTS).target)
 
 
+@pytest.mark.slow
 def test_rerun_suspect_is_never_in_flight_beside_a_new_job(tmp_path):
     """Regression: the last suspect of a crash used to be submitted together with the next queued
     job; when that job was the poison, an innocent job died a second time and was reported failed."""
@@ -319,6 +324,7 @@ def _batch_after_first_map(tmp_path, n_jobs: int) -> tuple[subprocess.Popen, Pat
     return proc, out
 
 
+@pytest.mark.slow
 def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
     proc, out = _batch_after_first_map(tmp_path, 4)
     assert proc.poll() is None, "the batch finished before it could be interrupted; make the jobs slower"
@@ -329,6 +335,7 @@ def test_ctrl_c_says_finished_jobs_are_kept(tmp_path):
     assert "Traceback" not in err, err
 
 
+@pytest.mark.slow
 def test_learned_jobs_equal_nrp_predict(tmp_path):
     """A manifest of scans against a trained model file: each result is what 'nrp predict' writes."""
     from test_learn import SPEC, random_model
@@ -356,6 +363,7 @@ def test_learned_jobs_equal_nrp_predict(tmp_path):
         np.testing.assert_allclose(got.topk_prob, want.topk_prob, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_worker_threads_cap_numba_too():
     """N workers x all-core SHOT kernels would oversubscribe the cores: the initialiser caps numba."""
     pytest.importorskip("numba")
@@ -374,6 +382,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_dask_cluster_on_localhost(tmp_path):
     pytest.importorskip("distributed")
     from distributed import Client
@@ -438,6 +447,7 @@ def test_cli_usage_errors(tmp_path):
     assert main(["--quiet", "batch", "--reference", "r.ply", "--folder", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 2
 
 
+@pytest.mark.slow
 def test_cli_folder_against_reference(tmp_path, capsys):
     from nrp_core.cli import main
 
@@ -458,6 +468,7 @@ def test_cli_folder_against_reference(tmp_path, capsys):
         np.testing.assert_array_equal(m.target, _direct(r["source"], str(ref), "full", OPTS).target)
 
 
+@pytest.mark.slow
 def test_batch_result_equals_nrp_match_command(tmp_path):
     """The same pair through 'nrp match' and through 'nrp batch': the same map and confidence arrays."""
     from nrp_core.cli import main
@@ -476,6 +487,7 @@ def test_batch_result_equals_nrp_match_command(tmp_path):
 
 
 # ---------------------------------------------------------------------- hostile manifests (#23)
+@pytest.mark.slow
 def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
     """Bad rows are error rows at once: nothing hangs on a FIFO or /dev/zero (they are never opened)."""
     if not hasattr(os, "mkfifo"):
@@ -530,6 +542,7 @@ def _batch_cli(tmp_path, *extra: str) -> subprocess.CompletedProcess:
                                          (["--workers", "0"], "--workers: must be a whole number >= 1"),
                                          (["--max-attempts", "x"], "'x' is not a whole number"),
                                          (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler")])
+@pytest.mark.slow
 def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, extra, words):
     if "--scheduler" in extra:
         from nrp_core.batch import runner
@@ -556,6 +569,7 @@ def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, ext
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_sigterm_writes_the_summary_of_what_finished(tmp_path):
     proc, out = _batch_after_first_map(tmp_path, 5)
     assert proc.poll() is None, "the batch finished before it could be stopped; make the jobs slower"

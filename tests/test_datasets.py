@@ -34,6 +34,7 @@ def test_landmarks_and_pairs(tmp_path):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_real_sets_are_consistent(data_dir):
     from nrp_core.mesh import read_mesh_arrays
 

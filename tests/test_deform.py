@@ -92,6 +92,7 @@ def test_anisotropic_stretch_matches_the_analytic_value(order):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_faust_same_person_pose_change_has_small_stretch(data_dir):
     """FAUST_r person 0, ground-truth maps: displacement exact, median edge change < 5%."""
     from nrp_core.datasets import bcicp_ground_truth
@@ -111,6 +112,7 @@ def test_faust_same_person_pose_change_has_small_stretch(data_dir):
     assert max(medians) < 0.05, medians
 
 
+@pytest.mark.slow
 def test_bump_recovered_through_an_nrp_map():
     """A Gaussian bump added to a copy is found through nrp's own map, not the ground truth."""
     from nrp_core.match import match_shapes

@@ -22,6 +22,7 @@ def test_geodesic_rows_match_great_circle_distance():
     assert np.abs(D - true).mean() < 0.02 and np.abs(D - true).max() < 0.06
 
 
+@pytest.mark.slow
 def test_identity_map_has_zero_error_and_full_auc():
     s = _sphere()
     ident = np.arange(s.n_original)
@@ -30,6 +31,7 @@ def test_identity_map_has_zero_error_and_full_auc():
     assert abs(r["princeton_auc"] - 1.0) < 0.02
 
 
+@pytest.mark.slow
 def test_shifted_map_has_the_known_error():
     """Rotating the sphere's map by angle a about z moves equatorial points by ~a (geodesic)."""
     s = _sphere(4)
@@ -64,6 +66,7 @@ def test_overlap_scores_on_known_masks():
     assert abs(s["iou"] - 0.5) < 1e-12 and abs(s["precision"] - 2 / 3) < 1e-12 and abs(s["recall"] - 2 / 3) < 1e-12
 
 
+@pytest.mark.slow
 def test_symmetric_variant_forgives_the_mirror():
     s = _sphere()
     V = s.vertices

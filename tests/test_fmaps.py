@@ -30,6 +30,7 @@ def test_p2p_fm_round_trip_on_identity():
     assert np.array_equal(fm_to_p2p(C, sp.evecs, sp.evecs), T)
 
 
+@pytest.mark.slow
 def test_permuted_rigid_copy_maps_to_itself():
     V, F = _bumpy(3)
     V2, F2, truth = _permuted_moved(V, F)
@@ -92,6 +93,7 @@ def test_partial_rank_and_slanted_weight():
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_faust_pair_accuracy(data_dir):
     from nrp_core.datasets import bcicp_ground_truth
     from nrp_core.evaluate import evaluate_map
@@ -109,6 +111,7 @@ def test_faust_pair_accuracy(data_dir):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_partial_mode_on_a_cut_returns_region_and_unmatched(data_dir):
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
@@ -186,6 +189,7 @@ def test_bijective_zoomout_keeps_exact_map_and_is_consistent():
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_faust_partly_flipped_pair_is_not_flipped(data_dir):
     """tr_reg_043 -> tr_reg_094 (two people): descriptor ranking picked a map with the upper body
     mirrored (error ~0.30-0.42, 45% of the points nearer their symmetric partner); the
@@ -206,6 +210,7 @@ def test_faust_partly_flipped_pair_is_not_flipped(data_dir):
     assert res["mean_error"] < 0.05, res["mean_error"]
 
 
+@pytest.mark.slow
 def test_large_mesh_path_samples_coverage_and_still_maps_exactly():
     """Above ``n_coverage`` vertices the coverage is measured on samples whose masses add up
     to the target's area, and the large-mesh path (sampled coverage, single-precision final

@@ -58,6 +58,7 @@ def _moved_permuted(V, F, seed=0, scale=2.0):
     return scale * V[perm] @ Q.T + 1.0, inv[F], inv
 
 
+@pytest.mark.slow
 def test_jittered_map_of_a_moved_copy_is_recovered_exactly():
     """An isometry (scaled rigid motion): the true map has zero ARAP energy and lies on the
     target, so up to three rings of jitter on every image are undone."""
@@ -71,6 +72,7 @@ def test_jittered_map_of_a_moved_copy_is_recovered_exactly():
     assert res.distortion < 0.01 and res.gap < 0.005
 
 
+@pytest.mark.slow
 def test_jittered_map_of_a_twisted_copy_is_pulled_towards_the_truth():
     """A twist stretches the surface, so the fit cannot be exact, but it still removes most
     of two rings of jitter."""
@@ -120,6 +122,7 @@ def test_incomplete_map_is_refused_with_a_fix():
 
 @pytest.mark.data
 @pytest.mark.parametrize("a, b", [("tr_reg_074", "tr_reg_099"), ("tr_reg_007", "tr_reg_049"), ("tr_reg_017", "tr_reg_066")])
+@pytest.mark.slow
 def test_faust_pairs_that_ended_partly_flipped(data_dir, a, b):
     """Three FAUST_r test pairs whose chosen map was partly flipped (21.2, 27.5 and 37.2 x100
     per sqrt(area) on all 300 pairs, session 5). The elastic distortion in the finalist score

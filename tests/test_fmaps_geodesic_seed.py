@@ -18,6 +18,7 @@ def _asymmetric_blob(subdiv=4):
 
 
 @pytest.mark.parametrize("scale", [1.0, 2.5])
+@pytest.mark.slow
 def test_seed_of_a_moved_copy_is_close_to_the_truth_and_keeps_orientation(scale):
     """Supports and tolerances are relative to each shape's size, so a copy 2.5 x larger is
     matched as well as a same-size one."""
@@ -33,6 +34,7 @@ def test_seed_of_a_moved_copy_is_close_to_the_truth_and_keeps_orientation(scale)
     assert orientation_score(a, b, T)[0] > 0.9
 
 
+@pytest.mark.slow
 def test_mirror_image_gets_no_seed_that_reverses_orientation():
     """Against a mirrored copy the true correspondence reverses orientation; every seed
     returned keeps it (the mirrored hypotheses are dropped, not returned as maps)."""
@@ -56,6 +58,7 @@ def test_point_clouds_get_no_seed():
 
 @pytest.mark.data
 @pytest.mark.parametrize("a,b", [("tr_reg_032", "tr_reg_096"), ("tr_reg_024", "tr_reg_043")])
+@pytest.mark.slow
 def test_faust_pairs_that_no_spectral_candidate_got_right(data_dir, a, b):
     """Every spectral candidate of these pairs ends on a half-turn (56.4 and 52.4 x100 per
     sqrt(area) on all 300 test pairs, session 6); with the geodesic seeds among the finalists

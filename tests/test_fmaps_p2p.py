@@ -81,6 +81,7 @@ def smal_pairs():
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_two_overlapping_cuts_of_one_piece(smal_pairs):
     """Two cuts of one real SMAL piece, overlapping on a known band: exact ground truth."""
     whole = load_shape(smal_pairs[60].source)
@@ -107,6 +108,7 @@ def test_two_overlapping_cuts_of_one_piece(smal_pairs):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_real_pair_meets_the_issue_bar(smal_pairs):
     """A dog-dog pair of partial_smal/train (different cuts, different dogs)."""
     p = smal_pairs[60]

@@ -77,6 +77,7 @@ def _partial_error(src: str, tgt: str, gt: str) -> tuple[float, object]:
     return res["mean_error"], m
 
 
+@pytest.mark.slow
 def test_partial_cut_into_another_pose_of_the_sample_creature():
     err, m = _partial_error("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose0.ply",
                             "gt/Creature_pose1_partial_cut__Creature_pose0.npz")
@@ -86,6 +87,7 @@ def test_partial_cut_into_another_pose_of_the_sample_creature():
     assert m.matched_fraction > 0.8
 
 
+@pytest.mark.slow
 def test_partial_cut_of_the_sample_hand_into_another_pose():
     err, m = _partial_error("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply",
                             "gt/Hand_pose2_partial_cut__Hand_pose0.npz")
@@ -95,6 +97,7 @@ def test_partial_cut_of_the_sample_hand_into_another_pose():
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_shrec16_cut_accuracy(data_dir):
     """SHREC'16 cat cut (half the cat, so left/right flips are the failure mode)."""
     from nrp_core.datasets import read_map_0based
@@ -156,6 +159,7 @@ def _bumpy_part(seed: int):
     return part, whole, ids
 
 
+@pytest.mark.slow
 def test_rigid_placement_recovers_a_rotated_cut_exactly():
     from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
 
@@ -169,6 +173,7 @@ def test_rigid_placement_recovers_a_rotated_cut_exactly():
     assert all(c["residual"] >= best["residual"] for c in cands)
 
 
+@pytest.mark.slow
 def test_a_rotated_exact_cut_comes_out_exact_and_is_not_re_mapped():
     """A cut that is a rigid copy of its region: its placement fits everywhere, so it is not
     re-mapped geodesically (on the SHREC'16 cut sample re-mapping moved exact images: error
@@ -185,6 +190,7 @@ def test_a_rotated_exact_cut_comes_out_exact_and_is_not_re_mapped():
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
     """A PFARM scan cut (different meshing and pose of the scan) into the SMPL template: every
     candidate is scored (the rigid placements and the partial-to-partial map), and the chosen
@@ -209,6 +215,7 @@ def test_pfarm_scan_part_is_placed_rigidly_and_accurately(data_dir):
     assert m.matched_fraction > 0.9
 
 
+@pytest.mark.slow
 def test_rigid_path_returns_the_functional_map_of_its_pointwise_map():
     """The rigid placement's result carries a functional map too (it was empty): the least-squares
     fit of its pointwise map, so ``Phi_part C`` reproduces the whole's low frequencies at T."""

@@ -43,6 +43,7 @@ def test_heat_kernel_coefficients_peak_at_their_landmark_and_decay_with_distance
     assert np.all(H[lm, 3:].max(0) < H[lm, :3].max(0))
 
 
+@pytest.mark.slow
 def test_reoriented_map_picks_the_orientation_preserving_map_when_landmarks_allow_both():
     """Landmarks on the symmetry plane are kept by the right map and by its mirror alike;
     the orientation-preserving term must choose the right one."""
@@ -95,6 +96,7 @@ def test_shot_agreement_is_high_for_the_true_map_and_low_for_its_mirror():
 
 @pytest.mark.data
 @pytest.mark.parametrize("a,b", [("tr_reg_047", "tr_reg_099"), ("tr_reg_016", "tr_reg_032")])
+@pytest.mark.slow
 def test_faust_pairs_that_ended_in_a_half_turn(data_dir, a, b):
     """Before re-oriented candidates and the finalist round these two pairs were matched
     half a turn about the body axis (58.1 and 59.2 x100 per sqrt(area); measured on all 300

@@ -36,6 +36,7 @@ def test_float32_nearest_rows_agree_with_float64_on_separated_data():
     assert np.allclose(d32, d64, atol=1e-2)
 
 
+@pytest.mark.slow
 def test_shot_seeds_recover_a_rigid_permuted_copy():
     """SHOT is invariant to rigid motion and scale-free in sqrt(area) units: on a permuted,
     rotated, scaled copy every seed map, refined by ZoomOut, must land on the truth."""
@@ -77,6 +78,7 @@ def test_shot_seeds_are_not_mirror_symmetric():
 
 @pytest.mark.data
 @pytest.mark.parametrize("a,b", [("tr_reg_033", "tr_reg_032"), ("tr_reg_046", "tr_reg_044")])
+@pytest.mark.slow
 def test_faust_pairs_the_old_candidate_choice_got_wrong(data_dir, a, b):
     """tr_reg_033 -> tr_reg_032: every WKS/sign candidate ends at 7.8-79 x100 (measured); the
     SHOT seeds reach the right map (~1.7). tr_reg_046 -> tr_reg_044: a limb-swapped candidate

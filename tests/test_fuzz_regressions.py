@@ -29,6 +29,7 @@ def _cut(V, F, keep):
 
 
 @pytest.mark.parametrize("scale", [1e30, 1e-30, 1.0])
+@pytest.mark.slow
 def test_rigid_placement_is_the_same_at_any_scale(scale):
     """was: 'x' must be finite (scipy cKDTree) for a whole at 1e30, from ill-conditioned ICP steps."""
     from nrp_core.fmaps.partial_rigid import rigid_placements
@@ -55,6 +56,7 @@ def test_rigid_placement_on_a_flat_whole_stays_finite():
     assert all(np.isfinite(p.R).all() and np.isfinite(p.t).all() for p in pls)
 
 
+@pytest.mark.slow
 def test_match_k_with_auto_mode(tmp_path, capsys):
     """was: TypeError: match_full() got an unexpected keyword argument 'k_whole'."""
     V, F = icosphere(2)

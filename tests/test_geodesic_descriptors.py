@@ -167,6 +167,7 @@ def test_geodesic_descriptor_disk_cache(bumpy2k, tmp_path):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_geodesic_descriptor_on_faust_pair(data_dir):
     """Two poses of one FAUST_r person (independent remeshings): at ground-truth
     corresponding points the descriptors differ by ~3 % of their norm (measured 2.6 %),

@@ -103,6 +103,7 @@ def test_heat_is_scale_covariant(bumpy2k):
     np.testing.assert_allclose(heat_geodesics(scaled).distances(10), 3.0 * d1, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_heat_vs_exact_on_bumpy_surface(bumpy2k):
     """Heat method against igl.exact_geodesic on a curved, non-symmetric mesh: mean
     relative error < 4 % (measured 2.2 %)."""
@@ -138,6 +139,7 @@ def test_point_cloud_is_refused():
 
 # ------------------------------------------------------------------ edge graph
 @pytest.mark.parametrize("shape_name", ["unit2k", "bumpy2k"])
+@pytest.mark.slow
 def test_shortcut_graph_is_a_tight_upper_bound(shape_name, request):
     """Graph distances never undercut the exact polyhedral geodesic; with the unfolded
     shortcuts the mean overestimate within 0.1 sqrt(area) is < 3 % (measured 1.7 %),
@@ -270,6 +272,7 @@ def test_discs_bad_input_and_cancel(unit2k):
 
 # ------------------------------------------------------------------ real data
 @pytest.mark.data
+@pytest.mark.slow
 def test_heat_and_discs_against_exact_on_faust(data_dir):
     """FAUST_r tr_reg_000 (4,999 v), source 100: heat vs exact mean relative error < 4 %
     (measured 2.0 %); the 0.1 sqrt(area) disc is inside the exact disc (graph distances

@@ -41,6 +41,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / np.abs(b).max())
 
 
+@pytest.mark.slow
 def test_hks_unit_sphere_matches_analytic(sphere10k):
     b = eigenbasis(make_shape(*sphere10k), 25, cache=False)  # l <= 4, complete eigenspaces
     t = np.array([0.05, 0.2, 1.0]) / (4 * np.pi)  # unit-area times (area 4 pi)
@@ -69,6 +70,7 @@ def test_invariant_under_rigid_motion_and_scaling(bumpy_pair, fn):
     assert _rel(db, da) < 1e-6  # exact invariance up to eigensolver rounding
 
 
+@pytest.mark.slow
 def test_eigenvalue_descriptor_invariant_and_weyl(bumpy_pair, sphere10k):
     a, b = (eigenbasis(s, 34, cache=False) for s in bumpy_pair)
     for mode in ("vertex", "shape"):
@@ -85,6 +87,7 @@ def test_eigenvalue_descriptor_invariant_and_weyl(bumpy_pair, sphere10k):
     np.testing.assert_allclose(coef[1:11], np.diag(a.evals[1:11] * a.area), atol=1e-8 * a.evals[10] * a.area)
 
 
+@pytest.mark.slow
 def test_stable_under_remeshing():
     """Icosphere vs UV-sphere sampling of the same bumpy surface, compared at nearest vertices."""
     V1, F1 = icosphere(4)
@@ -122,6 +125,7 @@ def test_wks_rules_and_errors(bumpy_pair):
 
 
 @pytest.mark.data
+@pytest.mark.slow
 def test_faust_near_isometric_pair_descriptors_agree_at_ground_truth(data_dir):
     """FAUST_r tr_reg_000 / tr_reg_001 (two poses, separate remeshings), 5k vertices.
 

@@ -329,6 +329,7 @@ def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
     assert LearnedModel.load(tmp_path / "ft.npz").config["training"]["init"]["epochs"] == 2
 
 
+@pytest.mark.slow
 def test_partial_zoomout_refine_repairs_a_noisy_part_to_whole_map():
     from nrp_core.learn.incomplete import make_incomplete
     from nrp_core.learn.refine import partial_zoomout_refine

@@ -22,6 +22,7 @@ def _bumpy_files(tmp_path):
     return a, b, V
 
 
+@pytest.mark.slow
 def test_match_writes_a_valid_map_and_evaluate_reads_it(tmp_path, capsys):
     a, b, V = _bumpy_files(tmp_path)
     out = tmp_path / "m.npz"

@@ -29,6 +29,7 @@ def _euclid_error(whole, T, gt, rows):
     return float(np.mean(np.linalg.norm(whole.vertices[T[rows]] - whole.vertices[gt[rows]], axis=1)) / whole.sqrt_area)
 
 
+@pytest.mark.slow
 def test_geodesic_remap_recovers_the_untrusted_half_of_a_posed_part():
     """Half the map is right (trusted), the other half scrambled: re-mapping by geodesic
     distances to landmarks on the trusted half puts the scrambled half back, in another pose."""
@@ -82,6 +83,7 @@ def test_map_scale_is_the_size_ratio_of_a_scaled_copy():
     assert abs(ratio - 1.7) < 1e-9
 
 
+@pytest.mark.slow
 def test_candidate_choice_prefers_the_right_map_over_a_turned_one_and_refines_it():
     """A pool with the true map and the same part turned half a turn about the vertical
     axis (a proper rotation, so a rigid placement could produce it): the SHOT agreement picks

@@ -90,6 +90,7 @@ def test_auto_psi_picks_the_largest_jump():
     assert auto_psi(np.array([40, 39, 38, 10, 9, 9, 8]) * 7, 30, floor=21) == 3
 
 
+@pytest.mark.slow
 def test_find_parts_scene_finds_the_exact_copy_and_maps_original_ids(leg, pose1):
     """Target = [pose1, a rigidly moved copy of the query]: part 1 is the copy, near-identity."""
     moved = _rigid(leg, 4)
@@ -122,6 +123,7 @@ def test_find_parts_errors_and_cancel(leg, pose1):
         find_parts(leg, pose1, 2, progress=cancel)
 
 
+@pytest.mark.slow
 def test_cli_writes_the_contract(tmp_path, leg):
     out = tmp_path / "parts.npz"
     cmd = [sys.executable, "-m", "nrp_core.cli", "parts", str(SAMPLES / "creature" / "Creature_leg_query.ply"),
@@ -135,6 +137,7 @@ def test_cli_writes_the_contract(tmp_path, leg):
     assert z["maps"].max() < 5000
 
 
+@pytest.mark.slow
 def test_tosca_two_centaurs_back_leg(data_dir):
     """Real data: a back leg cropped from centaur3, scene = centaur3 + centaur0, K = 4: part 1 is
     the leg itself and the same leg of centaur0 is among the parts, both with a true-positive
@@ -232,6 +235,7 @@ def test_raw_candidates_per_mesh_of_a_scene():
     assert np.all(col1[:3] < 3) and np.sum(col1[:4] >= 20) <= 1  # without groups the copies come first
 
 
+@pytest.mark.slow
 def test_mirror_image_is_told_apart_by_the_mirrored_query(leg):
     """Target = [the query rigidly moved, its mirror image]: the copy ranks first and is
     same-side; the mirror image's support comes from the mirrored query (SHOT is chiral)."""
@@ -295,6 +299,7 @@ def test_anchor_check_drops_a_displaced_region(leg):
     assert keep[rest].mean() >= 0.95
 
 
+@pytest.mark.slow
 def test_tosca_hard_centaurs_first_parts_are_the_leg(data_dir):
     """Real data, the two centaurs whose back leg was missed or weak before (centaur1,
     centaur5) beside the source: with K = 3 the first 3 parts are the query's back-right
@@ -358,6 +363,7 @@ def test_rank_parts_context_prefers_the_consensus_place():
     assert [d["cluster"] for d in rank_parts(found, True, 0.05) if d["mesh"] == 2][0] == 3
 
 
+@pytest.mark.slow
 def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
     """Real data: horse7's front leg fits a back-leg query's SHOT better than its own
     (deformed) back leg; in a scene with one other horse the context term still makes the

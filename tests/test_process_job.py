@@ -17,6 +17,7 @@ def _wait(job, timeout=120):
     return job
 
 
+@pytest.mark.slow
 def test_a_match_in_a_child_equals_the_same_match_here(tmp_path):
     import trimesh
 
@@ -57,12 +58,14 @@ def _dies(progress):
     os._exit(7)
 
 
+@pytest.mark.slow
 def test_errors_come_back_with_their_type_and_text():
     job = _wait(ProcessJob(_fails, {}).start())
     assert isinstance(job.error, NRPInputError) and "broken input" in str(job.error)
     assert job.result is None
 
 
+@pytest.mark.slow
 def test_cancel_ends_the_child_at_once():
     job = ProcessJob(_sleeps, {}).start()
     while job.status[1] != "sleeping":

@@ -114,6 +114,7 @@ def test_decorated_functions_take_a_plain_callback_or_none():
     assert _staged(2) == 2  # no callback: runs as before
 
 
+@pytest.mark.slow
 def test_a_real_match_reports_often_and_can_be_cancelled_inside_a_stage(torus_pair, monkeypatch):
     """A match on two small meshes: every stage is announced, ticks arrive between them, and
     a cancel raised from inside a stage (not between stages) stops it."""

@@ -98,6 +98,7 @@ def sample_result():
     return shapes, solve_puzzle(shapes)
 
 
+@pytest.mark.slow
 def test_sample_puzzle_contract_and_cycles(sample_result):
     shapes, res = sample_result
     assert len(res.labels) == len(res.confidence) == len(shapes)
@@ -127,6 +128,7 @@ def test_sample_puzzle_contract_and_cycles(sample_result):
 
 
 @pytest.mark.xfail(reason="pairwise partial maps between partial pieces are not accurate yet (see report)", strict=False)
+@pytest.mark.slow
 def test_sample_puzzle_accuracy(sample_result):
     shapes, res = sample_result
     assert res.extra == [4]
@@ -142,6 +144,7 @@ def test_sample_puzzle_accuracy(sample_result):
     assert np.mean(errs) < 0.06 and np.mean(ious) > 0.8
 
 
+@pytest.mark.slow
 def test_cli_writes_contract(tmp_path):
     out = tmp_path / "puz"
     r = subprocess.run([sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), str(PIECES[1]), "-o", str(out)],

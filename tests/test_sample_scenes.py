@@ -58,6 +58,7 @@ def geodesic_distortion(a, b, gt: np.ndarray, n_src: int = 16, n_tgt: int = 300,
 
 
 # ------------------------------------------------------------------------ committed set
+@pytest.mark.slow
 def test_committed_set_is_small_and_complete(index):
     total = sum(p.stat().st_size for p in DATA.rglob("*") if p.is_file())
     assert total < 5 * 1024 * 1024, f"sample data is {total / 1e6:.2f} MB, budget 5 MB"
@@ -74,6 +75,7 @@ def test_committed_set_is_small_and_complete(index):
         assert (DATA / g["file"]).is_file()
 
 
+@pytest.mark.slow
 def test_ground_truth_files_follow_the_map_contract_and_are_smooth(index):
     for g in map_entries(index):
         with np.load(DATA / g["file"], allow_pickle=False) as z:
@@ -116,6 +118,7 @@ def test_mirrored_truth_is_a_different_near_isometry():
     assert geodesic_distortion(a, b, sym).mean() <= 0.05  # the body is (nearly) symmetric
 
 
+@pytest.mark.slow
 def test_skinning_alone_is_near_isometric():
     """Same connectivity at rest and posed: the distortion due to the deformation only."""
     from sample_scenes.creatures import Creature, Hand
@@ -129,6 +132,7 @@ def test_skinning_alone_is_near_isometric():
         assert np.percentile(rel, 95) <= 0.10, (body.name, np.percentile(rel, 95))
 
 
+@pytest.mark.slow
 def test_partial_truth_is_minus_one_exactly_outside_the_other_piece():
     """Two overlapping pieces of independent meshings: -1 beyond the other's region, matched inside."""
     from sample_scenes.creatures import Creature
@@ -243,6 +247,7 @@ def generated(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_files(generated, index, tmp_path):
     fresh = json.loads((generated / "scenes.json").read_text())
     assert fresh["meshes"].keys() == index["meshes"].keys()
@@ -257,6 +262,7 @@ def test_same_seed_gives_byte_identical_files(generated, index, tmp_path):
             assert (generated / r).read_bytes() == (again / r).read_bytes(), r
 
 
+@pytest.mark.slow
 def test_regenerating_replaces_the_previous_set(generated, tmp_path):
     # before writing, a run removes what the previous run listed, and nothing else
     import shutil
@@ -281,6 +287,7 @@ def test_make_samples_bad_output_is_a_clear_error(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- Blender
 @pytest.mark.blender
+@pytest.mark.slow
 def test_blend_scenes_match_the_meshes(index, tmp_path):
     bpy = pytest.importorskip("bpy")
     from sample_scenes.make_blend import BLEND_FILES, READY_FOR, main as make_blend
