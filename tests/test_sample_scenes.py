@@ -314,6 +314,7 @@ def test_blend_scenes_match_the_meshes(index, tmp_path):
     bpy.ops.wm.read_homefile(use_empty=True)
 
 
+@pytest.mark.slow
 def test_nrp_evaluate_reads_the_ground_truth(capsys):
     """The truth evaluated against itself: ``nrp evaluate GT GT TARGET`` runs and reports 0 error."""
     from nrp_core.cli import COMMAND_MODULES

@@ -46,6 +46,7 @@ def _abs_radius(v, f, rel):
 
 
 # ------------------------------------------------------------------ definition
+@pytest.mark.slow
 def test_length_and_unit_rows(blob2562):
     v, f = blob2562
     d, info = shot(v, f, return_info=True)
@@ -113,6 +114,7 @@ def test_lrf_of_an_anisotropic_gaussian_blob():
         dict(radius=0.18, lrf_radius=0.12, double_volumes=False),
     ],
 )
+@pytest.mark.slow
 def test_vectorised_equals_per_vertex_reference(blob642, backend, kw):
     v, f = blob642
     idx = np.arange(0, len(v), 4)
@@ -296,6 +298,7 @@ def test_bad_threads_raise_with_a_fix(blob642, threads):
 
 
 @NEEDS_NUMBA
+@pytest.mark.slow
 def test_kernel_atan2_matches_libm_including_signed_zeros():
     from numba import njit
 

@@ -38,6 +38,7 @@ def _m_orth_error(basis) -> float:
     return float(np.abs(G - np.eye(basis.k)).max())
 
 
+@pytest.mark.slow
 def test_unit_sphere_spectrum_and_orthonormality(sphere10k):
     shape = make_shape(*sphere10k, name="sphere10k")
     b = eigenbasis(shape, 25, cache=False)
@@ -52,6 +53,7 @@ def test_unit_sphere_spectrum_and_orthonormality(sphere10k):
     assert np.abs(D - np.diag(b.evals)).max() < 1e-8 * b.evals.max()
 
 
+@pytest.mark.slow
 def test_block_solver_matches_plain_eigsh():
     V, F = bumpy_torus(60, 40)  # 2400 vertices: above the dense threshold
     shape = make_shape(V, F)
@@ -95,6 +97,7 @@ def test_eigenvalues_scale_as_inverse_area(sphere2k):
     np.testing.assert_allclose(b2.area, 9.0 * b1.area, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_disk_cache_hit_corrupt_and_keys(sphere2k, tmp_path, monkeypatch):
     V, F = sphere2k
     cache = DiskCache(tmp_path / "c")
@@ -231,6 +234,7 @@ def _torus_problem(nu: int = 60, nv: int = 40):
     return S, np.asarray(M.diagonal())
 
 
+@pytest.mark.slow
 def test_cholmod_and_superlu_backends_give_the_same_eigenpairs():
     pytest.importorskip("cholespy")
     S, m = _torus_problem()  # 2400 vertices
@@ -310,6 +314,7 @@ def test_block_solver_profile_phases():
     assert all(v >= 0 for v in prof.values()) and info.solves > 0
 
 
+@pytest.mark.slow
 def test_null_space_deflation_two_components(sphere2k):
     V, F = sphere2k
     shape = make_shape(np.vstack([V, 2.0 * V + [4.0, 0, 0]]), np.vstack([F, F + len(V)]))
@@ -334,6 +339,7 @@ def test_null_space_deflation_two_components(sphere2k):
     assert solvers.null_vectors(S, d, 2).shape == (len(m), 0)  # as many components as pairs
 
 
+@pytest.mark.slow
 def test_skipped_reorthogonalisation_guard():
     """Skipping full passes on 2 of 3 blocks loses orthogonality (measured: ~100x per block);
     the drift guard must notice and return the same answer as full re-orthogonalisation."""

@@ -44,6 +44,7 @@ def test_uv_transfer_identity_is_exact_including_seams():
     np.testing.assert_allclose(out, uv, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_uv_transfer_across_triangulations_keeps_faces_on_one_side_of_the_seam():
     from scipy.spatial import cKDTree
 
