@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conftest import icosphere
 from nrp_core.evaluate import GeodesicRows, evaluate_map, overlap_scores, princeton_curve

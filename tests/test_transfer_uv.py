@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from nrp_core.mesh import make_shape
 from nrp_core.transfer import surface_points_for
