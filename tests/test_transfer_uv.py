@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from nrp_core.mesh import make_shape
 from nrp_core.transfer import surface_points_for
@@ -44,6 +45,7 @@ def test_uv_transfer_identity_is_exact_including_seams():
     np.testing.assert_allclose(out, uv, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_uv_transfer_across_triangulations_keeps_faces_on_one_side_of_the_seam():
     from scipy.spatial import cKDTree
 
