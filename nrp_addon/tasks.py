@@ -26,7 +26,7 @@ import numpy as np
 from nrp_core.cache import cache_settings
 from nrp_core.errors import NRPInputError
 from nrp_core.modes import MATCH_MODES
-from nrp_core.fmaps.quality import low_quality_warning, quality_of
+from nrp_core.fmaps.full.quality import low_quality_warning, quality_of
 from nrp_core.scene_calls import find_parts_in, match_onto, reference_side, solve_puzzle_of
 
 from . import colors, mesh_io

@@ -3,10 +3,14 @@
 Entries are ``.npz`` files named by a SHA-256 over the geometry bytes and the
 parameters. Writes are atomic; reads use ``allow_pickle=False`` and any entry that
 fails to load, misses a key or carries a different key hash is recomputed, never
-trusted. No global state: a :class:`DiskCache` is a small value object, and the
-directory comes from an argument, the enclosing :func:`cache_settings` block (a context
-variable: one call in one thread, carried into :func:`nrp_core.parallel.parallel_map`'s
-threads), ``$NRP_CACHE_DIR``, or the per-user cache folder.
+trusted. No global state: a :class:`DiskCache` is a small value object, passed as the
+``cache`` argument of the public calls (:func:`nrp_core.match.match_shapes`,
+:func:`nrp_core.parts.find_parts`, :func:`nrp_core.puzzle.solve_puzzle`, the functions of
+:mod:`nrp_core.scene_calls`) down to the readers (:func:`nrp_core.spectral.eigenbasis`).
+Without one, the cache is that of the enclosing :func:`cache_settings` / :func:`using_cache`
+block (a context variable: one call in one thread, carried into
+:func:`nrp_core.parallel.parallel_map`'s threads), else ``$NRP_CACHE_DIR``, else the
+per-user cache folder.
 
 A cache may have a size limit (``max_bytes``): after each write the least recently used
 entries (by modification time; a hit refreshes it) are removed until the entries fit.
@@ -35,8 +39,8 @@ CACHE_FORMAT = 1
 
 _ENTRY_NAME = re.compile(r"[0-9a-f]{64}\.npz")
 
-#: (directory or None, max_bytes or None) of the innermost :func:`cache_settings` block
-_SETTINGS: ContextVar[tuple[Path | None, int | None] | None] = ContextVar("nrp_cache_settings", default=None)
+#: the cache of the innermost :func:`cache_settings` / :func:`using_cache` block
+_SETTINGS: ContextVar["DiskCache | None"] = ContextVar("nrp_cache_settings", default=None)
 
 
 @contextmanager
@@ -47,10 +51,21 @@ def cache_settings(directory: str | os.PathLike | None = None, max_bytes: int | 
     :func:`nrp_core.parallel.parallel_map`; no environment variable is changed."""
     if max_bytes is not None and int(max_bytes) <= 0:
         raise ValueError(f"max_bytes must be positive, got {max_bytes}")
-    token = _SETTINGS.set((Path(directory).expanduser() if directory else None,
-                           int(max_bytes) if max_bytes is not None else None))
-    try:
+    with using_cache(DiskCache(Path(directory).expanduser() if directory else None,
+                               max_bytes=int(max_bytes) if max_bytes is not None else None)):
         yield
+
+
+@contextmanager
+def using_cache(cache: "DiskCache | str | os.PathLike | bool | None") -> Iterator["DiskCache"]:
+    """Within this block, ``cache=None`` means ``cache`` (normalised by :func:`as_disk_cache`,
+    which is what the block yields). For code that takes no ``cache`` argument yet; like
+    :func:`cache_settings` it affects only this call and the threads it starts through
+    :func:`nrp_core.parallel.parallel_map`."""
+    store = as_disk_cache(cache)
+    token = _SETTINGS.set(store)
+    try:
+        yield store
     finally:
         _SETTINGS.reset(token)
 
@@ -117,8 +132,8 @@ def default_cache_dir() -> Path:
     """The cache directory: that of the enclosing :func:`cache_settings` block, else
     ``$NRP_CACHE_DIR``, else the platform's per-user cache folder."""
     settings = _SETTINGS.get()
-    if settings is not None and settings[0] is not None:
-        return settings[0]
+    if settings is not None and settings.directory is not None:
+        return Path(settings.directory)
     env = os.environ.get("NRP_CACHE_DIR")
     if env:
         return Path(env).expanduser()
@@ -218,8 +233,7 @@ def as_disk_cache(cache: "DiskCache | str | os.PathLike | bool | None") -> DiskC
     """Normalise a ``cache`` argument: None/True = default directory, False = disabled,
     a :class:`DiskCache` as is, a path = that directory."""
     if cache is None or cache is True:
-        directory, max_bytes = _SETTINGS.get() or (None, None)
-        return DiskCache(directory, max_bytes=max_bytes)
+        return _SETTINGS.get() or DiskCache()
     if cache is False:
         return DiskCache(enabled=False)
     if isinstance(cache, DiskCache):

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from nrp_core.cache import as_disk_cache, using_cache
 from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 from nrp_core.memory import without_hugepage_advice
+from nrp_core.params import Params
 from nrp_core.progress import reports_progress
 
 from nrp_core.modes import MATCH_MODES as MODES
@@ -32,19 +34,38 @@ def _confidence(residual: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * (residual / (2.0 * med)) ** 2)
 
 
+def match_params(mode: str, params: Params | Mapping[str, Any] | None = None,
+                 options: Mapping[str, Any] | None = None) -> Params:
+    """The validated parameters of the resolved matching ``mode`` (``full``, ``partial`` or
+    ``partial2partial``): ``params`` (None, that mode's dataclass or a mapping of its field
+    names) with ``options`` over it (:meth:`nrp_core.params.Params.resolve`)."""
+    from nrp_core.fmaps.params import MATCH_PARAMS
+
+    return MATCH_PARAMS[mode].resolve(params, options)
+
+
 @without_hugepage_advice
 @reports_progress
-def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: ProgressFn | None = None,
-                 **options: Any) -> Map:
+def match_shapes(source: Shape, target: Shape, mode: str = "auto", params: Params | Mapping[str, Any] | None = None, *,
+                 progress: ProgressFn | None = None, cache: Any = None, **options: Any) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
 
     ``mode``: ``full`` (both complete surfaces), ``partial`` (source is a part of the target),
     ``partial2partial`` (both partial, overlap unknown) or ``auto`` (decided from the shapes,
-    see :func:`detect_mode`). The map covers the SOURCE's original vertices; ``target`` holds
-    target original vertex ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)``
-    is called at each stage and, from inside the stages, at least every few tenths of a second
+    see :func:`detect_mode`). ``params``: None (defaults), the mode's dataclass
+    (:class:`~nrp_core.fmaps.params.FullParams`, :class:`~nrp_core.fmaps.params.PartialParams`,
+    :class:`~nrp_core.fmaps.params.PartialToPartialParams`) or a mapping of its field names;
+    with ``mode='auto'`` a mapping is validated against the detected mode's dataclass, and
+    ``k`` names the final basis size in every mode (:mod:`nrp_core.params`). ``options``:
+    the same field names as keywords, over ``params``. An unknown name is an
+    :class:`~nrp_core.errors.NRPInputError` naming it, the mode and the valid names.
+    ``cache``: the per-shape disk cache (eigenbases): a :class:`~nrp_core.cache.DiskCache`,
+    a folder, False for none, or None for ``$NRP_CACHE_DIR`` or the per-user cache.
+
+    The map covers the SOURCE's original vertices; ``target`` holds target original vertex
+    ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)`` is called at each
+    stage and, from inside the stages, at least every few tenths of a second
     (:mod:`nrp_core.progress`); it may raise :class:`~nrp_core.errors.NRPCancelled` to stop.
-    ``options`` are passed to the solver of the chosen mode (e.g. ``k_final``, ``n_samples``).
     In partial modes ``Map.extras['target_region']`` (uint8 per target original vertex) marks
     the matched region on the target. In full mode (elastic step on) ``Map.extras['surface_corners']``
     ``(n_source_original, 3) int64`` and ``['surface_bary']`` ``(n_source_original, 3) float64``
@@ -53,6 +74,8 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
     """
     if mode not in MODES:
         raise NRPInputError(f"unknown mode '{mode}'. Fix: use one of {', '.join(MODES)}.")
+    if mode != "auto":  # bad options are refused before any work
+        match_params(mode, params, options)
     _check_inputs(source, target)
     t0 = time.perf_counter()
     report = progress or (lambda f, m: None)
@@ -63,19 +86,19 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
         from nrp_core.fmaps.detect import detect_mode
 
         detected, detect_info = detect_mode(source, target)
+    p = match_params(detected, params, options)
+    store = as_disk_cache(cache)
+    inner = lambda f, m: report(0.05 + 0.9 * f, m)  # noqa: E731
     extras: dict[str, np.ndarray] = {}
     if detected == "full":
         from nrp_core.fmaps.full import match_full
-        from nrp_core.fmaps.full_components import match_full_components
+        from nrp_core.fmaps.full.components import match_full_components
+        from nrp_core.fmaps.full.two_way import with_second_opinion
 
-        from nrp_core.fmaps.two_way import with_second_opinion
-
-        several = source.n_components > 1 or target.n_components > 1
-        progress_full = lambda f, m: report(0.05 + 0.9 * f, m)  # noqa: E731
-        if several:  # the main bodies get the second opinion there
-            res = match_full_components(source, target, progress=progress_full, **options)
+        if source.n_components > 1 or target.n_components > 1:  # the main bodies get the second opinion there
+            res = match_full_components(source, target, p, progress=inner, cache=store)
         else:
-            res = with_second_opinion(match_full, source, target, progress=progress_full, **options)
+            res = with_second_opinion(match_full, source, target, p, progress=inner, cache=store)
         T_int, conf_int, meta = res.T, _confidence(res.residual), res.meta
         region_int = None
         if res.surface_face is not None:  # images as surface points, in the users' vertex ids
@@ -83,15 +106,13 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", *, progress: 
             corners[T_int < 0] = -1
             extras["surface_corners"] = source.values_to_original(corners, fill=-1).astype(np.int64)
             extras["surface_bary"] = source.values_to_original(res.surface_bary, fill=0.0)
-    elif detected == "partial":
-        from nrp_core.fmaps.partial import match_partial
-
-        res = match_partial(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
-        T_int, conf_int, meta, region_int = res.T, res.confidence, res.meta, res.target_region
     else:
-        from nrp_core.fmaps.partial2partial import match_partial2partial
-
-        res = match_partial2partial(source, target, progress=lambda f, m: report(0.05 + 0.9 * f, m), **options)
+        if detected == "partial":
+            from nrp_core.fmaps.partial import match_partial as solver
+        else:
+            from nrp_core.fmaps.partial2partial import match_partial2partial as solver
+        with using_cache(store):  # the partial matchers read the cache through the block
+            res = solver(source, target, progress=inner, **p.as_dict())
         T_int, conf_int, meta, region_int = res.T, res.confidence, res.meta, res.target_region
     T_orig = source.vertex_map_to_original(T_int, target)
     conf = source.values_to_original(np.where(T_int >= 0, conf_int, 0.0), fill=0.0)

@@ -8,7 +8,8 @@ import pytest
 from conftest import icosphere
 from conftest import permuted_moved as _permuted_moved
 from nrp_core.fmaps import fm_to_p2p, p2p_to_fm, solve_fm, zoomout
-from nrp_core.fmaps.full import chirality_score, spectral, vertex_normals
+from nrp_core.fmaps.chirality import chirality_score, vertex_normals
+from nrp_core.fmaps.spectral_shape import spectral
 from nrp_core.fmaps.partial import estimate_rank, slanted_weight
 from nrp_core.mesh import make_shape
 
@@ -210,7 +211,8 @@ def test_large_mesh_path_samples_coverage_and_still_maps_exactly():
     """Above ``n_coverage`` vertices the coverage is measured on samples whose masses add up
     to the target's area, and the large-mesh path (sampled coverage, single-precision final
     conversion) still recovers a permuted rigid copy."""
-    from nrp_core.fmaps.full import coverage_points, match_full
+    from nrp_core.fmaps.full import match_full
+    from nrp_core.fmaps.full.screening import coverage_points
 
     V, F = _bumpy(3)
     V2, F2, truth = _permuted_moved(V, F, seed=3)

@@ -125,7 +125,7 @@ def test_placement_scale_and_units_never_change_the_map(data_dir):
 def test_quality_factors_and_the_warning():
     """The score is the product of its factors, each in [0, 1], monotone in its measure; a
     mirrored or undecided map is flagged with the reason, a clear one is not."""
-    from nrp_core.fmaps.quality import LOW_QUALITY, low_quality_warning, map_quality
+    from nrp_core.fmaps.full.quality import LOW_QUALITY, low_quality_warning, map_quality
 
     good = map_quality(0.8, 1.0, 0.02)
     assert good["quality"] == pytest.approx(good["orientation"] * good["decisiveness"] * good["stretch"])

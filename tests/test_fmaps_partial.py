@@ -52,7 +52,7 @@ def test_shot_agreement_zero_for_identity_and_positive_for_a_shuffle():
 
 def test_shot_candidate_on_a_shape_and_itself_is_near_identity():
     """Part = whole: the SHOT C-step alone must recover C ~ diag(+-1) on the low frequencies."""
-    from nrp_core.fmaps.full import spectral
+    from nrp_core.fmaps.spectral_shape import spectral
     from nrp_core.fmaps.partial_init import shot_candidate, shot_pair
     from nrp_core.mesh import load_shape
 

@@ -7,7 +7,7 @@ import pytest
 
 from nrp_core.fmaps.conversions import fm_to_p2p
 from nrp_core.fmaps.energies import normalised_pairs, orientation_operator
-from nrp_core.fmaps.full import descriptors, spectral
+from nrp_core.fmaps.spectral_shape import descriptors, spectral
 from nrp_core.fmaps.reorient import landmark_heat_coefficients, reoriented_map
 from nrp_core.fmaps.shot_seeds import sample_descriptors, shot_agreement
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nrp_core.fmaps.conversions import fm_to_p2p, nearest_rows
-from nrp_core.fmaps.full import spectral
+from nrp_core.fmaps.spectral_shape import spectral
 from nrp_core.fmaps.shot_seeds import shot_seed_maps, two_nearest_ratio
 from nrp_core.fmaps.zoomout import farthest_point_samples, zoomout
 from nrp_core.mesh import make_shape

@@ -25,7 +25,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args, ctx) -> dict:
-    from nrp_core.fmaps.quality import low_quality_warning, quality_of
+    from nrp_core.fmaps.full.quality import low_quality_warning, quality_of
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
 

@@ -50,7 +50,7 @@ from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.conversions import nearest_rows
 from nrp_core.fmaps.energies import normalised_pairs, solve_fm
-from nrp_core.fmaps.full import SpectralShape, spectral
+from nrp_core.fmaps.spectral_shape import SpectralShape, spectral
 from nrp_core.fmaps.zoomout import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map
@@ -242,7 +242,7 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
 
     Returns ``(T (n_part,) int64, dist (n_part,) float64 spectral residual, C, kp, cands, v (n_whole,))``."""
     from nrp_core.fmaps.energies import orientation_operator
-    from nrp_core.fmaps.full import chirality_score, vertex_normals
+    from nrp_core.fmaps.chirality import chirality_score, vertex_normals
 
     stage(0.3, "descriptors")
     lo = float(np.log(max(sw.evals[1], 1e-8)))

@@ -38,13 +38,13 @@ SHOT_RADII = (0.08, 0.12, 0.2)
 def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[float, ...] = SHOT_RADII,
                           n_source: int = 300, n_target: int = 600, k_candidates: int = 6,
                           rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045, n_refine: int = 3, reach: float | None = 0.15,
-                          n_landmarks: int = 60, min_matches: int = 4, ratios: tuple[float, ...] = (1.0,), progress=None, **options) -> PartialResult:
+                          n_landmarks: int = 60, min_matches: int = 4, ratios: tuple[float, ...] = (1.0,), progress=None) -> PartialResult:
     """Map ``source`` -> ``target`` on their estimated overlap; -1 elsewhere.
 
     Returns a :class:`~nrp_core.fmaps.partial.PartialResult`: ``T (n_s,) int64`` internal target
     ids or -1, ``confidence (n_s,)`` in [0, 1], ``target_region (n_t,) bool``; ``C`` is an empty
-    ``(0, 0)`` array (no functional map is solved); the source overlap is ``T >= 0``. Options of other modes (``k_final``, ``n_samples``, ...) are ignored and
-    listed in ``meta['ignored_options']``.
+    ``(0, 0)`` array (no functional map is solved); the source overlap is ``T >= 0``. The
+    parameters are those of :class:`nrp_core.fmaps.params.PartialToPartialParams`.
     """
     t0 = time.perf_counter()
     report = progress or (lambda f, m: None)
@@ -62,8 +62,7 @@ def match_partial2partial(source: Shape, target: Shape, *, shot_radii: tuple[flo
                             ratios=ratios)
     timings["sparse"] = time.perf_counter() - t0 - timings["shot"]
     meta = {"method": "partial-to-partial (SHOT + geodesic consistency, landmark-geodesic dense map, cycle overlap)",
-            "n_sparse": int(sm.src.size), "scale": scale, "size_ratio": sm.ratio, "cycle_tol": cycle_tol, "rho": rho,
-            "ignored_options": sorted(options)}
+            "n_sparse": int(sm.src.size), "scale": scale, "size_ratio": sm.ratio, "cycle_tol": cycle_tol, "rho": rho}
     if sm.src.size < min_matches:
         meta["overlap_fraction"] = 0.0
         meta["timings"] = timings

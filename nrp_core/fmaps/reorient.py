@@ -40,7 +40,7 @@ def reoriented_map(A: np.ndarray, B: np.ndarray, sp1, sp2, landmarks1: np.ndarra
     """Orientation-preserving functional map ``C (k, k)`` that keeps the landmark pairs.
 
     ``A (k, q)``, ``B (k, q)``: normalised descriptor coefficients of source and target on
-    ``k`` basis functions; ``sp1``, ``sp2``: :class:`nrp_core.fmaps.full.SpectralShape`;
+    ``k`` basis functions; ``sp1``, ``sp2``: :class:`nrp_core.fmaps.spectral_shape.SpectralShape`;
     ``landmarks1``, ``landmarks2``: int64 vertex pairs (source, its image); ``orient``: the
     normalised orientation operator pairs on the same ``k`` functions; ``base``: the normal
     equations of the same energy without landmarks (:func:`base_equations`), to reuse

@@ -20,8 +20,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from nrp_core.fmaps.full import FullResult, match_full
-from nrp_core.fmaps.two_way import with_second_opinion
+from nrp_core.fmaps.full.pipeline import match_full
+from nrp_core.fmaps.full.result import FullResult
+from nrp_core.fmaps.full.two_way import with_second_opinion
+from nrp_core.fmaps.params import FullParams
 from nrp_core.mesh.components import component_areas, component_labels, main_component, subshape
 from nrp_core.mesh.shape import Shape
 
@@ -75,8 +77,9 @@ def _landings(source: Shape, target: Shape, lab_s: np.ndarray, body_s: np.ndarra
     return out
 
 
-def match_full_components(source: Shape, target: Shape, **options: Any) -> FullResult:
-    """:func:`match_full` on the main bodies, small components assigned after (module docstring).
+def match_full_components(source: Shape, target: Shape, params: FullParams, *, progress=None, cache=None) -> FullResult:
+    """:func:`match_full` on the main bodies (with :func:`with_second_opinion`; ``progress`` and
+    ``cache`` go there), small components assigned after (module docstring).
 
     Returns a :class:`FullResult` over ALL internal source vertices: ``T (n1,)`` internal
     target ids (-1 for left-out pieces), ``residual (n1,)`` (the body's spectral residual;
@@ -86,7 +89,7 @@ def match_full_components(source: Shape, target: Shape, **options: Any) -> FullR
     ms, mt = main_component(source), main_component(target)
     body_s, body_t = lab_s == ms, lab_t == mt
     S, Tg = subshape(source, body_s, f"{source.name} (main body)"), subshape(target, body_t, f"{target.name} (main body)")
-    res = with_second_opinion(match_full, S, Tg, **options)
+    res = with_second_opinion(match_full, S, Tg, params, progress=progress, cache=cache)
     idx_s, idx_t = np.flatnonzero(body_s), np.flatnonzero(body_t)
     n1 = source.n_vertices
     T = np.full(n1, -1, dtype=np.int64)

@@ -1,26 +1,25 @@
 """A second opinion for doubtful full maps: match the other way round and compare.
 
-When the chosen map's quality (:mod:`nrp_core.fmaps.quality`) is below
+When the chosen map's quality (:mod:`nrp_core.fmaps.full.quality`) is below
 :data:`RECHECK_BELOW`, the target is matched onto the source as well. The two maps should
 be each other's inverse: the cycle source -> target -> source should come back near where it
 started. When it does not (mean cycle distance above :data:`MAX_CYCLE` sqrt(source area)),
 one of the two maps is wrong; the one with the higher quality is kept. A kept reverse map is
 turned around (each source vertex takes the target vertex whose reverse image lies nearest
 to it) and bent onto the target by the elastic step like any full map.
-Measured on SHREC'19 dev ``14 -> 1`` (a body with raised arms onto one with lowered arms):
-forward 65.5 x100 (quality 0.22), reverse 3.0 (quality 0.35), cycle 38 x100.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from nrp_core.fmaps.elastic import elastic_refine, surface_points_near
-from nrp_core.fmaps.full import FullResult
-from nrp_core.fmaps.quality import quality_of
+from nrp_core.fmaps.full.quality import quality_of
+from nrp_core.fmaps.full.result import FullResult
+from nrp_core.fmaps.params import FullParams
 from nrp_core.mesh.shape import Shape
 
 #: maps of a lower quality get the reverse match
@@ -42,21 +41,22 @@ def turned_around(source: Shape, T_reverse: np.ndarray) -> np.ndarray:
     return np.asarray(j, dtype=np.int64)
 
 
-def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target: Shape, **options: Any) -> FullResult:
-    """``solver(source, target, **options)``, checked against ``solver(target, source)`` when doubtful.
+def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target: Shape, params: FullParams, *,
+                        progress=None, cache=None) -> FullResult:
+    """``solver(source, target, params)``, checked against ``solver(target, source, params)`` when doubtful.
 
-    ``meta['two_way']`` records the check (both qualities, the cycle distance, which map was
-    kept) whenever it ran.
+    ``progress`` and ``cache`` go to both solves. ``meta['two_way']`` records the check (both
+    qualities, the cycle distance, which map was kept) whenever it ran.
     """
-    res = solver(source, target, **options)
+    res = solver(source, target, params, progress=progress, cache=cache)
     q = quality_of(res.meta)
     if q is None or q >= RECHECK_BELOW:
         return res
-    opts = dict(options)
-    outer = options.get("progress")
-    if outer is not None:  # the reverse match reports through the same channel (a monotone bar rebases it)
-        opts["progress"] = lambda f, m: outer(f, f"second opinion, target onto source: {m}")
-    rev = solver(target, source, **opts)
+    reverse_progress = None
+    if progress is not None:  # the reverse match reports through the same channel (a monotone bar rebases it)
+        def reverse_progress(f, m):
+            progress(f, f"second opinion, target onto source: {m}")
+    rev = solver(target, source, params, progress=reverse_progress, cache=cache)
     q_rev = quality_of(rev.meta)
     cycle = cycle_distance(source, res.T, rev.T)
     info = {"quality_forward": q, "quality_reverse": q_rev, "cycle": cycle, "kept": "forward"}
@@ -68,7 +68,7 @@ def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target
     info["kept"] = "reverse"
     meta["quality"] = dict(rev.meta["quality"])
     T0 = turned_around(source, rev.T)
-    if options.get("elastic", True) and not (source.is_point_cloud or target.is_point_cloud):
+    if params.elastic and not (source.is_point_cloud or target.is_point_cloud):
         fit = elastic_refine(source, target, T0)
         face, bary = surface_points_near(fit.deformed, target)
         residual = np.linalg.norm(fit.deformed - target.vertices[fit.T], axis=1) / target.sqrt_area
