@@ -97,12 +97,12 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
     k = (12 if name == "speed60k" else 2 * len(names)) if k is None else k  # speed60k: the seed's K = 12
     t0 = time.perf_counter()
     params = params or {}
-    find_parts(q, [targets[0]], 1, **params)  # warm-up: numba compilation / caches, reported separately
+    find_parts(q, [targets[0]], 1, params)  # warm-up: numba compilation / caches, reported separately
     warmup = time.perf_counter() - t0
     runs = {}
     for label, kk in (("k", k), ("auto", None)) if (name != "speed60k" and auto) else (("k", k),):
         t0, c0 = time.perf_counter(), time.process_time()
-        res = find_parts(q, targets, kk, **params)
+        res = find_parts(q, targets, kk, params)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         parts = []
         for i in range(res.k):

@@ -189,11 +189,13 @@ class Params:
             if nums is None:
                 raise self._bad(f.name, value)
             for v in nums:
-                if m["integer"] and float(v) != int(v):
+                if m["integer"] and (v != v or abs(v) == float("inf") or float(v) != int(v)):
                     raise self._bad(f.name, value)
-                if m["lo"] is not None and (v < m["lo"] or (m["lo_open"] and v == m["lo"])):
+                if v != v:  # NaN
                     raise self._bad(f.name, value)
-                if m["hi"] is not None and (v > m["hi"] or (m["hi_open"] and v == m["hi"])):
+                if m["lo"] is not None and not (v > m["lo"] if m["lo_open"] else v >= m["lo"]):
+                    raise self._bad(f.name, value)
+                if m["hi"] is not None and not (v < m["hi"] if m["hi_open"] else v <= m["hi"]):
                     raise self._bad(f.name, value)
         return self
 

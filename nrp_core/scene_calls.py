@@ -4,7 +4,10 @@ Each takes meshes as ``(name, vertices (n, 3) float64, triangles (m, 3) int64)``
 returns a dict of numpy arrays and :class:`nrp_core.maps.Map` objects, so the same call can
 run in a worker thread or, pickled, in a child process (:mod:`nrp_core.process_job`), where
 the add-on package itself cannot be imported. ``progress(fraction, message)`` may raise to
-stop the computation.
+stop the computation. ``cache`` is the per-shape disk cache of the call: a
+:class:`nrp_core.cache.DiskCache` (picklable; e.g. ``DiskCache(folder, max_bytes=limit)``), a
+folder, False for none, or None for ``$NRP_CACHE_DIR`` or the per-user cache; it is passed
+down as an argument, no environment variable or context is needed.
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ def reference_side(m: Map, n_reference: int, triangles: np.ndarray) -> dict[str,
     return {"inverse": inv, "confidence": conf.astype(np.float32), "part": part}
 
 
-def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn) -> dict[str, Any]:
+def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn, *,
+               cache: Any = None) -> dict[str, Any]:
     """Match every source onto the reference.
 
     Returns ``maps`` ({source name: Map}), ``seconds``, and what the reference shows, computed
@@ -66,7 +70,7 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
         progress(i / len(sources), f"checking {src[0]}")
         shape = _shape(src)
         report = sub_progress(progress, i, len(sources), f"{shape.name} -> {ref.name}")
-        maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report)
+        maps[shape.name] = match_shapes(shape, ref, mode=mode, progress=report, cache=cache)
     progress(1.0, "colours")
     _, V, F = reference
     out = {"maps": maps, "reference_colors": region_colors(V, F)}
@@ -77,7 +81,8 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
     return out
 
 
-def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn) -> dict[str, Any]:
+def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn, *,
+                  cache: Any = None) -> dict[str, Any]:
     """The parts of the targets (one scene) like the query, best first.
 
     Returns ``maps`` (K, n_query) int64 target vertex per query vertex (-1 none, in target
@@ -94,7 +99,7 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     for t in targets:
         progress(0.0, f"checking {t[0]}")
         scene.append(_shape(t))
-    res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress)
+    res = find_parts(q, scene if len(scene) > 1 else scene[0], k=(k or None), progress=progress, cache=cache)
     progress(1.0, "colours")
     query_colors = region_colors(query[1], query[2])
     maps = np.asarray(res.maps, dtype=np.int64).reshape(-1, q.n_original)  # per original query vertex
@@ -105,7 +110,7 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
             "seconds": time.perf_counter() - t0}
 
 
-def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[str, Any]:
+def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn, *, cache: Any = None) -> dict[str, Any]:
     """A puzzle of the pieces: ``labels`` (one (n_i,) int64 array per piece, -1 none),
     ``pairs`` ({(i, j): Map piece i -> piece j}) and ``seconds``."""
     from nrp_core import puzzle
@@ -115,7 +120,7 @@ def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn) -> dict[s
     for p in pieces:
         progress(0.0, f"checking {p[0]}")
         shapes.append(_shape(p))
-    res = puzzle.solve_puzzle(shapes, progress=progress)
+    res = puzzle.solve_puzzle(shapes, progress=progress, cache=cache)
     progress(1.0, "done")
     return {"labels": [np.asarray(x, np.int64) for x in res.labels], "pairs": dict(res.pairs),
             "seconds": time.perf_counter() - t0}

@@ -244,7 +244,7 @@ def test_library_parameters_are_bounded_too(files):
 
     for bad in ({"delta": 1e9}, {"r": 1e6}, {"r": float("nan")}, {"delta": float("nan")}):
         with pytest.raises(NRPInputError):
-            PartsParams.from_kwargs(**bad)
+            PartsParams.from_options(bad)
 
 
 # ---------------------------------------------------------------------- map files

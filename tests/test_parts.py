@@ -109,7 +109,7 @@ def test_find_parts_scene_finds_the_exact_copy_and_maps_original_ids(leg, pose1)
 def test_find_parts_errors_and_cancel(leg, pose1):
     with pytest.raises(NRPInputError):
         find_parts(leg, pose1, 0)
-    with pytest.raises(NRPInputError, match="unknown parameter"):
+    with pytest.raises(NRPInputError, match="unknown parts parameter"):
         find_parts(leg, pose1, 2, c_zero=0.7)
     with pytest.raises(NRPInputError):
         find_parts(leg, [], 2)

@@ -51,7 +51,7 @@ def make_executor(*, workers: int | None = None, scheduler: str | None = None, c
     n = int(workers or default_workers())
     threads = threads_per_worker or max(1, (os.cpu_count() or 1) // max(n, 1))
     return LocalExecutor(n, max_attempts=max_attempts, initializer=set_worker_threads,
-                         initargs=(threads, cache_dir, os.getpid()))
+                         initargs=(threads, os.getpid()))
 
 
 def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,

@@ -28,19 +28,18 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     error), ``map`` (:class:`nrp_core.maps.Map` when ok), ``load_s``, ``match_s`` (float
     seconds), ``worker`` (host:pid). ``cache_dir`` points the per-shape disk cache
     (eigenbases) at a folder shared by all workers; ``None`` keeps the worker's default
-    (``$NRP_CACHE_DIR`` or the per-user cache). A job whose meshes were repaired on loading
+    (``$NRP_CACHE_DIR`` or the per-user cache); it is passed to the matcher as its ``cache``
+    argument, no environment variable is set. A job whose meshes were repaired on loading
     (:class:`~nrp_core.errors.MeshRepairWarning`) is ok with ``message`` ``"repaired: ..."``.
     """
     import socket
 
-    if cache_dir:
-        os.environ["NRP_CACHE_DIR"] = str(cache_dir)  # the worker process serves one batch at a time
     out: dict[str, Any] = {"status": "error", "message": "", "load_s": 0.0, "match_s": 0.0,
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:  # mesh repairs: kept in the row's message
         warnings.simplefilter("always", MeshRepairWarning)
-        _run_job(job, out, t0)
+        _run_job(job, out, t0, str(cache_dir) if cache_dir else None)
     repairs = list(dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, MeshRepairWarning)))
     if out["status"] == "ok" and repairs:
         out["message"] = "repaired: " + "; ".join(repairs)
@@ -49,8 +48,9 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     return out
 
 
-def _run_job(job: dict, out: dict[str, Any], t0: float) -> None:
-    """Load and match (or predict) one job, filling ``out`` (status, message, timings, map)."""
+def _run_job(job: dict, out: dict[str, Any], t0: float, cache_dir: str | None) -> None:
+    """Load and match (or predict) one job, filling ``out`` (status, message, timings, map);
+    ``cache_dir``: the disk cache folder (None: the default)."""
     from nrp_core.errors import NRPInputError
 
     try:
@@ -67,14 +67,15 @@ def _run_job(job: dict, out: dict[str, Any], t0: float) -> None:
             model = LearnedModel.load(job["target"])
             t1 = time.perf_counter()
             out["load_s"] = t1 - t0
-            result = predict_map(model, source, source_name=str(job["source"]), **dict(job.get("options") or {}))
+            result = predict_map(model, source, source_name=str(job["source"]), cache=cache_dir,
+                                 **dict(job.get("options") or {}))
         else:
             from nrp_core.match import match_shapes
 
             target = load_shape(job["target"])
             t1 = time.perf_counter()
             out["load_s"] = t1 - t0
-            result = match_shapes(source, target, mode, **dict(job.get("options") or {}))
+            result = match_shapes(source, target, mode, dict(job.get("options") or {}), cache=cache_dir)
         out["match_s"] = time.perf_counter() - t1
         out.update(status="ok", map=result)
     except NRPInputError as exc:
@@ -103,9 +104,9 @@ def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:
     threading.Thread(target=watch, name="nrp-batch-parent-watch", daemon=True).start()
 
 
-def set_worker_threads(threads: int | None, cache_dir: str | None, parent_pid: int | None = None) -> None:
+def set_worker_threads(threads: int | None, parent_pid: int | None = None) -> None:
     """Local worker initialiser: cap BLAS/OpenMP threads (so N workers do not oversubscribe the
-    cores), point the disk cache at ``cache_dir``, exit when ``parent_pid`` is gone, and exit
+    cores), exit when ``parent_pid`` is gone, and exit
     quietly on Ctrl-C (the parent reports the interruption; an idle worker would otherwise
     print a KeyboardInterrupt traceback from its queue read)."""
     import signal
@@ -113,8 +114,6 @@ def set_worker_threads(threads: int | None, cache_dir: str | None, parent_pid: i
     signal.signal(signal.SIGINT, lambda signum, frame: os._exit(130))
     if parent_pid:
         _exit_with_parent(parent_pid)
-    if cache_dir:
-        os.environ["NRP_CACHE_DIR"] = str(cache_dir)
     if threads:
         # NUMBA_NUM_THREADS: the SHOT kernel's threads (numba reads it when first imported, below)
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):

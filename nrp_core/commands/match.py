@@ -5,12 +5,10 @@ from __future__ import annotations
 from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
 from nrp_core.modes import MATCH_MODES
+from nrp_core.params import BASIS_SIZE_OPTION
 
 NAME = "match"
 HELP = "dense correspondence SOURCE -> TARGET, written as a map file"
-
-#: the solver option ``--k`` sets, per resolved mode
-K_OPTION = {"full": "k_final", "partial": "k_whole", "partial2partial": "k_whole"}
 
 
 def add_arguments(parser) -> None:
@@ -38,13 +36,8 @@ def run(args, ctx) -> dict:
         if args.k >= smallest.n_vertices:
             raise NRPInputError(f"--k {args.k} asks for more eigenfunctions than '{smallest.name}' has vertices "
                                 f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k.")
-        mode = args.mode
-        if mode == "auto":  # the solver's option name depends on the mode auto picks (cheap: boundary and area)
-            from nrp_core.fmaps.detect import detect_mode
-
-            mode = detect_mode(src, tgt)[0]
-        opts[K_OPTION[mode]] = args.k
-    m = match_shapes(src, tgt, args.mode, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **opts)
+        opts[BASIS_SIZE_OPTION] = args.k  # every mode's parameters name the final basis size alike (nrp_core.params)
+    m = match_shapes(src, tgt, args.mode, opts, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"))
     m.save(args.output)
     quality = quality_of(m.meta)
     if not ctx.json_output:

@@ -56,7 +56,7 @@ def run(args, ctx) -> dict:
     targets = [load_shape(t) for t in args.target]
     res = find_parts(
         query, targets if len(targets) > 1 else targets[0], None if args.auto else args.k,
-        progress=lambda f, m: ctx.progress(f"{f:4.0%} {m}"), c0=args.c0, delta=args.delta, r=args.r, h=args.h,
+        {"c0": args.c0, "delta": args.delta, "r": args.r, "h": args.h}, progress=lambda f, m: ctx.progress(f"{f:4.0%} {m}"),
     )
     arrays = res.to_arrays()
     with atomic_path(args.output, suffix=".npz") as tmp:

@@ -37,7 +37,7 @@ def run(args, ctx) -> dict:
     out = check_output_path(args.output, folder=True, example="puzzle_out")
     shapes = [load_shape(p) for p in args.pieces]
     params = {} if args.min_overlap is None else {"min_overlap": args.min_overlap}
-    res = solve_puzzle(shapes, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"), **params)
+    res = solve_puzzle(shapes, params, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"))
     for sub in ("pairs", "labels", "confidence"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     for (i, j), m in res.pairs.items():

@@ -3,15 +3,17 @@
 API (stable; the Blender "Find Parts" operator calls it)::
 
     from nrp_core.parts import find_parts
-    res = find_parts(query, target, k=None, progress=None, **params)
+    res = find_parts(query, target, k=None, params=None, progress=None, cache=None, **options)
 
 - ``query``: :class:`~nrp_core.mesh.Shape` of the part; ``target``: a Shape or a list
   of Shapes (a scene: each mesh is handled separately; a part never spans two meshes).
 - ``k``: number of parts, or ``None`` to choose it from the jumps in cluster sizes.
 - ``progress(fraction: float, message: str)``: called between stages and between
   parts; it may raise :class:`~nrp_core.errors.NRPCancelled` to stop the job.
-- ``params``: any field of :class:`PartsParams` (``c0=0.7``, ``delta=0.25`` x query
-  diameter, ``r=5`` percent, ``h=10``, ...). Unknown names raise ``NRPInputError``.
+- ``params``: a :class:`PartsParams` or a mapping of its fields (``c0=0.7``, ``delta=0.25``
+  x query diameter, ``r=2`` percent, ``h=10``, ...); ``options``: the same as keywords.
+  Unknown names raise ``NRPInputError`` (:mod:`nrp_core.params`).
+- ``cache``: the per-shape disk cache (:mod:`nrp_core.cache`).
 - Returns :class:`PartsResult`: ``maps (K, n_query_original) int64`` (target ORIGINAL
   vertex id on mesh ``target_index[k]``, -1 none), ``confidence (K, n) float32``,
   ``scores (K,)`` best first, ``sizes (K,)``, ``cluster_sizes``, ``timings``.

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
+from nrp_core.cache import using_cache
 from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import farthest_point_sampling, mean_edge_length
 from nrp_core.limits import require_min_vertices
@@ -48,23 +50,35 @@ def find_parts(
     query: Shape,
     target,
     k: int | None = None,
+    params: PartsParams | Mapping[str, Any] | None = None,
     *,
     progress: Callable[[float, str], None] | None = None,
-    **params,
+    cache: Any = None,
+    **options: Any,
 ) -> PartsResult:
     """Find the ``k`` parts of ``target`` that match ``query`` (``k=None``: chosen automatically).
 
     ``query``: Shape of the part; ``target``: a Shape or a list of Shapes (a scene);
+    ``params``: None (defaults), a :class:`~nrp_core.parts.params.PartsParams` or a mapping of
+    its field names; ``options``: the same names as keywords, over ``params`` (an unknown name
+    is an :class:`~nrp_core.errors.NRPInputError` naming it and the valid ones);
     ``progress(fraction, message)`` is called between stages and may raise
-    :class:`~nrp_core.errors.NRPCancelled`; ``params``: fields of
-    :class:`~nrp_core.parts.params.PartsParams`. See :class:`PartsResult` for the output.
+    :class:`~nrp_core.errors.NRPCancelled`; ``cache``: the per-shape disk cache for any
+    cached step of the call (:func:`nrp_core.cache.using_cache`; the stages of this method
+    read none today). See :class:`PartsResult` for the output.
     """
     if not isinstance(query, Shape):
         raise NRPInputError("the query must be a Shape. Fix: load it with nrp_core.mesh.load_shape.")
     query.require_faces("finding parts")
     require_min_vertices(query, "finding parts", "pass a query part of at least that many vertices (subdivide it in Blender)")
     k = _check_k(k)
-    p = PartsParams.from_kwargs(**params)
+    p = PartsParams.resolve(params, options)
+    with using_cache(cache):
+        return _find_parts(query, target, k, p, progress)
+
+
+def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -> PartsResult:
+    """:func:`find_parts` after its checks: ``k`` checked, ``p`` validated."""
     report = progress if progress is not None else (lambda f, m: None)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()

@@ -3,9 +3,11 @@
 API (what ``nrp puzzle`` and the Blender "Solve Puzzle" operator call)::
 
     from nrp_core.puzzle import solve_puzzle
-    res = solve_puzzle(pieces, progress=cb, **params)   # pieces: list[Shape]
+    res = solve_puzzle(pieces, params=None, progress=cb, cache=None, **options)   # pieces: list[Shape]
 
-``progress(fraction in [0, 1], message)`` is called between stages and may raise
+``params``: a :class:`PuzzleParams` or a mapping of its fields, ``options`` the same as
+keywords (unknown names raise ``NRPInputError``); ``cache``: the per-shape disk cache
+(:mod:`nrp_core.cache`). ``progress(fraction in [0, 1], message)`` is called between stages and may raise
 :class:`nrp_core.errors.NRPCancelled`. ``res`` is a :class:`PuzzleResult`, all in the pieces'
 ORIGINAL vertex indices:
 
@@ -27,10 +29,11 @@ test and replaced by the inverse of the other direction, or dropped; pieces with
 are flagged ``extra``; a virtual template is grown from the best-connected piece, each next
 piece voting for labels through its maps to the pieces already in (thesis scheme), new
 surface founding new labels; the output pair maps are read off the labels, hence
-cycle-consistent. Parameters and defaults: :data:`nrp_core.puzzle.solve.DEFAULTS`.
+cycle-consistent. Parameters and defaults: :class:`nrp_core.puzzle.params.PuzzleParams`.
 """
 
 from nrp_core.puzzle.result import PuzzleResult
-from nrp_core.puzzle.solve import DEFAULTS, solve_puzzle
+from nrp_core.puzzle.params import PuzzleParams
+from nrp_core.puzzle.solve import solve_puzzle
 
-__all__ = ["solve_puzzle", "PuzzleResult", "DEFAULTS"]
+__all__ = ["solve_puzzle", "PuzzleResult", "PuzzleParams"]

@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from nrp_core.fmaps.partial import match_partial
+from nrp_core.puzzle.params import PAIR_METHODS
 from nrp_core.mesh.shape import Shape
 from nrp_core.fmaps.map_orientation import orientation_score
 
@@ -37,9 +38,6 @@ class PairMap:
     overlap: float
     orientation: float
     flipped: bool
-
-
-PAIR_METHODS = ("partial2partial", "part_to_whole")
 
 
 def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, max_area_ratio: float = 5.0,

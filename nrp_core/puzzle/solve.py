@@ -3,36 +3,24 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from nrp_core.cache import using_cache
 from nrp_core.errors import NRPInputError
 from nrp_core.limits import require_min_vertices
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
+from nrp_core.puzzle.params import PuzzleParams
 from nrp_core.puzzle.result import PuzzleResult
 from nrp_core.maps import inverse_vertex_map
 from nrp_core.memory import without_hugepage_advice
 from nrp_core.progress import reports_progress
 
 ProgressFn = Callable[[float, str], None]
-
-DEFAULTS: dict[str, Any] = {
-    "cycle_tol": 0.08,      # round-trip tolerance, x sqrt(area) of the piece
-    "close_radius": 0.05,   # overlap closing radius, x sqrt(area)
-    "min_overlap": 0.05,    # a pair overlaps when both area fractions' geometric mean reaches this
-    "min_share": 0.5,       # a vertex takes a voted label when the label wins this share of the vote
-    "label_radius": 0.03,   # nearest-label fallback radius, x sqrt(area) of the founding piece
-    "k_whole": 60,          # partial fmap basis size on the "whole" side
-    "n_samples": 800,       # ZoomOut samples per piece
-    "n_outer": 2,           # partial fmap alternations
-    "pair_method": "partial2partial",  # pairwise maps: partial2partial or part_to_whole
-    "min_cycle": 0.5,       # a triangle of links whose best i -> j -> k -> i round trip returns less than this share loses its weakest link
-}
-
 
 def _check(pieces: list[Shape]) -> None:
     if len(pieces) < 2:
@@ -79,28 +67,33 @@ def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: f
 
 @without_hugepage_advice
 @reports_progress
-def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **params: Any) -> PuzzleResult:
-    """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract."""
-    unknown = set(params) - set(DEFAULTS)
-    if unknown:
-        raise NRPInputError(f"unknown puzzle parameter(s) {sorted(unknown)}. Fix: use only {sorted(DEFAULTS)}.")
-    P = {**DEFAULTS, **params}
-    if not (0.0 < float(P["min_overlap"]) < 1.0):
-        raise NRPInputError(f"min_overlap must lie in (0, 1) (an area fraction), got {P['min_overlap']}. Fix: use e.g. 0.05.")
+def solve_puzzle(pieces: list[Shape], params: PuzzleParams | Mapping[str, Any] | None = None, *,
+                 progress: ProgressFn | None = None, cache: Any = None, **options: Any) -> PuzzleResult:
+    """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract.
+
+    ``params``: None (defaults), a :class:`~nrp_core.puzzle.params.PuzzleParams` or a mapping
+    of its field names; ``options``: the same names as keywords, over ``params`` (an unknown
+    name is an :class:`~nrp_core.errors.NRPInputError` naming it and the valid ones).
+    ``cache``: the per-shape disk cache of the pairwise maps (eigenbases; a
+    :class:`~nrp_core.cache.DiskCache`, a folder, False, or None for ``$NRP_CACHE_DIR`` or
+    the per-user cache).
+    """
+    par = PuzzleParams.resolve(params, options)
     _check(pieces)
     report = progress or (lambda f, m: None)
     t0 = time.perf_counter()
     N = len(pieces)
     report(0.0, f"{N} pieces")
     ordered = [(i, j) for i in range(N) for j in range(N) if i != j]
-    opts = {"k_whole": int(P["k_whole"]), "n_samples": int(P["n_samples"]), "n_outer": int(P["n_outer"])}
-    raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), method=str(P["pair_method"]), **opts)
+    opts = {"k_whole": int(par.k_whole), "n_samples": int(par.n_samples), "n_outer": int(par.n_outer)}
+    with using_cache(cache):  # the pairwise partial maps read the cache through the block
+        raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), method=par.pair_method, **opts)
     t_pair = time.perf_counter() - t0
     report(0.85, "overlaps")
     pm: dict[tuple[int, int], PairMap] = {}
     for i, j in ordered:
         pm[(i, j)] = consistent_pair(pieces[i], pieces[j], raw[(i, j)], raw[(j, i)],
-                                     cycle_tol=float(P["cycle_tol"]), close_radius=float(P["close_radius"]))
+                                     cycle_tol=par.cycle_tol, close_radius=par.close_radius)
     n_flip_fixed = 0
     for i, j in ordered:  # explicit left/right: a mirrored map is replaced by the inverse of the other direction
         a, b = pm[(i, j)], pm[(j, i)]
@@ -115,14 +108,14 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     for (i, j), m in pm.items():
         if m.flipped or pm[(j, i)].flipped:
             W[i, j] = 0.0
-    W[W < float(P["min_overlap"])] = 0.0
+    W[W < par.min_overlap] = 0.0
     np.fill_diagonal(W, 0.0)
     # three pieces of one object whose pairwise maps disagree around the triangle: one of the
     # links is wrong; the weakest one goes (an unrelated piece loses its links this way)
-    tri = triangle_consistency(pieces, pm, W, tol=float(P["cycle_tol"]))
+    tri = triangle_consistency(pieces, pm, W, tol=par.cycle_tol)
     first_tri = dict(tri)
     dropped, in_failing = [], set()
-    while tri and min(tri.values()) < float(P["min_cycle"]):
+    while tri and min(tri.values()) < par.min_cycle:
         i, j, k = min(tri, key=tri.get)
         in_failing |= {i, j, k}
         a, b = min(((i, j), (j, k), (i, k)), key=lambda e: W[e])
@@ -140,13 +133,13 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
     extra = [i for i in range(N) if not (W[i] > 0).any()]
     active = [i for i in range(N) if i not in extra]
     report(0.9, "growing the virtual template")
-    labels, conf, ref, order, founder, fvert = grow_labels(pieces, pm, W, active, min_share=float(P["min_share"]))
+    labels, conf, ref, order, founder, fvert = grow_labels(pieces, pm, W, active, min_share=par.min_share)
     pairs: dict[tuple[int, int], Map] = {}
     for i, j in ordered:
         if i in extra or j in extra:
             continue
-        T = maps_from_labels(pieces, labels, founder, fvert, i, j, radius=float(P["label_radius"]))
-        if W[i, j] <= 0 and (T >= 0).mean() < float(P["min_overlap"]):
+        T = maps_from_labels(pieces, labels, founder, fvert, i, j, radius=par.label_radius)
+        if W[i, j] <= 0 and (T >= 0).mean() < par.min_overlap:
             continue
         c = np.where(T >= 0, conf[i] * np.where(pm[(i, j)].T >= 0, 1.0, 0.5), 0.0)
         T_orig = pieces[i].vertex_map_to_original(T, pieces[j])
@@ -159,7 +152,7 @@ def solve_puzzle(pieces: list[Shape], *, progress: ProgressFn | None = None, **p
         pairs[(i, j)] = m
     lab_orig = [p.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64) for p, lab in zip(pieces, labels)]
     conf_orig = [p.values_to_original(c, fill=0.0).astype(np.float32) for p, c in zip(pieces, conf)]
-    meta = {"params": P, "time_pairwise_s": t_pair, "time_total_s": time.perf_counter() - t0,
+    meta = {"params": par.as_dict(), "time_pairwise_s": t_pair, "time_total_s": time.perf_counter() - t0,
             "flips_fixed": n_flip_fixed, "triangle_consistency": {"-".join(map(str, t)): round(v, 3) for t, v in first_tri.items()},
             "links_dropped": dropped,
             "pair_strength": np.round(W, 4).tolist(),
