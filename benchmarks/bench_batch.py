@@ -140,9 +140,8 @@ def speedup(args, pairs, work: Path, result: dict) -> None:
 
     n_check = len(jobs) if args.check is None else min(args.check, len(jobs))
     same_direct, same_direct_1, mismatches = 0, 0, []
-    os.environ["NRP_CACHE_DIR"] = str(work / "cache_direct")  # alone: a cold cache of its own
-    for j in jobs[:n_check]:  # what 'nrp match SOURCE TARGET' computes, in this process
-        ref = match_shapes(load_shape(j.source), load_shape(j.target), "auto")
+    for j in jobs[:n_check]:  # what 'nrp match SOURCE TARGET' computes, in this process (a cold cache of its own)
+        ref = match_shapes(load_shape(j.source), load_shape(j.target), "auto", cache=work / "cache_direct")
         m = Map.load(work / "out2" / "maps" / f"{j.job_id}.npz")
         m1 = Map.load(work / "out1" / "maps" / f"{j.job_id}.npz")
         ok = np.array_equal(m.target, ref.target) and np.array_equal(m.confidence, ref.confidence)

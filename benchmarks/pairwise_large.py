@@ -62,10 +62,9 @@ def remesh(V: np.ndarray, F: np.ndarray, n_faces: int) -> tuple[np.ndarray, np.n
 def timed_match(src: Path, tgt: Path, cache_root: Path, tag: str):
     from nrp_core.match import match_shapes
 
-    os.environ["NRP_CACHE_DIR"] = str(cache_root / tag)  # cold cache per run
     t0 = time.perf_counter()
     s, t = load_shape(src), load_shape(tgt)
-    m = match_shapes(s, t, "full")
+    m = match_shapes(s, t, "full", cache=cache_root / tag)  # cold cache per run
     return time.perf_counter() - t0, s, t, m
 
 

@@ -36,10 +36,9 @@ VARIANTS = {"shipped": {}, "no_seeds": {"geodesic_candidate": "never"}}
 def timed(pair, options: dict) -> tuple[float, float, str]:
     """``(seconds end to end, mean geodesic error per sqrt(area), chosen candidate kind)``, cold cache."""
     with tempfile.TemporaryDirectory() as cache:
-        os.environ["NRP_CACHE_DIR"] = cache
         t0 = time.perf_counter()
         s, t = load_shape(pair.source), load_shape(pair.target)
-        m = match_shapes(s, t, "full", **options)
+        m = match_shapes(s, t, "full", options, cache=cache)
         seconds = time.perf_counter() - t0
     err = evaluate_map(m.target, pair.ground_truth(s.n_original), t)["mean_error"]
     return seconds, float(err), str((m.meta.get("chosen") or {}).get("w_orient"))

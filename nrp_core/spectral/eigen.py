@@ -186,8 +186,9 @@ def eigenbasis(
     shape : a validated :class:`Shape` (a point cloud uses the point-cloud Laplacian).
     k : number of eigenpairs, ``>= 1``; more than ``n`` vertices is clamped to ``n``
         (``Eigenbasis.k_requested`` keeps the request).
-    cache : ``None``/``True`` for the default cache directory (``$NRP_CACHE_DIR`` or the
-        per-user cache), a directory path, a :class:`DiskCache`, or ``False`` for none.
+    cache : a :class:`DiskCache`, a directory path, ``False`` for none, or ``None``/``True``
+        for the default: the enclosing :func:`nrp_core.cache.using_cache` block's cache, else
+        ``$NRP_CACHE_DIR``, else the per-user cache.
     method : the Laplacian (see :mod:`nrp_core.spectral.laplacian`).
 
     Returns
