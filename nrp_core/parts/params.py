@@ -18,12 +18,12 @@ _FLAG = (True, False)
 @documented
 @dataclass(frozen=True)
 class PartsParams(Params):
-    """Parameters of partial-shape retrieval (Tam et al. 2014's consistency-based method)."""
+    """Parameters of finding the parts of a target like a query part (:mod:`nrp_core.parts`)."""
 
     MODE = "parts"
     FOR = "find_parts"
 
-    c0: float = param(0.7, "consistency threshold of Eqn 1-3", lo=0, hi=1, hi_open=True)
+    c0: float = param(0.7, "threshold of the pairwise consistency of two correspondences (nrp_core.parts.consistency)", lo=0, hi=1, hi_open=True)
     delta: float = param(0.25, "geodesic disc radius, fraction of the query diameter D", lo=0, hi=1, lo_open=True)
     r: float = param(2.0, "percent of |Q| taken as raw candidates per query vertex (|C| = r% |Q| x |Q_s|)", lo=0,
                      hi=10, lo_open=True)
