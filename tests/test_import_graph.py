@@ -33,18 +33,6 @@ LAZY_NRP_IMPORTERS = {
     "nrp_core.descriptors._shot_numba": "the numba kernel module compiles on import; loaded only with numba",
 }
 
-#: Modules of the parallel issue #27 work (the ``fmaps/full`` package, the entry signatures) that still
-#: import ``nrp_core`` modules inside functions. None of these imports closes a cycle (they are edges of
-#: :func:`test_no_import_cycles` already), so each can move to module level, or join
-#: :data:`LAZY_NRP_IMPORTERS` with its reason; then its entry goes.
-PENDING_LAZY_IMPORTERS = {
-    "nrp_core.fmaps.full": "spectral, descriptors.wks, fmaps.conversions, fmaps.quality, baselines",
-    "nrp_core.match": "the matcher of each mode (fmaps.detect, full, full_components, two_way, partial, partial2partial)",
-    "nrp_core.puzzle.pairwise": "errors, fmaps.partial2partial",
-    "nrp_core.scene_calls": "match, parts, puzzle",
-}
-
-
 @dataclass(frozen=True)
 class ImportEdge:
     """One import of module ``target`` by ``source`` at ``line``; ``in_function``: inside a def."""
@@ -224,14 +212,6 @@ def test_function_level_nrp_imports_only_where_loading_is_deliberately_lazy():
     graph = import_graph()
     lazy = [f"{e.source}:{e.line} -> {e.target}" for edges in graph.values() for e in edges
             if e.in_function and not _is_listed(e.source, LAZY_NRP_IMPORTERS)
-            and not _is_listed(e.source, PENDING_LAZY_IMPORTERS)]
+            ]
     assert not lazy, ("imports of nrp_core modules inside functions (move them to module level; a cycle that "
                       "appears then needs a lower module for what both sides share):\n" + "\n".join(lazy))
-
-
-def test_pending_lazy_importers_are_still_pending():
-    """An entry of :data:`PENDING_LAZY_IMPORTERS` whose module no longer imports lazily must go."""
-    graph = import_graph()
-    stale = [m for m in PENDING_LAZY_IMPORTERS
-             if not any(e.in_function for name, edges in graph.items() if _is_listed(name, {m: ""}) for e in edges)]
-    assert not stale, f"remove from PENDING_LAZY_IMPORTERS (nothing left to move): {stale}"

@@ -10,10 +10,11 @@ process by :meth:`CoreCall.start_process`.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from nrp_core.cache import cache_settings
+from nrp_core.cache import DiskCache, cache_settings
 
 
 @dataclass(frozen=True)
@@ -55,17 +56,24 @@ class CoreCall:
 
 
 def core_call(function: Callable[..., Any], kwargs: Mapping[str, Any],
-              cache: CacheChoice | str | os.PathLike | None) -> CoreCall:
+              cache: CacheChoice | str | os.PathLike | None, *, takes_cache: bool = True) -> CoreCall:
     """The call of ``function(**kwargs)`` with the add-on's cache ``cache``.
 
     ``cache``: a :class:`CacheChoice` (folder and size limit), a folder path, or None (the
     core's default: ``$NRP_CACHE_DIR`` or the per-user cache). A relative folder or ``~`` is
-    made absolute here.
+    made absolute here. ``takes_cache``: ``function`` has a ``cache=`` argument (the
+    :mod:`nrp_core.scene_calls` entry points); the cache is then passed to it as a
+    :class:`nrp_core.cache.DiskCache`. Otherwise (a task's own compute step that calls several
+    core functions) it is set for the call's duration with :func:`nrp_core.cache.cache_settings`,
+    a context variable of this thread and the threads the core starts; no environment variable
+    is changed.
     """
     if cache is None:
         return CoreCall(function, dict(kwargs))
     if not isinstance(cache, CacheChoice):
         cache = CacheChoice(os.fspath(cache))
     directory = os.path.abspath(os.path.expanduser(cache.directory)) if cache.directory else None
-    # switch to cache= when the core takes it: pass {**kwargs, "cache": the folder / DiskCache} and no settings
+    if takes_cache:
+        store = DiskCache(Path(directory) if directory else None, max_bytes=cache.max_bytes)
+        return CoreCall(function, {**kwargs, "cache": store})
     return CoreCall(function, dict(kwargs), (directory, cache.max_bytes))

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.quality import low_quality_warning, quality_of
+from nrp_core.fmaps.full.quality import low_quality_warning, quality_of
 from nrp_core.modes import MATCH_MODES
 from nrp_core.scene_calls import match_onto, reference_side
 

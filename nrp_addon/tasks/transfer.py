@@ -298,7 +298,7 @@ class TransferTask(Task):
         return TransferData(source, read, payload.precision or self.precision, payload, self.cache, notes)
 
     def compute(self, data: TransferData, progress: ProgressFn) -> dict[str, Any]:
-        return core_call(self.transfer_pieces, {"data": data}, data.cache).run(progress=progress)
+        return core_call(self.transfer_pieces, {"data": data}, data.cache, takes_cache=False).run(progress=progress)
 
     def transfer_pieces(self, data: TransferData, progress: ProgressFn) -> dict[str, Any]:
         """Worker thread, no bpy: ``{"pieces": {target name: [(Piece, values)]}, "seconds": float}``."""

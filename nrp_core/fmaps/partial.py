@@ -46,9 +46,8 @@ import scipy.sparse.linalg as sla
 from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.conversions import nearest_rows
+from nrp_core.fmaps.chirality import chirality_score, vertex_normals
 from nrp_core.fmaps.energies import normalised_pairs, orientation_operator, solve_fm
-from nrp_core.fmaps.full import SpectralShape, spectral
-from nrp_core.fmaps.full import chirality_score, vertex_normals
 from nrp_core.fmaps.part_candidates import PartCandidate, choose_part_map, p2p_candidate, rigid_pool
 from nrp_core.fmaps.part_remap import map_scale
 from nrp_core.fmaps.partial_init import shot_candidate, shot_coefficients
@@ -56,6 +55,7 @@ from nrp_core.fmaps.partial_result import PartialResult
 from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
 from nrp_core.fmaps.shot_pairs import interior_mask, shot_agreement, shot_pair
 from nrp_core.fmaps.slanted import estimate_rank
+from nrp_core.fmaps.spectral_shape import SpectralShape, spectral
 from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh.shape import Shape
 from nrp_core.parallel import parallel_map

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from nrp_core.fmaps.conversions import fm_to_p2p, p2p_to_fm
-from nrp_core.geodesics.fps import farthest_point_samples  # noqa: F401  (imported from here by nrp_core.fmaps.full)
 from nrp_core.progress import tick
 
 

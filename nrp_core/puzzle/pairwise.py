@@ -18,7 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from nrp_core.errors import NRPInputError
+from nrp_core.fmaps.partial2partial import match_partial2partial
 from nrp_core.fmaps.partial import match_partial
+from nrp_core.puzzle.params import PAIR_METHODS
 from nrp_core.mesh.shape import Shape
 from nrp_core.fmaps.map_orientation import orientation_score
 
@@ -39,9 +42,6 @@ class PairMap:
     flipped: bool
 
 
-PAIR_METHODS = ("partial2partial", "part_to_whole")
-
-
 def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, max_area_ratio: float = 5.0,
                  method: str = "partial2partial", **options) -> dict:
     """``{(i, j): PartialResult or None}`` for every ordered pair in ``pairs`` (None: areas too
@@ -52,8 +52,6 @@ def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=
     :func:`nrp_core.fmaps.partial.match_partial`; ``options`` are its ``k_whole``/``n_samples``/``n_outer``).
     """
     if method not in PAIR_METHODS:
-        from nrp_core.errors import NRPInputError
-
         raise NRPInputError(f"unknown pair method '{method}'. Fix: one of {', '.join(PAIR_METHODS)}.")
     out = {}
     n_samples = int(options.get("n_samples", 1500))
@@ -67,8 +65,6 @@ def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=
             out[(i, j)] = None
             continue
         if method == "partial2partial":
-            from nrp_core.fmaps.partial2partial import match_partial2partial
-
             out[(i, j)] = match_partial2partial(pieces[i], pieces[j])
         else:
             # no global rigid placement: puzzle pieces are in different poses and overlap only in
