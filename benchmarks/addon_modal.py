@@ -45,9 +45,8 @@ sys.path.insert(0, str(REPO / "tests"))
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-
 from blender_helpers import add_mesh, fresh_scene, scene_fingerprint, select  # noqa: E402
-from nrp_addon import jobs  # noqa: E402
+
 from nrp_addon.tasks.base import start_job  # noqa: E402
 from nrp_addon.tasks.core_call import CacheChoice  # noqa: E402
 from nrp_addon.tasks.match import MatchTask  # noqa: E402
@@ -117,10 +116,13 @@ def drive(cache_dir: str, use_process: bool, cancel_at: float | None = None) -> 
     t_done = time.perf_counter()
     out = {"seconds": t_done - t0, "max_wake_lateness_s": max_late, "steps_s": steps}
     if cancel_at is not None:
-        out.update(cancel_at_s=cancel_at, stage_at_cancel=last_status[1],
-                   esc_latency_s=(t_done - cancelled_at) if cancelled_at else None,
-                   stopped_by_cancel=type(job.error).__name__ == "NRPCancelled",
-                   scene_unchanged=scene_fingerprint() == before)
+        out.update(
+            cancel_at_s=cancel_at,
+            stage_at_cancel=last_status[1],
+            esc_latency_s=(t_done - cancelled_at) if cancelled_at else None,
+            stopped_by_cancel=type(job.error).__name__ == "NRPCancelled",
+            scene_unchanged=scene_fingerprint() == before,
+        )
         return out
     if job.error is not None:
         raise job.error
@@ -128,24 +130,41 @@ def drive(cache_dir: str, use_process: bool, cancel_at: float | None = None) -> 
     t = time.perf_counter()
     task.apply(ctx, data, job.result)
     steps["apply"] = time.perf_counter() - t
-    out.update(max_progress_gap_s=max_gap, max_hitch_s=max(max_late, *steps.values()),
-               progress_updates=len(timeline), timeline=timeline)
+    out.update(
+        max_progress_gap_s=max_gap,
+        max_hitch_s=max(max_late, *steps.values()),
+        progress_updates=len(timeline),
+        timeline=timeline,
+    )
     return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", nargs="+", default=["5k", "80k"], choices=["5k", "80k"])
-    ap.add_argument("--cancel-at", nargs="+", type=float, default=None,
-                    help="seconds after the start to press Esc (default 5k: 1 3 6; 80k: 5 25 60 90)")
-    ap.add_argument("--modes", nargs="+", default=["process", "thread"], choices=["process", "thread"],
-                    help="where the job computes: the add-on's worker process (default) and, as the same-run "
-                         "baseline, a worker thread (the add-on before the process, or with the preference off)")
+    ap.add_argument(
+        "--cancel-at",
+        nargs="+",
+        type=float,
+        default=None,
+        help="seconds after the start to press Esc (default 5k: 1 3 6; 80k: 5 25 60 90)",
+    )
+    ap.add_argument(
+        "--modes",
+        nargs="+",
+        default=["process", "thread"],
+        choices=["process", "thread"],
+        help="where the job computes: the add-on's worker process (default) and, as the same-run "
+        "baseline, a worker thread (the add-on before the process, or with the preference off)",
+    )
     ap.add_argument("-o", "--output", default=str(OUT))
     args = ap.parse_args(argv)
-    result = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
-              "versions": {p: version(p) for p in ("numpy", "scipy", "bpy")},
-              "targets": {"max_progress_gap_s": 2.0, "esc_latency_s": 2.0, "max_hitch_s": 0.2}, "sizes": {}}
+    result = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
+        "versions": {p: version(p) for p in ("numpy", "scipy", "bpy")},
+        "targets": {"max_progress_gap_s": 2.0, "esc_latency_s": 2.0, "max_hitch_s": 0.2},
+        "sizes": {},
+    }
     for size in args.sizes:
         meshes = pair_meshes(size)
         per_mode = {}
@@ -154,20 +173,29 @@ def main(argv=None) -> int:
             build_scene(meshes)
             with tempfile.TemporaryDirectory() as cache:
                 run = drive(cache, proc)
-            print(f"{size} {mode}: {run['seconds']:.1f} s, longest progress gap {run['max_progress_gap_s']:.2f} s, "
-                  f"longest hitch {run['max_hitch_s']:.3f} s (read {run['steps_s']['read']:.3f}, "
-                  f"apply {run['steps_s']['apply']:.3f})", flush=True)
+            print(
+                f"{size} {mode}: {run['seconds']:.1f} s, longest progress gap {run['max_progress_gap_s']:.2f} s, "
+                f"longest hitch {run['max_hitch_s']:.3f} s (read {run['steps_s']['read']:.3f}, "
+                f"apply {run['steps_s']['apply']:.3f})",
+                flush=True,
+            )
             build_scene(meshes)
             cancels = []
             for at in args.cancel_at or ([1, 3, 6] if size == "5k" else [5, 25, 60]):
                 with tempfile.TemporaryDirectory() as cache:
                     c = drive(cache, proc, cancel_at=at)
                 cancels.append(c)
-                print(f"  Esc at {at:g} s ({c['stage_at_cancel']}): stopped after {c['esc_latency_s']:.2f} s, "
-                      f"by the cancel: {c['stopped_by_cancel']}, scene unchanged: {c['scene_unchanged']}", flush=True)
-            per_mode[mode] = {"match": run, "cancels": cancels,
-                              "max_esc_latency_s": max((c["esc_latency_s"] or 0.0) for c in cancels),
-                              "all_unchanged_after_cancel": all(c["scene_unchanged"] for c in cancels)}
+                print(
+                    f"  Esc at {at:g} s ({c['stage_at_cancel']}): stopped after {c['esc_latency_s']:.2f} s, "
+                    f"by the cancel: {c['stopped_by_cancel']}, scene unchanged: {c['scene_unchanged']}",
+                    flush=True,
+                )
+            per_mode[mode] = {
+                "match": run,
+                "cancels": cancels,
+                "max_esc_latency_s": max((c["esc_latency_s"] or 0.0) for c in cancels),
+                "all_unchanged_after_cancel": all(c["scene_unchanged"] for c in cancels),
+            }
         result["sizes"][size] = {"vertices": [len(V) for _, V, _ in meshes], **per_mode}
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(result, indent=1))

@@ -27,8 +27,8 @@ sys.path.insert(0, str(REPO / "tests"))
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-
 from blender_helpers import add_mesh, fresh_scene  # noqa: E402
+
 from nrp_addon import mesh_io  # noqa: E402
 
 OUT = REPO / "benchmarks" / "results" / "addon_mesh_io.json"
@@ -54,8 +54,12 @@ def baseline_read(ob):
 
 def baseline_write(ob, res):
     me = ob.data
-    for name, values in (("nrp_color", res["color"]), ("nrp_match", res["match"]),
-                         ("nrp_confidence", res["confidence"]), ("nrp_part", res["part"])):
+    for name, values in (
+        ("nrp_color", res["color"]),
+        ("nrp_match", res["match"]),
+        ("nrp_confidence", res["confidence"]),
+        ("nrp_part", res["part"]),
+    ):
         dt, dom, key, _, _ = mesh_io.NRP_ATTRIBUTES[name]
         a = me.attributes.get(name) or me.attributes.new(name, dt, dom)
         arr = np.asarray(values)
@@ -82,21 +86,36 @@ def main() -> int:
     V, F = grid(a.n)
     ob = add_mesh("Grid", V, F, active=True)
     nv = len(V)
-    res = dict(color=np.random.default_rng(0).random((nv, 4)).astype(np.float32), match=np.arange(nv),
-               confidence=np.ones(nv, np.float32), part=np.zeros(nv, np.int64))
+    res = dict(
+        color=np.random.default_rng(0).random((nv, 4)).astype(np.float32),
+        match=np.arange(nv),
+        confidence=np.ones(nv, np.float32),
+        part=np.zeros(nv, np.int64),
+    )
     dg = bpy.context.evaluated_depsgraph_get()
     fast_read = med(lambda: mesh_io.read_object(ob, dg), a.repeats)
     base_read = med(lambda: baseline_read(ob), a.repeats)
     fast_write = med(lambda: mesh_io.write_results(ob, partner="x", method="bench", **res), a.repeats)
     base_write = med(lambda: baseline_write(ob, res), a.repeats)
     out = {
-        "benchmark": "addon_mesh_io", "vertices": nv, "triangles": len(F), "repeats": a.repeats,
+        "benchmark": "addon_mesh_io",
+        "vertices": nv,
+        "triangles": len(F),
+        "repeats": a.repeats,
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
         "versions": {p: version(p) for p in ("numpy", "bpy")},
-        "read": {"nrp_s": round(fast_read, 4), "baseline_s": round(base_read, 4), "ratio_baseline_over_nrp": round(base_read / fast_read, 2),
-                 "baseline": "vertices.foreach_get('co') float64 + polygons.foreach_get('vertices')"},
-        "write": {"nrp_s": round(fast_write, 4), "baseline_s": round(base_write, 4), "ratio_baseline_over_nrp": round(base_write / fast_write, 2),
-                  "baseline": "attribute foreach_set from float64/int64 buffers"},
+        "read": {
+            "nrp_s": round(fast_read, 4),
+            "baseline_s": round(base_read, 4),
+            "ratio_baseline_over_nrp": round(base_read / fast_read, 2),
+            "baseline": "vertices.foreach_get('co') float64 + polygons.foreach_get('vertices')",
+        },
+        "write": {
+            "nrp_s": round(fast_write, 4),
+            "baseline_s": round(base_write, 4),
+            "ratio_baseline_over_nrp": round(base_write / fast_write, 2),
+            "baseline": "attribute foreach_set from float64/int64 buffers",
+        },
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(out, indent=1))

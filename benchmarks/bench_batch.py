@@ -81,12 +81,20 @@ def timed_batch(manifest: Path, out: Path, workers: int, cache: Path) -> dict:
     rows = read_summary(out / "summary.csv")
     busy = sum(float(r["total_s"]) for r in rows if r["total_s"])
     cpu = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
-    return {"workers": workers, "wall_s": round(wall, 3), "jobs": rep["jobs"], "ok": rep["ok"], "errors": rep["errors"],
-            "jobs_per_min": round(60.0 * rep["ran"] / wall, 3),
-            "median_job_match_s": round(float(np.median([float(r["match_s"]) for r in rows if r["match_s"]])), 3),
-            "worker_occupancy": round(busy / (wall * workers), 3), "workers_cpu_s": round(cpu, 2),
-            "workers_cpu_s_per_job": round(cpu / max(rep["ran"], 1), 2),
-            "loadavg_before": la0, "loadavg_after": loadavg()}
+    return {
+        "workers": workers,
+        "wall_s": round(wall, 3),
+        "jobs": rep["jobs"],
+        "ok": rep["ok"],
+        "errors": rep["errors"],
+        "jobs_per_min": round(60.0 * rep["ran"] / wall, 3),
+        "median_job_match_s": round(float(np.median([float(r["match_s"]) for r in rows if r["match_s"]])), 3),
+        "worker_occupancy": round(busy / (wall * workers), 3),
+        "workers_cpu_s": round(cpu, 2),
+        "workers_cpu_s_per_job": round(cpu / max(rep["ran"], 1), 2),
+        "loadavg_before": la0,
+        "loadavg_after": loadavg(),
+    }
 
 
 def main() -> None:
@@ -99,13 +107,19 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "batch.json"))
     args = ap.parse_args()
     d = data_dir()
-    pairs = [tuple(line.split()) for line in (d / "test_pairs.txt").read_text().splitlines() if line.strip()][: args.pairs]
+    pairs = [tuple(line.split()) for line in (d / "test_pairs.txt").read_text().splitlines() if line.strip()][
+        : args.pairs
+    ]
     pairs = [(d / "off" / f"{a}.off", d / "off" / f"{b}.off") for a, b in pairs]
     work = Path(tempfile.mkdtemp(prefix="nrp-bench-batch-"))
-    result: dict = {"benchmark": "batch", "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
-                                                       "processor": platform.processor()},
-                    "versions": versions(), "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                    "dataset": "faust_r_5k (FAUST_r, ~5000 vertices per scan)", "matcher_options": "defaults (mode auto)"}
+    result: dict = {
+        "benchmark": "batch",
+        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "processor": platform.processor()},
+        "versions": versions(),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "dataset": "faust_r_5k (FAUST_r, ~5000 vertices per scan)",
+        "matcher_options": "defaults (mode auto)",
+    }
 
     # -- part 1: 1 vs 2 workers, same run -----------------------------------------------------
     if not args.skip_speedup:
@@ -119,9 +133,16 @@ def main() -> None:
         if "speedup" in old:
             result["speedup"] = old["speedup"]
     out.write_text(json.dumps(result, indent=1))
-    print(json.dumps({"speedup": result.get("speedup", {}).get("ratio_wall_1_over_2"),
-                      "scans_per_min": {k: (v["scans_per_min"] if isinstance(v, dict) else v)
-                                        for k, v in result["throughput"].items()}}))
+    print(
+        json.dumps(
+            {
+                "speedup": result.get("speedup", {}).get("ratio_wall_1_over_2"),
+                "scans_per_min": {
+                    k: (v["scans_per_min"] if isinstance(v, dict) else v) for k, v in result["throughput"].items()
+                },
+            }
+        )
+    )
 
 
 def speedup(args, pairs, work: Path, result: dict) -> None:
@@ -133,7 +154,10 @@ def speedup(args, pairs, work: Path, result: dict) -> None:
     jobs = read_manifest(man)
     same_12 = 0
     for j in jobs:
-        a, b = Map.load(work / "out1" / "maps" / f"{j.job_id}.npz"), Map.load(work / "out2" / "maps" / f"{j.job_id}.npz")
+        a, b = (
+            Map.load(work / "out1" / "maps" / f"{j.job_id}.npz"),
+            Map.load(work / "out2" / "maps" / f"{j.job_id}.npz"),
+        )
         same_12 += int(np.array_equal(a.target, b.target) and np.array_equal(a.confidence, b.confidence))
     from nrp_core.match import match_shapes
     from nrp_core.mesh import load_shape
@@ -148,18 +172,26 @@ def speedup(args, pairs, work: Path, result: dict) -> None:
         same_direct += int(ok)
         same_direct_1 += int(np.array_equal(m1.target, ref.target) and np.array_equal(m1.confidence, ref.confidence))
         if not ok:
-            mismatches.append({"job": j.job_id, "map_equal_fraction": float((m.target == ref.target).mean()),
-                               "confidence_max_abs_diff": float(np.abs(m.confidence - ref.confidence).max())})
+            mismatches.append(
+                {
+                    "job": j.job_id,
+                    "map_equal_fraction": float((m.target == ref.target).mean()),
+                    "confidence_max_abs_diff": float(np.abs(m.confidence - ref.confidence).max()),
+                }
+            )
     result["speedup"] = {
-        "pairs": len(pairs), "baseline": runs[1], "candidate": runs[2],
+        "pairs": len(pairs),
+        "baseline": runs[1],
+        "candidate": runs[2],
         "ratio_wall_1_over_2": round(runs[1]["wall_s"] / runs[2]["wall_s"], 3),
         "target_ratio": 1.7,
         "identical_1_vs_2_workers": f"{same_12}/{len(jobs)}",
         "identical_to_direct_match_shapes": f"{same_direct}/{n_check}",
-        "identical_to_direct_match_shapes_1_worker_run": f"{same_direct_1}/{n_check}", "mismatches": mismatches,
+        "identical_to_direct_match_shapes_1_worker_run": f"{same_direct_1}/{n_check}",
+        "mismatches": mismatches,
         "code": "run from a frozen copy of the working tree (other engineers edit it meanwhile)",
         "note": "each configuration from its own cold per-shape cache; 1 worker uses cores/1 BLAS threads, "
-                "2 workers use cores/2 each (the nrp batch defaults)",
+        "2 workers use cores/2 each (the nrp batch defaults)",
     }
 
 
@@ -171,13 +203,19 @@ def throughput(args, d: Path, work: Path, result: dict) -> None:
     man2 = write_manifest(work / "scans.jsonl", [(s, ref) for s in scans])
     print(f"--- {len(scans)} scans vs one reference, 2 workers", file=sys.stderr)
     tp = timed_batch(man2, work / "out_ref", 2, work / "cache_ref")
-    result["throughput"] = {"axiomatic": {**tp, "scans": len(scans), "scans_per_min": tp["jobs_per_min"], "reference": ref.name}}
+    result["throughput"] = {
+        "axiomatic": {**tp, "scans": len(scans), "scans_per_min": tp["jobs_per_min"], "reference": ref.name}
+    }
     if args.model:
         man3 = write_manifest(work / "scans_model.jsonl", [(s, Path(args.model).resolve()) for s in scans])
         print(f"--- {len(scans)} scans vs the model {args.model}, 2 workers", file=sys.stderr)
         tl = timed_batch(man3, work / "out_model", 2, work / "cache_model")
-        result["throughput"]["learned"] = {**tl, "scans": len(scans), "scans_per_min": tl["jobs_per_min"],
-                                           "model": Path(args.model).name}
+        result["throughput"]["learned"] = {
+            **tl,
+            "scans": len(scans),
+            "scans_per_min": tl["jobs_per_min"],
+            "model": Path(args.model).name,
+        }
     else:
         result["throughput"]["learned"] = "not measured: pass --model MODEL.npz (a model from nrp train)"
 

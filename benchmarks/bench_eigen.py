@@ -36,8 +36,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nrp_core.mesh import make_shape  # noqa: E402
-from nrp_core.spectral import laplacian, stiffness_and_mass  # noqa: E402
-from nrp_core.spectral import solvers  # noqa: E402
+from nrp_core.spectral import (  # noqa: E402
+    laplacian,
+    solvers,  # noqa: E402
+    stiffness_and_mass,
+)
 from nrp_core.spectral.eigen import _blas_threads, solve_eigenpairs  # noqa: E402
 
 SIZES = {"5k": (100, 50), "25k": (250, 100), "100k": (500, 200)}
@@ -53,7 +56,10 @@ def bumpy_torus(nu: int, nv: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray
     U = U + rng.uniform(-0.3, 0.3, U.shape) * (2 * np.pi / nu)
     W = W + rng.uniform(-0.3, 0.3, W.shape) * (2 * np.pi / nv)
     r = 0.4 * (1 + 0.06 * np.sin(5 * U) * np.cos(3 * W) + 0.03 * np.sin(11 * U + 2 * W))
-    V = np.stack([((1 + r * np.cos(W)) * np.cos(U)).ravel(), ((1 + r * np.cos(W)) * np.sin(U)).ravel(), (r * np.sin(W)).ravel()], 1)
+    V = np.stack(
+        [((1 + r * np.cos(W)) * np.cos(U)).ravel(), ((1 + r * np.cos(W)) * np.sin(U)).ravel(), (r * np.sin(W)).ravel()],
+        1,
+    )
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     a, b = i * nv + j, ((i + 1) % nu) * nv + j
     c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
@@ -75,7 +81,7 @@ def backend_micro(S, mass: np.ndarray, sigma: float, backend: str) -> dict:
     rng = np.random.default_rng(0)
     for r in (8, 16, 100):
         b = rng.standard_normal((S.shape[0], r))
-        out[f"solve_{r}_rhs_s"] = timed(lambda: solve(b))[0]
+        out[f"solve_{r}_rhs_s"] = timed(lambda b=b: solve(b))[0]
     return out
 
 
@@ -117,8 +123,9 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "eigen.json"))
     args = ap.parse_args()
 
-    import igl  # noqa: F401  (version below)
     from importlib.metadata import version
+
+    import igl  # noqa: F401  (version below)
 
     try:
         import threadpoolctl
@@ -159,12 +166,12 @@ def main() -> None:
             order = ("base", "ours") if r % 2 == 0 else ("ours", "base")
             for which in order:
                 if which == "base":
-                    t, c, (ev, _) = timed_cpu(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
+                    t, c, (ev, _) = timed_cpu(lambda S=S, M=M: sla.eigsh(S, K, M=M, sigma=-0.01))
                     base_t.append(t)
                     base_cpu.append(c)
                     ref = ev
                 else:
-                    t, c, (ev, X, solver) = timed_cpu(lambda: solve_eigenpairs(S, mass, K))
+                    t, c, (ev, X, solver) = timed_cpu(lambda S=S, mass=mass: solve_eigenpairs(S, mass, K))
                     ours_t.append(t)
                     ours_cpu.append(c)
                     ours = (ev, X)
@@ -202,13 +209,28 @@ def main() -> None:
                     ideas[f"block_solver_{backend}"] = block_profile(S, mass, sigma, backend)
             if threadpoolctl is not None:
                 with threadpoolctl.threadpool_limits(1):
-                    t, c, _ = timed_cpu(lambda: sla.eigsh(S, K, M=M, sigma=-0.01))
+                    t, c, _ = timed_cpu(lambda S=S, M=M: sla.eigsh(S, K, M=M, sigma=-0.01))
                 ideas["baseline_one_blas_thread_s"] = t
                 ideas["baseline_one_blas_thread_cpu_s"] = c
             entry["ideas_single_run"] = ideas
             print(f"{name} ideas: {json.dumps(ideas)}", file=sys.stderr, flush=True)
         result["sizes"][name] = entry
-        print(json.dumps({name: {k: entry[k] for k in ("baseline_median_s", "ours_median_s", "ratio_baseline_over_ours", "max_rel_eigenvalue_diff")}}), flush=True)
+        print(
+            json.dumps(
+                {
+                    name: {
+                        k: entry[k]
+                        for k in (
+                            "baseline_median_s",
+                            "ours_median_s",
+                            "ratio_baseline_over_ours",
+                            "max_rel_eigenvalue_diff",
+                        )
+                    }
+                }
+            ),
+            flush=True,
+        )
     result["machine"]["loadavg_end"] = list(os.getloadavg())
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -40,7 +40,9 @@ def _bare_build(tool: Path, platforms: list[str]) -> float:
         (stage / "blender_manifest.toml").write_text(eb.manifest_text(platforms, []).replace("wheels = [\n]", ""))
         (Path(tmp) / "out").mkdir()
         t = time.perf_counter()
-        proc = eb._run_tool(tool, ["build", "--source-dir", str(stage), "--output-dir", str(Path(tmp) / "out"), "--split-platforms"])
+        proc = eb._run_tool(
+            tool, ["build", "--source-dir", str(stage), "--output-dir", str(Path(tmp) / "out"), "--split-platforms"]
+        )
         dt = time.perf_counter() - t
         if proc.returncode:
             raise RuntimeError(proc.stdout + proc.stderr)
@@ -80,12 +82,20 @@ def main() -> int:
         for plat, z in first.zips.items():
             with zipfile.ZipFile(z) as zf:
                 wheel_bytes = sum(i.file_size for i in zf.infolist() if i.filename.endswith(".whl"))
-            zips[plat] = {"file": z.name, "bytes": first.sizes[plat], "MB": round(first.sizes[plat] / 1e6, 1),
-                          "wheels": first.wheels[plat], "wheel_bytes": wheel_bytes,
-                          "size_over_wheels": round(first.sizes[plat] / wheel_bytes, 3),
-                          "validated": first.validated[plat]}
+            zips[plat] = {
+                "file": z.name,
+                "bytes": first.sizes[plat],
+                "MB": round(first.sizes[plat] / 1e6, 1),
+                "wheels": first.wheels[plat],
+                "wheel_bytes": wheel_bytes,
+                "size_over_wheels": round(first.sizes[plat] / wheel_bytes, 3),
+                "validated": first.validated[plat],
+            }
     res = {
-        "benchmark": "extension_build", "machine": machine, "versions": versions, "repeats": args.repeats,
+        "benchmark": "extension_build",
+        "machine": machine,
+        "versions": versions,
+        "repeats": args.repeats,
         "zips": zips,
         "first_build_s": round(first_s, 2),
         "first_build_downloaded": cached_before < 1 + 2 * len(platforms),
@@ -97,7 +107,7 @@ def main() -> int:
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(res, indent=1))
     print(json.dumps({k: v for k, v in res.items() if k != "zips"}, indent=1))
-    for p, z in zips.items():
+    for z in zips.values():
         print(f"{z['file']}: {z['MB']} MB")
     return 0
 

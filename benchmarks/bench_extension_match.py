@@ -76,6 +76,8 @@ def _core_from_zip(zip_path: Path, dest: Path) -> Path:
         with zipfile.ZipFile(io.BytesIO(z.read(name))) as w:
             w.extractall(dest)
     return dest
+
+
 REFERENCE = "tr_reg_000"
 SOURCES = ["tr_reg_001"] + [f"tr_reg_{i:03d}" for i in range(5, 100, 5)]  # 20, tr_reg_010 among them
 
@@ -112,7 +114,9 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--zip", default=None, help="an nrp-*-linux_x64.zip to test instead of building one")
     ap.add_argument("--wheel-cache", default=None)
-    ap.add_argument("--limit", type=int, default=None, help="only the first N pairs (a quick look; not the acceptance run)")
+    ap.add_argument(
+        "--limit", type=int, default=None, help="only the first N pairs (a quick look; not the acceptance run)"
+    )
     args = ap.parse_args()
     data = datasets.find_shared_data("faust_r_5k")
     if data is None:
@@ -120,12 +124,14 @@ def main() -> int:
     root = data / "faust_r_5k"
     sources = SOURCES[: args.limit] if args.limit else SOURCES
     t_all = time.perf_counter()
-    git = {"head": _git("rev-parse", "HEAD"),
-           "uncommitted_at_start": _git("status", "--porcelain", "--", "nrp_core", "nrp_addon").splitlines()}
+    git = {
+        "head": _git("rev-parse", "HEAD"),
+        "uncommitted_at_start": _git("status", "--porcelain", "--", "nrp_core", "nrp_addon").splitlines(),
+    }
 
     import trimesh
-
     from bundled_blender import run_in_blender, save_mesh
+
     from nrp_core.datasets import bcicp_ground_truth
     from nrp_core.evaluate import evaluate_map
     from nrp_core.mesh import load_shape, make_shape
@@ -144,14 +150,20 @@ def main() -> int:
             t = time.perf_counter()
             res = eb.build(tmp / "dist", ["linux-x64"], wheel_cache=args.wheel_cache, log=print)
             zip_path = res.zips["linux-x64"]
-            build = {"built": True, "seconds": round(time.perf_counter() - t, 1), "wheels": res.wheels["linux-x64"],
-                     "skipped": res.skipped["linux-x64"]}
+            build = {
+                "built": True,
+                "seconds": round(time.perf_counter() - t, 1),
+                "wheels": res.wheels["linux-x64"],
+                "skipped": res.skipped["linux-x64"],
+            }
         build.update(file=zip_path.name, bytes=zip_path.stat().st_size)
         meshes = tmp / "meshes"
         meshes.mkdir()
         target_npz = save_mesh(meshes / f"{REFERENCE}.npz", *raw(REFERENCE))
-        jobs = [{"name": s, "source": save_mesh(meshes / f"{s}.npz", *raw(s)), "target": target_npz, "mode": "auto"}
-                for s in sources]
+        jobs = [
+            {"name": s, "source": save_mesh(meshes / f"{s}.npz", *raw(s)), "target": target_npz, "mode": "auto"}
+            for s in sources
+        ]
         print(f"Match in Blender (bundled packages only) on {len(jobs)} pairs ...", flush=True)
         t = time.perf_counter()
         info = run_in_blender(zip_path, tmp / "blender", jobs, timeout=3600)
@@ -164,7 +176,10 @@ def main() -> int:
             if f.is_file() and "Source/nrp_match" in np.load(f).files:
                 maps[s] = np.load(f)["Source/nrp_match"].astype(np.int64)
         from_zip = bool(info.get("modules")) and all(
-            p and p.startswith(info["site"]) for m, p in info["modules"].items() if m not in (build.get("skipped") or []))
+            p and p.startswith(info["site"])
+            for m, p in info["modules"].items()
+            if m not in (build.get("skipped") or [])
+        )
         for key in ("sys_path_at_start", "modules"):  # recorded without this machine's folders
             info[key] = _portable(info.get(key), tmp)
 
@@ -172,12 +187,18 @@ def main() -> int:
         core = _core_from_zip(zip_path, tmp / "core")
         base_out = tmp / "baseline"
         base_out.mkdir()
-        spec = {"target": str(root / "off" / f"{REFERENCE}.off"), "out": str(base_out),
-                "sources": {s: str(root / "off" / f"{s}.off") for s in sources}}
+        spec = {
+            "target": str(root / "off" / f"{REFERENCE}.off"),
+            "out": str(base_out),
+            "sources": {s: str(root / "off" / f"{s}.off") for s in sources},
+        }
         (tmp / "baseline.json").write_text(json.dumps(spec))
         t = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-c", BASELINE, str(core), str(tmp / "baseline.json")], text=True,
-                              env={**os.environ, "NRP_CACHE_DIR": str(tmp / "venv-cache")})  # cold, like Blender's
+        proc = subprocess.run(
+            [sys.executable, "-c", BASELINE, str(core), str(tmp / "baseline.json")],
+            text=True,
+            env={**os.environ, "NRP_CACHE_DIR": str(tmp / "venv-cache")},
+        )  # cold, like Blender's
         baseline_wall = time.perf_counter() - t
         if proc.returncode:
             raise SystemExit(f"the baseline run failed (exit {proc.returncode})")
@@ -188,18 +209,32 @@ def main() -> int:
             src = load_shape(root / "off" / f"{s}.off")
             gt = bcicp_ground_truth(root / "corres" / f"{s}.vts", root / "corres" / f"{REFERENCE}.vts", src.n_original)
             bm, dt = np.load(base_out / f"{s}.npy"), base["pairs"][s]["seconds"]
-            rec = {"source": s, "target": REFERENCE, "laplacian": resolve_method(make_shape(*raw(s))),
-                   "nrp_match": {"error_x100": 100 * evaluate_map(bm, gt, target)["mean_error"],
-                                 "mode": base["pairs"][s]["mode"], "seconds": round(dt, 2)}}
+            rec = {
+                "source": s,
+                "target": REFERENCE,
+                "laplacian": resolve_method(make_shape(*raw(s))),
+                "nrp_match": {
+                    "error_x100": 100 * evaluate_map(bm, gt, target)["mean_error"],
+                    "mode": base["pairs"][s]["mode"],
+                    "seconds": round(dt, 2),
+                },
+            }
             job = info.get("jobs", {}).get(s, {})
-            ext = {"finished": job.get("ret") == ["FINISHED"], "seconds": round(job.get("seconds", float("nan")), 2),
-                   "matched_fraction": job.get("matched_fraction"), "error": job.get("error")}
+            ext = {
+                "finished": job.get("ret") == ["FINISHED"],
+                "seconds": round(job.get("seconds", float("nan")), 2),
+                "matched_fraction": job.get("matched_fraction"),
+                "error": job.get("error"),
+            }
             if s in maps and ext["finished"]:
                 ext["error_x100"] = 100 * evaluate_map(maps[s], gt, target)["mean_error"]
             rec["extension"] = ext
             rows.append(rec)
-            print(f"{s}: extension {ext.get('error_x100', float('nan')):.2f} ({ext['seconds']} s), "
-                  f"nrp match {rec['nrp_match']['error_x100']:.2f} ({dt:.1f} s), {rec['laplacian']}", flush=True)
+            print(
+                f"{s}: extension {ext.get('error_x100', float('nan')):.2f} ({ext['seconds']} s), "
+                f"nrp match {rec['nrp_match']['error_x100']:.2f} ({dt:.1f} s), {rec['laplacian']}",
+                flush=True,
+            )
 
     finished = [r for r in rows if "error_x100" in r["extension"]]
     all_finished = len(finished) == len(rows)
@@ -207,30 +242,55 @@ def main() -> int:
     nrp_mean = statistics.fmean(r["nrp_match"]["error_x100"] for r in rows)
     ratio = ext_mean / nrp_mean if ext_mean is not None else None
     summary = {
-        "n_pairs": len(rows), "all_finished": all_finished, "n_finished": len(finished),
+        "n_pairs": len(rows),
+        "all_finished": all_finished,
+        "n_finished": len(finished),
         "n_tufted": sum(r["laplacian"] == "tufted" for r in rows),
-        "mean_extension_x100": ext_mean, "mean_nrp_match_x100": nrp_mean, "ratio_of_means": ratio,
-        "median_extension_x100": statistics.median(r["extension"]["error_x100"] for r in finished) if finished else None,
+        "mean_extension_x100": ext_mean,
+        "mean_nrp_match_x100": nrp_mean,
+        "ratio_of_means": ratio,
+        "median_extension_x100": statistics.median(r["extension"]["error_x100"] for r in finished)
+        if finished
+        else None,
         "median_nrp_match_x100": statistics.median(r["nrp_match"]["error_x100"] for r in rows),
-        "max_abs_pair_difference_x100": max((abs(r["extension"]["error_x100"] - r["nrp_match"]["error_x100"])
-                                             for r in finished), default=None),
-        "median_seconds_extension": statistics.median(r["extension"]["seconds"] for r in finished) if finished else None,
+        "max_abs_pair_difference_x100": max(
+            (abs(r["extension"]["error_x100"] - r["nrp_match"]["error_x100"]) for r in finished), default=None
+        ),
+        "median_seconds_extension": statistics.median(r["extension"]["seconds"] for r in finished)
+        if finished
+        else None,
         "median_seconds_nrp_match": statistics.median(r["nrp_match"]["seconds"] for r in rows),
         "modules_from_zip": from_zip,
         "target": "all finish; mean within 10% of nrp match (ratio_of_means <= 1.10)",
         "met": bool(all_finished and ratio is not None and ratio <= 1.10 and from_zip),
     }
     res = {
-        "benchmark": "extension_match", "summary": summary, "pairs": rows, "zip": build,
-        "blender_process": {"returncode": info.get("returncode"), "ok": info.get("ok"), "module": info.get("module"),
-                            "check": info.get("check"), "sys_path_at_start": info.get("sys_path_at_start"),
-                            "modules": info.get("modules"), "install_seconds": info.get("install_seconds"),
-                            "wall_s": round(blender_wall, 1), "traceback": info.get("traceback")},
+        "benchmark": "extension_match",
+        "summary": summary,
+        "pairs": rows,
+        "zip": build,
+        "blender_process": {
+            "returncode": info.get("returncode"),
+            "ok": info.get("ok"),
+            "module": info.get("module"),
+            "check": info.get("check"),
+            "sys_path_at_start": info.get("sys_path_at_start"),
+            "modules": info.get("modules"),
+            "install_seconds": info.get("install_seconds"),
+            "wall_s": round(blender_wall, 1),
+            "traceback": info.get("traceback"),
+        },
         "baseline_process": {"nrp_core": base["nrp_core"], "wall_s": round(baseline_wall, 1)},
-        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
-                    "load_average_at_end": os.getloadavg()},
-        "versions": {"blender_process": {**(info.get("versions") or {}), "numpy": info.get("numpy"), "bpy": info.get("bpy")},
-                     "venv": _versions_here()},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "load_average_at_end": os.getloadavg(),
+        },
+        "versions": {
+            "blender_process": {**(info.get("versions") or {}), "numpy": info.get("numpy"), "bpy": info.get("bpy")},
+            "venv": _versions_here(),
+        },
         "git": git,
         "wall_s": round(time.perf_counter() - t_all, 1),
         "command": " ".join(sys.argv),

@@ -44,9 +44,18 @@ def bumpy_torus(n_target: int, major: float = 1.0, minor: float = 0.4, bump: flo
     """
     nv = max(8, int(round(np.sqrt(n_target * minor / major))))
     nu = max(8, int(round(n_target / nv)))
-    uu, vv = np.meshgrid(np.linspace(0, 2 * np.pi, nu, endpoint=False), np.linspace(0, 2 * np.pi, nv, endpoint=False), indexing="ij")
+    uu, vv = np.meshgrid(
+        np.linspace(0, 2 * np.pi, nu, endpoint=False), np.linspace(0, 2 * np.pi, nv, endpoint=False), indexing="ij"
+    )
     rr = minor + bump * np.sin(5 * uu) * np.sin(3 * vv)
-    V = np.stack([((major + rr * np.cos(vv)) * np.cos(uu)).ravel(), ((major + rr * np.cos(vv)) * np.sin(uu)).ravel(), (rr * np.sin(vv)).ravel()], 1)
+    V = np.stack(
+        [
+            ((major + rr * np.cos(vv)) * np.cos(uu)).ravel(),
+            ((major + rr * np.cos(vv)) * np.sin(uu)).ravel(),
+            (rr * np.sin(vv)).ravel(),
+        ],
+        1,
+    )
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     a = (i * nv + j).ravel()
     b = (((i + 1) % nu) * nv + j).ravel()
@@ -147,7 +156,13 @@ def work_dijkstra_full(n: int, n_sources: int) -> dict:
         dijkstra(g, directed=False, indices=int(v))
         ts.append(time.perf_counter() - t0)
     med = float(np.median(ts))
-    return {"n_vertices": s.n_vertices, "per_source_s_median": med, "n_sources": n_sources, "extrapolated_all_sources_s": med * s.n_vertices, "peak_rss_mb": _rss_mb()}
+    return {
+        "n_vertices": s.n_vertices,
+        "per_source_s_median": med,
+        "n_sources": n_sources,
+        "extrapolated_all_sources_s": med * s.n_vertices,
+        "peak_rss_mb": _rss_mb(),
+    }
 
 
 def work_dijkstra_limit(n: int, chunk: int) -> dict:
@@ -179,7 +194,12 @@ def work_dijkstra_limit(n: int, chunk: int) -> dict:
     }
 
 
-WORKERS = {"heat": work_heat, "discs": work_discs, "dijkstra_full": work_dijkstra_full, "dijkstra_limit": work_dijkstra_limit}
+WORKERS = {
+    "heat": work_heat,
+    "discs": work_discs,
+    "dijkstra_full": work_dijkstra_full,
+    "dijkstra_limit": work_dijkstra_limit,
+}
 
 
 def run_worker(kind: str, **kw) -> dict:
@@ -231,14 +251,22 @@ def main() -> None:
         "discs": [],
     }
     for n in heat_sizes:
-        result["heat"].append(run_worker("heat", n=n, n_sources=20 if n <= 25_000 else 8, repeats=3 if n <= 25_000 else 2))
+        result["heat"].append(
+            run_worker("heat", n=n, n_sources=20 if n <= 25_000 else 8, repeats=3 if n <= 25_000 else 2)
+        )
     for n in disc_sizes:
         entry = {"ours": run_worker("discs", n=n)}
-        entry["baseline_dijkstra_full_per_source"] = run_worker("dijkstra_full", n=n, n_sources=20 if n <= 25_000 else 8)
+        entry["baseline_dijkstra_full_per_source"] = run_worker(
+            "dijkstra_full", n=n, n_sources=20 if n <= 25_000 else 8
+        )
         entry["baseline_dijkstra_limit_dense_rows"] = run_worker("dijkstra_limit", n=n, chunk=1000)
         ours = entry["ours"]
-        entry["ratio_time_ours_over_full_dijkstra"] = ours["time_s"] / entry["baseline_dijkstra_full_per_source"]["extrapolated_all_sources_s"]
-        entry["ratio_time_ours_over_limit_dijkstra"] = ours["time_s"] / entry["baseline_dijkstra_limit_dense_rows"]["extrapolated_all_sources_s"]
+        entry["ratio_time_ours_over_full_dijkstra"] = (
+            ours["time_s"] / entry["baseline_dijkstra_full_per_source"]["extrapolated_all_sources_s"]
+        )
+        entry["ratio_time_ours_over_limit_dijkstra"] = (
+            ours["time_s"] / entry["baseline_dijkstra_limit_dense_rows"]["extrapolated_all_sources_s"]
+        )
         entry["memory_target_2gb_met"] = bool(ours["peak_rss_mb"] <= 2048)
         result["discs"].append(entry)
     result["total_wall_s"] = time.time() - t_start

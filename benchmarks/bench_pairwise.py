@@ -34,13 +34,22 @@ from nrp_core.match import match_shapes  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 
 SETS = ["faust", "tosca", "pfarm", "smal", "shrec16", "catlion"]
-MODE = {"faust": "full", "tosca": "full", "catlion": "full", "pfarm": "partial", "shrec16": "partial", "smal": "partial2partial"}
+MODE = {
+    "faust": "full",
+    "tosca": "full",
+    "catlion": "full",
+    "pfarm": "partial",
+    "shrec16": "partial",
+    "smal": "partial2partial",
+}
 TARGETS = {"faust": 2.0, "tosca": 4.0, "pfarm": 8.0, "smal": 12.0, "shrec16": 6.0, "catlion": None}
-NOTES = {"shrec16": "this sample's cut (cuts-cat1) is cut from the null cat itself, same pose and place (test copy: same "
-                      "coordinates to 1e-4 sqrt(area); train copy: null shape rescaled, area x0.95), so the nearest-point "
-                      "baseline is near exact by construction and says nothing about non-rigid matching; real SHREC'16 "
-                      "cuts come from deformed poses. The evaluation itself (geodesic error on the null shape, every part "
-                      "vertex has a gt) is right."}
+NOTES = {
+    "shrec16": "this sample's cut (cuts-cat1) is cut from the null cat itself, same pose and place (test copy: same "
+    "coordinates to 1e-4 sqrt(area); train copy: null shape rescaled, area x0.95), so the nearest-point "
+    "baseline is near exact by construction and says nothing about non-rigid matching; real SHREC'16 "
+    "cuts come from deformed poses. The evaluation itself (geodesic error on the null shape, every part "
+    "vertex has a gt) is right."
+}
 
 
 def data_dir() -> Path:
@@ -92,7 +101,9 @@ def versions() -> dict:
     return out
 
 
-def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_baselines: bool, pyfm_every: int = 1) -> dict:
+def run_set(
+    name: str, every: int, limit: int | None, with_pyfm: bool, with_baselines: bool, pyfm_every: int = 1
+) -> dict:
     pairs = datasets.dataset_pairs(data_dir(), name)[::every]
     if limit:
         pairs = pairs[:limit]
@@ -112,11 +123,25 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
             rows_cache[key] = MemoRows(t)
         rows = rows_cache[key]
         region = m.extras.get("target_region") if m.extras else None
-        res = evaluate_map(m.target, gt, t, gt_sym=gs, rows=rows, partial=mode != "full",
-                           pred_target_region=None if region is None else region.astype(bool))
-        row = {"pair": p.name, "n_source": s.n_original, "n_target": t.n_original, "time_nrp_s": t_nrp,
-               "nrp": 100 * res["mean_error"], "nrp_auc": res["princeton_auc"],
-               "nrp_matched_fraction": m.matched_fraction, "detected_mode": m.meta.get("mode")}
+        res = evaluate_map(
+            m.target,
+            gt,
+            t,
+            gt_sym=gs,
+            rows=rows,
+            partial=mode != "full",
+            pred_target_region=None if region is None else region.astype(bool),
+        )
+        row = {
+            "pair": p.name,
+            "n_source": s.n_original,
+            "n_target": t.n_original,
+            "time_nrp_s": t_nrp,
+            "nrp": 100 * res["mean_error"],
+            "nrp_auc": res["princeton_auc"],
+            "nrp_matched_fraction": m.matched_fraction,
+            "detected_mode": m.meta.get("mode"),
+        }
         if isinstance(m.meta.get("quality"), dict):  # full maps: the map's own quality score and its factors
             row["nrp_quality"] = m.meta["quality"]
         if "chosen" in m.meta:  # partial: rigid placement or spectral map
@@ -143,9 +168,19 @@ def run_set(name: str, every: int, limit: int | None, with_pyfm: bool, with_base
             except Exception as exc:  # record, never hide
                 row["pyfm_error"] = f"{type(exc).__name__}: {exc}"
         per_pair.append(row)
-        print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()
-                          if not isinstance(v, dict)}), flush=True)
-    summary: dict = {"set": name, "mode": MODE[name], "n_pairs": len(per_pair), "every": every, "target_x100": TARGETS[name]}
+        print(
+            json.dumps(
+                {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items() if not isinstance(v, dict)}
+            ),
+            flush=True,
+        )
+    summary: dict = {
+        "set": name,
+        "mode": MODE[name],
+        "n_pairs": len(per_pair),
+        "every": every,
+        "target_x100": TARGETS[name],
+    }
     if name in NOTES:
         summary["note"] = NOTES[name]
     for meth in ("nrp", "nrp_sym", "nearest", "rigid_icp", "pyfm"):
@@ -185,7 +220,12 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=None)
     ap.add_argument("--no-pyfm", action="store_true")
     ap.add_argument("--no-baselines", action="store_true")
-    ap.add_argument("--pyfm-every", type=int, default=1, help="pyFM only on every N-th of the selected pairs (it takes ~20 s a pair)")
+    ap.add_argument(
+        "--pyfm-every",
+        type=int,
+        default=1,
+        help="pyFM only on every N-th of the selected pairs (it takes ~20 s a pair)",
+    )
     ap.add_argument("--tag", default="", help="write pairwise_<set><tag>.json (e.g. _all), keeping other runs' files")
     args = ap.parse_args()
     out_dir = REPO / "benchmarks" / "results"
@@ -193,8 +233,12 @@ def main() -> None:
     for name in SETS if args.set == "all" else [args.set]:
         t0 = time.perf_counter()
         res = run_set(name, args.every, args.limit, not args.no_pyfm, not args.no_baselines, args.pyfm_every)
-        res["machine"] = {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
-                          "load_average_at_end": os.getloadavg()}
+        res["machine"] = {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "load_average_at_end": os.getloadavg(),
+        }
         res["versions"] = versions()
         res["wall_s"] = time.perf_counter() - t0
         res["command"] = " ".join(sys.argv)

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import os
+import platform
 import sys
 import tempfile
 import time
@@ -53,7 +53,12 @@ def distortion(a, b, gt, seed=0, n_src=16, n_tgt=300) -> np.ndarray:
 
 
 def summary(rel: np.ndarray) -> dict:
-    return {"mean": float(rel.mean()), "median": float(np.median(rel)), "p95": float(np.percentile(rel, 95)), "pairs": int(rel.size)}
+    return {
+        "mean": float(rel.mean()),
+        "median": float(np.median(rel)),
+        "p95": float(np.percentile(rel, 95)),
+        "pairs": int(rel.size),
+    }
 
 
 def isometry() -> dict:
@@ -78,8 +83,13 @@ def isometry() -> dict:
         floor = distortion(make_shape(m1.vertices, m1.faces), make_shape(m2.vertices, m2.faces), ground_truth(m1, m2))
         deform = distortion(make_shape(m1.rest, m1.faces), make_shape(m1.vertices, m1.faces), np.arange(m1.n_vertices))
         means = [v["mean"] for v in per_pair.values()]
-        out[body] = {"pose_pairs": per_pair, "mean_over_pairs": float(np.mean(means)), "worst_pair_mean": float(np.max(means)),
-                     "meshing_floor_same_pose": summary(floor), "deformation_only_same_mesh": summary(deform)}
+        out[body] = {
+            "pose_pairs": per_pair,
+            "mean_over_pairs": float(np.mean(means)),
+            "worst_pair_mean": float(np.max(means)),
+            "meshing_floor_same_pose": summary(floor),
+            "deformation_only_same_mesh": summary(deform),
+        }
     return out
 
 
@@ -98,14 +108,22 @@ def speed(repeats: int, full: bool) -> dict:
             t = time.perf_counter()
             generate(d, seed=0, size="small")
             gen.append(time.perf_counter() - t)
-    res = {"generate_small_s": float(np.median(gen)), "baseline_one_creature_meshing_s": float(np.median(base)),
-           "ratio": float(np.median(gen) / np.median(base)), "repeats": repeats}
+    res = {
+        "generate_small_s": float(np.median(gen)),
+        "baseline_one_creature_meshing_s": float(np.median(base)),
+        "ratio": float(np.median(gen) / np.median(base)),
+        "repeats": repeats,
+    }
     if full:
         with tempfile.TemporaryDirectory() as d:
             t = time.perf_counter()
             idx = generate(d, seed=0, size="full")
             res["generate_full_s_single_run"] = time.perf_counter() - t
-            res["full_vertices"] = {k: v["vertices"] for k, v in idx["meshes"].items() if "_pose" in k and "partial" not in k and "scan" not in k}
+            res["full_vertices"] = {
+                k: v["vertices"]
+                for k, v in idx["meshes"].items()
+                if "_pose" in k and "partial" not in k and "scan" not in k
+            }
             res["full_bytes"] = int(sum(p.stat().st_size for p in Path(d).rglob("*") if p.is_file()))
     return res
 
@@ -121,7 +139,11 @@ def main() -> int:
     result = {
         "benchmark": "sample_scenes",
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count()},
-        "versions": {"numpy": np.__version__, "scipy": scipy.__version__, "libigl": getattr(igl, "__version__", "unknown")},
+        "versions": {
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "libigl": getattr(igl, "__version__", "unknown"),
+        },
         "isometry": isometry(),
         "speed": speed(args.repeats, args.full),
     }
@@ -130,10 +152,14 @@ def main() -> int:
     out.write_text(json.dumps(result, indent=1) + "\n")
     iso = result["isometry"]
     for body, r in iso.items():
-        print(f"{body}: mean rel. geodesic change over pose pairs {r['mean_over_pairs']:.4f} (worst pair {r['worst_pair_mean']:.4f}); "
-              f"meshing floor {r['meshing_floor_same_pose']['mean']:.4f}; deformation only {r['deformation_only_same_mesh']['mean']:.4f}")
+        print(
+            f"{body}: mean rel. geodesic change over pose pairs {r['mean_over_pairs']:.4f} (worst pair {r['worst_pair_mean']:.4f}); "
+            f"meshing floor {r['meshing_floor_same_pose']['mean']:.4f}; deformation only {r['deformation_only_same_mesh']['mean']:.4f}"
+        )
     s = result["speed"]
-    print(f"generate small: {s['generate_small_s']:.2f} s (baseline one meshing {s['baseline_one_creature_meshing_s']:.2f} s, ratio {s['ratio']:.1f})")
+    print(
+        f"generate small: {s['generate_small_s']:.2f} s (baseline one meshing {s['baseline_one_creature_meshing_s']:.2f} s, ratio {s['ratio']:.1f})"
+    )
     print(f"wrote {out}")
     return 0
 

@@ -66,7 +66,9 @@ def bumpy_torus(nu: int = 400, nv: int = 250) -> tuple[np.ndarray, np.ndarray]:
     """Closed bumpy torus with ``nu * nv`` vertices: ``(V (n, 3) float64, F (2n, 3) int64)``."""
     u, w = np.meshgrid(np.arange(nu) * (2 * np.pi / nu), np.arange(nv) * (2 * np.pi / nv), indexing="ij")
     rad = 0.35 * (1 + 0.12 * np.sin(5 * u) * np.cos(3 * w))
-    v = np.stack([(1 + rad * np.cos(w)) * np.cos(u), (1 + rad * np.cos(w)) * np.sin(u), rad * np.sin(w)], -1).reshape(-1, 3)
+    v = np.stack([(1 + rad * np.cos(w)) * np.cos(u), (1 + rad * np.cos(w)) * np.sin(u), rad * np.sin(w)], -1).reshape(
+        -1, 3
+    )
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     a = i * nv + j
     b = ((i + 1) % nu) * nv + j
@@ -79,7 +81,6 @@ def bumpy_torus(nu: int = 400, nv: int = 250) -> tuple[np.ndarray, np.ndarray]:
 def meshes(quick: bool):
     """Yield ``(label, source, V, F)`` in increasing size."""
     import trimesh
-
     from conftest import shared_data_dir
 
     d = shared_data_dir()
@@ -129,11 +130,20 @@ def main() -> int:
 
     result = {
         "benchmark": "shot",
-        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
-                    "loadavg_start": os.getloadavg()},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "loadavg_start": os.getloadavg(),
+        },
         "versions": {p: version(p) for p in ("numpy", "scipy", "numba") if _has(p)},
-        "params": {"radius_rel_sqrt_area": RADIUS, "n_bins": 10, "double_volumes": True, "repeats": repeats,
-                   "target_us_per_vertex": TARGET_US},
+        "params": {
+            "radius_rel_sqrt_area": RADIUS,
+            "n_bins": 10,
+            "double_volumes": True,
+            "repeats": repeats,
+            "target_us_per_vertex": TARGET_US,
+        },
         "numba_available": _shot_numba.available(),
         "default_call": "shot(v, f): backend='auto' (numba when installed), threads=None (all cores)",
         "sizes": [],
@@ -157,22 +167,41 @@ def main() -> int:
         print(f"--- {label}: {n} vertices (load {os.getloadavg()[0]:.2f})", flush=True)
         if _shot_numba.available():
             for key, kw in (("numba_default", {}), ("numba_serial", {"threads": 1})):
-                med, ts, (d, info), cpu = timed(lambda kw=kw: shot(v, f, radius=RADIUS, return_info=True, **kw), repeats)
-                row[key] = {"median_s": med, "runs_s": ts, "us_per_vertex": 1e6 * med / n,
-                            "cpu_us_per_vertex_all_threads": 1e6 * cpu / n}
+                med, ts, (d, info), cpu = timed(
+                    lambda kw=kw, v=v, f=f: shot(v, f, radius=RADIUS, return_info=True, **kw), repeats
+                )
+                row[key] = {
+                    "median_s": med,
+                    "runs_s": ts,
+                    "us_per_vertex": 1e6 * med / n,
+                    "cpu_us_per_vertex_all_threads": 1e6 * cpu / n,
+                }
                 row["mean_neighbors"] = info.mean_neighbors
                 row["zero_rows"] = int(info.zero_rows.size)
                 if key == "numba_default":
                     d_nb = d
                 else:
                     row["threaded_vs_serial_max_abs_diff"] = float(np.abs(d - d_nb).max())
-                print(f"{key:14s} {1e6 * med / n:8.1f} us/vertex  (cpu {1e6 * cpu / n:.1f}; {info.mean_neighbors:.0f} neighbours)", flush=True)
+                print(
+                    f"{key:14s} {1e6 * med / n:8.1f} us/vertex  (cpu {1e6 * cpu / n:.1f}; {info.mean_neighbors:.0f} neighbours)",
+                    flush=True,
+                )
         sub = np.arange(n) if n <= args.numpy_subset * 2 else np.linspace(0, n - 1, args.numpy_subset).astype(np.int64)
-        med, ts, (d_np, info_np), cpu = timed(lambda: shot(v, f, radius=RADIUS, backend="numpy", indices=sub, return_info=True), repeats)
-        row["numpy"] = {"median_s": med, "runs_s": ts, "vertices_timed": len(sub), "us_per_vertex": 1e6 * med / len(sub),
-                        "cpu_us_per_vertex": 1e6 * cpu / len(sub)}
+        med, ts, (d_np, info_np), cpu = timed(
+            lambda v=v, f=f, sub=sub: shot(v, f, radius=RADIUS, backend="numpy", indices=sub, return_info=True), repeats
+        )
+        row["numpy"] = {
+            "median_s": med,
+            "runs_s": ts,
+            "vertices_timed": len(sub),
+            "us_per_vertex": 1e6 * med / len(sub),
+            "cpu_us_per_vertex": 1e6 * cpu / len(sub),
+        }
         row.setdefault("mean_neighbors", info_np.mean_neighbors)
-        print(f"{'numpy':14s} {1e6 * med / len(sub):8.1f} us/vertex  (cpu {1e6 * cpu / len(sub):.1f}; on {len(sub)} vertices)", flush=True)
+        print(
+            f"{'numpy':14s} {1e6 * med / len(sub):8.1f} us/vertex  (cpu {1e6 * cpu / len(sub):.1f}; on {len(sub)} vertices)",
+            flush=True,
+        )
         tracemalloc.start()
         shot(v, f, radius=RADIUS, backend="numpy", indices=sub[: min(len(sub), 2000)])
         row["numpy"]["peak_traced_MB_2000_vertices"] = tracemalloc.get_traced_memory()[1] / 2**20
@@ -185,11 +214,19 @@ def main() -> int:
         ridx = np.linspace(0, n - 1, k).astype(np.int64)
         area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
         nrm = area_weighted_normals(v, f)
-        med, ts, d_ref, cpu = timed(lambda: reference_shot(v, nrm, RADIUS * np.sqrt(area), indices=ridx), 1)
+        med, ts, d_ref, cpu = timed(
+            lambda v=v, nrm=nrm, area=area, ridx=ridx: reference_shot(v, nrm, RADIUS * np.sqrt(area), indices=ridx), 1
+        )
         ref_us = 1e6 * med / k
-        row["baseline_reference"] = {"what": "per-vertex, per-neighbour Python loop (_shot_reference)", "vertices_timed": k,
-                                     "us_per_vertex": ref_us, "cpu_us_per_vertex": 1e6 * cpu / k,
-                                     "max_abs_diff_vs_numpy": float(np.abs(d_ref - shot(v, f, radius=RADIUS, backend="numpy", indices=ridx)).max())}
+        row["baseline_reference"] = {
+            "what": "per-vertex, per-neighbour Python loop (_shot_reference)",
+            "vertices_timed": k,
+            "us_per_vertex": ref_us,
+            "cpu_us_per_vertex": 1e6 * cpu / k,
+            "max_abs_diff_vs_numpy": float(
+                np.abs(d_ref - shot(v, f, radius=RADIUS, backend="numpy", indices=ridx)).max()
+            ),
+        }
         if _shot_numba.available():
             row["baseline_reference"]["max_abs_diff_vs_numba"] = float(np.abs(d_ref - d_nb[ridx]).max())
         print(f"{'reference':14s} {ref_us:8.1f} us/vertex  (on {k} vertices)", flush=True)

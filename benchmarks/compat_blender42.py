@@ -47,12 +47,17 @@ print("RESULT " + json.dumps(res))
 
 
 def _probe(python: str, cache: str) -> dict:
-    proc = subprocess.run([python, "-c", PROBE, str(REPO)], capture_output=True, text=True, timeout=1800,
-                          env={**os.environ, "NRP_CACHE_DIR": cache})
+    proc = subprocess.run(
+        [python, "-c", PROBE, str(REPO)],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        env={**os.environ, "NRP_CACHE_DIR": cache},
+    )
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")), None)
     if line is None:
         return {"error": (proc.stderr or proc.stdout)[-1500:]}
-    return json.loads(line[len("RESULT "):])
+    return json.loads(line[len("RESULT ") :])
 
 
 def main() -> int:
@@ -62,10 +67,17 @@ def main() -> int:
         subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
         py = str(venv / "bin" / "python")
         # install with this interpreter's pip into the new environment's site-packages
-        site = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                              capture_output=True, text=True, check=True).stdout.strip()
-        inst = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--only-binary=:all:", "--target", site, *pins],
-                              capture_output=True, text=True)
+        site = subprocess.run(
+            [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        inst = subprocess.run(
+            [sys.executable, "-m", "pip", "install", "-q", "--only-binary=:all:", "--target", site, *pins],
+            capture_output=True,
+            text=True,
+        )
         if inst.returncode:
             OUT.write_text(json.dumps({"skipped": f"could not install {pins}: {inst.stderr[-500:]}"}, indent=1))
             print("skipped: cannot install the pinned stack")
@@ -77,9 +89,14 @@ def main() -> int:
         b = baseline.get("modes", {}).get(mode, {})
         if r.get("ok") and b.get("ok"):
             ratio[mode] = round(r["seconds"] / b["seconds"], 2)
-    res = {"benchmark": "compat_blender42", "pins": pins,
-           "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
-           "blender42_stack": blender42, "baseline_current_venv": baseline, "time_ratio": ratio}
+    res = {
+        "benchmark": "compat_blender42",
+        "pins": pins,
+        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
+        "blender42_stack": blender42,
+        "baseline_current_venv": baseline,
+        "time_ratio": ratio,
+    }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(res, indent=1))
     print(json.dumps(res, indent=1))

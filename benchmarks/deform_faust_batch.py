@@ -53,27 +53,48 @@ def main() -> int:
         man.write_text("\n".join(rows) + "\n")
         out = REPO / "benchmarks" / "results" / "deform_faust_batch.json"
         t0 = time.perf_counter()
-        code = nrp(["--quiet", "deform-batch", str(man), "--align", args.align, "--tolerance", str(args.tolerance), "-o", str(out)])
+        code = nrp(
+            [
+                "--quiet",
+                "deform-batch",
+                str(man),
+                "--align",
+                args.align,
+                "--tolerance",
+                str(args.tolerance),
+                "-o",
+                str(out),
+            ]
+        )
         wall = time.perf_counter() - t0
     rep = json.loads(out.read_text())
-    rep["benchmark"] = {"command": " ".join(sys.argv), "exit_code": code, "wall_s": wall,
-                        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()},
-                        "versions": {"numpy": np.__version__, "python": platform.python_version()}}
+    rep["benchmark"] = {
+        "command": " ".join(sys.argv),
+        "exit_code": code,
+        "wall_s": wall,
+        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()},
+        "versions": {"numpy": np.__version__, "python": platform.python_version()},
+    }
     for p in rep["pairs"]:  # keep the file small and free of temporary paths
         p.pop("map", None)
     # issue 10: near-isometric pose changes have small stretch (median relative edge change < 5%)
     med = np.array([p["edge_change"]["median"] for p in rep["pairs"] if p.get("status") == "ok"])
     rep["edge_change_per_pair_median"] = {
-        "median_over_pairs": float(np.median(med)), "mean_over_pairs": float(np.mean(med)),
-        "max_over_pairs": float(np.max(med)), "fraction_of_pairs_below_5pct": float(np.mean(med < 0.05)),
-        "n_pairs": int(med.size)}
+        "median_over_pairs": float(np.median(med)),
+        "mean_over_pairs": float(np.mean(med)),
+        "max_over_pairs": float(np.max(med)),
+        "fraction_of_pairs_below_5pct": float(np.mean(med < 0.05)),
+        "n_pairs": int(med.size),
+    }
     rep["manifest"] = "(temporary)"
     out.write_text(json.dumps(rep, indent=1, default=float))
     ec = rep["edge_change_per_pair_median"]
-    print(f"{rep['n_pairs']} pairs, {rep['n_out_of_tolerance']} out of tolerance {args.tolerance}, "
-          f"{rep['n_errors']} errors, exit code {code}, {wall:.1f} s; median relative edge change: "
-          f"{100 * ec['median_over_pairs']:.2f}% (median over pairs; {100 * ec['fraction_of_pairs_below_5pct']:.0f}% "
-          f"of pairs below 5%, worst {100 * ec['max_over_pairs']:.2f}%)")
+    print(
+        f"{rep['n_pairs']} pairs, {rep['n_out_of_tolerance']} out of tolerance {args.tolerance}, "
+        f"{rep['n_errors']} errors, exit code {code}, {wall:.1f} s; median relative edge change: "
+        f"{100 * ec['median_over_pairs']:.2f}% (median over pairs; {100 * ec['fraction_of_pairs_below_5pct']:.0f}% "
+        f"of pairs below 5%, worst {100 * ec['max_over_pairs']:.2f}%)"
+    )
     return 0
 
 

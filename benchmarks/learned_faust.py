@@ -73,11 +73,15 @@ def versions() -> dict:
 def summary(err_area: np.ndarray, sqrt_area: float, diam: float) -> dict:
     e_d = err_area * sqrt_area / diam
     radii, frac, auc = princeton_curve(err_area)
-    return {"n_evaluated": int(err_area.size), "mean_error_x100_sqrt_area": float(100 * err_area.mean()),
-            "median_error_x100_sqrt_area": float(100 * np.median(err_area)),
-            "fraction_within_5pct_diameter": float(np.mean(e_d <= 0.05)),
-            "fraction_within_2.5pct_diameter": float(np.mean(e_d <= 0.025)),
-            "princeton_auc": auc, "princeton": {"radii": radii.round(4).tolist(), "fraction": frac.round(5).tolist()}}
+    return {
+        "n_evaluated": int(err_area.size),
+        "mean_error_x100_sqrt_area": float(100 * err_area.mean()),
+        "median_error_x100_sqrt_area": float(100 * np.median(err_area)),
+        "fraction_within_5pct_diameter": float(np.mean(e_d <= 0.05)),
+        "fraction_within_2.5pct_diameter": float(np.mean(e_d <= 0.025)),
+        "princeton_auc": auc,
+        "princeton": {"radii": radii.round(4).tolist(), "fraction": frac.round(5).tolist()},
+    }
 
 
 def main() -> None:
@@ -92,7 +96,9 @@ def main() -> None:
     ap.add_argument("--lr-schedule", default="cosine", choices=["constant", "cosine"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rows", type=int, default=800, help="labelled vertices per shape and training step")
-    ap.add_argument("--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)")
+    ap.add_argument(
+        "--axiomatic-every", type=int, default=5, help="axiomatic pipeline on every N-th test shape (0: none)"
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-refine", action="store_true", help="skip the ZoomOut-refined rows")
     ap.add_argument("--partial-refine", action="store_true", help="also refine the incomplete scans (partial ZoomOut)")
@@ -103,23 +109,48 @@ def main() -> None:
     D = data_dir()
     root = faust_root(D)
     ref = load_shape(root / "off" / f"{FAUST_REFERENCE}.off")
-    out: dict = {"benchmark": "learned_faust", "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
-                 "load_average_start": os.getloadavg()}, "versions": versions(), "data": "faust_r_5k",
-                 "train": f"{FAUST_TRAIN[0]}-{FAUST_TRAIN[-1]}", "test": f"{FAUST_TEST[0]}-{FAUST_TEST[-1]}",
-                 "reference": FAUST_REFERENCE, "labels": "template .vts rows composed to the reference; "
-                 "uncovered vertices are ignored in the loss and in the evaluation"}
+    out: dict = {
+        "benchmark": "learned_faust",
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "load_average_start": os.getloadavg(),
+        },
+        "versions": versions(),
+        "data": "faust_r_5k",
+        "train": f"{FAUST_TRAIN[0]}-{FAUST_TRAIN[-1]}",
+        "test": f"{FAUST_TEST[0]}-{FAUST_TEST[-1]}",
+        "reference": FAUST_REFERENCE,
+        "labels": "template .vts rows composed to the reference; "
+        "uncovered vertices are ignored in the loss and in the evaluation",
+    }
     if args.train:
         from nrp_core.learn.training import train_model
 
-        model, rec = train_model(faust_labelled(D, FAUST_TRAIN), ref.n_original, FAUST_REFERENCE, arch=args.arch,
-                                 epochs=args.epochs, threads=args.threads, time_limit_s=args.time_limit, n_rows=args.rows,
-                                 lr=args.lr, lr_schedule=args.lr_schedule, incomplete_copies=args.incomplete_copies,
-                                 log=lambda s: print(s, file=sys.stderr, flush=True))
+        model, rec = train_model(
+            faust_labelled(D, FAUST_TRAIN),
+            ref.n_original,
+            FAUST_REFERENCE,
+            arch=args.arch,
+            epochs=args.epochs,
+            threads=args.threads,
+            time_limit_s=args.time_limit,
+            n_rows=args.rows,
+            lr=args.lr,
+            lr_schedule=args.lr_schedule,
+            incomplete_copies=args.incomplete_copies,
+            log=lambda s: print(s, file=sys.stderr, flush=True),
+        )
         Path(args.model).parent.mkdir(parents=True, exist_ok=True)
         model.save(args.model)
     model = LearnedModel.load(args.model)
-    out["model"] = {"path": str(args.model), "arch": model.config.get("arch"), "layers": model.layers,
-                    "features": model.config["features"], "training": model.config.get("training")}
+    out["model"] = {
+        "path": str(args.model),
+        "arch": model.config.get("arch"),
+        "layers": model.layers,
+        "features": model.config["features"],
+        "training": model.config.get("training"),
+    }
     rows = GeodesicRows(ref)
     diam = geodesic_diameter(ref, rows)
     out["reference_geodesic_diameter_over_sqrt_area"] = diam / ref.sqrt_area
@@ -130,6 +161,7 @@ def main() -> None:
 
     def geo_err(pred, gt):
         return pointwise_geodesic_error(pred, gt, ref, dist_rows=dist)
+
     errs = {"learned": [], "learned_zoomout": [], "rigid_icp": [], "learned_on_axiomatic_subset": [], "axiomatic": []}
     per_shape, times_icp, times_axi = [], [], []
     for j, it in enumerate(tests):
@@ -146,9 +178,15 @@ def main() -> None:
         times_icp.append(time.perf_counter() - t0)
         ei, _ = geo_err(icp, it.labels)
         errs["rigid_icp"].append(ei)
-        row = {"shape": it.name, "learned_x100": float(100 * e.mean()), "learned_within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05)),
-               "rigid_icp_x100": float(100 * ei.mean()), "mean_confidence": m.mean_confidence,
-               "top5_hit_within_5pct": None, "refine_s": m.meta.get("time_refine_s")}
+        row = {
+            "shape": it.name,
+            "learned_x100": float(100 * e.mean()),
+            "learned_within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05)),
+            "rigid_icp_x100": float(100 * ei.mean()),
+            "mean_confidence": m.mean_confidence,
+            "top5_hit_within_5pct": None,
+            "refine_s": m.meta.get("time_refine_s"),
+        }
         if not args.no_refine:
             row["learned_zoomout_x100"] = float(100 * ez.mean())
             row["learned_zoomout_within_5pct"] = float(np.mean(ez * ref.sqrt_area / diam <= 0.05))
@@ -181,17 +219,36 @@ def main() -> None:
         m = predict_map(model, piece.shape, refine_reference=ref if args.partial_refine else None)
         e, _ = geo_err(m.extras["map_network"] if args.partial_refine else m.target, it.labels[piece.kept])
         inc.append(e)
-        inc_rows.append({"shape": it.name, "kind": kind, "fraction_requested": frac, "fraction_removed": piece.fraction_removed,
-                         "x100": float(100 * e.mean()), "within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05))})
+        inc_rows.append(
+            {
+                "shape": it.name,
+                "kind": kind,
+                "fraction_requested": frac,
+                "fraction_removed": piece.fraction_removed,
+                "x100": float(100 * e.mean()),
+                "within_5pct": float(np.mean(e * ref.sqrt_area / diam <= 0.05)),
+            }
+        )
         if args.partial_refine:
             er, _ = geo_err(m.target, it.labels[piece.kept])
             inc_ref.append(er)
-            inc_rows[-1].update({"refined_x100": float(100 * er.mean()), "refine": m.meta.get("refine"),
-                                 "refined_within_5pct": float(np.mean(er * ref.sqrt_area / diam <= 0.05)),
-                                 "refine_s": m.meta.get("time_refine_s")})
+            inc_rows[-1].update(
+                {
+                    "refined_x100": float(100 * er.mean()),
+                    "refine": m.meta.get("refine"),
+                    "refined_within_5pct": float(np.mean(er * ref.sqrt_area / diam <= 0.05)),
+                    "refine_s": m.meta.get("time_refine_s"),
+                }
+            )
         print(json.dumps(inc_rows[-1]), file=sys.stderr, flush=True)
-    out["incomplete"] = {**summary(np.concatenate(inc), ref.sqrt_area, diam), "per_shape": inc_rows,
-                         "fraction_removed_range": [min(r["fraction_removed"] for r in inc_rows), max(r["fraction_removed"] for r in inc_rows)]}
+    out["incomplete"] = {
+        **summary(np.concatenate(inc), ref.sqrt_area, diam),
+        "per_shape": inc_rows,
+        "fraction_removed_range": [
+            min(r["fraction_removed"] for r in inc_rows),
+            max(r["fraction_removed"] for r in inc_rows),
+        ],
+    }
     if inc_ref:
         out["incomplete_refined"] = summary(np.concatenate(inc_ref), ref.sqrt_area, diam)
     # speed on one 5k test shape: network after features, features from scratch, total
@@ -214,8 +271,10 @@ def main() -> None:
         t0 = time.perf_counter()
         unfused = softmax_topk(logits, 5)
         t_soft.append(time.perf_counter() - t0)
-    out["fused_equals_unfused"] = {"topk_index_equal": bool(np.array_equal(fused[0], unfused[0])),
-                                   "max_abs_prob_diff": float(np.abs(fused[1] - unfused[1]).max())}
+    out["fused_equals_unfused"] = {
+        "topk_index_equal": bool(np.array_equal(fused[0], unfused[0])),
+        "max_abs_prob_diff": float(np.abs(fused[1] - unfused[1]).max()),
+    }
     # numpy (what predict runs) against torch's forward of the same weights, on this real shape
     try:
         from nrp_core.learn.train_torch import forward_torch, network_from_model
@@ -223,31 +282,50 @@ def main() -> None:
         lt = forward_torch(network_from_model(model), feats, patch)
         pn, pt = (np.exp(z - z.max(1, keepdims=True)) for z in (logits, lt))
         pn, pt = pn / pn.sum(1, keepdims=True), pt / pt.sum(1, keepdims=True)
-        out["numpy_vs_torch"] = {"max_abs_prob_diff": float(np.abs(pn - pt).max()),
-                                 "max_abs_logit_diff": float(np.abs(logits - lt).max()),
-                                 "logit_range": float(np.abs(lt).max()),
-                                 "argmax_agreement": float(np.mean(pn.argmax(1) == pt.argmax(1)))}
+        out["numpy_vs_torch"] = {
+            "max_abs_prob_diff": float(np.abs(pn - pt).max()),
+            "max_abs_logit_diff": float(np.abs(logits - lt).max()),
+            "logit_range": float(np.abs(lt).max()),
+            "argmax_agreement": float(np.mean(pn.argmax(1) == pt.argmax(1))),
+        }
     except ImportError:
         out["numpy_vs_torch"] = "torch not installed"
     med = statistics.median
-    out["speed"] = {"shape": tests[0].name, "n_vertices": s.n_vertices, "repeats": args.repeats,
-                    "predict_after_features_s": med(t_fused), "baseline_unfused_s": med(t_net) + med(t_soft),
-                    "ratio_unfused_over_fused": (med(t_net) + med(t_soft)) / med(t_fused),
-                    "unfused_network_s": med(t_net), "unfused_softmax_topk_s": med(t_soft),
-                    "features_s": med(t_feat), "total_with_features_s": med(t_feat) + med(t_fused),
-                    "baseline_rigid_icp_s": med(times_icp), "baseline_axiomatic_s": med(times_axi) if times_axi else None,
-                    "ratio_axiomatic_over_learned_total": (med(times_axi) / (med(t_feat) + med(t_fused))) if times_axi else None,
-                    "numpy_threads": "default (BLAS, all cores)"}
+    out["speed"] = {
+        "shape": tests[0].name,
+        "n_vertices": s.n_vertices,
+        "repeats": args.repeats,
+        "predict_after_features_s": med(t_fused),
+        "baseline_unfused_s": med(t_net) + med(t_soft),
+        "ratio_unfused_over_fused": (med(t_net) + med(t_soft)) / med(t_fused),
+        "unfused_network_s": med(t_net),
+        "unfused_softmax_topk_s": med(t_soft),
+        "features_s": med(t_feat),
+        "total_with_features_s": med(t_feat) + med(t_fused),
+        "baseline_rigid_icp_s": med(times_icp),
+        "baseline_axiomatic_s": med(times_axi) if times_axi else None,
+        "ratio_axiomatic_over_learned_total": (med(times_axi) / (med(t_feat) + med(t_fused))) if times_axi else None,
+        "numpy_threads": "default (BLAS, all cores)",
+    }
     out["targets"] = {}
     for k in ("learned", "learned_zoomout"):
         if k in out["full"]:
-            out["targets"][f"{k}_within_5pct_diameter"] = [0.97, out["full"][k]["fraction_within_5pct_diameter"] >= 0.97]
+            out["targets"][f"{k}_within_5pct_diameter"] = [
+                0.97,
+                out["full"][k]["fraction_within_5pct_diameter"] >= 0.97,
+            ]
             out["targets"][f"{k}_mean_x100"] = [2.5, out["full"][k]["mean_error_x100_sqrt_area"] <= 2.5]
-    out["targets"]["incomplete_within_5pct_diameter"] = [0.90, out["incomplete"]["fraction_within_5pct_diameter"] >= 0.90]
+    out["targets"]["incomplete_within_5pct_diameter"] = [
+        0.90,
+        out["incomplete"]["fraction_within_5pct_diameter"] >= 0.90,
+    ]
     if "incomplete_refined" in out:
-        out["targets"]["incomplete_refined_within_5pct_diameter"] = [0.90, out["incomplete_refined"]["fraction_within_5pct_diameter"] >= 0.90]
+        out["targets"]["incomplete_refined_within_5pct_diameter"] = [
+            0.90,
+            out["incomplete_refined"]["fraction_within_5pct_diameter"] >= 0.90,
+        ]
     out["targets"]["predict_after_features_s"] = [0.5, out["speed"]["predict_after_features_s"] <= 0.5]
-    tr = (model.config.get("training") or {})
+    tr = model.config.get("training") or {}
     if tr:  # wall time of training, features of the training shapes (and any base model's) included
         chain, total = tr, 0.0
         while chain:
@@ -265,7 +343,10 @@ def main() -> None:
     try:
         from nrp_core.evaluate.plot import plot_princeton
 
-        curves = {f"learned ({model.config.get('arch')})": out["full"]["learned"], "rigid ICP": out["full"]["rigid_icp"]}
+        curves = {
+            f"learned ({model.config.get('arch')})": out["full"]["learned"],
+            "rigid ICP": out["full"]["rigid_icp"],
+        }
         if "learned_zoomout" in out["full"]:
             curves["learned + ZoomOut"] = out["full"]["learned_zoomout"]
         if "axiomatic" in out["full"]:
@@ -277,7 +358,16 @@ def main() -> None:
     except Exception as exc:  # plotting is optional
         print(f"no plot: {exc}", file=sys.stderr)
     print(json.dumps({k: out[k] for k in ("targets", "speed")}, indent=1))
-    print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "princeton"} for k, v in out["full"].items() if isinstance(v, dict)}, indent=1))
+    print(
+        json.dumps(
+            {
+                k: {kk: vv for kk, vv in v.items() if kk != "princeton"}
+                for k, v in out["full"].items()
+                if isinstance(v, dict)
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

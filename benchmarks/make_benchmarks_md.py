@@ -35,108 +35,229 @@ MAX_LIST_ROWS = 12
 #: Keys shown in the "recorded on" line instead of in the tables.
 META_KEYS = ("machine", "versions", "command", "benchmark", "git", "date_utc", "started_utc", "finished_utc")
 #: Keys never shown (long time lines, curves, raw repeats).
-SKIP_KEYS = {"timeline", "princeton", "runs_s", "baseline_s", "ours_s", "baseline_cpu_s", "ours_cpu_s",
-             "loadavg_before", "loadavg_after", "sys_path_at_start", "modules", "traceback", "wheels"}
+SKIP_KEYS = {
+    "timeline",
+    "princeton",
+    "runs_s",
+    "baseline_s",
+    "ours_s",
+    "baseline_cpu_s",
+    "ours_cpu_s",
+    "loadavg_before",
+    "loadavg_after",
+    "sys_path_at_start",
+    "modules",
+    "traceback",
+    "wheels",
+}
 #: Keys that look like headline numbers (preferred when a row table has too many columns).
 HEADLINE = re.compile(r"(^|[._])(mean|median|max|ratio|fraction|tp|psnr|error|within|accuracy|n_vertices|vertices)")
 _PATH = re.compile(r"(^|[\s'\"(=])/(work|home|tmp|Users|root)/|[A-Za-z]:\\")
 
 #: ``file stem: (title, what it measures, script)``, in page order.
 SECTIONS: dict[str, tuple[str, str, str]] = {
-    "pairwise_faust_all": ("Full matching, FAUST_r (all 300 test pairs)",
-                           "Mean geodesic error x 100 per sqrt(target area) of nrp's full matcher on every FAUST_r "
-                           "test pair, beside nearest point, rigid ICP and pyFM (every 15th pair) in the same run; "
-                           "symmetric-aware error; median time per pair.", "benchmarks/bench_pairwise.py"),
-    "pairwise_faust": ("Full matching, FAUST_r (every 15th pair): speed",
-                       "The same measurement on 20 pairs, with end-to-end time per pair (cold eigenbasis cache) "
-                       "against pyFM in the same run.", "benchmarks/bench_pairwise.py"),
-    "pairwise_faust_nrp_only": ("Full matching, FAUST_r (every 30th pair, nrp only)",
-                                "A quick check of nrp alone on 10 pairs.", "benchmarks/bench_pairwise.py"),
-    "pairwise_tosca_all": ("Full matching, TOSCA_r (all 284 test pairs)",
-                           "Mean geodesic error x 100 per sqrt(target area) on every TOSCA_r pair, with the same "
-                           "baselines.", "benchmarks/bench_pairwise.py"),
-    "pairwise_tosca_half": ("Full matching, TOSCA_r (every 2nd pair)", "Half of the TOSCA_r pairs.",
-                            "benchmarks/bench_pairwise.py"),
-    "pairwise_tosca": ("Full matching, TOSCA_r (every 30th pair)", "A quick TOSCA_r subset.",
-                       "benchmarks/bench_pairwise.py"),
-    "pairwise_tosca_nrp_only": ("Full matching, TOSCA_r (every 60th pair, nrp only)", "A quick check of nrp alone.",
-                                "benchmarks/bench_pairwise.py"),
-    "pairwise_catlion": ("Full matching, non-isometric lion -> cat", "One non-isometric pair, report only.",
-                         "benchmarks/bench_pairwise.py"),
-    "speed_full_seeds": ("Full matching: cost of the pose-independent seeds",
-                         "Each of 20 FAUST_r pairs matched with and without the geodesic seeds in one run: time "
-                         "and error.", "benchmarks/speed_full_seeds.py"),
-    "pairwise_large": ("Full matching, a 50k-vertex pair",
-                       "A FAUST_r pair subdivided and decimated to 100k faces (differently tessellated): time and "
-                       "error against the same 5k pair.", "benchmarks/pairwise_large.py"),
-    "pairwise_shrec19_fixed_subset2": ("Full matching, SHREC'19 (five pairs)",
-                                       "Differently meshed humans with loose pieces: dense error over sampled "
-                                       "vertices and the SMPL-point protocol, with the map quality score.",
-                                       "benchmarks/pairwise_shrec19.py"),
-    "pairwise_pfarm": ("Partial matching, PFARM (all 25 pairs)",
-                       "Scan cuts onto the SMPL template (different meshing): mean geodesic error, baselines, "
-                       "time per pair.", "benchmarks/bench_pairwise.py"),
-    "pairwise_pfarm_check": ("Partial matching, PFARM (nrp only, check run)", "The same 25 pairs, nrp alone.",
-                             "benchmarks/bench_pairwise.py"),
-    "pairwise_shrec16": ("Partial matching, SHREC'16 cut sample", "The sample cut on the null shape (train and test).",
-                         "benchmarks/bench_pairwise.py"),
-    "pairwise_smal_all": ("Partial-to-partial matching, partial SMAL (all 304 pairs)",
-                          "Mean geodesic error and overlap IoU of the partial-to-partial mode.",
-                          "benchmarks/bench_pairwise.py"),
-    "pairwise_smal": ("Partial-to-partial matching, partial SMAL (every 4th pair)", "A subset of the same.",
-                      "benchmarks/bench_pairwise.py"),
-    "parts_centaur": ("Multi-part search, centaurs", "Tam et al. 2014's Figure 8 experiment: the query's limb found "
-                      "on every mesh of the scene (true-positive rate per part), K = 2N and --auto.",
-                      "benchmarks/parts_figure8.py"),
+    "pairwise_faust_all": (
+        "Full matching, FAUST_r (all 300 test pairs)",
+        "Mean geodesic error x 100 per sqrt(target area) of nrp's full matcher on every FAUST_r "
+        "test pair, beside nearest point, rigid ICP and pyFM (every 15th pair) in the same run; "
+        "symmetric-aware error; median time per pair.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_faust": (
+        "Full matching, FAUST_r (every 15th pair): speed",
+        "The same measurement on 20 pairs, with end-to-end time per pair (cold eigenbasis cache) "
+        "against pyFM in the same run.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_faust_nrp_only": (
+        "Full matching, FAUST_r (every 30th pair, nrp only)",
+        "A quick check of nrp alone on 10 pairs.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_tosca_all": (
+        "Full matching, TOSCA_r (all 284 test pairs)",
+        "Mean geodesic error x 100 per sqrt(target area) on every TOSCA_r pair, with the same baselines.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_tosca_half": (
+        "Full matching, TOSCA_r (every 2nd pair)",
+        "Half of the TOSCA_r pairs.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_tosca": (
+        "Full matching, TOSCA_r (every 30th pair)",
+        "A quick TOSCA_r subset.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_tosca_nrp_only": (
+        "Full matching, TOSCA_r (every 60th pair, nrp only)",
+        "A quick check of nrp alone.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_catlion": (
+        "Full matching, non-isometric lion -> cat",
+        "One non-isometric pair, report only.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "speed_full_seeds": (
+        "Full matching: cost of the pose-independent seeds",
+        "Each of 20 FAUST_r pairs matched with and without the geodesic seeds in one run: time and error.",
+        "benchmarks/speed_full_seeds.py",
+    ),
+    "pairwise_large": (
+        "Full matching, a 50k-vertex pair",
+        "A FAUST_r pair subdivided and decimated to 100k faces (differently tessellated): time and "
+        "error against the same 5k pair.",
+        "benchmarks/pairwise_large.py",
+    ),
+    "pairwise_shrec19_fixed_subset2": (
+        "Full matching, SHREC'19 (five pairs)",
+        "Differently meshed humans with loose pieces: dense error over sampled "
+        "vertices and the SMPL-point protocol, with the map quality score.",
+        "benchmarks/pairwise_shrec19.py",
+    ),
+    "pairwise_pfarm": (
+        "Partial matching, PFARM (all 25 pairs)",
+        "Scan cuts onto the SMPL template (different meshing): mean geodesic error, baselines, time per pair.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_pfarm_check": (
+        "Partial matching, PFARM (nrp only, check run)",
+        "The same 25 pairs, nrp alone.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_shrec16": (
+        "Partial matching, SHREC'16 cut sample",
+        "The sample cut on the null shape (train and test).",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_smal_all": (
+        "Partial-to-partial matching, partial SMAL (all 304 pairs)",
+        "Mean geodesic error and overlap IoU of the partial-to-partial mode.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "pairwise_smal": (
+        "Partial-to-partial matching, partial SMAL (every 4th pair)",
+        "A subset of the same.",
+        "benchmarks/bench_pairwise.py",
+    ),
+    "parts_centaur": (
+        "Multi-part search, centaurs",
+        "Tam et al. 2014's Figure 8 experiment: the query's limb found "
+        "on every mesh of the scene (true-positive rate per part), K = 2N and --auto.",
+        "benchmarks/parts_figure8.py",
+    ),
     "parts_horse": ("Multi-part search, horses", "The same on the horses.", "benchmarks/parts_figure8.py"),
-    "parts_faust": ("Multi-part search, FAUST hands", "The same with a whole-hand query on 10 FAUST_r shapes.",
-                    "benchmarks/parts_figure8.py"),
-    "parts_centaur_crop594": ("Multi-part search, 594-vertex centaur query", "The paper's query size on the "
-                              "6-centaur scene.", "benchmarks/parts_figure8.py"),
-    "parts_speed60k": ("Multi-part search, speed at the paper's size",
-                       "594-vertex query, 60k-vertex scene, K = 12, against a 30 s budget.",
-                       "benchmarks/parts_figure8.py"),
-    "puzzle_faust": ("Template-free puzzles, FAUST_r", "Pieces of 3-6 poses of one person: error, overlap IoU, cycle "
-                     "consistency, extra-piece verdicts, against the pairwise partial-to-partial mode.",
-                     "benchmarks/puzzle_faust.py"),
-    "puzzle_smal": ("Template-free puzzles, partial SMAL", "Pairs solved as 2-piece puzzles against the pairwise mode.",
-                    "benchmarks/puzzle_smal.py"),
-    "transfer_faust": ("Transfer, 50 FAUST_r pairs", "Colour, bump-edit and texture transfer through nrp's maps "
-                       "against Blender's Data Transfer (oracle, ICP and best alignment).",
-                       "benchmarks/transfer_faust.py"),
-    "transfer_faust_1thread": ("Transfer, 50 FAUST_r pairs (one BLAS thread)", "The same run with one BLAS thread.",
-                               "benchmarks/transfer_faust.py"),
-    "learned_faust": ("Learned correspondence, diffusion net", "FAUST_r test shapes onto tr_reg_000: accuracy within "
-                      "5% of the diameter, with and without ZoomOut refinement, incomplete scans, prediction time.",
-                      "benchmarks/learned_faust.py"),
-    "learned_faust_gcnn": ("Learned correspondence, Huang et al.'s GCNN", "The same evaluation for the GCNN.",
-                           "benchmarks/learned_faust.py"),
-    "eigen": ("Eigenbases", "k = 100 eigenpairs: nrp's block shift-invert solver against scipy's eigsh, with "
-              "eigenvalue agreement and M-orthonormality.", "benchmarks/bench_eigen.py"),
-    "shot": ("SHOT descriptors", "Time per vertex of the numba (threaded and serial) and numpy paths against the "
-             "per-vertex reference implementation.", "benchmarks/bench_shot.py"),
-    "geodesics": ("Geodesics", "Heat-method distances per source against Dijkstra, and local geodesic discs: time "
-                  "and peak memory.", "benchmarks/bench_geodesics.py"),
-    "deform_faust_batch": ("Deformation report, 100 FAUST_r pose pairs", "Stretch (relative edge change) on "
-                           "ground-truth maps with similarity alignment; tolerance verdicts.",
-                           "benchmarks/deform_faust_batch.py"),
-    "batch": ("Batch jobs", "200 FAUST_r pairs with 1 and 2 workers (speed-up, identical maps) and throughput "
-              "against one reference.", "benchmarks/bench_batch.py"),
-    "sample_scenes": ("Sample scenes", "Near-isometry of the generated poses and generation time.",
-                      "benchmarks/bench_sample_scenes.py"),
-    "extension_match": ("Blender extension: matching inside Blender", "20 FAUST_r meshes matched by the built zip "
-                        "in a Blender with only its own packages against `nrp match`.",
-                        "benchmarks/bench_extension_match.py"),
-    "addon_modal": ("Blender add-on: responsiveness", "Progress gaps, main-thread hitches and Esc latency of the "
-                    "add-on's worker-process jobs.", "benchmarks/addon_modal.py"),
-    "addon_mesh_io": ("Blender add-on: mesh reading and writing", "bpy <-> numpy transfer of a 160k-vertex mesh "
-                      "against a plain loop.", "benchmarks/bench_addon_mesh_io.py"),
-    "extension_build": ("Blender extension: building the zips", "Build time of the per-platform zips against "
-                        "Blender's own build of the bare add-on.", "benchmarks/bench_extension_build.py"),
-    "compat_blender42": ("Blender 4.2 stack", "The core on numpy 1.24 (what Blender 4.2/4.3 ship) against the "
-                         "current stack.", "benchmarks/compat_blender42.py"),
-    "regression": ("Regression reference", "The frozen output hashes of the 26 regression cases (compared bit for "
-                   "bit by the harness; no measurements).", "benchmarks/regression.py"),
+    "parts_faust": (
+        "Multi-part search, FAUST hands",
+        "The same with a whole-hand query on 10 FAUST_r shapes.",
+        "benchmarks/parts_figure8.py",
+    ),
+    "parts_centaur_crop594": (
+        "Multi-part search, 594-vertex centaur query",
+        "The paper's query size on the 6-centaur scene.",
+        "benchmarks/parts_figure8.py",
+    ),
+    "parts_speed60k": (
+        "Multi-part search, speed at the paper's size",
+        "594-vertex query, 60k-vertex scene, K = 12, against a 30 s budget.",
+        "benchmarks/parts_figure8.py",
+    ),
+    "puzzle_faust": (
+        "Template-free puzzles, FAUST_r",
+        "Pieces of 3-6 poses of one person: error, overlap IoU, cycle "
+        "consistency, extra-piece verdicts, against the pairwise partial-to-partial mode.",
+        "benchmarks/puzzle_faust.py",
+    ),
+    "puzzle_smal": (
+        "Template-free puzzles, partial SMAL",
+        "Pairs solved as 2-piece puzzles against the pairwise mode.",
+        "benchmarks/puzzle_smal.py",
+    ),
+    "transfer_faust": (
+        "Transfer, 50 FAUST_r pairs",
+        "Colour, bump-edit and texture transfer through nrp's maps "
+        "against Blender's Data Transfer (oracle, ICP and best alignment).",
+        "benchmarks/transfer_faust.py",
+    ),
+    "transfer_faust_1thread": (
+        "Transfer, 50 FAUST_r pairs (one BLAS thread)",
+        "The same run with one BLAS thread.",
+        "benchmarks/transfer_faust.py",
+    ),
+    "learned_faust": (
+        "Learned correspondence, diffusion net",
+        "FAUST_r test shapes onto tr_reg_000: accuracy within "
+        "5% of the diameter, with and without ZoomOut refinement, incomplete scans, prediction time.",
+        "benchmarks/learned_faust.py",
+    ),
+    "learned_faust_gcnn": (
+        "Learned correspondence, Huang et al.'s GCNN",
+        "The same evaluation for the GCNN.",
+        "benchmarks/learned_faust.py",
+    ),
+    "eigen": (
+        "Eigenbases",
+        "k = 100 eigenpairs: nrp's block shift-invert solver against scipy's eigsh, with "
+        "eigenvalue agreement and M-orthonormality.",
+        "benchmarks/bench_eigen.py",
+    ),
+    "shot": (
+        "SHOT descriptors",
+        "Time per vertex of the numba (threaded and serial) and numpy paths against the "
+        "per-vertex reference implementation.",
+        "benchmarks/bench_shot.py",
+    ),
+    "geodesics": (
+        "Geodesics",
+        "Heat-method distances per source against Dijkstra, and local geodesic discs: time and peak memory.",
+        "benchmarks/bench_geodesics.py",
+    ),
+    "deform_faust_batch": (
+        "Deformation report, 100 FAUST_r pose pairs",
+        "Stretch (relative edge change) on ground-truth maps with similarity alignment; tolerance verdicts.",
+        "benchmarks/deform_faust_batch.py",
+    ),
+    "batch": (
+        "Batch jobs",
+        "200 FAUST_r pairs with 1 and 2 workers (speed-up, identical maps) and throughput against one reference.",
+        "benchmarks/bench_batch.py",
+    ),
+    "sample_scenes": (
+        "Sample scenes",
+        "Near-isometry of the generated poses and generation time.",
+        "benchmarks/bench_sample_scenes.py",
+    ),
+    "extension_match": (
+        "Blender extension: matching inside Blender",
+        "20 FAUST_r meshes matched by the built zip in a Blender with only its own packages against `nrp match`.",
+        "benchmarks/bench_extension_match.py",
+    ),
+    "addon_modal": (
+        "Blender add-on: responsiveness",
+        "Progress gaps, main-thread hitches and Esc latency of the add-on's worker-process jobs.",
+        "benchmarks/addon_modal.py",
+    ),
+    "addon_mesh_io": (
+        "Blender add-on: mesh reading and writing",
+        "bpy <-> numpy transfer of a 160k-vertex mesh against a plain loop.",
+        "benchmarks/bench_addon_mesh_io.py",
+    ),
+    "extension_build": (
+        "Blender extension: building the zips",
+        "Build time of the per-platform zips against Blender's own build of the bare add-on.",
+        "benchmarks/bench_extension_build.py",
+    ),
+    "compat_blender42": (
+        "Blender 4.2 stack",
+        "The core on numpy 1.24 (what Blender 4.2/4.3 ship) against the current stack.",
+        "benchmarks/compat_blender42.py",
+    ),
+    "regression": (
+        "Regression reference",
+        "The frozen output hashes of the 26 regression cases (compared bit for bit by the harness; no measurements).",
+        "benchmarks/regression.py",
+    ),
 }
 
 
@@ -215,8 +336,11 @@ def meta_lines(d: dict) -> list[str]:
     for key in ("machine", "versions"):
         block = src.get(key) or d.get(key)
         if isinstance(block, dict):
-            items = [f"{k} {fmt(v)}" for k, v in flatten(block, depth=2)
-                     if not k.startswith(("load", "sys_path")) and fmt(v) not in ("(path)", "")]
+            items = [
+                f"{k} {fmt(v)}"
+                for k, v in flatten(block, depth=2)
+                if not k.startswith(("load", "sys_path")) and fmt(v) not in ("(path)", "")
+            ]
             out.append(f"- {key}: " + "; ".join(items))
     command = src.get("command") or d.get("command")
     if isinstance(command, str):
@@ -248,8 +372,10 @@ def body(stem: str, d: dict) -> list[str]:
             out += [f"`{k}`:", ""] + kv_table(flatten(v, depth=2))
         elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
             if len(v) <= MAX_LIST_ROWS:
-                names = [str(x.get("pair") or x.get("label") or x.get("name") or x.get("n_vertices") or i)
-                         for i, x in enumerate(v)]
+                names = [
+                    str(x.get("pair") or x.get("label") or x.get("name") or x.get("n_vertices") or i)
+                    for i, x in enumerate(v)
+                ]
                 out += [f"`{k}`:", ""] + row_table(list(zip(names, v)), k)
             else:
                 out += [f"`{k}`: {len(v)} rows in the JSON.", ""]
@@ -259,18 +385,31 @@ def body(stem: str, d: dict) -> list[str]:
 def render(results: Path = RESULTS) -> str:
     files = {p.stem: p for p in sorted(results.glob("*.json"))}
     order = [s for s in SECTIONS if s in files] + sorted(s for s in files if s not in SECTIONS)
-    lines = ["# Benchmark results", "",
-             "<!-- Generated by benchmarks/make_benchmarks_md.py from benchmarks/results/*.json; do not edit. -->", "",
-             "Errors are mean geodesic error x 100 per sqrt(target area) unless a field says otherwise; times are "
-             "wall seconds on the machine each section names. Each section names the script that wrote the file; "
-             "the JSON holds every per-pair row.", "", "## Contents", ""]
+    lines = [
+        "# Benchmark results",
+        "",
+        "<!-- Generated by benchmarks/make_benchmarks_md.py from benchmarks/results/*.json; do not edit. -->",
+        "",
+        "Errors are mean geodesic error x 100 per sqrt(target area) unless a field says otherwise; times are "
+        "wall seconds on the machine each section names. Each section names the script that wrote the file; "
+        "the JSON holds every per-pair row.",
+        "",
+        "## Contents",
+        "",
+    ]
     titles = {s: SECTIONS.get(s, (s, "", ""))[0] for s in order}
     lines += [f"- [{titles[s]}](#{s.replace('_', '-')}) (`{s}.json`)" for s in order] + [""]
     for stem in order:
         d = json.loads(files[stem].read_text())
         title, what, script = SECTIONS.get(stem, (stem, "", ""))
-        lines += [f'<a id="{stem.replace("_", "-")}"></a>', "", f"## {title}", "",
-                  f"`benchmarks/results/{stem}.json`" + (f", written by `{script}`." if script else "."), ""]
+        lines += [
+            f'<a id="{stem.replace("_", "-")}"></a>',
+            "",
+            f"## {title}",
+            "",
+            f"`benchmarks/results/{stem}.json`" + (f", written by `{script}`." if script else "."),
+            "",
+        ]
         if what:
             lines += [what, ""]
         if isinstance(d, dict):

@@ -115,14 +115,26 @@ def main(argv=None) -> int:
     for tag, (s, t, m) in res.items():
         gt = gt_eval if tag == "large" else gt0
         ev = evaluate_map(m.target, gt, t)
-        out_acc[tag] = {"mean_error_x100": 100 * ev["mean_error"], "median_error_x100": 100 * ev["median_error"],
-                        "n_evaluated": ev["n_evaluated"], "n_source": s.n_vertices, "n_target": t.n_vertices}
+        out_acc[tag] = {
+            "mean_error_x100": 100 * ev["mean_error"],
+            "median_error_x100": 100 * ev["median_error"],
+            "n_evaluated": ev["n_evaluated"],
+            "n_source": s.n_vertices,
+            "n_target": t.n_vertices,
+        }
         print(tag, json.dumps(out_acc[tag]), flush=True)
     med = {k: statistics.median(v) for k, v in runs.items()}
     doc = {
-        "benchmark": "pairwise_large", "pair": pair.name, "faces": args.faces, "build_s": t_build,
-        "times_s": runs, "median_s": med, "ratio_large_over_5k": med["large"] / med["5k"], "accuracy": out_acc,
-        "target_s": 60.0, "accept": bool(med["large"] <= 60.0),
+        "benchmark": "pairwise_large",
+        "pair": pair.name,
+        "faces": args.faces,
+        "build_s": t_build,
+        "times_s": runs,
+        "median_s": med,
+        "ratio_large_over_5k": med["large"] / med["5k"],
+        "accuracy": out_acc,
+        "target_s": 60.0,
+        "accept": bool(med["large"] <= 60.0),
         "gt_note": "large-pair ground truth through the nearest original vertices (floor ~0.5 x100)",
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_average_end": os.getloadavg()},
         "versions": {m_: getattr(__import__(m_), "__version__", "?") for m_ in ("numpy", "scipy", "igl")},

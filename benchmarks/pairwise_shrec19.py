@@ -40,6 +40,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from bench_pairwise import pyfm_map, versions  # noqa: E402
+
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import GeodesicRows  # noqa: E402
 from nrp_core.match import match_shapes  # noqa: E402
@@ -91,9 +92,12 @@ def scores(pred: np.ndarray, gt: np.ndarray, smpl_s: np.ndarray, smpl_t: np.ndar
     """``dense`` and ``smpl`` errors (x100) of one map, and the share of points left unmatched."""
     e = rows.errors(pred, gt)
     es = rows.errors(pred[smpl_s], smpl_t)  # SMPL point j: source vertex smpl_s[j], truth smpl_t[j]
-    return {"dense": 100 * float(np.nanmean(e)) / rows.sqrt_area, "n_dense": int(e.size),
-            "smpl": 100 * float(np.nanmean(es)) / rows.smpl_diameter,
-            "unmatched_fraction": float(np.mean(np.isnan(e)))}
+    return {
+        "dense": 100 * float(np.nanmean(e)) / rows.sqrt_area,
+        "n_dense": int(e.size),
+        "smpl": 100 * float(np.nanmean(es)) / rows.smpl_diameter,
+        "unmatched_fraction": float(np.mean(np.isnan(e))),
+    }
 
 
 def main() -> None:
@@ -135,8 +139,7 @@ def main() -> None:
             per_pair.append(row)
             print(json.dumps(row), flush=True)
             continue
-        row.update({"n_source": s.n_original, "n_target": t.n_original,
-                    "components": [s.n_components, t.n_components]})
+        row.update({"n_source": s.n_original, "n_target": t.n_original, "components": [s.n_components, t.n_components]})
         if "quality" in (m.meta or {}):
             row["nrp_quality"] = m.meta["quality"]
         if rows_key != b:
@@ -166,10 +169,19 @@ def main() -> None:
             summary[f"median_time_{meth}_s"] = float(np.median([r[f"time_{meth}_s"] for r in done]))
     if "median_time_pyfm_s" in summary and "median_time_nrp_s" in summary:
         summary["ratio_time_nrp_over_pyfm"] = summary["median_time_nrp_s"] / summary["median_time_pyfm_s"]
-    out = {"summary": summary, "pairs": per_pair, "wall_s": time.perf_counter() - t_start,
-           "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "cpu_count": os.cpu_count(), "load_average_at_end": os.getloadavg()},
-           "versions": versions(), "command": " ".join(sys.argv)}
+    out = {
+        "summary": summary,
+        "pairs": per_pair,
+        "wall_s": time.perf_counter() - t_start,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "load_average_at_end": os.getloadavg(),
+        },
+        "versions": versions(),
+        "command": " ".join(sys.argv),
+    }
     path = REPO / "benchmarks" / "results" / f"pairwise_shrec19{args.tag}.json"
     path.write_text(json.dumps(out, indent=1))
     print(json.dumps(summary, indent=1))

@@ -47,10 +47,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from parts_data import crop, gt_from_source, hand_seeds, hoof_seeds, load_tosca  # noqa: E402
 
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
 from nrp_core.geodesics import edge_graph  # noqa: E402
 from nrp_core.parts import find_parts  # noqa: E402
-
-from benchmarks.bench_pairwise import data_dir  # noqa: E402
 
 DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 OUT = Path(__file__).resolve().parent / "results"
@@ -58,8 +57,14 @@ OUT = Path(__file__).resolve().parent / "results"
 # name: (dataset, source mesh, scene meshes, seed function, seed key, crop size)
 COLLECTIONS = {
     "centaur": ("tosca_r_5k_iso", "centaur3", [f"centaur{i}" for i in range(6)], hoof_seeds, "back_right", 300),
-    "horse": ("tosca_r_5k_iso", "horse0", ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"],
-              hoof_seeds, "back_right", 300),
+    "horse": (
+        "tosca_r_5k_iso",
+        "horse0",
+        ["horse0", "horse5", "horse6", "horse7", "horse10", "horse14", "horse15", "horse17"],
+        hoof_seeds,
+        "back_right",
+        300,
+    ),
     # the whole hand up to the wrist (what a user selects): 440 vertices nearest the tip
     # (geodesic radius ~0.18 m on tr_reg_000, 439 vertices; 150 was only the fingers)
     "faust": ("faust_r_5k", "tr_reg_000", [f"tr_reg_{10 * i:03d}" for i in range(10)], hand_seeds, "hand_high_x", 440),
@@ -107,16 +112,25 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
         parts = []
         for i in range(res.k):
             same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices, dataset)
-            parts.append({
-                "rank": i + 1, "mesh": names[int(res.target_index[i])], "matched": int(res.sizes[i]),
-                "coverage": round(int(res.sizes[i]) / q.n_vertices, 4),
-                "tp_same_limb": round(same, 4), "tp_mirrored_limb": round(mirrored, 4),
-                "score": float(res.scores[i]), "mean_confidence": float(res.confidence[i][res.maps[i] >= 0].mean()),
-            })
+            parts.append(
+                {
+                    "rank": i + 1,
+                    "mesh": names[int(res.target_index[i])],
+                    "matched": int(res.sizes[i]),
+                    "coverage": round(int(res.sizes[i]) / q.n_vertices, 4),
+                    "tp_same_limb": round(same, 4),
+                    "tp_mirrored_limb": round(mirrored, 4),
+                    "score": float(res.scores[i]),
+                    "mean_confidence": float(res.confidence[i][res.maps[i] >= 0].mean()),
+                }
+            )
         n = len(names)
         first = parts[:n]
         runs[label] = {
-            "k_requested": kk, "k_found": res.k, "wall_s": round(wall, 3), "process_cpu_s": round(cpu, 3),
+            "k_requested": kk,
+            "k_found": res.k,
+            "wall_s": round(wall, 3),
+            "process_cpu_s": round(cpu, 3),
             "timings_s": {a: round(b, 3) for a, b in res.timings.items()},
             "parts": parts,
             "first_n_same_limb_on_distinct_meshes": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.5}),
@@ -124,15 +138,24 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
             "next_n_mirrored": sum(p["tp_mirrored_limb"] >= 0.5 for p in parts[n : 2 * n]),
             # the acceptance: first n parts = the query's limb on n distinct meshes, TP >= 94 % each
             "first_n_distinct_meshes_tp_ge_0.94": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.94}),
-            "next_n_mirrored_distinct_meshes_tp_ge_0.5": len({p["mesh"] for p in parts[n : 2 * n] if p["tp_mirrored_limb"] >= 0.5}),
+            "next_n_mirrored_distinct_meshes_tp_ge_0.5": len(
+                {p["mesh"] for p in parts[n : 2 * n] if p["tp_mirrored_limb"] >= 0.5}
+            ),
             "first_n_mean_coverage": round(float(np.mean([p["coverage"] for p in first])) if first else 0.0, 4),
             "cluster_sizes_top30": res.cluster_sizes[:30].tolist(),
             "info": res.info,
         }
     runs["warmup_s"] = round(warmup, 3)
-    return {"query": {"dataset": dataset, "source": src, "vertices": q.n_vertices,
-                      "crop": f"{key}: the {n_crop} vertices nearest (edge-graph geodesic) to the tip (benchmarks/parts_data.py)"},
-            "scene": {"meshes": names, "vertices": int(sum(t.n_vertices for t in targets))}, "runs": runs}
+    return {
+        "query": {
+            "dataset": dataset,
+            "source": src,
+            "vertices": q.n_vertices,
+            "crop": f"{key}: the {n_crop} vertices nearest (edge-graph geodesic) to the tip (benchmarks/parts_data.py)",
+        },
+        "scene": {"meshes": names, "vertices": int(sum(t.n_vertices for t in targets))},
+        "runs": runs,
+    }
 
 
 def machine():
@@ -142,9 +165,15 @@ def machine():
         numba_version = numba.__version__
     except ImportError:
         numba_version = None
-    return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba_version,
-            "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()]}
+    return {
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba_version,
+        "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()],
+    }
 
 
 def main(argv):
@@ -157,19 +186,36 @@ def main(argv):
         if a == "--param":
             key, val = argv[i + 1].split("=", 1)
             params[key] = ast.literal_eval(val)
-    for name in (["centaur", "horse", "faust"] if which == "all" else [which]):
-        rec = {"benchmark": f"parts_{name}", "machine": machine(), "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-               "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
-               "command": ".venv/bin/python " + " ".join(["benchmarks/parts_figure8.py", *argv[1:]]),
-               "budget_s": 30.0, **run_collection(name, n_crop, auto="--no-auto" not in argv, params=params)}
+    for name in ["centaur", "horse", "faust"] if which == "all" else [which]:
+        rec = {
+            "benchmark": f"parts_{name}",
+            "machine": machine(),
+            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "seed_reference": {"figure8_total_s": 86.0, "tp_mean": 0.9356, "hardware": "MATLAB, 4-core i7 3.2 GHz"},
+            "command": ".venv/bin/python " + " ".join(["benchmarks/parts_figure8.py", *argv[1:]]),
+            "budget_s": 30.0,
+            **run_collection(name, n_crop, auto="--no-auto" not in argv, params=params),
+        }
         rec["note"] = "timings exclude the warm-up call (numba compilation); the budget is 30 s on the 2-core machine"
         rec["ratio_total_over_budget"] = round(rec["runs"]["k"]["timings_s"]["total"] / 30.0, 3)
         suffix = f"_crop{n_crop}" if n_crop is not None else ""
         (out / f"parts_{name}{suffix}.json").write_text(json.dumps(rec, indent=1, default=float))
         r = rec["runs"]["k"]
-        print(name, "total", r["timings_s"]["total"], "first-n distinct same-limb", r["first_n_same_limb_on_distinct_meshes"],
-              "with tp>=0.94", r["first_n_distinct_meshes_tp_ge_0.94"],
-              "min tp", r["first_n_min_tp"], "next-n mirrored", r["next_n_mirrored"], "auto k", rec["runs"].get("auto", {}).get("k_found"))
+        print(
+            name,
+            "total",
+            r["timings_s"]["total"],
+            "first-n distinct same-limb",
+            r["first_n_same_limb_on_distinct_meshes"],
+            "with tp>=0.94",
+            r["first_n_distinct_meshes_tp_ge_0.94"],
+            "min tp",
+            r["first_n_min_tp"],
+            "next-n mirrored",
+            r["next_n_mirrored"],
+            "auto k",
+            rec["runs"].get("auto", {}).get("k_found"),
+        )
         for p in r["parts"]:
             print("  ", p)
 

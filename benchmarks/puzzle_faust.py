@@ -160,9 +160,11 @@ def cycle_rate(shapes, pairs, tol=0.05):
 def pair_score(pred, gt, target, body_area, rows):
     r = evaluate_map(pred, gt, target, rows=rows)
     e = r["mean_error"]
-    return {"mean_error_x100": 100 * e if np.isfinite(e) else None,
-            "mean_error_body_x100": 100 * e * target.sqrt_area / np.sqrt(body_area) if np.isfinite(e) else None,
-            "iou": r.get("overlap", {"iou": float("nan")})["iou"]}
+    return {
+        "mean_error_x100": 100 * e if np.isfinite(e) else None,
+        "mean_error_body_x100": 100 * e * target.sqrt_area / np.sqrt(body_area) if np.isfinite(e) else None,
+        "iou": r.get("overlap", {"iou": float("nan")})["iou"],
+    }
 
 
 def main() -> None:
@@ -171,7 +173,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", default=None, help="also write the pieces as PLY files and truth under DIR")
     ap.add_argument("--no-baseline", action="store_true")
-    ap.add_argument("--baseline-pairs", type=int, default=3, help="baseline on the first B evaluated pairs of each puzzle")
+    ap.add_argument(
+        "--baseline-pairs", type=int, default=3, help="baseline on the first B evaluated pairs of each puzzle"
+    )
     a = ap.parse_args()
     puzzles = build(a.n, a.seed)
     results = []
@@ -209,25 +213,44 @@ def main() -> None:
                     base_rows.append(sc["baseline"])
                 prs.append(sc)
                 pair_rows.append(sc)
-        rec = {"q": pz["q"], "names": pz["names"], "n_vertices": [s.n_vertices for s in shapes], "extra_true": pz["extra"],
-               "extra_found": res.extra, "extra_ok": sorted(res.extra) == sorted(pz["extra"]),
-               "cycle_consistency": cycle_rate(shapes, res.pairs), "time_s": t_puz, "baseline_pairs_time_s": t_base,
-               "pairs": prs}
+        rec = {
+            "q": pz["q"],
+            "names": pz["names"],
+            "n_vertices": [s.n_vertices for s in shapes],
+            "extra_true": pz["extra"],
+            "extra_found": res.extra,
+            "extra_ok": sorted(res.extra) == sorted(pz["extra"]),
+            "cycle_consistency": cycle_rate(shapes, res.pairs),
+            "time_s": t_puz,
+            "baseline_pairs_time_s": t_base,
+            "pairs": prs,
+        }
         results.append(rec)
         print(json.dumps({k: v for k, v in rec.items() if k != "pairs"}), flush=True)
     cyc = [r["cycle_consistency"] for r in results if r["cycle_consistency"] is not None]
-    out = {"benchmark": "puzzle_faust", "machine": machine(), "seed": a.seed, "n_puzzles": len(results),
-           "puzzle": {k: agg(pair_rows, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")},
-           "extra_flag_accuracy": float(np.mean([r["extra_ok"] for r in results])),
-           "cycle_consistency_mean": float(np.mean(cyc)) if cyc else None,
-           "time_s_median": float(np.median([r["time_s"] for r in results])),
-           "targets": {"mean_error_x100": "<= 6", "iou": ">= 0.8", "cycle": ">= 0.95", "extra": "all flagged"},
-           "puzzles": results}
+    out = {
+        "benchmark": "puzzle_faust",
+        "machine": machine(),
+        "seed": a.seed,
+        "n_puzzles": len(results),
+        "puzzle": {k: agg(pair_rows, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")},
+        "extra_flag_accuracy": float(np.mean([r["extra_ok"] for r in results])),
+        "cycle_consistency_mean": float(np.mean(cyc)) if cyc else None,
+        "time_s_median": float(np.median([r["time_s"] for r in results])),
+        "targets": {"mean_error_x100": "<= 6", "iou": ">= 0.8", "cycle": ">= 0.95", "extra": "all flagged"},
+        "puzzles": results,
+    }
     if base_rows:
         with_b = [r for r in pair_rows if "baseline" in r]
-        out["puzzle_on_baseline_pairs"] = {k: agg(with_b, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")}
-        out["baseline_partial2partial"] = {k: agg(base_rows, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")}
-        out["baseline_s_per_pair_median"] = float(np.median([r["baseline_pairs_time_s"] / max(1, sum("baseline" in p for p in r["pairs"])) for r in results]))
+        out["puzzle_on_baseline_pairs"] = {
+            k: agg(with_b, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")
+        }
+        out["baseline_partial2partial"] = {
+            k: agg(base_rows, k) for k in ("mean_error_x100", "mean_error_body_x100", "iou")
+        }
+        out["baseline_s_per_pair_median"] = float(
+            np.median([r["baseline_pairs_time_s"] / max(1, sum("baseline" in p for p in r["pairs"])) for r in results])
+        )
     OUT.mkdir(exist_ok=True)
     (OUT / "puzzle_faust.json").write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k != "puzzles"}, indent=1))

@@ -20,13 +20,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import GeodesicRows, evaluate_map  # noqa: E402
 from nrp_core.match import match_shapes  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
 from nrp_core.puzzle import solve_puzzle  # noqa: E402
-
-from benchmarks.bench_pairwise import data_dir  # noqa: E402
 
 DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 OUT = Path(__file__).resolve().parent / "results"
@@ -35,21 +34,33 @@ OUT = Path(__file__).resolve().parent / "results"
 def machine() -> dict:
     import scipy
 
-    return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "load_avg": os.getloadavg()}
+    return {
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "load_avg": os.getloadavg(),
+    }
 
 
 def score(pred: np.ndarray, gt: np.ndarray, target, rows=None) -> dict:
     r = evaluate_map(pred, gt, target, rows=rows)
     ov = r.get("overlap", {"iou": float("nan")})
-    return {"mean_error_x100": 100 * r["mean_error"] if np.isfinite(r["mean_error"]) else None, "iou": ov["iou"],
-            "matched": float((pred >= 0).mean())}
+    return {
+        "mean_error_x100": 100 * r["mean_error"] if np.isfinite(r["mean_error"]) else None,
+        "iou": ov["iou"],
+        "matched": float((pred >= 0).mean()),
+    }
 
 
 def agg(rows: list[dict], key: str) -> dict:
     v = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-    return {"mean": float(np.nanmean(v)) if np.isfinite(v).any() else None, "median": float(np.nanmedian(v)) if np.isfinite(v).any() else None,
-            "n_missing": int(np.sum(~np.isfinite(v)))}
+    return {
+        "mean": float(np.nanmean(v)) if np.isfinite(v).any() else None,
+        "median": float(np.nanmedian(v)) if np.isfinite(v).any() else None,
+        "n_missing": int(np.sum(~np.isfinite(v))),
+    }
 
 
 def main() -> None:
@@ -77,11 +88,18 @@ def main() -> None:
             row["baseline_s"] = time.perf_counter() - t0
         rows.append(row)
         print(n, json.dumps(row), flush=True)
-    out = {"benchmark": "puzzle_smal", "machine": machine(), "n_pairs": len(rows), "every": a.every,
-           "puzzle": {k: agg([r["puzzle"] for r in rows], k) for k in ("mean_error_x100", "iou", "matched")},
-           "puzzle_s_median": float(np.median([r["puzzle_s"] for r in rows]))}
+    out = {
+        "benchmark": "puzzle_smal",
+        "machine": machine(),
+        "n_pairs": len(rows),
+        "every": a.every,
+        "puzzle": {k: agg([r["puzzle"] for r in rows], k) for k in ("mean_error_x100", "iou", "matched")},
+        "puzzle_s_median": float(np.median([r["puzzle_s"] for r in rows])),
+    }
     if not a.no_baseline:
-        out["baseline_partial2partial"] = {k: agg([r["baseline"] for r in rows], k) for k in ("mean_error_x100", "iou", "matched")}
+        out["baseline_partial2partial"] = {
+            k: agg([r["baseline"] for r in rows], k) for k in ("mean_error_x100", "iou", "matched")
+        }
         out["baseline_s_median"] = float(np.median([r["baseline_s"] for r in rows]))
         out["time_ratio_puzzle_over_baseline"] = out["puzzle_s_median"] / max(out["baseline_s_median"], 1e-9)
     out["targets"] = {"mean_error_x100": "<= 8", "iou": ">= 0.75", "vs_baseline": "better"}

@@ -96,11 +96,23 @@ def _sample_cases() -> list[Case]:
     return [
         ("samples:full:creature0->1", match("creature/Creature_pose0.ply", "creature/Creature_pose1.ply", "full")),
         ("samples:full:hand0->1", match("hand/Hand_pose0.ply", "hand/Hand_pose1.ply", "full")),
-        ("samples:partial:creature_cut->1", match("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose1.ply", "partial")),
-        ("samples:partial2partial:scan_a->scan_b", match("creature/Creature_pose1_scan_a.ply", "creature/Creature_pose1_scan_b.ply", "partial2partial")),
+        (
+            "samples:partial:creature_cut->1",
+            match("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose1.ply", "partial"),
+        ),
+        (
+            "samples:partial2partial:scan_a->scan_b",
+            match("creature/Creature_pose1_scan_a.ply", "creature/Creature_pose1_scan_b.ply", "partial2partial"),
+        ),
         ("samples:auto:hand_cut->0", match("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply", "auto")),
-        ("samples:parts:leg->legs_scene", lambda: find_parts(shape("creature/Creature_leg_query.ply"), shape("creature/Creature_legs_scene.ply"), 4)),
-        ("samples:parts:finger->hand1_auto_k", lambda: find_parts(shape("hand/Hand_finger_query.ply"), shape("hand/Hand_pose1.ply"), None)),
+        (
+            "samples:parts:leg->legs_scene",
+            lambda: find_parts(shape("creature/Creature_leg_query.ply"), shape("creature/Creature_legs_scene.ply"), 4),
+        ),
+        (
+            "samples:parts:finger->hand1_auto_k",
+            lambda: find_parts(shape("hand/Hand_finger_query.ply"), shape("hand/Hand_pose1.ply"), None),
+        ),
         ("samples:puzzle:pieces", lambda: solve_puzzle([load_shape(p) for p in pieces])),
     ]
 
@@ -110,8 +122,12 @@ def _data_cases(data: Path) -> list[Case]:
     cases: list[Case] = []
     for name, n, mode in plan:
         for pair in _evenly(dataset_pairs(data, name), n):
-            cases.append((f"{name}:{mode}:{pair.name}",
-                          lambda p=pair, m=mode: match_shapes(load_shape(p.source), load_shape(p.target), m)))
+            cases.append(
+                (
+                    f"{name}:{mode}:{pair.name}",
+                    lambda p=pair, m=mode: match_shapes(load_shape(p.source), load_shape(p.target), m),
+                )
+            )
     return cases
 
 
@@ -138,9 +154,13 @@ def _compare(name: str, arrays: dict[str, np.ndarray], now: dict, before: dict, 
                         diff = a != b
                         detail = f"; {int(diff.sum())} of {a.size} entries differ"
                         if np.issubdtype(a.dtype, np.number) and diff.any():
-                            detail += f", max |diff| {float(np.max(np.abs(a.astype(np.float64) - b.astype(np.float64)))):.3g}"
-            lines.append(f"  {key}: changed ({before[key]['dtype']}{before[key]['shape']} -> "
-                         f"{now[key]['dtype']}{now[key]['shape']}{detail})")
+                            detail += (
+                                f", max |diff| {float(np.max(np.abs(a.astype(np.float64) - b.astype(np.float64)))):.3g}"
+                            )
+            lines.append(
+                f"  {key}: changed ({before[key]['dtype']}{before[key]['shape']} -> "
+                f"{now[key]['dtype']}{now[key]['shape']}{detail})"
+            )
     return lines
 
 
@@ -152,8 +172,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--record", action="store_true", help=f"write the reference hashes to {RESULT.relative_to(REPO)}")
     ap.add_argument("--only", default="", help="run the cases whose name contains this text")
-    ap.add_argument("--arrays", type=Path, default=Path(tempfile.gettempdir()) / "nrp_regression_arrays",
-                    help="folder for the recorded arrays (used to describe a mismatch)")
+    ap.add_argument(
+        "--arrays",
+        type=Path,
+        default=Path(tempfile.gettempdir()) / "nrp_regression_arrays",
+        help="folder for the recorded arrays (used to describe a mismatch)",
+    )
     args = ap.parse_args(argv)
 
     reference = json.loads(RESULT.read_text()) if RESULT.is_file() else {"cases": {}}
@@ -187,12 +211,22 @@ def main(argv: list[str] | None = None) -> int:
         merged = reference["cases"] if args.only else {}
         merged.update(results)
         RESULT.parent.mkdir(parents=True, exist_ok=True)
-        RESULT.write_text(json.dumps({
-            "benchmark": "regression",
-            "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count()},
-            "versions": {"numpy": np.__version__, "scipy": scipy.__version__},
-            "cases": dict(sorted(merged.items())),
-        }, indent=1) + "\n")
+        RESULT.write_text(
+            json.dumps(
+                {
+                    "benchmark": "regression",
+                    "machine": {
+                        "platform": platform.platform(),
+                        "python": platform.python_version(),
+                        "cpu_count": os.cpu_count(),
+                    },
+                    "versions": {"numpy": np.__version__, "scipy": scipy.__version__},
+                    "cases": dict(sorted(merged.items())),
+                },
+                indent=1,
+            )
+            + "\n"
+        )
         print(f"wrote {RESULT.relative_to(REPO)} ({len(merged)} cases)")
         return 0
     print(f"{len(cases) - changed} of {len(cases)} cases bit-identical")

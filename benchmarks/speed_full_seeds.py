@@ -48,7 +48,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--every", type=int, default=15)
     args = ap.parse_args()
-    pairs = datasets.dataset_pairs(data_dir(), "faust")[::args.every]
+    pairs = datasets.dataset_pairs(data_dir(), "faust")[:: args.every]
     timed(pairs[0], VARIANTS["shipped"])  # untimed: compiles the numba kernels, warms the imports
     rows = []
     t_start = time.perf_counter()
@@ -61,15 +61,27 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     med = {n: float(np.median([r[f"time_{n}_s"] for r in rows])) for n in VARIANTS}
-    summary = {"n_pairs": len(rows), "every": args.every,
-               **{f"median_time_{n}_s": med[n] for n in VARIANTS},
-               "ratio_median_time_shipped_over_no_seeds": med["shipped"] / med["no_seeds"],
-               **{f"mean_error_{n}": float(np.mean([r[f"error_{n}"] for r in rows])) for n in VARIANTS},
-               "n_pairs_with_seeds_chosen": sum(r["chosen_shipped"] == "geodesic" for r in rows)}
-    out = {"summary": summary, "pairs": rows, "wall_s": time.perf_counter() - t_start,
-           "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpu_count": os.cpu_count(),
-                       "load_average_at_end": list(os.getloadavg())},
-           "versions": versions(), "command": "benchmarks/speed_full_seeds.py " + " ".join(sys.argv[1:])}
+    summary = {
+        "n_pairs": len(rows),
+        "every": args.every,
+        **{f"median_time_{n}_s": med[n] for n in VARIANTS},
+        "ratio_median_time_shipped_over_no_seeds": med["shipped"] / med["no_seeds"],
+        **{f"mean_error_{n}": float(np.mean([r[f"error_{n}"] for r in rows])) for n in VARIANTS},
+        "n_pairs_with_seeds_chosen": sum(r["chosen_shipped"] == "geodesic" for r in rows),
+    }
+    out = {
+        "summary": summary,
+        "pairs": rows,
+        "wall_s": time.perf_counter() - t_start,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "load_average_at_end": list(os.getloadavg()),
+        },
+        "versions": versions(),
+        "command": "benchmarks/speed_full_seeds.py " + " ".join(sys.argv[1:]),
+    }
     dest = Path(__file__).resolve().parent / "results" / "speed_full_seeds.json"
     dest.write_text(json.dumps(out, indent=1))
     print(json.dumps(summary, indent=1))

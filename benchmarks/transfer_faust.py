@@ -44,13 +44,12 @@ from scipy.spatial import cKDTree
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.bench_pairwise import data_dir  # noqa: E402
 from nrp_core.datasets import bcicp_ground_truth, dataset_pairs  # noqa: E402
 from nrp_core.geodesics.heat import heat_geodesics  # noqa: E402
 from nrp_core.match import match_shapes  # noqa: E402
 from nrp_core.mesh import load_shape, make_shape  # noqa: E402
 from nrp_core.transfer import surface_points_for, transfer_field  # noqa: E402
-
-from benchmarks.bench_pairwise import data_dir  # noqa: E402
 
 DATA = data_dir()  # $NRP_DATA_DIR or shared/data beside the checkout; exits with a message when absent
 #: "the rest of the target" starts this many bump widths (sigma) from the true centre
@@ -301,11 +300,19 @@ def run_pair(pair, seed, texture, map_cache=None):
     peak_err = float(np.linalg.norm(B.vertices[peak] - B.vertices[true_b]) / B.sqrt_area)
     height_err = float(abs(mag[peak] - h) / h)
     rest = float(mag[far].max() / h) if far.any() else 0.0
-    out["edit"] = {"centre": c, "h": h, "sigma": sigma, "peak_error_rel_sqrt_area": peak_err,
-                   "peak_error_robust_rel_sqrt_area": peak_err_robust,
-                   "height_error_rel": height_err, "rest_max_rel_h": rest, "rest_sigmas": REST_SIGMAS, **rests,
-                   "passed": bool(peak_err <= 0.03 and height_err <= 0.10 and rest < 0.01),
-                   "passed_robust_peak": bool(peak_err_robust <= 0.03 and height_err <= 0.10 and rest < 0.01)}
+    out["edit"] = {
+        "centre": c,
+        "h": h,
+        "sigma": sigma,
+        "peak_error_rel_sqrt_area": peak_err,
+        "peak_error_robust_rel_sqrt_area": peak_err_robust,
+        "height_error_rel": height_err,
+        "rest_max_rel_h": rest,
+        "rest_sigmas": REST_SIGMAS,
+        **rests,
+        "passed": bool(peak_err <= 0.03 and height_err <= 0.10 and rest < 0.01),
+        "passed_robust_peak": bool(peak_err_robust <= 0.03 and height_err <= 0.10 and rest < 0.01),
+    }
 
     if texture:
         from nrp_core.transfer.texture import bake_texture
@@ -318,8 +325,10 @@ def run_pair(pair, seed, texture, map_cache=None):
         tri_uvB = uvB[B.face_corners]
         gt_pts = surface_points_for(gt_ba, A, B, precision="vertex")
         res = {}
-        uv_sets = {"ground_truth": transfer_uvs(gt_ba, A, B, uvA, points=gt_pts),
-                   "nrp": transfer_uvs(m_ba, A, B, uvA, points=pts)}
+        uv_sets = {
+            "ground_truth": transfer_uvs(gt_ba, A, B, uvA, points=gt_pts),
+            "nrp": transfer_uvs(m_ba, A, B, uvA, points=pts),
+        }
         for name in aligns:
             uv_sets[f"data_transfer_{name}"] = data_transfer_uvs(aligned[name], FA, uvA, B.vertices, FB)
         baked = {k: bake_texture(tri_uvB, v[B.face_corners], img, size) for k, v in uv_sets.items()}
@@ -347,9 +356,15 @@ def main(argv=None):
     ap.add_argument("--pairs", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-texture", action="store_true")
-    ap.add_argument("-o", "--output", default="benchmarks/results/transfer_faust.json",
-                    help="the JSON to write (relative paths: from the repository root)")
-    ap.add_argument("--map-cache", metavar="DIR", help="keep nrp's maps here and reuse them (match_s is then the load time)")
+    ap.add_argument(
+        "-o",
+        "--output",
+        default="benchmarks/results/transfer_faust.json",
+        help="the JSON to write (relative paths: from the repository root)",
+    )
+    ap.add_argument(
+        "--map-cache", metavar="DIR", help="keep nrp's maps here and reuse them (match_s is then the load time)"
+    )
     ap.add_argument("--resummarise", action="store_true", help="recompute the summary of the existing output file")
     args = ap.parse_args(argv)
     if args.resummarise:
@@ -363,10 +378,14 @@ def main(argv=None):
         r = run_pair(p, args.seed + i, not args.no_texture, args.map_cache)
         rows.append(r)
         c = r["colour"]
-        print(f"[{i + 1}/{len(pairs)}] {p.name}: colour nrp {c['nrp_surface']:.4f} DT(oracle) {c['data_transfer_oracle']:.4f} "
-              f"DT(icp) {c['data_transfer_icp']:.4f}; edit peak {r['edit']['peak_error_rel_sqrt_area']:.3f} "
-              f"height {r['edit']['height_error_rel']:.3f} rest {r['edit']['rest_max_rel_h']:.4f}"
-              + (f"; psnr {r['texture']}" if "texture" in r else "") + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(
+            f"[{i + 1}/{len(pairs)}] {p.name}: colour nrp {c['nrp_surface']:.4f} DT(oracle) {c['data_transfer_oracle']:.4f} "
+            f"DT(icp) {c['data_transfer_icp']:.4f}; edit peak {r['edit']['peak_error_rel_sqrt_area']:.3f} "
+            f"height {r['edit']['height_error_rel']:.3f} rest {r['edit']['rest_max_rel_h']:.4f}"
+            + (f"; psnr {r['texture']}" if "texture" in r else "")
+            + f" ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
         write(rows, args)
     return 0
 
@@ -375,31 +394,41 @@ def write(rows, args, machine=None):
     for r in rows:  # per pair, the better of the two rigid alignments: the baseline at its best
         r["colour"]["data_transfer_best"] = min(r["colour"]["data_transfer_oracle"], r["colour"]["data_transfer_icp"])
         if "texture" in r:
-            r["texture"]["psnr_data_transfer_best"] = max(r["texture"]["psnr_data_transfer_oracle"],
-                                                          r["texture"]["psnr_data_transfer_icp"])
-    col = {k: float(np.mean([r["colour"][k] for r in rows])) for k in ("nrp_surface", "nrp_vertex", "data_transfer_oracle",
-                                                                      "data_transfer_icp", "data_transfer_best")}
+            r["texture"]["psnr_data_transfer_best"] = max(
+                r["texture"]["psnr_data_transfer_oracle"], r["texture"]["psnr_data_transfer_icp"]
+            )
+    col = {
+        k: float(np.mean([r["colour"][k] for r in rows]))
+        for k in ("nrp_surface", "nrp_vertex", "data_transfer_oracle", "data_transfer_icp", "data_transfer_best")
+    }
     edit_pass = float(np.mean([r["edit"]["passed"] for r in rows]))
     summary = {
         "pairs": len(rows),
         "colour_mean_error": col,
         "colour_median_error": {k: float(np.median([r["colour"][k] for r in rows])) for k in col},
-        "colour_pairs_nrp_worse_than_dt_best": int(sum(r["colour"]["nrp_surface"] > r["colour"]["data_transfer_best"]
-                                                       for r in rows)),
+        "colour_pairs_nrp_worse_than_dt_best": int(
+            sum(r["colour"]["nrp_surface"] > r["colour"]["data_transfer_best"] for r in rows)
+        ),
         "colour_ratio_dt_oracle_over_nrp": col["data_transfer_oracle"] / col["nrp_surface"],
         "colour_ratio_dt_icp_over_nrp": col["data_transfer_icp"] / col["nrp_surface"],
         "colour_ratio_dt_best_over_nrp": col["data_transfer_best"] / col["nrp_surface"],
         "colour_accept_5x": bool(col["data_transfer_best"] / col["nrp_surface"] >= 5),
         "edit_pass_fraction_peak": float(np.mean([r["edit"]["peak_error_rel_sqrt_area"] <= 0.03 for r in rows])),
-        "edit_pass_fraction_peak_robust": float(np.mean([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf) <= 0.03
-                                                         for r in rows])),
+        "edit_pass_fraction_peak_robust": float(
+            np.mean([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf) <= 0.03 for r in rows])
+        ),
         "edit_pass_fraction_robust_peak": float(np.mean([r["edit"].get("passed_robust_peak", False) for r in rows])),
-        "edit_median_peak_error_robust_rel_sqrt_area": float(np.median([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf)
-                                                                        for r in rows])),
+        "edit_median_peak_error_robust_rel_sqrt_area": float(
+            np.median([r["edit"].get("peak_error_robust_rel_sqrt_area", np.inf) for r in rows])
+        ),
         "edit_pass_fraction_height": float(np.mean([r["edit"]["height_error_rel"] <= 0.10 for r in rows])),
         "edit_pass_fraction_rest": float(np.mean([r["edit"]["rest_max_rel_h"] < 0.01 for r in rows])),
-        **{f"edit_pass_fraction_rest_{k}sigma": float(np.mean([r["edit"].get(f"rest_max_rel_h_{k}sigma", np.inf) < 0.01
-                                                               for r in rows])) for k in (4, 5, 6)},
+        **{
+            f"edit_pass_fraction_rest_{k}sigma": float(
+                np.mean([r["edit"].get(f"rest_max_rel_h_{k}sigma", np.inf) < 0.01 for r in rows])
+            )
+            for k in (4, 5, 6)
+        },
         "edit_pass_fraction": edit_pass,
         "edit_accept_90pct": bool(edit_pass >= 0.9),
         "edit_median_peak_error_rel_sqrt_area": float(np.median([r["edit"]["peak_error_rel_sqrt_area"] for r in rows])),
@@ -412,8 +441,14 @@ def write(rows, args, machine=None):
         for k in rows[0]["texture"]:
             summary[f"texture_median_{k}"] = float(np.median([r["texture"][k] for r in rows]))
     machine = machine or {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_avg": os.getloadavg()}
-    doc = {"benchmark": "transfer_faust", "machine": machine,
-           "versions": _versions(), "settings": vars(args), "summary": summary, "pairs": rows}
+    doc = {
+        "benchmark": "transfer_faust",
+        "machine": machine,
+        "versions": _versions(),
+        "settings": vars(args),
+        "summary": summary,
+        "pairs": rows,
+    }
     out = ROOT / args.output  # an absolute path stays itself
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")

@@ -67,8 +67,13 @@ def estimate_seconds(method: str, vertex_counts: Sequence[int]) -> float | None:
     if method == "puzzle" and len(counts) >= 2:  # every pair of pieces is matched
         sec, size = _PUZZLE_PAIR
         p = len(counts)
-        return float(sum(sec * _match_curve((counts[i] + counts[j]) / 2) / _match_curve(size)
-                         for i in range(p) for j in range(i + 1, p)))
+        return float(
+            sum(
+                sec * _match_curve((counts[i] + counts[j]) / 2) / _match_curve(size)
+                for i in range(p)
+                for j in range(i + 1, p)
+            )
+        )
     return None
 
 

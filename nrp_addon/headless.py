@@ -45,8 +45,10 @@ def _select(source_names, target_name):
     missing = [n for n in list(source_names) + [target_name] if objs.get(n) is None]
     if missing:
         have = ", ".join(sorted(o.name for o in objs if o.type == "MESH")) or "none"
-        raise NRPInputError(f"no object named {', '.join(repr(m) for m in missing)} in the scene "
-                            f"(meshes there: {have}). Fix: pass the names shown in Blender's Outliner.")
+        raise NRPInputError(
+            f"no object named {', '.join(repr(m) for m in missing)} in the scene "
+            f"(meshes there: {have}). Fix: pass the names shown in Blender's Outliner."
+        )
     if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
         bpy.ops.object.mode_set(mode="OBJECT")
     for o in bpy.context.view_layer.objects:
@@ -56,8 +58,15 @@ def _select(source_names, target_name):
     bpy.context.view_layer.objects.active = objs[target_name]
 
 
-def match_blend(blend: str | os.PathLike, sources: list[str], target: str, output: str | os.PathLike,
-                mode: str = "auto", render: str | os.PathLike | None = None, deform: float | None = None) -> dict:
+def match_blend(
+    blend: str | os.PathLike,
+    sources: list[str],
+    target: str,
+    output: str | os.PathLike,
+    mode: str = "auto",
+    render: str | os.PathLike | None = None,
+    deform: float | None = None,
+) -> dict:
     """Open ``blend``, match each of ``sources`` onto ``target``, save to ``output``.
 
     Returns the status of the run (``scene.nrp``: seconds, matched fraction, mean
@@ -72,9 +81,14 @@ def match_blend(blend: str | os.PathLike, sources: list[str], target: str, outpu
     _select(sources, target)
     bpy.ops.nrp.match(mode=mode)
     s = bpy.context.scene.nrp
-    status = {"seconds": s.last_seconds, "matched_fraction": s.last_matched_fraction,
-              "mean_confidence": s.last_mean_confidence, "quality": s.last_quality,
-              "message": s.last_message, "notes": s.last_notes}
+    status = {
+        "seconds": s.last_seconds,
+        "matched_fraction": s.last_matched_fraction,
+        "mean_confidence": s.last_mean_confidence,
+        "quality": s.last_quality,
+        "message": s.last_message,
+        "notes": s.last_notes,
+    }
     if deform is not None:  # Deformation Report on every source (nrp_displacement + heat map)
         objs = bpy.context.scene.objects
         for o in bpy.context.view_layer.objects:
@@ -152,7 +166,7 @@ def render_png(path: str | os.PathLike, *, width: int = 640, height: int = 320, 
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:
-        argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+        argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else sys.argv[1:]
     p = argparse.ArgumentParser(prog="python -m nrp_addon.headless", description=__doc__.split("\n\n")[0])
     p.add_argument("blend", help="input .blend file")
     p.add_argument("--source", action="append", required=True, help="object to match (repeatable)")
@@ -160,8 +174,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", required=True, help="output .blend file")
     p.add_argument("--mode", default="auto", choices=list(MATCH_MODES))
     p.add_argument("--render", metavar="PNG", help="also render the result (Cycles, CPU) into this PNG")
-    p.add_argument("--deform", metavar="TOL", type=float, default=None,
-                   help="also run the Deformation Report on each source (tolerance in scene units, 0 = no verdict)")
+    p.add_argument(
+        "--deform",
+        metavar="TOL",
+        type=float,
+        default=None,
+        help="also run the Deformation Report on each source (tolerance in scene units, 0 = no verdict)",
+    )
     args = p.parse_args(argv)
     try:
         res = match_blend(args.blend, args.source, args.target, args.output, args.mode, args.render, args.deform)
@@ -171,8 +190,10 @@ def main(argv: list[str] | None = None) -> int:
     except RuntimeError as exc:  # an operator report ({'ERROR'}) surfaces as RuntimeError
         print(f"error: {str(exc).strip()}", file=sys.stderr)
         return 2
-    print(f"wrote {res['output']}: {res['message']}, {100 * res['matched_fraction']:.0f}% matched, "
-          f"mean confidence {res['mean_confidence']:.2f}, {res['seconds']:.1f} s")
+    print(
+        f"wrote {res['output']}: {res['message']}, {100 * res['matched_fraction']:.0f}% matched, "
+        f"mean confidence {res['mean_confidence']:.2f}, {res['seconds']:.1f} s"
+    )
     if "deformation" in res:
         print(f"deformation: {res['deformation']}")
     return 0

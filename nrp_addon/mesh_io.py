@@ -39,11 +39,32 @@ NRP_OBJECT_PROPS = ("nrp_partner", "nrp_method")
 
 #: Modifier types that only move vertices (evaluation keeps the vertex count/order).
 _TOPOLOGY_KEEPING = {
-    "ARMATURE", "CAST", "CURVE", "DISPLACE", "HOOK", "LAPLACIANDEFORM", "LATTICE",
-    "MESH_DEFORM", "SHRINKWRAP", "SIMPLE_DEFORM", "SMOOTH", "CORRECTIVE_SMOOTH",
-    "LAPLACIANSMOOTH", "SURFACE_DEFORM", "WARP", "WAVE", "DATA_TRANSFER",
-    "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY", "UV_PROJECT",
-    "UV_WARP", "NORMAL_EDIT", "WEIGHTED_NORMAL", "MESH_CACHE", "MESH_SEQUENCE_CACHE",
+    "ARMATURE",
+    "CAST",
+    "CURVE",
+    "DISPLACE",
+    "HOOK",
+    "LAPLACIANDEFORM",
+    "LATTICE",
+    "MESH_DEFORM",
+    "SHRINKWRAP",
+    "SIMPLE_DEFORM",
+    "SMOOTH",
+    "CORRECTIVE_SMOOTH",
+    "LAPLACIANSMOOTH",
+    "SURFACE_DEFORM",
+    "WARP",
+    "WAVE",
+    "DATA_TRANSFER",
+    "VERTEX_WEIGHT_EDIT",
+    "VERTEX_WEIGHT_MIX",
+    "VERTEX_WEIGHT_PROXIMITY",
+    "UV_PROJECT",
+    "UV_WARP",
+    "NORMAL_EDIT",
+    "WEIGHTED_NORMAL",
+    "MESH_CACHE",
+    "MESH_SEQUENCE_CACHE",
 }
 
 
@@ -104,11 +125,15 @@ def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
     Raises :class:`NRPInputError` for non-mesh objects and Edit Mode.
     """
     if obj.type != "MESH":
-        raise NRPInputError(f"'{obj.name}' is {type_phrase(obj.type)}, not a mesh. Fix: select mesh objects only "
-                            "(or convert it: Object > Convert > Mesh).")
+        raise NRPInputError(
+            f"'{obj.name}' is {type_phrase(obj.type)}, not a mesh. Fix: select mesh objects only "
+            "(or convert it: Object > Convert > Mesh)."
+        )
     if obj.mode == "EDIT":
-        raise NRPInputError(f"'{obj.name}' is in Edit Mode, where mesh data cannot be read or written. "
-                            "Fix: press Tab to return to Object Mode.")
+        raise NRPInputError(
+            f"'{obj.name}' is in Edit Mode, where mesh data cannot be read or written. "
+            "Fix: press Tab to return to Object Mode."
+        )
     notes: list[str] = []
     me = obj.data
     n = len(me.vertices)
@@ -124,19 +149,24 @@ def read_object(obj: bpy.types.Object, depsgraph=None) -> MeshArrays:
                 raise NRPInputError(
                     f"'{obj.name}' has modifiers that change its vertex count ({', '.join(changing) or 'modifier stack'}: "
                     f"{n} -> {len(tmp.vertices)} vertices), so results could not be stored on its vertices. "
-                    "Fix: apply the modifiers (Ctrl-A > Apply All) or disable them in the viewport.")
+                    "Fix: apply the modifiers (Ctrl-A > Apply All) or disable them in the viewport."
+                )
             V = _positions(tmp)
             T = _triangles(tmp)
         finally:
             ev.to_mesh_clear()
-        notes.append(f"'{obj.name}': used the evaluated mesh (modifiers {', '.join(m.name for m in active_mods)} "
-                     "applied for matching; results are stored on the original vertices)")
+        notes.append(
+            f"'{obj.name}': used the evaluated mesh (modifiers {', '.join(m.name for m in active_mods)} "
+            "applied for matching; results are stored on the original vertices)"
+        )
     else:
         V = _positions(me)
         T = _triangles(me)
     if has_unapplied_transform(obj):
-        notes.append(f"'{obj.name}' has an unapplied rotation/scale; matched its world-space shape "
-                     "(Object > Apply > Rotation & Scale silences this)")
+        notes.append(
+            f"'{obj.name}' has an unapplied rotation/scale; matched its world-space shape "
+            "(Object > Apply > Rotation & Scale silences this)"
+        )
     M = np.array(obj.matrix_world, dtype=np.float64)
     Vw = V.astype(np.float64) @ M[:3, :3].T + M[:3, 3]
     return MeshArrays(obj.name, Vw, T, notes)
@@ -177,8 +207,16 @@ def read_attribute(me: bpy.types.Mesh, name: str) -> np.ndarray | None:
     return buf.reshape(-1, width) if width > 1 else buf
 
 
-def write_results(obj: bpy.types.Object, *, color: np.ndarray, match: np.ndarray, confidence: np.ndarray,
-                  part: np.ndarray, partner: str, method: str) -> None:
+def write_results(
+    obj: bpy.types.Object,
+    *,
+    color: np.ndarray,
+    match: np.ndarray,
+    confidence: np.ndarray,
+    part: np.ndarray,
+    partner: str,
+    method: str,
+) -> None:
     """Write all four nrp attributes and the partner property, and show ``nrp_color``."""
     me = obj.data
     write_attribute(me, "nrp_color", color)
@@ -234,9 +272,11 @@ def check_writable(obj: bpy.types.Object) -> None:
     for name, (data_type, domain, *_rest) in NRP_ATTRIBUTES.items():
         a = me.attributes.get(name)
         if a is not None and (a.data_type, a.domain) != (data_type, domain):
-            raise NRPInputError(f"'{obj.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}, "
-                                f"but nrp writes {data_type}/{domain}. Fix: rename or remove it "
-                                "(Object Data properties > Attributes), or run NRP > Clear.")
+            raise NRPInputError(
+                f"'{obj.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}, "
+                f"but nrp writes {data_type}/{domain}. Fix: rename or remove it "
+                "(Object Data properties > Attributes), or run NRP > Clear."
+            )
 
 
 def snapshot(obj: bpy.types.Object) -> _Snapshot:
@@ -282,11 +322,15 @@ def read_point_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str
     """A POINT attribute as ``(n, width)`` array and its data_type; clear error otherwise."""
     a = me.attributes.get(name)
     if a is None:
-        raise NRPInputError(f"'{me.name}' has no attribute '{name}'. Fix: pick one listed under "
-                            "Object Data properties > Attributes / Color Attributes.")
+        raise NRPInputError(
+            f"'{me.name}' has no attribute '{name}'. Fix: pick one listed under "
+            "Object Data properties > Attributes / Color Attributes."
+        )
     if a.domain != "POINT" or a.data_type not in POINT_TYPES:
-        raise NRPInputError(f"attribute '{name}' is {a.data_type} on {a.domain}; NRP transfers per-vertex (POINT) "
-                            f"attributes of types {', '.join(POINT_TYPES)}. Fix: convert it (Mesh > Convert Attribute).")
+        raise NRPInputError(
+            f"attribute '{name}' is {a.data_type} on {a.domain}; NRP transfers per-vertex (POINT) "
+            f"attributes of types {', '.join(POINT_TYPES)}. Fix: convert it (Mesh > Convert Attribute)."
+        )
     key, dtype, width = POINT_TYPES[a.data_type]
     buf = np.empty(len(a.data) * width, dtype=dtype)
     a.data.foreach_get(key, buf)
@@ -348,8 +392,10 @@ def read_color_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str
     a = me.color_attributes.get(name)
     if a is None:
         have = ", ".join(c.name for c in me.color_attributes) or "none"
-        raise NRPInputError(f"'{me.name}' has no colour attribute '{name}' (it has: {have}). Fix: paint one "
-                            "(Vertex Paint) or pick one listed under Object Data properties > Color Attributes.")
+        raise NRPInputError(
+            f"'{me.name}' has no colour attribute '{name}' (it has: {have}). Fix: paint one "
+            "(Vertex Paint) or pick one listed under Object Data properties > Color Attributes."
+        )
     buf = np.empty(len(a.data) * 4, dtype=np.float32)
     a.data.foreach_get("color", buf)
     c = buf.reshape(-1, 4).astype(np.float64)
@@ -359,8 +405,9 @@ def read_color_attribute(me: bpy.types.Mesh, name: str) -> tuple[np.ndarray, str
         cnt = np.maximum(np.bincount(cv, minlength=n), 1)
         c = np.stack([np.bincount(cv, weights=c[:, j], minlength=n) for j in range(4)], 1) / cnt[:, None]
     elif a.domain != "POINT":
-        raise NRPInputError(f"colour attribute '{name}' is on the {a.domain} domain. Fix: use a vertex or "
-                            "face-corner colour attribute.")
+        raise NRPInputError(
+            f"colour attribute '{name}' is on the {a.domain} domain. Fix: use a vertex or face-corner colour attribute."
+        )
     return c, a.data_type
 
 
@@ -384,8 +431,10 @@ def read_uv(me: bpy.types.Mesh, name: str) -> np.ndarray:
     uv = me.uv_layers.get(name)
     if uv is None:
         have = ", ".join(u.name for u in me.uv_layers) or "none"
-        raise NRPInputError(f"'{me.name}' has no UV map '{name}' (it has: {have}). Fix: unwrap it "
-                            "(Edit Mode > U > Smart UV Project) or pick one under Object Data properties > UV Maps.")
+        raise NRPInputError(
+            f"'{me.name}' has no UV map '{name}' (it has: {have}). Fix: unwrap it "
+            "(Edit Mode > U > Smart UV Project) or pick one under Object Data properties > UV Maps."
+        )
     buf = np.empty(len(me.loops) * 2, dtype=np.float32)
     if len(buf):
         uv.data.foreach_get("uv", buf)
@@ -404,8 +453,10 @@ def image_pixels(image: bpy.types.Image) -> np.ndarray:
     """``(H, W, 4) float64`` RGBA, row 0 at the TOP (v = 1), as nrp_core.transfer.texture samples it."""
     w, h = image.size
     if w == 0 or h == 0:
-        raise NRPInputError(f"image '{image.name}' has no pixels (missing file?). Fix: reload it (Image > Reload) "
-                            "or pick another image.")
+        raise NRPInputError(
+            f"image '{image.name}' has no pixels (missing file?). Fix: reload it (Image > Reload) "
+            "or pick another image."
+        )
     buf = np.empty(w * h * 4, dtype=np.float32)
     image.pixels.foreach_get(buf)
     return buf.reshape(h, w, 4)[::-1].astype(np.float64)

@@ -85,8 +85,11 @@ class _JobOperator:
 
     def _internal(self, exc: BaseException) -> set:
         traceback.print_exception(exc)
-        self.report({"ERROR"}, f"NRP {self.task_class.label} failed: {type(exc).__name__}: {exc}. Nothing was changed. "
-                               "Fix: see the system console (Window > Toggle System Console) and report the traceback")
+        self.report(
+            {"ERROR"},
+            f"NRP {self.task_class.label} failed: {type(exc).__name__}: {exc}. Nothing was changed. "
+            "Fix: see the system console (Window > Toggle System Console) and report the traceback",
+        )
         return {"CANCELLED"}
 
     def _finish(self, context, task, data, result) -> set:
@@ -100,10 +103,13 @@ class _JobOperator:
         for note in summary.notes:
             self.report({"WARNING"}, note)
         viewport.show_result(context, summary.written)  # Match / Find Parts / Puzzle: nrp_color at once
-        self.report({"INFO"}, f"NRP {task.label}: {summary.message} in {summary.seconds:.1f} s, "
-                              f"{100 * summary.matched_fraction:.0f}% matched, "
-                              f"mean confidence {summary.mean_confidence:.2f}"
-                              + (f", quality {summary.quality:.2f}" if summary.quality >= 0 else ""))
+        self.report(
+            {"INFO"},
+            f"NRP {task.label}: {summary.message} in {summary.seconds:.1f} s, "
+            f"{100 * summary.matched_fraction:.0f}% matched, "
+            f"mean confidence {summary.mean_confidence:.2f}"
+            + (f", quality {summary.quality:.2f}" if summary.quality >= 0 else ""),
+        )
         return {"FINISHED"}
 
     # -- synchronous path (scripts, headless); a redo from the panel is handed to invoke
@@ -134,8 +140,11 @@ class _JobOperator:
         would freeze the UI for the whole computation. Instead this run ends at once with the
         scene as the redo left it (the previous result undone), and a timer starts the same
         operator with the new settings through ``invoke``: worker process, progress bar, Esc."""
-        values = {p.identifier: getattr(self, p.identifier) for p in self.bl_rna.properties
-                  if not p.is_readonly and p.identifier != "rna_type"}
+        values = {
+            p.identifier: getattr(self, p.identifier)
+            for p in self.bl_rna.properties
+            if not p.is_readonly and p.identifier != "rna_type"
+        }
         group, name = self.bl_idname.split(".")
         op = getattr(getattr(bpy.ops, group), name)
         window, area, region = context.window, context.area, context.region
@@ -218,8 +227,9 @@ class NRP_OT_match(_JobOperator, bpy.types.Operator):
     bl_label = "Match"
     task_class = MatchTask
 
-    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="auto",
-                       description="Full or partial matching, or decide automatically")
+    mode: EnumProperty(
+        name="Mode", items=MODE_ITEMS, default="auto", description="Full or partial matching, or decide automatically"
+    )
 
     def sync_from_scene(self, context):
         if not self.properties.is_property_set("mode"):
@@ -265,11 +275,17 @@ def _selected_meshes(context) -> list:
 class _TransferOperator(_JobOperator):
     """Shared by the Transfer operators: the active mesh is the source (see :mod:`.tasks.transfer`)."""
 
-    all_matches: BoolProperty(name="All Matches", default=False,
-                              description="Send to every mesh matched to the active one (e.g. every part Find Parts "
-                                          "found), selected or not")
-    precision: EnumProperty(name="Precision", items=PRECISION_ITEMS, default="surface",
-                            description="Interpolate at surface points, or copy matched vertices")
+    all_matches: BoolProperty(
+        name="All Matches",
+        default=False,
+        description="Send to every mesh matched to the active one (e.g. every part Find Parts found), selected or not",
+    )
+    precision: EnumProperty(
+        name="Precision",
+        items=PRECISION_ITEMS,
+        default="surface",
+        description="Interpolate at surface points, or copy matched vertices",
+    )
 
     def sync_from_scene(self, context):
         s = context.scene.nrp
@@ -281,8 +297,12 @@ class _TransferOperator(_JobOperator):
         return {}
 
     def make_task(self, context):
-        return self.task_class(all_matches=self.all_matches, precision=self.precision,
-                               cache=prefs.cache_dir(context), **self.core_options(context))
+        return self.task_class(
+            all_matches=self.all_matches,
+            precision=self.precision,
+            cache=prefs.cache_dir(context),
+            **self.core_options(context),
+        )
 
 
 class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
@@ -292,8 +312,11 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
     bl_label = "Transfer Attribute"
     task_class = AttributeTask
 
-    attribute: StringProperty(name="Attribute", default="",
-                              description="Name of a POINT attribute (or a vertex group) on the source (active) mesh")
+    attribute: StringProperty(
+        name="Attribute",
+        default="",
+        description="Name of a POINT attribute (or a vertex group) on the source (active) mesh",
+    )
 
     def sync_from_scene(self, context):
         super().sync_from_scene(context)
@@ -307,8 +330,12 @@ class NRP_OT_transfer(_TransferOperator, bpy.types.Operator):
         """A vertex group of that name when the source has no attribute of that name."""
         cls = task_for_attribute(context.active_object, self.attribute)
         if cls is VertexGroupsTask:
-            return cls(all_matches=self.all_matches, precision=self.precision,
-                       cache=prefs.cache_dir(context), group=self.attribute)
+            return cls(
+                all_matches=self.all_matches,
+                precision=self.precision,
+                cache=prefs.cache_dir(context),
+                group=self.attribute,
+            )
         return super().make_task(context)
 
 
@@ -319,8 +346,9 @@ class NRP_OT_transfer_vertex_groups(_TransferOperator, bpy.types.Operator):
     bl_label = "Transfer Vertex Groups"
     task_class = VertexGroupsTask
 
-    group: StringProperty(name="Vertex Group", default="",
-                          description="Only this vertex group of the source (empty: every vertex group)")
+    group: StringProperty(
+        name="Vertex Group", default="", description="Only this vertex group of the source (empty: every vertex group)"
+    )
 
     def core_options(self, context):
         return {"group": self.group}
@@ -333,8 +361,9 @@ class NRP_OT_transfer_colors(_TransferOperator, bpy.types.Operator):
     bl_label = "Transfer Colours"
     task_class = ColorsTask
 
-    color_name: StringProperty(name="Colour Attribute", default="",
-                               description="Colour attribute of the source (empty: its active one)")
+    color_name: StringProperty(
+        name="Colour Attribute", default="", description="Colour attribute of the source (empty: its active one)"
+    )
 
     def core_options(self, context):
         return {"color_name": self.color_name}
@@ -360,8 +389,11 @@ class NRP_OT_transfer_texture(_TransferOperator, bpy.types.Operator):
     bl_label = "Transfer Texture"
     task_class = TextureTask
 
-    image_name: StringProperty(name="Image", default="",
-                               description="Image to transfer (empty: the first Image Texture of the source's material)")
+    image_name: StringProperty(
+        name="Image",
+        default="",
+        description="Image to transfer (empty: the first Image Texture of the source's material)",
+    )
     uv_name: StringProperty(name="UV Map", default="", description="UV map of the source (empty: its active one)")
     size: IntProperty(name="Size", default=0, min=0, max=8192, description="Output image size (0 = the source image's)")
 
@@ -377,11 +409,17 @@ class NRP_OT_transfer_edit(_TransferOperator, bpy.types.Operator):
     task_class = EditTask
 
     shape_key: StringProperty(name="Shape Key", default="", description="Source shape key (empty: the active one)")
-    output: EnumProperty(name="As", items=[("SHAPE_KEY", "Shape Key", "A shape key of the same name on each target"),
-                                           ("ATTRIBUTE", "Displacement", "An nrp_edit FLOAT_VECTOR point attribute")],
-                         default="SHAPE_KEY")
-    scale_by_size: BoolProperty(name="Scale to Size", default=False,
-                                description="Scale the edit by the local size ratio of target to source")
+    output: EnumProperty(
+        name="As",
+        items=[
+            ("SHAPE_KEY", "Shape Key", "A shape key of the same name on each target"),
+            ("ATTRIBUTE", "Displacement", "An nrp_edit FLOAT_VECTOR point attribute"),
+        ],
+        default="SHAPE_KEY",
+    )
+    scale_by_size: BoolProperty(
+        name="Scale to Size", default=False, description="Scale the edit by the local size ratio of target to source"
+    )
 
     def core_options(self, context):
         return {"shape_key": self.shape_key, "output": self.output, "scale_by_size": self.scale_by_size}
@@ -394,11 +432,18 @@ class NRP_OT_deform(_JobOperator, bpy.types.Operator):
     bl_label = "Deformation Report"
     task_class = DeformTask
 
-    align: EnumProperty(name="Align", items=[("none", "None", "Objects where they are"),
-                                             ("rigid", "Rigid", "Best rotation and translation first"),
-                                             ("similarity", "Similarity", "Also a uniform scale")], default="rigid")
-    tolerance: FloatProperty(name="Tolerance", default=0.0, min=0.0,
-                             description="Allowed displacement in scene units (0 = no verdict)")
+    align: EnumProperty(
+        name="Align",
+        items=[
+            ("none", "None", "Objects where they are"),
+            ("rigid", "Rigid", "Best rotation and translation first"),
+            ("similarity", "Similarity", "Also a uniform scale"),
+        ],
+        default="rigid",
+    )
+    tolerance: FloatProperty(
+        name="Tolerance", default=0.0, min=0.0, description="Allowed displacement in scene units (0 = no verdict)"
+    )
 
     def sync_from_scene(self, context):
         s = context.scene.nrp
@@ -486,9 +531,21 @@ class NRP_OT_color_material(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (NRP_OT_match, NRP_OT_find_parts, NRP_OT_solve_puzzle, NRP_OT_transfer, NRP_OT_transfer_colors,
-           NRP_OT_transfer_uvs, NRP_OT_transfer_texture, NRP_OT_transfer_edit, NRP_OT_transfer_vertex_groups,
-           NRP_OT_deform, NRP_OT_clear, NRP_OT_show_colors, NRP_OT_color_material)
+CLASSES = (
+    NRP_OT_match,
+    NRP_OT_find_parts,
+    NRP_OT_solve_puzzle,
+    NRP_OT_transfer,
+    NRP_OT_transfer_colors,
+    NRP_OT_transfer_uvs,
+    NRP_OT_transfer_texture,
+    NRP_OT_transfer_edit,
+    NRP_OT_transfer_vertex_groups,
+    NRP_OT_deform,
+    NRP_OT_clear,
+    NRP_OT_show_colors,
+    NRP_OT_color_material,
+)
 
 
 def register() -> None:

@@ -32,10 +32,13 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
         row.prop(s, "transfer_precision", text="")
         row.prop(s, "transfer_all_matches", toggle=True)
         col = box.column(align=True)
-        ops = (col.operator("nrp.transfer_colors", icon="COLOR"), col.operator("nrp.transfer_uvs", icon="UV"),
-               col.operator("nrp.transfer_texture", icon="TEXTURE"),
-               col.operator("nrp.transfer_edit", icon="SHAPEKEY_DATA"),
-               col.operator("nrp.transfer_vertex_groups", icon="GROUP_VERTEX"))
+        ops = (
+            col.operator("nrp.transfer_colors", icon="COLOR"),
+            col.operator("nrp.transfer_uvs", icon="UV"),
+            col.operator("nrp.transfer_texture", icon="TEXTURE"),
+            col.operator("nrp.transfer_edit", icon="SHAPEKEY_DATA"),
+            col.operator("nrp.transfer_vertex_groups", icon="GROUP_VERTEX"),
+        )
         for op in ops:
             op.all_matches, op.precision = s.transfer_all_matches, s.transfer_precision
         row = box.row(align=True)
@@ -61,9 +64,11 @@ class VIEW3D_PT_nrp(bpy.types.Panel):
             box = layout.box()
             col = box.column(align=True)
             col.label(text=f"{s.last_operator}: {s.last_seconds:.1f} s", icon="INFO")
-            col.label(text=f"matched {100 * s.last_matched_fraction:.0f}%, "
-                           f"confidence {s.last_mean_confidence:.2f}"
-                           + (f", quality {s.last_quality:.2f}" if s.last_quality >= 0 else ""))
+            col.label(
+                text=f"matched {100 * s.last_matched_fraction:.0f}%, "
+                f"confidence {s.last_mean_confidence:.2f}"
+                + (f", quality {s.last_quality:.2f}" if s.last_quality >= 0 else "")
+            )
             if s.last_message:
                 col.label(text=s.last_message)
             for line in s.last_notes.splitlines()[:3]:

@@ -27,17 +27,27 @@ class NRPPreferences(bpy.types.AddonPreferences):
     bl_idname = ADDON_PACKAGE
 
     cache_dir: StringProperty(
-        name="Cache directory", subtype="DIR_PATH", default="",
-        description="Where eigenbases and descriptors are cached (empty: the extension's own user folder)")
-    use_cache: BoolProperty(name="Use cache", default=True,
-                            description="Reuse eigenbases and descriptors of meshes seen before")
+        name="Cache directory",
+        subtype="DIR_PATH",
+        default="",
+        description="Where eigenbases and descriptors are cached (empty: the extension's own user folder)",
+    )
+    use_cache: BoolProperty(
+        name="Use cache", default=True, description="Reuse eigenbases and descriptors of meshes seen before"
+    )
     use_process: BoolProperty(
-        name="Compute in a separate process", default=True,
+        name="Compute in a separate process",
+        default=True,
         description="Run Match, Find Parts and Solve Puzzle in a worker process, so Blender never stalls "
-                    "and Esc stops them at once (off: a worker thread)")
+        "and Esc stops them at once (off: a worker thread)",
+    )
     cache_limit_mb: IntProperty(
-        name="Size limit (MiB)", default=DEFAULT_LIMIT_MB, min=16, soft_max=16384,
-        description="Largest size of the cache; the least recently used entries are removed beyond it")
+        name="Size limit (MiB)",
+        default=DEFAULT_LIMIT_MB,
+        min=16,
+        soft_max=16384,
+        description="Largest size of the cache; the least recently used entries are removed beyond it",
+    )
 
     def draw(self, context):
         layout = self.layout
@@ -50,8 +60,9 @@ class NRPPreferences(bpy.types.AddonPreferences):
         folder = cache_folder(self)
         used, entries = cache_usage(folder)
         row = col.row()
-        row.label(text=f"{used / 2**20:.1f} MiB in {entries} entries" + (f" ({folder})" if folder else ""),
-                  icon="FILE_CACHE")
+        row.label(
+            text=f"{used / 2**20:.1f} MiB in {entries} entries" + (f" ({folder})" if folder else ""), icon="FILE_CACHE"
+        )
         row.operator("nrp.clear_cache", icon="TRASH")
 
 
@@ -82,6 +93,7 @@ def cache_dir(context) -> CacheChoice | None:
         return None
     if not p.use_cache:
         import tempfile
+
         return CacheChoice(tempfile.mkdtemp(prefix="nrp-nocache-"))
     return CacheChoice(cache_folder(p), int(p.cache_limit_mb) * 2**20)
 

@@ -36,7 +36,9 @@ def identity() -> Alignment:
     return Alignment(np.eye(3), np.zeros(3), 1.0, "none")
 
 
-def fit_alignment(src: np.ndarray, dst: np.ndarray, mode: str = "rigid", weights: np.ndarray | None = None) -> Alignment:
+def fit_alignment(
+    src: np.ndarray, dst: np.ndarray, mode: str = "rigid", weights: np.ndarray | None = None
+) -> Alignment:
     """Least-squares ``Alignment`` taking ``src`` (n, 3) onto ``dst`` (n, 3).
 
     ``mode``: ``none`` (identity), ``rigid`` (rotation + translation, no reflection) or
@@ -50,7 +52,9 @@ def fit_alignment(src: np.ndarray, dst: np.ndarray, mode: str = "rigid", weights
     dst = np.asarray(dst, dtype=np.float64)
     w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
     if len(src) < 3 or w.sum() <= 0:
-        raise NRPInputError("fewer than 3 matched points to align. Fix: the map matches almost nothing; use --align none or a better map.")
+        raise NRPInputError(
+            "fewer than 3 matched points to align. Fix: the map matches almost nothing; use --align none or a better map."
+        )
     w = w / w.sum()
     mu_s = w @ src
     mu_d = w @ dst
@@ -69,8 +73,14 @@ def fit_alignment(src: np.ndarray, dst: np.ndarray, mode: str = "rigid", weights
     return Alignment(rot, trans, scale, mode)
 
 
-def robust_alignment(src: np.ndarray, dst: np.ndarray, mode: str = "rigid", weights: np.ndarray | None = None,
-                     iterations: int = 4, cutoff: float = 2.5) -> Alignment:
+def robust_alignment(
+    src: np.ndarray,
+    dst: np.ndarray,
+    mode: str = "rigid",
+    weights: np.ndarray | None = None,
+    iterations: int = 4,
+    cutoff: float = 2.5,
+) -> Alignment:
     """:func:`fit_alignment` re-fitted without points whose residual exceeds ``cutoff`` x median.
 
     Local deformations (a bump, a moved tooth) then do not tilt the alignment of the rest.

@@ -51,8 +51,12 @@ def cache_settings(directory: str | os.PathLike | None = None, max_bytes: int | 
     :func:`nrp_core.parallel.parallel_map`; no environment variable is changed."""
     if max_bytes is not None and int(max_bytes) <= 0:
         raise ValueError(f"max_bytes must be positive, got {max_bytes}")
-    with using_cache(DiskCache(Path(directory).expanduser() if directory else None,
-                               max_bytes=int(max_bytes) if max_bytes is not None else None)):
+    with using_cache(
+        DiskCache(
+            Path(directory).expanduser() if directory else None,
+            max_bytes=int(max_bytes) if max_bytes is not None else None,
+        )
+    ):
         yield
 
 

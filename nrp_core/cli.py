@@ -111,8 +111,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # internal failure: one line, traceback on request
         if args.debug:
             traceback.print_exc()
-        print(f"error: internal failure in 'nrp {args.command}': {type(exc).__name__}: {exc}. "
-              "Fix: rerun with --debug and report the traceback.", file=sys.stderr)
+        print(
+            f"error: internal failure in 'nrp {args.command}': {type(exc).__name__}: {exc}. "
+            "Fix: rerun with --debug and report the traceback.",
+            file=sys.stderr,
+        )
         return 1
     code = int(result.pop("exit_code", 0)) if isinstance(result, dict) else 0
     result = flag_non_finite(result if isinstance(result, dict) else {})

@@ -35,8 +35,14 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool
     return " and ".join(parts) if parts else "finite"
 
 
-def finite_float(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-                 hi_open: bool = False, example: float | None = None) -> Callable[[str], float]:
+def finite_float(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    example: float | None = None,
+) -> Callable[[str], float]:
     """An argparse ``type`` that accepts a finite float in the range ``lo``..``hi``.
 
     ``lo_open``/``hi_open`` exclude the bound itself; ``example`` (a valid value) goes into
@@ -51,9 +57,11 @@ def finite_float(lo: float | None = None, hi: float | None = None, *, lo_open: b
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"'{text}' is not a number (allowed: {rng}). {fix}") from None
-        bad = (not math.isfinite(value)
-               or (lo is not None and (value <= lo if lo_open else value < lo))
-               or (hi is not None and (value >= hi if hi_open else value > hi)))
+        bad = (
+            not math.isfinite(value)
+            or (lo is not None and (value <= lo if lo_open else value < lo))
+            or (hi is not None and (value >= hi if hi_open else value > hi))
+        )
         if bad:
             raise argparse.ArgumentTypeError(f"must be a finite number {rng}, got '{text}'. {fix}")
         return value
@@ -121,8 +129,14 @@ def _fail(option: str, path: str, problem: str, fix: str) -> None:
     raise NRPInputError(f"{option} '{path}': {problem}. Fix: {fix}.")
 
 
-def check_output_path(path: str | os.PathLike, suffixes: Iterable[str] | None = None, *,
-                      option: str = "-o", folder: bool = False, example: str | None = None) -> Path:
+def check_output_path(
+    path: str | os.PathLike,
+    suffixes: Iterable[str] | None = None,
+    *,
+    option: str = "-o",
+    folder: bool = False,
+    example: str | None = None,
+) -> Path:
     """Check an output path before any work starts; return it as a :class:`Path`.
 
     ``suffixes``: the extensions the writer knows (lower case, with the dot; None: any);
@@ -140,8 +154,12 @@ def check_output_path(path: str | os.PathLike, suffixes: Iterable[str] | None = 
         _fail(option, text, "the path is empty", f"name the output{eg}")
     root = _under_special_root(p)
     if root is not None:
-        _fail(option, text, f"lies under {root}, a system folder where no file can be written",
-              f"write to a folder of your own{eg}")
+        _fail(
+            option,
+            text,
+            f"lies under {root}, a system folder where no file can be written",
+            f"write to a folder of your own{eg}",
+        )
     if folder:
         if p.exists() and not p.is_dir():
             _fail(option, text, "exists and is not a folder", "pass a folder path (it is created when missing)")
@@ -152,16 +170,28 @@ def check_output_path(path: str | os.PathLike, suffixes: Iterable[str] | None = 
             known = tuple(s.lower() for s in suffixes)
             if p.suffix.lower() not in known:
                 what = f"has the extension '{p.suffix}'" if p.suffix else "has no extension"
-                _fail(option, text, f"{what}; this output is written as {' or '.join(known)}",
-                      f"end the name in {known[0]}{eg}")
+                _fail(
+                    option,
+                    text,
+                    f"{what}; this output is written as {' or '.join(known)}",
+                    f"end the name in {known[0]}{eg}",
+                )
     anchor = _nearest_existing(p if folder else p.parent)
     if not anchor.is_dir():
         kind = "a file" if anchor.is_file() else "not a folder"
-        _fail(option, text, f"'{anchor}' is {kind}, so it cannot hold the output",
-              "choose a path whose folders are folders (or remove that file)")
+        _fail(
+            option,
+            text,
+            f"'{anchor}' is {kind}, so it cannot hold the output",
+            "choose a path whose folders are folders (or remove that file)",
+        )
     if not _can_write_in(anchor):
-        _fail(option, text, f"the folder '{anchor}' is not writable",
-              "choose a folder you can write to, or change its permissions")
+        _fail(
+            option,
+            text,
+            f"the folder '{anchor}' is not writable",
+            "choose a folder you can write to, or change its permissions",
+        )
     return p
 
 

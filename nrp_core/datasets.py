@@ -33,7 +33,10 @@ def find_shared_data(required: str = "") -> Path | None:
     path from there, never copied (the sets are not freely licensed)."""
     repo = Path(__file__).resolve().parents[1]
     env = os.environ.get("NRP_DATA_DIR")
-    candidates = ([Path(env)] if env else []) + [repo.parent / "shared" / "data", repo.parent.parent / "shared" / "data"]
+    candidates = ([Path(env)] if env else []) + [
+        repo.parent / "shared" / "data",
+        repo.parent.parent / "shared" / "data",
+    ]
     for c in candidates:
         if (c / required).is_dir() if required else c.is_dir():
             return c
@@ -47,7 +50,9 @@ def _read_ints(path: str | os.PathLike) -> np.ndarray:
         txt = text.split()
         vals = np.array([float(x) for x in txt], dtype=np.float64)
     except (ValueError, UnicodeDecodeError) as exc:
-        raise NRPInputError(f"cannot read ground truth '{p}': not a list of integers ({exc}). Fix: pass a .vts/.map text file.") from None
+        raise NRPInputError(
+            f"cannot read ground truth '{p}': not a list of integers ({exc}). Fix: pass a .vts/.map text file."
+        ) from None
     vals = np.where(np.isfinite(vals), vals, -1)
     if np.any(vals != np.round(vals)):
         raise NRPInputError(f"ground truth '{p}' holds non-integer values. Fix: pass vertex indices.")
@@ -58,7 +63,9 @@ def read_vts_rows(path: str | os.PathLike) -> np.ndarray:
     """BCICP ``.vts``: ``(r,) int64`` 0-based vertex id per template row (file is 1-based)."""
     rows = _read_ints(path) - 1
     if rows.size and rows.min() < 0:
-        raise NRPInputError(f"'{path}' has ids < 1, so it is not a 1-based BCICP .vts. Fix: read it with read_map_0based().")
+        raise NRPInputError(
+            f"'{path}' has ids < 1, so it is not a 1-based BCICP .vts. Fix: read it with read_map_0based()."
+        )
     return rows
 
 
@@ -69,9 +76,13 @@ def bcicp_ground_truth(vts_a: str | os.PathLike, vts_b: str | os.PathLike, n_a: 
     """
     ra, rb = read_vts_rows(vts_a), read_vts_rows(vts_b)
     if ra.shape != rb.shape:
-        raise NRPInputError(f"'{vts_a}' and '{vts_b}' have {ra.size} and {rb.size} rows; BCICP files of one collection have the same count. Fix: use files of the same dataset.")
+        raise NRPInputError(
+            f"'{vts_a}' and '{vts_b}' have {ra.size} and {rb.size} rows; BCICP files of one collection have the same count. Fix: use files of the same dataset."
+        )
     if ra.max(initial=-1) >= n_a:
-        raise NRPInputError(f"'{vts_a}' refers to vertex {ra.max() + 1} but the shape has {n_a}. Fix: use the mesh the file belongs to.")
+        raise NRPInputError(
+            f"'{vts_a}' refers to vertex {ra.max() + 1} but the shape has {n_a}. Fix: use the mesh the file belongs to."
+        )
     gt = np.full(n_a, -1, dtype=np.int64)
     gt[ra] = rb  # repeated ids: the last row wins (all rows denote the same template point)
     return gt
@@ -143,22 +154,48 @@ def dataset_pairs(data_dir: str | os.PathLike, name: str) -> list[Pair]:
         root = d / ("faust_r_5k" if name == "faust" else "tosca_r_5k_iso")
         out = []
         for a, b in read_pairs(root / "test_pairs.txt"):
-            out.append(Pair(f"{a}__{b}", root / "off" / f"{a}.off", root / "off" / f"{b}.off", "full",
-                            root / "corres" / f"{a}.vts", "bcicp", root / "corres" / f"{b}.vts", root / "corres" / f"{b}.sym.vts"))
+            out.append(
+                Pair(
+                    f"{a}__{b}",
+                    root / "off" / f"{a}.off",
+                    root / "off" / f"{b}.off",
+                    "full",
+                    root / "corres" / f"{a}.vts",
+                    "bcicp",
+                    root / "corres" / f"{b}.vts",
+                    root / "corres" / f"{b}.sym.vts",
+                )
+            )
         return out
     if name == "pfarm":
         root = d / "pfarm"
-        return [Pair(m.stem, root / "shapes" / (m.stem.rsplit("_smpl-base-neutro", 1)[0] + ".off"),
-                     root / "shapes" / "smpl-base-neutro.off", "partial", m, "map0")
-                for m in sorted((root / "maps").glob("*.map"))]
+        return [
+            Pair(
+                m.stem,
+                root / "shapes" / (m.stem.rsplit("_smpl-base-neutro", 1)[0] + ".off"),
+                root / "shapes" / "smpl-base-neutro.off",
+                "partial",
+                m,
+                "map0",
+            )
+            for m in sorted((root / "maps").glob("*.map"))
+        ]
     if name == "smal":
         root = d / "partial_smal" / "train"
         out = []
         for m in sorted((root / "maps").glob("*.vts")):
             g = _SMAL.match(m.stem)
             if g:
-                out.append(Pair(m.stem, root / "shapes" / f"{g.group(1)}.off", root / "shapes" / f"{g.group(2)}.off",
-                                "partial2partial", m, "map0"))
+                out.append(
+                    Pair(
+                        m.stem,
+                        root / "shapes" / f"{g.group(1)}.off",
+                        root / "shapes" / f"{g.group(2)}.off",
+                        "partial2partial",
+                        m,
+                        "map0",
+                    )
+                )
         return out
     if name == "shrec16":
         root = d / "shrec16_cuts_sample"
@@ -166,15 +203,34 @@ def dataset_pairs(data_dir: str | os.PathLike, name: str) -> list[Pair]:
         for split in ("train", "test"):
             for m in sorted((root / split / "maps").glob("*.map")):
                 a, b = m.stem.split("_", 1)
-                out.append(Pair(f"{split}:{m.stem}", root / split / "shapes" / f"{a}.off", root / split / "shapes" / f"{b}.off",
-                                "partial", m, "map0"))
+                out.append(
+                    Pair(
+                        f"{split}:{m.stem}",
+                        root / split / "shapes" / f"{a}.off",
+                        root / split / "shapes" / f"{b}.off",
+                        "partial",
+                        m,
+                        "map0",
+                    )
+                )
         return out
     if name == "catlion":
         root = d / "pyfm_cat_lion"
         return [Pair("lion__cat", root / "lion-00.off", root / "cat-00.off", "full", root / "lion2cat", "map0")]
     if name == "shrec19":
         root = d / "shrec19_dev"
-        pairs = [tuple(line.strip().split(",")) for line in (root / "pairs.txt").read_text().splitlines() if line.strip()]
-        return [Pair(f"{a}_{b}", root / "off" / f"{a}.off", root / "off" / f"{b}.off", "full",
-                     root / "gt_pairs" / f"{a}_{b}.npy", "npy0") for a, b in pairs]
+        pairs = [
+            tuple(line.strip().split(",")) for line in (root / "pairs.txt").read_text().splitlines() if line.strip()
+        ]
+        return [
+            Pair(
+                f"{a}_{b}",
+                root / "off" / f"{a}.off",
+                root / "off" / f"{b}.off",
+                "full",
+                root / "gt_pairs" / f"{a}_{b}.npy",
+                "npy0",
+            )
+            for a, b in pairs
+        ]
     raise NRPInputError(f"unknown data set '{name}'. Fix: one of faust, tosca, pfarm, smal, shrec16, catlion, shrec19.")

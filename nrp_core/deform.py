@@ -53,8 +53,11 @@ class DeformationReport:
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "alignment": {"mode": self.alignment.mode, "scale": self.alignment.scale,
-                          "matrix": self.alignment.matrix().tolist()},
+            "alignment": {
+                "mode": self.alignment.mode,
+                "scale": self.alignment.scale,
+                "matrix": self.alignment.matrix().tolist(),
+            },
             "summary": self.summary,
             "regions": self.regions,
             "tolerance": self.tolerance,
@@ -84,9 +87,17 @@ def _tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, t2
 
 
-def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: np.ndarray, rings: int,
-                  valid: np.ndarray, min_neighbors: int = 6, free_scale: bool = False, order: int = 1
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def local_stretch(
+    src: np.ndarray,
+    dst: np.ndarray,
+    normals: np.ndarray,
+    edges: np.ndarray,
+    rings: int,
+    valid: np.ndarray,
+    min_neighbors: int = 6,
+    free_scale: bool = False,
+    order: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Per-vertex (stretch, area_change, edge_change), each ``(n,)``; NaN where not estimable; and the scale.
 
     ``src``/``dst``: ``(n, 3)`` positions before/after (dst finite where ``valid``);
@@ -115,7 +126,11 @@ def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: 
     # a wider neighbourhood averages more noise without reading it as stretch).
     # J = the linear part X[:, :, :2]. Normal equations accumulated by bincount.
     w = np.einsum("ij,ij->i", off_s, normals[a])  # the source offset's height over the tangent plane
-    basis = np.column_stack([u, w]) if order == 1 else np.column_stack([u, w, 0.5 * u[:, 0] ** 2, u[:, 0] * u[:, 1], 0.5 * u[:, 1] ** 2])
+    basis = (
+        np.column_stack([u, w])
+        if order == 1
+        else np.column_stack([u, w, 0.5 * u[:, 0] ** 2, u[:, 0] * u[:, 1], 0.5 * u[:, 1] ** 2])
+    )
     q = basis.shape[1]
     G = np.zeros((n, q, q))
     R = np.zeros((n, 3, q))
@@ -152,7 +167,9 @@ def local_stretch(src: np.ndarray, dst: np.ndarray, normals: np.ndarray, edges: 
     return out[0], out[1], out[2], scale
 
 
-def _region_table(report_fields: Mapping[str, np.ndarray], regions: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+def _region_table(
+    report_fields: Mapping[str, np.ndarray], regions: Mapping[str, np.ndarray]
+) -> dict[str, dict[str, Any]]:
     table = {}
     for name, idx in regions.items():
         table[str(name)] = {key: _stats(vals[idx]) for key, vals in report_fields.items()}
@@ -192,13 +209,20 @@ def deformation_report(
     source.require_faces("a deformation report")
     target.require_faces("a deformation report")
     if not (np.isfinite(stretch_radius) and 0 < stretch_radius <= 1):
-        raise NRPInputError(f"stretch_radius must lie in (0, 1] (a fraction of sqrt(area)), got {stretch_radius}. Fix: use e.g. 0.08.")
+        raise NRPInputError(
+            f"stretch_radius must lie in (0, 1] (a fraction of sqrt(area)), got {stretch_radius}. Fix: use e.g. 0.08."
+        )
     if tolerance is not None and not (np.isfinite(tolerance) and tolerance >= 0):
-        raise NRPInputError(f"tolerance must be a finite number >= 0, got {tolerance}. Fix: pass the allowed displacement in model units.")
-    t_int = map_to_internal(vertex_map, source, target,
-                            "pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order.")
-    conf_orig = (vertex_map.confidence.astype(np.float64) if isinstance(vertex_map, Map)
-                 else np.ones(source.n_original))
+        raise NRPInputError(
+            f"tolerance must be a finite number >= 0, got {tolerance}. Fix: pass the allowed displacement in model units."
+        )
+    t_int = map_to_internal(
+        vertex_map,
+        source,
+        target,
+        "pass the map written by 'nrp match SOURCE TARGET' for these two files, in that order.",
+    )
+    conf_orig = vertex_map.confidence.astype(np.float64) if isinstance(vertex_map, Map) else np.ones(source.n_original)
     valid = t_int >= 0
     if valid.sum() < 3:
         raise NRPInputError("the map matches fewer than 3 vertices. Fix: check the map; nothing can be measured.")
@@ -219,16 +243,29 @@ def deformation_report(
     # when limbs articulate, a least-squares similarity shrinks its scale below the area ratio's,
     # which would show as a uniform stretch everywhere.
     stretch, area_change, edge_change, metric_scale = local_stretch(
-        src_al, np.where(valid[:, None], dst, 0.0), normals, source.edges, rings, valid,
-        free_scale=(al.mode == "similarity"), order=stretch_order)
+        src_al,
+        np.where(valid[:, None], dst, 0.0),
+        normals,
+        source.edges,
+        rings,
+        valid,
+        free_scale=(al.mode == "similarity"),
+        order=stretch_order,
+    )
 
-    fields_int = {"magnitude": mag, "normal_displacement": ndisp, "stretch": stretch,
-                  "area_change": area_change, "edge_change": edge_change}
+    fields_int = {
+        "magnitude": mag,
+        "normal_displacement": ndisp,
+        "stretch": stretch,
+        "area_change": area_change,
+        "edge_change": edge_change,
+    }
     fields = {k: source.values_to_original(v) for k, v in fields_int.items()}
     disp_o = source.values_to_original(disp)
 
     summary: dict[str, Any] = {
-        "source": source.name, "target": target.name,
+        "source": source.name,
+        "target": target.name,
         "matched_fraction": float(np.isfinite(fields["magnitude"]).mean()),
         "sqrt_area_source": source.sqrt_area,
         "stretch_scale": metric_scale * al.scale,  # uniform scale stretch is measured against
@@ -242,29 +279,52 @@ def deformation_report(
         elif isinstance(regions, Mapping):
             region_map = {k: np.asarray(v, dtype=np.int64) for k, v in regions.items()}
         else:
-            raise NRPInputError("regions must be per-vertex integer labels or a {name: indices} mapping. Fix: pass one of those.")
+            raise NRPInputError(
+                "regions must be per-vertex integer labels or a {name: indices} mapping. Fix: pass one of those."
+            )
     verdict = None
     if tolerance is not None:
         if not np.isfinite(tolerance) or tolerance < 0:
-            raise NRPInputError(f"tolerance {tolerance} is not a non-negative number. Fix: give it in model units, e.g. 0.5.")
+            raise NRPInputError(
+                f"tolerance {tolerance} is not a non-negative number. Fix: give it in model units, e.g. 0.5."
+            )
         if critical is None:
             crit = np.flatnonzero(np.isfinite(fields["magnitude"]))
             label = "all matched vertices"
         else:
             crit = np.unique(np.asarray(critical, dtype=np.int64).reshape(-1))
             if crit.size and (crit.min() < 0 or crit.max() >= source.n_original):
-                raise NRPInputError(f"critical vertex ids must lie in 0..{source.n_original - 1}. Fix: check the critical list.")
+                raise NRPInputError(
+                    f"critical vertex ids must lie in 0..{source.n_original - 1}. Fix: check the critical list."
+                )
             label = f"{crit.size} critical vertices"
             region_map.setdefault("critical", crit)
         m = fields["magnitude"][crit]
         fails = ~(m <= tolerance)  # NaN (unmatched) fails
         order = np.argsort(-np.nan_to_num(m, nan=np.inf))[: max(worst, 0)]
         verdict = {
-            "tolerance": float(tolerance), "checked": label, "passed": bool(not fails.any()),
-            "n_checked": int(crit.size), "n_failed": int(fails.sum()), "n_unmatched": int(np.isnan(m).sum()),
-            "worst": [{"vertex": int(crit[i]), "magnitude": (None if np.isnan(m[i]) else float(m[i]))}
-                      for i in order if fails[i]],
+            "tolerance": float(tolerance),
+            "checked": label,
+            "passed": bool(not fails.any()),
+            "n_checked": int(crit.size),
+            "n_failed": int(fails.sum()),
+            "n_unmatched": int(np.isnan(m).sum()),
+            "worst": [
+                {"vertex": int(crit[i]), "magnitude": (None if np.isnan(m[i]) else float(m[i]))}
+                for i in order
+                if fails[i]
+            ],
         }
     region_table = _region_table(fields, region_map) if region_map else {}
-    return DeformationReport(disp_o, fields["magnitude"], fields["normal_displacement"], fields["stretch"],
-                             fields["area_change"], fields["edge_change"], al, summary, region_table, verdict)
+    return DeformationReport(
+        disp_o,
+        fields["magnitude"],
+        fields["normal_displacement"],
+        fields["stretch"],
+        fields["area_change"],
+        fields["edge_change"],
+        al,
+        summary,
+        region_table,
+        verdict,
+    )

@@ -57,8 +57,13 @@ PLATFORM_TAGS: dict[str, list[str]] = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
     "windows-x64": ["win_amd64"],
     "macos-arm64": ["macosx_11_0_arm64", "macosx_12_0_arm64", "macosx_13_0_arm64", "macosx_14_0_arm64"],
-    "macos-x64": ["macosx_10_9_x86_64", "macosx_10_13_x86_64", "macosx_10_14_x86_64", "macosx_10_15_x86_64",
-                  "macosx_11_0_x86_64"],
+    "macos-x64": [
+        "macosx_10_9_x86_64",
+        "macosx_10_13_x86_64",
+        "macosx_10_14_x86_64",
+        "macosx_10_15_x86_64",
+        "macosx_11_0_x86_64",
+    ],
 }
 PLATFORMS = tuple(PLATFORM_TAGS)
 
@@ -66,8 +71,14 @@ PYPROJECT = REPO_ROOT / "pyproject.toml"
 #: ``[project].dependencies`` of pyproject.toml, used when that file is absent (nrp_core
 #: installed from a wheel, e.g. inside Blender); ``tests/test_addon_extension.py`` keeps
 #: it equal to pyproject.toml.
-CORE_DEPENDENCIES = ("numpy>=1.24", "scipy>=1.12", "trimesh>=4.0", "libigl>=2.5", "robust_laplacian>=1.0",
-                     "threadpoolctl>=3.1")
+CORE_DEPENDENCIES = (
+    "numpy>=1.24",
+    "scipy>=1.12",
+    "trimesh>=4.0",
+    "libigl>=2.5",
+    "robust_laplacian>=1.0",
+    "threadpoolctl>=3.1",
+)
 #: Distributions Blender itself ships: never bundled (blender-notes §0.2).
 BLENDER_SHIPS = frozenset({"numpy"})
 #: The exact version bundled for each distribution, chosen for Blender 4.2-5.0 (CPython
@@ -150,7 +161,9 @@ def wheel_specs(dependencies: Sequence[str] | None = None) -> list[WheelSpec]:
     return specs
 
 
-def wheel_plan(platforms: Sequence[str] | None = None, dependencies: Sequence[str] | None = None) -> dict[str, list[WheelSpec]]:
+def wheel_plan(
+    platforms: Sequence[str] | None = None, dependencies: Sequence[str] | None = None
+) -> dict[str, list[WheelSpec]]:
     """{platform: the wheels its zip bundles (before optional ones are found missing)}."""
     specs = wheel_specs(dependencies)
     return {p: list(specs) for p in (platforms or PLATFORMS)}
@@ -188,9 +201,11 @@ def find_blender_ext(explicit: str | os.PathLike | None = None) -> Path:
     if explicit:
         if Path(explicit).is_file():
             return Path(explicit)
-        raise NRPInputError(f"'{explicit}' is not a file. Fix: pass the path of Blender's "
-                            "<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py, or leave --blender-ext out "
-                            "to use the one in the installed bpy module.")
+        raise NRPInputError(
+            f"'{explicit}' is not a file. Fix: pass the path of Blender's "
+            "<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py, or leave --blender-ext out "
+            "to use the one in the installed bpy module."
+        )
     candidates: list[Path] = []
     if os.environ.get("NRP_BLENDER_EXT"):
         candidates.append(Path(os.environ["NRP_BLENDER_EXT"]))
@@ -201,14 +216,20 @@ def find_blender_ext(explicit: str | os.PathLike | None = None) -> Path:
     if spec is not None:
         roots = list(spec.submodule_search_locations or []) or ([str(Path(spec.origin).parent)] if spec.origin else [])
         for root in roots:
-            candidates += [Path(p) for p in sorted(glob.glob(os.path.join(root, "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py")))]
+            candidates += [
+                Path(p)
+                for p in sorted(
+                    glob.glob(os.path.join(root, "*", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py"))
+                )
+            ]
     for c in candidates:
         if c.is_file():
             return c
     raise NRPInputError(
         "Blender's extension tool (blender_ext.py) was not found, so the zips cannot be built or validated. "
         "Fix: install the bpy module into this Python (pip install bpy==5.0.1 'numpy<2'), or pass "
-        "--blender-ext PATH (or set $NRP_BLENDER_EXT) to <Blender>/<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py.")
+        "--blender-ext PATH (or set $NRP_BLENDER_EXT) to <Blender>/<version>/scripts/addons_core/bl_pkg/cli/blender_ext.py."
+    )
 
 
 def valid_tags_file(blender_ext: Path) -> Path | None:
@@ -232,7 +253,9 @@ def validate(path: str | os.PathLike, blender_ext: Path | None = None) -> str:
     proc = _run_tool(tool, args)
     out = (proc.stdout + proc.stderr).strip()
     if proc.returncode != 0:
-        raise NRPInputError(f"Blender's validator rejected '{path}': {out}. Fix: correct nrp_addon/blender_manifest.toml.")
+        raise NRPInputError(
+            f"Blender's validator rejected '{path}': {out}. Fix: correct nrp_addon/blender_manifest.toml."
+        )
     return out
 
 
@@ -252,13 +275,17 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     src = REPO_ROOT / "nrp_core"
-    files = sorted(p for p in src.rglob("*") if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo"))
+    files = sorted(
+        p for p in src.rglob("*") if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo")
+    )
     dist = f"nrp_core-{__version__}.dist-info"
     meta = {
-        f"{dist}/METADATA": (f"Metadata-Version: 2.1\nName: nrp_core\nVersion: {__version__}\n"
-                             "Summary: nrp core library (bundled in the nrp Blender extension)\n"
-                             "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
-                             + "".join(f"Requires-Dist: {r}\n" for r in core_dependencies())),
+        f"{dist}/METADATA": (
+            f"Metadata-Version: 2.1\nName: nrp_core\nVersion: {__version__}\n"
+            "Summary: nrp core library (bundled in the nrp Blender extension)\n"
+            "License: GPL-3.0-or-later\nRequires-Python: >=3.11\n"
+            + "".join(f"Requires-Dist: {r}\n" for r in core_dependencies())
+        ),
         f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: nrp_core.extension_build\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
         f"{dist}/top_level.txt": "nrp_core\n",
     }
@@ -266,12 +293,14 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
     record: list[str] = []
     tmp = path.with_suffix(".whl.part")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+
         def add(arcname: str, data: bytes) -> None:
             info = zipfile.ZipInfo(arcname, date_time=(2020, 1, 1, 0, 0, 0))
             info.external_attr = 0o644 << 16
             info.compress_type = zipfile.ZIP_DEFLATED
             zf.writestr(info, data)
             record.append(_record_line(arcname, data))
+
         for f in files:
             add("nrp_core/" + f.relative_to(src).as_posix(), f.read_bytes())
         for name, text in meta.items():
@@ -285,12 +314,19 @@ def build_core_wheel(out_dir: str | os.PathLike) -> Path:
 
 #: pip's words for "no wheel of that version for that platform" (as opposed to no network).
 _NO_WHEEL = "No matching distribution found"
-_NETWORK = ("NewConnectionError", "Max retries exceeded", "Network is unreachable", "Temporary failure in name resolution",
-            "ConnectionError", "ReadTimeoutError")
+_NETWORK = (
+    "NewConnectionError",
+    "Max retries exceeded",
+    "Network is unreachable",
+    "Temporary failure in name resolution",
+    "ConnectionError",
+    "ReadTimeoutError",
+)
 
 
-def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | None, log: Log,
-                  optional: bool = False) -> Path | None:
+def _pip_download(
+    requirement: str, dest: Path, platform_tags: Sequence[str] | None, log: Log, optional: bool = False
+) -> Path | None:
     """Download one wheel (no dependencies) into ``dest``; return its path.
 
     ``optional``: return ``None`` instead of raising when pip finds no wheel for the
@@ -304,8 +340,20 @@ def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | N
         have = sorted(dest.glob(f"{dist}-{version}-*.whl"))
         if have:
             return have[0]
-    cmd = [sys.executable, "-m", "pip", "download", "--only-binary=:all:", "--no-deps", "--disable-pip-version-check",
-           "--python-version", PYTHON_VERSION, "-d", str(dest), requirement]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "download",
+        "--only-binary=:all:",
+        "--no-deps",
+        "--disable-pip-version-check",
+        "--python-version",
+        PYTHON_VERSION,
+        "-d",
+        str(dest),
+        requirement,
+    ]
     if platform_tags:
         cmd += ["--implementation", "cp", "--abi", "cp311"]
         for t in platform_tags:
@@ -315,13 +363,16 @@ def _pip_download(requirement: str, dest: Path, platform_tags: Sequence[str] | N
     if proc.returncode != 0:
         text = proc.stdout + proc.stderr
         if optional and _NO_WHEEL in text and not any(w in text for w in _NETWORK):
-            log(f"no {requirement} wheel for {platform_tags[0] if platform_tags else 'any platform'}: left out (optional)")
+            log(
+                f"no {requirement} wheel for {platform_tags[0] if platform_tags else 'any platform'}: left out (optional)"
+            )
             return None
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise NRPInputError(
             f"could not download the wheel {requirement} for {platform_tags or 'all platforms'}: {' / '.join(tail)}. "
             "Fix: check the network connection (PyPI must be reachable), or put the wheel into the wheel cache "
-            f"folder '{dest}' by hand and run the build again.")
+            f"folder '{dest}' by hand and run the build again."
+        )
     found = sorted(dest.glob(pattern), key=lambda p: p.stat().st_mtime)
     if version:
         found = [p for p in found if p.name.split("-")[1] == version] or found
@@ -360,9 +411,14 @@ def stage_source(stage: Path) -> None:
             shutil.copy2(p, target)
 
 
-def build(output_dir: str | os.PathLike, platforms: Sequence[str] | None = None, *,
-          wheel_cache: str | os.PathLike | None = None, blender_ext: str | os.PathLike | None = None,
-          log: Log | None = None) -> BuildResult:
+def build(
+    output_dir: str | os.PathLike,
+    platforms: Sequence[str] | None = None,
+    *,
+    wheel_cache: str | os.PathLike | None = None,
+    blender_ext: str | os.PathLike | None = None,
+    log: Log | None = None,
+) -> BuildResult:
     """Build and validate one extension zip per platform into ``output_dir``.
 
     ``platforms``: a subset of :data:`PLATFORMS` (default: all four). Downloads the
@@ -418,12 +474,16 @@ def build(output_dir: str | os.PathLike, platforms: Sequence[str] | None = None,
         log(f"building {', '.join(platforms)} with Blender's extension tool")
         proc = _run_tool(tool, ["build", "--source-dir", str(stage), "--output-dir", str(out), "--split-platforms"])
         if proc.returncode != 0:
-            raise NRPInputError(f"Blender's extension build failed: {(proc.stdout + proc.stderr).strip()}. "
-                                "Fix: run 'nrp extension build' again with a clean wheel cache; report it if it persists.")
+            raise NRPInputError(
+                f"Blender's extension build failed: {(proc.stdout + proc.stderr).strip()}. "
+                "Fix: run 'nrp extension build' again with a clean wheel cache; report it if it persists."
+            )
         for plat in platforms:
             z = out / f"{EXTENSION_ID}-{_manifest_version()}-{plat.replace('-', '_')}.zip"
             if not z.is_file():
-                raise NRPInputError(f"Blender's tool did not write '{z.name}'. Output: {proc.stdout.strip()}. Fix: report this.")
+                raise NRPInputError(
+                    f"Blender's tool did not write '{z.name}'. Output: {proc.stdout.strip()}. Fix: report this."
+                )
             result.validated[plat] = validate(z, tool)
             result.zips[plat] = z
             result.sizes[plat] = z.stat().st_size

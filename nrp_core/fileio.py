@@ -46,8 +46,9 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
     except OSError as exc:  # read-only folder, a file where a folder should be, /proc ...
-        raise NRPOutputError(f"cannot write '{path}': {exc.strerror or exc}. "
-                            "Fix: choose an output path in a folder you can write to.") from None
+        raise NRPOutputError(
+            f"cannot write '{path}': {exc.strerror or exc}. Fix: choose an output path in a folder you can write to."
+        ) from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:

@@ -46,8 +46,12 @@ MAX_BYTES: dict[str, int] = {
     "file": 2 * _GB,
 }
 
-_SPECIAL = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-            (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+_SPECIAL = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def _size(n: int) -> str:
@@ -79,14 +83,21 @@ def _check_stat(st: os.stat_result, p: Path, kind: str, max_bytes: int | None) -
         raise _refuse(kind, p, "it is a folder, not a file", f"pass the {kind} file itself (inside that folder).")
     if not stat.S_ISREG(st.st_mode):
         words = _kind_of(st.st_mode) or "a special file"
-        raise _refuse(kind, p, f"it is not a regular file but {words}, which nrp does not read (it could block or "
-                      "never end)", f"save the {kind} to an ordinary file and pass that.")
+        raise _refuse(
+            kind,
+            p,
+            f"it is not a regular file but {words}, which nrp does not read (it could block or never end)",
+            f"save the {kind} to an ordinary file and pass that.",
+        )
     limit = _limit(kind, max_bytes)
     if st.st_size > limit:
-        raise _refuse(kind, p, f"the file is {_size(st.st_size)}, above the {_size(limit)} limit for a {kind} "
-                      f"(nrp_core.input_files.MAX_BYTES['{kind}'])",
-                      "decimate or split the data (a mesh: Blender's Decimate modifier), or check that this is "
-                      "the right file.")
+        raise _refuse(
+            kind,
+            p,
+            f"the file is {_size(st.st_size)}, above the {_size(limit)} limit for a {kind} "
+            f"(nrp_core.input_files.MAX_BYTES['{kind}'])",
+            "decimate or split the data (a mesh: Blender's Decimate modifier), or check that this is the right file.",
+        )
 
 
 def check_input_file(path: str | os.PathLike, kind: str = "file", *, max_bytes: int | None = None) -> Path:
@@ -104,19 +115,32 @@ def check_input_file(path: str | os.PathLike, kind: str = "file", *, max_bytes: 
         st = os.stat(p)
     except FileNotFoundError:
         if os.path.islink(p):
-            raise _refuse(kind, p, "it is a symbolic link to a file that does not exist",
-                          "point the link at the file, or pass the file itself.") from None
+            raise _refuse(
+                kind,
+                p,
+                "it is a symbolic link to a file that does not exist",
+                "point the link at the file, or pass the file itself.",
+            ) from None
         raise _refuse(kind, p, "no such file", "check the path (and the current folder).") from None
     except PermissionError:
-        raise _refuse(kind, p, "permission denied (a folder on the path cannot be entered)",
-                      "give yourself access (chmod) or copy the file somewhere readable.") from None
+        raise _refuse(
+            kind,
+            p,
+            "permission denied (a folder on the path cannot be entered)",
+            "give yourself access (chmod) or copy the file somewhere readable.",
+        ) from None
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            raise _refuse(kind, p, "it is a symbolic link loop (the links point at each other)",
-                          "replace the link with the file itself.") from None
+            raise _refuse(
+                kind,
+                p,
+                "it is a symbolic link loop (the links point at each other)",
+                "replace the link with the file itself.",
+            ) from None
         if exc.errno == errno.ENOTDIR:
-            raise _refuse(kind, p, "no such file (a part of the path is a file, not a folder)",
-                          "check the path.") from None
+            raise _refuse(
+                kind, p, "no such file (a part of the path is a file, not a folder)", "check the path."
+            ) from None
         if exc.errno == errno.ENAMETOOLONG:
             raise _refuse(kind, p, "the path is too long", "pass a shorter path.") from None
         raise _refuse(kind, p, f"the system refused to look at it ({exc.strerror or exc})", "check the path.") from None
@@ -127,8 +151,12 @@ def check_input_file(path: str | os.PathLike, kind: str = "file", *, max_bytes: 
 
 
 def _permission(kind: str, p: Path) -> NRPInputError:
-    return _refuse(kind, p, "permission denied (the file exists but this user may not read it)",
-                   f"make it readable (chmod u+r '{p}') or run nrp as a user who may read it.")
+    return _refuse(
+        kind,
+        p,
+        "permission denied (the file exists but this user may not read it)",
+        f"make it readable (chmod u+r '{p}') or run nrp as a user who may read it.",
+    )
 
 
 def open_input(path: str | os.PathLike, kind: str = "file", *, max_bytes: int | None = None) -> BinaryIO:
@@ -144,7 +172,9 @@ def open_input(path: str | os.PathLike, kind: str = "file", *, max_bytes: int | 
     except PermissionError:
         raise _permission(kind, p) from None
     except OSError as exc:
-        raise _refuse(kind, p, f"it cannot be opened ({exc.strerror or exc})", "check the path and its permissions.") from None
+        raise _refuse(
+            kind, p, f"it cannot be opened ({exc.strerror or exc})", "check the path and its permissions."
+        ) from None
     try:
         _check_stat(os.fstat(fd), p, kind, max_bytes)
     except BaseException:
@@ -162,21 +192,34 @@ def read_input_bytes(path: str | os.PathLike, kind: str = "file", *, max_bytes: 
         except PermissionError:
             raise _permission(kind, Path(path)) from None
         except OSError as exc:
-            raise _refuse(kind, Path(path), f"reading it failed ({exc.strerror or exc})",
-                          "check the disk, or copy the file somewhere else and pass the copy.") from None
+            raise _refuse(
+                kind,
+                Path(path),
+                f"reading it failed ({exc.strerror or exc})",
+                "check the disk, or copy the file somewhere else and pass the copy.",
+            ) from None
     if len(data) > limit:  # grew since the check
-        raise _refuse(kind, Path(path), f"the file is larger than the {_size(limit)} limit for a {kind}",
-                      "check that this is the right file.")
+        raise _refuse(
+            kind,
+            Path(path),
+            f"the file is larger than the {_size(limit)} limit for a {kind}",
+            "check that this is the right file.",
+        )
     return data
 
 
-def read_input_text(path: str | os.PathLike, kind: str = "file", *, max_bytes: int | None = None,
-                    encoding: str = "utf-8") -> str:
+def read_input_text(
+    path: str | os.PathLike, kind: str = "file", *, max_bytes: int | None = None, encoding: str = "utf-8"
+) -> str:
     """:func:`read_input_bytes` decoded; undecodable bytes are one :class:`NRPInputError` with the fix."""
     data = read_input_bytes(path, kind, max_bytes=max_bytes)
     try:
         return data.decode(encoding)
     except UnicodeDecodeError as exc:
         name = encoding.upper().removesuffix("-SIG")
-        raise _refuse(kind, Path(path), f"it is not {name} text (byte {exc.start} is {data[exc.start:exc.start + 1]!r})",
-                      f"save the {kind} as {name} text (or check that this is the right file).") from None
+        raise _refuse(
+            kind,
+            Path(path),
+            f"it is not {name} text (byte {exc.start} is {data[exc.start : exc.start + 1]!r})",
+            f"save the {kind} as {name} text (or check that this is the right file).",
+        ) from None

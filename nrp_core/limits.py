@@ -14,7 +14,9 @@ from nrp_core.errors import NRPInputError
 MIN_VERTICES = 50
 
 
-def require_min_vertices(shape, task: str, fix: str = "subdivide the mesh (Blender: Subdivide) or pass a denser mesh") -> None:
+def require_min_vertices(
+    shape, task: str, fix: str = "subdivide the mesh (Blender: Subdivide) or pass a denser mesh"
+) -> None:
     """Raise :class:`NRPInputError` when ``shape`` (a :class:`~nrp_core.mesh.Shape`) has
     fewer than :data:`MIN_VERTICES` vertices; ``task`` names what needs them ("matching")
     and ``fix`` ends the message."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,6 @@ from nrp_core.errors import NRPInputError
 from nrp_core.fileio import save_npz_deterministic
 from nrp_core.input_files import check_input_file
 from nrp_core.mesh.neighbourhoods import adjacency, triangle_edges
-
 
 _KEYS = {"map", "confidence", "source", "target", "meta", "topk_index", "topk_prob"}
 
@@ -89,7 +89,9 @@ class Map:
                 files = set(z.files)
                 missing = {"map", "confidence"} - files
                 if missing:
-                    raise NRPInputError(f"'{p}' is not an nrp map file: missing {sorted(missing)}. Fix: pass a file written by 'nrp match'.")
+                    raise NRPInputError(
+                        f"'{p}' is not an nrp map file: missing {sorted(missing)}. Fix: pass a file written by 'nrp match'."
+                    )
                 target = np.array(z["map"])
                 conf = np.array(z["confidence"])
                 meta = json.loads(str(z["meta"])) if "meta" in files else {}
@@ -101,7 +103,9 @@ class Map:
         except NRPInputError:
             raise
         except Exception as exc:
-            raise NRPInputError(f"cannot read map '{p}': the file is corrupt ({type(exc).__name__}: {exc}). Fix: write it again with 'nrp match'.") from None
+            raise NRPInputError(
+                f"cannot read map '{p}': the file is corrupt ({type(exc).__name__}: {exc}). Fix: write it again with 'nrp match'."
+            ) from None
         target, conf, topk_i, topk_p = validate_map_arrays(p, target, conf, topk_i, topk_p)
         return cls(target, conf, src, tgt, meta, topk_i, topk_p, extras)
 
@@ -123,11 +127,14 @@ def _check_probabilities(p: Path, key: str, a: np.ndarray) -> None:
     if bad.any():
         raise NRPInputError(f"'{p}': '{key}' holds {int(bad.sum())} non-finite value(s) (NaN or inf). {_REWRITE}")
     if a.size and (a.min() < -_PROB_TOL or a.max() > 1 + _PROB_TOL):
-        raise NRPInputError(f"'{p}': '{key}' must lie in [0, 1], found {float(a.min()):g} to {float(a.max()):g}. {_REWRITE}")
+        raise NRPInputError(
+            f"'{p}': '{key}' must lie in [0, 1], found {float(a.min()):g} to {float(a.max()):g}. {_REWRITE}"
+        )
 
 
-def validate_map_arrays(p: Path, target: np.ndarray, conf: np.ndarray, topk_i: np.ndarray | None,
-                        topk_p: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+def validate_map_arrays(
+    p: Path, target: np.ndarray, conf: np.ndarray, topk_i: np.ndarray | None, topk_p: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Check the arrays of map file ``p`` against the contract (docs/contracts.md).
 
     ``target`` (n,) integer >= -1; ``confidence`` (n,) real, finite, in [0, 1];
@@ -138,26 +145,40 @@ def validate_map_arrays(p: Path, target: np.ndarray, conf: np.ndarray, topk_i: n
     against the meshes later (:func:`map_to_internal`), where their sizes are known.
     """
     if target.ndim != 1 or not np.issubdtype(target.dtype, np.integer):
-        raise NRPInputError(f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. {_REWRITE}")
+        raise NRPInputError(
+            f"'{p}': 'map' must be a 1-D integer array, found {target.dtype} {target.shape}. {_REWRITE}"
+        )
     target = target.astype(np.int64)
     if target.size and target.min() < -1:
-        raise NRPInputError(f"'{p}': 'map' holds {int((target < -1).sum())} value(s) below -1 (smallest {int(target.min())}); "
-                            f"-1 is the only 'no counterpart' value. {_REWRITE}")
+        raise NRPInputError(
+            f"'{p}': 'map' holds {int((target < -1).sum())} value(s) below -1 (smallest {int(target.min())}); "
+            f"-1 is the only 'no counterpart' value. {_REWRITE}"
+        )
     if conf.shape != target.shape:
-        raise NRPInputError(f"'{p}': 'confidence' has shape {conf.shape} but 'map' has {target.shape}; they must match. {_REWRITE}")
+        raise NRPInputError(
+            f"'{p}': 'confidence' has shape {conf.shape} but 'map' has {target.shape}; they must match. {_REWRITE}"
+        )
     _check_probabilities(p, "confidence", conf)
     conf = np.clip(conf.astype(np.float32), 0.0, 1.0)
     if (topk_i is None) != (topk_p is None):
         have, miss = ("topk_index", "topk_prob") if topk_p is None else ("topk_prob", "topk_index")
         raise NRPInputError(f"'{p}': '{have}' is present without '{miss}'; the two go together. {_REWRITE}")
     if topk_i is not None:
-        if topk_i.ndim != 2 or topk_i.shape[0] != target.shape[0] or topk_i.shape[1] < 1 \
-                or not np.issubdtype(topk_i.dtype, np.integer):
-            raise NRPInputError(f"'{p}': 'topk_index' must be an integer array of shape ({target.shape[0]}, k), found "
-                                f"{topk_i.dtype} {topk_i.shape}. {_REWRITE}")
+        if (
+            topk_i.ndim != 2
+            or topk_i.shape[0] != target.shape[0]
+            or topk_i.shape[1] < 1
+            or not np.issubdtype(topk_i.dtype, np.integer)
+        ):
+            raise NRPInputError(
+                f"'{p}': 'topk_index' must be an integer array of shape ({target.shape[0]}, k), found "
+                f"{topk_i.dtype} {topk_i.shape}. {_REWRITE}"
+            )
         if topk_p.shape != topk_i.shape:
-            raise NRPInputError(f"'{p}': 'topk_prob' has shape {topk_p.shape} but 'topk_index' has {topk_i.shape}; "
-                                f"they must match. {_REWRITE}")
+            raise NRPInputError(
+                f"'{p}': 'topk_prob' has shape {topk_p.shape} but 'topk_index' has {topk_i.shape}; "
+                f"they must match. {_REWRITE}"
+            )
         if topk_i.min() < -1:
             raise NRPInputError(f"'{p}': 'topk_index' holds values below -1 (smallest {int(topk_i.min())}). {_REWRITE}")
         _check_probabilities(p, "topk_prob", topk_p)
@@ -176,24 +197,36 @@ def map_to_internal(vertex_map: "Map | np.ndarray", from_shape, to_shape, fix: s
     """
     t = vertex_map.target if isinstance(vertex_map, Map) else np.asarray(vertex_map, dtype=np.int64).reshape(-1)
     if t.shape != (from_shape.n_original,):
-        raise NRPInputError(f"the map has {t.size} entries but '{from_shape.name}' has {from_shape.n_original} "
-                            f"vertices. Fix: {fix}")
+        raise NRPInputError(
+            f"the map has {t.size} entries but '{from_shape.name}' has {from_shape.n_original} vertices. Fix: {fix}"
+        )
     if t.max(initial=-1) >= to_shape.n_original:
-        raise NRPInputError(f"the map points to vertex {int(t.max())} but '{to_shape.name}' has {to_shape.n_original}. "
-                            "Fix: the map belongs to another mesh (or its direction is reversed).")
+        raise NRPInputError(
+            f"the map points to vertex {int(t.max())} but '{to_shape.name}' has {to_shape.n_original}. "
+            "Fix: the map belongs to another mesh (or its direction is reversed)."
+        )
     if t.min(initial=0) < -1:
-        raise NRPInputError(f"the map holds values below -1 (smallest {int(t.min())}). "
-                            "Fix: -1 is the only 'no counterpart' value; write the map again with 'nrp match'.")
+        raise NRPInputError(
+            f"the map holds values below -1 (smallest {int(t.min())}). "
+            "Fix: -1 is the only 'no counterpart' value; write the map again with 'nrp match'."
+        )
     topk = vertex_map.topk_index if isinstance(vertex_map, Map) else None
     if topk is not None and topk.max(initial=-1) >= to_shape.n_original:
-        raise NRPInputError(f"the map's 'topk_index' points to vertex {int(topk.max())} but '{to_shape.name}' has "
-                            f"{to_shape.n_original}. Fix: the map belongs to another mesh (or its direction is reversed).")
+        raise NRPInputError(
+            f"the map's 'topk_index' points to vertex {int(topk.max())} but '{to_shape.name}' has "
+            f"{to_shape.n_original}. Fix: the map belongs to another mesh (or its direction is reversed)."
+        )
     o = t[from_shape.internal_to_original]
     return np.where(o >= 0, to_shape.original_to_internal[np.maximum(o, 0)], -1)
 
 
-def fill_inverse_holes(inverse: np.ndarray, confidence: np.ndarray, triangles: np.ndarray,
-                       allowed: np.ndarray | None = None, passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def fill_inverse_holes(
+    inverse: np.ndarray,
+    confidence: np.ndarray,
+    triangles: np.ndarray,
+    allowed: np.ndarray | None = None,
+    passes: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
     """Close the holes an inverted vertex map leaves between the vertices it hits.
 
     A dense map onto a mesh hits only some of its vertices (several sources land on one

@@ -17,11 +17,11 @@ from nrp_core.fmaps.params import MATCH_PARAMS
 from nrp_core.fmaps.partial import match_partial
 from nrp_core.fmaps.partial2partial import match_partial2partial
 from nrp_core.maps import Map
-from nrp_core.mesh.shape import Shape
 from nrp_core.memory import without_hugepage_advice
+from nrp_core.mesh.shape import Shape
+from nrp_core.modes import MATCH_MODES as MODES
 from nrp_core.params import Params
 from nrp_core.progress import reports_progress
-from nrp_core.modes import MATCH_MODES as MODES
 
 ProgressFn = Callable[[float, str], None]
 
@@ -30,8 +30,10 @@ def _check_inputs(source: Shape, target: Shape) -> None:
     for s in (source, target):
         s.require_faces("shape matching")
         if s.n_vertices < 50:
-            raise NRPInputError(f"'{s.name}' has only {s.n_vertices} vertices; matching needs at least 50. "
-                                "Fix: subdivide the mesh (Blender: Subdivide) or pass a denser mesh.")
+            raise NRPInputError(
+                f"'{s.name}' has only {s.n_vertices} vertices; matching needs at least 50. "
+                "Fix: subdivide the mesh (Blender: Subdivide) or pass a denser mesh."
+            )
 
 
 def _confidence(residual: np.ndarray) -> np.ndarray:
@@ -40,8 +42,9 @@ def _confidence(residual: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * (residual / (2.0 * med)) ** 2)
 
 
-def match_params(mode: str, params: Params | Mapping[str, Any] | None = None,
-                 options: Mapping[str, Any] | None = None) -> Params:
+def match_params(
+    mode: str, params: Params | Mapping[str, Any] | None = None, options: Mapping[str, Any] | None = None
+) -> Params:
     """The validated parameters of the resolved matching ``mode`` (``full``, ``partial`` or
     ``partial2partial``): ``params`` (None, that mode's dataclass or a mapping of its field
     names) with ``options`` over it (:meth:`nrp_core.params.Params.resolve`)."""
@@ -50,8 +53,16 @@ def match_params(mode: str, params: Params | Mapping[str, Any] | None = None,
 
 @without_hugepage_advice
 @reports_progress
-def match_shapes(source: Shape, target: Shape, mode: str = "auto", params: Params | Mapping[str, Any] | None = None, *,
-                 progress: ProgressFn | None = None, cache: Any = None, **options: Any) -> Map:
+def match_shapes(
+    source: Shape,
+    target: Shape,
+    mode: str = "auto",
+    params: Params | Mapping[str, Any] | None = None,
+    *,
+    progress: ProgressFn | None = None,
+    cache: Any = None,
+    **options: Any,
+) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
 
     ``mode``: ``full`` (both complete surfaces), ``partial`` (source is a part of the target),
@@ -114,8 +125,16 @@ def match_shapes(source: Shape, target: Shape, mode: str = "auto", params: Param
     if region_int is not None:
         extras["target_region"] = target.values_to_original(region_int.astype(np.uint8), fill=0).astype(np.uint8)
     meta = dict(meta)
-    meta.update({"mode_requested": mode, "mode": detected, "detect": detect_info,
-                 "time_total_s": time.perf_counter() - t0, "n_source": source.n_original, "n_target": target.n_original})
+    meta.update(
+        {
+            "mode_requested": mode,
+            "mode": detected,
+            "detect": detect_info,
+            "time_total_s": time.perf_counter() - t0,
+            "n_source": source.n_original,
+            "n_target": target.n_original,
+        }
+    )
     report(1.0, "done")
     m = Map(T_orig, conf, source.name, target.name, meta)
     if extras:

@@ -48,7 +48,7 @@ def thp_defrag_mode(path: Path = THP_DEFRAG) -> str | None:
     except OSError:
         return None
     start, end = text.find("["), text.find("]")
-    return text[start + 1:end] if 0 <= start < end else None
+    return text[start + 1 : end] if 0 <= start < end else None
 
 
 def advice_may_stall(path: Path = THP_DEFRAG) -> bool:

@@ -34,7 +34,11 @@ def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
     coloured PLY files and the add-on's attributes."""
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     finite = np.isfinite(v)
-    top = float(vmax) if vmax is not None and np.isfinite(vmax) and vmax > 0 else (float(v[finite].max()) if finite.any() else 1.0)
+    top = (
+        float(vmax)
+        if vmax is not None and np.isfinite(vmax) and vmax > 0
+        else (float(v[finite].max()) if finite.any() else 1.0)
+    )
     t = np.clip(np.where(finite, v, 0.0) / (top if top > 0 else 1.0), 0.0, 1.0)[:, None]
     blue, white, red = np.array([0.2, 0.3, 1.0]), np.ones(3), np.array([0.9, 0.1, 0.1])
     srgb = np.where(t < 0.5, blue + (white - blue) * (2 * t), white + (red - white) * (2 * t - 1))
@@ -68,20 +72,22 @@ def coordinate_colors(vertices: np.ndarray) -> np.ndarray:
 
 
 #: sRGB colours of the regions: saturated, far apart from each other and from grey.
-PALETTE_SRGB = np.array([
-    [0.90, 0.10, 0.12],  # red
-    [0.10, 0.45, 0.95],  # blue
-    [0.98, 0.82, 0.08],  # yellow
-    [0.05, 0.62, 0.28],  # green
-    [0.62, 0.22, 0.88],  # violet
-    [1.00, 0.50, 0.00],  # orange
-    [0.00, 0.80, 0.82],  # cyan
-    [0.95, 0.30, 0.70],  # magenta
-    [0.58, 0.85, 0.10],  # lime
-    [0.55, 0.30, 0.12],  # brown
-    [0.10, 0.15, 0.55],  # navy
-    [1.00, 0.68, 0.72],  # pink
-])
+PALETTE_SRGB = np.array(
+    [
+        [0.90, 0.10, 0.12],  # red
+        [0.10, 0.45, 0.95],  # blue
+        [0.98, 0.82, 0.08],  # yellow
+        [0.05, 0.62, 0.28],  # green
+        [0.62, 0.22, 0.88],  # violet
+        [1.00, 0.50, 0.00],  # orange
+        [0.00, 0.80, 0.82],  # cyan
+        [0.95, 0.30, 0.70],  # magenta
+        [0.58, 0.85, 0.10],  # lime
+        [0.55, 0.30, 0.12],  # brown
+        [0.10, 0.15, 0.55],  # navy
+        [1.00, 0.68, 0.72],  # pink
+    ]
+)
 
 #: How many regions :func:`region_colors` cuts a mesh into.
 DEFAULT_REGIONS = 12
@@ -99,9 +105,13 @@ def _farthest_points(v: np.ndarray, k: int) -> np.ndarray:
     return ids[: covered[0] + 1] if covered.size else ids
 
 
-def region_labels(vertices: np.ndarray, triangles: np.ndarray | None = None,
-                  regions: int = DEFAULT_REGIONS, *, edges: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def region_labels(
+    vertices: np.ndarray,
+    triangles: np.ndarray | None = None,
+    regions: int = DEFAULT_REGIONS,
+    *,
+    edges: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(labels (n,), distance to the region's centre (n,), centres (k,))``; ``edges``: the
     triangles' unique edges when the caller has them (:func:`triangle_edges`).
 
@@ -129,8 +139,9 @@ def region_labels(vertices: np.ndarray, triangles: np.ndarray | None = None,
     return labels.astype(np.int64), dist, centres
 
 
-def region_colors(vertices: np.ndarray, triangles: np.ndarray | None = None,
-                  regions: int = DEFAULT_REGIONS) -> np.ndarray:
+def region_colors(
+    vertices: np.ndarray, triangles: np.ndarray | None = None, regions: int = DEFAULT_REGIONS
+) -> np.ndarray:
     """``(n, 3)`` positions (and ``(m, 3)`` triangles) -> ``(n, 4) float32`` linear RGBA.
 
     A high-contrast colouring for the reference of a match: :func:`region_labels`

@@ -33,8 +33,18 @@ BASIS_SIZE_OPTION = "k"
 P = TypeVar("P", bound="Params")
 
 
-def param(default: Any, doc: str, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
-          hi_open: bool = False, integer: bool = False, optional: bool = False, choices: tuple | None = None) -> Any:
+def param(
+    default: Any,
+    doc: str,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    integer: bool = False,
+    optional: bool = False,
+    choices: tuple | None = None,
+) -> Any:
     """A dataclass field with its documentation and range.
 
     ``doc``: meaning and unit; ``lo``/``hi``: bounds (closed unless ``lo_open``/``hi_open``),
@@ -42,8 +52,16 @@ def param(default: Any, doc: str, *, lo: float | None = None, hi: float | None =
     ``optional``: ``None`` is allowed (it turns the step off, as ``doc`` says); ``choices``:
     the allowed values of a string or flag field.
     """
-    meta = {"doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "integer": integer,
-            "optional": optional, "choices": choices}
+    meta = {
+        "doc": doc,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "integer": integer,
+        "optional": optional,
+        "choices": choices,
+    }
     return field(default=default, metadata=meta)
 
 
@@ -119,8 +137,10 @@ class Params:
         valid = list(cls.names())
         if cls.BASIS_SIZE is not None or cls.BASIS_SIZE_IGNORED:
             valid.append(BASIS_SIZE_OPTION)
-        return NRPInputError(f"unknown {cls.MODE} parameter(s) {', '.join(repr(u) for u in sorted(unknown))} for {cls.FOR}. "
-                             f"Fix: use only the {cls.MODE} parameters: {', '.join(sorted(valid))}.")
+        return NRPInputError(
+            f"unknown {cls.MODE} parameter(s) {', '.join(repr(u) for u in sorted(unknown))} for {cls.FOR}. "
+            f"Fix: use only the {cls.MODE} parameters: {', '.join(sorted(valid))}."
+        )
 
     @classmethod
     def _fields_of(cls, options: Mapping[str, Any]) -> dict[str, Any]:
@@ -129,8 +149,10 @@ class Params:
         if BASIS_SIZE_OPTION in opts and BASIS_SIZE_OPTION not in cls.names():
             if cls.BASIS_SIZE is not None:
                 if cls.BASIS_SIZE in opts:
-                    raise NRPInputError(f"both {BASIS_SIZE_OPTION!r} and {cls.BASIS_SIZE!r} are given; in {cls.MODE} mode they "
-                                        f"name the same basis size. Fix: pass only one of them.")
+                    raise NRPInputError(
+                        f"both {BASIS_SIZE_OPTION!r} and {cls.BASIS_SIZE!r} are given; in {cls.MODE} mode they "
+                        f"name the same basis size. Fix: pass only one of them."
+                    )
                 opts[cls.BASIS_SIZE] = opts.pop(BASIS_SIZE_OPTION)
             elif cls.BASIS_SIZE_IGNORED:
                 opts.pop(BASIS_SIZE_OPTION)
@@ -143,8 +165,10 @@ class Params:
     def from_options(cls: type[P], options: Mapping[str, Any] | None = None) -> P:
         """The parameters with ``options`` (a mapping of field names) over the defaults, validated."""
         if options is not None and not isinstance(options, Mapping):
-            raise NRPInputError(f"{cls.MODE} parameters must be a mapping of names to values or a {cls.__name__}, "
-                                f"got {type(options).__name__}. Fix: pass e.g. {{'{cls.names()[0]}': ...}}.")
+            raise NRPInputError(
+                f"{cls.MODE} parameters must be a mapping of names to values or a {cls.__name__}, "
+                f"got {type(options).__name__}. Fix: pass e.g. {{'{cls.names()[0]}': ...}}."
+            )
         return cls(**cls._fields_of(options or {}))
 
     @classmethod
@@ -152,8 +176,10 @@ class Params:
         """One parameter set from a ``params`` argument (None, this dataclass or a mapping) and
         keyword ``options`` (a mapping under the same rule, applied over ``params``)."""
         if isinstance(params, Params) and not isinstance(params, cls):
-            raise NRPInputError(f"{type(params).__name__} given where {cls.MODE} parameters ({cls.__name__}) are needed. "
-                                f"Fix: pass a {cls.__name__} or a mapping of its field names.")
+            raise NRPInputError(
+                f"{type(params).__name__} given where {cls.MODE} parameters ({cls.__name__}) are needed. "
+                f"Fix: pass a {cls.__name__} or a mapping of its field names."
+            )
         if isinstance(params, cls):
             return params.replace(**options) if options else params
         if params is not None and not isinstance(params, Mapping):
@@ -201,5 +227,7 @@ class Params:
 
     def _bad(self, name: str, value: Any) -> NRPInputError:
         f = next(f for f in fields(self) if f.name == name)
-        return NRPInputError(f"{self.MODE} parameter {name}={value!r} is out of range ({_range_text(f.metadata)}: "
-                             f"{f.metadata['doc']}). Fix: pass a value in that range, or leave it at its default {f.default!r}.")
+        return NRPInputError(
+            f"{self.MODE} parameter {name}={value!r} is out of range ({_range_text(f.metadata)}: "
+            f"{f.metadata['doc']}). Fix: pass a value in that range, or leave it at its default {f.default!r}."
+        )

@@ -71,7 +71,7 @@ def receive(stream: BinaryIO) -> Any:
     head = stream.read(_HEADER.size)
     if len(head) < _HEADER.size:
         raise EOFError("the stream ended")
-    n, = _HEADER.unpack(head)
+    (n,) = _HEADER.unpack(head)
     data = stream.read(n)
     if len(data) < n:
         raise EOFError("the stream ended inside a message")
@@ -80,6 +80,7 @@ def receive(stream: BinaryIO) -> Any:
 
 def child_main(call: bytes, out: BinaryIO) -> None:
     """In the child: run the pickled ``(fn, kwargs, cache)``; send progress, then the result or the error."""
+
     def report(fraction: float, message: str) -> None:
         send(out, ("progress", float(fraction), str(message)))
 
@@ -119,8 +120,9 @@ class ProcessJob(JobState):
         call = pickle.dumps((self._fn, self._kwargs, self._cache), protocol=pickle.HIGHEST_PROTOCOL)
         self.started = time.perf_counter()
         flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)  # Windows: no console window pops up
-        self._process = subprocess.Popen([sys.executable, "-I", "-c", _CHILD], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, creationflags=flags)
+        self._process = subprocess.Popen(
+            [sys.executable, "-I", "-c", _CHILD], stdin=subprocess.PIPE, stdout=subprocess.PIPE, creationflags=flags
+        )
         threading.Thread(target=self._listen, args=(call,), name="nrp-job-listener", daemon=True).start()
         return self
 
@@ -145,9 +147,11 @@ class ProcessJob(JobState):
         except (EOFError, OSError):  # the child ended without an answer
             code = proc.wait()
             if not self._cancel.is_set():
-                self.error = RuntimeError(f"the worker process ended without a result (exit code {code}); "
-                                          "it may have run out of memory. Fix: see the system console for its "
-                                          "messages, or switch 'Compute in a separate process' off in the preferences")
+                self.error = RuntimeError(
+                    f"the worker process ended without a result (exit code {code}); "
+                    "it may have run out of memory. Fix: see the system console for its "
+                    "messages, or switch 'Compute in a separate process' off in the preferences"
+                )
         except Exception as exc:  # an answer that could not be unpickled
             self.error = exc
         finally:

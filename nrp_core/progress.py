@@ -126,10 +126,12 @@ def reports_progress(fn: Callable) -> Callable:
     ``fn`` receives the :class:`Reporter` (or None) as its ``progress`` argument and announces
     its stages with :func:`stage`; callers keep passing a plain ``progress(fraction, message)``.
     """
+
     @functools.wraps(fn)
     def wrapper(*args, progress: ProgressFn | None = None, **kwargs):
         with reporting(progress) as reporter:
             return fn(*args, progress=reporter, **kwargs)
+
     return wrapper
 
 

@@ -43,8 +43,16 @@ def colors_through_map(target_colors: np.ndarray, vertex_map: np.ndarray, missin
     return out
 
 
-def render_meshes(path: str | os.PathLike, meshes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str]], *,
-                  elev: float = 15.0, azim: float = -60.0, up: str = "z", size: float = 4.0, dpi: int = 110) -> None:
+def render_meshes(
+    path: str | os.PathLike,
+    meshes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, str]],
+    *,
+    elev: float = 15.0,
+    azim: float = -60.0,
+    up: str = "z",
+    size: float = 4.0,
+    dpi: int = 110,
+) -> None:
     """Write a PNG with one panel per ``(vertices (n,3), faces (m,3), vertex_colors (n,3), title)``.
 
     Faces take the mean colour of their corners, shaded by a headlight (Lambert).
@@ -81,9 +89,14 @@ def render_meshes(path: str | os.PathLike, meshes: Sequence[tuple[np.ndarray, np
     plt.close(fig)
 
 
-def plot_curves(path: str | os.PathLike, curves: Sequence[tuple[np.ndarray, np.ndarray, str]], *,
-                xlabel: str = "geodesic error / sqrt(area)", ylabel: str = "fraction of points",
-                title: str = "Princeton cumulative error curve") -> None:
+def plot_curves(
+    path: str | os.PathLike,
+    curves: Sequence[tuple[np.ndarray, np.ndarray, str]],
+    *,
+    xlabel: str = "geodesic error / sqrt(area)",
+    ylabel: str = "fraction of points",
+    title: str = "Princeton cumulative error curve",
+) -> None:
     """Write a PNG of ``(x, y, label)`` curves (e.g. Princeton curves of several methods)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.6), dpi=110)

@@ -18,11 +18,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from nrp_core import puzzle
-from nrp_core.match import match_shapes
-from nrp_core.parts import find_parts
 from nrp_core.maps import Map, fill_inverse_holes, inverse_vertex_map
+from nrp_core.match import match_shapes
 from nrp_core.mesh import make_shape
 from nrp_core.palette import region_colors
+from nrp_core.parts import find_parts
 
 ProgressFn = Callable[[float, str], None]
 MeshTuple = tuple  # (name: str, vertices: (n, 3) float64, triangles: (m, 3) int64)
@@ -35,8 +35,10 @@ def _shape(mesh: MeshTuple):
 
 def sub_progress(progress: ProgressFn, i: int, n: int, label: str) -> ProgressFn:
     """``progress`` for item ``i`` of ``n``: its fraction scaled into the item's share, its message labelled."""
+
     def report(fraction: float, message: str) -> None:
         progress((i + min(max(float(fraction), 0.0), 1.0)) / n, f"{label}: {message}")
+
     return report
 
 
@@ -54,8 +56,9 @@ def reference_side(m: Map, n_reference: int, triangles: np.ndarray) -> dict[str,
     return {"inverse": inv, "confidence": conf.astype(np.float32), "part": part}
 
 
-def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn, *,
-               cache: Any = None) -> dict[str, Any]:
+def match_onto(
+    reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, progress: ProgressFn, *, cache: Any = None
+) -> dict[str, Any]:
     """Match every source onto the reference.
 
     Returns ``maps`` ({source name: Map}), ``seconds``, and what the reference shows, computed
@@ -82,8 +85,9 @@ def match_onto(reference: MeshTuple, sources: Sequence[MeshTuple], mode: str, pr
     return out
 
 
-def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn, *,
-                  cache: Any = None) -> dict[str, Any]:
+def find_parts_in(
+    query: MeshTuple, targets: Sequence[MeshTuple], k: int | None, progress: ProgressFn, *, cache: Any = None
+) -> dict[str, Any]:
     """The parts of the targets (one scene) like the query, best first.
 
     Returns ``maps`` (K, n_query) int64 target vertex per query vertex (-1 none, in target
@@ -103,10 +107,14 @@ def find_parts_in(query: MeshTuple, targets: Sequence[MeshTuple], k: int | None,
     query_colors = region_colors(query[1], query[2])
     maps = np.asarray(res.maps, dtype=np.int64).reshape(-1, q.n_original)  # per original query vertex
     progress(1.0, "done")
-    return {"maps": maps, "target_index": np.asarray(res.target_index, dtype=np.int64).reshape(-1),
-            "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape),
-            "query_colors": query_colors, "scores": np.asarray(res.scores, dtype=np.float64).reshape(-1),
-            "seconds": time.perf_counter() - t0}
+    return {
+        "maps": maps,
+        "target_index": np.asarray(res.target_index, dtype=np.int64).reshape(-1),
+        "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape),
+        "query_colors": query_colors,
+        "scores": np.asarray(res.scores, dtype=np.float64).reshape(-1),
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn, *, cache: Any = None) -> dict[str, Any]:
@@ -119,5 +127,8 @@ def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn, *, cache:
         shapes.append(_shape(p))
     res = puzzle.solve_puzzle(shapes, progress=progress, cache=cache)
     progress(1.0, "done")
-    return {"labels": [np.asarray(x, np.int64) for x in res.labels], "pairs": dict(res.pairs),
-            "seconds": time.perf_counter() - t0}
+    return {
+        "labels": [np.asarray(x, np.int64) for x in res.labels],
+        "pairs": dict(res.pairs),
+        "seconds": time.perf_counter() - t0,
+    }

@@ -42,7 +42,12 @@ class Body:
 
 
 # ----------------------------------------------------------------------------- creature
-HIPS = {"front_left": (0.38, 0.14), "front_right": (0.38, -0.14), "back_left": (-0.38, 0.14), "back_right": (-0.38, -0.14)}
+HIPS = {
+    "front_left": (0.38, 0.14),
+    "front_right": (0.38, -0.14),
+    "back_left": (-0.38, 0.14),
+    "back_right": (-0.38, -0.14),
+}
 HIP_Z, KNEE_Z, TORSO_Z = 0.49, 0.29, 0.62  # hip pivot where the leg leaves the torso
 
 
@@ -113,17 +118,31 @@ class Creature(Body):
 
 
 # --------------------------------------------------------------------------------- hand
-FINGER_BASES = {"index": (-0.165, 0.2, 8.0), "middle": (-0.055, 0.21, 3.0), "ring": (0.055, 0.205, -3.0), "little": (0.165, 0.19, -8.0)}
+FINGER_BASES = {
+    "index": (-0.165, 0.2, 8.0),
+    "middle": (-0.055, 0.21, 3.0),
+    "ring": (0.055, 0.205, -3.0),
+    "little": (0.165, 0.19, -8.0),
+}
 PHALANX = (0.17, 0.11, 0.085)
 FINGER_R = (0.043, 0.038, 0.034, 0.03)
 
 
-def _chain(base: np.ndarray, direction: np.ndarray, lengths, radii, first_bone: int, blend_first: float, chain: int) -> tuple[list[Part], list[np.ndarray]]:
+def _chain(
+    base: np.ndarray, direction: np.ndarray, lengths, radii, first_bone: int, blend_first: float, chain: int
+) -> tuple[list[Part], list[np.ndarray]]:
     parts, joints = [], []
     p = base
     for i, length in enumerate(lengths):
         q = p + length * direction
-        parts.append(Part(Capsule(tuple(p), tuple(q), radii[i], radii[i + 1]), first_bone + i, blend_first if i == 0 else 0.015, chain))
+        parts.append(
+            Part(
+                Capsule(tuple(p), tuple(q), radii[i], radii[i + 1]),
+                first_bone + i,
+                blend_first if i == 0 else 0.015,
+                chain,
+            )
+        )
         joints.append(p)
         p = q
     return parts, joints
@@ -154,7 +173,9 @@ class Hand(Body):
         t_dir = np.array([-0.75, 0.66, 0.0])
         t_dir /= np.linalg.norm(t_dir)
         first = len(bones)
-        chain, joints = _chain(np.array([-0.17, -0.06, 0.0]), t_dir, (0.13, 0.1, 0.08), (0.05, 0.045, 0.04, 0.034), first, 0.05, chain=9)
+        chain, joints = _chain(
+            np.array([-0.17, -0.06, 0.0]), t_dir, (0.13, 0.1, 0.08), (0.05, 0.045, 0.04, 0.034), first, 0.05, chain=9
+        )
         for i, j in enumerate(joints):
             bones.append(Bone(f"thumb_{i}", 0 if i == 0 else first + i - 1, tuple(j)))
         parts += chain

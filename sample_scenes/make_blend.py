@@ -44,10 +44,21 @@ BLEND_FILES = {
 
 #: What is selected (and active) when a file opens, ready for one add-on operator.
 READY_FOR = {
-    "creature.blend": ("Match (NRP > Match): Creature_pose1 onto the active Creature_pose0", ["Creature_pose1"], "Creature_pose0"),
-    "hand.blend": ("Find Parts (NRP > Find Parts): the active Hand_finger_query in Hand_pose1", ["Hand_pose1"], "Hand_finger_query"),
-    "puzzle.blend": ("Solve Puzzle (NRP > Solve Puzzle): all five pieces", ["Puzzle_piece0", "Puzzle_piece1", "Puzzle_piece2",
-                                                                        "Puzzle_piece3", "Puzzle_piece4_extra"], "Puzzle_piece0"),
+    "creature.blend": (
+        "Match (NRP > Match): Creature_pose1 onto the active Creature_pose0",
+        ["Creature_pose1"],
+        "Creature_pose0",
+    ),
+    "hand.blend": (
+        "Find Parts (NRP > Find Parts): the active Hand_finger_query in Hand_pose1",
+        ["Hand_pose1"],
+        "Hand_finger_query",
+    ),
+    "puzzle.blend": (
+        "Solve Puzzle (NRP > Solve Puzzle): all five pieces",
+        ["Puzzle_piece0", "Puzzle_piece1", "Puzzle_piece2", "Puzzle_piece3", "Puzzle_piece4_extra"],
+        "Puzzle_piece0",
+    ),
 }
 
 
@@ -110,7 +121,9 @@ def build_blend(data: Path, out_path: Path, scenes: list[str], index: dict) -> d
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=HERE / "data", help="folder with scenes.json (default: sample_scenes/data)")
+    ap.add_argument(
+        "--data", type=Path, default=HERE / "data", help="folder with scenes.json (default: sample_scenes/data)"
+    )
     ap.add_argument("--out", type=Path, default=None, help="output folder (default: DATA/blend)")
     args = ap.parse_args(argv)
     index = json.loads((args.data / "scenes.json").read_text())

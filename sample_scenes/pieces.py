@@ -113,7 +113,9 @@ def plane_cut(mesh: SampleMesh, rng: np.random.Generator, keep_fraction: float, 
     return extract(mesh, proj >= np.quantile(proj, 1.0 - keep_fraction), name)
 
 
-def holes(mesh: SampleMesh, rng: np.random.Generator, centers_from: np.ndarray, count: int, radius: float, name: str) -> SampleMesh:
+def holes(
+    mesh: SampleMesh, rng: np.random.Generator, centers_from: np.ndarray, count: int, radius: float, name: str
+) -> SampleMesh:
     """Remove ``count`` geodesic discs of ``radius`` (model units) centred at vertices drawn from ``centers_from``."""
     from nrp_core.geodesics import heat_geodesics
     from nrp_core.mesh import make_shape

@@ -89,7 +89,9 @@ def smooth_on_surface(model: Model, v: np.ndarray, f: np.ndarray, iterations: in
     return v
 
 
-def mesh_rest_surface(model: Model, spacing: float, rng: np.random.Generator, smooth: int = 4) -> tuple[np.ndarray, np.ndarray]:
+def mesh_rest_surface(
+    model: Model, spacing: float, rng: np.random.Generator, smooth: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
     """A fresh mesh of the model's rest surface: ``(V (n, 3) float64, F (m, 3) int64)``.
 
     ``spacing``: marching-cubes grid step (model units). The grid's rotation and

@@ -57,8 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     index = json.loads((args.data / "scenes.json").read_text())
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    rows = [("Creature", [f"creature/Creature_pose{i}.ply" for i in range(4)] + ["creature/Creature_leg_query.ply"]),
-            ("Hand", [f"hand/Hand_pose{i}.ply" for i in range(3)] + ["hand/Hand_finger_query.ply"])]
+    rows = [
+        ("Creature", [f"creature/Creature_pose{i}.ply" for i in range(4)] + ["creature/Creature_leg_query.ply"]),
+        ("Hand", [f"hand/Hand_pose{i}.ply" for i in range(3)] + ["hand/Hand_finger_query.ply"]),
+    ]
     mat = bpy.data.materials.new("nrp_gt_colour")
     mat.use_nodes = True
     nodes = mat.node_tree.nodes
@@ -95,14 +97,24 @@ def main(argv: list[str] | None = None) -> int:
     centre = (lo_all + hi_all) / 2
     floor = bpy.data.meshes.new("floor")
     fx, fy = hi_all[0] - lo_all[0] + 8, hi_all[1] - lo_all[1] + 8
-    floor.from_pydata([(centre[0] - fx, centre[1] - fy, 0), (centre[0] + fx, centre[1] - fy, 0),
-                       (centre[0] + fx, centre[1] + fy, 0), (centre[0] - fx, centre[1] + fy, 0)], [], [(0, 1, 2, 3)])
+    floor.from_pydata(
+        [
+            (centre[0] - fx, centre[1] - fy, 0),
+            (centre[0] + fx, centre[1] - fy, 0),
+            (centre[0] + fx, centre[1] + fy, 0),
+            (centre[0] - fx, centre[1] + fy, 0),
+        ],
+        [],
+        [(0, 1, 2, 3)],
+    )
     fo = bpy.data.objects.new("floor", floor)
     scene.collection.objects.link(fo)
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
     cam.data.type = "ORTHO"
     tilt = np.radians(55)
-    cam.data.ortho_scale = 1.08 * max(hi_all[0] - lo_all[0], 2.0 * ((hi_all[1] - lo_all[1]) * np.cos(tilt) + hi_all[2] * np.sin(tilt)))
+    cam.data.ortho_scale = 1.08 * max(
+        hi_all[0] - lo_all[0], 2.0 * ((hi_all[1] - lo_all[1]) * np.cos(tilt) + hi_all[2] * np.sin(tilt))
+    )
     cam.location = tuple(centre + 20.0 * np.array([0.0, -np.sin(tilt), np.cos(tilt)]))
     cam.rotation_euler = (float(tilt), 0.0, 0.0)
     scene.collection.objects.link(cam)

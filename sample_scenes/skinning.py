@@ -45,7 +45,9 @@ class Skeleton:
                 return i
         raise KeyError(name)
 
-    def forward(self, local: np.ndarray, global_rot: np.ndarray, global_shift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def forward(
+        self, local: np.ndarray, global_rot: np.ndarray, global_shift: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """World affine maps per bone.
 
         ``local``: ``(B, 3, 3)`` rotation of each bone about its joint, relative to its

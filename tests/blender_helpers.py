@@ -12,10 +12,17 @@ import numpy as np
 
 #: attribute data_type -> (foreach key, dtype, width), for fingerprints
 _ATTR_LAYOUT = {
-    "FLOAT": ("value", np.float32, 1), "INT": ("value", np.int32, 1), "BOOLEAN": ("value", bool, 1),
-    "INT8": ("value", np.int8, 1), "FLOAT_VECTOR": ("vector", np.float32, 3), "FLOAT2": ("vector", np.float32, 2),
-    "FLOAT_COLOR": ("color", np.float32, 4), "BYTE_COLOR": ("color", np.float32, 4),
-    "INT32_2D": ("value", np.int32, 2), "QUATERNION": ("value", np.float32, 4), "FLOAT4X4": ("value", np.float32, 16),
+    "FLOAT": ("value", np.float32, 1),
+    "INT": ("value", np.int32, 1),
+    "BOOLEAN": ("value", bool, 1),
+    "INT8": ("value", np.int8, 1),
+    "FLOAT_VECTOR": ("vector", np.float32, 3),
+    "FLOAT2": ("vector", np.float32, 2),
+    "FLOAT_COLOR": ("color", np.float32, 4),
+    "BYTE_COLOR": ("color", np.float32, 4),
+    "INT32_2D": ("value", np.int32, 2),
+    "QUATERNION": ("value", np.float32, 4),
+    "FLOAT4X4": ("value", np.float32, 16),
 }
 
 
@@ -98,12 +105,11 @@ def float32_exact(V: np.ndarray) -> np.ndarray:
 # BLENDER_USER_RESOURCES pointing at a temporary folder set by the caller):
 #     python tests/blender_helpers.py install-check ZIP REPO_DIR OUT_DIR
 def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
+    import importlib
     import json
     import os
     import sys
     from pathlib import Path
-
-    import importlib
 
     import addon_utils
 
@@ -114,7 +120,13 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     # Prefer the wheels the zip bundles over this venv's packages, as inside Blender
     # (where they are the only copies): their folder goes first on sys.path before the
     # install fills it (it must exist, or Python caches it as "no importer").
-    site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    site = (
+        Path(bpy.utils.user_resource("EXTENSIONS"))
+        / ".local"
+        / "lib"
+        / f"python{sys.version_info.major}.{sys.version_info.minor}"
+        / "site-packages"
+    )
     site.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(site))
     for extra in ("numba", "potpourri3d", "torch"):  # not in Blender, not bundled
@@ -125,9 +137,10 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     module = "bl_ext.nrp_test.nrp"
     info["check"] = list(addon_utils.check(module))
     import igl
-    import nrp_core
     import scipy
     import trimesh
+
+    import nrp_core
 
     info["scipy"] = scipy.__version__
     info["paths"] = {m.__name__: m.__file__ for m in (nrp_core, scipy, igl, trimesh)}
@@ -166,8 +179,13 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
     written_c = np.empty(len(src_me.vertices), np.float32)
     src_me.attributes["nrp_match"].data.foreach_get("value", written_m)
     src_me.attributes["nrp_confidence"].data.foreach_get("value", written_c)
-    np.savez(out / "core.npz", target=core.target, confidence=core.confidence, written_match=written_m,
-             written_confidence=written_c)
+    np.savez(
+        out / "core.npz",
+        target=core.target,
+        confidence=core.confidence,
+        written_match=written_m,
+        written_confidence=written_c,
+    )
     # 2. every operator through bpy.ops, as a script would call them
     info["ops"]["match"] = sorted(bpy.ops.nrp.match(mode="full"))
     ref = bpy.data.objects["Reference"]
@@ -220,8 +238,12 @@ def _install_check(zip_path: str, repo_dir: str, out_dir: str) -> None:
         except RuntimeError as exc:
             info["ops"]["solve_puzzle"] = [f"report: {exc}"]
     info["ops"]["clear"] = sorted(bpy.ops.nrp.clear())
-    info["after_clear"] = sorted(a.name for o in (bpy.data.objects["Source"], bpy.data.objects["Reference"])
-                                 for a in o.data.attributes if a.name.startswith("nrp_"))
+    info["after_clear"] = sorted(
+        a.name
+        for o in (bpy.data.objects["Source"], bpy.data.objects["Reference"])
+        for a in o.data.attributes
+        if a.name.startswith("nrp_")
+    )
     addon_utils.disable(module, default_set=True)
     info["disabled_ok"] = not hasattr(bpy.types, "NRP_OT_match")
     (out / "info.json").write_text(json.dumps(info, indent=1))

@@ -71,8 +71,15 @@ def save_mesh(path: str | os.PathLike, V, F) -> str:
     return str(path)
 
 
-def run_in_blender(zip_path: str | os.PathLike, work: str | os.PathLike, jobs: list[dict], *,
-                   readme: dict | None = None, repo: str = "user_default", timeout: float = 1800) -> dict:
+def run_in_blender(
+    zip_path: str | os.PathLike,
+    work: str | os.PathLike,
+    jobs: list[dict],
+    *,
+    readme: dict | None = None,
+    repo: str = "user_default",
+    timeout: float = 1800,
+) -> dict:
     """Install ``zip_path`` in a Blender-only child process, run Match on every job, return its record.
 
     ``jobs``: ``{"name", "source": npz, "target": npz, "mode"}`` (npz with ``V``, ``F``);
@@ -86,11 +93,21 @@ def run_in_blender(zip_path: str | os.PathLike, work: str | os.PathLike, jobs: l
     for d in (work / "user", out):
         d.mkdir(parents=True, exist_ok=True)
     site = blender_only_site(work / "blender_site")
-    spec = {"zip": str(Path(zip_path).resolve()), "repo": repo, "out": str(out), "jobs": jobs, "readme": readme,
-            "helpers": str(Path(__file__).resolve().parent / "blender_helpers.py")}
+    spec = {
+        "zip": str(Path(zip_path).resolve()),
+        "repo": repo,
+        "out": str(out),
+        "jobs": jobs,
+        "readme": readme,
+        "helpers": str(Path(__file__).resolve().parent / "blender_helpers.py"),
+    }
     (work / "spec.json").write_text(json.dumps(spec, indent=1))
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(work), "BLENDER_USER_RESOURCES": str(work / "user"),
-           "NRP_CACHE_DIR": str(work / "cache")}
+    env = {
+        "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+        "HOME": str(work),
+        "BLENDER_USER_RESOURCES": str(work / "user"),
+        "NRP_CACHE_DIR": str(work / "cache"),
+    }
     for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TMPDIR"):
         if k in os.environ:
             env[k] = os.environ[k]
@@ -118,8 +135,8 @@ def _child(site: str, spec_path: str) -> None:
     try:
         # nothing the zip must bring may be importable yet
         info["importable_before"] = {m: importlib.util.find_spec(m) is not None for m in BUNDLED + ("nrp_addon",)}
-        import bpy
         import addon_utils
+        import bpy
         import numpy as np
 
         hs = importlib.util.spec_from_file_location("_nrp_blender_helpers", spec["helpers"])
@@ -128,16 +145,22 @@ def _child(site: str, spec_path: str) -> None:
 
         repo = spec["repo"]
         if bpy.context.preferences.extensions.repos.get(repo) is None:
-            bpy.context.preferences.extensions.repos.new(name=repo, module=repo,
-                                                         custom_directory=str(out.parent / "repo"))
+            bpy.context.preferences.extensions.repos.new(
+                name=repo, module=repo, custom_directory=str(out.parent / "repo")
+            )
         t0 = time.perf_counter()
         bpy.ops.extensions.package_install_files(filepath=spec["zip"], repo=repo, enable_on_install=True)
         info["install_seconds"] = time.perf_counter() - t0
         module = f"bl_ext.{repo}.nrp"
         info["module"] = module
         info["check"] = list(addon_utils.check(module))
-        local = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / \
-            f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+        local = (
+            Path(bpy.utils.user_resource("EXTENSIONS"))
+            / ".local"
+            / "lib"
+            / f"python{sys.version_info.major}.{sys.version_info.minor}"
+            / "site-packages"
+        )
         info["site"] = str(local)
         info["sys_path"] = list(sys.path)
         bpy.context.preferences.addons[module].preferences.cache_dir = str(out.parent / "cache")
@@ -169,16 +192,18 @@ def _child(site: str, spec_path: str) -> None:
                         raise work.error
                     task.apply(bpy.context, data, work.result)
                     rec["ret"] = ["FINISHED"]
-                    bpy.context.scene.nrp.last_matched_fraction = float(np.mean(
-                        [m.matched_fraction for m in work.result["maps"].values()]))
+                    bpy.context.scene.nrp.last_matched_fraction = float(
+                        np.mean([m.matched_fraction for m in work.result["maps"].values()])
+                    )
                 else:
                     rec["ret"] = sorted(bpy.ops.nrp.match(mode=job.get("mode", "auto")))
             except RuntimeError as exc:  # the operator's error report
                 rec["error"] = str(exc)
             rec["seconds"] = time.perf_counter() - t0
             s = bpy.context.scene.nrp
-            rec.update(matched_fraction=s.last_matched_fraction, mean_confidence=s.last_mean_confidence,
-                       message=s.last_message)
+            rec.update(
+                matched_fraction=s.last_matched_fraction, mean_confidence=s.last_mean_confidence, message=s.last_message
+            )
             arrays = {}
             for ob in objs:
                 for a in ob.data.attributes:
@@ -194,7 +219,9 @@ def _child(site: str, spec_path: str) -> None:
         # the preferences' Clear Cache button empties the cache the runs above filled
         from nrp_core.cache import cache_usage
 
-        folder = importlib.import_module(module + ".prefs").cache_folder(bpy.context.preferences.addons[module].preferences)
+        folder = importlib.import_module(module + ".prefs").cache_folder(
+            bpy.context.preferences.addons[module].preferences
+        )
         info["cache_before_clear"] = list(cache_usage(folder))
         info["clear_cache"] = sorted(bpy.ops.nrp.clear_cache())
         info["cache_after_clear"] = list(cache_usage(folder))
@@ -226,8 +253,10 @@ def _child(site: str, spec_path: str) -> None:
             rec["out_blend"] = (rdir / "out.blend").is_file()
             if rec["out_blend"]:
                 bpy.ops.wm.open_mainfile(filepath=str(rdir / "out.blend"))
-                rec["attributes"] = {n: sorted(a.name for a in bpy.data.objects[n].data.attributes
-                                               if a.name.startswith("nrp_")) for n in ("A", "B")}
+                rec["attributes"] = {
+                    n: sorted(a.name for a in bpy.data.objects[n].data.attributes if a.name.startswith("nrp_"))
+                    for n in ("A", "B")
+                }
 
         # what the runs above imported, then every bundled package (trimesh is not needed by Match)
         info["imported_by_runs"] = sorted(m for m in BUNDLED if m in sys.modules)

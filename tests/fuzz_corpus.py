@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-
 from conftest import join_meshes
 
 #: good base inputs every case may refer to (written by :func:`write_base`)
@@ -72,9 +71,11 @@ def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
     out: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}
     out["empty_mesh"] = (np.zeros((0, 3)), np.zeros((0, 3), np.int64), False)
     out["point_cloud"] = (V, np.zeros((0, 3), np.int64), False)
-    v = V.copy(); v[5] = np.nan
+    v = V.copy()
+    v[5] = np.nan
     out["nan_vertex"] = (v, F, False)
-    v = V.copy(); v[7, 1] = np.inf
+    v = V.copy()
+    v[7, 1] = np.inf
     out["inf_vertex"] = (v, F, False)
     out["all_nan"] = (np.full_like(V, np.nan), F, False)
     out["identical_vertices"] = (np.zeros_like(V), F, False)
@@ -85,7 +86,11 @@ def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
     out["flipped_duplicate_faces"] = (V, np.concatenate([F, F[:10, ::-1]]), False)
     out["duplicate_vertices"] = (np.vstack([V, V[:5]]), np.concatenate([F, [[n, n + 1, n + 2]]]), False)
     e = F[0, :2]  # a fin: a third face on one edge
-    out["non_manifold_edge"] = (np.vstack([V, V[e].mean(0) + [0, 0, 0.5]]), np.concatenate([F, [[e[0], e[1], n]]]), False)
+    out["non_manifold_edge"] = (
+        np.vstack([V, V[e].mean(0) + [0, 0, 0.5]]),
+        np.concatenate([F, [[e[0], e[1], n]]]),
+        False,
+    )
     W, G = sphere()
     W = W + [2.0 - (W[:, 0].min() + 1.0) + 1.0, 0, 0]  # second sphere shifted so that one vertex touches
     a, b = int(np.argmax(V[:, 0])), int(np.argmin(W[:, 0]))
@@ -93,21 +98,30 @@ def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
     G2 = np.where(G == b, a - n, G)  # the touching vertex is shared: a bow tie
     out["bow_tie_vertex"] = (np.vstack([V, W]), np.concatenate([F, G2 + n]), False)
     out["isolated_vertices"] = (np.vstack([V, [[3, 3, 3], [4, 4, 4]]]), F, False)
-    out["many_components"] = (join_meshes((V, F), *[_tetra((3 + i % 8, 3 + i // 8, 0)) for i in range(40)]), None, False)
+    out["many_components"] = (
+        join_meshes((V, F), *[_tetra((3 + i % 8, 3 + i // 8, 0)) for i in range(40)]),
+        None,
+        False,
+    )
     out["only_small_components"] = (join_meshes(*[_tetra((i, 0, 0)) for i in range(30)]), None, False)
     out["scale_1e30"] = (V * 1e30, F, True)
     out["scale_1e-30"] = (V * 1e-30, F, True)
     out["scale_1e200"] = (V * 1e200, F, False)
     out["shift_1e20"] = (V + 1e20, F, False)
-    v = V.copy(); v[3] = [1e30, 0, 0]
+    v = V.copy()
+    v[3] = [1e30, 0, 0]
     out["one_far_vertex"] = (v, F, False)
     out["two_vertices"] = (V[:2], np.array([[0, 1, 1]]), False)
     out["single_triangle"] = (V[:3], np.array([[0, 1, 2]]), True)
-    out["single_quad"] = (np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float), np.array([[0, 1, 2], [0, 2, 3]]), True)
+    out["single_quad"] = (
+        np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
+        np.array([[0, 1, 2], [0, 2, 3]]),
+        True,
+    )
     out["tetrahedron"] = (*_tetra(size=1.0), True)
     out["flat_sheet"] = (np.c_[V[:, :2], np.zeros(n)], F, False)
     out["collinear"] = (np.c_[V[:, 0], np.zeros((n, 2))], F, False)
-    out["inverted_faces"] = (V, np.concatenate([F[: len(F) // 2], F[len(F) // 2:, ::-1]]), True)
+    out["inverted_faces"] = (V, np.concatenate([F[: len(F) // 2], F[len(F) // 2 :, ::-1]]), True)
     for key, (v, f, ok) in list(out.items()):
         if f is None:
             out[key] = (v[0], v[1], ok)
@@ -116,16 +130,21 @@ def geometry_cases() -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
 
 # ----------------------------------------------------------------------- format writers
 def _ply_ascii(V, F) -> bytes:
-    head = (f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
-            f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n")
+    head = (
+        f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     body = "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in V.tolist()) + "".join(
-        f"{len(f)} {' '.join(map(str, f))}\n" for f in F.tolist())
+        f"{len(f)} {' '.join(map(str, f))}\n" for f in F.tolist()
+    )
     return (head + body).encode()
 
 
 def _ply_binary(V, F) -> bytes:
-    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(V)}\nproperty double x\nproperty double y\n"
-            f"property double z\nelement face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    head = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(V)}\nproperty double x\nproperty double y\n"
+        f"property double z\nelement face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
     faces = b"".join(struct.pack("<B", len(f)) + np.asarray(f, "<i4").tobytes() for f in F.tolist())
     return head + np.asarray(V, "<f8").tobytes() + faces
 
@@ -137,7 +156,9 @@ def _off(V, F) -> bytes:
 
 
 def _obj(V, F) -> bytes:
-    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V.tolist()] + [f"f {' '.join(str(i + 1) for i in f)}" for f in F.tolist()]
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V.tolist()] + [
+        f"f {' '.join(str(i + 1) for i in f)}" for f in F.tolist()
+    ]
     return ("\n".join(lines) + "\n").encode()
 
 
@@ -164,9 +185,16 @@ def _glb(V, F) -> bytes:
         prim["indices"] = 1
         accessors.append({"bufferView": 1, "componentType": 5125, "count": int(np.asarray(F).size), "type": "SCALAR"})
         views.append({"buffer": 0, "byteOffset": len(pos), "byteLength": len(idx)})
-    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-           "meshes": [{"primitives": [prim]}], "accessors": accessors, "bufferViews": views,
-           "buffers": [{"byteLength": len(blob)}]}
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [prim]}],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(blob)}],
+    }
     js = json.dumps(doc).encode()
     js += b" " * (-len(js) % 4)
     chunks = struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(blob), b"BIN\0") + blob
@@ -175,13 +203,18 @@ def _glb(V, F) -> bytes:
 
 #: format name -> (suffix, writer)
 WRITERS: dict[str, tuple[str, Callable[[np.ndarray, np.ndarray], bytes]]] = {
-    "ply_ascii": (".ply", _ply_ascii), "ply_binary": (".ply", _ply_binary), "off": (".off", _off),
-    "obj": (".obj", _obj), "stl": (".stl", _stl), "glb": (".glb", _glb),
+    "ply_ascii": (".ply", _ply_ascii),
+    "ply_binary": (".ply", _ply_binary),
+    "off": (".off", _off),
+    "obj": (".obj", _obj),
+    "stl": (".stl", _stl),
+    "glb": (".glb", _glb),
 }
 
 
-def _bytes_case(kind: str, name: str, filename: str, data: bytes | Callable[[], bytes], n: int = 3,
-                valid: bool = False) -> Case:
+def _bytes_case(
+    kind: str, name: str, filename: str, data: bytes | Callable[[], bytes], n: int = 3, valid: bool = False
+) -> Case:
     def build(folder: Path) -> Path:
         p = folder / filename
         p.write_bytes(data() if callable(data) else data)
@@ -207,52 +240,145 @@ def _raw_mesh_cases() -> list[Case]:
         suffix = WRITERS[fmt][0]
         for frac in (0.02, 0.5, 0.97):
             cut = data[: int(len(data) * frac)]
-            cases.append(_bytes_case("mesh", f"{fmt}/truncated_{int(frac * 100)}", f"trunc{int(frac * 100)}_{fmt}{suffix}", cut, n))
+            cases.append(
+                _bytes_case(
+                    "mesh", f"{fmt}/truncated_{int(frac * 100)}", f"trunc{int(frac * 100)}_{fmt}{suffix}", cut, n
+                )
+            )
     ply = good["ply_ascii"].decode()
     cases += [
-        _bytes_case("mesh", "ply_ascii/more_vertices_declared", "lie_v.ply", ply.replace(f"element vertex {n}", f"element vertex {n + 100}").encode(), n),
-        _bytes_case("mesh", "ply_ascii/fewer_vertices_declared", "lie_v2.ply", ply.replace(f"element vertex {n}", f"element vertex {n - 10}").encode(), n),
-        _bytes_case("mesh", "ply_ascii/more_faces_declared", "lie_f.ply", ply.replace(f"element face {len(F)}", f"element face {len(F) + 5}").encode(), n),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/more_vertices_declared",
+            "lie_v.ply",
+            ply.replace(f"element vertex {n}", f"element vertex {n + 100}").encode(),
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/fewer_vertices_declared",
+            "lie_v2.ply",
+            ply.replace(f"element vertex {n}", f"element vertex {n - 10}").encode(),
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/more_faces_declared",
+            "lie_f.ply",
+            ply.replace(f"element face {len(F)}", f"element face {len(F) + 5}").encode(),
+            n,
+        ),
         _bytes_case("mesh", "ply_ascii/no_end_header", "noend.ply", ply.replace("end_header\n", "").encode(), n),
-        _bytes_case("mesh", "ply_ascii/header_only", "header.ply", ply.split("end_header\n")[0].encode() + b"end_header\n", n),
-        _bytes_case("mesh", "ply_ascii/unknown_format", "fmt.ply", ply.replace("format ascii 1.0", "format ebcdic 9.0").encode(), n),
-        _bytes_case("mesh", "ply_ascii/negative_count", "negc.ply", ply.replace(f"element vertex {n}", "element vertex -5").encode(), n),
-        _bytes_case("mesh", "ply_ascii/huge_count", "hugec.ply", ply.replace(f"element vertex {n}", "element vertex 99999999999999999999").encode(), n),
+        _bytes_case(
+            "mesh", "ply_ascii/header_only", "header.ply", ply.split("end_header\n")[0].encode() + b"end_header\n", n
+        ),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/unknown_format",
+            "fmt.ply",
+            ply.replace("format ascii 1.0", "format ebcdic 9.0").encode(),
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/negative_count",
+            "negc.ply",
+            ply.replace(f"element vertex {n}", "element vertex -5").encode(),
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "ply_ascii/huge_count",
+            "hugec.ply",
+            ply.replace(f"element vertex {n}", "element vertex 99999999999999999999").encode(),
+            n,
+        ),
         _bytes_case("mesh", "ply_ascii/text_coordinate", "textc.ply", ply.replace("\n0.0 ", "\nabc ", 1).encode(), n),
-        _bytes_case("mesh", "ply_binary/claims_2M_faces", "big2m.ply", lambda: _ply_binary(V, F).replace(
-            f"element face {len(F)}".encode(), b"element face 2000000"), n),
+        _bytes_case(
+            "mesh",
+            "ply_binary/claims_2M_faces",
+            "big2m.ply",
+            lambda: _ply_binary(V, F).replace(f"element face {len(F)}".encode(), b"element face 2000000"),
+            n,
+        ),
         _bytes_case("mesh", "ply_binary/2M_faces_real", "real2m.ply", lambda: _two_million_faces(), 1000),
-        _bytes_case("mesh", "stl/claims_2M_faces", "big2m.stl", lambda: _stl(V, F)[:80] + struct.pack("<I", 2_000_000) + _stl(V, F)[84:], n),
-        _bytes_case("mesh", "stl/count_lies", "lie.stl", lambda: _stl(V, F)[:80] + struct.pack("<I", len(F) + 7) + _stl(V, F)[84:], n),
-        _bytes_case("mesh", "off/fewer_faces_present", "lie_f.off", lambda: b"\n".join(_off(V, F).split(b"\n")[: 2 + n + len(F) // 2]) + b"\n", n),
-        _bytes_case("mesh", "off/more_vertices_declared", "lie_v.off", lambda: _off(V, F).replace(f"{n} {len(F)} 0".encode(), f"{n + 50} {len(F)} 0".encode(), 1), n),
+        _bytes_case(
+            "mesh",
+            "stl/claims_2M_faces",
+            "big2m.stl",
+            lambda: _stl(V, F)[:80] + struct.pack("<I", 2_000_000) + _stl(V, F)[84:],
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "stl/count_lies",
+            "lie.stl",
+            lambda: _stl(V, F)[:80] + struct.pack("<I", len(F) + 7) + _stl(V, F)[84:],
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "off/fewer_faces_present",
+            "lie_f.off",
+            lambda: b"\n".join(_off(V, F).split(b"\n")[: 2 + n + len(F) // 2]) + b"\n",
+            n,
+        ),
+        _bytes_case(
+            "mesh",
+            "off/more_vertices_declared",
+            "lie_v.off",
+            lambda: _off(V, F).replace(f"{n} {len(F)} 0".encode(), f"{n + 50} {len(F)} 0".encode(), 1),
+            n,
+        ),
         _bytes_case("mesh", "off/no_magic", "nomagic.off", lambda: _off(V, F)[4:], n),
         _bytes_case("mesh", "obj/only_comments", "comments.obj", b"# nothing\n# here\n"),
         _bytes_case("mesh", "gltf/broken_json", "broken.gltf", b'{"asset": {"version": "2.0"}, "meshes": ['),
-        _bytes_case("mesh", "gltf/missing_buffer", "nobuf.gltf", json.dumps({
-            "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-            "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
-            "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
-            "bufferViews": [{"buffer": 0, "byteLength": 36}], "buffers": [{"uri": "missing.bin", "byteLength": 36}]}).encode()),
+        _bytes_case(
+            "mesh",
+            "gltf/missing_buffer",
+            "nobuf.gltf",
+            json.dumps(
+                {
+                    "asset": {"version": "2.0"},
+                    "scene": 0,
+                    "scenes": [{"nodes": [0]}],
+                    "nodes": [{"mesh": 0}],
+                    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+                    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
+                    "bufferViews": [{"buffer": 0, "byteLength": 36}],
+                    "buffers": [{"uri": "missing.bin", "byteLength": 36}],
+                }
+            ).encode(),
+        ),
         _bytes_case("mesh", "gltf/deep_json", "deep.gltf", b"[" * 100000 + b"]" * 100000),
-        _bytes_case("mesh", "glb/accessor_count_lies", "acc.glb", lambda: _glb(V, F).replace(
-            f'"count": {n},'.encode(), f'"count": {n * 50},'.encode()), n),
+        _bytes_case(
+            "mesh",
+            "glb/accessor_count_lies",
+            "acc.glb",
+            lambda: _glb(V, F).replace(f'"count": {n},'.encode(), f'"count": {n * 50},'.encode()),
+            n,
+        ),
         _bytes_case("mesh", "glb/wrong_magic", "magic.glb", lambda: b"glTX" + _glb(V, F)[4:], n),
     ]
     # bad indices, per text format
     big = n + 10
     for label, bad in (("out_of_range", big), ("negative", -5)):
-        Fb = F.copy(); Fb[3, 1] = bad
+        Fb = F.copy()
+        Fb[3, 1] = bad
         cases.append(_bytes_case("mesh", f"ply_ascii/index_{label}", f"idx_{label}.ply", _ply_ascii(V, Fb), n))
         cases.append(_bytes_case("mesh", f"ply_binary/index_{label}", f"idxb_{label}.ply", _ply_binary(V, Fb), n))
         cases.append(_bytes_case("mesh", f"off/index_{label}", f"idx_{label}.off", _off(V, Fb), n))
-        cases.append(_bytes_case("mesh", f"glb/index_{label}", f"idx_{label}.glb", _glb(V, np.where(Fb < 0, 2**31, Fb)), n))
+        cases.append(
+            _bytes_case("mesh", f"glb/index_{label}", f"idx_{label}.glb", _glb(V, np.where(Fb < 0, 2**31, Fb)), n)
+        )
     obj = _obj(V, F).decode()
     cases += [
         _bytes_case("mesh", "obj/index_0", "idx0.obj", obj.replace(f"f {F[0, 0] + 1} ", "f 0 ", 1).encode(), n),
         _bytes_case("mesh", "obj/index_out_of_range", "idxbig.obj", (obj + f"f 1 2 {n + 40}\n").encode(), n),
         _bytes_case("mesh", "obj/negative_beyond_start", "idxneg.obj", (obj + f"f 1 2 -{n + 40}\n").encode(), n),
-        _bytes_case("mesh", "obj/relative_indices", "rel.obj", (obj + "v 0 0 2\nf -1 -2 -3\n").encode(), n + 1, valid=True),
+        _bytes_case(
+            "mesh", "obj/relative_indices", "rel.obj", (obj + "v 0 0 2\nf -1 -2 -3\n").encode(), n + 1, valid=True
+        ),
         _bytes_case("mesh", "obj/text_index", "idxtext.obj", (obj + "f a b c\n").encode(), n),
         _bytes_case("mesh", "obj/nan_text", "nantext.obj", obj.replace("v ", "v nan ", 1).encode(), n),
     ]
@@ -262,8 +388,10 @@ def _raw_mesh_cases() -> list[Case]:
 def _two_million_faces() -> bytes:
     """A real binary PLY of 1000 vertices and 2,000,000 faces (about 26 MB, written fast)."""
     V = np.random.default_rng(0).normal(size=(1000, 3))
-    head = (b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty double x\nproperty double y\n"
-            b"property double z\nelement face 2000000\nproperty list uchar int vertex_indices\nend_header\n")
+    head = (
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty double x\nproperty double y\n"
+        b"property double z\nelement face 2000000\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     rec = np.zeros(2_000_000, dtype=[("c", "u1"), ("i", "<i4", 3)])
     rec["c"] = 3
     rec["i"] = np.random.default_rng(1).integers(0, 1000, size=(2_000_000, 3))
@@ -280,6 +408,7 @@ def _path_cases() -> list[Case]:
             p = folder / filename
             p.write_bytes(data)
             return p
+
         return build
 
     def folder_case(folder: Path) -> Path:
@@ -342,8 +471,16 @@ def mesh_cases() -> list[Case]:
                 continue  # STL cannot hold a point cloud
             if fmt == "stl" and gname in ("isolated_vertices", "duplicate_vertices"):
                 continue  # STL has no shared vertices: these are other cases there
-            cases.append(_bytes_case("mesh", f"{fmt}/{gname}", f"{gname}_{fmt}{suffix}",
-                                     (lambda V=V, F=F, w=writer: w(V, F)), len(V), valid))
+            cases.append(
+                _bytes_case(
+                    "mesh",
+                    f"{fmt}/{gname}",
+                    f"{gname}_{fmt}{suffix}",
+                    (lambda V=V, F=F, w=writer: w(V, F)),
+                    len(V),
+                    valid,
+                )
+            )
     return cases + _raw_mesh_cases() + _path_cases()
 
 
@@ -394,18 +531,42 @@ def map_cases(kind: str = "map", n: int = 162) -> list[Case]:
         "confidence_negative": {"map": ident, "confidence": np.full(n, -1.0, np.float32)},
         "topk_index_without_prob": {"map": ident, "confidence": conf, "topk_index": ident[:, None]},
         "topk_prob_without_index": {"map": ident, "confidence": conf, "topk_prob": conf[:, None]},
-        "topk_shape_mismatch": {"map": ident, "confidence": conf, "topk_index": np.c_[ident, ident],
-                                "topk_prob": np.ones((n, 3), np.float32)},
-        "topk_out_of_range": {"map": ident, "confidence": conf, "topk_index": np.c_[ident, ident + 10_000],
-                              "topk_prob": np.full((n, 2), 0.5, np.float32)},
-        "topk_below_minus_one": {"map": ident, "confidence": conf, "topk_index": np.full((n, 2), -3),
-                                 "topk_prob": np.full((n, 2), 0.5, np.float32)},
-        "topk_prob_nan": {"map": ident, "confidence": conf, "topk_index": np.c_[ident, ident],
-                          "topk_prob": np.full((n, 2), np.nan, np.float32)},
-        "topk_prob_negative": {"map": ident, "confidence": conf, "topk_index": np.c_[ident, ident],
-                               "topk_prob": np.full((n, 2), -0.5, np.float32)},
-        "topk_wrong_rows": {"map": ident, "confidence": conf, "topk_index": np.zeros((3, 2), np.int64),
-                            "topk_prob": np.full((3, 2), 0.5, np.float32)},
+        "topk_shape_mismatch": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.c_[ident, ident],
+            "topk_prob": np.ones((n, 3), np.float32),
+        },
+        "topk_out_of_range": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.c_[ident, ident + 10_000],
+            "topk_prob": np.full((n, 2), 0.5, np.float32),
+        },
+        "topk_below_minus_one": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.full((n, 2), -3),
+            "topk_prob": np.full((n, 2), 0.5, np.float32),
+        },
+        "topk_prob_nan": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.c_[ident, ident],
+            "topk_prob": np.full((n, 2), np.nan, np.float32),
+        },
+        "topk_prob_negative": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.c_[ident, ident],
+            "topk_prob": np.full((n, 2), -0.5, np.float32),
+        },
+        "topk_wrong_rows": {
+            "map": ident,
+            "confidence": conf,
+            "topk_index": np.zeros((3, 2), np.int64),
+            "topk_prob": np.full((3, 2), 0.5, np.float32),
+        },
         "meta_not_json": {"map": ident, "confidence": conf, "meta": np.array("{not json")},
     }
     cases = [_npz_case(kind, name, a, n) for name, a in arrs.items()]
@@ -413,8 +574,16 @@ def map_cases(kind: str = "map", n: int = 162) -> list[Case]:
     cases += [
         _bytes_case(kind, "empty_file", f"{kind}_empty.npz", b"", n),
         _bytes_case(kind, "garbage", f"{kind}_garbage.npz", np.random.default_rng(5).bytes(2000), n),
-        _bytes_case(kind, "truncated_zip", f"{kind}_trunc.npz", lambda: _saved_npz({"map": ident, "confidence": conf})[:200], n),
-        _bytes_case(kind, "pickle_object", f"{kind}_pickle.npz", lambda: _saved_npz({"map": np.array([{"a": 1}] * n, dtype=object)}), n),
+        _bytes_case(
+            kind, "truncated_zip", f"{kind}_trunc.npz", lambda: _saved_npz({"map": ident, "confidence": conf})[:200], n
+        ),
+        _bytes_case(
+            kind,
+            "pickle_object",
+            f"{kind}_pickle.npz",
+            lambda: _saved_npz({"map": np.array([{"a": 1}] * n, dtype=object)}),
+            n,
+        ),
         _bytes_case(kind, "a_npy_named_npz", f"{kind}_npy.npz", lambda: _saved_npy(ident), n),
     ]
     if kind == "gt":
@@ -450,21 +619,36 @@ def _saved_npy(a: np.ndarray) -> bytes:
 def field_cases(n: int = 162) -> list[Case]:
     """Broken ``--field`` files for ``nrp transfer`` (the source has ``n`` vertices)."""
     arrs = {
-        "wrong_length": np.ones((n - 1, 3)), "too_long": np.ones((n + 5, 3)), "empty": np.zeros((0, 3)),
-        "all_inf": np.full((n, 3), np.inf), "all_nan": np.full((n, 3), np.nan), "some_nan": np.r_[np.full((1, 3), np.nan), np.ones((n - 1, 3))],
-        "strings": np.array([["a", "b", "c"]] * n), "object": np.array([None] * n, dtype=object),
-        "scalar": np.array(3.0), "3d": np.ones((n, 2, 2)), "complex": np.ones((n, 3), complex),
-        "bool": np.ones((n, 3), bool), "huge_values": np.full((n, 3), 1e308),
+        "wrong_length": np.ones((n - 1, 3)),
+        "too_long": np.ones((n + 5, 3)),
+        "empty": np.zeros((0, 3)),
+        "all_inf": np.full((n, 3), np.inf),
+        "all_nan": np.full((n, 3), np.nan),
+        "some_nan": np.r_[np.full((1, 3), np.nan), np.ones((n - 1, 3))],
+        "strings": np.array([["a", "b", "c"]] * n),
+        "object": np.array([None] * n, dtype=object),
+        "scalar": np.array(3.0),
+        "3d": np.ones((n, 2, 2)),
+        "complex": np.ones((n, 3), complex),
+        "bool": np.ones((n, 3), bool),
+        "huge_values": np.full((n, 3), 1e308),
     }
-    cases = [_bytes_case("field", name, f"field_{name}.npy", (lambda a=a: _saved_npy(a)), n, valid=name in VALID_FIELDS)
-             for name, a in arrs.items()]
+    cases = [
+        _bytes_case("field", name, f"field_{name}.npy", (lambda a=a: _saved_npy(a)), n, valid=name in VALID_FIELDS)
+        for name, a in arrs.items()
+    ]
     cases += [
         _bytes_case("field", "garbage", "field_garbage.npy", np.random.default_rng(6).bytes(500), n),
         _bytes_case("field", "empty_file", "field_emptyfile.npy", b"", n),
         _bytes_case("field", "truncated", "field_trunc.npy", lambda: _saved_npy(np.ones((n, 3)))[:150], n),
         _bytes_case("field", "npz_given", "field.npz", lambda: _saved_npz({"a": np.ones((n, 3))}), n),
-        _bytes_case("field", "header_lies", "field_lies.npy", lambda: _saved_npy(np.ones((n, 3))).replace(
-            f"({n}, 3)".encode(), f"({n * 1000}, 3)".encode()), n),
+        _bytes_case(
+            "field",
+            "header_lies",
+            "field_lies.npy",
+            lambda: _saved_npy(np.ones((n, 3))).replace(f"({n}, 3)".encode(), f"({n * 1000}, 3)".encode()),
+            n,
+        ),
     ]
     return cases
 
@@ -472,6 +656,7 @@ def field_cases(n: int = 162) -> list[Case]:
 # ----------------------------------------------------------------------------- models
 def model_cases(good: Path) -> list[Case]:
     """Broken model files, derived from the good model file ``good`` (written by the test)."""
+
     def edited(name: str, edit: Callable[[dict, dict], None]) -> Case:
         def build(folder: Path) -> Path:
             with np.load(good, allow_pickle=False) as z:
@@ -484,6 +669,7 @@ def model_cases(good: Path) -> list[Case]:
             with open(p, "wb") as fh:
                 np.savez(fh, **arrays)
             return p
+
         return Case("model", name, build)
 
     def drop_param(cfg, arrays):
@@ -518,10 +704,25 @@ def model_cases(good: Path) -> list[Case]:
         edited("no_config", no_config),
         _bytes_case("model", "empty_file", "model_empty.npz", b""),
         _bytes_case("model", "garbage", "model_garbage.npz", np.random.default_rng(7).bytes(3000)),
-        _bytes_case("model", "pickle_inside", "model_pickle.npz", lambda: _saved_npz({"config": np.array([{"a": 1}], dtype=object)})),
+        _bytes_case(
+            "model",
+            "pickle_inside",
+            "model_pickle.npz",
+            lambda: _saved_npz({"config": np.array([{"a": 1}], dtype=object)}),
+        ),
         _bytes_case("model", "config_not_json", "model_cfgjson.npz", lambda: _saved_npz({"config": np.array("{oops")})),
-        _bytes_case("model", "config_deep_json", "model_deep.npz", lambda: _saved_npz({"config": np.array("[" * 100000 + "]" * 100000)})),
-        _bytes_case("model", "a_map_file", "model_map.npz", lambda: _saved_npz({"map": np.arange(10), "confidence": np.ones(10, np.float32)})),
+        _bytes_case(
+            "model",
+            "config_deep_json",
+            "model_deep.npz",
+            lambda: _saved_npz({"config": np.array("[" * 100000 + "]" * 100000)}),
+        ),
+        _bytes_case(
+            "model",
+            "a_map_file",
+            "model_map.npz",
+            lambda: _saved_npz({"map": np.arange(10), "confidence": np.ones(10, np.float32)}),
+        ),
     ]
     return cases
 
@@ -538,6 +739,7 @@ def manifest_cases(base: Path) -> list[Case]:
             content = body(folder)
             p.write_bytes(content if isinstance(content, bytes) else content.encode())
             return p
+
         return Case("manifest", name, build, valid=name in VALID_MANIFESTS)
 
     def fifo_row(folder: Path) -> str:
@@ -562,8 +764,16 @@ def manifest_cases(base: Path) -> list[Case]:
         text("dev_zero_row", "m_zero.csv", lambda f: f"source,target\n/dev/zero,{b}\n"),
         text("folder_row", "m_folder.csv", folder_row),
         text("bad_mode", "m_mode.csv", lambda f: f"source,target,mode\n{a},{b},sideways\n"),
-        text("bad_options_json", "m_opts.jsonl", lambda f: json.dumps({"source": str(a), "target": str(b), "options": "{oops"}) + "\n"),
-        text("options_not_dict", "m_opts2.jsonl", lambda f: json.dumps({"source": str(a), "target": str(b), "options": [1]}) + "\n"),
+        text(
+            "bad_options_json",
+            "m_opts.jsonl",
+            lambda f: json.dumps({"source": str(a), "target": str(b), "options": "{oops"}) + "\n",
+        ),
+        text(
+            "options_not_dict",
+            "m_opts2.jsonl",
+            lambda f: json.dumps({"source": str(a), "target": str(b), "options": [1]}) + "\n",
+        ),
         text("garbage_bytes", "m_garbage.csv", lambda f: np.random.default_rng(8).bytes(2000)),
         text("duplicate_ids", "m_dupid.csv", lambda f: f"source,target,id\n{a},{b},x\n{b},{a},x\n"),
         text("id_with_slash", "m_slash.csv", lambda f: f"source,target,id\n{a},{b},../../escape\n"),
@@ -578,6 +788,7 @@ def manifest_cases(base: Path) -> list[Case]:
             p = folder / "manifest_pipe.csv"
             os.mkfifo(p)
             return p
+
         cases.append(Case("manifest", "manifest_is_fifo", fifo_manifest))
     return cases
 
@@ -586,10 +797,16 @@ def manifest_cases(base: Path) -> list[Case]:
 #: (command, option, value) for numeric options: nan, inf, negative, zero, huge, text
 OPTION_VALUES = ("nan", "inf", "-inf", "-1", "0", "1e308", "1e9", "abc", "")
 NUMERIC_OPTIONS = {
-    "match": ["--k"], "deform": ["--tolerance", "--stretch-radius"], "parts": ["-k", "--c0", "--delta", "-r", "--h"],
-    "puzzle": ["--min-overlap"], "predict": ["-k"], "batch": ["--workers", "--max-attempts", "--threads-per-worker"],
+    "match": ["--k"],
+    "deform": ["--tolerance", "--stretch-radius"],
+    "parts": ["-k", "--c0", "--delta", "-r", "--h"],
+    "puzzle": ["--min-overlap"],
+    "predict": ["-k"],
+    "batch": ["--workers", "--max-attempts", "--threads-per-worker"],
     "deform-batch": ["--tolerance"],
 }
+
+
 #: output-path cases: name -> builder(folder) returning the output path to pass
 def output_cases() -> dict[str, Callable[[Path], Path | str]]:
     def folder_as_file(folder: Path) -> Path:
@@ -608,7 +825,11 @@ def output_cases() -> dict[str, Callable[[Path], Path | str]]:
         return p / "out.npz"
 
     return {
-        "folder_given": folder_as_file, "read_only_folder": read_only, "under_proc": lambda f: "/proc/nrp_out.npz",
-        "file_as_parent": file_as_folder, "no_extension": lambda f: f / "out", "wrong_extension": lambda f: f / "out.xyz",
+        "folder_given": folder_as_file,
+        "read_only_folder": read_only,
+        "under_proc": lambda f: "/proc/nrp_out.npz",
+        "file_as_parent": file_as_folder,
+        "no_extension": lambda f: f / "out",
+        "wrong_extension": lambda f: f / "out.xyz",
         "empty_string": lambda f: "",
     }

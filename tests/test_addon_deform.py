@@ -29,8 +29,15 @@ def _pair(W_of_V, match=None):
     tgt = add_mesh("Scan", float32_exact(W_of_V(V)), F)
     n = len(V)
     match = np.arange(n) if match is None else match
-    mesh_io.write_results(src, color=np.ones((n, 4)), match=match, confidence=np.ones(n),
-                          part=np.where(match >= 0, 0, -1), partner="Scan", method="test")
+    mesh_io.write_results(
+        src,
+        color=np.ones((n, 4)),
+        match=match,
+        confidence=np.ones(n),
+        part=np.where(match >= 0, 0, -1),
+        partner="Scan",
+        method="test",
+    )
     select([src], active=src)
     return src, tgt, V
 

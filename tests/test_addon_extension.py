@@ -44,8 +44,9 @@ def _tool():
 @pytest.mark.blender
 def test_manifests_are_one_and_blender_accepts_them():
     top = (REPO / "blender_manifest.toml").read_bytes()
-    assert top == (REPO / "nrp_addon" / "blender_manifest.toml").read_bytes(), \
+    assert top == (REPO / "nrp_addon" / "blender_manifest.toml").read_bytes(), (
         "the top-level manifest must be a copy of nrp_addon/blender_manifest.toml"
+    )
     m = tomllib.loads(top.decode())
     assert m["blender_version_min"] == "4.2.0"
     assert m["license"] == ["SPDX:GPL-3.0-or-later"]
@@ -57,10 +58,15 @@ def test_manifests_are_one_and_blender_accepts_them():
 
 
 def test_manifest_text_lists_platforms_and_wheels():
-    text = eb.manifest_text(["linux-x64"], ["nrp_core-0.1.0-py3-none-any.whl", "scipy-1.15.3-cp311-cp311-win_amd64.whl"])
+    text = eb.manifest_text(
+        ["linux-x64"], ["nrp_core-0.1.0-py3-none-any.whl", "scipy-1.15.3-cp311-cp311-win_amd64.whl"]
+    )
     m = tomllib.loads(text)
     assert m["platforms"] == ["linux-x64"]
-    assert m["wheels"] == ["./wheels/nrp_core-0.1.0-py3-none-any.whl", "./wheels/scipy-1.15.3-cp311-cp311-win_amd64.whl"]
+    assert m["wheels"] == [
+        "./wheels/nrp_core-0.1.0-py3-none-any.whl",
+        "./wheels/scipy-1.15.3-cp311-cp311-win_amd64.whl",
+    ]
     assert m["id"] == eb.EXTENSION_ID
 
 
@@ -178,8 +184,11 @@ def test_core_wheel_is_complete_reproducible_and_recorded(tmp_path):
     a = eb.build_core_wheel(tmp_path / "a")
     b = eb.build_core_wheel(tmp_path / "b")
     assert a.name == b.name and a.read_bytes() == b.read_bytes()
-    src = {"nrp_core/" + p.relative_to(REPO / "nrp_core").as_posix() for p in (REPO / "nrp_core").rglob("*.py")
-           if "__pycache__" not in p.parts}
+    src = {
+        "nrp_core/" + p.relative_to(REPO / "nrp_core").as_posix()
+        for p in (REPO / "nrp_core").rglob("*.py")
+        if "__pycache__" not in p.parts
+    }
     with zipfile.ZipFile(a) as z:
         names = set(z.namelist())
         assert src <= names
@@ -241,9 +250,14 @@ def test_add_on_code_paths_need_only_the_bundled_packages(tmp_path):
             (site / libs.name).symlink_to(libs)
     (site / "nrp_core").symlink_to(REPO / "nrp_core")
     code = f"import sys; sys.path.insert(0, {str(site)!r}); exec(compile({_ONLY_BUNDLED!r}, 'check', 'exec'))"
-    proc = subprocess.run([sys.executable, "-S", "-s", "-c", code], capture_output=True, text=True, timeout=300,
-                          env={"NRP_CACHE_DIR": str(tmp_path / "cache"), "PATH": os.environ.get("PATH", "")},
-                          cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-S", "-s", "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"NRP_CACHE_DIR": str(tmp_path / "cache"), "PATH": os.environ.get("PATH", "")},
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.startswith("ok") and "site-packages" not in proc.stdout
 
@@ -286,8 +300,14 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
     for d in (ures, repo, out):
         d.mkdir()
     env = {**os.environ, "BLENDER_USER_RESOURCES": str(ures), "NRP_CACHE_DIR": str(tmp_path / "cache")}
-    proc = subprocess.run([sys.executable, str(HELPERS), "install-check", str(z), str(repo), str(out)],
-                          capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, str(HELPERS), "install-check", str(z), str(repo), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     info = json.loads((out / "info.json").read_text())
     assert info["check"] == [True, True]  # enabled as bl_ext.nrp_test.nrp
@@ -308,7 +328,12 @@ def test_linux_zip_builds_validates_installs_and_runs(linux_zip, tmp_path):
     assert sorted(saved.files) == sorted(reloaded.files)
     for k in saved.files:
         assert np.array_equal(saved[k], reloaded[k]), k
-    expect = {"nrp_color/FLOAT_COLOR/POINT": 4, "nrp_match/INT/POINT": 1, "nrp_confidence/FLOAT/POINT": 1, "nrp_part/INT/POINT": 1}
+    expect = {
+        "nrp_color/FLOAT_COLOR/POINT": 4,
+        "nrp_match/INT/POINT": 1,
+        "nrp_confidence/FLOAT/POINT": 1,
+        "nrp_part/INT/POINT": 1,
+    }
     for ob in ("Source", "Reference"):
         for key, width in expect.items():
             assert saved[f"{ob}/{key}"].shape == (162 * width,)
@@ -382,9 +407,9 @@ def test_linux_zip_matches_faust_and_awkward_meshes_with_only_blenders_packages(
     if not (data_dir / "faust_r_5k").is_dir():
         pytest.skip("FAUST_r (faust_r_5k) is not in the shared data")
     import trimesh
-
     from bundled_blender import ATTRIBUTES, BUNDLED, readme_snippet, run_in_blender, save_mesh
     from conftest import icosphere
+
     from nrp_core.mesh import make_shape
     from nrp_core.spectral.laplacian import resolve_method
 
@@ -401,14 +426,20 @@ def test_linux_zip_matches_faust_and_awkward_meshes_with_only_blenders_packages(
     jobs = [
         {"name": "faust", "source": save_mesh(meshes / "s.npz", Vs, Fs), "target": save_mesh(meshes / "t.npz", Vt, Ft)},
         {"name": "components", "source": save_mesh(meshes / "b.npz", Vb, Fb), "target": str(meshes / "t.npz")},
-        {"name": "fin", "source": save_mesh(meshes / "fin.npz", Vfin, Ffin),
-         "target": save_mesh(meshes / "sph.npz", Vsph, Fsph)},
+        {
+            "name": "fin",
+            "source": save_mesh(meshes / "fin.npz", Vfin, Ffin),
+            "target": save_mesh(meshes / "sph.npz", Vsph, Fsph),
+        },
         # the interactive path: the worker process must find the zip's packages too
         {"name": "fin_process", "source": str(meshes / "fin.npz"), "target": str(meshes / "sph.npz"), "via": "process"},
     ]
     Va, Fa = icosphere(2)
-    readme = {"code": readme_snippet(), "a": save_mesh(meshes / "a.npz", Va * [1.3, 1.0, 0.8], Fa),
-              "b": save_mesh(meshes / "bb.npz", Va, Fa)}
+    readme = {
+        "code": readme_snippet(),
+        "a": save_mesh(meshes / "a.npz", Va * [1.3, 1.0, 0.8], Fa),
+        "b": save_mesh(meshes / "bb.npz", Va, Fa),
+    }
     info = run_in_blender(linux_zip.zips["linux-x64"], tmp_path / "run", jobs, readme=readme, timeout=1200)
     assert info.get("ok"), (info.get("traceback"), info["stdout_tail"], info["stderr_tail"])
 
@@ -488,8 +519,9 @@ def test_readme_snippet_runs_from_a_checkout(tmp_path):
 
     _save_sphere_pair(tmp_path / "scene.blend", "A", "B")
     env = {**os.environ, "PYTHONPATH": str(REPO), "NRP_CACHE_DIR": str(tmp_path / "cache")}
-    proc = subprocess.run([sys.executable, "-c", readme_snippet()], capture_output=True, text=True, timeout=600,
-                          env=env, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-c", readme_snippet()], capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert _printed_fraction(proc.stdout) > 0.9
     assert (tmp_path / "out.blend").is_file()
@@ -503,8 +535,13 @@ def test_readme_snippet_runs_from_a_checkout(tmp_path):
 def test_headless_is_an_attribute_of_the_package():
     """``nrp_addon.headless`` works after a plain ``import nrp_addon`` (the README's one-call form)."""
     pytest.importorskip("bpy")
-    proc = subprocess.run([sys.executable, "-c", "import nrp_addon; print(nrp_addon.headless.match_blend.__name__)"],
-                          capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
+    proc = subprocess.run(
+        [sys.executable, "-c", "import nrp_addon; print(nrp_addon.headless.match_blend.__name__)"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert proc.returncode == 0 and proc.stdout.strip() == "match_blend", proc.stderr[-2000:]
     import nrp_addon
 
@@ -523,8 +560,20 @@ def test_headless_entry_point_matches_a_saved_blend(tmp_path):
     _save_sphere_pair(blend, "Source", "Reference")
     out = tmp_path / "out.blend"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    cmd = [sys.executable, "-m", "nrp_addon.headless", str(blend), "--source", "Source", "--target", "Reference",
-           "-o", str(out), "--mode", "full"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "nrp_addon.headless",
+        str(blend),
+        "--source",
+        "Source",
+        "--target",
+        "Reference",
+        "-o",
+        str(out),
+        "--mode",
+        "full",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "wrote" in proc.stdout and "% matched" in proc.stdout
@@ -533,6 +582,8 @@ def test_headless_entry_point_matches_a_saved_blend(tmp_path):
         me = bpy.data.objects[name].data
         assert {"nrp_color", "nrp_match", "nrp_confidence", "nrp_part"} <= set(me.attributes.keys())
     fresh_scene()
-    bad = subprocess.run(cmd[:5] + ["Nope"] + cmd[6:], capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
+    bad = subprocess.run(
+        cmd[:5] + ["Nope"] + cmd[6:], capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path
+    )
     assert bad.returncode == 2
     assert "error: no object named 'Nope' in the scene" in bad.stderr and "Fix:" in bad.stderr

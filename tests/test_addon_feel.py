@@ -49,8 +49,15 @@ def _matched(ob, source, match=None):
 
     n = len(ob.data.vertices)
     match = np.arange(n) if match is None else match
-    mesh_io.write_results(ob, color=np.ones((n, 4)), match=match, confidence=np.ones(n),
-                          part=np.where(match >= 0, 0, -1), partner=source.name, method="test")
+    mesh_io.write_results(
+        ob,
+        color=np.ones((n, 4)),
+        match=match,
+        confidence=np.ones(n),
+        part=np.where(match >= 0, 0, -1),
+        partner=source.name,
+        method="test",
+    )
 
 
 def _identity_scene(targets=("T",)):
@@ -142,8 +149,9 @@ def test_show_result_without_a_viewport_only_sets_the_active_colour(scene):
     assert viewport.show_result(Headless(), [ob]) == "none"
     assert ob.data.color_attributes.active_color_name == "nrp_color" and len(ob.material_slots) == 0
     # the View3D spaces of the file's screens take the same shading when asked
-    spaces = [s for scr in bpy.data.screens for a in scr.areas if a.type == "VIEW_3D" for s in a.spaces
-              if s.type == "VIEW_3D"]
+    spaces = [
+        s for scr in bpy.data.screens for a in scr.areas if a.type == "VIEW_3D" for s in a.spaces if s.type == "VIEW_3D"
+    ]
     assert spaces
     viewport.show_attribute_shading(spaces)
     assert all(viewport.shows_attributes(s) for s in spaces)
@@ -403,4 +411,6 @@ def test_the_status_line_estimate_reads_the_real_tasks(scene):
     src, _, V, _ = _identity_scene()
     _skin(src, V)
     vg = VertexGroupsTask()
-    assert estimate.status_phrase(vg.method, vg.vertex_counts(vg.read(bpy.context)), threshold=0) == "starting"  # not estimated
+    assert (
+        estimate.status_phrase(vg.method, vg.vertex_counts(vg.read(bpy.context)), threshold=0) == "starting"
+    )  # not estimated

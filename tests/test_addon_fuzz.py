@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import collections
 
+import fuzz_corpus as fc
 import numpy as np
 import pytest
-
-import fuzz_corpus as fc
 
 pytestmark = pytest.mark.blender
 
@@ -27,8 +26,11 @@ from blender_helpers import add_mesh, scene_fingerprint, select  # noqa: E402
 def blender_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """name -> ``(V (n, 3), F (m, 3))`` for the Blender corpus: the corpus geometry cases
     (as Blender keeps them: float32, faces validated) that a Blender mesh can hold."""
-    out = {k: (v, f) for k, (v, f, _) in fc.geometry_cases().items()
-           if k not in ("two_vertices", "flipped_duplicate_faces", "inverted_faces", "zero_area_face")}
+    out = {
+        k: (v, f)
+        for k, (v, f, _) in fc.geometry_cases().items()
+        if k not in ("two_vertices", "flipped_duplicate_faces", "inverted_faces", "zero_area_face")
+    }
     # a 2-corner face cannot be built (below as vertices only); the other three are the same
     # objects as duplicate_faces / a sphere / degenerate_faces once Blender has validated them
     V, F = fc.sphere()
@@ -39,15 +41,27 @@ def blender_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 MESHES = blender_meshes()
 #: operator label -> how to run it on the scene prepared by :func:`_prepare`
-OPERATORS = ("match_full", "match_partial", "find_parts", "solve_puzzle", "transfer_attribute", "transfer_colors",
-             "deform")
+OPERATORS = (
+    "match_full",
+    "match_partial",
+    "find_parts",
+    "solve_puzzle",
+    "transfer_attribute",
+    "transfer_colors",
+    "deform",
+)
 
 
 def snapshot() -> tuple:
     """Everything a failed operator must leave alone."""
     objs = tuple(sorted((o.name, o.type, o.data.name if o.data else "") for o in bpy.data.objects))
-    return (objs, tuple(sorted(scene_fingerprint().items())), tuple(sorted(m.name for m in bpy.data.materials)),
-            tuple(sorted(i.name for i in bpy.data.images)), tuple(sorted(m.name for m in bpy.data.meshes)))
+    return (
+        objs,
+        tuple(sorted(scene_fingerprint().items())),
+        tuple(sorted(m.name for m in bpy.data.materials)),
+        tuple(sorted(i.name for i in bpy.data.images)),
+        tuple(sorted(m.name for m in bpy.data.meshes)),
+    )
 
 
 def _good(name: str, scale: float = 1.0, half: bool = False):
@@ -63,8 +77,15 @@ def _matched_to(ob, partner) -> bool:
     n = len(ob.data.vertices)
     if n == 0:
         return False
-    mesh_io.write_results(ob, color=np.ones((n, 4)), match=np.zeros(n, np.int64), confidence=np.ones(n),
-                          part=np.zeros(n, np.int64), partner=partner.name, method="test")
+    mesh_io.write_results(
+        ob,
+        color=np.ones((n, 4)),
+        match=np.zeros(n, np.int64),
+        confidence=np.ones(n),
+        part=np.zeros(n, np.int64),
+        partner=partner.name,
+        method="test",
+    )
     return True
 
 
@@ -162,9 +183,14 @@ def _wrong_object(kind: str):
 
 
 SELECTIONS = ("camera", "curve", "empty", "light", "nothing", "one_mesh", "wrong_active_only")
-SELECTION_OPS = {"match": lambda: bpy.ops.nrp.match(mode="full"), "find_parts": lambda: bpy.ops.nrp.find_parts(k=1),
-                 "solve_puzzle": lambda: bpy.ops.nrp.solve_puzzle(), "transfer": lambda: bpy.ops.nrp.transfer(attribute="x"),
-                 "transfer_colors": lambda: bpy.ops.nrp.transfer_colors(), "deform": lambda: bpy.ops.nrp.deform()}
+SELECTION_OPS = {
+    "match": lambda: bpy.ops.nrp.match(mode="full"),
+    "find_parts": lambda: bpy.ops.nrp.find_parts(k=1),
+    "solve_puzzle": lambda: bpy.ops.nrp.solve_puzzle(),
+    "transfer": lambda: bpy.ops.nrp.transfer(attribute="x"),
+    "transfer_colors": lambda: bpy.ops.nrp.transfer_colors(),
+    "deform": lambda: bpy.ops.nrp.deform(),
+}
 
 
 @pytest.mark.parametrize("op", sorted(SELECTION_OPS))

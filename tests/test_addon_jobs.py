@@ -43,6 +43,7 @@ def test_errors_are_handed_to_the_main_thread():
     def bad(progress):
         progress(0.5, "half")
         raise NRPInputError("broken input. Fix: none")
+
     job = Job(bad).start()
     assert job.wait(10)
     assert isinstance(job.error, NRPInputError) and "broken" in str(job.error)
@@ -64,7 +65,7 @@ def test_matched_vertices_share_colours_and_unmatched_are_grey():
 
 def test_coordinate_colours_are_smooth_and_distinguish_far_points():
     t = np.linspace(0, 1, 101)
-    V = np.stack([t, t ** 2, 1 - t], axis=1)
+    V = np.stack([t, t**2, 1 - t], axis=1)
     c = colors.coordinate_colors(V)[:, :3].astype(np.float64)
     steps = np.linalg.norm(np.diff(c, axis=0), axis=1)
     assert steps.max() < 0.05  # neighbours get close colours

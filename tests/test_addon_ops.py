@@ -38,8 +38,11 @@ def _pair(sub=2):
 
 def _attr(ob, name):
     a = ob.data.attributes[name]
-    width, key, dtype = {"FLOAT_COLOR": (4, "color", np.float32), "INT": (1, "value", np.int32),
-                         "FLOAT": (1, "value", np.float32)}[a.data_type]
+    width, key, dtype = {
+        "FLOAT_COLOR": (4, "color", np.float32),
+        "INT": (1, "value", np.int32),
+        "FLOAT": (1, "value", np.float32),
+    }[a.data_type]
     buf = np.empty(len(a.data) * width, dtype)
     a.data.foreach_get(key, buf)
     return buf.reshape(-1, width) if width > 1 else buf
@@ -57,8 +60,9 @@ def test_match_writes_exactly_what_the_core_returns_for_the_blender_meshes(scene
     data = task.read(bpy.context)
     # the core sees exactly the meshes that were put into Blender ...
     assert np.array_equal(data.sources[0].vertices, Vs) and np.array_equal(data.reference.vertices, Vr)
-    assert {tuple(np.roll(t, -int(np.argmin(t)))) for t in data.sources[0].triangles} == \
-        {tuple(np.roll(t, -int(np.argmin(t)))) for t in F}
+    assert {tuple(np.roll(t, -int(np.argmin(t)))) for t in data.sources[0].triangles} == {
+        tuple(np.roll(t, -int(np.argmin(t)))) for t in F
+    }
     result = task.compute(data, lambda f, m: None)
     task.apply(bpy.context, data, result)
     core = result["maps"]["Source"]  # ... and its Map lands unchanged on Blender's vertices
@@ -183,8 +187,15 @@ def test_viewport_and_material_toggles(scene):
     ob = add_mesh("A", V, F, active=True)
     import nrp_addon.mesh_io as mio
 
-    mio.write_results(ob, color=np.ones((len(V), 4)), match=np.arange(len(V)), confidence=np.ones(len(V)),
-                      part=np.zeros(len(V)), partner="A", method="test")
+    mio.write_results(
+        ob,
+        color=np.ones((len(V), 4)),
+        match=np.arange(len(V)),
+        confidence=np.ones(len(V)),
+        part=np.zeros(len(V)),
+        partner="A",
+        method="test",
+    )
     spaces = [s for a in bpy.context.screen.areas if a.type == "VIEW_3D" for s in a.spaces if s.type == "VIEW_3D"]
     assert spaces
     bpy.ops.nrp.show_colors()
@@ -292,7 +303,9 @@ def test_topology_changing_modifier(scene):
     a.modifiers.new("Subdiv", "SUBSURF")
     add_mesh("B", V, F, active=True)
     before = scene_fingerprint()
-    with pytest.raises(RuntimeError, match=r"'A' has modifiers that change its vertex count \(Subdiv: 162 -> 962 vertices\)"):
+    with pytest.raises(
+        RuntimeError, match=r"'A' has modifiers that change its vertex count \(Subdiv: 162 -> 962 vertices\)"
+    ):
         bpy.ops.nrp.match()
     assert scene_fingerprint() == before
 
@@ -334,7 +347,9 @@ def test_mesh_too_large_for_the_method(scene):
     add_mesh("Big", V, F)
     Vs, Fs = icosphere(1)
     add_mesh("Small", Vs, Fs, active=True)
-    with pytest.raises(RuntimeError, match=rf"'Big' has {n * n:,} vertices; Match accepts up to .*Fix: add a Decimate modifier"):
+    with pytest.raises(
+        RuntimeError, match=rf"'Big' has {n * n:,} vertices; Match accepts up to .*Fix: add a Decimate modifier"
+    ):
         bpy.ops.nrp.match()
 
 
@@ -356,8 +371,15 @@ def test_failing_run_leaves_meshes_byte_identical(scene):
     b = add_mesh("B", V, F, active=True)
     import nrp_addon.mesh_io as mio
 
-    mio.write_results(a, color=np.full((len(V), 4), 0.5), match=np.arange(len(V))[::-1], confidence=np.full(len(V), 0.25),
-                      part=np.zeros(len(V)), partner="B", method="earlier")  # an earlier result must survive
+    mio.write_results(
+        a,
+        color=np.full((len(V), 4), 0.5),
+        match=np.arange(len(V))[::-1],
+        confidence=np.full(len(V), 0.25),
+        part=np.zeros(len(V)),
+        partner="B",
+        method="earlier",
+    )  # an earlier result must survive
     before = scene_fingerprint()
     with pytest.raises(RuntimeError, match="only 42 vertices"):
         bpy.ops.nrp.match(mode="full")
@@ -390,6 +412,7 @@ def test_cancelled_run_leaves_meshes_byte_identical(scene):
         calls.append(msg)
         if len(calls) == 3:
             raise NRPCancelled("user pressed Esc")
+
     with pytest.raises(NRPCancelled):
         task.compute(data, cancel_later)
     assert len(calls) == 3
@@ -401,13 +424,27 @@ def test_failed_write_is_rolled_back(scene):
 
     V, F = icosphere(1)
     a = add_mesh("A", V, F, active=True)
-    mio.write_results(a, color=np.full((len(V), 4), 0.5), match=np.arange(len(V)), confidence=np.ones(len(V)),
-                      part=np.zeros(len(V)), partner="X", method="earlier")
+    mio.write_results(
+        a,
+        color=np.full((len(V), 4), 0.5),
+        match=np.arange(len(V)),
+        confidence=np.ones(len(V)),
+        part=np.zeros(len(V)),
+        partner="X",
+        method="earlier",
+    )
     before = mesh_fingerprint(a)
     snap = mio.snapshot(a)
     with pytest.raises(ValueError):
-        mio.write_results(a, color=np.zeros((len(V), 4)), match=np.zeros(len(V)), confidence=np.zeros(len(V)),
-                          part=np.zeros(len(V) - 1), partner="Y", method="broken")  # fails half-way
+        mio.write_results(
+            a,
+            color=np.zeros((len(V), 4)),
+            match=np.zeros(len(V)),
+            confidence=np.zeros(len(V)),
+            part=np.zeros(len(V) - 1),
+            partner="Y",
+            method="broken",
+        )  # fails half-way
     assert mesh_fingerprint(a) != before
     mio.restore(a, snap)
     assert mesh_fingerprint(a) == before
@@ -456,7 +493,9 @@ def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp
 
     def inside():
         assert default_cache_dir() == tmp_path and os.environ["NRP_CACHE_DIR"] == "/elsewhere"
-        seen = parallel_map(lambda _: (as_disk_cache(None).directory, as_disk_cache(None).max_bytes), range(4), workers=2)
+        seen = parallel_map(
+            lambda _: (as_disk_cache(None).directory, as_disk_cache(None).max_bytes), range(4), workers=2
+        )
         assert seen == [(tmp_path, 4096)] * 4
         other = {}
         t = threading.Thread(target=lambda: other.setdefault("dir", default_cache_dir()))
@@ -465,10 +504,20 @@ def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp
         assert str(other["dir"]) == "/elsewhere"  # a thread of someone else's is not affected
         return "done"
 
-    assert core_call(inside, {}, CacheChoice(str(tmp_path), 4096)).run() == "done"
+    # a task's own compute step (several core calls): the cache holds for the call's duration
+    assert core_call(inside, {}, CacheChoice(str(tmp_path), 4096), takes_cache=False).run() == "done"
     assert str(default_cache_dir()) == "/elsewhere"
-    assert core_call(default_cache_dir, {}, str(tmp_path / "plain")).run() == tmp_path / "plain"
+    assert core_call(default_cache_dir, {}, str(tmp_path / "plain"), takes_cache=False).run() == tmp_path / "plain"
     assert str(core_call(default_cache_dir, {}, None).run()) == "/elsewhere"
+
+    # a core entry point with a cache= argument gets the folder and limit as a DiskCache
+    def entry(*, cache=None):
+        assert os.environ["NRP_CACHE_DIR"] == "/elsewhere"
+        return cache
+
+    got = core_call(entry, {}, CacheChoice(str(tmp_path), 4096)).run()
+    assert got.directory == tmp_path and got.max_bytes == 4096 and got.enabled
+    assert core_call(entry, {}, None).run() is None
 
 
 # ------------------------------------ Find Parts / Solve Puzzle result handling
@@ -486,15 +535,24 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
     maps = np.stack([np.arange(n), np.arange(n) + n])  # part 0 = first copy, part 1 = second
     maps[1, :5] = np.arange(5)  # part 1 also claims 5 vertices of part 0: the better part keeps them
     conf = np.stack([np.full(n, 0.9, np.float32), np.full(n, 0.6, np.float32)])
-    task.apply(bpy.context, data, {"maps": maps, "target_index": np.zeros(2, np.int64), "confidence": conf,
-                                   "scores": np.array([40.0, 30.0]), "seconds": 0.1})
+    task.apply(
+        bpy.context,
+        data,
+        {
+            "maps": maps,
+            "target_index": np.zeros(2, np.int64),
+            "confidence": conf,
+            "scores": np.array([40.0, 30.0]),
+            "seconds": 0.1,
+        },
+    )
     part, match = _attr(t, "nrp_part"), _attr(t, "nrp_match")
-    assert np.all(part[:n] == 0) and np.all(part[n + 5:] == 1) and np.all(part[n:n + 5] == -1)
+    assert np.all(part[:n] == 0) and np.all(part[n + 5 :] == 1) and np.all(part[n : n + 5] == -1)
     assert np.array_equal(match[:n], np.arange(n))
-    assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9) and np.allclose(_attr(t, "nrp_confidence")[n + 5:], 0.6)
+    assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9) and np.allclose(_attr(t, "nrp_confidence")[n + 5 :], 0.6)
     assert np.array_equal(_attr(q, "nrp_match"), np.arange(n)) and q["nrp_partner"] == "Target"
     qc, tc = _attr(q, "nrp_color"), _attr(t, "nrp_color")
-    assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5:], qc[5:])
+    assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5 :], qc[5:])
 
 
 @pytest.mark.slow

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_addon import colors, estimate
 
 
@@ -85,7 +85,7 @@ def test_regions_follow_the_surface_when_triangles_are_given():
     B = V * np.array([1.0, 1.0, 0.05]) - [0, 0, 0.06]
     W, G = np.concatenate([A, B]), np.concatenate([F, F + len(V)])
     labels = colors.region_labels(W, G, regions=6)[0]
-    assert not set(labels[: len(V)]) & set(labels[len(V):])
+    assert not set(labels[: len(V)]) & set(labels[len(V) :])
 
 
 def test_pull_colors_keeps_partner_colour_and_grey():

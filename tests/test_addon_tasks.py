@@ -46,8 +46,15 @@ def _matched_pair():
     src = add_mesh("Source", V, F)
     ref = add_mesh("Reference", V * [1.2, 1.0, 0.9], F, active=True)
     n = len(V)
-    mesh_io.write_results(src, color=np.ones((n, 4)), match=np.arange(n), confidence=np.ones(n), part=np.zeros(n),
-                          partner=ref.name, method="test")
+    mesh_io.write_results(
+        src,
+        color=np.ones((n, 4)),
+        match=np.arange(n),
+        confidence=np.ones(n),
+        part=np.zeros(n),
+        partner=ref.name,
+        method="test",
+    )
     return src, ref
 
 
@@ -64,9 +71,13 @@ def test_read_keeps_no_bpy_object(scene):
     col.data.foreach_set("color", np.linspace(0, 1, len(ref.data.vertices) * 4, dtype=np.float32))
     planar_uv(ref)
     select([src, ref], active=ref)
-    reads = {"match": MatchTask(mode="full").read(bpy.context), "parts": FindPartsTask(k=1).read(bpy.context),
-             "puzzle": SolvePuzzleTask().read(bpy.context), "colours": ColorsTask(color_name="Paint").read(bpy.context),
-             "uvs": UVsTask().read(bpy.context)}
+    reads = {
+        "match": MatchTask(mode="full").read(bpy.context),
+        "parts": FindPartsTask(k=1).read(bpy.context),
+        "puzzle": SolvePuzzleTask().read(bpy.context),
+        "colours": ColorsTask(color_name="Paint").read(bpy.context),
+        "uvs": UVsTask().read(bpy.context),
+    }
     select([src], active=src)
     reads["deform"] = DeformTask().read(bpy.context)
     for name, data in reads.items():
@@ -77,18 +88,27 @@ def test_read_keeps_no_bpy_object(scene):
 def _imported_names(path: Path) -> list[tuple[str, str]]:
     """``(module, name)`` of every ``from module import name`` in ``path``."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    return [("." * node.level + (node.module or ""), alias.name) for node in ast.walk(tree)
-            if isinstance(node, ast.ImportFrom) for alias in node.names]
+    return [
+        ("." * node.level + (node.module or ""), alias.name)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    ]
 
 
 def test_no_module_imports_another_modules_private_names():
     for path in sorted(ADDON_DIR.rglob("*.py")):
-        private = [f"{mod}.{name}" for mod, name in _imported_names(path) if name.startswith("_") and name != "__future__"]
+        private = [
+            f"{mod}.{name}" for mod, name in _imported_names(path) if name.startswith("_") and name != "__future__"
+        ]
         assert private == [], f"{path.relative_to(ADDON_DIR)} imports {private}"
         assert "mesh_io._" not in path.read_text(encoding="utf-8"), path.name
 
 
 def test_the_cache_reaches_the_core_through_one_function():
-    users = sorted(p.relative_to(ADDON_DIR).as_posix() for p in ADDON_DIR.rglob("*.py")
-                   if "cache_settings" in p.read_text(encoding="utf-8") or "ProcessJob(" in p.read_text(encoding="utf-8"))
+    users = sorted(
+        p.relative_to(ADDON_DIR).as_posix()
+        for p in ADDON_DIR.rglob("*.py")
+        if "cache_settings" in p.read_text(encoding="utf-8") or "ProcessJob(" in p.read_text(encoding="utf-8")
+    )
     assert users == ["tasks/core_call.py"]

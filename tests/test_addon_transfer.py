@@ -22,8 +22,9 @@ pytestmark = pytest.mark.blender
 
 def _rot(deg=35.0):
     a = np.radians(deg)
-    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]]) @ \
-        np.array([[1, 0, 0], [0, np.cos(a / 2), -np.sin(a / 2)], [0, np.sin(a / 2), np.cos(a / 2)]])
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]]) @ np.array(
+        [[1, 0, 0], [0, np.cos(a / 2), -np.sin(a / 2)], [0, np.sin(a / 2), np.cos(a / 2)]]
+    )
 
 
 def _matched(ob, source, match=None, part=None):
@@ -33,8 +34,9 @@ def _matched(ob, source, match=None, part=None):
     n = len(ob.data.vertices)
     match = np.arange(n) if match is None else match
     part = np.where(match >= 0, 0, -1) if part is None else part
-    mesh_io.write_results(ob, color=np.ones((n, 4)), match=match, confidence=np.ones(n), part=part,
-                          partner=source.name, method="test")
+    mesh_io.write_results(
+        ob, color=np.ones((n, 4)), match=match, confidence=np.ones(n), part=part, partner=source.name, method="test"
+    )
 
 
 def _scene(sub=2, targets=("T",), rotate=True):
@@ -111,7 +113,9 @@ def test_all_matches_reaches_every_part_and_every_matched_mesh(scene):
     V, F = icosphere(2)
     V = float32_exact(V)
     src = add_mesh("Query", V, F)
-    two = add_mesh("TwoParts", np.concatenate([V - [2, 0, 0], V @ _rot().T + [2, 0, 0]]), np.concatenate([F, F + len(V)]))
+    two = add_mesh(
+        "TwoParts", np.concatenate([V - [2, 0, 0], V @ _rot().T + [2, 0, 0]]), np.concatenate([F, F + len(V)])
+    )
     _matched(two, src, match=np.concatenate([np.arange(len(V))] * 2), part=np.repeat([0, 1], len(V)))
     other = add_mesh("Other", V * 0.5, F)
     _matched(other, src)
@@ -125,7 +129,7 @@ def test_all_matches_reaches_every_part_and_every_matched_mesh(scene):
     # surface precision, per part: both parts get the smooth field (parts are not mixed)
     assert bpy.ops.nrp.transfer_colors(all_matches=True, precision="surface") == {"FINISHED"}
     err = np.abs(_colors(two, "Col") - np.concatenate([want, want])).max(axis=1)
-    assert np.median(err[: len(V)]) < 0.02 and np.median(err[len(V):]) < 0.02
+    assert np.median(err[: len(V)]) < 0.02 and np.median(err[len(V) :]) < 0.02
 
 
 def test_unmatched_vertices_keep_their_colour(scene):

@@ -68,12 +68,16 @@ def _direct(source: str, target: str, mode: str = "full", options: dict | None =
 def test_manifest_formats(tmp_path):
     (tmp_path / "a.ply").write_text("x")
     (tmp_path / "sub").mkdir()
-    csv_txt = ("source,target,mode,options\n# a comment\n\na.ply,sub/b.ply,full,\"{\"\"k_final\"\": 30}\"\n"
-               "a.ply,sub/b.ply,partial,\nonly_source.ply,,,\na.ply,b.ply,sideways,\n")
+    csv_txt = (
+        'source,target,mode,options\n# a comment\n\na.ply,sub/b.ply,full,"{""k_final"": 30}"\n'
+        "a.ply,sub/b.ply,partial,\nonly_source.ply,,,\na.ply,b.ply,sideways,\n"
+    )
     (tmp_path / "m.csv").write_text(csv_txt)
     jobs = read_manifest(tmp_path / "m.csv", options={"n_samples": 50})
     assert [j.job_id for j in jobs] == ["a__b", "a__b-2", "line6", "a__b-3"]
-    assert jobs[0].source == str((tmp_path / "a.ply").resolve()) and jobs[0].target == str((tmp_path / "sub" / "b.ply").resolve())
+    assert jobs[0].source == str((tmp_path / "a.ply").resolve()) and jobs[0].target == str(
+        (tmp_path / "sub" / "b.ply").resolve()
+    )
     assert jobs[0].mode == "full" and jobs[0].options == {"n_samples": 50, "k_final": 30}
     assert jobs[1].mode == "partial" and not jobs[1].problem
     assert "no target" in jobs[2].problem and "line 6" in jobs[2].problem and "Fix" in jobs[2].problem
@@ -81,10 +85,18 @@ def test_manifest_formats(tmp_path):
     # header-less, tab separated (like FAUST's test_pairs.txt with paths)
     (tmp_path / "p.txt").write_text("x.off\ty.off\nx.off\tz.off\tfull\n")
     jobs = read_manifest(tmp_path / "p.txt")
-    assert [(Path(j.source).name, Path(j.target).name, j.mode) for j in jobs] == [("x.off", "y.off", "auto"), ("x.off", "z.off", "full")]
+    assert [(Path(j.source).name, Path(j.target).name, j.mode) for j in jobs] == [
+        ("x.off", "y.off", "auto"),
+        ("x.off", "z.off", "full"),
+    ]
     # JSON lines with the model/scan vocabulary: the scan is the source
-    _jsonl(tmp_path / "m.jsonl", [{"model": "ref.ply", "scan": "s1.ply", "mode": "partial", "id": "first scan"},
-                                  {"source": "s2.ply", "target": "ref.ply", "options": {"k_final": 40}}])
+    _jsonl(
+        tmp_path / "m.jsonl",
+        [
+            {"model": "ref.ply", "scan": "s1.ply", "mode": "partial", "id": "first scan"},
+            {"source": "s2.ply", "target": "ref.ply", "options": {"k_final": 40}},
+        ],
+    )
     (tmp_path / "m.jsonl").write_text((tmp_path / "m.jsonl").read_text() + "{not json\n[1, 2]\n")
     jobs = read_manifest(tmp_path / "m.jsonl")
     assert jobs[0].job_id == "first_scan" and jobs[0].source.endswith("s1.ply") and jobs[0].target.endswith("ref.ply")
@@ -112,7 +124,9 @@ def test_folder_jobs(tmp_path):
 @pytest.mark.slow
 def test_local_batch_equals_single_matches_and_resumes(tmp_path):
     paths = _meshes(tmp_path / "in", 4)
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS} for i in range(4)]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS} for i in range(4)
+    ]
     jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
     out = tmp_path / "out"
     rep = run_batch(jobs, out, workers=2, progress=False)
@@ -132,8 +146,8 @@ def test_local_batch_equals_single_matches_and_resumes(tmp_path):
     assert (rep2["ok"], rep2["reused"], rep2["ran"]) == (4, 4, 0)
     assert {p.name: p.stat().st_mtime_ns for p in (out / "maps").iterdir()} == stamps
     # an edited input invalidates exactly the jobs that read it
-    from nrp_core.mesh.io import save_mesh
     from nrp_core.mesh import load_shape
+    from nrp_core.mesh.io import save_mesh
 
     s = load_shape(paths[0])
     save_mesh(paths[0], s.vertices * 1.1, s.faces)
@@ -160,8 +174,11 @@ def _bad_inputs(folder: Path, good: Path) -> list[dict]:
     txt = lines.read_text().splitlines()
     txt[-1] = "3 0 1 99999"
     (folder / "badindex.off").write_text("\n".join(txt) + "\n")
-    (folder / "cloud.ply").write_text("ply\nformat ascii 1.0\nelement vertex 100\nproperty float x\nproperty float y\n"
-                                      "property float z\nend_header\n" + "".join(f"{a} {b} {c}\n" for a, b, c in np.random.default_rng(0).random((100, 3))))
+    (folder / "cloud.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 100\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n"
+        + "".join(f"{a} {b} {c}\n" for a, b, c in np.random.default_rng(0).random((100, 3)))
+    )
     (folder / "empty.ply").write_bytes(b"")
     (folder / "garbage.obj").write_bytes(b"this is not a mesh\x00\x01")
     save_mesh(folder / "tiny.ply", np.eye(4, 3), np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]]))
@@ -183,7 +200,9 @@ def _bad_inputs(folder: Path, good: Path) -> list[dict]:
 @pytest.mark.slow
 def test_corrupt_inputs_become_error_rows(tmp_path):
     paths = _meshes(tmp_path / "in", 8)
-    good = [{"source": str(a), "target": str(b), "mode": "full", "options": OPTS} for a in paths for b in paths if a != b][:40]
+    good = [
+        {"source": str(a), "target": str(b), "mode": "full", "options": OPTS} for a in paths for b in paths if a != b
+    ][:40]
     bad = _bad_inputs(tmp_path / "bad", paths[0])
     rows = good[:20] + bad + good[20:]
     assert len(rows) == 50
@@ -193,8 +212,18 @@ def test_corrupt_inputs_become_error_rows(tmp_path):
     summary = read_summary(tmp_path / "out" / "summary.csv")
     errors = [r for r in summary if r["status"] == "error"]
     assert [r["job_id"] for r in errors] == [j.job_id for j in jobs[20:30]]
-    expect = ["corrupt", "NaN", "corrupt", "no faces", "empty", "no mesh", "50", "no such file", "no_such_option",
-              "unknown mode"]
+    expect = [
+        "corrupt",
+        "NaN",
+        "corrupt",
+        "no faces",
+        "empty",
+        "no mesh",
+        "50",
+        "no such file",
+        "no_such_option",
+        "unknown mode",
+    ]
     for r, word in zip(errors, expect):
         assert word.lower() in r["message"].lower(), r["message"]
         assert "Fix" in r["message"], r["message"]
@@ -211,7 +240,9 @@ def _finished_maps(out: Path) -> list[Path]:
 def test_sigkill_then_resume(tmp_path):
     paths = _meshes(tmp_path / "in", 5)
     opts = {"k_final": 40, "n_samples": 160, "k_init": 10}  # about a second per job: time to kill mid-run
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 5]), "mode": "full", "options": opts} for i in range(5)]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % 5]), "mode": "full", "options": opts} for i in range(5)
+    ]
     manifest = _jsonl(tmp_path / "m.jsonl", rows)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(manifest), "-o", str(out), "--workers", "1"]
@@ -240,6 +271,7 @@ def test_sigkill_then_resume(tmp_path):
     assert len(after) == 5 and all(after[n] == v for n, v in before.items())  # nothing finished was redone
     leftovers = [p.name for p in out.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert leftovers == []
+
     def still_alive() -> list[int]:
         out = []
         for pid in kids:
@@ -276,8 +308,10 @@ def crash_once_task(job: dict, cache_dir=None) -> dict:
 @pytest.mark.slow
 def test_dead_local_worker_is_retried(tmp_path):
     paths = _meshes(tmp_path / "in", 4)
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS,
-             "id": name} for i, name in enumerate(["a", "victim", "b", "poison"])]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS, "id": name}
+        for i, name in enumerate(["a", "victim", "b", "poison"])
+    ]
     rows.append({"source": str(paths[0]), "target": str(paths[2]), "mode": "full", "options": OPTS, "id": "c"})
     jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
     rep = run_batch(jobs, tmp_path / "out", workers=2, progress=False, task=crash_once_task, max_attempts=2)
@@ -296,8 +330,10 @@ def test_rerun_suspect_is_never_in_flight_beside_a_new_job(tmp_path):
     """Regression: the last suspect of a crash used to be submitted together with the next queued
     job; when that job was the poison, an innocent job died a second time and was reported failed."""
     paths = _meshes(tmp_path / "in", 3)
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 3]), "mode": "full", "options": OPTS,
-             "id": name} for i, name in enumerate(["victim", "innocent", "poison"])]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % 3]), "mode": "full", "options": OPTS, "id": name}
+        for i, name in enumerate(["victim", "innocent", "poison"])
+    ]
     jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
     rep = run_batch(jobs, tmp_path / "out", workers=2, progress=False, task=crash_once_task, max_attempts=2)
     summary = {r["job_id"]: r for r in read_summary(tmp_path / "out" / "summary.csv")}
@@ -311,11 +347,23 @@ def _batch_after_first_map(tmp_path, n_jobs: int) -> tuple[subprocess.Popen, Pat
     returned once its first map is written (or after 120 s), with its output folder."""
     paths = _meshes(tmp_path / "in", n_jobs)
     opts = {"k_final": 40, "n_samples": 160, "k_init": 10}
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % n_jobs]), "mode": "full", "options": opts}
-            for i in range(n_jobs)]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % n_jobs]), "mode": "full", "options": opts}
+        for i in range(n_jobs)
+    ]
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "nrp_core.cli", "--quiet", "batch", str(_jsonl(tmp_path / "m.jsonl", rows)), "-o", str(out),
-           "--workers", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "nrp_core.cli",
+        "--quiet",
+        "batch",
+        str(_jsonl(tmp_path / "m.jsonl", rows)),
+        "-o",
+        str(out),
+        "--workers",
+        "1",
+    ]
     env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 120
@@ -348,7 +396,9 @@ def test_learned_jobs_equal_nrp_predict(tmp_path):
     model = random_model(diffusion_net(SPEC.n_inputs, 40, width=8, n_blocks=1, head=8), 40, np.random.default_rng(0))
     model.save(tmp_path / "model.npz")
     (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04 truncated")
-    lines = ["scan,model"] + [f"{p},{tmp_path / 'model.npz'}" for p in paths] + [f"{paths[0]},{tmp_path / 'broken.npz'}"]
+    lines = (
+        ["scan,model"] + [f"{p},{tmp_path / 'model.npz'}" for p in paths] + [f"{paths[0]},{tmp_path / 'broken.npz'}"]
+    )
     (tmp_path / "m.csv").write_text("\n".join(lines) + "\n")
     jobs = read_manifest(tmp_path / "m.csv")
     rep = run_batch(jobs, tmp_path / "out", workers=1, progress=False)
@@ -367,8 +417,10 @@ def test_learned_jobs_equal_nrp_predict(tmp_path):
 def test_worker_threads_cap_numba_too():
     """N workers x all-core SHOT kernels would oversubscribe the cores: the initialiser caps numba."""
     pytest.importorskip("numba")
-    code = ("from nrp_core.batch.worker import set_worker_threads; set_worker_threads(1, None); "
-            "import numba; print(numba.get_num_threads())")
+    code = (
+        "from nrp_core.batch.worker import set_worker_threads; set_worker_threads(1, None); "
+        "import numba; print(numba.get_num_threads())"
+    )
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     env.pop("NUMBA_NUM_THREADS", None)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
@@ -388,21 +440,50 @@ def test_dask_cluster_on_localhost(tmp_path):
     from distributed import Client
 
     paths = _meshes(tmp_path / "in", 4)
-    rows = [{"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS} for i in range(4)]
+    rows = [
+        {"source": str(paths[i]), "target": str(paths[(i + 1) % 4]), "mode": "full", "options": OPTS} for i in range(4)
+    ]
     rows.append({"source": str(tmp_path / "in" / "missing.ply"), "target": str(paths[0]), "mode": "full"})
     jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
     # the workers import nrp_core from this checkout, and this module for crash_once_task
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")]),
+    }
     logs = open(tmp_path / "dask.log", "w")
-    procs = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], env=env, stdout=logs, stderr=logs, start_new_session=True)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            env=env,
+            stdout=logs,
+            stderr=logs,
+            start_new_session=True,
+        )
+    ]
     try:
         for _ in range(2):
-            procs.append(subprocess.Popen([sys.executable, "-m", "dask", "worker", addr, "--nthreads", "1", "--no-dashboard",
-                                           "--local-directory", str(tmp_path / "dask-work")], env=env, stdout=logs,
-                                          stderr=logs, start_new_session=True))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "dask",
+                        "worker",
+                        addr,
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--local-directory",
+                        str(tmp_path / "dask-work"),
+                    ],
+                    env=env,
+                    stdout=logs,
+                    stderr=logs,
+                    start_new_session=True,
+                )
+            )
         with Client(addr, timeout=60) as client:
             client.wait_for_workers(2, timeout=120)
         cache = tmp_path / "shared-cache"
@@ -444,7 +525,12 @@ def test_cli_usage_errors(tmp_path):
 
     assert main(["--quiet", "batch", "-o", str(tmp_path / "o")]) == 2
     assert main(["--quiet", "batch", str(tmp_path / "none.csv"), "-o", str(tmp_path / "o")]) == 2
-    assert main(["--quiet", "batch", "--reference", "r.ply", "--folder", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 2
+    assert (
+        main(
+            ["--quiet", "batch", "--reference", "r.ply", "--folder", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]
+        )
+        == 2
+    )
 
 
 @pytest.mark.slow
@@ -454,8 +540,21 @@ def test_cli_folder_against_reference(tmp_path, capsys):
     paths = _meshes(tmp_path / "scans", 3)
     (tmp_path / "scans" / "notes.txt").write_text("not a scan")
     ref = paths[0]
-    argv = ["--json", "--quiet", "batch", "--reference", str(ref), "--folder", str(tmp_path / "scans"), "-o",
-            str(tmp_path / "out"), "--mode", "full", "--workers", "1"]
+    argv = [
+        "--json",
+        "--quiet",
+        "batch",
+        "--reference",
+        str(ref),
+        "--folder",
+        str(tmp_path / "scans"),
+        "-o",
+        str(tmp_path / "out"),
+        "--mode",
+        "full",
+        "--workers",
+        "1",
+    ]
     argv += [f"--option={k}={v}" for k, v in OPTS.items()]
     assert main(argv) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -474,11 +573,40 @@ def test_batch_result_equals_nrp_match_command(tmp_path):
     from nrp_core.cli import main
 
     paths = _meshes(tmp_path / "in", 2)
-    assert main(["--quiet", "match", str(paths[0]), str(paths[1]), "-o", str(tmp_path / "single.npz"), "--mode", "full",
-                 "--k", "20"]) == 0
-    (tmp_path / "m.csv").write_text(f"source,target,mode,options\n{paths[0]},{paths[1]},full,\"{{\"\"k_final\"\": 20}}\"\n")
-    assert main(["--quiet", "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--workers", "1",
-                 "--cache-dir", str(tmp_path / "own-cache")]) == 0  # per-shape work computed again, not shared
+    assert (
+        main(
+            [
+                "--quiet",
+                "match",
+                str(paths[0]),
+                str(paths[1]),
+                "-o",
+                str(tmp_path / "single.npz"),
+                "--mode",
+                "full",
+                "--k",
+                "20",
+            ]
+        )
+        == 0
+    )
+    (tmp_path / "m.csv").write_text(f'source,target,mode,options\n{paths[0]},{paths[1]},full,"{{""k_final"": 20}}"\n')
+    assert (
+        main(
+            [
+                "--quiet",
+                "batch",
+                str(tmp_path / "m.csv"),
+                "-o",
+                str(tmp_path / "out"),
+                "--workers",
+                "1",
+                "--cache-dir",
+                str(tmp_path / "own-cache"),
+            ]
+        )
+        == 0
+    )  # per-shape work computed again, not shared
     assert len(list((tmp_path / "own-cache" / "eigenbasis").glob("*.npz"))) == 2
     single, batch = Map.load(tmp_path / "single.npz"), Map.load(tmp_path / "out" / "maps" / "s00__s01.npz")
     np.testing.assert_array_equal(batch.target, single.target)
@@ -497,14 +625,16 @@ def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
     os.mkfifo(fifo)
     (tmp_path / "folder.ply").mkdir()
     good = {"source": str(paths[0]), "target": str(paths[1]), "mode": "full", "options": OPTS}
-    lines = [json.dumps(good),
-             json.dumps({"source": str(fifo), "target": str(paths[1])}),
-             json.dumps({"source": "/dev/zero", "target": str(paths[1])}),
-             json.dumps({"source": str(paths[0]), "target": str(tmp_path / "folder.ply")}),
-             '{"source": "a\x00.ply", "target": "b.ply"}',
-             "[" * 100000 + "]" * 100000,
-             '{"source": "a.ply", "target": "b.ply", "options": ' + "[" * 5000 + "]" * 5000 + "}",
-             json.dumps({"source": str(paths[0]), "target": "\u0000.ply"})]
+    lines = [
+        json.dumps(good),
+        json.dumps({"source": str(fifo), "target": str(paths[1])}),
+        json.dumps({"source": "/dev/zero", "target": str(paths[1])}),
+        json.dumps({"source": str(paths[0]), "target": str(tmp_path / "folder.ply")}),
+        '{"source": "a\x00.ply", "target": "b.ply"}',
+        "[" * 100000 + "]" * 100000,
+        '{"source": "a.ply", "target": "b.ply", "options": ' + "[" * 5000 + "]" * 5000 + "}",
+        json.dumps({"source": str(paths[0]), "target": "\u0000.ply"}),
+    ]
     manifest = tmp_path / "m.jsonl"
     manifest.write_text("\n".join(lines) + "\n")
     t0 = time.monotonic()
@@ -513,8 +643,16 @@ def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
     assert time.monotonic() - t0 < 60
     assert (rep["ok"], rep["errors"], rep["not_run"]) == (1, 7, 0)
     rows = read_summary(tmp_path / "out" / "summary.csv")
-    expect = [None, "FIFO", "character device", "is a folder", "NUL byte", "nested more than 64 levels",
-              "nested more than 64 levels", "NUL byte"]
+    expect = [
+        None,
+        "FIFO",
+        "character device",
+        "is a folder",
+        "NUL byte",
+        "nested more than 64 levels",
+        "nested more than 64 levels",
+        "NUL byte",
+    ]
     for row, words in zip(rows, expect):
         if words is None:
             assert row["status"] == "ok"
@@ -522,8 +660,9 @@ def test_nul_bytes_deep_json_fifos_and_devices_become_error_rows(tmp_path):
             assert row["status"] == "error" and words in row["message"] and "Fix:" in row["message"], row
     # the same for a CSV manifest with a NUL byte in one row (csv.Error before)
     deep = "[" * 5000 + "]" * 5000
-    (tmp_path / "m.csv").write_text(f"source,target,options\n{paths[0]},{paths[1]}\n{paths[0]}\x00,{paths[1]}\n"
-                                    f"{paths[0]},{paths[1]},{deep}\n")
+    (tmp_path / "m.csv").write_text(
+        f"source,target,options\n{paths[0]},{paths[1]}\n{paths[0]}\x00,{paths[1]}\n{paths[0]},{paths[1]},{deep}\n"
+    )
     jobs = read_manifest(tmp_path / "m.csv")
     assert [bool(j.problem) for j in jobs] == [False, True, True]
     assert "line 3" in jobs[1].problem and "NUL byte" in jobs[1].problem
@@ -538,25 +677,34 @@ def _batch_cli(tmp_path, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("extra,words", [(["--workers", "-2"], "--workers: must be a whole number >= 1"),
-                                         (["--workers", "0"], "--workers: must be a whole number >= 1"),
-                                         (["--max-attempts", "x"], "'x' is not a whole number"),
-                                         (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler")])
+@pytest.mark.parametrize(
+    "extra,words",
+    [
+        (["--workers", "-2"], "--workers: must be a whole number >= 1"),
+        (["--workers", "0"], "--workers: must be a whole number >= 1"),
+        (["--max-attempts", "x"], "'x' is not a whole number"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
+    ],
+)
 @pytest.mark.slow
 def test_bad_workers_or_unreachable_scheduler_leave_nothing_behind(tmp_path, extra, words):
     if "--scheduler" in extra:
-        from nrp_core.batch import runner
-
         # the library path (the CLI waits the full 30 s connect timeout): nothing may be created either
         import functools
+
+        from nrp_core.batch import runner
 
         orig = runner.DaskExecutor
         runner.DaskExecutor = functools.partial(orig, timeout=1.0)
         try:
             paths = _meshes(tmp_path / "in", 2)
             with pytest.raises(NRPInputError, match=words):
-                run_batch(read_manifest(_jsonl(tmp_path / "m.jsonl", [{"source": str(paths[0]), "target": str(paths[1])}])),
-                          tmp_path / "out", scheduler=extra[1], progress=False)
+                run_batch(
+                    read_manifest(_jsonl(tmp_path / "m.jsonl", [{"source": str(paths[0]), "target": str(paths[1])}])),
+                    tmp_path / "out",
+                    scheduler=extra[1],
+                    progress=False,
+                )
         finally:
             runner.DaskExecutor = orig
     else:
@@ -590,6 +738,7 @@ def test_sigterm_writes_the_summary_of_what_finished(tmp_path):
     assert {r["map_file"].split("/")[-1] for r in summary if r["status"] == "ok"} == finished
     assert all(r["status"] == "not_run" for r in summary if r["status"] != "ok")
     assert [p.name for p in out.rglob("*") if ".tmp" in p.name] == []
+
     def alive(pid: int) -> bool:
         try:
             os.kill(pid, 0)

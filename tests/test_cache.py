@@ -8,7 +8,15 @@ import time
 
 import numpy as np
 
-from nrp_core.cache import DiskCache, as_disk_cache, cache_settings, cache_usage, clear_cache, content_key, default_cache_dir
+from nrp_core.cache import (
+    DiskCache,
+    as_disk_cache,
+    cache_settings,
+    cache_usage,
+    clear_cache,
+    content_key,
+    default_cache_dir,
+)
 
 
 def _put(cache: DiskCache, i: int, n_floats: int = 1000) -> str:

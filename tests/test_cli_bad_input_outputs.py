@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.cli import main
 from nrp_core.cli_checks import check_output_path, flag_non_finite, json_safe
 from nrp_core.errors import NRPInputError
@@ -39,8 +39,11 @@ def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
 
 def snapshot(folder: Path) -> dict[str, str]:
     """``{relative path: sha1}`` of every file under ``folder`` (hidden temp files included)."""
-    return {str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def assert_refused(argv: list[str], capsys, folder: Path, *words: str) -> str:
@@ -65,8 +68,14 @@ def files(tmp_path):
     a 3-d per-vertex field; returns ``{name: Path}`` plus ``n``."""
     V, F = icosphere(2)
     n = V.shape[0]
-    d = {"dir": tmp_path, "n": n, "a": tmp_path / "a.ply", "b": tmp_path / "b.ply",
-         "map": tmp_path / "map.npz", "field": tmp_path / "field.npy"}
+    d = {
+        "dir": tmp_path,
+        "n": n,
+        "a": tmp_path / "a.ply",
+        "b": tmp_path / "b.ply",
+        "map": tmp_path / "map.npz",
+        "field": tmp_path / "field.npy",
+    }
     save_mesh(d["a"], V, F)
     save_mesh(d["b"], 2.0 * V, F)
     Map(np.arange(n), np.ones(n)).save(d["map"])
@@ -79,8 +88,10 @@ def _tiny_meshes(tmp_path) -> dict[str, Path]:
     shapes = {
         "triangle": (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float), np.array([[0, 1, 2]])),
         "quad": (np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float), np.array([[0, 1, 2], [0, 2, 3]])),
-        "tetrahedron": (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float),
-                        np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])),
+        "tetrahedron": (
+            np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float),
+            np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]),
+        ),
     }
     out = {}
     for name, (V, F) in shapes.items():
@@ -101,16 +112,34 @@ FILE_COMMANDS = {
     "predict": lambda f, out: ["predict", f["dir"] / "model.npz", f["a"], "-o", out],
     "deform-batch": lambda f, out: ["deform-batch", f["dir"] / "manifest.csv", "-o", out],
     "deform --ply": lambda f, out: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--ply", out],
-    "deform --histogram": lambda f, out: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--histogram", out],
+    "deform --histogram": lambda f, out: [
+        "deform",
+        f["map"],
+        f["a"],
+        f["b"],
+        "-o",
+        f["dir"] / "r.json",
+        "--histogram",
+        out,
+    ],
 }
 FOLDER_COMMANDS = {
     "puzzle": lambda f, out: ["puzzle", f["a"], f["b"], "-o", out],
     "batch": lambda f, out: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", out],
     "make-samples": lambda f, out: ["make-samples", "-o", out],
 }
-SUFFIX = {"match": ".npz", "parts": ".npz", "predict": ".npz", "deform": ".json", "transfer": ".npy",
-          "evaluate -o": ".json", "evaluate --plot": ".png", "deform-batch": ".json", "deform --ply": ".ply",
-          "deform --histogram": ".png"}
+SUFFIX = {
+    "match": ".npz",
+    "parts": ".npz",
+    "predict": ".npz",
+    "deform": ".json",
+    "transfer": ".npy",
+    "evaluate -o": ".json",
+    "evaluate --plot": ".png",
+    "deform-batch": ".json",
+    "deform --ply": ".ply",
+    "deform --histogram": ".png",
+}
 
 
 @pytest.mark.parametrize("cmd", sorted(FILE_COMMANDS))
@@ -141,8 +170,9 @@ def test_an_extension_the_writer_does_not_know_is_refused(cmd, files, capsys):
 
 
 def test_transfer_without_an_extension_writes_nothing(files, capsys):
-    assert_refused(FILE_COMMANDS["transfer"](files, files["dir"] / "out"), capsys, files["dir"],
-                   "has no extension", ".npy")
+    assert_refused(
+        FILE_COMMANDS["transfer"](files, files["dir"] / "out"), capsys, files["dir"], "has no extension", ".npy"
+    )
 
 
 def test_deform_with_an_unknown_mesh_extension_leaves_no_side_files(files, capsys):
@@ -203,9 +233,18 @@ def test_output_files_follow_the_umask(mask, tmp_path):
 NUMERIC = [
     (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--k", "1"], "--k"),
     (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--k", "nan"], "--k"),
-    (lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "nan"], "--stretch-radius"),
-    (lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "0"], "--stretch-radius"),
-    (lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "-1"], "--stretch-radius"),
+    (
+        lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "nan"],
+        "--stretch-radius",
+    ),
+    (
+        lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "0"],
+        "--stretch-radius",
+    ),
+    (
+        lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "-1"],
+        "--stretch-radius",
+    ),
     (lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--tolerance", "inf"], "--tolerance"),
     (lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--tolerance", "-0.5"], "--tolerance"),
     (lambda f: ["deform-batch", f["dir"] / "m.csv", "-o", f["dir"] / "r.json", "--tolerance", "nan"], "--tolerance"),
@@ -218,9 +257,28 @@ NUMERIC = [
     (lambda f: ["parts", f["a"], f["b"], "-o", f["dir"] / "p.npz", "-k", "0"], "-k"),
     (lambda f: ["parts", f["a"], f["b"], "-o", f["dir"] / "p.npz", "--h", "-3"], "--h"),
     (lambda f: ["predict", f["dir"] / "model.npz", f["a"], "-o", f["dir"] / "m.npz", "-k", "0"], "-k"),
-    (lambda f: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", f["dir"] / "bo", "--workers", "-2"], "--workers"),
-    (lambda f: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", f["dir"] / "bo", "--max-attempts", "0"], "--max-attempts"),
-    (lambda f: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", f["dir"] / "bo", "--threads-per-worker", "0"], "--threads-per-worker"),
+    (
+        lambda f: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", f["dir"] / "bo", "--workers", "-2"],
+        "--workers",
+    ),
+    (
+        lambda f: ["batch", "--reference", f["a"], "--folder", f["dir"], "-o", f["dir"] / "bo", "--max-attempts", "0"],
+        "--max-attempts",
+    ),
+    (
+        lambda f: [
+            "batch",
+            "--reference",
+            f["a"],
+            "--folder",
+            f["dir"],
+            "-o",
+            f["dir"] / "bo",
+            "--threads-per-worker",
+            "0",
+        ],
+        "--threads-per-worker",
+    ),
     (lambda f: ["train", "--faust", f["dir"], "-o", f["dir"] / "m.npz", "--lr", "nan"], "--lr"),
     (lambda f: ["train", "--faust", f["dir"], "-o", f["dir"] / "m.npz", "--time-limit", "-1"], "--time-limit"),
     (lambda f: ["train", "--faust", f["dir"], "-o", f["dir"] / "m.npz", "--epochs", "0"], "--epochs"),
@@ -235,8 +293,13 @@ def test_a_bad_numeric_option_is_a_usage_error_naming_it(build, option, files, c
 
 
 def test_match_k_above_the_vertex_count_is_refused(files, capsys):
-    assert_refused(["match", files["a"], files["b"], "-o", files["dir"] / "m.npz", "--k", "200"], capsys,
-                   files["dir"], "--k 200", "162")
+    assert_refused(
+        ["match", files["a"], files["b"], "-o", files["dir"] / "m.npz", "--k", "200"],
+        capsys,
+        files["dir"],
+        "--k 200",
+        "162",
+    )
 
 
 def test_library_parameters_are_bounded_too(files):
@@ -266,14 +329,42 @@ def _bad_maps(n: int) -> dict[str, tuple[dict, str]]:
         "confidence_above_one": ({"map": idx, "confidence": np.full(n, 7.0)}, "[0, 1]"),
         "topk_index_alone": ({"map": idx, "confidence": one, "topk_index": idx[:, None]}, "without 'topk_prob'"),
         "topk_prob_alone": ({"map": idx, "confidence": one, "topk_prob": one[:, None]}, "without 'topk_index'"),
-        "topk_shapes_differ": ({"map": idx, "confidence": one, "topk_index": np.zeros((n, 2), int),
-                                "topk_prob": np.ones((n, 3), np.float32)}, "must match"),
-        "topk_wrong_rows": ({"map": idx, "confidence": one, "topk_index": np.zeros((n - 1, 2), int),
-                             "topk_prob": np.ones((n - 1, 2), np.float32)}, "topk_index"),
-        "topk_prob_nan": ({"map": idx, "confidence": one, "topk_index": np.zeros((n, 2), int),
-                           "topk_prob": np.full((n, 2), np.nan, np.float32)}, "non-finite"),
-        "topk_index_below": ({"map": idx, "confidence": one, "topk_index": np.full((n, 2), -9),
-                              "topk_prob": np.ones((n, 2), np.float32)}, "below -1"),
+        "topk_shapes_differ": (
+            {
+                "map": idx,
+                "confidence": one,
+                "topk_index": np.zeros((n, 2), int),
+                "topk_prob": np.ones((n, 3), np.float32),
+            },
+            "must match",
+        ),
+        "topk_wrong_rows": (
+            {
+                "map": idx,
+                "confidence": one,
+                "topk_index": np.zeros((n - 1, 2), int),
+                "topk_prob": np.ones((n - 1, 2), np.float32),
+            },
+            "topk_index",
+        ),
+        "topk_prob_nan": (
+            {
+                "map": idx,
+                "confidence": one,
+                "topk_index": np.zeros((n, 2), int),
+                "topk_prob": np.full((n, 2), np.nan, np.float32),
+            },
+            "non-finite",
+        ),
+        "topk_index_below": (
+            {
+                "map": idx,
+                "confidence": one,
+                "topk_index": np.full((n, 2), -9),
+                "topk_prob": np.ones((n, 2), np.float32),
+            },
+            "below -1",
+        ),
     }
 
 
@@ -286,10 +377,29 @@ def test_a_bad_map_file_is_refused_by_every_reader(case, cmd, files, capsys):
     argv = {
         "evaluate": ["evaluate", bad, files["map"], files["b"]],
         "transfer": ["transfer", bad, files["a"], files["b"], "--field", files["field"], "-o", d / "t.npy"],
-        "transfer --soft": ["transfer", bad, files["a"], files["b"], "--field", files["field"], "-o", d / "t.npy",
-                            "--precision", "soft"],
-        "transfer --offsets": ["transfer", bad, files["a"], files["b"], "--field", files["field"], "-o", d / "t.npy",
-                               "--offsets"],
+        "transfer --soft": [
+            "transfer",
+            bad,
+            files["a"],
+            files["b"],
+            "--field",
+            files["field"],
+            "-o",
+            d / "t.npy",
+            "--precision",
+            "soft",
+        ],
+        "transfer --offsets": [
+            "transfer",
+            bad,
+            files["a"],
+            files["b"],
+            "--field",
+            files["field"],
+            "-o",
+            d / "t.npy",
+            "--offsets",
+        ],
         "deform": ["deform", bad, files["a"], files["b"], "-o", d / "r.json"],
     }[cmd]
     assert_refused(argv, capsys, d, words, case)
@@ -297,16 +407,42 @@ def test_a_bad_map_file_is_refused_by_every_reader(case, cmd, files, capsys):
 
 def test_topk_index_out_of_range_is_refused_by_soft_transfer(files, capsys):
     n = files["n"]
-    bad = _write_map(files["dir"] / "far.npz", map=np.arange(n), confidence=np.ones(n, np.float32),
-                     topk_index=np.full((n, 2), 10 ** 6), topk_prob=np.full((n, 2), 0.5, np.float32))
-    assert_refused(["transfer", bad, files["a"], files["b"], "--field", files["field"], "-o", files["dir"] / "t.npy",
-                    "--precision", "soft"], capsys, files["dir"], "topk_index", "1000000")
+    bad = _write_map(
+        files["dir"] / "far.npz",
+        map=np.arange(n),
+        confidence=np.ones(n, np.float32),
+        topk_index=np.full((n, 2), 10**6),
+        topk_prob=np.full((n, 2), 0.5, np.float32),
+    )
+    assert_refused(
+        [
+            "transfer",
+            bad,
+            files["a"],
+            files["b"],
+            "--field",
+            files["field"],
+            "-o",
+            files["dir"] / "t.npy",
+            "--precision",
+            "soft",
+        ],
+        capsys,
+        files["dir"],
+        "topk_index",
+        "1000000",
+    )
 
 
 def test_map_load_keeps_good_files(files):
     n = files["n"]
-    good = _write_map(files["dir"] / "good.npz", map=np.r_[-1, np.arange(1, n)], confidence=np.ones(n, np.float64),
-                      topk_index=np.zeros((n, 2), np.int32), topk_prob=np.full((n, 2), 0.5))
+    good = _write_map(
+        files["dir"] / "good.npz",
+        map=np.r_[-1, np.arange(1, n)],
+        confidence=np.ones(n, np.float64),
+        topk_index=np.zeros((n, 2), np.int32),
+        topk_prob=np.full((n, 2), 0.5),
+    )
     m = Map.load(good)
     assert m.target.dtype == np.int64 and m.confidence.dtype == np.float32 and m.confidence[0] == 0
     assert m.topk_index.dtype == np.int64 and m.topk_prob.dtype == np.float32
@@ -331,12 +467,24 @@ def test_evaluate_json_never_holds_a_bare_nan(files, capsys, monkeypatch):
     import nrp_core.evaluate as ev
 
     nan = float("nan")
-    monkeypatch.setattr(ev, "evaluate_map", lambda *a, **k: {
-        "normalize": "sqrt_area", "mean_error": nan, "median_error": nan, "max_error": float("inf"), "n_evaluated": 3,
-        "n_gt": 3, "princeton_auc": nan, "princeton": {"radii": [0.0, 0.1], "fraction": [nan, 1.0]}})
+    monkeypatch.setattr(
+        ev,
+        "evaluate_map",
+        lambda *a, **k: {
+            "normalize": "sqrt_area",
+            "mean_error": nan,
+            "median_error": nan,
+            "max_error": float("inf"),
+            "n_evaluated": 3,
+            "n_gt": 3,
+            "princeton_auc": nan,
+            "princeton": {"radii": [0.0, 0.1], "fraction": [nan, 1.0]},
+        },
+    )
     out_json = files["dir"] / "e.json"
-    code, out, err = run_cli(["--json", "--quiet", "evaluate", files["map"], files["map"], files["b"], "-o", out_json],
-                             capsys)
+    code, out, err = run_cli(
+        ["--json", "--quiet", "evaluate", files["map"], files["map"], files["b"], "-o", out_json], capsys
+    )
     assert code == 0
     for text in (out, out_json.read_text()):
         assert "NaN" not in text and "Infinity" not in text
@@ -350,15 +498,54 @@ def test_a_field_with_inf_is_refused_and_nan_warned(files, capsys):
     f = np.ones((files["n"], 3))
     f[0, 0] = np.inf
     np.save(files["dir"] / "inf.npy", f)
-    assert_refused(["transfer", files["map"], files["a"], files["b"], "--field", files["dir"] / "inf.npy",
-                    "-o", files["dir"] / "t.npy"], capsys, files["dir"], "infinite")
+    assert_refused(
+        [
+            "transfer",
+            files["map"],
+            files["a"],
+            files["b"],
+            "--field",
+            files["dir"] / "inf.npy",
+            "-o",
+            files["dir"] / "t.npy",
+        ],
+        capsys,
+        files["dir"],
+        "infinite",
+    )
     np.save(files["dir"] / "strings.npy", np.array(["a"] * files["n"]))
-    assert_refused(["transfer", files["map"], files["a"], files["b"], "--field", files["dir"] / "strings.npy",
-                    "-o", files["dir"] / "t.npy"], capsys, files["dir"], "array of numbers")
+    assert_refused(
+        [
+            "transfer",
+            files["map"],
+            files["a"],
+            files["b"],
+            "--field",
+            files["dir"] / "strings.npy",
+            "-o",
+            files["dir"] / "t.npy",
+        ],
+        capsys,
+        files["dir"],
+        "array of numbers",
+    )
     f[0, 0] = np.nan
     np.save(files["dir"] / "nan.npy", f)
-    code, out, err = run_cli(["--json", "--quiet", "transfer", files["map"], files["a"], files["b"], "--field",
-                              files["dir"] / "nan.npy", "-o", files["dir"] / "t.npy"], capsys)
+    code, out, err = run_cli(
+        [
+            "--json",
+            "--quiet",
+            "transfer",
+            files["map"],
+            files["a"],
+            files["b"],
+            "--field",
+            files["dir"] / "nan.npy",
+            "-o",
+            files["dir"] / "t.npy",
+        ],
+        capsys,
+    )
     assert code == 0 and "warning:" in err and "NaN on 1 of" in err
     assert json.loads(out)["warnings"]
 
@@ -366,13 +553,30 @@ def test_a_field_with_inf_is_refused_and_nan_warned(files, capsys):
 def test_transfer_through_an_all_minus_one_map_is_refused(files, capsys):
     n = files["n"]
     empty = _write_map(files["dir"] / "empty.npz", map=np.full(n, -1), confidence=np.zeros(n, np.float32))
-    assert_refused(["transfer", empty, files["a"], files["b"], "--field", files["field"], "-o", files["dir"] / "t.npy"],
-                   capsys, files["dir"], "matches no vertex")
+    assert_refused(
+        ["transfer", empty, files["a"], files["b"], "--field", files["field"], "-o", files["dir"] / "t.npy"],
+        capsys,
+        files["dir"],
+        "matches no vertex",
+    )
 
 
 def test_a_good_transfer_has_an_empty_warnings_list(files, capsys):
-    code, out, err = run_cli(["--json", "--quiet", "transfer", files["map"], files["a"], files["b"], "--field",
-                              files["field"], "-o", files["dir"] / "t.npy"], capsys)
+    code, out, err = run_cli(
+        [
+            "--json",
+            "--quiet",
+            "transfer",
+            files["map"],
+            files["a"],
+            files["b"],
+            "--field",
+            files["field"],
+            "-o",
+            files["dir"] / "t.npy",
+        ],
+        capsys,
+    )
     assert code == 0 and json.loads(out)["warnings"] == [] and "warning:" not in err
     assert not [p for p in files["dir"].iterdir() if p.name.startswith(".")], "a stray temp file was left"
 
@@ -404,8 +608,21 @@ def test_deform_removes_its_side_files_when_a_later_writer_fails(files, capsys, 
         raise NRPInputError("disk full. Fix: free some space.")
 
     monkeypatch.setattr(mesh, "save_mesh", broken)
-    assert_refused(["deform", files["map"], files["a"], files["b"], "-o", files["dir"] / "r.json",
-                    "--ply", files["dir"] / "moved.ply"], capsys, files["dir"], "disk full")
+    assert_refused(
+        [
+            "deform",
+            files["map"],
+            files["a"],
+            files["b"],
+            "-o",
+            files["dir"] / "r.json",
+            "--ply",
+            files["dir"] / "moved.ply",
+        ],
+        capsys,
+        files["dir"],
+        "disk full",
+    )
 
 
 def test_parts_warns_about_empty_maps():

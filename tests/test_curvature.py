@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.descriptors import curvature, gaussian_curvature, mean_curvature
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh import make_shape

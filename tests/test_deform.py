@@ -169,8 +169,19 @@ def test_deform_batch_lists_pairs_out_of_tolerance(tmp_path: Path):
     rows.append("broken,missing.npz,ref.ply,scan0.ply")
     (tmp_path / "batch.csv").write_text("\n".join(rows) + "\n")
     out = tmp_path / "report.json"
-    code = main(["--quiet", "deform-batch", str(tmp_path / "batch.csv"), "--align", "none",
-                 "--tolerance", "0.1", "-o", str(out)])
+    code = main(
+        [
+            "--quiet",
+            "deform-batch",
+            str(tmp_path / "batch.csv"),
+            "--align",
+            "none",
+            "--tolerance",
+            "0.1",
+            "-o",
+            str(out),
+        ]
+    )
     rep = json.loads(out.read_text())
     assert code == 3
     assert [o["id"] for o in rep["out_of_tolerance"]] == ["scan2"]

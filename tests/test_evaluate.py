@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.evaluate import GeodesicRows, evaluate_map, overlap_scores, princeton_curve
 from nrp_core.mesh import make_shape
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
 from conftest import permuted_moved as _permuted_moved
+
 from nrp_core.fmaps import fm_to_p2p, p2p_to_fm, solve_fm, zoomout
 from nrp_core.fmaps.chirality import chirality_score, vertex_normals
 from nrp_core.fmaps.slanted import estimate_rank, slanted_weight
@@ -141,8 +141,14 @@ def _mirror_symmetric(subdiv=3):
 
 
 def test_symmetry_scores_rank_map_half_flip_and_flip():
-    from nrp_core.fmaps.symmetry_scores import (coverage, face_normals_areas, local_chirality, map_score,
-                                                outward_faces, smooth_image)
+    from nrp_core.fmaps.symmetry_scores import (
+        coverage,
+        face_normals_areas,
+        local_chirality,
+        map_score,
+        outward_faces,
+        smooth_image,
+    )
 
     V, F, partner = _mirror_symmetric(3)
     s = make_shape(V, F, "sym")

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere, join_meshes
+
 from nrp_core.mesh import make_shape
 from nrp_core.mesh.components import component_areas, main_component, subshape
 
@@ -29,8 +29,9 @@ def test_subshape_keeps_user_ids_and_faces():
     assert body.n_components == 1 and np.isclose(body.area, areas[main])
     inside = body.original_to_internal >= 0
     # every kept user vertex points at the same coordinates as in the parent
-    np.testing.assert_array_equal(body.vertices[body.original_to_internal[inside]],
-                                  s.vertices[s.original_to_internal[inside]])
+    np.testing.assert_array_equal(
+        body.vertices[body.original_to_internal[inside]], s.vertices[s.original_to_internal[inside]]
+    )
     np.testing.assert_array_equal(body.internal_to_original, s.internal_to_original[keep])
 
 
@@ -86,7 +87,7 @@ def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
     assert err < 0.03
     nb = len(_ball([0, 0, 0], 1.0)[0])
     for j, k in enumerate(src_pts):  # piece j of the source -> piece j of the target
-        images = m.target[n + j * nb: n + (j + 1) * nb]
+        images = m.target[n + j * nb : n + (j + 1) * nb]
         lo = len(Vt) + j * nb
         assert np.mean((images >= lo) & (images < lo + nb)) == 1.0, k
     info = m.meta["components"]
@@ -95,8 +96,8 @@ def test_faust_body_with_eyes_and_a_button_on_both_sides(data_dir):
     # the button only on the source: it is left out (-1) and named, the eyes still pair up
     Vt3, Ft3 = join_meshes((Vt, Ft), *pieces(Vt, n_t, {k: tgt_pts[k] for k in ("eye_a", "eye_b")}))
     m3 = match_shapes(src, make_shape(Vt3, Ft3, "t3"), "full")
-    assert (m3.target[n + 2 * nb:] == -1).all()
-    assert (m3.target[n:n + 2 * nb] >= len(Vt)).all()
+    assert (m3.target[n + 2 * nb :] == -1).all()
+    assert (m3.target[n : n + 2 * nb] >= len(Vt)).all()
     assert [p["vertices"] for p in m3.meta["components"]["left_out"]] == [nb]
 
 
@@ -116,8 +117,9 @@ def test_placement_scale_and_units_never_change_the_map(data_dir):
     Vt, Ft = _faust(data_dir, "tr_reg_000")
     Q = Rotation.from_euler("xyz", [40, -70, 110], degrees=True).as_matrix()
     plain = match_shapes(make_shape(Vs, Fs), make_shape(Vt, Ft), "full")
-    moved = match_shapes(make_shape(1000.0 * Vs @ Q.T + [5e3, -2e3, 7e2], Fs),
-                         make_shape(0.001 * Vt @ Q + [1.0, 2.0, 3.0], Ft), "full")
+    moved = match_shapes(
+        make_shape(1000.0 * Vs @ Q.T + [5e3, -2e3, 7e2], Fs), make_shape(0.001 * Vt @ Q + [1.0, 2.0, 3.0], Ft), "full"
+    )
     np.testing.assert_array_equal(moved.target, plain.target)
     np.testing.assert_allclose(moved.confidence, plain.confidence, atol=1e-6)
 
@@ -133,9 +135,14 @@ def test_quality_factors_and_the_warning():
     mirrored = map_quality(-0.7, 1.0, 0.02)
     assert mirrored["quality"] == 0.0 and "orientation" in low_quality_warning({"quality": mirrored}, "a")
     undecided = map_quality(0.8, 0.02, 0.02)
-    assert undecided["quality"] < LOW_QUALITY and "scored almost as well" in low_quality_warning({"quality": undecided}, "a")
+    assert undecided["quality"] < LOW_QUALITY and "scored almost as well" in low_quality_warning(
+        {"quality": undecided}, "a"
+    )
     assert map_quality(0.8, None, None)["quality"] == 1.0
-    qs = [map_quality(c, m, d)["quality"] for c, m, d in [(0.2, 0.5, 0.05), (0.4, 0.5, 0.05), (0.4, 0.8, 0.05), (0.4, 0.8, 0.01)]]
+    qs = [
+        map_quality(c, m, d)["quality"]
+        for c, m, d in [(0.2, 0.5, 0.05), (0.4, 0.5, 0.05), (0.4, 0.8, 0.05), (0.4, 0.8, 0.01)]
+    ]
     assert qs == sorted(qs)
 
 

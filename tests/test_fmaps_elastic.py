@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.elastic import elastic_refine
 from nrp_core.mesh import make_shape
@@ -121,7 +121,9 @@ def test_incomplete_map_is_refused_with_a_fix():
 
 
 @pytest.mark.data
-@pytest.mark.parametrize("a, b", [("tr_reg_074", "tr_reg_099"), ("tr_reg_007", "tr_reg_049"), ("tr_reg_017", "tr_reg_066")])
+@pytest.mark.parametrize(
+    "a, b", [("tr_reg_074", "tr_reg_099"), ("tr_reg_007", "tr_reg_049"), ("tr_reg_017", "tr_reg_066")]
+)
 @pytest.mark.slow
 def test_faust_pairs_that_ended_partly_flipped(data_dir, a, b):
     """Three FAUST_r test pairs whose chosen map was partly flipped (21.2, 27.5 and 37.2 x100

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere, permuted_moved
+
 from nrp_core.fmaps.geodesic_seed import geodesic_seed_maps
 from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.mesh import make_shape

@@ -46,7 +46,7 @@ def test_weighted_nearest_matches_the_brute_force_cost_in_both_precisions():
     rng = np.random.default_rng(1)
     A = rng.uniform(0.0, 2.0, (300, 9))
     B = rng.uniform(0.0, 2.0, (250, 9))
-    W = np.exp(-(A / 0.7) ** 2)
+    W = np.exp(-((A / 0.7) ** 2))
     W /= W.sum(1, keepdims=True)
     full = np.einsum("al,abl->ab", W, (A[:, None, :] - B[None, :, :]) ** 2)  # (300, 250)
     for dtype, tol in ((np.float64, 1e-12), (np.float32, 1e-5)):

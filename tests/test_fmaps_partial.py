@@ -80,8 +80,11 @@ def _partial_error(src: str, tgt: str, gt: str) -> tuple[float, object]:
 
 @pytest.mark.slow
 def test_partial_cut_into_another_pose_of_the_sample_creature():
-    err, m = _partial_error("creature/Creature_pose1_partial_cut.ply", "creature/Creature_pose0.ply",
-                            "gt/Creature_pose1_partial_cut__Creature_pose0.npz")
+    err, m = _partial_error(
+        "creature/Creature_pose1_partial_cut.ply",
+        "creature/Creature_pose0.ply",
+        "gt/Creature_pose1_partial_cut__Creature_pose0.npz",
+    )
     # measured 0.73 x100 with the candidate choice (partial-to-partial map, re-mapped and bent; the best-residual
     # placement alone 1.4; spectral map: 9.6; WKS-only initialisation: 35.9; random ~50)
     assert err < 0.15, err
@@ -90,8 +93,9 @@ def test_partial_cut_into_another_pose_of_the_sample_creature():
 
 @pytest.mark.slow
 def test_partial_cut_of_the_sample_hand_into_another_pose():
-    err, m = _partial_error("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply",
-                            "gt/Hand_pose2_partial_cut__Hand_pose0.npz")
+    err, m = _partial_error(
+        "hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply", "gt/Hand_pose2_partial_cut__Hand_pose0.npz"
+    )
     # measured 0.70 x100 with the candidate choice (the best-residual placement alone 0.8; spectral map: 4.1;
     # WKS-only initialisation: 27.7, flipped)
     assert err < 0.10, err
@@ -179,9 +183,9 @@ def test_a_rotated_exact_cut_comes_out_exact_and_is_not_re_mapped():
     """A cut that is a rigid copy of its region: its placement fits everywhere, so it is not
     re-mapped geodesically (on the SHREC'16 cut sample re-mapping moved exact images: error
     0.0002 -> 0.005 x100), and the map is the identity on the cut's vertices."""
+    from nrp_core.fmaps.part_candidates import rigid_pool
     from nrp_core.fmaps.partial import match_partial
     from nrp_core.fmaps.partial_rigid import rigid_candidate_maps
-    from nrp_core.fmaps.part_candidates import rigid_pool
 
     part, whole, ids = _bumpy_part(7)
     pool = rigid_pool(rigid_candidate_maps(part, whole, n_keep=4))

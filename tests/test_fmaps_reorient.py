@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import icosphere
+from test_fmaps import _bumpy, _permuted_moved
 
 from nrp_core.fmaps.conversions import fm_to_p2p
 from nrp_core.fmaps.energies import normalised_pairs, orientation_operator
-from nrp_core.fmaps.spectral_shape import descriptors, spectral
 from nrp_core.fmaps.reorient import landmark_heat_coefficients, reoriented_map
 from nrp_core.fmaps.shot_seeds import sample_descriptors, shot_agreement
+from nrp_core.fmaps.spectral_shape import descriptors, spectral
 from nrp_core.fmaps.zoomout import zoomout
 from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh import make_shape
-from conftest import icosphere
-from test_fmaps import _bumpy, _permuted_moved
 
 
 def _mirror_symmetric(subdiv=4):

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_fmaps import _bumpy, _permuted_moved
 
 from nrp_core.fmaps.conversions import fm_to_p2p, nearest_rows
-from nrp_core.fmaps.spectral_shape import spectral
 from nrp_core.fmaps.shot_seeds import shot_seed_maps, two_nearest_ratio
+from nrp_core.fmaps.spectral_shape import spectral
 from nrp_core.fmaps.zoomout import zoomout
 from nrp_core.geodesics.fps import farthest_point_samples
 from nrp_core.mesh import make_shape
-from test_fmaps import _bumpy, _permuted_moved
 
 
 def test_two_nearest_ratio_matches_brute_force():

@@ -19,10 +19,10 @@ import signal
 import time
 from pathlib import Path
 
+import fuzz_corpus as fc
 import numpy as np
 import pytest
 
-import fuzz_corpus as fc
 from nrp_core import input_files
 from nrp_core.cli import main
 from nrp_core.maps import Map
@@ -57,8 +57,16 @@ def base(tmp_path_factory) -> dict[str, Path]:
     np.save(d / "field.npy", np.ones((n, 3)))
     model = random_model(diffusion_net(SPEC.n_inputs, n, width=8, n_blocks=1, head=8), n, np.random.default_rng(0))
     model.save(d / "model.npz")
-    return {"dir": d, "a": d / "a.ply", "b": d / "b.ply", "half": d / "half.ply", "map": d / "map.npz",
-            "field": d / "field.npy", "model": d / "model.npz", "n": n}
+    return {
+        "dir": d,
+        "a": d / "a.ply",
+        "b": d / "b.ply",
+        "half": d / "half.ply",
+        "map": d / "map.npz",
+        "field": d / "field.npy",
+        "model": d / "model.npz",
+        "n": n,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -126,14 +134,25 @@ def classify(code: int | None, out: str, err: str, valid: bool, ok_codes=(0,), r
     return "crashed"
 
 
-def check_run(case: fc.Case, argv: list, folder: Path, out_dir: Path, capsys, tally, monkeypatch,
-              label: str, ok_codes=(0,), rows: bool = False) -> str:
+def check_run(
+    case: fc.Case,
+    argv: list,
+    folder: Path,
+    out_dir: Path,
+    capsys,
+    tally,
+    monkeypatch,
+    label: str,
+    ok_codes=(0,),
+    rows: bool = False,
+) -> str:
     """Run, classify, assert the contract; returns the class."""
     out_dir.mkdir(exist_ok=True)
     if case.patch == "unreadable":  # tests run as root, where chmod 0 does not stop reading
         real = input_files.os.access
-        monkeypatch.setattr(input_files.os, "access",
-                            lambda p, mode, **k: False if Path(p).name == "secret.ply" else real(p, mode, **k))
+        monkeypatch.setattr(
+            input_files.os, "access", lambda p, mode, **k: False if Path(p).name == "secret.ply" else real(p, mode, **k)
+        )
     before = _snapshot(folder, skip=out_dir)
     code, out, err, seconds = run_cli(argv, capsys)
     kind = classify(code, out, err, case.valid, ok_codes, rows)
@@ -170,8 +189,16 @@ def _mesh_commands(base, m: Path, n: int, folder: Path, out: Path) -> dict[str, 
         "match": ["match", m, base["b"], "--k", "20", "-o", out / "m.npz"],
         "match_partial_target": ["match", base["half"], m, "--mode", "partial", "--k", "20", "-o", out / "m.npz"],
         "evaluate_target": ["evaluate", zeros, zeros, m],
-        "transfer_source": ["transfer", folder / "_b_to_mesh.npz", m, base["b"], "--field", folder / "_field_n.npy",
-                            "-o", out / "f.npy"],
+        "transfer_source": [
+            "transfer",
+            folder / "_b_to_mesh.npz",
+            m,
+            base["b"],
+            "--field",
+            folder / "_field_n.npy",
+            "-o",
+            out / "f.npy",
+        ],
         "deform_source": ["deform", folder / "_mesh_to_b.npz", m, base["b"], "-o", out / "r.json"],
         "parts_target": ["parts", base["half"], m, "-k", "1", "-o", out / "p.npz"],
         "parts_query": ["parts", m, base["b"], "-k", "1", "-o", out / "p.npz"],
@@ -180,8 +207,18 @@ def _mesh_commands(base, m: Path, n: int, folder: Path, out: Path) -> dict[str, 
     }
 
 
-MESH_COMMANDS = ("info", "match", "match_partial_target", "evaluate_target", "transfer_source", "deform_source",
-                 "parts_target", "parts_query", "puzzle", "predict")
+MESH_COMMANDS = (
+    "info",
+    "match",
+    "match_partial_target",
+    "evaluate_target",
+    "transfer_source",
+    "deform_source",
+    "parts_target",
+    "parts_query",
+    "puzzle",
+    "predict",
+)
 
 
 def _mesh_params():
@@ -217,8 +254,10 @@ def batch_of_meshes(base, tmp_path_factory):
         sub = d / f"c{i:03d}"
         sub.mkdir()
         rows.append((f"c{i:03d}", case, case.build(sub)))
-    lines = [{"id": rid, "source": str(p), "target": str(base["b"]), "mode": "full", "options": {"k_final": 20}}
-             for rid, _, p in rows]
+    lines = [
+        {"id": rid, "source": str(p), "target": str(base["b"]), "mode": "full", "options": {"k_final": 20}}
+        for rid, _, p in rows
+    ]
     for i, case in enumerate(fc.model_cases(base["model"])):  # learned rows: a scan against each bad model
         sub = d / f"m{i:03d}"
         sub.mkdir()
@@ -275,32 +314,42 @@ def _map_commands(base, bad: Path, out: Path) -> dict[str, list]:
 
 
 def _gt_commands(base, bad: Path, out: Path) -> dict[str, list]:
-    return {"evaluate": ["evaluate", base["map"], bad, base["b"], "-o", out / "e.json"],
-            "evaluate_sym": ["evaluate", base["map"], base["map"], base["b"], "--sym", bad]}
+    return {
+        "evaluate": ["evaluate", base["map"], bad, base["b"], "-o", out / "e.json"],
+        "evaluate_sym": ["evaluate", base["map"], base["map"], base["b"], "--sym", bad],
+    }
 
 
 def _field_commands(base, bad: Path, out: Path) -> dict[str, list]:
     a, b, m = base["a"], base["b"], base["map"]
-    return {"transfer": ["transfer", m, a, b, "--field", bad, "-o", out / "f.npy"],
-            "transfer_vertex": ["transfer", m, a, b, "--field", bad, "--precision", "vertex", "-o", out / "f.npy"],
-            "transfer_offsets": ["transfer", m, a, b, "--field", bad, "--offsets", "-o", out / "f.npy"]}
+    return {
+        "transfer": ["transfer", m, a, b, "--field", bad, "-o", out / "f.npy"],
+        "transfer_vertex": ["transfer", m, a, b, "--field", bad, "--precision", "vertex", "-o", out / "f.npy"],
+        "transfer_offsets": ["transfer", m, a, b, "--field", bad, "--offsets", "-o", out / "f.npy"],
+    }
 
 
 def _model_commands(base, bad: Path, out: Path) -> dict[str, list]:
-    return {"predict": ["predict", bad, base["a"], "-o", out / "p.npz"],
-            "predict_refine": ["predict", bad, base["a"], "--refine", base["b"], "-o", out / "p.npz"]}
+    return {
+        "predict": ["predict", bad, base["a"], "-o", out / "p.npz"],
+        "predict_refine": ["predict", bad, base["a"], "--refine", base["b"], "-o", out / "p.npz"],
+    }
 
 
 def _manifest_commands(base, bad: Path, out: Path) -> dict[str, list]:
-    return {"batch": ["batch", bad, "-o", out / "batch", "--workers", "1"],
-            "deform-batch": ["deform-batch", bad, "-o", out / "r.json"]}
+    return {
+        "batch": ["batch", bad, "-o", out / "batch", "--workers", "1"],
+        "deform-batch": ["deform-batch", bad, "-o", out / "r.json"],
+    }
 
 
-FILE_KINDS = {"map": (lambda base: fc.map_cases("map"), _map_commands),
-              "gt": (lambda base: fc.map_cases("gt"), _gt_commands),
-              "field": (lambda base: fc.field_cases(), _field_commands),
-              "model": (None, _model_commands),
-              "manifest": (None, _manifest_commands)}
+FILE_KINDS = {
+    "map": (lambda base: fc.map_cases("map"), _map_commands),
+    "gt": (lambda base: fc.map_cases("gt"), _gt_commands),
+    "field": (lambda base: fc.field_cases(), _field_commands),
+    "model": (None, _model_commands),
+    "manifest": (None, _manifest_commands),
+}
 
 
 def _file_params():
@@ -309,8 +358,13 @@ def _file_params():
     with tempfile.TemporaryDirectory() as d:  # only the case names and commands are needed here
         fake = {k: Path(d) / k for k in ("a", "b", "map", "field", "model", "dir", "half")}
         for kind, (maker, commands) in FILE_KINDS.items():
-            cases = (maker(fake) if maker else
-                     fc.model_cases(fake["model"]) if kind == "model" else fc.manifest_cases(Path(d)))
+            cases = (
+                maker(fake)
+                if maker
+                else fc.model_cases(fake["model"])
+                if kind == "model"
+                else fc.manifest_cases(Path(d))
+            )
             for case in cases:
                 for cmd in commands(fake, Path(d), Path(d)):
                     yield pytest.param(kind, case.name, cmd, id=f"{kind}:{case.name}-{cmd}")
@@ -318,7 +372,9 @@ def _file_params():
 
 def _find_case(base, kind: str, name: str) -> fc.Case:
     maker, _ = FILE_KINDS[kind]
-    cases = maker(base) if maker else fc.model_cases(base["model"]) if kind == "model" else fc.manifest_cases(base["dir"])
+    cases = (
+        maker(base) if maker else fc.model_cases(base["model"]) if kind == "model" else fc.manifest_cases(base["dir"])
+    )
     return next(c for c in cases if c.name == name)
 
 
@@ -334,44 +390,63 @@ def test_file_input(kind, name, cmd, base, tmp_path, capsys, tally, monkeypatch)
 # ------------------------------------------------------------------ numeric options and output paths
 def _option_argv(base, cmd: str, option: str, value: str, out: Path) -> list:
     a, b, half, m = base["a"], base["b"], base["half"], base["map"]
-    head = {"match": ["match", a, b, "-o", out / "m.npz"],
-            "deform": ["deform", m, a, b, "-o", out / "r.json"],
-            "parts": ["parts", half, b, "-o", out / "p.npz"] + ([] if option == "-k" else ["-k", "1"]),
-            "puzzle": ["puzzle", half, b, "-o", out / "pz"],
-            "predict": ["predict", base["model"], a, "-o", out / "p.npz"],
-            "batch": ["batch", "--reference", b, "--folder", base["dir"] / "nothing", "-o", out / "batch"],
-            "deform-batch": ["deform-batch", base["dir"] / "nothing.csv", "-o", out / "r.json"]}[cmd]
+    head = {
+        "match": ["match", a, b, "-o", out / "m.npz"],
+        "deform": ["deform", m, a, b, "-o", out / "r.json"],
+        "parts": ["parts", half, b, "-o", out / "p.npz"] + ([] if option == "-k" else ["-k", "1"]),
+        "puzzle": ["puzzle", half, b, "-o", out / "pz"],
+        "predict": ["predict", base["model"], a, "-o", out / "p.npz"],
+        "batch": ["batch", "--reference", b, "--folder", base["dir"] / "nothing", "-o", out / "batch"],
+        "deform-batch": ["deform-batch", base["dir"] / "nothing.csv", "-o", out / "r.json"],
+    }[cmd]
     return head + [f"{option}={value}"]
 
 
-OPTION_PARAMS = [pytest.param(cmd, opt, val, id=f"{cmd}{opt}={val}")
-                 for cmd, opts in fc.NUMERIC_OPTIONS.items() for opt in opts for val in fc.OPTION_VALUES]
+OPTION_PARAMS = [
+    pytest.param(cmd, opt, val, id=f"{cmd}{opt}={val}")
+    for cmd, opts in fc.NUMERIC_OPTIONS.items()
+    for opt in opts
+    for val in fc.OPTION_VALUES
+]
 
 
 @pytest.mark.parametrize("cmd,option,value", OPTION_PARAMS)
 def test_numeric_option(cmd, option, value, base, tmp_path, capsys, tally, monkeypatch):
     """A value in range is a valid input (a clean exit 0, or 3 for a deform out of tolerance)."""
     case = fc.Case("option", f"{cmd}{option}={value}", lambda f: f, valid=True)
-    check_run(case, _option_argv(base, cmd, option, value, tmp_path / "out"), tmp_path, tmp_path / "out",
-              capsys, tally, monkeypatch, cmd, ok_codes=(0, 3))
+    check_run(
+        case,
+        _option_argv(base, cmd, option, value, tmp_path / "out"),
+        tmp_path,
+        tmp_path / "out",
+        capsys,
+        tally,
+        monkeypatch,
+        cmd,
+        ok_codes=(0, 3),
+    )
 
 
 def _output_argv(base, cmd: str, target) -> list:
     a, b, m, f = base["a"], base["b"], base["map"], base["field"]
-    return {"match": ["match", a, b, "--k", "20", "-o", target],
-            "parts": ["parts", base["half"], b, "-k", "1", "-o", target],
-            "predict": ["predict", base["model"], a, "-o", target],
-            "deform": ["deform", m, a, b, "-o", target],
-            "transfer": ["transfer", m, a, b, "--field", f, "-o", target],
-            "evaluate -o": ["evaluate", m, m, b, "-o", target],
-            "evaluate --plot": ["evaluate", m, m, b, "--plot", target],
-            "puzzle": ["puzzle", base["half"], b, "-o", target]}[cmd]
+    return {
+        "match": ["match", a, b, "--k", "20", "-o", target],
+        "parts": ["parts", base["half"], b, "-k", "1", "-o", target],
+        "predict": ["predict", base["model"], a, "-o", target],
+        "deform": ["deform", m, a, b, "-o", target],
+        "transfer": ["transfer", m, a, b, "--field", f, "-o", target],
+        "evaluate -o": ["evaluate", m, m, b, "-o", target],
+        "evaluate --plot": ["evaluate", m, m, b, "--plot", target],
+        "puzzle": ["puzzle", base["half"], b, "-o", target],
+    }[cmd]
 
 
-OUTPUT_PARAMS = [pytest.param(cmd, name, id=f"{cmd}:{name}")
-                 for cmd in ("match", "parts", "predict", "deform", "transfer", "evaluate -o", "evaluate --plot", "puzzle")
-                 for name in fc.output_cases()
-                 if not (cmd == "puzzle" and name in ("no_extension", "wrong_extension", "folder_given"))]
+OUTPUT_PARAMS = [
+    pytest.param(cmd, name, id=f"{cmd}:{name}")
+    for cmd in ("match", "parts", "predict", "deform", "transfer", "evaluate -o", "evaluate --plot", "puzzle")
+    for name in fc.output_cases()
+    if not (cmd == "puzzle" and name in ("no_extension", "wrong_extension", "folder_given"))
+]
 
 
 @pytest.mark.parametrize("cmd,name", OUTPUT_PARAMS)
@@ -401,9 +476,16 @@ def test_corpus_summary(tally, capsys):
 
     with tempfile.TemporaryDirectory() as d:
         p = Path(d)
-        n_inputs = (len(MESH_CASES) + len(fc.map_cases("map")) + len(fc.map_cases("gt")) + len(fc.field_cases())
-                    + len(fc.model_cases(p / "m.npz")) + len(fc.manifest_cases(p)) + len(OPTION_PARAMS)
-                    + len(fc.output_cases()))
+        n_inputs = (
+            len(MESH_CASES)
+            + len(fc.map_cases("map"))
+            + len(fc.map_cases("gt"))
+            + len(fc.field_cases())
+            + len(fc.model_cases(p / "m.npz"))
+            + len(fc.manifest_cases(p))
+            + len(OPTION_PARAMS)
+            + len(fc.output_cases())
+        )
     if not tally[("runs", "all")]:
         pytest.skip("the counts need the whole module (run without -k)")
     classes = ("refused", "warned", "accepted", "crashed", "silent", "hung")

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.cli import main
 from nrp_core.errors import NRPInputError
 from nrp_core.maps import Map
@@ -51,7 +51,9 @@ def test_rigid_placement_on_a_flat_whole_stays_finite():
     X, Y = np.meshgrid(g, g)
     W = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
     i = np.arange(11)[:, None] * 12 + np.arange(11)[None, :]
-    F = np.concatenate([np.c_[i.ravel(), i.ravel() + 1, i.ravel() + 12], np.c_[i.ravel() + 1, i.ravel() + 13, i.ravel() + 12]])
+    F = np.concatenate(
+        [np.c_[i.ravel(), i.ravel() + 1, i.ravel() + 12], np.c_[i.ravel() + 1, i.ravel() + 13, i.ravel() + 12]]
+    )
     pls = rigid_placements(W[:30], W, 1.0, whole_faces=F, n_keep=2)
     assert all(np.isfinite(p.R).all() and np.isfinite(p.t).all() for p in pls)
 
@@ -100,10 +102,13 @@ def test_evaluate_refuses_empty_output_paths_and_topk_past_the_mesh(pair, capsys
     for opt in ("-o", "--plot"):
         code, err = _cli(["evaluate", d / "map.npz", d / "map.npz", d / "b.ply", opt, ""], capsys)
         assert code == 2 and err.count("error:") == 1, err
-    Map(np.arange(n), np.ones(n), topk_index=np.c_[np.arange(n), np.arange(n) + 10_000],
-        topk_prob=np.full((n, 2), 0.5)).save(d / "topk.npz")
-    for argv in (["evaluate", d / "topk.npz", d / "map.npz", d / "b.ply"],
-                 ["evaluate", d / "map.npz", d / "topk.npz", d / "b.ply"]):
+    Map(
+        np.arange(n), np.ones(n), topk_index=np.c_[np.arange(n), np.arange(n) + 10_000], topk_prob=np.full((n, 2), 0.5)
+    ).save(d / "topk.npz")
+    for argv in (
+        ["evaluate", d / "topk.npz", d / "map.npz", d / "b.ply"],
+        ["evaluate", d / "map.npz", d / "topk.npz", d / "b.ply"],
+    ):
         code, err = _cli(argv, capsys)
         assert code == 2 and "'topk_index' points to vertex" in err, err
 
@@ -112,8 +117,9 @@ def test_transfer_refuses_an_empty_field(pair, capsys):
     """was: ValueError: cannot reshape array of size 0 into shape (0,newaxis)."""
     d, _ = pair
     np.save(d / "empty.npy", np.zeros((0, 3)))
-    code, err = _cli(["transfer", d / "map.npz", d / "a.ply", d / "b.ply", "--field", d / "empty.npy",
-                      "-o", d / "out.npy"], capsys)
+    code, err = _cli(
+        ["transfer", d / "map.npz", d / "a.ply", d / "b.ply", "--field", d / "empty.npy", "-o", d / "out.npy"], capsys
+    )
     assert code == 2 and "holds no values" in err, err
     assert not (d / "out.npy").exists()
 

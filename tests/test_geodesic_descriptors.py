@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import icosphere
 from scipy.spatial.transform import Rotation
 
-from conftest import icosphere
 from nrp_core.descriptors.combined import BLOCKS, combined_descriptor, normalize_block
 from nrp_core.descriptors.geodesic import geodesic_descriptor
 from nrp_core.errors import NRPInputError

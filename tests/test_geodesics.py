@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import icosphere
 from scipy.sparse.csgraph import dijkstra
 
-from conftest import icosphere
 from nrp_core.errors import NRPCancelled, NRPInputError
 from nrp_core.geodesics import (
     HeatGeodesics,
@@ -119,7 +119,7 @@ def test_disconnected_components_are_unreachable(sphere2k):
     v, f = sphere2k
     two = make_shape(np.vstack([v, v + [5.0, 0, 0]]), np.vstack([f, f + len(v)]), "two")
     d = heat_geodesics(two).distances(0)
-    assert np.all(np.isfinite(d[: len(v)])) and np.all(np.isinf(d[len(v):]))
+    assert np.all(np.isfinite(d[: len(v)])) and np.all(np.isinf(d[len(v) :]))
     samples = farthest_point_sampling(two, 4, metric="geodesic")
     assert np.any(samples < len(v)) and np.any(samples >= len(v))
 

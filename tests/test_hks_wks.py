@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from conftest import icosphere
 from scipy.spatial import cKDTree
 
-from conftest import icosphere
 from nrp_core.descriptors import eigenvalue_descriptor, eigenvalue_spectrum, hks, wks
 from nrp_core.descriptors.hks import hks_times
 from nrp_core.descriptors.wks import wks_energies
@@ -19,7 +19,12 @@ from nrp_core.spectral import eigenbasis
 def bumpy(V: np.ndarray) -> np.ndarray:
     """Radial bumps as a smooth function of direction: the same surface for any sampling."""
     u = V / np.linalg.norm(V, axis=1, keepdims=True)
-    r = 1.0 + 0.25 * np.exp(-8 * np.sum((u - [0, 0, 1]) ** 2, 1)) + 0.15 * np.exp(-6 * np.sum((u - [1, 0, 0]) ** 2, 1)) + 0.05 * u[:, 1] * u[:, 2]
+    r = (
+        1.0
+        + 0.25 * np.exp(-8 * np.sum((u - [0, 0, 1]) ** 2, 1))
+        + 0.15 * np.exp(-6 * np.sum((u - [1, 0, 0]) ** 2, 1))
+        + 0.05 * u[:, 1] * u[:, 2]
+    )
     return u * r[:, None]
 
 
@@ -62,7 +67,15 @@ def test_hks_heat_trace_normalisation(bumpy_pair):
     assert np.isclose(t[0] * b.evals.max(), 4 * np.log(10)) and np.isclose(t[-1] * b.evals[1], 4 * np.log(10))
 
 
-@pytest.mark.parametrize("fn", [lambda b: hks(b, 32), lambda b: hks(b, 32, heat_trace=False), lambda b: wks(b, 32), lambda b: wks(b, 32, rule="pyfm")])
+@pytest.mark.parametrize(
+    "fn",
+    [
+        lambda b: hks(b, 32),
+        lambda b: hks(b, 32, heat_trace=False),
+        lambda b: wks(b, 32),
+        lambda b: wks(b, 32, rule="pyfm"),
+    ],
+)
 def test_invariant_under_rigid_motion_and_scaling(bumpy_pair, fn):
     a, b = (eigenbasis(s, 40, cache=False) for s in bumpy_pair)
     da, db = fn(a), fn(b)
@@ -113,7 +126,11 @@ def test_wks_rules_and_errors(bumpy_pair):
     b = eigenbasis(bumpy_pair[0], 40, cache=False)
     ev = b.evals * b.area
     e, s = wks_energies(ev, 50, rule="aubry")
-    assert np.isclose(e[0], np.log(ev[1])) and np.isclose(e[-1], np.log(ev[-1]) / 1.02) and np.isclose(s, 6 * (e[1] - e[0]))
+    assert (
+        np.isclose(e[0], np.log(ev[1]))
+        and np.isclose(e[-1], np.log(ev[-1]) / 1.02)
+        and np.isclose(s, 6 * (e[1] - e[0]))
+    )
     e2, s2 = wks_energies(ev, 50, rule="pyfm")
     assert np.isclose(s2, 7 * (np.log(ev[-1]) - np.log(ev[1])) / 50) and np.isclose(e2[0], np.log(ev[1]) + 2 * s2)
     w = wks(b, 50)

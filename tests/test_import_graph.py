@@ -33,6 +33,7 @@ LAZY_NRP_IMPORTERS = {
     "nrp_core.descriptors._shot_numba": "the numba kernel module compiles on import; loaded only with numba",
 }
 
+
 @dataclass(frozen=True)
 class ImportEdge:
     """One import of module ``target`` by ``source`` at ``line``; ``in_function``: inside a def."""
@@ -145,8 +146,7 @@ def strongly_connected_components(graph: dict[str, list[ImportEdge]]) -> list[li
 
 def import_cycles(graph: dict[str, list[ImportEdge]]) -> list[list[str]]:
     """The cycles: components of more than one module, and modules that import themselves."""
-    return [c for c in strongly_connected_components(graph)
-            if len(c) > 1 or any(e.target == c[0] for e in graph[c[0]])]
+    return [c for c in strongly_connected_components(graph) if len(c) > 1 or any(e.target == c[0] for e in graph[c[0]])]
 
 
 def describe_cycle(component: list[str], graph: dict[str, list[ImportEdge]]) -> str:
@@ -184,7 +184,10 @@ def test_relative_and_function_level_imports_are_edges(tmp_path):
     (pkg / "sub" / "b.py").write_text("from nrp_core.sub import a\n")
     (pkg / "top.py").write_text("from nrp_core.sub import helper\n")
     graph = import_graph(package_modules(pkg))
-    assert {(e.target, e.in_function) for e in graph["nrp_core.sub.a"]} == {("nrp_core.sub.b", True), ("nrp_core.top", True)}
+    assert {(e.target, e.in_function) for e in graph["nrp_core.sub.a"]} == {
+        ("nrp_core.sub.b", True),
+        ("nrp_core.top", True),
+    }
     assert [e.target for e in graph["nrp_core.top"]] == ["nrp_core.sub"]  # a name of the package: its __init__
     assert import_cycles(graph) == [["nrp_core.sub.a", "nrp_core.sub.b"]]
 
@@ -193,14 +196,18 @@ def test_no_import_cycles():
     graph = import_graph()
     cycles = import_cycles(graph)
     assert not cycles, "nrp_core modules import each other in a circle:\n" + "\n".join(
-        describe_cycle(c, graph) for c in cycles)
+        describe_cycle(c, graph) for c in cycles
+    )
 
 
 def test_never_imports_blender_or_the_addon():
     modules = package_modules()
-    bad = [f"{name}:{line} imports {target}" for name, path in modules.items()
-           for target, line, _ in imported_names(name, path, modules)
-           if target.split(".")[0] in FORBIDDEN_TOP_LEVEL]
+    bad = [
+        f"{name}:{line} imports {target}"
+        for name, path in modules.items()
+        for target, line, _ in imported_names(name, path, modules)
+        if target.split(".")[0] in FORBIDDEN_TOP_LEVEL
+    ]
     assert not bad, "nrp_core must run without Blender:\n" + "\n".join(bad)
 
 
@@ -210,8 +217,13 @@ def _is_listed(module: str, listing: dict[str, str]) -> bool:
 
 def test_function_level_nrp_imports_only_where_loading_is_deliberately_lazy():
     graph = import_graph()
-    lazy = [f"{e.source}:{e.line} -> {e.target}" for edges in graph.values() for e in edges
-            if e.in_function and not _is_listed(e.source, LAZY_NRP_IMPORTERS)
-            ]
-    assert not lazy, ("imports of nrp_core modules inside functions (move them to module level; a cycle that "
-                      "appears then needs a lower module for what both sides share):\n" + "\n".join(lazy))
+    lazy = [
+        f"{e.source}:{e.line} -> {e.target}"
+        for edges in graph.values()
+        for e in edges
+        if e.in_function and not _is_listed(e.source, LAZY_NRP_IMPORTERS)
+    ]
+    assert not lazy, (
+        "imports of nrp_core modules inside functions (move them to module level; a cycle that "
+        "appears then needs a lower module for what both sides share):\n" + "\n".join(lazy)
+    )

@@ -78,7 +78,7 @@ def test_unreadable_paths_are_named_before_reading(bad_paths, tmp_path, case):
     path, words = bad_paths[case]
     for fn in (check_input_file, open_input, read_input_bytes):
         with pytest.raises(NRPInputError) as err:
-            _in_thread(lambda: fn(path, "mesh"))
+            _in_thread(lambda fn=fn: fn(path, "mesh"))
         msg = str(err.value)
         assert words.lower() in msg.lower() and "Fix:" in msg and str(path) in msg, msg
         assert "corrupt" not in msg
@@ -109,7 +109,9 @@ def test_size_limit_is_checked_before_reading(tmp_path, monkeypatch):
     p = tmp_path / "big.csv"
     with open(p, "wb") as fh:  # sparse: 3 GB on paper, no disk used
         fh.truncate(3 * (1 << 30))
-    with pytest.raises(NRPInputError, match=r"3\.0 GB, above the 64\.0 MB limit for a manifest.*MAX_BYTES\['manifest'\]"):
+    with pytest.raises(
+        NRPInputError, match=r"3\.0 GB, above the 64\.0 MB limit for a manifest.*MAX_BYTES\['manifest'\]"
+    ):
         read_input_bytes(p, "manifest")
     with pytest.raises(NRPInputError, match="above the 2.0 GB limit for a mesh"):
         check_input_file(p, "mesh")
@@ -152,8 +154,16 @@ def test_commands_refuse_bad_paths_with_one_error_line(bad_paths, tmp_path, caps
         "info mesh": ["info", str(bad)],
         "match source": ["match", str(bad), str(mesh), "-o", str(out / "m.npz")],
         "evaluate map": ["evaluate", str(bad), str(tmp_path / "gt.txt"), str(mesh)],
-        "transfer field": ["transfer", str(tmp_path / "m.npz"), str(mesh), str(mesh), "--field", str(bad),
-                           "-o", str(out / "f.npy")],
+        "transfer field": [
+            "transfer",
+            str(tmp_path / "m.npz"),
+            str(mesh),
+            str(mesh),
+            "--field",
+            str(bad),
+            "-o",
+            str(out / "f.npy"),
+        ],
         "predict model": ["predict", str(bad), str(mesh), "-o", str(out / "p.npz")],
         "batch manifest": ["batch", str(bad), "-o", str(out / "batch")],
         "deform-batch manifest": ["deform-batch", str(bad), "-o", str(out / "r.json")],

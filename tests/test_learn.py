@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-
 from conftest import icosphere
+
 from nrp_core.errors import NRPInputError
 from nrp_core.learn.architectures import diffusion_net, seed_gcnn
 from nrp_core.learn.features import FeatureSpec, shape_features
@@ -23,13 +22,21 @@ def bumpy(seed: int = 0, subdiv: int = 3, amp: float = 0.25):
     rng = np.random.default_rng(seed)
     c = rng.normal(size=(6, 3))
     c /= np.linalg.norm(c, axis=1, keepdims=True)
-    r = 1.0 + amp * np.sum(rng.uniform(0.5, 1.0, 6) * np.exp(-np.sum((v[:, None] - c[None]) ** 2, axis=2) / 0.3), axis=1)
+    r = 1.0 + amp * np.sum(
+        rng.uniform(0.5, 1.0, 6) * np.exp(-np.sum((v[:, None] - c[None]) ** 2, axis=2) / 0.3), axis=1
+    )
     return v * r[:, None], f
 
 
 def random_model(layers, n_ref, rng, features=SPEC, patches=None) -> LearnedModel:
-    cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": n_ref, "reference": "ref",
-           "features": features.to_dict()}
+    cfg = {
+        "format": FORMAT,
+        "version": VERSION,
+        "layers": layers,
+        "n_reference": n_ref,
+        "reference": "ref",
+        "features": features.to_dict(),
+    }
     if patches is not None:
         cfg["patches"] = patches.to_dict()
     params = {}
@@ -83,8 +90,10 @@ def test_ic_layer_invariant_to_frame_rotation(small_shape, small_patch):
     rng = np.random.default_rng(1)
     R, T = 3, 6
     spec = PatchSpec(radius=0.25, n_rho=R, n_theta=T)
-    layers = [{"type": "ic", "in": 5, "out": 4, "n_rho": R, "n_theta": T, "bn": False, "relu": False},
-              {"type": "classifier", "in": 4, "out": 3}]
+    layers = [
+        {"type": "ic", "in": 5, "out": 4, "n_rho": R, "n_theta": T, "bn": False, "relu": False},
+        {"type": "classifier", "in": 4, "out": 3},
+    ]
     m = random_model(layers, 3, rng, FeatureSpec(0.0, 5, 8), spec)
     feats = {"x": rng.normal(size=(small_shape.n_vertices, 5)).astype(np.float32)}
     P2 = patch_operator(small_shape, spec, frame_angle=2 * 2 * np.pi / T, cache=False)
@@ -96,12 +105,13 @@ def test_numpy_forward_equals_torch(small_shape, small_patch):
     torch = pytest.importorskip("torch")
     from nrp_core.learn.train_torch import build_network, export, forward_torch, network_from_model
 
-    rng = np.random.default_rng(2)
     R, T = 3, 6
     n = small_shape.n_vertices
     feats = shape_features(small_shape, SPEC, cache=False)
-    for layers in (diffusion_net(SPEC.n_inputs, 40, width=16, n_blocks=2, head=24),
-                   seed_gcnn(SPEC.n_inputs, 40, n_rho=R, n_theta=T, widths=(8, 8, 12, 16, 32, 24))):
+    for layers in (
+        diffusion_net(SPEC.n_inputs, 40, width=16, n_blocks=2, head=24),
+        seed_gcnn(SPEC.n_inputs, 40, n_rho=R, n_theta=T, widths=(8, 8, 12, 16, 32, 24)),
+    ):
         for L in layers[: len(layers) // 2]:  # both batch-norm modes: running statistics and per-shape statistics
             if L.get("bn"):
                 L["bn_mode"] = "running"
@@ -115,8 +125,15 @@ def test_numpy_forward_equals_torch(small_shape, small_patch):
                 m.bn.weight.data.uniform_(0.5, 2.0)
             if hasattr(m, "t"):
                 m.t.data.uniform_(1e-3, 0.1)
-        cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": 40, "reference": "ref",
-               "features": SPEC.to_dict(), "patches": PatchSpec(0.25, R, T).to_dict()}
+        cfg = {
+            "format": FORMAT,
+            "version": VERSION,
+            "layers": layers,
+            "n_reference": 40,
+            "reference": "ref",
+            "features": SPEC.to_dict(),
+            "patches": PatchSpec(0.25, R, T).to_dict(),
+        }
         model = export(net, cfg)
         # the same arithmetic: float64 on both sides agrees to rounding
         a64 = forward_numpy(model, feats, small_patch, dtype=np.float64)
@@ -222,11 +239,35 @@ def test_train_then_predict_recovers_labels(tmp_path):
 
     model.save(tmp_path / "model.npz")
     save_mesh(tmp_path / "test.ply", test.vertices, test.faces)
-    assert main(["--quiet", "predict", str(tmp_path / "model.npz"), str(tmp_path / "test.ply"), "-o", str(tmp_path / "map.npz")]) == 0
+    assert (
+        main(
+            [
+                "--quiet",
+                "predict",
+                str(tmp_path / "model.npz"),
+                str(tmp_path / "test.ply"),
+                "-o",
+                str(tmp_path / "map.npz"),
+            ]
+        )
+        == 0
+    )
     out = Map.load(tmp_path / "map.npz")
     assert np.mean(out.target == m.target) > 0.99 and out.topk_index.shape == (n, 5)
     (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated")
-    assert main(["--quiet", "predict", str(tmp_path / "bad.npz"), str(tmp_path / "test.ply"), "-o", str(tmp_path / "m2.npz")]) == 2
+    assert (
+        main(
+            [
+                "--quiet",
+                "predict",
+                str(tmp_path / "bad.npz"),
+                str(tmp_path / "test.ply"),
+                "-o",
+                str(tmp_path / "m2.npz"),
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "m2.npz").exists()
 
 
@@ -240,8 +281,9 @@ def test_zoomout_refine_keeps_a_correct_map(small_shape):
     noisy = T.copy()
     bad = rng.choice(n, n // 10, replace=False)
     noisy[bad] = rng.integers(0, n, bad.size)  # 10% wrong
-    out = zoomout_refine(noisy, np.ones(n), feats, feats, small_shape.vertices, small_shape.vertices, k0=10, k_final=30,
-                         n_samples=300)
+    out = zoomout_refine(
+        noisy, np.ones(n), feats, feats, small_shape.vertices, small_shape.vertices, k0=10, k_final=30, n_samples=300
+    )
     assert out.shape == (n,) and out.dtype == np.int64
     assert np.mean(out == T) > 0.95  # the outliers are repaired, the rest kept
 
@@ -318,7 +360,14 @@ def test_fine_tune_from_a_model_with_incomplete_copies(tmp_path):
     from nrp_core.learn.training import train_model
 
     items, n = _deformed_items(tmp_path, 2)
-    kw = dict(spec=SPEC, epochs=2, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
+    kw = dict(
+        spec=SPEC,
+        epochs=2,
+        lr=3e-3,
+        n_rows=n,
+        cache=False,
+        arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0),
+    )
     m0, r0 = train_model(items, n, "base", **kw)
     m1, r1 = train_model(items, n, "base", **{**kw, "epochs": 1}, init=m0, incomplete_copies=1)
     assert m1.layers == m0.layers and m1.config["features"] == m0.config["features"]
@@ -347,8 +396,9 @@ def test_partial_zoomout_refine_repairs_a_noisy_part_to_whole_map():
     noisy[bad] = rng.integers(0, whole.n_vertices, bad.size)  # 10% wrong, anywhere on the whole
     conf = np.ones(part.n_vertices)
     conf[bad] = 0.0  # the network is unsure where it is wrong
-    out = partial_zoomout_refine(noisy, conf, fp, fw, part.area, whole.area, part.vertices, whole.vertices,
-                                 k0=10, k_final=40, n_samples=400)
+    out = partial_zoomout_refine(
+        noisy, conf, fp, fw, part.area, whole.area, part.vertices, whole.vertices, k0=10, k_final=40, n_samples=400
+    )
     assert out.shape == (part.n_vertices,) and out.dtype == np.int64
     err = np.linalg.norm(whole.vertices[out] - whole.vertices[truth], axis=1)
     assert np.mean(err[bad] < 0.15) > 0.8  # the wrong ones come back near the truth (sphere radius ~1.2)
@@ -388,8 +438,14 @@ def test_saved_model_predicts_in_a_fresh_process_without_torch(tmp_path, small_s
 
     layers = diffusion_net(SPEC.n_inputs, 30, width=16, n_blocks=2, head=24, dropout=0.0)
     net = build_network(layers)
-    cfg = {"format": FORMAT, "version": VERSION, "layers": layers, "n_reference": 30, "reference": "ref",
-           "features": SPEC.to_dict()}
+    cfg = {
+        "format": FORMAT,
+        "version": VERSION,
+        "layers": layers,
+        "n_reference": 30,
+        "reference": "ref",
+        "features": SPEC.to_dict(),
+    }
     export(net, cfg).save(tmp_path / "model.npz")
     feats = shape_features(small_shape, SPEC, cache=False)
     np.savez(tmp_path / "feats.npz", **feats)
@@ -422,10 +478,18 @@ def test_time_limit_stops_at_the_step_that_passes_it(tmp_path):
 
     items, n = _deformed_items(tmp_path, 3)
     logs = []
-    kw = dict(spec=SPEC, epochs=5, lr=3e-3, n_rows=n, cache=False, arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0))
+    kw = dict(
+        spec=SPEC,
+        epochs=5,
+        lr=3e-3,
+        n_rows=n,
+        cache=False,
+        arch_kwargs=dict(width=16, n_blocks=1, head=32, dropout=0.0),
+    )
     _, rec = train_model(items, n, "base", time_limit_s=0.0, log=logs.append, **kw)
     assert rec["epochs"] == 1 and rec["stopped_by_time_limit"]
     assert any("stopped after 1 of 3 shapes" in m for m in logs), logs
-    _, rec2 = train_model(items, n, "base", epochs=1, time_limit_s=None,
-                          **{k: v for k, v in kw.items() if k != "epochs"})
+    _, rec2 = train_model(
+        items, n, "base", epochs=1, time_limit_s=None, **{k: v for k, v in kw.items() if k != "epochs"}
+    )
     assert rec2["epochs"] == 1 and not rec2["stopped_by_time_limit"]

@@ -11,9 +11,16 @@ from nrp_core.maps import Map
 
 def test_round_trip_keeps_contract_dtypes(tmp_path):
     t = np.array([3, -1, 0, 2])
-    m = Map(t, [0.5, 0.9, 2.0, np.nan], "s.ply", "t.ply", {"method": "x"},
-            topk_index=np.array([[3, 1]] * 4), topk_prob=np.array([[0.7, 0.3]] * 4),
-            extras={"target_region": np.array([1, 0, 1, 1], np.uint8)})
+    m = Map(
+        t,
+        [0.5, 0.9, 2.0, np.nan],
+        "s.ply",
+        "t.ply",
+        {"method": "x"},
+        topk_index=np.array([[3, 1]] * 4),
+        topk_prob=np.array([[0.7, 0.3]] * 4),
+        extras={"target_region": np.array([1, 0, 1, 1], np.uint8)},
+    )
     m.save(tmp_path / "m.npz")
     with np.load(tmp_path / "m.npz", allow_pickle=False) as z:
         assert z["map"].dtype == np.int64 and z["confidence"].dtype == np.float32

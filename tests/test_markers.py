@@ -43,7 +43,11 @@ def _mark_names(expr: ast.AST) -> set[str]:
     case's ``pytest.param(..., marks=...)`` marks that case only and is not counted."""
     if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Attribute) and expr.func.attr == "param":
         return set()
-    out = {expr.attr} if isinstance(expr, ast.Attribute) and isinstance(expr.value, ast.Attribute) and expr.value.attr == "mark" else set()
+    out = (
+        {expr.attr}
+        if isinstance(expr, ast.Attribute) and isinstance(expr.value, ast.Attribute) and expr.value.attr == "mark"
+        else set()
+    )
     for child in ast.iter_child_nodes(expr):
         out |= _mark_names(child)
     return out
@@ -77,7 +81,9 @@ def _needs_bpy(node: ast.AST) -> bool:
 def _direct_needs(tree: ast.AST) -> set[str]:
     """``"data"`` / ``"blender"`` for the signs anywhere inside ``tree``."""
     nodes = list(ast.walk(tree))
-    return ({"data"} if any(map(_reads_data, nodes)) else set()) | ({"blender"} if any(map(_needs_bpy, nodes)) else set())
+    return ({"data"} if any(map(_reads_data, nodes)) else set()) | (
+        {"blender"} if any(map(_needs_bpy, nodes)) else set()
+    )
 
 
 def _is_fixture(fn: ast.FunctionDef) -> bool:
@@ -95,9 +101,13 @@ def _module_nodes(tree: ast.Module) -> tuple[dict[str, Node], set[str], set[str]
             params = {a.arg for a in stmt.args.args + stmt.args.kwonlyargs}
             body_refs = {n.id for n in ast.walk(stmt) if isinstance(n, ast.Name)}
             blender_params = {"blender"} if params & BLENDER_FIXTURES else set()
-            nodes[stmt.name] = Node(needs=_direct_needs(stmt) | blender_params, refs=body_refs | params, params=params,
-                                    marks=set().union(*(_mark_names(d) for d in stmt.decorator_list)),
-                                    is_fixture=_is_fixture(stmt))
+            nodes[stmt.name] = Node(
+                needs=_direct_needs(stmt) | blender_params,
+                refs=body_refs | params,
+                params=params,
+                marks=set().union(*(_mark_names(d) for d in stmt.decorator_list)),
+                is_fixture=_is_fixture(stmt),
+            )
         elif isinstance(stmt, (ast.Assign, ast.AnnAssign)):
             targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]
             names = {t.id for t in targets if isinstance(t, ast.Name)}
@@ -116,7 +126,9 @@ def _module_nodes(tree: ast.Module) -> tuple[dict[str, Node], set[str], set[str]
             if isinstance(stmt, ast.Import) and any(a.name == "bpy" for a in stmt.names):
                 top_bpy = True
         elif isinstance(stmt, ast.ClassDef) and stmt.name.startswith("Test"):
-            raise AssertionError(f"tests/test_markers.py reads module-level test functions only; class {stmt.name} needs support there")
+            raise AssertionError(
+                f"tests/test_markers.py reads module-level test functions only; class {stmt.name} needs support there"
+            )
     return nodes, module_needs, module_marks, top_bpy
 
 
@@ -142,7 +154,9 @@ def unmarked_tests(path: Path) -> list[tuple[str, str]]:
         needs = set(module_needs).union(*(nodes[r].needs for r in reached))
         fixtures = _closure(nodes, name, lambda n, test=node: n.params if n.is_fixture or n is test else set())
         used = set().union(*(nodes[f].params for f in fixtures))
-        automatic = ({"data"} if used & DATA_FIXTURES else set()) | ({"blender"} if used & BLENDER_FIXTURES or top_bpy else set())
+        automatic = ({"data"} if used & DATA_FIXTURES else set()) | (
+            {"blender"} if used & BLENDER_FIXTURES or top_bpy else set()
+        )
         for marker in sorted(needs - node.marks - module_marks - automatic):
             missing.append((name, marker))
     return missing
@@ -154,7 +168,9 @@ def _modules() -> list[Path]:
 
 def test_every_data_or_bpy_test_is_marked():
     missing = [f"{p.name}::{name} needs the '{m}' marker" for p in _modules() for name, m in unmarked_tests(p)]
-    assert not missing, "Mark these tests (@pytest.mark.data / @pytest.mark.blender or pytestmark):\n" + "\n".join(missing)
+    assert not missing, "Mark these tests (@pytest.mark.data / @pytest.mark.blender or pytestmark):\n" + "\n".join(
+        missing
+    )
 
 
 def test_the_guard_sees_the_known_cases(tmp_path):
@@ -172,7 +188,8 @@ def test_the_guard_sees_the_known_cases(tmp_path):
         "def test_automatic(data_dir):\n    assert data_dir\n\n"
         "def test_bpy_inside():\n    bpy = pytest.importorskip('bpy')\n    assert bpy\n\n"
         "def test_scene(scene):\n    assert scene\n\n"
-        "def test_plain():\n    assert 1\n")
+        "def test_plain():\n    assert 1\n"
+    )
     assert unmarked_tests(src) == [("test_helper", "data"), ("test_fixture", "data"), ("test_bpy_inside", "blender")]
 
 

@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.cli import main
 from nrp_core.maps import Map
 from nrp_core.mesh import save_mesh

@@ -12,12 +12,17 @@ def _current_advice() -> bool:
     return previous
 
 
-@pytest.mark.parametrize("text, mode, stalls", [("always defer defer+madvise [madvise] never\n", "madvise", True),
-                                                ("always [defer] defer+madvise madvise never\n", "defer", False),
-                                                ("[always] defer defer+madvise madvise never\n", "always", True),
-                                                ("always defer [defer+madvise] madvise never\n", "defer+madvise", True),
-                                                ("always defer defer+madvise madvise [never]\n", "never", False),
-                                                ("garbage", None, False)])
+@pytest.mark.parametrize(
+    "text, mode, stalls",
+    [
+        ("always defer defer+madvise [madvise] never\n", "madvise", True),
+        ("always [defer] defer+madvise madvise never\n", "defer", False),
+        ("[always] defer defer+madvise madvise never\n", "always", True),
+        ("always defer [defer+madvise] madvise never\n", "defer+madvise", True),
+        ("always defer defer+madvise madvise [never]\n", "never", False),
+        ("garbage", None, False),
+    ],
+)
 def test_defrag_mode_is_read_from_the_bracketed_word(tmp_path, text, mode, stalls):
     f = tmp_path / "defrag"
     f.write_text(text)

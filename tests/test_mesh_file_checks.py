@@ -18,19 +18,26 @@ def sphere():
 
 
 def _ascii_ply(V, F, n_v=None, n_f=None):
-    head = (f"ply\nformat ascii 1.0\nelement vertex {len(V) if n_v is None else n_v}\nproperty float x\n"
-            f"property float y\nproperty float z\nelement face {len(F) if n_f is None else n_f}\n"
-            "property list uchar int vertex_indices\nend_header\n")
+    head = (
+        f"ply\nformat ascii 1.0\nelement vertex {len(V) if n_v is None else n_v}\nproperty float x\n"
+        f"property float y\nproperty float z\nelement face {len(F) if n_f is None else n_f}\n"
+        "property list uchar int vertex_indices\nend_header\n"
+    )
     return head + "".join(f"{x} {y} {z}\n" for x, y, z in V) + "".join(f"3 {a} {b} {c}\n" for a, b, c in F)
 
 
 def _off(V, F, n_v=None, n_f=None):
-    return (f"OFF\n# a comment\n{len(V) if n_v is None else n_v} {len(F) if n_f is None else n_f} 0\n"
-            + "".join(f"{x} {y} {z}\n" for x, y, z in V) + "".join(f"3 {a} {b} {c}\n" for a, b, c in F))
+    return (
+        f"OFF\n# a comment\n{len(V) if n_v is None else n_v} {len(F) if n_f is None else n_f} 0\n"
+        + "".join(f"{x} {y} {z}\n" for x, y, z in V)
+        + "".join(f"3 {a} {b} {c}\n" for a, b, c in F)
+    )
 
 
 def _obj(V, F, base=1):
-    return "".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + base} {b + base} {c + base}\n" for a, b, c in F)
+    return "".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(
+        f"f {a + base} {b + base} {c + base}\n" for a, b, c in F
+    )
 
 
 def test_consistent_files_load_in_file_order(tmp_path, sphere):
@@ -49,8 +56,10 @@ def test_consistent_files_load_in_file_order(tmp_path, sphere):
     assert read_mesh_arrays(tmp_path / "b.ply")[0].shape == V.shape
 
 
-@pytest.mark.parametrize("case", ["ply_truncated", "ply_claims_more", "off_half_faces", "obj_zero_index",
-                                  "obj_beyond", "ply_binary_truncated"])
+@pytest.mark.parametrize(
+    "case",
+    ["ply_truncated", "ply_claims_more", "off_half_faces", "obj_zero_index", "obj_beyond", "ply_binary_truncated"],
+)
 def test_files_that_contradict_their_header_are_refused(tmp_path, sphere, case):
     V, F = sphere
     if case == "ply_truncated":
@@ -82,8 +91,10 @@ def test_files_that_contradict_their_header_are_refused(tmp_path, sphere, case):
 
 
 def _binary_ply_header(n_v: int, n_f: int) -> bytes:
-    return (f"ply\nformat binary_little_endian 1.0\nelement vertex {n_v}\nproperty float x\nproperty float y\n"
-            f"property float z\nelement face {n_f}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    return (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {n_v}\nproperty float x\nproperty float y\n"
+        f"property float z\nelement face {n_f}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
 
 
 def test_a_two_million_face_file_is_refused_before_parsing(tmp_path):
@@ -137,18 +148,22 @@ def test_truncated_binary_stl_and_broken_gltf_are_named(tmp_path, sphere):
     V, F = sphere
     stl = tmp_path / "t.stl"
     trimesh.Trimesh(V, F, process=False).export(stl)
-    stl.write_bytes(stl.read_bytes()[:84 + 50 * 10])
+    stl.write_bytes(stl.read_bytes()[: 84 + 50 * 10])
     with pytest.raises(NRPInputError, match=f"declares {len(F)} triangles"):
         read_mesh_arrays(stl)
     good = tmp_path / "g.gltf"
     trimesh.Trimesh(V, F, process=False).export(good)
     assert read_mesh_arrays(good)[0].shape == V.shape
     for name, text, words in (
-            ("truncated.gltf", good.read_text()[:40], "not valid JSON"),
-            ("nested.gltf", "[" * 100000 + "]" * 100000, "corrupt or malformed"),
-            ("list.gltf", "[1, 2]", "not an object"),
-            ("nobin.gltf", '{"asset": {"version": "2.0"}, "buffers": [{"uri": "gone.bin", "byteLength": 8}]}',
-             "'gone.bin', which is missing")):
+        ("truncated.gltf", good.read_text()[:40], "not valid JSON"),
+        ("nested.gltf", "[" * 100000 + "]" * 100000, "corrupt or malformed"),
+        ("list.gltf", "[1, 2]", "not an object"),
+        (
+            "nobin.gltf",
+            '{"asset": {"version": "2.0"}, "buffers": [{"uri": "gone.bin", "byteLength": 8}]}',
+            "'gone.bin', which is missing",
+        ),
+    ):
         (tmp_path / name).write_text(text)
         with pytest.raises(NRPInputError) as err:
             read_mesh_arrays(tmp_path / name)

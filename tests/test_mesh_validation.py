@@ -126,10 +126,14 @@ def test_absurd_size():
 def test_corrupt_file(tmp_path):
     p = tmp_path / "broken.ply"
     p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\nend_header\n\x00\x01")
-    with pytest.raises(NRPInputError, match="declares 1000 'vertex' elements, which need at least 4000 bytes of data, "
-                                            "but the file holds 2"):
+    with pytest.raises(
+        NRPInputError,
+        match="declares 1000 'vertex' elements, which need at least 4000 bytes of data, but the file holds 2",
+    ):
         load_shape(p)
-    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n\x00\x01\x02\x03")
+    p.write_bytes(
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n\x00\x01\x02\x03"
+    )
     with pytest.raises(NRPInputError, match="corrupt or malformed"):  # consistent counts, but no faces or y, z
         load_shape(p)
 
@@ -214,7 +218,9 @@ def test_tiny_and_huge_but_finite_scales_work(scale):
     assert np.isclose(s.area, make_shape(v, f).area * scale**2, rtol=1e-9)
 
 
-@pytest.mark.parametrize("scale,words", [(1e200, "areas overflow"), (1e60, "areas overflow"), (1e-60, "areas underflow")])
+@pytest.mark.parametrize(
+    "scale,words", [(1e200, "areas overflow"), (1e60, "areas overflow"), (1e-60, "areas underflow")]
+)
 def test_scales_where_areas_overflow_are_refused(scale, words):
     v, f = icosphere(2)
     with pytest.raises(NRPInputError, match=words):
@@ -239,7 +245,10 @@ def test_info_command_refuses_bad_geometry_with_one_error_line(tmp_path, capsys,
     v = v.copy()
     v[5] = {"far": [1e30, 0, 0], "huge": [1e200, 1, 1], "nan": [np.nan, 0, 0]}[case]
     path = tmp_path / f"{case} mesh é.obj"  # spaces and unicode in the path
-    path.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in v) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
+    path.write_text(
+        "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in v)
+        + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f)
+    )
     before = path.read_bytes()
     assert main(["--quiet", "info", str(path)]) == 2
     err = capsys.readouterr().err

@@ -49,7 +49,10 @@ BROKEN = {
     "no_features": (lambda c: c.pop("features"), "no 'features' object"),
     "features_string": (lambda c: c.update(features="shot"), "'features' must be an object"),
     "features_n_wks_string": (lambda c: c["features"].update(n_wks="16"), "'features' 'n_wks' must be a whole number"),
-    "features_radius_nan": (lambda c: c["features"].update(shot_radius=float("nan")), "'shot_radius' must be a finite number"),
+    "features_radius_nan": (
+        lambda c: c["features"].update(shot_radius=float("nan")),
+        "'shot_radius' must be a finite number",
+    ),
     "features_missing_key": (lambda c: c["features"].pop("n_eig"), "'features' has no 'n_eig'"),
     "n_reference_string": (lambda c: c.update(n_reference="30"), "'n_reference' must be a whole number, found '30'"),
     "n_reference_missing": (lambda c: c.pop("n_reference"), "has no 'n_reference'"),
@@ -62,7 +65,9 @@ BROKEN = {
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     d = tmp_path_factory.mktemp("models")
-    model = random_model(diffusion_net(SPEC.n_inputs, N_REF, width=8, n_blocks=1, head=8), N_REF, np.random.default_rng(0))
+    model = random_model(
+        diffusion_net(SPEC.n_inputs, N_REF, width=8, n_blocks=1, head=8), N_REF, np.random.default_rng(0)
+    )
     model.save(d / "good.npz")
     v, f = icosphere(2)
     save_mesh(d / "scan.ply", v, f)
@@ -100,9 +105,11 @@ def test_ic_models_need_matching_patches(tmp_path):
     model = random_model(layers, N_REF, np.random.default_rng(1), patches=PatchSpec(0.2, 3, 4))
     model.save(tmp_path / "ok.npz")
     LearnedModel.load(tmp_path / "ok.npz")
-    for edit, words in ((lambda c: c.pop("patches"), "no 'patches' object"),
-                        (lambda c: c["patches"].update(n_theta=5), "'patches' gives (3, 5)"),
-                        (lambda c: c["patches"].update(radius=-1), "'radius' must be above 0")):
+    for edit, words in (
+        (lambda c: c.pop("patches"), "no 'patches' object"),
+        (lambda c: c["patches"].update(n_theta=5), "'patches' gives (3, 5)"),
+        (lambda c: c["patches"].update(radius=-1), "'radius' must be above 0"),
+    ):
         config = copy.deepcopy(model.config)
         edit(config)
         with pytest.raises(NRPInputError, match=words.replace("(", r"\(").replace(")", r"\)")):
@@ -117,8 +124,9 @@ def test_deeply_nested_config_is_corrupt_not_a_crash(tmp_path, good):
         LearnedModel.load(path)
 
 
-@pytest.mark.parametrize("case", ["version_string", "layers_not_dicts", "layer_without_in", "no_features",
-                                  "n_reference_string"])
+@pytest.mark.parametrize(
+    "case", ["version_string", "layers_not_dicts", "layer_without_in", "no_features", "n_reference_string"]
+)
 def test_predict_and_refine_give_one_error_line(tmp_path, good, capsys, case):
     d, model = good
     path, words = _broken(tmp_path, model, case)
@@ -139,8 +147,7 @@ def test_learned_batch_rows_name_the_broken_field(tmp_path, good):
     paths = [_broken(tmp_path, model, c) for c in cases]
     lines = ["scan,model"] + [f"{d / 'scan.ply'},{p}" for p, _ in paths]
     (tmp_path / "m.csv").write_text("\n".join(lines) + "\n")
-    rep = run_batch(read_manifest(tmp_path / "m.csv"), tmp_path / "out", workers=1, progress=False,
-                    executor=_Inline())
+    rep = run_batch(read_manifest(tmp_path / "m.csv"), tmp_path / "out", workers=1, progress=False, executor=_Inline())
     assert (rep["ok"], rep["errors"]) == (0, len(cases))
     for row, (_, words) in zip(read_summary(tmp_path / "out" / "summary.csv"), paths):
         assert words in row["message"] and "Fix:" in row["message"] and "internal failure" not in row["message"]

@@ -28,8 +28,9 @@ def test_results_equal_the_loop_in_input_order():
 def test_blas_limits_are_restored_and_nested_calls_run_inline():
     with threadpool_limits(limits=2, user_api="blas"):
         before = blas_threads()
-        inner = parallel_map(lambda _: (blas_threads(), parallel_map(lambda x: threading.get_ident(), range(3))),
-                             range(2), workers=2)
+        inner = parallel_map(
+            lambda _: (blas_threads(), parallel_map(lambda x: threading.get_ident(), range(3))), range(2), workers=2
+        )
         assert blas_threads() == before
     for n_blas, idents in inner:
         assert n_blas == 1  # BLAS single-threaded inside the workers ...

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import icosphere
+
 from nrp_core.cli import main
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.params import MATCH_PARAMS, FullParams, PartialParams, PartialToPartialParams
@@ -92,13 +92,24 @@ def test_the_basis_size_option_k_names_each_modes_field():
         PartsParams.from_options({"k": 3})
 
 
-@pytest.mark.parametrize("cls, bad", [(FullParams, {"k_final": 0}), (FullParams, {"k_init": 2.5}),
-                                      (FullParams, {"refine": "x"}), (FullParams, {"geodesic_candidate": "x"}),
-                                      (FullParams, {"finalist_overlap": float("nan")}), (FullParams, {"w_orient": (0.1, -1)}),
-                                      (FullParams, {"elastic": None}), (PartialParams, {"n_samples": -1}),
-                                      (PartialToPartialParams, {"shot_radii": (0.1, -0.2)}),
-                                      (PuzzleParams, {"min_overlap": 1.5}), (PuzzleParams, {"pair_method": "x"}),
-                                      (PartsParams, {"c0": 1.0}), (PartsParams, {"delta": float("nan")})])
+@pytest.mark.parametrize(
+    "cls, bad",
+    [
+        (FullParams, {"k_final": 0}),
+        (FullParams, {"k_init": 2.5}),
+        (FullParams, {"refine": "x"}),
+        (FullParams, {"geodesic_candidate": "x"}),
+        (FullParams, {"finalist_overlap": float("nan")}),
+        (FullParams, {"w_orient": (0.1, -1)}),
+        (FullParams, {"elastic": None}),
+        (PartialParams, {"n_samples": -1}),
+        (PartialToPartialParams, {"shot_radii": (0.1, -0.2)}),
+        (PuzzleParams, {"min_overlap": 1.5}),
+        (PuzzleParams, {"pair_method": "x"}),
+        (PartsParams, {"c0": 1.0}),
+        (PartsParams, {"delta": float("nan")}),
+    ],
+)
 def test_out_of_range_values_are_refused_with_the_range(cls, bad):
     with pytest.raises(NRPInputError, match="out of range"):
         cls.from_options(bad)
@@ -126,8 +137,13 @@ def test_each_field_is_documented_in_the_class_docstring():
             assert f"    {name} = " in cls.__doc__, (cls.__name__, name)
 
 
-@pytest.mark.parametrize("cls, solver", [(PartialParams, "nrp_core.fmaps.partial:match_partial"),
-                                         (PartialToPartialParams, "nrp_core.fmaps.partial2partial:match_partial2partial")])
+@pytest.mark.parametrize(
+    "cls, solver",
+    [
+        (PartialParams, "nrp_core.fmaps.partial:match_partial"),
+        (PartialToPartialParams, "nrp_core.fmaps.partial2partial:match_partial2partial"),
+    ],
+)
 def test_partial_dataclasses_match_the_solver_keywords(cls, solver):
     """match_shapes passes every field as a keyword: names and defaults must be the solver's."""
     import importlib
@@ -147,8 +163,13 @@ def _cli(argv, capsys) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
-@pytest.mark.parametrize("source, target, mode", [("hand/Hand_pose0.ply", "hand/Hand_pose1.ply", "full"),
-                                                  ("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply", "partial")])
+@pytest.mark.parametrize(
+    "source, target, mode",
+    [
+        ("hand/Hand_pose0.ply", "hand/Hand_pose1.ply", "full"),
+        ("hand/Hand_pose2_partial_cut.ply", "hand/Hand_pose0.ply", "partial"),
+    ],
+)
 def test_match_k_in_auto_mode_on_a_full_and_a_partial_pair(tmp_path, capsys, source, target, mode):
     out = tmp_path / "m.npz"
     code, err = _cli(["match", SAMPLES / source, SAMPLES / target, "--k", "60", "-o", out], capsys)
@@ -200,8 +221,12 @@ def test_batch_worker_passes_the_cache_folder_without_the_environment(tmp_path):
     save_mesh(tmp_path / "a.ply", V, F)
     save_mesh(tmp_path / "b.ply", 2 * V, F)
     before = os.environ["NRP_CACHE_DIR"]
-    job = {"source": str(tmp_path / "a.ply"), "target": str(tmp_path / "b.ply"), "mode": "full",
-           "options": {"k_final": 20, "n_samples": 100, "k_init": 10}}
+    job = {
+        "source": str(tmp_path / "a.ply"),
+        "target": str(tmp_path / "b.ply"),
+        "mode": "full",
+        "options": {"k_final": 20, "n_samples": 100, "k_init": 10},
+    }
     res = run_job(job, str(tmp_path / "shared"))
     assert res["status"] == "ok", res["message"]
     assert _entries(tmp_path / "shared") and os.environ["NRP_CACHE_DIR"] == before

@@ -100,7 +100,11 @@ def test_find_parts_scene_finds_the_exact_copy_and_maps_original_ids(leg, pose1)
     m = res.maps[0]
     ok = m >= 0
     assert ok.mean() >= 0.8
-    err = np.linalg.norm(moved.vertices[moved.original_to_internal[m[ok]]] - moved.vertices[moved.original_to_internal[np.flatnonzero(ok)]], axis=1)
+    err = np.linalg.norm(
+        moved.vertices[moved.original_to_internal[m[ok]]]
+        - moved.vertices[moved.original_to_internal[np.flatnonzero(ok)]],
+        axis=1,
+    )
     assert np.mean(err <= 0.05 * moved.sqrt_area) >= 0.95
     assert np.all(np.diff(res.scores) <= 0)
     assert res.confidence.dtype == np.float32 and res.confidence.max() <= 1 and res.confidence.min() >= 0
@@ -126,8 +130,18 @@ def test_find_parts_errors_and_cancel(leg, pose1):
 @pytest.mark.slow
 def test_cli_writes_the_contract(tmp_path, leg):
     out = tmp_path / "parts.npz"
-    cmd = [sys.executable, "-m", "nrp_core.cli", "parts", str(SAMPLES / "creature" / "Creature_leg_query.ply"),
-           str(SAMPLES / "creature" / "Creature_pose1.ply"), "-k", "2", "-o", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "nrp_core.cli",
+        "parts",
+        str(SAMPLES / "creature" / "Creature_leg_query.ply"),
+        str(SAMPLES / "creature" / "Creature_pose1.ply"),
+        "-k",
+        "2",
+        "-o",
+        str(out),
+    ]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     z = np.load(out, allow_pickle=False)
@@ -161,7 +175,9 @@ def test_tosca_two_centaurs_back_leg(data_dir):
         ok = (m >= 0) & (gt >= 0)
         u = np.unique(gt[ok])
         d = dijkstra(edge_graph(targets[ti]), indices=u)
-        tps.append((ti, float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area)), int(ok.sum())))
+        tps.append(
+            (ti, float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area)), int(ok.sum()))
+        )
     assert tps[0][0] == 0 and tps[0][1] >= 0.99 and tps[0][2] >= 0.9 * len(sel) * 0.7
     assert any(ti == 1 and tp >= 0.94 and n >= 100 for ti, tp, n in tps[1:]), tps
 
@@ -266,8 +282,14 @@ def test_rank_parts_tiers_and_scene_psi():
     def part(mesh, mirrored, quality, size, cluster):
         return {"mesh": mesh, "mirrored": mirrored, "quality": quality, "size": size, "cluster": cluster}
 
-    found = [part(0, False, -0.2, 100, 0), part(0, True, -0.5, 60, 1), part(1, False, -0.9, 30, 2),
-             part(1, False, -0.7, 20, 3), part(1, True, -0.8, 40, 4), part(0, False, -1.0, 50, 5)]
+    found = [
+        part(0, False, -0.2, 100, 0),
+        part(0, True, -0.5, 60, 1),
+        part(1, False, -0.9, 30, 2),
+        part(1, False, -0.7, 20, 3),
+        part(1, True, -0.8, 40, 4),
+        part(0, False, -1.0, 50, 5),
+    ]
     ranked = rank_parts(found, True)
     # each mesh's best same-side part (by quality: cluster 3 beats the larger cluster 2), then
     # each mesh's best mirror image, then the rest
@@ -350,8 +372,14 @@ def test_rank_parts_context_prefers_the_consensus_place():
     levels = np.linspace(0.0, 1.0, 16)
 
     def part(mesh, quality, cluster, shift):
-        return {"mesh": mesh, "mirrored": False, "quality": quality, "size": 10.0, "cluster": cluster,
-                "signature": levels + shift}
+        return {
+            "mesh": mesh,
+            "mirrored": False,
+            "quality": quality,
+            "size": 10.0,
+            "cluster": cluster,
+            "signature": levels + shift,
+        }
 
     found = [part(0, -0.5, 0, 0.0), part(1, -0.6, 1, 0.01), part(2, -0.7, 2, 0.005), part(2, -0.4, 3, 0.3)]
     best2 = [d["cluster"] for d in rank_parts(found, True, 0.05) if d["mesh"] == 2][0]
@@ -407,8 +435,15 @@ def test_rank_parts_pair_check_picks_the_consistent_mirror_image():
     dist = {}  # (anchor, anchor) -> distance per sqrt(area)
 
     def part(mesh, mirrored, quality, cluster, anchor):
-        return {"mesh": mesh, "mirrored": mirrored, "quality": quality, "size": 10.0, "cluster": cluster,
-                "signature": sig, "anchor": anchor}
+        return {
+            "mesh": mesh,
+            "mirrored": mirrored,
+            "quality": quality,
+            "size": 10.0,
+            "cluster": cluster,
+            "signature": sig,
+            "anchor": anchor,
+        }
 
     found = []
     for m in range(4):
@@ -443,8 +478,12 @@ def test_refill_gives_a_mesh_without_a_same_side_part_its_next_clusters():
     ct = np.arange(30)
     clusters = [np.array([m * 10 + j]) for j in range(4) for m in range(3)]  # cluster i on mesh i % 3
     todo = [0, 1, 2, 3, 4, 5]
-    found = [{"mesh": 0, "mirrored": False}, {"mesh": 1, "mirrored": True}, {"mesh": 2, "mirrored": False},
-             {"mesh": 2, "mirrored": True}]
+    found = [
+        {"mesh": 0, "mirrored": False},
+        {"mesh": 1, "mirrored": True},
+        {"mesh": 2, "mirrored": False},
+        {"mesh": 2, "mirrored": True},
+    ]
     assert _refill(clusters, ct, scene, todo, found, False, 2) == [7, 10]  # mesh 1 lacks a same-side part
     assert _refill(clusters, ct, scene, todo, found, True, 1) == [6, 7]  # and mesh 0 a mirror image
     assert _refill(clusters, ct, scene, todo, found[:1] + found[1:], False, 0) == []

@@ -28,7 +28,7 @@ def test_ticks_stay_inside_their_stage_and_never_go_back():
     assert min(first) == 0.2 and max(first) < 0.5  # creeping fills at most 90% of the stage
     assert max(first) > 0.2 + 0.8 * 0.3  # ... and does fill it
     assert seen[-1] == (pytest.approx(0.7), "second")
-    assert ("first (x)" in {m for _, m in seen})
+    assert "first (x)" in {m for _, m in seen}
 
 
 def test_ticks_are_throttled():

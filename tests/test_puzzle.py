@@ -10,19 +10,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import icosphere
 from scipy.spatial import cKDTree
 
-from conftest import icosphere
 from nrp_core.errors import NRPCancelled, NRPInputError
+from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.mesh import load_shape, make_shape
 from nrp_core.puzzle import solve_puzzle
-from nrp_core.fmaps.map_orientation import orientation_score
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_scenes" / "data"
-PIECES = [SAMPLE / "puzzle" / f"Puzzle_piece{i}.ply" for i in range(4)] + [SAMPLE / "puzzle" / "Puzzle_piece4_extra.ply"]
+PIECES = [SAMPLE / "puzzle" / f"Puzzle_piece{i}.ply" for i in range(4)] + [
+    SAMPLE / "puzzle" / "Puzzle_piece4_extra.ply"
+]
 
 
 def _cap(V, F, axis, lo):
@@ -52,7 +54,9 @@ def test_labels_from_exact_maps_are_exact_and_cycle_consistent():
     cuts = [_cap(V, F, 0, -0.3), _cap(V, F, 1, -0.2), _cap(V, F, 2, 0.0), _cap(V, F, 0, 0.4)]
     shapes, ids = [c[0] for c in cuts], [c[1] for c in cuts]
     maps = _true_pairmaps(ids)
-    W = np.array([[0 if i == j else np.sqrt(maps[(i, j)].overlap * maps[(j, i)].overlap) for j in range(4)] for i in range(4)])
+    W = np.array(
+        [[0 if i == j else np.sqrt(maps[(i, j)].overlap * maps[(j, i)].overlap) for j in range(4)] for i in range(4)]
+    )
     labels, conf, ref, order, founder, fvert = grow_labels(shapes, maps, W, [0, 1, 2, 3])
     # two vertices share a label iff they are the same sphere vertex
     glob = np.concatenate(ids)
@@ -127,7 +131,9 @@ def test_sample_puzzle_contract_and_cycles(sample_result):
         assert n_ok / n_all >= 0.95
 
 
-@pytest.mark.xfail(reason="pairwise partial maps between partial pieces are not accurate yet (see report)", strict=False)
+@pytest.mark.xfail(
+    reason="pairwise partial maps between partial pieces are not accurate yet (see report)", strict=False
+)
 @pytest.mark.slow
 def test_sample_puzzle_accuracy(sample_result):
     shapes, res = sample_result
@@ -139,7 +145,10 @@ def test_sample_puzzle_accuracy(sample_result):
         m = res.pairs.get((i, j))
         assert m is not None, f"pair {i}->{j} overlaps but was not found"
         ok = (g >= 0) & (m.target >= 0)
-        errs.append(np.mean(np.linalg.norm(shapes[j].vertices[m.target[ok]] - shapes[j].vertices[g[ok]], axis=1)) / shapes[j].sqrt_area)
+        errs.append(
+            np.mean(np.linalg.norm(shapes[j].vertices[m.target[ok]] - shapes[j].vertices[g[ok]], axis=1))
+            / shapes[j].sqrt_area
+        )
         ious.append(np.sum((g >= 0) & (m.target >= 0)) / np.sum((g >= 0) | (m.target >= 0)))
     assert np.mean(errs) < 0.06 and np.mean(ious) > 0.8
 
@@ -147,8 +156,13 @@ def test_sample_puzzle_accuracy(sample_result):
 @pytest.mark.slow
 def test_cli_writes_contract(tmp_path):
     out = tmp_path / "puz"
-    r = subprocess.run([sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), str(PIECES[1]), "-o", str(out)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), str(PIECES[1]), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["n_pieces"] == 2
@@ -158,8 +172,13 @@ def test_cli_writes_contract(tmp_path):
     for i, j in summary["pairs"]:
         z = np.load(out / "pairs" / f"{i}__{j}.npz", allow_pickle=False)
         assert z["map"].dtype == np.int64
-    r = subprocess.run([sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), "-o", str(out)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "nrp_core.cli", "puzzle", str(PIECES[0]), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert r.returncode == 2 and "error:" in r.stderr
 
 

@@ -212,7 +212,7 @@ def test_multi_part_truth_covers_distinct_instances(index):
     for g in [g for g in index["ground_truth"] if g["kind"] == "parts"]:
         with np.load(DATA / g["file"], allow_pickle=False) as z:
             maps, sizes, names = z["maps"], z["sizes"], list(z["names"])
-        q, t = shape(g["source"]), shape(g["target"])
+        q = shape(g["source"])
         assert maps.dtype == np.int64 and maps.shape == (len(names), q.n_vertices) and len(names) == 4
         assert (sizes >= 0.9 * q.n_vertices).all()
         # four different copies, not one found four times: their images are disjoint
@@ -290,7 +290,8 @@ def test_make_samples_bad_output_is_a_clear_error(tmp_path, capsys):
 @pytest.mark.slow
 def test_blend_scenes_match_the_meshes(index, tmp_path):
     bpy = pytest.importorskip("bpy")
-    from sample_scenes.make_blend import BLEND_FILES, READY_FOR, main as make_blend
+    from sample_scenes.make_blend import BLEND_FILES, READY_FOR
+    from sample_scenes.make_blend import main as make_blend
 
     assert make_blend(["--data", str(DATA), "--out", str(tmp_path)]) == 0
     for fname, scenes in BLEND_FILES.items():
@@ -323,8 +324,10 @@ def test_nrp_evaluate_reads_the_ground_truth(capsys):
         pytest.skip("'nrp evaluate' is not registered yet")
     capsys.readouterr()
     # (small targets: evaluate's geodesics cost about 10 s of CPU on a 2.5k-vertex target)
-    for gt, target in (("gt/Creature_pose1_scan_a__Creature_pose1_scan_b.npz", "creature/Creature_pose1_scan_b.ply"),
-                       ("gt/parts/Hand_finger_query__Hand_pose1.middle.npz", "hand/Hand_pose1.ply")):
+    for gt, target in (
+        ("gt/Creature_pose1_scan_a__Creature_pose1_scan_b.npz", "creature/Creature_pose1_scan_b.ply"),
+        ("gt/parts/Hand_finger_query__Hand_pose1.middle.npz", "hand/Hand_pose1.ply"),
+    ):
         assert nrp_main(["--json", "--quiet", "evaluate", str(DATA / gt), str(DATA / gt), str(DATA / target)]) == 0
         out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert out["ok"]
@@ -332,7 +335,10 @@ def test_nrp_evaluate_reads_the_ground_truth(capsys):
         means = [v for k, v in _walk(out) if "mean" in k and "error" in k and isinstance(v, (int, float))]
         assert means and all(abs(v) < 1e-9 for v in means), flat
     # and a wrong map (another finger) is scored as wrong
-    wrong, gt = DATA / "gt/parts/Hand_finger_query__Hand_pose1.ring.npz", DATA / "gt/parts/Hand_finger_query__Hand_pose1.middle.npz"
+    wrong, gt = (
+        DATA / "gt/parts/Hand_finger_query__Hand_pose1.ring.npz",
+        DATA / "gt/parts/Hand_finger_query__Hand_pose1.middle.npz",
+    )
     assert nrp_main(["--json", "--quiet", "evaluate", str(wrong), str(gt), str(DATA / "hand/Hand_pose1.ply")]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     means = [v for k, v in _walk(out) if "mean" in k and "error" in k and isinstance(v, (int, float))]

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import icosphere
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from conftest import icosphere
 from nrp_core.descriptors import _shot_numba
 from nrp_core.descriptors._shot_geometry import area_weighted_normals
 from nrp_core.descriptors._shot_reference import reference_shot
@@ -18,7 +18,10 @@ from nrp_core.descriptors.shot import shot, shot_length, shot_local_frames
 from nrp_core.errors import NRPCancelled, NRPInputError
 from nrp_core.mesh import make_shape
 
-BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not _shot_numba.available(), reason="numba not installed"))]
+BACKENDS = [
+    "numpy",
+    pytest.param("numba", marks=pytest.mark.skipif(not _shot_numba.available(), reason="numba not installed")),
+]
 
 
 def blob(v: np.ndarray) -> np.ndarray:
@@ -122,8 +125,13 @@ def test_vectorised_equals_per_vertex_reference(blob642, backend, kw):
     r = _abs_radius(v, f, kw["radius"])
     rl = _abs_radius(v, f, kw.get("lrf_radius", kw["radius"]))
     ref = reference_shot(
-        v, area_weighted_normals(v, f), r, indices=idx, lrf_radius=rl,
-        n_bins=kw.get("n_bins", 10), double_volumes=kw.get("double_volumes", True),
+        v,
+        area_weighted_normals(v, f),
+        r,
+        indices=idx,
+        lrf_radius=rl,
+        n_bins=kw.get("n_bins", 10),
+        double_volumes=kw.get("double_volumes", True),
     )
     assert np.abs(ref).sum() > 0
     np.testing.assert_allclose(d, ref, atol=1e-9)
@@ -197,7 +205,7 @@ def test_isolated_vertices_and_tiny_pieces_give_zero_rows_not_nan(blob642):
     d, info = shot(vv, ff, radius=0.15, return_info=True)
     assert np.isfinite(d).all()
     assert set(info.zero_rows.tolist()) == set(range(len(v), len(v) + 4))
-    assert not d[len(v):].any()
+    assert not d[len(v) :].any()
     assert len(info.warnings) == 1 and "4 of" in info.warnings[0] and "Fix:" in info.warnings[0]
     np.testing.assert_allclose(np.linalg.norm(d[: len(v)], axis=1), 1.0)
 

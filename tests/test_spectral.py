@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
-
 from conftest import icosphere
+
 from nrp_core.cache import DiskCache
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh import make_shape
-from nrp_core.spectral import eigenbasis, laplacian, resolve_method, stiffness_and_mass
 from nrp_core.spectral import eigen as eigen_mod
-from nrp_core.spectral import solvers
+from nrp_core.spectral import eigenbasis, laplacian, resolve_method, solvers, stiffness_and_mass
 
 
 def bumpy_torus(nu: int, nv: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -25,7 +24,10 @@ def bumpy_torus(nu: int, nv: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray
     U = U + rng.uniform(-0.3, 0.3, U.shape) * (2 * np.pi / nu)
     W = W + rng.uniform(-0.3, 0.3, W.shape) * (2 * np.pi / nv)
     r = 0.4 * (1 + 0.06 * np.sin(5 * U) * np.cos(3 * W))
-    V = np.stack([((1 + r * np.cos(W)) * np.cos(U)).ravel(), ((1 + r * np.cos(W)) * np.sin(U)).ravel(), (r * np.sin(W)).ravel()], 1)
+    V = np.stack(
+        [((1 + r * np.cos(W)) * np.cos(U)).ravel(), ((1 + r * np.cos(W)) * np.sin(U)).ravel(), (r * np.sin(W)).ravel()],
+        1,
+    )
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     a, b = i * nv + j, ((i + 1) % nu) * nv + j
     c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv

@@ -61,7 +61,9 @@ def test_surface_points_beat_vertex_snapping_across_triangulations():
     src, tgt = make_shape(vs, fs), make_shape(vt, ft)
     _, T = cKDTree(vs).query(vt)
     truth = _smooth(vt)
-    err = {p: np.abs(transfer_field(T, src, tgt, _smooth(vs), precision=p) - truth).mean() for p in ("vertex", "surface")}
+    err = {
+        p: np.abs(transfer_field(T, src, tgt, _smooth(vs), precision=p) - truth).mean() for p in ("vertex", "surface")
+    }
     assert err["surface"] < 0.5 * err["vertex"], err
     del rng
 
@@ -131,8 +133,19 @@ def test_cli_transfer(tmp_path: Path):
     save_mesh(tmp_path / "t.ply", v, f)
     Map(np.arange(len(v)), np.ones(len(v))).save(tmp_path / "m.npz")
     np.save(tmp_path / "field.npy", _smooth(v))
-    args = ["--quiet", "transfer", str(tmp_path / "m.npz"), str(tmp_path / "s.ply"), str(tmp_path / "t.ply"),
-            "--field", str(tmp_path / "field.npy"), "-o", str(tmp_path / "out.npy"), "--precision", "vertex"]
+    args = [
+        "--quiet",
+        "transfer",
+        str(tmp_path / "m.npz"),
+        str(tmp_path / "s.ply"),
+        str(tmp_path / "t.ply"),
+        "--field",
+        str(tmp_path / "field.npy"),
+        "-o",
+        str(tmp_path / "out.npy"),
+        "--precision",
+        "vertex",
+    ]
     assert main(args) == 0
     np.testing.assert_allclose(np.load(tmp_path / "out.npy"), _smooth(v), atol=1e-6)
     (tmp_path / "bad.npy").write_bytes(b"not numpy")
@@ -189,13 +202,20 @@ def test_one_call_carries_a_field_and_an_edit_to_every_found_part():
     worse = np.full(n, -1)
     worse[:10] = inv[:10] + n  # a worse third part claiming 10 vertices of the rotated copy wrongly shifted
     worse[:10] = np.roll(worse[:10], 1)
-    parts = PartsResult(np.vstack([maps, worse]), np.zeros(3, np.int64), np.ones((3, n), np.float32),
-                        np.array([3.0, 2.0, 1.0]), np.array([n, n, 10]), np.array([3, 2, 1]), False)
+    parts = PartsResult(
+        np.vstack([maps, worse]),
+        np.zeros(3, np.int64),
+        np.ones((3, n), np.float32),
+        np.array([3.0, 2.0, 1.0]),
+        np.array([n, n, 10]),
+        np.array([3, 2, 1]),
+        False,
+    )
     field = _smooth(v)
     (out,) = transfer_to_parts(parts, src, tgt, field)
     np.testing.assert_allclose(out[:n], field, atol=1e-12)
     np.testing.assert_allclose(out[n + inv], field, atol=1e-12)  # the better part 1 won its overlap
-    assert np.isnan(out[2 * n:]).all()
+    assert np.isnan(out[2 * n :]).all()
     offsets = np.zeros((n, 3))
     offsets[:, 2] = 0.1 * (v[:, 2] > 0.5)
     (moved,) = transfer_to_parts(parts, src, tgt, offsets, offsets=True)

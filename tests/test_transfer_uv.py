@@ -28,7 +28,6 @@ def _rot(seed):
 
 
 def test_islands_split_at_uv_seams_only():
-    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     f = np.array([[0, 1, 2], [0, 2, 3]])
     uv = np.array([[0, 0], [1, 0], [1, 1], [0, 0], [1, 1], [0, 1]], float).reshape(2, 3, 2)
     assert len(set(uv_islands(f, uv))) == 1

@@ -44,8 +44,10 @@ def match(source: str, mode: str) -> None:
     bpy.context.view_layer.objects.active = ref
     bpy.ops.nrp.match(mode=mode)
     s = bpy.context.scene.nrp
-    print(f"{source} ({mode}): {100 * s.last_matched_fraction:.0f}% matched, "
-          f"confidence {s.last_mean_confidence:.2f}, {s.last_seconds:.1f} s")
+    print(
+        f"{source} ({mode}): {100 * s.last_matched_fraction:.0f}% matched, "
+        f"confidence {s.last_mean_confidence:.2f}, {s.last_seconds:.1f} s"
+    )
 
 
 match("Creature_pose1", "full")

@@ -26,8 +26,10 @@ def vertex_limit(method: str) -> int:
 def selection_problem(context, *, need_active: bool, min_count: int, what: str) -> str | None:
     """Why the selection cannot run ``what`` (the poll message), or None when it can."""
     if context.mode != "OBJECT":
-        return ("NRP works in Object Mode (mesh data cannot be read or written in Edit Mode). "
-                "Fix: press Tab to return to Object Mode")
+        return (
+            "NRP works in Object Mode (mesh data cannot be read or written in Edit Mode). "
+            "Fix: press Tab to return to Object Mode"
+        )
     selected = list(context.selected_objects or [])
     active = context.active_object
     if not selected:
@@ -66,7 +68,8 @@ def read_meshes(context, objects, method: str) -> list[MeshArrays]:
             raise NRPInputError(
                 f"'{ob.name}' has {n:,} vertices; {method.title()} accepts up to {limit:,} in Blender "
                 f"(above that a run takes many minutes). Fix: add a Decimate modifier (ratio about "
-                f"{max(limit / n * 0.9, 0.01):.2f}) and apply it to a copy, or run 'nrp {method}' from the command line.")
+                f"{max(limit / n * 0.9, 0.01):.2f}) and apply it to a copy, or run 'nrp {method}' from the command line."
+            )
         arrays = mesh_io.read_object(ob, dg)
         mesh_io.check_writable(ob)
         out.append(arrays)
@@ -94,13 +97,19 @@ def write_results(context, per_object: dict[str, dict[str, Any]], method: str) -
     for name, res in per_object.items():
         ob = context.scene.objects.get(name) or None
         if ob is None or ob.type != "MESH":
-            raise NRPInputError(f"'{name}' was deleted or renamed while NRP was running; nothing was written. Fix: run it again.")
+            raise NRPInputError(
+                f"'{name}' was deleted or renamed while NRP was running; nothing was written. Fix: run it again."
+            )
         if ob.mode == "EDIT":
-            raise NRPInputError(f"'{name}' was switched to Edit Mode while NRP was running; nothing was written. "
-                                "Fix: press Tab to return to Object Mode and run it again.")
+            raise NRPInputError(
+                f"'{name}' was switched to Edit Mode while NRP was running; nothing was written. "
+                "Fix: press Tab to return to Object Mode and run it again."
+            )
         if len(ob.data.vertices) != len(res["match"]):
-            raise NRPInputError(f"'{name}' was edited while NRP was running ({len(ob.data.vertices)} vertices now, "
-                                f"{len(res['match'])} before); nothing was written. Fix: run it again.")
+            raise NRPInputError(
+                f"'{name}' was edited while NRP was running ({len(ob.data.vertices)} vertices now, "
+                f"{len(res['match'])} before); nothing was written. Fix: run it again."
+            )
         objs.append((ob, res))
     snaps = [(ob, mesh_io.snapshot(ob)) for ob, _ in objs]
     try:

@@ -10,8 +10,8 @@ process by :meth:`CoreCall.start_process`.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from nrp_core.cache import DiskCache, cache_settings
@@ -55,8 +55,13 @@ class CoreCall:
         return ProcessJob(self.function, dict(self.kwargs), cache=self.settings).start()
 
 
-def core_call(function: Callable[..., Any], kwargs: Mapping[str, Any],
-              cache: CacheChoice | str | os.PathLike | None, *, takes_cache: bool = True) -> CoreCall:
+def core_call(
+    function: Callable[..., Any],
+    kwargs: Mapping[str, Any],
+    cache: CacheChoice | str | os.PathLike | None,
+    *,
+    takes_cache: bool = True,
+) -> CoreCall:
     """The call of ``function(**kwargs)`` with the add-on's cache ``cache``.
 
     ``cache``: a :class:`CacheChoice` (folder and size limit), a folder path, or None (the

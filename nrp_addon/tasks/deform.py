@@ -53,20 +53,23 @@ def read_pair(context, o, dg) -> DeformPair:
     """The matched mesh ``o`` and its partner (``nrp_partner``) as a :class:`DeformPair` (main thread)."""
     p = context.scene.objects.get(o["nrp_partner"])
     if p is None or p.type != "MESH":
-        raise NRPInputError(f"'{o.name}' was matched to '{o['nrp_partner']}', which is not in the scene. "
-                            "Fix: run Match again")
+        raise NRPInputError(
+            f"'{o.name}' was matched to '{o['nrp_partner']}', which is not in the scene. Fix: run Match again"
+        )
     for ob in (o, p):
         if ob.mode == "EDIT":
             raise NRPInputError(f"'{ob.name}' is in Edit Mode. Fix: press Tab to return to Object Mode")
     match = mesh_io.read_attribute(o.data, "nrp_match").astype(np.int64)
     if match.max(initial=-1) >= len(p.data.vertices):
-        raise NRPInputError(f"'{o.name}': its match points past the end of '{p.name}' (edited since). "
-                            "Fix: run Match again")
+        raise NRPInputError(
+            f"'{o.name}': its match points past the end of '{p.name}' (edited since). Fix: run Match again"
+        )
     for name, want in DEFORM_ATTRIBUTES:
         a = o.data.attributes.get(name)
         if a is not None and (a.data_type, a.domain) != want:
-            raise NRPInputError(f"'{o.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}. "
-                                "Fix: rename or remove it")
+            raise NRPInputError(
+                f"'{o.name}' has an attribute '{name}' of type {a.data_type}/{a.domain}. Fix: rename or remove it"
+            )
     conf = mesh_io.read_attribute(o.data, "nrp_confidence")
     mean_conf = float(conf[match >= 0].mean()) if conf is not None and (match >= 0).any() else 0.0
     return DeformPair(mesh_io.read_object(o, dg), mesh_io.read_object(p, dg), match, mean_conf)
@@ -94,7 +97,9 @@ class DeformTask(Task):
         obs = [o for o in context.selected_objects if o.type == "MESH"]
         obs = [o for o in obs if "nrp_match" in o.data.attributes and o.get("nrp_partner")]
         if not obs:
-            raise NRPInputError("No selected mesh has a match yet. Fix: run NRP > Match first, then select the matched mesh(es)")
+            raise NRPInputError(
+                "No selected mesh has a match yet. Fix: run NRP > Match first, then select the matched mesh(es)"
+            )
         dg = context.evaluated_depsgraph_get()
         pairs = [read_pair(context, o, dg) for o in sorted(obs, key=lambda o: o.name)]
         return DeformData(pairs, self.align, self.tolerance, [])
@@ -109,9 +114,13 @@ class DeformTask(Task):
         for i, pair in enumerate(data.pairs):
             s, t = pair.source, pair.partner
             progress(i / len(data.pairs), f"{s.name} -> {t.name}")
-            reports[s.name] = deformation_report(make_shape(s.vertices, s.triangles, name=s.name),
-                                                 make_shape(t.vertices, t.triangles, name=t.name), pair.match,
-                                                 align=data.align, tolerance=data.tolerance if data.tolerance > 0 else None)
+            reports[s.name] = deformation_report(
+                make_shape(s.vertices, s.triangles, name=s.name),
+                make_shape(t.vertices, t.triangles, name=t.name),
+                pair.match,
+                align=data.align,
+                tolerance=data.tolerance if data.tolerance > 0 else None,
+            )
         progress(1.0, "done")
         return {"reports": reports, "seconds": time.perf_counter() - t0}
 
@@ -120,25 +129,35 @@ class DeformTask(Task):
             def write() -> UndoFn:
                 ob = context.scene.objects.get(name)
                 if ob is None or len(ob.data.vertices) != len(rep.magnitude):
-                    raise NRPInputError(f"'{name}' was deleted or edited while NRP was running; nothing was written. "
-                                        "Fix: run it again.")
+                    raise NRPInputError(
+                        f"'{name}' was deleted or edited while NRP was running; nothing was written. Fix: run it again."
+                    )
                 return write_deformation(ob, rep, data.tolerance)
+
             return write
 
         write_all(writer(name, rep) for name, rep in result["reports"].items())
         reps = list(result["reports"].values())
         first = reps[0]
         mag = first.summary["magnitude"]
-        line = (f"'{first.summary['source']}': displacement mean {mag.get('mean', 0):.3g}, p95 {mag.get('p95', 0):.3g}, "
-                f"max {mag.get('max', 0):.3g}")
+        line = (
+            f"'{first.summary['source']}': displacement mean {mag.get('mean', 0):.3g}, p95 {mag.get('p95', 0):.3g}, "
+            f"max {mag.get('max', 0):.3g}"
+        )
         if first.tolerance is not None:
             tol = first.tolerance
-            line += f"; tolerance {tol['tolerance']:.3g}: " + ("passed" if tol["passed"] else f"{tol['n_failed']} vertices over")
+            line += f"; tolerance {tol['tolerance']:.3g}: " + (
+                "passed" if tol["passed"] else f"{tol['n_failed']} vertices over"
+            )
         context.scene.nrp.last_deform_summary = line
-        return Summary(seconds=result["seconds"],
-                       matched_fraction=float(np.mean([r.summary["matched_fraction"] for r in reps])),
-                       mean_confidence=float(np.mean([p.confidence for p in data.pairs])), objects=len(reps),
-                       message=line, notes=list(data.notes))
+        return Summary(
+            seconds=result["seconds"],
+            matched_fraction=float(np.mean([r.summary["matched_fraction"] for r in reps])),
+            mean_confidence=float(np.mean([p.confidence for p in data.pairs])),
+            objects=len(reps),
+            message=line,
+            notes=list(data.notes),
+        )
 
 
 def write_deformation(ob, rep, tolerance: float) -> UndoFn:
@@ -146,8 +165,10 @@ def write_deformation(ob, rep, tolerance: float) -> UndoFn:
 
     The heat map's top is ``tolerance`` when above 0, else the largest finite displacement."""
     me = ob.data
-    snap = {n: (mesh_io.read_point_attribute(me, n) if me.attributes.get(n) is not None else None)
-            for n, _ in DEFORM_ATTRIBUTES}
+    snap = {
+        n: (mesh_io.read_point_attribute(me, n) if me.attributes.get(n) is not None else None)
+        for n, _ in DEFORM_ATTRIBUTES
+    }
     ca = me.color_attributes
     active = ca.active_color_name
     mag = rep.magnitude
@@ -167,4 +188,5 @@ def write_deformation(ob, rep, tolerance: float) -> UndoFn:
             ca.active_color = ca.get(active)
         if "nrp_deform_summary" in ob.keys():
             del ob["nrp_deform_summary"]
+
     return undo

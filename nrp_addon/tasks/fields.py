@@ -41,8 +41,10 @@ class ColorsTask(FieldTask):
     def source_problem(cls, src, options):
         ca = src.data.color_attributes
         if len(ca) == 0 or (options is not None and not (options.get("color_name") or ca.active_color_name)):
-            return (f"'{src.name}' has no colour attribute. Fix: paint one (Vertex Paint mode) or add one "
-                    "under Object Data properties > Color Attributes")
+            return (
+                f"'{src.name}' has no colour attribute. Fix: paint one (Vertex Paint mode) or add one "
+                "under Object Data properties > Color Attributes"
+            )
         return None
 
     def read_payload(self, context, src) -> FieldPayload:
@@ -77,6 +79,7 @@ class ColorsTask(FieldTask):
                 ca.active_color = ca.get(active)
             if 0 <= render < len(ca):
                 ca.render_color_index = render
+
         return undo
 
     def message(self, data, n):
@@ -94,18 +97,26 @@ class AttributeTask(FieldTask):
             return None
         name = options.get("attribute", "")
         if not name or name.startswith(".") or name in mesh_io.NRP_ATTRIBUTES or name == "position":
-            return (f"'{name}' cannot be transferred. Fix: name a point attribute of the source mesh "
-                    "(not position, not nrp_*), e.g. a weight or a colour attribute, or a vertex group")
+            return (
+                f"'{name}' cannot be transferred. Fix: name a point attribute of the source mesh "
+                "(not position, not nrp_*), e.g. a weight or a colour attribute, or a vertex group"
+            )
         if src.data.attributes.get(name) is None and src.vertex_groups.get(name) is None:
-            return (f"'{src.name}' has no attribute or vertex group '{name}'. Fix: pick one listed under Object Data "
-                    "properties > Attributes / Color Attributes / Vertex Groups")
+            return (
+                f"'{src.name}' has no attribute or vertex group '{name}'. Fix: pick one listed under Object Data "
+                "properties > Attributes / Color Attributes / Vertex Groups"
+            )
         return None
 
     def read_payload(self, context, src) -> FieldPayload:
         name = self.options.get("attribute", "")
         values, data_type = mesh_io.read_point_attribute(src.data, name)
-        return FieldPayload(name=name, field=values.astype(np.float64), data_type=data_type,
-                            precision="vertex" if data_type in ("INT", "BOOLEAN") else None)
+        return FieldPayload(
+            name=name,
+            field=values.astype(np.float64),
+            data_type=data_type,
+            precision="vertex" if data_type in ("INT", "BOOLEAN") else None,
+        )
 
     def write(self, ob, t, data: TransferData, result):
         p = data.payload
@@ -115,8 +126,10 @@ class AttributeTask(FieldTask):
         if old is not None and old.domain == "POINT" and old.data_type in mesh_io.POINT_TYPES:
             snap = mesh_io.read_point_attribute(me, p.name)
         elif old is not None:
-            raise NRPInputError(f"'{ob.name}' already has an attribute '{p.name}' of type {old.data_type}/"
-                                f"{old.domain}. Fix: rename or remove it first")
+            raise NRPInputError(
+                f"'{ob.name}' already has an attribute '{p.name}' of type {old.data_type}/"
+                f"{old.domain}. Fix: rename or remove it first"
+            )
         w = p.field.shape[1]
         vals = gather(t, result["pieces"][t.mesh.name], w, p.field)
         base = snap[0].astype(np.float64) if snap is not None and snap[0].shape[1] == w else np.zeros((t.mesh.n, w))
@@ -131,6 +144,7 @@ class AttributeTask(FieldTask):
                 me.attributes.remove(a)
             if snap is not None:
                 mesh_io.write_point_attribute(me, p.name, snap[1], snap[0])
+
         return undo
 
     def message(self, data, n):

@@ -62,8 +62,15 @@ class MatchTask(Task):
     def core_call(self, data: MatchData) -> CoreCall:
         """:func:`nrp_core.scene_calls.match_onto`: ``maps`` ({source name: Map}), ``reference_colors``
         ((n_ref, 4) float32), ``reference_side`` (dict of (n_ref,) arrays) and ``seconds``."""
-        return core_call(match_onto, {"reference": mesh_tuple(data.reference),
-                                      "sources": [mesh_tuple(m) for m in data.sources], "mode": data.mode}, data.cache)
+        return core_call(
+            match_onto,
+            {
+                "reference": mesh_tuple(data.reference),
+                "sources": [mesh_tuple(m) for m in data.sources],
+                "mode": data.mode,
+            },
+            data.cache,
+        )
 
     def vertex_counts(self, data: MatchData) -> list[int]:
         return [data.reference.n_vertices] + [s.n_vertices for s in data.sources]
@@ -83,9 +90,14 @@ class MatchTask(Task):
             match = np.asarray(m.target, dtype=np.int64)
             conf = np.asarray(m.confidence, dtype=np.float32)
             used = (m.meta or {}).get("mode", data.mode)
-            per_object[name] = dict(color=colors.pull_colors(ref_color, match), match=match, confidence=conf,
-                                    part=np.where(match >= 0, 0, -1), partner=ref.name,
-                                    method=f"match ({used})" if used == data.mode else f"match ({data.mode}: {used})")
+            per_object[name] = dict(
+                color=colors.pull_colors(ref_color, match),
+                match=match,
+                confidence=conf,
+                part=np.where(match >= 0, 0, -1),
+                partner=ref.name,
+                method=f"match ({used})" if used == data.mode else f"match ({data.mode}: {used})",
+            )
             fractions.append(m.matched_fraction)
             confs.append(m.mean_confidence)
             q = quality_of(m.meta)
@@ -97,11 +109,21 @@ class MatchTask(Task):
             first = first or name
         side = result.get("reference_side") or reference_side(result["maps"][first], ref.n_vertices, ref.triangles)
         inv = side["inverse"]
-        per_object[ref.name] = dict(color=colors.pull_colors(ref_color, np.where(inv >= 0, np.arange(ref.n_vertices), -1)),
-                                    match=inv, confidence=side["confidence"], part=side["part"],
-                                    partner=first)  # grey: no partner
+        per_object[ref.name] = dict(
+            color=colors.pull_colors(ref_color, np.where(inv >= 0, np.arange(ref.n_vertices), -1)),
+            match=inv,
+            confidence=side["confidence"],
+            part=side["part"],
+            partner=first,
+        )  # grey: no partner
         written = write_results(context, per_object, self.method)
-        return Summary(seconds=result["seconds"], matched_fraction=float(np.mean(fractions)),
-                       mean_confidence=float(np.mean(confs)), objects=len(per_object),
-                       quality=min(qualities) if qualities else -1.0,
-                       message=f"matched {len(data.sources)} mesh(es) to '{ref.name}'", notes=notes, written=written)
+        return Summary(
+            seconds=result["seconds"],
+            matched_fraction=float(np.mean(fractions)),
+            mean_confidence=float(np.mean(confs)),
+            objects=len(per_object),
+            quality=min(qualities) if qualities else -1.0,
+            message=f"matched {len(data.sources)} mesh(es) to '{ref.name}'",
+            notes=notes,
+            written=written,
+        )

@@ -61,8 +61,11 @@ class FindPartsTask(Task):
         return PartsData(arrays[0], arrays[1:], self.k, self.cache, notes_of(arrays))
 
     def core_call(self, data: PartsData) -> CoreCall:
-        return core_call(find_parts_in, {"query": mesh_tuple(data.query), "targets": [mesh_tuple(t) for t in data.targets],
-                                         "k": data.k}, data.cache)
+        return core_call(
+            find_parts_in,
+            {"query": mesh_tuple(data.query), "targets": [mesh_tuple(t) for t in data.targets], "k": data.k},
+            data.cache,
+        )
 
     def vertex_counts(self, data: PartsData) -> list[int]:
         return [data.query.n_vertices] + [t.n_vertices for t in data.targets]
@@ -93,12 +96,21 @@ class FindPartsTask(Task):
             partner = targets[int(tidx[0])].name
         else:
             qm, qconf, partner = np.full(query.n_vertices, -1, np.int64), np.zeros(query.n_vertices, np.float32), ""
-        per_object[query.name] = dict(color=np.where((qm >= 0)[:, None], qc, colors.UNMATCHED), match=qm,
-                                      confidence=np.where(qm >= 0, qconf, 0), part=np.where(qm >= 0, 0, -1),
-                                      partner=partner)
+        per_object[query.name] = dict(
+            color=np.where((qm >= 0)[:, None], qc, colors.UNMATCHED),
+            match=qm,
+            confidence=np.where(qm >= 0, qconf, 0),
+            part=np.where(qm >= 0, 0, -1),
+            partner=partner,
+        )
         written = write_results(context, per_object, self.method)
         ok = qm >= 0
-        return Summary(seconds=result["seconds"], matched_fraction=float(ok.mean()),
-                       mean_confidence=float(qconf[ok].mean()) if ok.any() else 0.0, objects=len(per_object),
-                       message=f"found {maps.shape[0]} part(s) like '{query.name}'", notes=list(data.notes),
-                       written=written)
+        return Summary(
+            seconds=result["seconds"],
+            matched_fraction=float(ok.mean()),
+            mean_confidence=float(qconf[ok].mean()) if ok.any() else 0.0,
+            objects=len(per_object),
+            message=f"found {maps.shape[0]} part(s) like '{query.name}'",
+            notes=list(data.notes),
+            written=written,
+        )

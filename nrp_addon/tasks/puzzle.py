@@ -77,11 +77,17 @@ class SolvePuzzleTask(Task):
                 if a == i and m.matched_fraction > best:
                     best, partner = m.matched_fraction, pieces[b].name
                     match, conf = np.asarray(m.target, np.int64), np.asarray(m.confidence, np.float32)
-            per_object[p.name] = dict(color=colors.label_colors(labels), match=match, confidence=conf,
-                                      part=labels, partner=partner)
+            per_object[p.name] = dict(
+                color=colors.label_colors(labels), match=match, confidence=conf, part=labels, partner=partner
+            )
             matched.append(float((labels >= 0).mean()))
         written = write_results(context, per_object, self.method)
-        return Summary(seconds=result["seconds"], matched_fraction=float(np.mean(matched)),
-                       mean_confidence=float(np.mean([np.mean(r["confidence"]) for r in per_object.values()])),
-                       objects=len(per_object), message=f"solved a puzzle of {len(pieces)} pieces",
-                       notes=list(data.notes), written=written)
+        return Summary(
+            seconds=result["seconds"],
+            matched_fraction=float(np.mean(matched)),
+            mean_confidence=float(np.mean([np.mean(r["confidence"]) for r in per_object.values()])),
+            objects=len(per_object),
+            message=f"solved a puzzle of {len(pieces)} pieces",
+            notes=list(data.notes),
+            written=written,
+        )

@@ -40,8 +40,10 @@ class EditTask(TransferTask):
     def source_problem(cls, src, options):
         me = src.data
         if me.shape_keys is None or len(me.shape_keys.key_blocks) < 2:
-            return (f"'{src.name}' has no shape key to transfer. Fix: add one (Object Data > Shape Keys > +), "
-                    "sculpt the edit into it, and run again")
+            return (
+                f"'{src.name}' has no shape key to transfer. Fix: add one (Object Data > Shape Keys > +), "
+                "sculpt the edit into it, and run again"
+            )
         return None
 
     def read_payload(self, context, src) -> EditPayload:
@@ -49,15 +51,21 @@ class EditTask(TransferTask):
         name = self.options.get("shape_key") or (src.active_shape_key.name if src.active_shape_key else "")
         kb = me.shape_keys.key_blocks.get(name)
         if kb is None or kb == kb.relative_key:
-            raise NRPInputError(f"'{name}' is not an edit shape key of '{src.name}' (the basis holds no edit). "
-                                "Fix: make the edited shape key active, or name it in the panel")
+            raise NRPInputError(
+                f"'{name}' is not an edit shape key of '{src.name}' (the basis holds no edit). "
+                "Fix: make the edited shape key active, or name it in the panel"
+            )
         basis = mesh_io.rest_positions(src, kb.relative_key.name)
         output = self.options.get("output", "SHAPE_KEY")
         if output not in ("SHAPE_KEY", "ATTRIBUTE"):
             raise NRPInputError(f"unknown output '{output}'. Fix: use SHAPE_KEY or ATTRIBUTE")
-        return EditPayload(name=kb.name, source_positions=basis,
-                           field=mesh_io.rest_positions(src, kb.name) - basis,  # world offsets
-                           output=output, scale_by_size=bool(self.options.get("scale_by_size", False)))
+        return EditPayload(
+            name=kb.name,
+            source_positions=basis,
+            field=mesh_io.rest_positions(src, kb.name) - basis,  # world offsets
+            output=output,
+            scale_by_size=bool(self.options.get("scale_by_size", False)),
+        )
 
     def target_positions(self, ob):
         return mesh_io.rest_positions(ob)
@@ -65,8 +73,15 @@ class EditTask(TransferTask):
     def transfer_piece(self, payload, source_shape, piece, points):
         from nrp_core.transfer import transfer_field
 
-        return transfer_field(piece.match, source_shape, piece.shape, payload.field, offsets=True,
-                              scale_by_size=payload.scale_by_size, points=points)
+        return transfer_field(
+            piece.match,
+            source_shape,
+            piece.shape,
+            payload.field,
+            offsets=True,
+            scale_by_size=payload.scale_by_size,
+            points=points,
+        )
 
     def write(self, ob, t, data: TransferData, result):
         p = data.payload
@@ -76,7 +91,9 @@ class EditTask(TransferTask):
         if p.output == "ATTRIBUTE":
             existed = me.attributes.get("nrp_edit")
             if existed is not None and (existed.data_type, existed.domain) != ("FLOAT_VECTOR", "POINT"):
-                raise NRPInputError(f"'{ob.name}' has an attribute 'nrp_edit' of another type. Fix: rename or remove it")
+                raise NRPInputError(
+                    f"'{ob.name}' has an attribute 'nrp_edit' of another type. Fix: rename or remove it"
+                )
             old = mesh_io.read_point_attribute(me, "nrp_edit")[0] if existed is not None else None
             mesh_io.write_point_attribute(me, "nrp_edit", "FLOAT_VECTOR", local)
 
@@ -85,6 +102,7 @@ class EditTask(TransferTask):
                     me.attributes.remove(me.attributes["nrp_edit"])
                 else:
                     mesh_io.write_point_attribute(me, "nrp_edit", "FLOAT_VECTOR", old)
+
             return undo
         created_basis = me.shape_keys is None
         if created_basis:
@@ -111,6 +129,7 @@ class EditTask(TransferTask):
                 if created_basis:
                     ob.shape_key_clear()
             me.update()
+
         return undo
 
     def message(self, data, n):

@@ -66,8 +66,11 @@ class TextureTask(UVsTask):
         else:
             ok = bool(name) and bpy.data.images.get(name) is not None
         if not ok:
-            return (f"No image to transfer from '{src.name}'" + (f" ('{name}' does not exist)" if name else "")
-                    + ". Fix: give its material an Image Texture node, or name the image in the panel")
+            return (
+                f"No image to transfer from '{src.name}'"
+                + (f" ('{name}' does not exist)" if name else "")
+                + ". Fix: give its material an Image Texture node, or name the image in the panel"
+            )
         return None
 
     def read_payload(self, context, src) -> TexturePayload:
@@ -77,8 +80,9 @@ class TextureTask(UVsTask):
         img = bpy.data.images[self.options.get("image_name") or material_image(src)]
         image = mesh_io.image_pixels(img)
         size = int(self.options.get("size") or 0)
-        return TexturePayload(name=uv.name, uv=uv.uv, image_name=img.name, image=image,
-                              size=(size, size) if size > 0 else image.shape[:2])
+        return TexturePayload(
+            name=uv.name, uv=uv.uv, image_name=img.name, image=image, size=(size, size) if size > 0 else image.shape[:2]
+        )
 
     def read(self, context) -> TransferData:
         data = super().read(context)
@@ -87,8 +91,10 @@ class TextureTask(UVsTask):
             me = context.scene.objects[t.mesh.name].data
             name = self.options.get("target_uv_name") or (me.uv_layers.active.name if me.uv_layers.active else "")
             if not name:
-                raise NRPInputError(f"'{t.mesh.name}' has no UV map of its own to bake into. Fix: unwrap it (Edit Mode > "
-                                    "U > Smart UV Project), or use Transfer UVs instead")
+                raise NRPInputError(
+                    f"'{t.mesh.name}' has no UV map of its own to bake into. Fix: unwrap it (Edit Mode > "
+                    "U > Smart UV Project), or use Transfer UVs instead"
+                )
             p.target_uv_names[t.mesh.name] = name  # the material's UV Map node uses it
             p.target_uvs[t.mesh.name] = mesh_io.read_uv(me, name)
         return data
@@ -130,6 +136,7 @@ class TextureTask(UVsTask):
         def undo():
             unwire()
             undo_image(ob, new, old_prop)
+
         return undo
 
     def apply(self, context, data, result):
@@ -166,8 +173,12 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
 
     slots = ob.material_slots
     cur = slots[0].material if len(slots) else None
-    if cur is not None and cur.get(TEXTURE_MATERIAL_TAG) and cur.node_tree is not None \
-            and cur.node_tree.nodes.get(TEXTURE_NODE) is not None:
+    if (
+        cur is not None
+        and cur.get(TEXTURE_MATERIAL_TAG)
+        and cur.node_tree is not None
+        and cur.node_tree.nodes.get(TEXTURE_NODE) is not None
+    ):
         tex, uvn = cur.node_tree.nodes[TEXTURE_NODE], cur.node_tree.nodes.get(UV_NODE)
         old = (tex.image, uvn.uv_map if uvn is not None else None)
         tex.image = image
@@ -178,6 +189,7 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
             tex.image = old[0]
             if uvn is not None:
                 uvn.uv_map = old[1]
+
         return undo_update
 
     from ..viewport import new_node_material
@@ -189,7 +201,9 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
         bsdf = next((n for n in nt.nodes if n.type == "BSDF_PRINCIPLED"), None)
         if bsdf is None:
             bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
-            out = next((n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"), None) or nt.nodes.new("ShaderNodeOutputMaterial")
+            out = next((n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"), None) or nt.nodes.new(
+                "ShaderNodeOutputMaterial"
+            )
             nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
         tex = nt.nodes.new("ShaderNodeTexImage")
         tex.name = tex.label = TEXTURE_NODE
@@ -207,6 +221,7 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
             def undo_new():
                 ob.data.materials.clear()  # it had none (pop would leave the object an empty slot)
                 bpy.data.materials.remove(mat)
+
             return undo_new
         slot = slots[0]
         old_link = slot.link
@@ -221,4 +236,5 @@ def wire_texture(ob, image, uv_name: str) -> Callable[[], None]:
         slot.material = old_obj_mat
         slot.link = old_link
         bpy.data.materials.remove(mat)
+
     return undo_slot

@@ -115,19 +115,26 @@ def read_transfer_mesh(context, ob, positions: np.ndarray | None = None) -> Tran
 
 def transfer_selection(context, all_matches: bool) -> tuple[Any, list]:
     """``(source object, [target objects, by name])`` or :class:`NRPInputError` saying what to fix."""
-    hint = ("select the mesh(es) to receive, then Shift-click the source mesh so it is active "
-            "(they must have been matched to it: Match or Find Parts with the source active)")
+    hint = (
+        "select the mesh(es) to receive, then Shift-click the source mesh so it is active "
+        "(they must have been matched to it: Match or Find Parts with the source active)"
+    )
     if context.mode != "OBJECT":
         raise NRPInputError("NRP works in Object Mode. Fix: press Tab to return to Object Mode")
     src = context.active_object
     if src is None or src.type != "MESH" or not src.select_get():
         raise NRPInputError(f"No active source mesh. Fix: {hint}")
     if all_matches:
-        targets = [o for o in context.scene.objects if o.type == "MESH" and o != src
-                   and o.get("nrp_partner") == src.name and "nrp_match" in o.data.attributes]
+        targets = [
+            o
+            for o in context.scene.objects
+            if o.type == "MESH" and o != src and o.get("nrp_partner") == src.name and "nrp_match" in o.data.attributes
+        ]
         if not targets:
-            raise NRPInputError(f"No mesh in the scene is matched to '{src.name}'. Fix: run Match or Find Parts "
-                                f"with '{src.name}' active first")
+            raise NRPInputError(
+                f"No mesh in the scene is matched to '{src.name}'. Fix: run Match or Find Parts "
+                f"with '{src.name}' active first"
+            )
     else:
         targets = [o for o in context.selected_objects if o != src]
         if not targets:
@@ -138,8 +145,10 @@ def transfer_selection(context, all_matches: bool) -> tuple[Any, list]:
             if "nrp_match" not in o.data.attributes or not o.get("nrp_partner"):
                 raise NRPInputError(f"'{o.name}' has no match yet. Fix: run Match with '{src.name}' active first")
             if o.get("nrp_partner") != src.name:
-                raise NRPInputError(f"'{o.name}' was matched to '{o['nrp_partner']}', not to the active '{src.name}'. "
-                                    f"Fix: make '{o['nrp_partner']}' active, or run Match with '{src.name}' active")
+                raise NRPInputError(
+                    f"'{o.name}' was matched to '{o['nrp_partner']}', not to the active '{src.name}'. "
+                    f"Fix: make '{o['nrp_partner']}' active, or run Match with '{src.name}' active"
+                )
     for o in [src] + targets:
         if o.mode == "EDIT":
             raise NRPInputError(f"'{o.name}' is in Edit Mode. Fix: press Tab to return to Object Mode")
@@ -166,16 +175,20 @@ def read_target(context, ob, n_source: int, positions: np.ndarray | None = None)
     me = ob.data
     match = mesh_io.read_attribute(me, "nrp_match").astype(np.int64)
     if len(match) != len(me.vertices) or match.max(initial=-1) >= n_source:
-        raise NRPInputError(f"'{ob.name}': its nrp_match does not fit the source (one of them was edited since "
-                            "matching). Fix: run Match (or Find Parts) again")
+        raise NRPInputError(
+            f"'{ob.name}': its nrp_match does not fit the source (one of them was edited since "
+            "matching). Fix: run Match (or Find Parts) again"
+        )
     part = mesh_io.read_attribute(me, "nrp_part")
     part = np.where(match >= 0, 0, -1) if part is None else np.where(match >= 0, part.astype(np.int64), -1)
     conf = mesh_io.read_attribute(me, "nrp_confidence")
     conf = np.where(match >= 0, 1.0, 0.0).astype(np.float32) if conf is None else conf
     mesh = read_transfer_mesh(context, ob, positions)
     if len(mesh.loop_totals) == 0:  # nothing to carry onto: say so instead of finishing with no change
-        raise NRPInputError(f"'{ob.name}' is a point cloud (no faces), but a transfer needs a surface to carry onto. "
-                            "Fix: reconstruct a surface first, or select a mesh with faces")
+        raise NRPInputError(
+            f"'{ob.name}' is a point cloud (no faces), but a transfer needs a surface to carry onto. "
+            "Fix: reconstruct a surface first, or select a mesh with faces"
+        )
     return Target(mesh, match, part, conf)
 
 
@@ -228,8 +241,9 @@ class TransferTask(Task):
     label = "Transfer"
     HINT = "select the mesh(es) to receive, then Shift-click the source mesh so it is active"
 
-    def __init__(self, *, all_matches: bool = False, precision: str = "surface", cache: CacheChoice | None = None,
-                 **options) -> None:
+    def __init__(
+        self, *, all_matches: bool = False, precision: str = "surface", cache: CacheChoice | None = None, **options
+    ) -> None:
         if precision not in ("surface", "vertex"):
             raise NRPInputError(f"unknown precision '{precision}'. Fix: use 'surface' or 'vertex'.")
         self.all_matches, self.precision, self.cache, self.options = bool(all_matches), precision, cache, options
@@ -293,8 +307,11 @@ class TransferTask(Task):
         payload = self.read_payload(context, src)
         source = read_transfer_mesh(context, src, payload.source_positions)
         read = [read_target(context, o, source.n, self.target_positions(o)) for o in targets]
-        notes = [f"'{o.name}' has an unapplied rotation/scale; transferred on its world-space shape"
-                 for o in [src] + targets if mesh_io.has_unapplied_transform(o)]
+        notes = [
+            f"'{o.name}' has an unapplied rotation/scale; transferred on its world-space shape"
+            for o in [src] + targets
+            if mesh_io.has_unapplied_transform(o)
+        ]
         return TransferData(source, read, payload.precision or self.precision, payload, self.cache, notes)
 
     def compute(self, data: TransferData, progress: ProgressFn) -> dict[str, Any]:
@@ -324,18 +341,27 @@ class TransferTask(Task):
         for t in data.targets:
             ob = context.scene.objects.get(t.mesh.name)
             if ob is None or ob.type != "MESH" or len(ob.data.vertices) != t.mesh.n:
-                raise NRPInputError(f"'{t.mesh.name}' was deleted or edited while NRP was running; nothing was "
-                                    "written. Fix: run it again.")
+                raise NRPInputError(
+                    f"'{t.mesh.name}' was deleted or edited while NRP was running; nothing was "
+                    "written. Fix: run it again."
+                )
             if ob.mode == "EDIT":
-                raise NRPInputError(f"'{t.mesh.name}' was switched to Edit Mode while NRP was running; nothing was "
-                                    "written. Fix: press Tab to return to Object Mode and run it again.")
+                raise NRPInputError(
+                    f"'{t.mesh.name}' was switched to Edit Mode while NRP was running; nothing was "
+                    "written. Fix: press Tab to return to Object Mode and run it again."
+                )
             objs.append((ob, t))
         write_all(lambda ob=ob, t=t: self.write(ob, t, data, result) for ob, t in objs)
         matched = [float((t.match >= 0).mean()) for t in data.targets]
         confs = [float(t.confidence[t.match >= 0].mean()) if (t.match >= 0).any() else 0.0 for t in data.targets]
-        return Summary(seconds=result["seconds"], matched_fraction=float(np.mean(matched)),
-                       mean_confidence=float(np.mean(confs)), objects=len(objs), message=self.message(data, len(objs)),
-                       notes=list(data.notes))
+        return Summary(
+            seconds=result["seconds"],
+            matched_fraction=float(np.mean(matched)),
+            mean_confidence=float(np.mean(confs)),
+            objects=len(objs),
+            message=self.message(data, len(objs)),
+            notes=list(data.notes),
+        )
 
 
 class FieldTask(TransferTask):

@@ -69,6 +69,7 @@ class UVsTask(TransferTask):
                 me.uv_layers.remove(me.uv_layers[name])
             if old_active and me.uv_layers.get(old_active) is not None:
                 me.uv_layers.active = me.uv_layers[old_active]
+
         return undo
 
     def message(self, data, n):

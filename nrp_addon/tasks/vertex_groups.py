@@ -73,8 +73,10 @@ class VertexGroupsTask(FieldTask):
     @classmethod
     def source_problem(cls, src, options):
         if len(src.vertex_groups) == 0:
-            return (f"'{src.name}' has no vertex groups. Fix: add one (Object Data properties > Vertex Groups > +) "
-                    "or weight-paint it, then run again")
+            return (
+                f"'{src.name}' has no vertex groups. Fix: add one (Object Data properties > Vertex Groups > +) "
+                "or weight-paint it, then run again"
+            )
         name = (options or {}).get("group", "")
         if name and src.vertex_groups.get(name) is None:
             have = ", ".join(f"'{g.name}'" for g in list(src.vertex_groups)[:8])
@@ -131,7 +133,12 @@ class VertexGroupsTask(FieldTask):
 def task_for_attribute(src, name: str) -> type[FieldTask]:
     """Transfer Attribute's task class: :class:`VertexGroupsTask` when ``name`` is a vertex group
     of ``src`` and no attribute is, else :class:`~.fields.AttributeTask`."""
-    if src is not None and src.type == "MESH" and name and src.data.attributes.get(name) is None \
-            and src.vertex_groups.get(name) is not None:
+    if (
+        src is not None
+        and src.type == "MESH"
+        and name
+        and src.data.attributes.get(name) is None
+        and src.vertex_groups.get(name) is not None
+    ):
         return VertexGroupsTask
     return AttributeTask

@@ -30,10 +30,18 @@ Task = tuple  # argument tuple of the task function
 
 
 def died_result(attempts: int, detail: str) -> dict[str, Any]:
-    return {"status": "error", "attempts": attempts, "load_s": 0.0, "match_s": 0.0, "worker": "",
-            "message": (f"the worker process died {attempts} time(s) while running this job ({detail}); most likely "
-                        "out of memory or a crash in native code. Fix: check the meshes (nrp info), run fewer "
-                        "workers, or decimate the meshes.")}
+    return {
+        "status": "error",
+        "attempts": attempts,
+        "load_s": 0.0,
+        "match_s": 0.0,
+        "worker": "",
+        "message": (
+            f"the worker process died {attempts} time(s) while running this job ({detail}); most likely "
+            "out of memory or a crash in native code. Fix: check the meshes (nrp info), run fewer "
+            "workers, or decimate the meshes."
+        ),
+    }
 
 
 class LocalExecutor:
@@ -44,10 +52,13 @@ class LocalExecutor:
     worker dies.
     """
 
-    def __init__(self, workers: int, *, max_attempts: int = 3, initializer: Callable | None = None,
-                 initargs: tuple = ()):
+    def __init__(
+        self, workers: int, *, max_attempts: int = 3, initializer: Callable | None = None, initargs: tuple = ()
+    ):
         if workers < 1:
-            raise NRPInputError(f"--workers must be at least 1, got {workers}. Fix: pass e.g. --workers {os.cpu_count() or 1}.")
+            raise NRPInputError(
+                f"--workers must be at least 1, got {workers}. Fix: pass e.g. --workers {os.cpu_count() or 1}."
+            )
         self.workers = int(workers)
         self.max_attempts = max(1, int(max_attempts))
         self.initializer = initializer
@@ -55,8 +66,12 @@ class LocalExecutor:
         self.description = f"{self.workers} local worker process(es)"
 
     def _pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=self.initializer, initargs=self.initargs)
+        return ProcessPoolExecutor(
+            self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=self.initializer,
+            initargs=self.initargs,
+        )
 
     def run(self, tasks: dict[str, Task], fn: Callable[..., dict]) -> Iterator[tuple[str, dict]]:
         queue = list(tasks)  # ids still to submit, in order
@@ -106,9 +121,14 @@ class LocalExecutor:
                             running[fut] = tid  # handled below with the others in flight
                             continue
                         except Exception as exc:  # e.g. a result that cannot be sent back
-                            res = {"status": "error", "load_s": 0.0, "match_s": 0.0, "worker": "",
-                                   "message": f"the worker could not return this job's result ({type(exc).__name__}: "
-                                              f"{exc}). Fix: rerun with --workers 1 and report it."}
+                            res = {
+                                "status": "error",
+                                "load_s": 0.0,
+                                "match_s": 0.0,
+                                "worker": "",
+                                "message": f"the worker could not return this job's result ({type(exc).__name__}: "
+                                f"{exc}). Fix: rerun with --workers 1 and report it.",
+                            }
                         res = dict(res)
                         res["attempts"] = attempts[tid]
                         yield tid, res
@@ -141,13 +161,17 @@ class DaskExecutor:
         try:
             from distributed import Client
         except ImportError:
-            raise NRPInputError("--scheduler needs dask.distributed, which is not installed. "
-                                "Fix: pip install 'nrp[cluster]' (or dask[distributed]).") from None
+            raise NRPInputError(
+                "--scheduler needs dask.distributed, which is not installed. "
+                "Fix: pip install 'nrp[cluster]' (or dask[distributed])."
+            ) from None
         try:
             self.client = Client(address, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise NRPInputError(f"cannot reach the Dask scheduler at '{address}' ({type(exc).__name__}: {exc}). "
-                                "Fix: check the address (tcp://HOST:PORT) and that the scheduler is running.") from None
+            raise NRPInputError(
+                f"cannot reach the Dask scheduler at '{address}' ({type(exc).__name__}: {exc}). "
+                "Fix: check the address (tcp://HOST:PORT) and that the scheduler is running."
+            ) from None
         n = len(self.client.scheduler_info().get("workers", {}))
         self.description = f"Dask cluster {address} ({n} worker(s) now)"
 
@@ -165,9 +189,18 @@ class DaskExecutor:
                     res["attempts"] = 1
                 except Exception as exc:  # KilledWorker, lost data, cancelled
                     name = type(exc).__name__
-                    res = died_result(1, f"Dask: {name}: {exc}") if name == "KilledWorker" else {
-                        "status": "error", "attempts": 1, "load_s": 0.0, "match_s": 0.0, "worker": "",
-                        "message": f"the cluster could not run this job ({name}: {exc}). Fix: check the Dask workers' logs."}
+                    res = (
+                        died_result(1, f"Dask: {name}: {exc}")
+                        if name == "KilledWorker"
+                        else {
+                            "status": "error",
+                            "attempts": 1,
+                            "load_s": 0.0,
+                            "match_s": 0.0,
+                            "worker": "",
+                            "message": f"the cluster could not run this job ({name}: {exc}). Fix: check the Dask workers' logs.",
+                        }
+                    )
                 yield tid, res
                 fut.release()
         finally:

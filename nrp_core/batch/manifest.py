@@ -35,10 +35,11 @@ from typing import Any, Iterable
 
 from nrp_core.errors import NRPInputError
 from nrp_core.input_files import check_input_file, read_input_text
+from nrp_core.modes import BATCH_MODES as MODES
 
 #: Mesh file suffixes a folder scan picks up (what :func:`nrp_core.mesh.load_shape` reads).
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
-from nrp_core.modes import BATCH_MODES as MODES
+
 #: A target with this suffix is a trained model (``nrp train``), not a mesh: the job runs
 #: ``nrp predict`` (mode ``learned``; ``auto`` picks it from the suffix).
 MODEL_SUFFIX = ".npz"
@@ -65,8 +66,15 @@ class Job:
     key: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"job_id": self.job_id, "source": self.source, "target": self.target, "mode": self.mode,
-                "options": dict(self.options), "line": self.line, "key": self.key}
+        return {
+            "job_id": self.job_id,
+            "source": self.source,
+            "target": self.target,
+            "mode": self.mode,
+            "options": dict(self.options),
+            "line": self.line,
+            "key": self.key,
+        }
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -112,7 +120,7 @@ def _job_from_record(rec: dict[str, Any], base: Path, line: int, defaults: dict[
             problems.append(f"options are not valid JSON ({exc.msg})")
             opts = {}
     if not isinstance(opts, dict):
-        problems.append("options must be a JSON object such as {\"k_final\": 80}")
+        problems.append('options must be a JSON object such as {"k_final": 80}')
         opts = {}
     if not isinstance(mode, str) or mode not in MODES:
         problems.append(f"unknown mode {mode!r} (use one of {', '.join(MODES)})")
@@ -178,8 +186,10 @@ def _bounded_json(s: str) -> Any:
 
 
 def _nul_problem(i: int) -> str:
-    return (f"manifest line {i}: it holds a NUL byte (binary data, not text). Fix: correct that line of the "
-            "manifest (or check that the manifest is the right file).")
+    return (
+        f"manifest line {i}: it holds a NUL byte (binary data, not text). Fix: correct that line of the "
+        "manifest (or check that the manifest is the right file)."
+    )
 
 
 def _parse_jsonl(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
@@ -194,16 +204,39 @@ def _parse_jsonl(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
         try:
             rec = _bounded_json(s)
         except _TooDeep as exc:
-            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: {exc}. Fix: write one flat JSON "
-                            "object per line, e.g. {\"source\": \"a.ply\", \"target\": \"b.ply\"}."))
+            jobs.append(
+                Job(
+                    f"line{i}",
+                    "",
+                    "",
+                    line=i,
+                    problem=f"manifest line {i}: {exc}. Fix: write one flat JSON "
+                    'object per line, e.g. {"source": "a.ply", "target": "b.ply"}.',
+                )
+            )
             continue
         except json.JSONDecodeError as exc:
-            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: not valid JSON ({exc.msg}). "
-                            "Fix: write one JSON object per line, e.g. {\"source\": \"a.ply\", \"target\": \"b.ply\"}."))
+            jobs.append(
+                Job(
+                    f"line{i}",
+                    "",
+                    "",
+                    line=i,
+                    problem=f"manifest line {i}: not valid JSON ({exc.msg}). "
+                    'Fix: write one JSON object per line, e.g. {"source": "a.ply", "target": "b.ply"}.',
+                )
+            )
             continue
         if not isinstance(rec, dict):
-            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: expected a JSON object. "
-                            "Fix: write {\"source\": ..., \"target\": ...}."))
+            jobs.append(
+                Job(
+                    f"line{i}",
+                    "",
+                    "",
+                    line=i,
+                    problem=f'manifest line {i}: expected a JSON object. Fix: write {{"source": ..., "target": ...}}.',
+                )
+            )
             continue
         jobs.append(_job_from_record(rec, base, i, defaults))
     return jobs
@@ -213,7 +246,9 @@ _HEADER_NAMES = {"source", "target", "scan", "model", "reference", "mode", "id",
 
 
 def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
-    lines = [(i, raw) for i, raw in enumerate(text.splitlines(), start=1) if raw.strip() and not raw.lstrip().startswith("#")]
+    lines = [
+        (i, raw) for i, raw in enumerate(text.splitlines(), start=1) if raw.strip() and not raw.lstrip().startswith("#")
+    ]
     if not lines:
         return []
     delim = "\t" if "\t" in lines[0][1] else ","
@@ -226,8 +261,15 @@ def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
         try:
             rows.append((i, next(csv.reader(io.StringIO(raw), delimiter=delim, skipinitialspace=True))))
         except csv.Error as exc:
-            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: not a CSV row ({exc}). "
-                            "Fix: correct that line of the manifest."))
+            jobs.append(
+                Job(
+                    f"line{i}",
+                    "",
+                    "",
+                    line=i,
+                    problem=f"manifest line {i}: not a CSV row ({exc}). Fix: correct that line of the manifest.",
+                )
+            )
     if not rows:
         return jobs
     first = [c.strip().lower() for c in rows[0][1]]
@@ -237,8 +279,16 @@ def _parse_csv(text: str, base: Path, defaults: dict[str, Any]) -> list[Job]:
         header = ["source", "target", "mode"]
     for i, cells in rows:
         if len(cells) > len(header):
-            jobs.append(Job(f"line{i}", "", "", line=i, problem=f"manifest line {i}: {len(cells)} columns, the header has "
-                            f"{len(header)}. Fix: quote cells that contain '{delim}' (e.g. the options JSON)."))
+            jobs.append(
+                Job(
+                    f"line{i}",
+                    "",
+                    "",
+                    line=i,
+                    problem=f"manifest line {i}: {len(cells)} columns, the header has "
+                    f"{len(header)}. Fix: quote cells that contain '{delim}' (e.g. the options JSON).",
+                )
+            )
             continue
         rec = {h: c.strip() for h, c in zip(header, cells) if c.strip()}
         jobs.append(_job_from_record(rec, base, i, defaults))
@@ -262,8 +312,14 @@ def read_manifest(path: str | os.PathLike, *, mode: str = "auto", options: dict[
     return unique_ids(jobs)
 
 
-def folder_jobs(reference: str | os.PathLike, folder: str | os.PathLike, *, mode: str = "auto",
-                options: dict[str, Any] | None = None, pattern: str = "*") -> list[Job]:
+def folder_jobs(
+    reference: str | os.PathLike,
+    folder: str | os.PathLike,
+    *,
+    mode: str = "auto",
+    options: dict[str, Any] | None = None,
+    pattern: str = "*",
+) -> list[Job]:
     """One job per mesh file in ``folder`` (sorted by name, not recursive): scan -> ``reference``.
 
     Files whose suffix is not a mesh format (:data:`MESH_SUFFIXES`) are ignored; the
@@ -278,7 +334,9 @@ def folder_jobs(reference: str | os.PathLike, folder: str | os.PathLike, *, mode
     scans = sorted(p.resolve() for p in d.glob(pattern) if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
     scans = [s for s in scans if s != ref]
     if not scans:
-        raise NRPInputError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in '{d}'. Fix: check the folder and --pattern.")
+        raise NRPInputError(
+            f"no mesh files ({', '.join(MESH_SUFFIXES)}) in '{d}'. Fix: check the folder and --pattern."
+        )
     jobs = [Job(_safe_id(f"{s.stem}__{ref.stem}"), str(s), str(ref), mode, dict(options or {})) for s in scans]
     return unique_ids(jobs)
 
@@ -351,7 +409,12 @@ def assign_keys(jobs: Iterable[Job]) -> None:
     """Set each job's ``key`` from its inputs' contents, mode and options (in place)."""
     memo: dict[str, str] = {}
     for job in jobs:
-        payload = {"v": KEY_VERSION, "source": file_digest(job.source, memo) if job.source else "",
-                   "target": file_digest(job.target, memo) if job.target else "", "mode": job.mode,
-                   "options": job.options, "problem": job.problem}
+        payload = {
+            "v": KEY_VERSION,
+            "source": file_digest(job.source, memo) if job.source else "",
+            "target": file_digest(job.target, memo) if job.target else "",
+            "mode": job.mode,
+            "options": job.options,
+            "problem": job.problem,
+        }
         job.key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()

@@ -22,8 +22,17 @@ class ProgressBar:
     only jobs run in this session, so resumed runs do not overstate it.
     """
 
-    def __init__(self, total: int, skipped: int = 0, invalid: int = 0, *, stream: TextIO | None = None, enabled: bool = True,
-                 interval: float = 2.0, width: int = 30):
+    def __init__(
+        self,
+        total: int,
+        skipped: int = 0,
+        invalid: int = 0,
+        *,
+        stream: TextIO | None = None,
+        enabled: bool = True,
+        interval: float = 2.0,
+        width: int = 30,
+    ):
         self.total, self.skipped, self.invalid = int(total), int(skipped), int(invalid)
         self.done = 0
         self.errors = int(invalid)
@@ -47,9 +56,11 @@ class ProgressBar:
         left = self.total - finished
         rate = self.rate_per_min
         eta = _clock(60.0 * left / rate) if rate > 0 else "?"
-        return (f"[{'#' * fill}{'.' * (self.width - fill)}] {finished}/{self.total} jobs"
-                f" ({self.errors} error(s){f', {self.skipped} reused' if self.skipped else ''})"
-                f" {rate:.2f} jobs/min, elapsed {_clock(time.perf_counter() - self.t0)}, left {eta}")
+        return (
+            f"[{'#' * fill}{'.' * (self.width - fill)}] {finished}/{self.total} jobs"
+            f" ({self.errors} error(s){f', {self.skipped} reused' if self.skipped else ''})"
+            f" {rate:.2f} jobs/min, elapsed {_clock(time.perf_counter() - self.t0)}, left {eta}"
+        )
 
     def update(self, ok: bool) -> None:
         self.done += 1

@@ -34,30 +34,48 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def make_executor(*, workers: int | None = None, scheduler: str | None = None, cache_dir: str | None = None,
-                  threads_per_worker: int | None = None, max_attempts: int = 3):
+def make_executor(
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    cache_dir: str | None = None,
+    threads_per_worker: int | None = None,
+    max_attempts: int = 3,
+):
     """A :class:`DaskExecutor` when ``scheduler`` is given, else a :class:`LocalExecutor`.
 
     Local workers get ``threads_per_worker`` BLAS threads (default: cores / workers, at
     least 1) so that N workers do not oversubscribe the machine. Counts below 1 are one
     :class:`NRPInputError`.
     """
-    for name, value in (("--workers", workers), ("--threads-per-worker", threads_per_worker),
-                        ("--max-attempts", max_attempts)):
+    for name, value in (
+        ("--workers", workers),
+        ("--threads-per-worker", threads_per_worker),
+        ("--max-attempts", max_attempts),
+    ):
         if value is not None and int(value) < 1:
             raise NRPInputError(f"{name} must be at least 1, got {value}. Fix: pass e.g. {name} 1.")
     if scheduler:
         return DaskExecutor(scheduler)
     n = int(workers or default_workers())
     threads = threads_per_worker or max(1, (os.cpu_count() or 1) // max(n, 1))
-    return LocalExecutor(n, max_attempts=max_attempts, initializer=set_worker_threads,
-                         initargs=(threads, os.getpid()))
+    return LocalExecutor(n, max_attempts=max_attempts, initializer=set_worker_threads, initargs=(threads, os.getpid()))
 
 
-def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
-              cache_dir: str | os.PathLike | None = None, threads_per_worker: int | None = None, max_attempts: int = 3,
-              progress: bool = True, stream: TextIO | None = None, executor: Any = None,
-              task: Callable[..., dict] = run_job) -> dict[str, Any]:
+def run_batch(
+    jobs: list[Job],
+    out_dir: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    cache_dir: str | os.PathLike | None = None,
+    threads_per_worker: int | None = None,
+    max_attempts: int = 3,
+    progress: bool = True,
+    stream: TextIO | None = None,
+    executor: Any = None,
+    task: Callable[..., dict] = run_job,
+) -> dict[str, Any]:
     """Run ``jobs`` into ``out_dir`` (see the module docstring); returns the final report.
 
     Report keys: ``jobs``, ``ok``, ``reused`` (finished in an earlier run), ``ran``
@@ -72,8 +90,13 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
     t0 = time.perf_counter()
     own_executor = executor is None
     if executor is None:  # before the output folder: bad workers or an unreachable scheduler leave nothing behind
-        executor = make_executor(workers=workers, scheduler=scheduler, cache_dir=cache,
-                                 threads_per_worker=threads_per_worker, max_attempts=max_attempts)
+        executor = make_executor(
+            workers=workers,
+            scheduler=scheduler,
+            cache_dir=cache,
+            threads_per_worker=threads_per_worker,
+            max_attempts=max_attempts,
+        )
     out = OutputDir(out_dir)
     try:
         out.open()
@@ -103,16 +126,22 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
         if pending:
             desc = executor.description
             if progress:
-                stream.write(f"nrp batch: {len(pending)} job(s) to run on {desc}; {bar.skipped} finished earlier, "
-                             f"{n_invalid} invalid manifest line(s)\n")
+                stream.write(
+                    f"nrp batch: {len(pending)} job(s) to run on {desc}; {bar.skipped} finished earlier, "
+                    f"{n_invalid} invalid manifest line(s)\n"
+                )
                 stream.flush()
             bar.draw(force=True)
             last_summary = time.perf_counter()
             tasks = {j.job_id: (j.to_dict(), cache) for j in pending}
             for tid, res in executor.run(tasks, task):
                 job = by_id[tid]
-                info = {"attempts": res.get("attempts", 1), "load_s": res.get("load_s", 0.0),
-                        "match_s": res.get("match_s", 0.0), "worker": res.get("worker", "")}
+                info = {
+                    "attempts": res.get("attempts", 1),
+                    "load_s": res.get("load_s", 0.0),
+                    "match_s": res.get("match_s", 0.0),
+                    "worker": res.get("worker", ""),
+                }
                 info["total_s"] = float(info["load_s"] or 0.0) + float(info["match_s"] or 0.0)
                 if res.get("status") == "ok" and res.get("map") is not None:
                     m = res["map"]
@@ -120,7 +149,9 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
                     rows[tid] = out.row(job, m, reused=False)
                     bar.update(True)
                 else:
-                    out.write_error(job, {**info, "status": "error", "message": res.get("message") or "unknown failure"})
+                    out.write_error(
+                        job, {**info, "status": "error", "message": res.get("message") or "unknown failure"}
+                    )
                     rows[tid] = out.row(job, None, reused=False)
                     bar.update(False)
                 ran += 1
@@ -139,10 +170,20 @@ def run_batch(jobs: list[Job], out_dir: str | os.PathLike, *, workers: int | Non
     ok = sum(1 for r in final if r.get("status") == "ok")
     reused = sum(1 for r in final if r.get("status") == "ok" and r.get("reused"))
     errs = [(r["job_id"], r.get("message", "")) for r in final if r.get("status") == "error"]
-    return {"jobs": len(jobs), "ok": ok, "reused": reused, "ran": ran, "errors": len(errs),
-            "not_run": len(jobs) - ok - len(errs), "elapsed_s": round(elapsed, 3),
-            "jobs_per_min": round(60.0 * ran / elapsed, 3) if elapsed > 0 else 0.0, "executor": desc,
-            "summary": str(summary), "output": str(out.root), "error_rows": errs[:20]}
+    return {
+        "jobs": len(jobs),
+        "ok": ok,
+        "reused": reused,
+        "ran": ran,
+        "errors": len(errs),
+        "not_run": len(jobs) - ok - len(errs),
+        "elapsed_s": round(elapsed, 3),
+        "jobs_per_min": round(60.0 * ran / elapsed, 3) if elapsed > 0 else 0.0,
+        "executor": desc,
+        "summary": str(summary),
+        "output": str(out.root),
+        "error_rows": errs[:20],
+    }
 
 
 def _ordered_rows(jobs: list[Job], rows: dict[str, dict[str, Any]], out: OutputDir) -> list[dict[str, Any]]:
@@ -151,10 +192,12 @@ def _ordered_rows(jobs: list[Job], rows: dict[str, dict[str, Any]], out: OutputD
 
 def format_report(rep: dict[str, Any]) -> str:
     """The human-readable final report (several lines)."""
-    lines = [f"nrp batch: {rep['ok']}/{rep['jobs']} finished ({rep['reused']} from earlier runs, {rep['ran']} run now), "
-             f"{rep['errors']} error(s), {rep['not_run']} not run; {rep['elapsed_s']:.1f} s, "
-             f"{rep['jobs_per_min']:.2f} jobs/min on {rep['executor']}",
-             f"  summary: {rep['summary']}"]
+    lines = [
+        f"nrp batch: {rep['ok']}/{rep['jobs']} finished ({rep['reused']} from earlier runs, {rep['ran']} run now), "
+        f"{rep['errors']} error(s), {rep['not_run']} not run; {rep['elapsed_s']:.1f} s, "
+        f"{rep['jobs_per_min']:.2f} jobs/min on {rep['executor']}",
+        f"  summary: {rep['summary']}",
+    ]
     for job_id, msg in rep["error_rows"]:
         lines.append(f"  error {job_id}: {msg}")
     if rep["errors"] > len(rep["error_rows"]):

@@ -22,15 +22,30 @@ import os
 from pathlib import Path
 from typing import Any
 
+from nrp_core.batch.manifest import Job
 from nrp_core.errors import NRPInputError
 from nrp_core.fileio import atomic_write_text
 from nrp_core.maps import Map
 
-from nrp_core.batch.manifest import Job
-
-SUMMARY_COLUMNS = ["job_id", "status", "reused", "message", "source", "target", "mode_requested", "mode",
-                   "attempts", "load_s", "match_s", "total_s", "matched_fraction", "mean_confidence",
-                   "n_source", "worker", "map_file"]
+SUMMARY_COLUMNS = [
+    "job_id",
+    "status",
+    "reused",
+    "message",
+    "source",
+    "target",
+    "mode_requested",
+    "mode",
+    "attempts",
+    "load_s",
+    "match_s",
+    "total_s",
+    "matched_fraction",
+    "mean_confidence",
+    "n_source",
+    "worker",
+    "map_file",
+]
 
 
 class OutputDir:
@@ -49,7 +64,9 @@ class OutputDir:
             self.maps.mkdir(parents=True, exist_ok=True)
             self.errors.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise NRPInputError(f"cannot create the output folder '{self.root}' ({exc}). Fix: pass a writable -o DIR.") from None
+            raise NRPInputError(
+                f"cannot create the output folder '{self.root}' ({exc}). Fix: pass a writable -o DIR."
+            ) from None
         self._lock_fh = open(self.root / ".lock", "a+")
         try:
             import fcntl
@@ -60,8 +77,10 @@ class OutputDir:
         except OSError:
             self._lock_fh.close()
             self._lock_fh = None
-            raise NRPInputError(f"another 'nrp batch' is writing to '{self.root}'. Fix: wait for it to finish, "
-                                "or pass a different -o DIR.") from None
+            raise NRPInputError(
+                f"another 'nrp batch' is writing to '{self.root}'. Fix: wait for it to finish, "
+                "or pass a different -o DIR."
+            ) from None
         for folder in (self.root, self.maps, self.errors):
             for tmp in folder.glob(".*.tmp*"):
                 try:
@@ -92,8 +111,14 @@ class OutputDir:
     def write_result(self, job: Job, m: Map, info: dict[str, Any]) -> None:
         """Save ``m`` atomically with ``meta['batch'] = info`` and clear the job's error record."""
         m.meta = dict(m.meta)
-        m.meta["batch"] = {**info, "key": job.key, "job_id": job.job_id, "source_path": job.source,
-                           "target_path": job.target, "options": job.options}
+        m.meta["batch"] = {
+            **info,
+            "key": job.key,
+            "job_id": job.job_id,
+            "source_path": job.source,
+            "target_path": job.target,
+            "options": job.options,
+        }
         m.save(self.map_path(job))
         try:
             (self.errors / f"{job.job_id}.json").unlink()
@@ -101,8 +126,10 @@ class OutputDir:
             pass
 
     def write_error(self, job: Job, info: dict[str, Any]) -> None:
-        atomic_write_text(self.errors / f"{job.job_id}.json",
-                          json.dumps({**info, "key": job.key, "job_id": job.job_id}, indent=1, default=str))
+        atomic_write_text(
+            self.errors / f"{job.job_id}.json",
+            json.dumps({**info, "key": job.key, "job_id": job.job_id}, indent=1, default=str),
+        )
 
     def last_error(self, job: Job) -> dict[str, Any] | None:
         try:
@@ -114,21 +141,47 @@ class OutputDir:
     # -- summary --------------------------------------------------------------
     def row(self, job: Job, m: Map | None, reused: bool) -> dict[str, Any]:
         """One summary row: from the finished map, else from the error record, else 'not_run'."""
-        base = {"job_id": job.job_id, "source": job.source, "target": job.target, "mode_requested": job.mode,
-                "reused": int(reused)}
+        base = {
+            "job_id": job.job_id,
+            "source": job.source,
+            "target": job.target,
+            "mode_requested": job.mode,
+            "reused": int(reused),
+        }
         if m is not None:
             b = m.meta.get("batch") or {}
-            return {**base, "status": "ok", "message": b.get("message", ""), "mode": m.meta.get("mode", ""),
-                    "attempts": b.get("attempts", 1), "load_s": _f(b.get("load_s")), "match_s": _f(b.get("match_s")),
-                    "total_s": _f(b.get("total_s")), "matched_fraction": f"{m.matched_fraction:.6f}",
-                    "mean_confidence": f"{m.mean_confidence:.6f}", "n_source": m.n_source, "worker": b.get("worker", ""),
-                    "map_file": str(self.map_path(job).relative_to(self.root))}
+            return {
+                **base,
+                "status": "ok",
+                "message": b.get("message", ""),
+                "mode": m.meta.get("mode", ""),
+                "attempts": b.get("attempts", 1),
+                "load_s": _f(b.get("load_s")),
+                "match_s": _f(b.get("match_s")),
+                "total_s": _f(b.get("total_s")),
+                "matched_fraction": f"{m.matched_fraction:.6f}",
+                "mean_confidence": f"{m.mean_confidence:.6f}",
+                "n_source": m.n_source,
+                "worker": b.get("worker", ""),
+                "map_file": str(self.map_path(job).relative_to(self.root)),
+            }
         err = self.last_error(job)
         if err is not None:
-            return {**base, "status": "error", "message": err.get("message", ""), "attempts": err.get("attempts", 1),
-                    "load_s": _f(err.get("load_s")), "match_s": _f(err.get("match_s")), "total_s": _f(err.get("total_s")),
-                    "worker": err.get("worker", "")}
-        return {**base, "status": "not_run", "message": "not run yet (interrupted). Fix: run the same nrp batch command again."}
+            return {
+                **base,
+                "status": "error",
+                "message": err.get("message", ""),
+                "attempts": err.get("attempts", 1),
+                "load_s": _f(err.get("load_s")),
+                "match_s": _f(err.get("match_s")),
+                "total_s": _f(err.get("total_s")),
+                "worker": err.get("worker", ""),
+            }
+        return {
+            **base,
+            "status": "not_run",
+            "message": "not run yet (interrupted). Fix: run the same nrp batch command again.",
+        }
 
     def write_summary(self, rows: list[dict[str, Any]]) -> Path:
         buf = io.StringIO()
@@ -149,4 +202,3 @@ def read_summary(path: str | os.PathLike) -> list[dict[str, str]]:
     """Rows of a ``summary.csv`` as dicts of strings."""
     with open(path, newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
-

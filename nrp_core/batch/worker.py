@@ -34,8 +34,13 @@ def run_job(job: dict[str, Any], cache_dir: str | None = None) -> dict[str, Any]
     """
     import socket
 
-    out: dict[str, Any] = {"status": "error", "message": "", "load_s": 0.0, "match_s": 0.0,
-                           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    out: dict[str, Any] = {
+        "status": "error",
+        "message": "",
+        "load_s": 0.0,
+        "match_s": 0.0,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:  # mesh repairs: kept in the row's message
         warnings.simplefilter("always", MeshRepairWarning)
@@ -67,8 +72,9 @@ def _run_job(job: dict, out: dict[str, Any], t0: float, cache_dir: str | None) -
             model = LearnedModel.load(job["target"])
             t1 = time.perf_counter()
             out["load_s"] = t1 - t0
-            result = predict_map(model, source, source_name=str(job["source"]), cache=cache_dir,
-                                 **dict(job.get("options") or {}))
+            result = predict_map(
+                model, source, source_name=str(job["source"]), cache=cache_dir, **dict(job.get("options") or {})
+            )
         else:
             from nrp_core.match import match_shapes
 
@@ -81,13 +87,16 @@ def _run_job(job: dict, out: dict[str, Any], t0: float, cache_dir: str | None) -
     except NRPInputError as exc:
         out["message"] = str(exc)
     except MemoryError:
-        out["message"] = ("out of memory while matching this pair. Fix: run fewer workers (--workers) or "
-                          "decimate the meshes.")
+        out["message"] = (
+            "out of memory while matching this pair. Fix: run fewer workers (--workers) or decimate the meshes."
+        )
     except TypeError as exc:  # most often an unknown option name passed through to the solver
         out["message"] = f"invalid options {job.get('options')}: {exc}. Fix: use the option names 'nrp match' accepts."
     except Exception as exc:  # any other failure stays one error row; the batch goes on
-        out["message"] = (f"internal failure: {type(exc).__name__}: {exc}. Fix: run 'nrp --debug match' on this pair "
-                          "and report the traceback.")
+        out["message"] = (
+            f"internal failure: {type(exc).__name__}: {exc}. Fix: run 'nrp --debug match' on this pair "
+            "and report the traceback."
+        )
 
 
 def _exit_with_parent(parent_pid: int, every_s: float = 1.0) -> None:

@@ -26,8 +26,10 @@ from nrp_core.errors import NRPInputError
 
 NAME = "batch"
 HELP = "match many pairs (manifest or folder vs reference) on local workers or a Dask cluster; resumable"
-INTERRUPTED = ("interrupted; the jobs that finished are kept in the output folder and the ones in flight were "
-               "dropped. Fix: run the same command again to resume (finished jobs are skipped)")
+INTERRUPTED = (
+    "interrupted; the jobs that finished are kept in the output folder and the ones in flight were "
+    "dropped. Fix: run the same command again to resume (finished jobs are skipped)"
+)
 
 
 class Terminated(KeyboardInterrupt):
@@ -52,27 +54,59 @@ def sigterm_stops() -> Iterator[None]:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("manifest", nargs="?", metavar="MANIFEST",
-                        help="CSV (source,target[,mode,id,options]) or JSON-lines file of jobs; paths relative to it")
+    parser.add_argument(
+        "manifest",
+        nargs="?",
+        metavar="MANIFEST",
+        help="CSV (source,target[,mode,id,options]) or JSON-lines file of jobs; paths relative to it",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (maps/, summary.csv)")
     parser.add_argument("--reference", metavar="REF", help="match every scan in --folder against this mesh")
     parser.add_argument("--folder", metavar="SCANS", help="folder of scans (with --reference)")
     parser.add_argument("--pattern", default="*", help="file-name pattern inside --folder (default: all mesh files)")
-    parser.add_argument("--mode", default="auto", choices=list(MODES),
-                        help="matching mode for jobs that do not name one (default auto; a target ending in .npz is "
-                             "a trained model from 'nrp train': the job is a learned prediction)")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80")
-    parser.add_argument("--workers", type=positive_int(1, 1024, example=2), default=None,
-                        help="local worker processes, 1-1024 (default: CPU cores)")
-    parser.add_argument("--threads-per-worker", type=positive_int(1, 1024, example=1), default=None,
-                        help="BLAS threads per local worker (default: cores / workers)")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs nrp[cluster])")
-    parser.add_argument("--cache-dir", default=None,
-                        help="per-shape cache shared by all workers (default: $NRP_CACHE_DIR or the user cache)")
-    parser.add_argument("--max-attempts", type=positive_int(1, 100, example=3), default=3,
-                        help="runs of a job whose worker died, 1-100 (default 3)")
+    parser.add_argument(
+        "--mode",
+        default="auto",
+        choices=list(MODES),
+        help="matching mode for jobs that do not name one (default auto; a target ending in .npz is "
+        "a trained model from 'nrp train': the job is a learned prediction)",
+    )
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="matcher option for every job (value parsed as JSON), e.g. --option k_final=80",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int(1, 1024, example=2),
+        default=None,
+        help="local worker processes, 1-1024 (default: CPU cores)",
+    )
+    parser.add_argument(
+        "--threads-per-worker",
+        type=positive_int(1, 1024, example=1),
+        default=None,
+        help="BLAS threads per local worker (default: cores / workers)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run on an existing Dask cluster, e.g. tcp://host:8786 (needs nrp[cluster])",
+    )
+    parser.add_argument(
+        "--cache-dir",
+        default=None,
+        help="per-shape cache shared by all workers (default: $NRP_CACHE_DIR or the user cache)",
+    )
+    parser.add_argument(
+        "--max-attempts",
+        type=positive_int(1, 100, example=3),
+        default=3,
+        help="runs of a job whose worker died, 1-100 (default 3)",
+    )
 
 
 def _options(pairs: list[str]) -> dict:
@@ -104,9 +138,17 @@ def run(args, ctx) -> dict:
     if args.scheduler and args.workers:
         raise NRPInputError("--workers is for local runs; a Dask cluster has its own workers. Fix: drop --workers.")
     with sigterm_stops():
-        rep = run_batch(jobs, args.output, workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
-                        threads_per_worker=args.threads_per_worker, max_attempts=args.max_attempts,
-                        progress=not ctx.quiet, stream=sys.stderr)
+        rep = run_batch(
+            jobs,
+            args.output,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            cache_dir=args.cache_dir,
+            threads_per_worker=args.threads_per_worker,
+            max_attempts=args.max_attempts,
+            progress=not ctx.quiet,
+            stream=sys.stderr,
+        )
     if not ctx.quiet:
         print(format_report(rep), file=sys.stderr, flush=True)
     if rep["errors"] or rep["not_run"]:

@@ -27,18 +27,42 @@ def add_arguments(parser) -> None:
     parser.add_argument("map", metavar="MAP", help="map file SOURCE -> TARGET (from 'nrp match SOURCE TARGET')")
     parser.add_argument("source", metavar="SOURCE", help="source mesh (the reference / design)")
     parser.add_argument("target", metavar="TARGET", help="target mesh (the scan / later stage)")
-    parser.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid",
-                        help="best alignment of the matched points before measuring (default rigid)")
-    parser.add_argument("--tolerance", type=finite_float(0.0, example=0.01), default=None,
-                        help="allowed displacement, model units (>= 0)")
-    parser.add_argument("--critical", metavar="FILE", default=None,
-                        help="source vertex ids that must stay within tolerance (.npy or text, one per line)")
-    parser.add_argument("--regions", metavar="FILE", default=None,
-                        help="per-source-vertex integer labels (.npy or text; -1 none) summarised separately")
-    parser.add_argument("--stretch-radius", type=finite_float(0.0, 1.0, lo_open=True, example=0.08), default=0.08,
-                        help="stretch neighbourhood / sqrt(area), in (0, 1] (default 0.08)")
-    parser.add_argument("--ply", metavar="OUT.ply", default=None,
-                        help=f"also write the source coloured by displacement ({', '.join(MESH_OUTPUT_SUFFIXES)})")
+    parser.add_argument(
+        "--align",
+        choices=["none", "rigid", "similarity"],
+        default="rigid",
+        help="best alignment of the matched points before measuring (default rigid)",
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=finite_float(0.0, example=0.01),
+        default=None,
+        help="allowed displacement, model units (>= 0)",
+    )
+    parser.add_argument(
+        "--critical",
+        metavar="FILE",
+        default=None,
+        help="source vertex ids that must stay within tolerance (.npy or text, one per line)",
+    )
+    parser.add_argument(
+        "--regions",
+        metavar="FILE",
+        default=None,
+        help="per-source-vertex integer labels (.npy or text; -1 none) summarised separately",
+    )
+    parser.add_argument(
+        "--stretch-radius",
+        type=finite_float(0.0, 1.0, lo_open=True, example=0.08),
+        default=0.08,
+        help="stretch neighbourhood / sqrt(area), in (0, 1] (default 0.08)",
+    )
+    parser.add_argument(
+        "--ply",
+        metavar="OUT.ply",
+        default=None,
+        help=f"also write the source coloured by displacement ({', '.join(MESH_OUTPUT_SUFFIXES)})",
+    )
     parser.add_argument("--histogram", metavar="OUT.png", default=None, help="also write a histogram of displacements")
     parser.add_argument("-o", "--output", metavar="REPORT.json", required=True, help="report file")
 
@@ -53,7 +77,9 @@ def _read_int_list(path: str, what: str) -> np.ndarray:
     except NRPInputError:
         raise
     except Exception as exc:
-        raise NRPInputError(f"cannot read {what} '{p}': {type(exc).__name__}: {exc}. Fix: one integer per line, or a .npy array.") from None
+        raise NRPInputError(
+            f"cannot read {what} '{p}': {type(exc).__name__}: {exc}. Fix: one integer per line, or a .npy array."
+        ) from None
     arr = np.asarray(arr).reshape(-1)
     if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr))):
         raise NRPInputError(f"{what} '{p}' holds non-integer values. Fix: list vertex indices.")
@@ -132,13 +158,27 @@ def run(args, ctx) -> dict:
     critical = _read_int_list(args.critical, "critical vertex list") if args.critical else None
     regions = _read_int_list(args.regions, "region labels") if args.regions else None
     ctx.progress("measuring displacements")
-    rep = deformation_report(source, target, vmap, align=args.align, tolerance=args.tolerance,
-                             critical=critical, regions=regions, stretch_radius=args.stretch_radius)
+    rep = deformation_report(
+        source,
+        target,
+        vmap,
+        align=args.align,
+        tolerance=args.tolerance,
+        critical=critical,
+        regions=regions,
+        stretch_radius=args.stretch_radius,
+    )
     out = Path(args.output)
     written = _write_files(args, rep, out)
     report, not_finite = json_safe({**rep.to_json(), "files": written})
-    warnings = [f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"
-                + (f" and {len(not_finite) - 5} more" if len(not_finite) > 5 else "")] if not_finite else []
+    warnings = (
+        [
+            f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"
+            + (f" and {len(not_finite) - 5} more" if len(not_finite) > 5 else "")
+        ]
+        if not_finite
+        else []
+    )
     report["warnings"] = warnings
     try:
         atomic_write_text(out, json.dumps(report, indent=2, default=float, allow_nan=False))
@@ -148,13 +188,22 @@ def run(args, ctx) -> dict:
         raise
     s = rep.summary["magnitude"]
     if not ctx.json_output:
-        print(f"displacement: mean {s.get('mean', float('nan')):.4g}, max {s.get('max', float('nan')):.4g} "
-              f"({rep.summary['matched_fraction']:.0%} of vertices matched); median edge change "
-              f"{rep.summary['edge_change'].get('median', float('nan')):.2%}")
+        print(
+            f"displacement: mean {s.get('mean', float('nan')):.4g}, max {s.get('max', float('nan')):.4g} "
+            f"({rep.summary['matched_fraction']:.0%} of vertices matched); median edge change "
+            f"{rep.summary['edge_change'].get('median', float('nan')):.2%}"
+        )
         if rep.tolerance is not None:
             t = rep.tolerance
-            print(f"tolerance {t['tolerance']:g} on {t['checked']}: {'PASS' if t['passed'] else 'FAIL'} "
-                  f"({t['n_failed']} of {t['n_checked']} out)")
+            print(
+                f"tolerance {t['tolerance']:g} on {t['checked']}: {'PASS' if t['passed'] else 'FAIL'} "
+                f"({t['n_failed']} of {t['n_checked']} out)"
+            )
     code = 0 if rep.within_tolerance else 3
-    return {"exit_code": code, "report": str(out), "within_tolerance": rep.within_tolerance,
-            "summary": {"magnitude": s, "matched_fraction": rep.summary["matched_fraction"]}, "warnings": warnings}
+    return {
+        "exit_code": code,
+        "report": str(out),
+        "within_tolerance": rep.within_tolerance,
+        "summary": {"magnitude": s, "matched_fraction": rep.summary["matched_fraction"]},
+        "warnings": warnings,
+    }

@@ -27,8 +27,12 @@ HELP = "deformation reports for every row of a manifest; list the pairs out of t
 def add_arguments(parser) -> None:
     parser.add_argument("manifest", metavar="MANIFEST", help="CSV with columns map,source,target[,id,critical]")
     parser.add_argument("--align", choices=["none", "rigid", "similarity"], default="rigid")
-    parser.add_argument("--tolerance", type=finite_float(0.0, example=0.01), default=None,
-                        help="allowed displacement, model units (>= 0)")
+    parser.add_argument(
+        "--tolerance",
+        type=finite_float(0.0, example=0.01),
+        default=None,
+        help="allowed displacement, model units (>= 0)",
+    )
     parser.add_argument("-o", "--output", metavar="REPORT.json", required=True)
 
 
@@ -36,12 +40,16 @@ def read_manifest(path: str) -> list[dict[str, str]]:
     p = Path(path)
     text = read_input_text(p, "manifest")
     if "\x00" in text:
-        raise NRPInputError(f"cannot read manifest '{p}': it holds a NUL byte (binary data, not CSV text). "
-                            "Fix: pass a CSV text file with a header line map,source,target.")
+        raise NRPInputError(
+            f"cannot read manifest '{p}': it holds a NUL byte (binary data, not CSV text). "
+            "Fix: pass a CSV text file with a header line map,source,target."
+        )
     try:
         rows = list(csv.DictReader(io.StringIO(text, newline="")))
     except (csv.Error, UnicodeDecodeError) as exc:
-        raise NRPInputError(f"cannot read manifest '{p}': {exc}. Fix: a CSV with a header line map,source,target.") from None
+        raise NRPInputError(
+            f"cannot read manifest '{p}': {exc}. Fix: a CSV with a header line map,source,target."
+        ) from None
     if not rows or not {"map", "source", "target"} <= set(rows[0]):
         raise NRPInputError(f"manifest '{p}' needs a header with the columns map, source and target. Fix: add it.")
     base = p.parent
@@ -67,25 +75,48 @@ def run(args, ctx) -> dict:
         ctx.progress(f"pair {i + 1}/{len(rows)}: {r['id']}")
         try:
             crit = _read_int_list(r["critical"], "critical vertex list") if r.get("critical") else None
-            rep = deformation_report(load_shape(r["source"]), load_shape(r["target"]), Map.load(r["map"]),
-                                     align=args.align, tolerance=args.tolerance, critical=crit)
+            rep = deformation_report(
+                load_shape(r["source"]),
+                load_shape(r["target"]),
+                Map.load(r["map"]),
+                align=args.align,
+                tolerance=args.tolerance,
+                critical=crit,
+            )
         except NRPInputError as exc:
             errors.append({"id": r["id"], "error": str(exc)})
             entries.append({"id": r["id"], "status": "error", "error": str(exc)})
             continue
-        e = {"id": r["id"], "status": "ok", "map": r["map"],
-             "magnitude": rep.summary["magnitude"], "edge_change": rep.summary["edge_change"],
-             "matched_fraction": rep.summary["matched_fraction"], "tolerance": rep.tolerance}
+        e = {
+            "id": r["id"],
+            "status": "ok",
+            "map": r["map"],
+            "magnitude": rep.summary["magnitude"],
+            "edge_change": rep.summary["edge_change"],
+            "matched_fraction": rep.summary["matched_fraction"],
+            "tolerance": rep.tolerance,
+        }
         if not rep.within_tolerance:
             e["status"] = "out_of_tolerance"
-            out_of_tol.append({"id": r["id"], "n_failed": rep.tolerance["n_failed"],
-                               "worst": rep.tolerance["worst"][:3]})
+            out_of_tol.append(
+                {"id": r["id"], "n_failed": rep.tolerance["n_failed"], "worst": rep.tolerance["worst"][:3]}
+            )
         entries.append(e)
-    report = {"manifest": args.manifest, "align": args.align, "tolerance": args.tolerance,
-              "n_pairs": len(rows), "n_out_of_tolerance": len(out_of_tol), "n_errors": len(errors),
-              "out_of_tolerance": out_of_tol, "errors": errors, "pairs": entries}
+    report = {
+        "manifest": args.manifest,
+        "align": args.align,
+        "tolerance": args.tolerance,
+        "n_pairs": len(rows),
+        "n_out_of_tolerance": len(out_of_tol),
+        "n_errors": len(errors),
+        "out_of_tolerance": out_of_tol,
+        "errors": errors,
+        "pairs": entries,
+    }
     report, not_finite = json_safe(report)
-    warnings = [f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"] if not_finite else []
+    warnings = (
+        [f"not a finite number, written as null in the report: {', '.join(not_finite[:5])}"] if not_finite else []
+    )
     report["warnings"] = warnings
     atomic_write_text(args.output, json.dumps(report, indent=2, default=float, allow_nan=False))
     if not ctx.json_output:
@@ -95,5 +126,11 @@ def run(args, ctx) -> dict:
         for e in errors:
             print(f"  error: {e['id']}: {e['error']}")
     code = 3 if (out_of_tol or errors) else 0
-    return {"exit_code": code, "report": args.output, "n_pairs": len(rows),
-            "n_out_of_tolerance": len(out_of_tol), "n_errors": len(errors), "warnings": warnings}
+    return {
+        "exit_code": code,
+        "report": args.output,
+        "n_pairs": len(rows),
+        "n_out_of_tolerance": len(out_of_tol),
+        "n_errors": len(errors),
+        "warnings": warnings,
+    }

@@ -22,10 +22,22 @@ HELP = "run the main job on the bundled sample scene and show the result"
 
 JOBS = [
     # (label, source, target, mode, ground truth, symmetric ground truth)
-    ("full: creature pose 0 -> pose 2", "creature/Creature_pose0.ply", "creature/Creature_pose2.ply", "full",
-     "gt/Creature_pose0__Creature_pose2.npz", "gt/Creature_pose0__Creature_pose2.sym.npz"),
-    ("partial: cut piece of pose 1 -> full pose 1", "creature/Creature_pose1_partial_cut.ply",
-     "creature/Creature_pose1.ply", "partial", "gt/Creature_pose1_partial_cut__Creature_pose1.npz", None),
+    (
+        "full: creature pose 0 -> pose 2",
+        "creature/Creature_pose0.ply",
+        "creature/Creature_pose2.ply",
+        "full",
+        "gt/Creature_pose0__Creature_pose2.npz",
+        "gt/Creature_pose0__Creature_pose2.sym.npz",
+    ),
+    (
+        "partial: cut piece of pose 1 -> full pose 1",
+        "creature/Creature_pose1_partial_cut.ply",
+        "creature/Creature_pose1.ply",
+        "partial",
+        "gt/Creature_pose1_partial_cut__Creature_pose1.npz",
+        None,
+    ),
 ]
 
 
@@ -35,7 +47,9 @@ def sample_data_dir() -> Path:
 
     d = Path(sample_scenes.__file__).resolve().parent / "data"
     if not (d / "scenes.json").is_file():
-        raise NRPInputError(f"the bundled sample scene is missing ({d}). Fix: reinstall nrp, or run 'nrp make-samples -o DIR'.")
+        raise NRPInputError(
+            f"the bundled sample scene is missing ({d}). Fix: reinstall nrp, or run 'nrp make-samples -o DIR'."
+        )
     return d
 
 
@@ -45,8 +59,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args, ctx) -> dict:
-    from nrp_core.cli_checks import check_output_path
     from nrp_core.align import robust_alignment
+    from nrp_core.cli_checks import check_output_path
     from nrp_core.evaluate import evaluate_map
     from nrp_core.maps import Map
     from nrp_core.match import match_shapes
@@ -63,7 +77,9 @@ def run(args, ctx) -> dict:
         ctx.progress(f"{label}: loading")
         source, target = load_shape(data / src_rel), load_shape(data / tgt_rel)
         t0 = time.perf_counter()
-        m = match_shapes(source, target, mode=mode, progress=lambda f, msg, label=label: ctx.progress(f"{label}: {msg}"))
+        m = match_shapes(
+            source, target, mode=mode, progress=lambda f, msg, label=label: ctx.progress(f"{label}: {msg}")
+        )
         seconds = time.perf_counter() - t0
         map_path = out / f"map_{i}.npz"
         m.source_name, m.target_name = str(data / src_rel), str(data / tgt_rel)
@@ -71,11 +87,18 @@ def run(args, ctx) -> dict:
         gt = Map.load(data / gt_rel).target
         gt_sym = Map.load(data / sym_rel).target if sym_rel else None
         metrics = evaluate_map(m.target, gt, target, gt_sym=gt_sym, pred_target_region=m.extras.get("target_region"))
-        row = {"job": label, "source": src_rel, "target": tgt_rel, "mode": m.meta.get("mode", mode),
-               "seconds": round(seconds, 2), "mean_error_x100": round(100 * metrics["mean_error"], 2),
-               "princeton_auc": round(metrics["princeton_auc"], 3),
-               "matched_fraction": round(m.matched_fraction, 3), "mean_confidence": round(m.mean_confidence, 3),
-               "map_file": str(map_path)}
+        row = {
+            "job": label,
+            "source": src_rel,
+            "target": tgt_rel,
+            "mode": m.meta.get("mode", mode),
+            "seconds": round(seconds, 2),
+            "mean_error_x100": round(100 * metrics["mean_error"], 2),
+            "princeton_auc": round(metrics["princeton_auc"], 3),
+            "matched_fraction": round(m.matched_fraction, 3),
+            "mean_confidence": round(m.mean_confidence, 3),
+            "map_file": str(map_path),
+        }
         if "overlap" in metrics:
             row["overlap_iou"] = round(metrics["overlap"]["iou"], 3)
         if "mean_error_symmetric" in metrics:
@@ -92,13 +115,29 @@ def run(args, ctx) -> dict:
             pic = out / f"match_{i}.png"
             # show the target in the source's frame (rigid fit through the map) so poses compare
             ok = m.target >= 0
-            al = robust_alignment(target.values_to_original(target.vertices)[m.target[ok]],
-                                  source.values_to_original(source.vertices)[ok], "rigid")
-            render_meshes(pic, [
-                (al.apply(target.vertices), target.faces, tgt_colors, f"target: {Path(tgt_rel).stem}"),
-                (source.vertices, source.faces, carried[source.internal_to_original], f"source ({row['mode']}): colours through nrp's map"),
-                (source.vertices, source.faces, snapped[source.internal_to_original], "same, nearest matched vertex"),
-            ])
+            al = robust_alignment(
+                target.values_to_original(target.vertices)[m.target[ok]],
+                source.values_to_original(source.vertices)[ok],
+                "rigid",
+            )
+            render_meshes(
+                pic,
+                [
+                    (al.apply(target.vertices), target.faces, tgt_colors, f"target: {Path(tgt_rel).stem}"),
+                    (
+                        source.vertices,
+                        source.faces,
+                        carried[source.internal_to_original],
+                        f"source ({row['mode']}): colours through nrp's map",
+                    ),
+                    (
+                        source.vertices,
+                        source.faces,
+                        snapped[source.internal_to_original],
+                        "same, nearest matched vertex",
+                    ),
+                ],
+            )
             row["picture"] = str(pic)
     if not args.no_pictures:
         plot_curves(out / "princeton.png", curves)
@@ -107,7 +146,12 @@ def run(args, ctx) -> dict:
     if not ctx.json_output:
         print(f"{'job':48s} {'mode':>8s} {'err x100':>9s} {'AUC':>6s} {'matched':>8s} {'time s':>7s}")
         for r in results:
-            print(f"{r['job']:48s} {r['mode']:>8s} {r['mean_error_x100']:9.2f} {r['princeton_auc']:6.3f} "
-                  f"{r['matched_fraction']:8.1%} {r['seconds']:7.2f}")
-        print(f"wrote {out / 'summary.json'}" + ("" if args.no_pictures else f", pictures {out}/match_*.png, {out}/princeton.png"))
+            print(
+                f"{r['job']:48s} {r['mode']:>8s} {r['mean_error_x100']:9.2f} {r['princeton_auc']:6.3f} "
+                f"{r['matched_fraction']:8.1%} {r['seconds']:7.2f}"
+            )
+        print(
+            f"wrote {out / 'summary.json'}"
+            + ("" if args.no_pictures else f", pictures {out}/match_*.png, {out}/princeton.png")
+        )
     return summary

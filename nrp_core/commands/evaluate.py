@@ -54,8 +54,10 @@ def read_ground_truth(spec: str, n_source: int, target=None) -> np.ndarray:
 def _topk_fits(m, path: str, target) -> None:
     """A map file's ``topk_index`` must point at vertices of ``target`` (a Shape), as in every other reader."""
     if m.topk_index is not None and m.topk_index.max(initial=-1) >= target.n_original:
-        raise NRPInputError(f"'{path}': 'topk_index' points to vertex {int(m.topk_index.max())} but '{target.name}' has "
-                            f"{target.n_original}. Fix: the map belongs to another mesh (or its direction is reversed).")
+        raise NRPInputError(
+            f"'{path}': 'topk_index' points to vertex {int(m.topk_index.max())} but '{target.name}' has "
+            f"{target.n_original}. Fix: the map belongs to another mesh (or its direction is reversed)."
+        )
 
 
 def run(args, ctx) -> dict:
@@ -69,24 +71,32 @@ def run(args, ctx) -> dict:
         check_output_path(args.plot, (".png",), option="--plot", example="curve.png")
     m = Map.load(args.map)
     if not (m.target >= 0).any():
-        raise NRPInputError(f"the map '{args.map}' matches no vertex (every entry is -1): there is nothing to evaluate. "
-                            "Fix: evaluate a map that matches some vertices (check the 'nrp match' run that wrote it).")
+        raise NRPInputError(
+            f"the map '{args.map}' matches no vertex (every entry is -1): there is nothing to evaluate. "
+            "Fix: evaluate a map that matches some vertices (check the 'nrp match' run that wrote it)."
+        )
     tgt = load_shape(args.target)
     _topk_fits(m, args.map, tgt)
     gt = read_ground_truth(args.gt, m.n_source, tgt)
     if gt.shape[0] != m.n_source:
-        raise NRPInputError(f"the ground truth has {gt.shape[0]} entries but the map {m.n_source}. "
-                            "Fix: pass the ground truth of the map's source mesh (BCICP: SOURCE.vts:TARGET.vts).")
+        raise NRPInputError(
+            f"the ground truth has {gt.shape[0]} entries but the map {m.n_source}. "
+            "Fix: pass the ground truth of the map's source mesh (BCICP: SOURCE.vts:TARGET.vts)."
+        )
     if not (gt >= 0).any():
-        raise NRPInputError(f"the ground truth '{args.gt}' has no vertex with a counterpart (every entry is -1 or NaN). "
-                            "Fix: pass a ground truth with 0-based target vertex ids.")
+        raise NRPInputError(
+            f"the ground truth '{args.gt}' has no vertex with a counterpart (every entry is -1 or NaN). "
+            "Fix: pass a ground truth with 0-based target vertex ids."
+        )
     sym = read_ground_truth(args.sym, m.n_source, tgt) if args.sym else None
     region = m.extras.get("target_region") if m.extras else None
     ctx.progress("geodesic distances on the target")
     res = evaluate_map(m.target, gt, tgt, gt_sym=sym, normalize=args.normalize, pred_target_region=region)
     if res["n_evaluated"] == 0:
-        raise NRPInputError("no source vertex is matched in both the map and the ground truth, so no error can be measured. "
-                            "Fix: check that the map and the ground truth belong to the same pair of meshes.")
+        raise NRPInputError(
+            "no source vertex is matched in both the map and the ground truth, so no error can be measured. "
+            "Fix: check that the map and the ground truth belong to the same pair of meshes."
+        )
     res["x100"] = {"mean_error": 100 * res["mean_error"]}
     if "mean_error_symmetric" in res:
         res["x100"]["mean_error_symmetric"] = 100 * res["mean_error_symmetric"]
@@ -106,10 +116,16 @@ def run(args, ctx) -> dict:
     if not ctx.json_output:
         if args.output:
             err, auc = res["mean_error"], res["princeton_auc"]
-            print(f"mean error x100 {'n/a' if err is None else f'{100 * err:.2f}'}, "
-                  f"Princeton AUC {'n/a' if auc is None else f'{auc:.3f}'} -> {args.output}")
+            print(
+                f"mean error x100 {'n/a' if err is None else f'{100 * err:.2f}'}, "
+                f"Princeton AUC {'n/a' if auc is None else f'{auc:.3f}'} -> {args.output}"
+            )
         else:
             print(text)
     sys.stdout.flush()
-    return {"mean_error": res["mean_error"], "princeton_auc": res["princeton_auc"], "output": args.output,
-            "warnings": warnings}
+    return {
+        "mean_error": res["mean_error"],
+        "princeton_auc": res["princeton_auc"],
+        "output": args.output,
+        "warnings": warnings,
+    }

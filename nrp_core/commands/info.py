@@ -21,8 +21,10 @@ def run(args, ctx) -> dict:
         info = s.summary()
         shapes.append(info)
         if not ctx.json_output:
-            print(f"{path}: {info['vertices']} vertices, {info['faces']} faces, area {info['area']:.6g}, "
-                  f"{info['components']} component(s){'' if info['manifold'] else ', non-manifold'}")
+            print(
+                f"{path}: {info['vertices']} vertices, {info['faces']} faces, area {info['area']:.6g}, "
+                f"{info['components']} component(s){'' if info['manifold'] else ', non-manifold'}"
+            )
             for w in info["warnings"]:
                 print(f"  repaired/noted: {w}")
         sys.stdout.flush()

@@ -15,11 +15,20 @@ def add_arguments(parser) -> None:
     parser.add_argument("source", metavar="SOURCE", help="mesh file (OBJ, PLY, OFF, STL, glTF)")
     parser.add_argument("target", metavar="TARGET", help="mesh file")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="map file to write")
-    parser.add_argument("--mode", default="auto", choices=list(MATCH_MODES),
-                        help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
-                             "auto (default): decided from the shapes")
-    parser.add_argument("--k", type=positive_int(10, 1000, example=120), default=None, metavar="K",
-                        help="final spectral basis size, 10-1000 (default per mode)")
+    parser.add_argument(
+        "--mode",
+        default="auto",
+        choices=list(MATCH_MODES),
+        help="full: both complete; partial: SOURCE is a part of TARGET; partial2partial: both partial; "
+        "auto (default): decided from the shapes",
+    )
+    parser.add_argument(
+        "--k",
+        type=positive_int(10, 1000, example=120),
+        default=None,
+        metavar="K",
+        help="final spectral basis size, 10-1000 (default per mode)",
+    )
 
 
 def run(args, ctx) -> dict:
@@ -34,25 +43,44 @@ def run(args, ctx) -> dict:
     if args.k is not None:
         smallest = min((src, tgt), key=lambda s: s.n_vertices)
         if args.k >= smallest.n_vertices:
-            raise NRPInputError(f"--k {args.k} asks for more eigenfunctions than '{smallest.name}' has vertices "
-                                f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k.")
+            raise NRPInputError(
+                f"--k {args.k} asks for more eigenfunctions than '{smallest.name}' has vertices "
+                f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k."
+            )
         opts[BASIS_SIZE_OPTION] = args.k  # every mode's parameters name the final basis size alike (nrp_core.params)
     m = match_shapes(src, tgt, args.mode, opts, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"))
     m.save(args.output)
     quality = quality_of(m.meta)
     if not ctx.json_output:
         q = "" if quality is None else f", quality {quality:.2f}"
-        print(f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
-              f"mean confidence {m.mean_confidence:.2f}{q}, {m.meta['time_total_s']:.1f} s")
-    warnings = [] if m.matched_fraction > 0 else [f"the map matches no vertex of '{src.name}' (every entry is -1). "
-                                                  "Fix: check that the shapes overlap, or try another --mode."]
+        print(
+            f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
+            f"mean confidence {m.mean_confidence:.2f}{q}, {m.meta['time_total_s']:.1f} s"
+        )
+    warnings = (
+        []
+        if m.matched_fraction > 0
+        else [
+            f"the map matches no vertex of '{src.name}' (every entry is -1). "
+            "Fix: check that the shapes overlap, or try another --mode."
+        ]
+    )
     low = low_quality_warning(m.meta, src.name)
     if low:
         warnings.append(low)
     left_out = (m.meta.get("components") or {}).get("left_out") or []
     if left_out:
-        warnings.append(f"{len(left_out)} small piece(s) of '{src.name}' ({sum(p['vertices'] for p in left_out)} vertices) "
-                        "have no partner piece on the target and map to -1 (the main body is matched).")
-    return {"output": str(args.output), "mode": m.meta["mode"], "matched_fraction": m.matched_fraction,
-            "mean_confidence": m.mean_confidence, "quality": quality, "low_quality": bool(low),
-            "time_s": m.meta["time_total_s"], "warnings": warnings}
+        warnings.append(
+            f"{len(left_out)} small piece(s) of '{src.name}' ({sum(p['vertices'] for p in left_out)} vertices) "
+            "have no partner piece on the target and map to -1 (the main body is matched)."
+        )
+    return {
+        "output": str(args.output),
+        "mode": m.meta["mode"],
+        "matched_fraction": m.matched_fraction,
+        "mean_confidence": m.mean_confidence,
+        "quality": quality,
+        "low_quality": bool(low),
+        "time_s": m.meta["time_total_s"],
+        "warnings": warnings,
+    }

@@ -25,14 +25,35 @@ def add_arguments(parser) -> None:
     parser.add_argument("target", metavar="TARGET", nargs="+", help="target mesh(es); several form one scene")
     g = parser.add_mutually_exclusive_group()
     g.add_argument("-k", type=positive_int(1, 100, example=4), default=None, help="number of parts to find, 1-100")
-    g.add_argument("--auto", action="store_true", help="choose K automatically (default without -k): for several target meshes, each mesh's best same-side part plus, when every such mesh also has one, its best mirror image; for one mesh, the jumps in cluster sizes")
-    parser.add_argument("--c0", type=finite_float(0.0, 1.0, hi_open=True, example=0.7), default=0.7,
-                        help="consistency threshold in [0, 1) (default 0.7)")
-    parser.add_argument("--delta", type=finite_float(0.0, 1.0, lo_open=True, example=0.25), default=0.25,
-                        help="disc radius / query diameter, in (0, 1] (default 0.25)")
-    parser.add_argument("-r", type=finite_float(0.0, 10.0, lo_open=True, example=2), default=2.0,
-                        help="raw candidates per query vertex (per target mesh), percent of |Q|, in (0, 10] (the seed's range; default 2, its Figure 8)")
-    parser.add_argument("--h", type=positive_int(1, 100, example=10), default=10, help="proposals per vertex and round, 1-100 (default 10)")
+    g.add_argument(
+        "--auto",
+        action="store_true",
+        help="choose K automatically (default without -k): for several target meshes, each mesh's best same-side part plus, when every such mesh also has one, its best mirror image; for one mesh, the jumps in cluster sizes",
+    )
+    parser.add_argument(
+        "--c0",
+        type=finite_float(0.0, 1.0, hi_open=True, example=0.7),
+        default=0.7,
+        help="consistency threshold in [0, 1) (default 0.7)",
+    )
+    parser.add_argument(
+        "--delta",
+        type=finite_float(0.0, 1.0, lo_open=True, example=0.25),
+        default=0.25,
+        help="disc radius / query diameter, in (0, 1] (default 0.25)",
+    )
+    parser.add_argument(
+        "-r",
+        type=finite_float(0.0, 10.0, lo_open=True, example=2),
+        default=2.0,
+        help="raw candidates per query vertex (per target mesh), percent of |Q|, in (0, 10] (Tam et al. 2014's range; default 2)",
+    )
+    parser.add_argument(
+        "--h",
+        type=positive_int(1, 100, example=10),
+        default=10,
+        help="proposals per vertex and round, 1-100 (default 10)",
+    )
     parser.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output parts file")
 
 
@@ -44,8 +65,10 @@ def empty_part_warnings(maps: np.ndarray) -> list[str]:
     empty = np.flatnonzero((maps < 0).all(axis=1))
     if empty.size == 0:
         return []
-    return [f"part(s) {empty.tolist()} of {maps.shape[0]} match no query vertex (every entry -1). "
-            "Fix: check the query is a part of the target, or lower --c0."]
+    return [
+        f"part(s) {empty.tolist()} of {maps.shape[0]} match no query vertex (every entry -1). "
+        "Fix: check the query is a part of the target, or lower --c0."
+    ]
 
 
 def run(args, ctx) -> dict:
@@ -55,8 +78,11 @@ def run(args, ctx) -> dict:
     query = load_shape(args.query)
     targets = [load_shape(t) for t in args.target]
     res = find_parts(
-        query, targets if len(targets) > 1 else targets[0], None if args.auto else args.k,
-        {"c0": args.c0, "delta": args.delta, "r": args.r, "h": args.h}, progress=lambda f, m: ctx.progress(f"{f:4.0%} {m}"),
+        query,
+        targets if len(targets) > 1 else targets[0],
+        None if args.auto else args.k,
+        {"c0": args.c0, "delta": args.delta, "r": args.r, "h": args.h},
+        progress=lambda f, m: ctx.progress(f"{f:4.0%} {m}"),
     )
     arrays = res.to_arrays()
     with atomic_path(args.output, suffix=".npz") as tmp:

@@ -22,9 +22,13 @@ HELP = "template-free puzzle: overlaps, maps and a common labelling of N partial
 def add_arguments(parser) -> None:
     parser.add_argument("pieces", metavar="PIECE", nargs="+", help="two or more mesh files (OBJ, PLY, OFF, STL, glTF)")
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created)")
-    parser.add_argument("--min-overlap", type=finite_float(0.0, 1.0, lo_open=True, hi_open=True, example=0.05),
-                        default=None, metavar="F",
-                        help="smallest overlap (area fraction, in (0, 1)) that counts as overlapping (default 0.05)")
+    parser.add_argument(
+        "--min-overlap",
+        type=finite_float(0.0, 1.0, lo_open=True, hi_open=True, example=0.05),
+        default=None,
+        metavar="F",
+        help="smallest overlap (area fraction, in (0, 1)) that counts as overlapping (default 0.05)",
+    )
 
 
 def run(args, ctx) -> dict:
@@ -33,7 +37,9 @@ def run(args, ctx) -> dict:
     from nrp_core.puzzle import solve_puzzle
 
     if len(args.pieces) < 2:
-        raise NRPInputError(f"a puzzle needs at least 2 pieces, got {len(args.pieces)}. Fix: list two or more mesh files.")
+        raise NRPInputError(
+            f"a puzzle needs at least 2 pieces, got {len(args.pieces)}. Fix: list two or more mesh files."
+        )
     out = check_output_path(args.output, folder=True, example="puzzle_out")
     shapes = [load_shape(p) for p in args.pieces]
     params = {} if args.min_overlap is None else {"min_overlap": args.min_overlap}
@@ -47,15 +53,27 @@ def run(args, ctx) -> dict:
             with atomic_path(out / sub / f"{i}.npy", suffix=".npy") as tmp:
                 np.save(tmp, arr)
     summary, not_finite = json_safe({**res.summary(), "pieces": [str(p) for p in args.pieces]})
-    warnings = [f"not a finite number, written as null in summary.json: {', '.join(not_finite[:5])}"] if not_finite else []
+    warnings = (
+        [f"not a finite number, written as null in summary.json: {', '.join(not_finite[:5])}"] if not_finite else []
+    )
     if not res.pairs:
-        warnings.append("no two pieces overlap: no pair maps were written. "
-                        "Fix: check the pieces come from one shape, or lower --min-overlap.")
+        warnings.append(
+            "no two pieces overlap: no pair maps were written. "
+            "Fix: check the pieces come from one shape, or lower --min-overlap."
+        )
     summary["warnings"] = warnings
     with atomic_path(out / "summary.json", suffix=".json") as tmp:
         Path(tmp).write_text(json.dumps(summary, indent=1, default=str, allow_nan=False))
     if not ctx.json_output:
-        print(f"{out}: {len(shapes)} pieces, {len(res.pairs)} overlapping ordered pairs, extra pieces {res.extra}, "
-              f"{res.n_labels} template labels, {res.meta['time_total_s']:.1f} s")
-    return {"output": str(out), "pairs": len(res.pairs), "extra": res.extra, "n_labels": res.n_labels,
-            "time_s": res.meta["time_total_s"], "warnings": warnings}
+        print(
+            f"{out}: {len(shapes)} pieces, {len(res.pairs)} overlapping ordered pairs, extra pieces {res.extra}, "
+            f"{res.n_labels} template labels, {res.meta['time_total_s']:.1f} s"
+        )
+    return {
+        "output": str(out),
+        "pairs": len(res.pairs),
+        "extra": res.extra,
+        "n_labels": res.n_labels,
+        "time_s": res.meta["time_total_s"],
+        "warnings": warnings,
+    }

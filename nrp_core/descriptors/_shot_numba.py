@@ -20,7 +20,6 @@ import threading
 
 import numpy as np
 
-
 #: numba's default "workqueue" threading layer aborts the process when two Python
 #: threads launch parallel kernels at once (e.g. a Blender background job and a batch
 #: worker), so launches are serialised. The kernel itself uses all cores.
@@ -73,8 +72,17 @@ class Grid:
         self.h = float(h)
 
 
-def describe(grid: Grid, centres: np.ndarray, r: float, r_lrf: float, min_d: float, n_bins: int,
-             n_sectors: int, min_neighbors: int, threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def describe(
+    grid: Grid,
+    centres: np.ndarray,
+    r: float,
+    r_lrf: float,
+    min_d: float,
+    n_bins: int,
+    n_sectors: int,
+    min_neighbors: int,
+    threads: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normalised SHOT rows for ``centres (c, 3) float64``.
 
     Returns ``(desc (c, L) float64, support (c,) int64, lrf_count (c,) int64)``.
@@ -95,9 +103,24 @@ def describe(grid: Grid, centres: np.ndarray, r: float, r_lrf: float, min_d: flo
         try:
             with numba.parallel_chunksize(CHUNK_CENTRES):
                 shot_kernel(
-                    np.ascontiguousarray(centres, dtype=np.float64), grid.pts, grid.nrm, grid.keys, grid.starts,
-                    grid.origin, grid.dims.astype(np.int64), grid.h, grid.span, float(r), float(r_lrf), float(min_d),
-                    int(n_bins), int(n_sectors), int(min_neighbors), out, support, lrf,
+                    np.ascontiguousarray(centres, dtype=np.float64),
+                    grid.pts,
+                    grid.nrm,
+                    grid.keys,
+                    grid.starts,
+                    grid.origin,
+                    grid.dims.astype(np.int64),
+                    grid.h,
+                    grid.span,
+                    float(r),
+                    float(r_lrf),
+                    float(min_d),
+                    int(n_bins),
+                    int(n_sectors),
+                    int(min_neighbors),
+                    out,
+                    support,
+                    lrf,
                 )
         finally:
             numba.set_num_threads(before)

@@ -15,12 +15,18 @@ from numba import njit
 # Cephes ``atan`` rational approximation on |t| <= 0.66, accurate to double-precision
 # rounding (the tests compare it with numpy.arctan2).
 _P0, _P1, _P2, _P3, _P4 = (
-    -8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-    -1.228866684490136173410e2, -6.485021904942025371773e1,
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
 )
 _Q0, _Q1, _Q2, _Q3, _Q4 = (
-    2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-    4.853903996359136964868e2, 1.945506571482613964425e2,
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
 )
 _PI = math.pi
 _HALF_PI = 0.5 * math.pi
@@ -54,8 +60,7 @@ def atan2(y, x):
 
 
 @njit(error_model="numpy", boundscheck=False, nogil=True, cache=True)
-def bin_pass(qx_, qy_, qz_, ds, cosa, m, frame, r, n_bins, n_sectors,
-             i0, i1, i2, i3, i4, w0, w1, w2, w3, w4, lxs, lzs):
+def bin_pass(qx_, qy_, qz_, ds, cosa, m, frame, r, n_bins, n_sectors, i0, i1, i2, i3, i4, w0, w1, w2, w3, w4, lxs, lzs):
     """Histogram entries of the first ``m`` neighbours of one centre, in a given frame.
 
     Inputs: neighbour offsets ``qx_, qy_, qz_ (>= m,) float64`` (model units), distances
@@ -70,8 +75,17 @@ def bin_pass(qx_, qy_, qz_, ds, cosa, m, frame, r, n_bins, n_sectors,
     the z axis), plus its local x and z coordinates ``lxs, lzs`` for the sign rule.
     Same interpolation as :func:`nrp_core.descriptors._shot_kernel.histogram_from_pairs`.
     """
-    xx, xy, xz, yx, yy, yz, zx, zy, zz = (frame[0], frame[1], frame[2], frame[3], frame[4],
-                                          frame[5], frame[6], frame[7], frame[8])
+    xx, xy, xz, yx, yy, yz, zx, zy, zz = (
+        frame[0],
+        frame[1],
+        frame[2],
+        frame[3],
+        frame[4],
+        frame[5],
+        frame[6],
+        frame[7],
+        frame[8],
+    )
     nb1 = n_bins + 1
     inv_span = n_sectors / (2.0 * _PI)
     half_r = 0.5 * r

@@ -123,8 +123,24 @@ def _candidate_ranges(px, py, pz, keys, starts, origin, dims, h, span_c, r2, lo,
 
 @njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def shot_kernel(
-    centres, pts, nrm, keys, starts, origin, dims, h, span_c, r, r_lrf, min_d,
-    n_bins, n_sectors, min_neighbors, out, support_out, lrf_out,
+    centres,
+    pts,
+    nrm,
+    keys,
+    starts,
+    origin,
+    dims,
+    h,
+    span_c,
+    r,
+    r_lrf,
+    min_d,
+    n_bins,
+    n_sectors,
+    min_neighbors,
+    out,
+    support_out,
+    lrf_out,
 ):
     """Normalised SHOT rows of ``centres (c, 3)`` into ``out (c, L)`` (zero rows left as
     they are); ``support_out`` / ``lrf_out (c,) int64``: neighbours within ``r`` /
@@ -193,8 +209,30 @@ def shot_kernel(
             cosa[t] = nrm[j, 0] * zx + nrm[j, 1] * zy + nrm[j, 2] * zz
         lxs = fbuf[10]
         lzs = fbuf[11]
-        bin_pass(qxs, qys, qzs, ds, cosa, m, frame, r, n_bins, n_sectors,
-                 ibuf[1], ibuf[2], ibuf[3], ibuf[4], ibuf[5], fbuf[5], fbuf[6], fbuf[7], fbuf[8], fbuf[9], lxs, lzs)
+        bin_pass(
+            qxs,
+            qys,
+            qzs,
+            ds,
+            cosa,
+            m,
+            frame,
+            r,
+            n_bins,
+            n_sectors,
+            ibuf[1],
+            ibuf[2],
+            ibuf[3],
+            ibuf[4],
+            ibuf[5],
+            fbuf[5],
+            fbuf[6],
+            fbuf[7],
+            fbuf[8],
+            fbuf[9],
+            lxs,
+            lzs,
+        )
         # 4. sign rule: more neighbours strictly on the negative side -> flip; on a tie
         # the weighted first moment decides
         bal_x = 0

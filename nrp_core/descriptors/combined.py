@@ -114,7 +114,9 @@ def combined_descriptor(
     params = dict(params or {})
     unknown = set(params) - set(spec)
     if unknown:
-        raise NRPInputError(f"params given for blocks not in spec: {sorted(unknown)}. Fix: add them to spec or drop them.")
+        raise NRPInputError(
+            f"params given for blocks not in spec: {sorted(unknown)}. Fix: add them to spec or drop them."
+        )
     if normalize not in NORMALIZATIONS:
         raise NRPInputError(f"unknown normalisation {normalize!r}. Fix: use one of {NORMALIZATIONS}.")
     parts: list[np.ndarray] = []
@@ -146,5 +148,7 @@ def combined_descriptor(
         blocks[name] = slice(col, col + x.shape[1])
         col += x.shape[1]
     if not parts:
-        raise NRPInputError("the descriptor spec selects no block (all weights 0 or empty). Fix: give a block a weight > 0.")
+        raise NRPInputError(
+            "the descriptor spec selects no block (all weights 0 or empty). Fix: give a block a weight > 0."
+        )
     return CombinedDescriptor(np.concatenate(parts, axis=1), blocks)

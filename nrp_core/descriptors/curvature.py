@@ -72,7 +72,9 @@ def mean_curvature(shape: Shape, *, scale_free: bool = True) -> np.ndarray:
         e = shape.edges
         w = (~boundary[e[:, 1]]).astype(float), (~boundary[e[:, 0]]).astype(float)
         n = shape.n_vertices
-        A = sp.coo_matrix((np.concatenate(w), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)).tocsr()
+        A = sp.coo_matrix(
+            (np.concatenate(w), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)
+        ).tocsr()
         cnt = np.asarray(A.sum(axis=1)).ravel()
         avg = (A @ np.where(boundary, 0.0, H)) / np.maximum(cnt, 1)
         H = np.where(boundary & (cnt > 0), avg, H)

@@ -33,7 +33,9 @@ def first_nonzero(evals: np.ndarray) -> float:
     evals = np.asarray(evals, dtype=np.float64)
     nz = evals[evals > ZERO_EIGENVALUE_REL * float(evals.max(initial=0.0))]
     if nz.size == 0:
-        raise NRPInputError("the spectrum has no non-zero eigenvalue. Fix: compute more eigenpairs (k >= 2 per component).")
+        raise NRPInputError(
+            "the spectrum has no non-zero eigenvalue. Fix: compute more eigenpairs (k >= 2 per component)."
+        )
     return float(nz.min())
 
 
@@ -46,7 +48,9 @@ def hks_times(evals: np.ndarray, n_times: int = 100) -> np.ndarray:
     return np.geomspace(4.0 * np.log(10.0) / lam_max, 4.0 * np.log(10.0) / lam1, n_times)
 
 
-def hks_from_spectrum(evals: np.ndarray, evecs: np.ndarray, times: np.ndarray, area: float, *, heat_trace: bool = False) -> np.ndarray:
+def hks_from_spectrum(
+    evals: np.ndarray, evecs: np.ndarray, times: np.ndarray, area: float, *, heat_trace: bool = False
+) -> np.ndarray:
     """``(n, len(times)) float64`` area-scaled HKS from ``evals (k,)``, ``evecs (n, k)`` M-orthonormal."""
     evals = np.asarray(evals, dtype=np.float64)
     decay = np.exp(-np.outer(evals, np.asarray(times, dtype=np.float64)))  # (k, T)

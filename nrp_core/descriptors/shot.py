@@ -82,7 +82,9 @@ def shot_length(n_bins: int = 10, double_volumes: bool = True) -> int:
 def _geometry(shape_or_vertices, faces) -> tuple[np.ndarray, np.ndarray, str]:
     if isinstance(shape_or_vertices, Shape):
         if faces is not None:
-            raise NRPInputError("shot(): got a Shape and separate faces. Fix: pass either a Shape, or vertices and faces.")
+            raise NRPInputError(
+                "shot(): got a Shape and separate faces. Fix: pass either a Shape, or vertices and faces."
+            )
         return shape_or_vertices.vertices, shape_or_vertices.faces, shape_or_vertices.name
     try:
         v = np.asarray(shape_or_vertices, dtype=np.float64)
@@ -97,10 +99,14 @@ def _geometry(shape_or_vertices, faces) -> tuple[np.ndarray, np.ndarray, str]:
     else:
         f = np.asarray(faces)
         if f.ndim != 2 or f.shape[1] != 3 or (f.size and not np.issubdtype(f.dtype, np.integer)):
-            raise NRPInputError(f"shot(): faces have shape {f.shape} / dtype {f.dtype}. Fix: pass (m, 3) integer triangles.")
+            raise NRPInputError(
+                f"shot(): faces have shape {f.shape} / dtype {f.dtype}. Fix: pass (m, 3) integer triangles."
+            )
         f = f.astype(np.int64)
         if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
-            raise NRPInputError("shot(): face indices are out of range. Fix: faces must index rows of the vertex array.")
+            raise NRPInputError(
+                "shot(): face indices are out of range. Fix: faces must index rows of the vertex array."
+            )
     return v, f, "points"
 
 
@@ -109,7 +115,9 @@ def _radii(v, f, radius, lrf_radius, units, name) -> tuple[float, float]:
         lrf_radius = radius
     for label, r in (("radius", radius), ("lrf_radius", lrf_radius)):
         if not np.isfinite(r) or r <= 0:
-            raise NRPInputError(f"shot(): {label}={r} is not a positive number. Fix: pass e.g. radius=0.05 (x sqrt(area)).")
+            raise NRPInputError(
+                f"shot(): {label}={r} is not a positive number. Fix: pass e.g. radius=0.05 (x sqrt(area))."
+            )
     if units == "absolute":
         return float(radius), float(lrf_radius)
     if units != "sqrt_area":
@@ -132,7 +140,9 @@ def _indices(indices, n) -> np.ndarray:
     idx = np.asarray(indices)
     if idx.dtype == bool:
         if idx.shape != (n,):
-            raise NRPInputError(f"shot(): boolean indices have shape {idx.shape}, expected ({n},). Fix: one flag per vertex.")
+            raise NRPInputError(
+                f"shot(): boolean indices have shape {idx.shape}, expected ({n},). Fix: one flag per vertex."
+            )
         return np.flatnonzero(idx).astype(np.intp)
     if idx.size and not np.issubdtype(idx.dtype, np.integer):
         raise NRPInputError("shot(): indices are not integers. Fix: pass vertex indices (int) or a boolean mask.")
@@ -281,12 +291,16 @@ def shot(
     cidx = _indices(indices, n)
     min_d = 1e-9 * min(r, r_lrf)
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1):
-        raise NRPInputError(f"shot(): threads={threads!r}. Fix: pass a positive number of threads, or None for all cores.")
+        raise NRPInputError(
+            f"shot(): threads={threads!r}. Fix: pass a positive number of threads, or None for all cores."
+        )
 
     if normals is not None:
         nrm = np.asarray(normals, dtype=np.float64)
         if nrm.shape != (n, 3) or not np.isfinite(nrm).all():
-            raise NRPInputError(f"shot(): normals have shape {nrm.shape} (or non-finite values); expected ({n}, 3). Fix: one finite normal per vertex.")
+            raise NRPInputError(
+                f"shot(): normals have shape {nrm.shape} (or non-finite values); expected ({n}, 3). Fix: one finite normal per vertex."
+            )
         nrm = unit_rows(nrm)
     elif f.shape[0]:
         nrm = area_weighted_normals(v, f)
@@ -297,7 +311,9 @@ def shot(
     if backend not in ("auto", "numpy", "numba"):
         raise NRPInputError(f"shot(): backend={backend!r} is unknown. Fix: use 'auto', 'numpy' or 'numba'.")
     if backend == "numba" and not _shot_numba.available():
-        raise NRPInputError("shot(): backend='numba' but numba is not installed. Fix: pip install numba, or use backend='numpy'.")
+        raise NRPInputError(
+            "shot(): backend='numba' but numba is not installed. Fix: pip install numba, or use backend='numpy'."
+        )
     use_numba = backend == "numba" or (backend == "auto" and _shot_numba.available())
 
     out = np.zeros((len(cidx), length), dtype=dtype)
@@ -311,7 +327,9 @@ def shot(
         except Exception as exc:  # a broken numba install must not break 'auto'
             if backend == "numba" or isinstance(exc, NRPError):
                 raise
-            info.warnings.append(f"shot(): the numba kernel failed ({type(exc).__name__}: {exc}); used numpy instead. Fix: pip install -U numba, or pass backend='numpy'.")
+            info.warnings.append(
+                f"shot(): the numba kernel failed ({type(exc).__name__}: {exc}); used numpy instead. Fix: pip install -U numba, or pass backend='numpy'."
+            )
             zero_mask, few_lrf, support_total = _run_numpy(*args)
     else:
         zero_mask, few_lrf, support_total = _run_numpy(*args)
@@ -332,7 +350,9 @@ def shot(
 NUMBA_CENTRES_PER_LAUNCH = 8192
 
 
-def _run_numba(v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out, threads=None):
+def _run_numba(
+    v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, chunk_size, progress, out, threads=None
+):
     """Fill ``out`` with the numba kernel; returns ``(zero_mask, few_lrf, support_total)``."""
     r_max = max(r, r_lrf)
     zero_mask = np.zeros(len(cidx), bool)
@@ -346,7 +366,9 @@ def _run_numba(v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, 
     step = int(chunk_size or NUMBA_CENTRES_PER_LAUNCH)
     for s in range(0, len(cidx), step):
         rows = order[s : s + step]
-        hist, support, lrf_count = _shot_numba.describe(grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, threads)
+        hist, support, lrf_count = _shot_numba.describe(
+            grid, v[cidx[rows]], r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, threads
+        )
         out[rows] = hist
         zero_mask[rows] = ~hist.any(axis=1)
         few_lrf += int((lrf_count < LRF_MIN_POINTS).sum())
@@ -365,7 +387,9 @@ def _run_numpy(v, nrm, cidx, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, 
     step = _chunk_len(tree, v, cidx, max(r, r_lrf), chunk_size)
     for s in range(0, len(cidx), step):
         c_chunk = cidx[s : s + step]
-        hist, ok_lrf, support = _describe_chunk(tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, v_t, n_t)
+        hist, ok_lrf, support = _describe_chunk(
+            tree, v, nrm, c_chunk, r, r_lrf, min_d, n_bins, n_sectors, min_neighbors, v_t, n_t
+        )
         norm = np.sqrt(np.einsum("ij,ij->i", hist, hist))
         good = norm > 0
         hist[good] /= norm[good, None]

@@ -31,7 +31,9 @@ from nrp_core.spectral.eigen import Eigenbasis, as_eigenbasis
 RULES = ("aubry", "pyfm")
 
 
-def wks_energies(evals_unit: np.ndarray, n_energies: int = 100, *, rule: str = "aubry", wks_variance: float = 6.0) -> tuple[np.ndarray, float]:
+def wks_energies(
+    evals_unit: np.ndarray, n_energies: int = 100, *, rule: str = "aubry", wks_variance: float = 6.0
+) -> tuple[np.ndarray, float]:
     """``(energies (n_energies,), sigma)`` for a unit-area spectrum ``evals_unit (k,)`` by ``rule``."""
     if rule not in RULES:
         raise NRPInputError(f"unknown WKS rule '{rule}'. Fix: use one of {', '.join(RULES)}.")
@@ -54,7 +56,9 @@ def wks_energies(evals_unit: np.ndarray, n_energies: int = 100, *, rule: str = "
     return energies, float(sigma)
 
 
-def wks_from_spectrum(evals_unit: np.ndarray, evecs_unit: np.ndarray, energies: np.ndarray, sigma: float, *, floor: float = 0.0) -> np.ndarray:
+def wks_from_spectrum(
+    evals_unit: np.ndarray, evecs_unit: np.ndarray, energies: np.ndarray, sigma: float, *, floor: float = 0.0
+) -> np.ndarray:
     """``(n, len(energies)) float64`` WKS from a unit-area spectrum.
 
     ``evals_unit (k,)`` = ``lam * A``; ``evecs_unit (n, k)`` = ``phi * sqrt(A)``;

@@ -45,7 +45,7 @@ class GeodesicRows:
         out = np.empty((sources.size, self.n), dtype=np.float32)
         m = self._m
         for b0 in range(0, sources.size, block):
-            src = sources[b0:b0 + block]
+            src = sources[b0 : b0 + block]
             rhs = np.zeros((self.n, src.size))
             rhs[src, np.arange(src.size)] = 1.0
             u = self._heat.solve(rhs)
@@ -55,5 +55,5 @@ class GeodesicRows:
             div = self._D @ X.reshape(3 * m, -1)
             phi = self._poisson.solve(div)
             phi = phi - phi[src, np.arange(src.size)][None, :]
-            out[b0:b0 + block] = np.maximum(phi, 0.0).T
+            out[b0 : b0 + block] = np.maximum(phi, 0.0).T
         return out

@@ -22,8 +22,15 @@ def _internal(target: Shape, idx: np.ndarray) -> np.ndarray:
     return target.original_to_internal_indices(idx)
 
 
-def pointwise_geodesic_error(pred: np.ndarray, gt: np.ndarray, target: Shape, *, rows: GeodesicRows | None = None,
-                             normalize: str = "sqrt_area", dist_rows: tuple[np.ndarray, np.ndarray] | None = None):
+def pointwise_geodesic_error(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    target: Shape,
+    *,
+    rows: GeodesicRows | None = None,
+    normalize: str = "sqrt_area",
+    dist_rows: tuple[np.ndarray, np.ndarray] | None = None,
+):
     """Per-point normalised error ``(n_eval,) float64`` and the evaluated source indices ``(n_eval,)``.
 
     Evaluated points: ``gt >= 0`` and ``pred >= 0``. ``dist_rows``: optional precomputed
@@ -32,11 +39,15 @@ def pointwise_geodesic_error(pred: np.ndarray, gt: np.ndarray, target: Shape, *,
     pred = np.asarray(pred, dtype=np.int64).reshape(-1)
     gt = np.asarray(gt, dtype=np.int64).reshape(-1)
     if pred.shape != gt.shape:
-        raise NRPInputError(f"the map has {pred.size} entries but the ground truth {gt.size}. "
-                            "Fix: evaluate a map of the same source mesh the ground truth belongs to.")
+        raise NRPInputError(
+            f"the map has {pred.size} entries but the ground truth {gt.size}. "
+            "Fix: evaluate a map of the same source mesh the ground truth belongs to."
+        )
     n_t = target.n_original
     if pred.max(initial=-1) >= n_t or gt.max(initial=-1) >= n_t:
-        raise NRPInputError(f"map or ground truth points past the target's {n_t} vertices. Fix: pass the right TARGET mesh.")
+        raise NRPInputError(
+            f"map or ground truth points past the target's {n_t} vertices. Fix: pass the right TARGET mesh."
+        )
     pi, gi = _internal(target, pred), _internal(target, gt)
     ev = np.flatnonzero((gt >= 0) & (pred >= 0) & (pi >= 0) & (gi >= 0))
     if dist_rows is None:
@@ -81,14 +92,24 @@ def overlap_scores(pred_mask: np.ndarray, true_mask: np.ndarray) -> dict[str, fl
     t = np.asarray(true_mask, dtype=bool)
     inter = float(np.sum(p & t))
     union = float(np.sum(p | t))
-    return {"iou": inter / union if union else 1.0,
-            "precision": inter / float(p.sum()) if p.any() else (1.0 if not t.any() else 0.0),
-            "recall": inter / float(t.sum()) if t.any() else 1.0}
+    return {
+        "iou": inter / union if union else 1.0,
+        "precision": inter / float(p.sum()) if p.any() else (1.0 if not t.any() else 0.0),
+        "recall": inter / float(t.sum()) if t.any() else 1.0,
+    }
 
 
-def evaluate_map(pred: np.ndarray, gt: np.ndarray, target: Shape, *, gt_sym: np.ndarray | None = None,
-                 normalize: str = "sqrt_area", pred_target_region: np.ndarray | None = None,
-                 rows: GeodesicRows | None = None, partial: bool | None = None) -> dict:
+def evaluate_map(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    target: Shape,
+    *,
+    gt_sym: np.ndarray | None = None,
+    normalize: str = "sqrt_area",
+    pred_target_region: np.ndarray | None = None,
+    rows: GeodesicRows | None = None,
+    partial: bool | None = None,
+) -> dict:
     """All metrics of one map as a JSON-ready dict (errors x1, i.e. fractions of the normaliser).
 
     Keys: ``mean_error``, ``median_error``, ``n_evaluated``, ``princeton_auc``, ``princeton``
@@ -111,17 +132,24 @@ def evaluate_map(pred: np.ndarray, gt: np.ndarray, target: Shape, *, gt_sym: np.
     D = rows.rows(src)
     err, ev = pointwise_geodesic_error(pred, gt, target, rows=rows, normalize=normalize, dist_rows=(src, D))
     radii, frac, auc = princeton_curve(err)
-    out = {"normalize": normalize, "mean_error": float(err.mean()) if err.size else float("nan"),
-           "median_error": float(np.median(err)) if err.size else float("nan"),
-           "max_error": float(err.max()) if err.size else float("nan"),
-           "n_evaluated": int(err.size), "n_gt": int((gt >= 0).sum()),
-           "princeton_auc": auc, "princeton": {"radii": radii.tolist(), "fraction": frac.tolist()}}
+    out = {
+        "normalize": normalize,
+        "mean_error": float(err.mean()) if err.size else float("nan"),
+        "median_error": float(np.median(err)) if err.size else float("nan"),
+        "max_error": float(err.max()) if err.size else float("nan"),
+        "n_evaluated": int(err.size),
+        "n_gt": int((gt >= 0).sum()),
+        "princeton_auc": auc,
+        "princeton": {"radii": radii.tolist(), "fraction": frac.tolist()},
+    }
     if partial if partial is not None else bool((pred < 0).any()):
         out["overlap"] = overlap_scores(pred >= 0, gt >= 0)
         if pred_target_region is not None:
             true_img = np.zeros(target.n_original, dtype=bool)
             true_img[gt[gt >= 0]] = True
-            out["target_overlap"] = overlap_scores(np.asarray(pred_target_region, dtype=bool), _dilate_image(true_img, target))
+            out["target_overlap"] = overlap_scores(
+                np.asarray(pred_target_region, dtype=bool), _dilate_image(true_img, target)
+            )
     if gt_sym is not None:
         es, evs = pointwise_geodesic_error(pred, gt_sym, target, rows=rows, normalize=normalize, dist_rows=(src, D))
         common, ia, ib = np.intersect1d(ev, evs, return_indices=True)

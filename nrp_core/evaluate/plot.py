@@ -16,13 +16,17 @@ def plot_princeton(results: dict[str, dict], path: str | os.PathLike, title: str
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise NRPInputError("plotting needs matplotlib, which is not installed. Fix: pip install matplotlib "
-                            "(or pip install 'nrp[plot]'), or drop --plot.") from None
+        raise NRPInputError(
+            "plotting needs matplotlib, which is not installed. Fix: pip install matplotlib "
+            "(or pip install 'nrp[plot]'), or drop --plot."
+        ) from None
     fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
     for label, res in results.items():
         pc = res["princeton"]
         ax.plot(pc["radii"], pc["fraction"], label=f"{label} (AUC {res['princeton_auc']:.3f})")
-    ax.set_xlabel(f"geodesic error / {'sqrt(area)' if results and next(iter(results.values())).get('normalize') != 'diameter' else 'diameter'}")
+    ax.set_xlabel(
+        f"geodesic error / {'sqrt(area)' if results and next(iter(results.values())).get('normalize') != 'diameter' else 'diameter'}"
+    )
     ax.set_ylabel("fraction of correspondences")
     ax.set_xlim(0, 0.25)
     ax.set_ylim(0, 1)

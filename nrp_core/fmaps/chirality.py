@@ -22,8 +22,15 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return -vn if inward else vn
 
 
-def chirality_score(T: np.ndarray, sp1: SpectralShape, sp2: SpectralShape, faces1: np.ndarray,
-                    normals2: np.ndarray, k: int = 20, k2: int | None = None) -> float:
+def chirality_score(
+    T: np.ndarray,
+    sp1: SpectralShape,
+    sp2: SpectralShape,
+    faces1: np.ndarray,
+    normals2: np.ndarray,
+    k: int = 20,
+    k2: int | None = None,
+) -> float:
     """Orientation agreement in [-1, 1] of the pointwise map ``T (n1,)``: +1 keeps, -1 mirrors.
 
     The target coordinates are pulled back through the band-limited map (``k`` basis
@@ -42,7 +49,14 @@ def chirality_score(T: np.ndarray, sp1: SpectralShape, sp2: SpectralShape, faces
     nn = normals2[T[f]].sum(axis=1)
     # source faces are oriented outward (vertex_normals convention) when sp1 is
     v1n = vertex_normals(sp1.vertices, f)
-    s1 = np.sign(np.sum(np.einsum("ij,ij->i", np.cross(sp1.vertices[f[:, 1]] - sp1.vertices[f[:, 0]],
-                                                      sp1.vertices[f[:, 2]] - sp1.vertices[f[:, 0]]), v1n[f].sum(1))))
+    s1 = np.sign(
+        np.sum(
+            np.einsum(
+                "ij,ij->i",
+                np.cross(sp1.vertices[f[:, 1]] - sp1.vertices[f[:, 0]], sp1.vertices[f[:, 2]] - sp1.vertices[f[:, 0]]),
+                v1n[f].sum(1),
+            )
+        )
+    )
     den = np.sum(np.linalg.norm(cr, axis=1) * np.linalg.norm(nn, axis=1))
     return float(s1 * np.sum(np.einsum("ij,ij->i", cr, nn)) / max(den, 1e-300))

@@ -27,8 +27,9 @@ def distance_block_rows(n_data: int, itemsize: int, budget: int = BLOCK_BYTES) -
     return int(min(2048, max(64, 2 ** int(np.floor(np.log2(max(rows, 1)))))))
 
 
-def nearest_rows(query: np.ndarray, data: np.ndarray, block: int | None = None,
-                 dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+def nearest_rows(
+    query: np.ndarray, data: np.ndarray, block: int | None = None, dtype=np.float64
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact Euclidean nearest row of ``data (N, d)`` for every row of ``query (Q, d)``.
 
     Brute force with BLAS (``|q|^2 - 2 q.x + |x|^2``) in blocks of ``block`` query rows
@@ -48,12 +49,12 @@ def nearest_rows(query: np.ndarray, data: np.ndarray, block: int | None = None,
     idx = np.empty(query.shape[0], dtype=np.int64)
     dist = np.empty(query.shape[0], dtype=np.float64)
     for b0 in range(0, query.shape[0], block):
-        q = query[b0:b0 + block]
+        q = query[b0 : b0 + block]
         d2 = q @ minus_two_dataT
         d2 += dn
         j = np.argmin(d2, axis=1)
-        idx[b0:b0 + block] = j
-        dist[b0:b0 + block] = np.sqrt(np.maximum(d2[np.arange(q.shape[0]), j] + np.einsum("ij,ij->i", q, q), 0.0))
+        idx[b0 : b0 + block] = j
+        dist[b0 : b0 + block] = np.sqrt(np.maximum(d2[np.arange(q.shape[0]), j] + np.einsum("ij,ij->i", q, q), 0.0))
         tick()
     return idx, dist
 
@@ -70,8 +71,15 @@ def p2p_to_fm(T: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarr
     return np.linalg.lstsq(phi1, target_vals, rcond=None)[0]
 
 
-def fm_to_p2p(C: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *, return_dist: bool = False, adjoint: bool = True,
-              dtype=np.float64):
+def fm_to_p2p(
+    C: np.ndarray,
+    phi1: np.ndarray,
+    phi2: np.ndarray,
+    *,
+    return_dist: bool = False,
+    adjoint: bool = True,
+    dtype=np.float64,
+):
     """Pointwise map ``(n1,) int64`` from a functional map ``C (k1, k2)``.
 
     ``adjoint=True`` (default, as ZoomOut/pyFM): source vertex ``i`` goes to the target vertex

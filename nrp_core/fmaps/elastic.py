@@ -59,8 +59,9 @@ def _edges(stiffness: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return upper.row.astype(np.int64), upper.col.astype(np.int64), np.maximum(w, 1e-2 * np.mean(np.abs(w)))
 
 
-def _rotations(rest_edges: np.ndarray, edges_now: np.ndarray, w: np.ndarray, inc_i: sp.csr_matrix,
-               inc_j: sp.csr_matrix, n: int) -> np.ndarray:
+def _rotations(
+    rest_edges: np.ndarray, edges_now: np.ndarray, w: np.ndarray, inc_i: sp.csr_matrix, inc_j: sp.csr_matrix, n: int
+) -> np.ndarray:
     """Per-vertex best-fit rotations ``(n, 3, 3)`` from rest to current edge vectors ``(m, 3)``."""
     P = (w[:, None, None] * rest_edges[:, :, None] * edges_now[:, None, :]).reshape(-1, 9)
     cov = (inc_i @ P + inc_j @ P).reshape(n, 3, 3)
@@ -115,9 +116,19 @@ def _on_grid(X: np.ndarray, bits: int = 30) -> np.ndarray:
     return np.round(X * 2.0**bits) / 2.0**bits
 
 
-def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights: tuple = (0.2, 1.0, 5.0),
-                   inner: int = 5, w_anchor: float = 0.01, min_normal_cos: float = 0.5, cg_tol: float = 1e-5,
-                   cg_maxiter: int = 200, scale: float | None = None) -> ElasticResult:
+def elastic_refine(
+    source: Shape,
+    target: Shape,
+    T: np.ndarray,
+    *,
+    data_weights: tuple = (0.2, 1.0, 5.0),
+    inner: int = 5,
+    w_anchor: float = 0.01,
+    min_normal_cos: float = 0.5,
+    cg_tol: float = 1e-5,
+    cg_maxiter: int = 200,
+    scale: float | None = None,
+) -> ElasticResult:
     """Refine ``T`` ``(n_source_internal,) int64`` (target internal vertex per source vertex,
     all matched) by deforming the source onto the target; see the module docstring.
 
@@ -133,8 +144,10 @@ def elastic_refine(source: Shape, target: Shape, T: np.ndarray, *, data_weights:
     T = np.asarray(T, dtype=np.int64)
     n = source.n_vertices
     if T.shape != (n,) or (T < 0).any() or (T >= target.n_vertices).any():
-        raise NRPInputError("elastic refinement needs a complete vertex map (one target vertex per source vertex). "
-                            "Fix: use it on full-mode maps only.")
+        raise NRPInputError(
+            "elastic refinement needs a complete vertex map (one target vertex per source vertex). "
+            "Fix: use it on full-mode maps only."
+        )
     # both shapes in their canonical frames (unit = the target's sqrt area), on a 2^-30 grid:
     # a moved or rescaled input then gives bit-identical coordinates (the alternations below,
     # with their nearest-vertex and normal tests, would amplify even rounding differences)

@@ -22,8 +22,14 @@ import scipy.sparse as sp
 from nrp_core.progress import tick
 
 
-def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarray, mass: np.ndarray,
-                         fields: np.ndarray, grad: sp.spmatrix | None = None) -> list[np.ndarray]:
+def orientation_operator(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    phi: np.ndarray,
+    mass: np.ndarray,
+    fields: np.ndarray,
+    grad: sp.spmatrix | None = None,
+) -> list[np.ndarray]:
     """Reduced orientation operators, one ``(k, k) float64`` per function in ``fields (n, q)``.
 
     ``O_f[i, j] = int phi_i <n x grad f, grad phi_j> dA``: the operator ``g -> <grad f x grad g, n>``
@@ -51,14 +57,37 @@ def orientation_operator(vertices: np.ndarray, faces: np.ndarray, phi: np.ndarra
     return ops
 
 
-def solve_fm(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarray, *,
-             w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
-             w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0,
-             dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None, w_dcomm: float = 0.0) -> np.ndarray:
+def solve_fm(
+    A: np.ndarray,
+    B: np.ndarray,
+    evals1: np.ndarray,
+    evals2: np.ndarray,
+    *,
+    w_descr: float = 1.0,
+    w_lap: float = 1e-2,
+    orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    w_orient: float = 0.0,
+    orient_sign: float = 1.0,
+    w_ortho_prior: float = 0.0,
+    dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    w_dcomm: float = 0.0,
+) -> np.ndarray:
     """Exact minimiser ``C (k1, k2)`` of the quadratic energy described in the module docstring
     (:func:`normal_equations`, then one dense solve)."""
-    H, g = normal_equations(A, B, evals1, evals2, w_descr=w_descr, w_lap=w_lap, orient=orient, w_orient=w_orient,
-                            orient_sign=orient_sign, w_ortho_prior=w_ortho_prior, dcomm=dcomm, w_dcomm=w_dcomm)
+    H, g = normal_equations(
+        A,
+        B,
+        evals1,
+        evals2,
+        w_descr=w_descr,
+        w_lap=w_lap,
+        orient=orient,
+        w_orient=w_orient,
+        orient_sign=orient_sign,
+        w_ortho_prior=w_ortho_prior,
+        dcomm=dcomm,
+        w_dcomm=w_dcomm,
+    )
     return solve_normal_equations(H, g, A.shape[0], B.shape[0])
 
 
@@ -68,19 +97,30 @@ def solve_normal_equations(H: np.ndarray, g: np.ndarray, k1: int, k2: int) -> np
     return c.reshape(k1, k2)
 
 
-def add_descriptor_terms(H: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray,
-                         w: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def add_descriptor_terms(
+    H: np.ndarray, g: np.ndarray, A: np.ndarray, B: np.ndarray, w: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Normal equations with ``w ||C B - A||^2`` added for extra descriptor columns
     ``A (k1, q)``, ``B (k2, q)``: new ``(H, g)``; the inputs are not modified."""
     k1 = A.shape[0]
     return H + w * np.kron(np.eye(k1), B @ B.T), g + w * (A @ B.T).reshape(-1)
 
 
-def normal_equations(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: np.ndarray, *,
-                     w_descr: float = 1.0, w_lap: float = 1e-2, orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                     w_orient: float = 0.0, orient_sign: float = 1.0, w_ortho_prior: float = 0.0,
-                     dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                     w_dcomm: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def normal_equations(
+    A: np.ndarray,
+    B: np.ndarray,
+    evals1: np.ndarray,
+    evals2: np.ndarray,
+    *,
+    w_descr: float = 1.0,
+    w_lap: float = 1e-2,
+    orient: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    w_orient: float = 0.0,
+    orient_sign: float = 1.0,
+    w_ortho_prior: float = 0.0,
+    dcomm: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    w_dcomm: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Normal equations ``(H (k1 k2, k1 k2), g (k1 k2,))`` of the energy in the module docstring.
 
     ``A (k1, q)``, ``B (k2, q)``: descriptor coefficients; ``evals1 (k1,)``, ``evals2 (k2,)``;
@@ -116,7 +156,9 @@ def normal_equations(A: np.ndarray, B: np.ndarray, evals1: np.ndarray, evals2: n
     return H, g
 
 
-def _commutator_gram(pairs: list[tuple[np.ndarray, np.ndarray]], sign: float, I1: np.ndarray, I2: np.ndarray) -> np.ndarray:
+def _commutator_gram(
+    pairs: list[tuple[np.ndarray, np.ndarray]], sign: float, I1: np.ndarray, I2: np.ndarray
+) -> np.ndarray:
     """Gram matrix of ``sum_f ||C O2_f - sign O1_f C||^2`` in row-major ``vec(C)``: ``(k1 k2, k1 k2)``."""
     XtX = sum(O2 @ O2.T for _, O2 in pairs)
     YtY = sum(O1.T @ O1 for O1, _ in pairs)

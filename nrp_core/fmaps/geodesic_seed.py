@@ -55,9 +55,18 @@ def _sample_shot(shape: Shape, samples: np.ndarray, radii: tuple[float, ...]) ->
     return out
 
 
-def geodesic_seed_maps(source: Shape, target: Shape, *, n_hypotheses: int = 4, n_seeds: int = 2,
-                       min_orientation: float = 0.5, n_source: int = 300, n_target: int = 600,
-                       k_candidates: int = 6, min_matches: int = 20) -> list[np.ndarray]:
+def geodesic_seed_maps(
+    source: Shape,
+    target: Shape,
+    *,
+    n_hypotheses: int = 4,
+    n_seeds: int = 2,
+    min_orientation: float = 0.5,
+    n_source: int = 300,
+    n_target: int = 600,
+    k_candidates: int = 6,
+    min_matches: int = 20,
+) -> list[np.ndarray]:
     """Up to ``n_seeds`` complete source -> target vertex maps ``(n_source_internal,) int64``.
 
     ``n_hypotheses`` distinct consistent match sets (at least ``min_matches`` matches each)
@@ -71,30 +80,49 @@ def geodesic_seed_maps(source: Shape, target: Shape, *, n_hypotheses: int = 4, n
     qs = farthest_point_samples(source.vertices, min(n_source, source.n_vertices), seed=0)
     qt = farthest_point_samples(target.vertices, min(n_target, target.n_vertices), seed=0)
     s_chunks, t_chunks = (np.array_split(q, max(1, q.size // 150)) for q in (qs, qt))
-    rows = parallel_map(lambda job: geodesic_from(*job), [(source, c) for c in s_chunks] + [(target, c) for c in t_chunks])
-    geo_s = _SampleGeodesics(source, qs, np.vstack(rows[:len(s_chunks)]))  # Dijkstra rows, computed in threads
-    geo_t = _SampleGeodesics(target, qt, np.vstack(rows[len(s_chunks):]))
+    rows = parallel_map(
+        lambda job: geodesic_from(*job), [(source, c) for c in s_chunks] + [(target, c) for c in t_chunks]
+    )
+    geo_s = _SampleGeodesics(source, qs, np.vstack(rows[: len(s_chunks)]))  # Dijkstra rows, computed in threads
+    geo_t = _SampleGeodesics(target, qt, np.vstack(rows[len(s_chunks) :]))
 
     def distances(shape, ids):  # by identity, so a shape matched to itself still gets its own rows
         return (geo_s if shape is source else geo_t)(ids)
 
     ratio = float(np.sqrt(source.area / target.area))  # target lengths -> source lengths
-    hyps = consistent_matches(source, target, _sample_shot(source, qs, SEED_SHOT_RADII),
-                              _sample_shot(target, qt, SEED_SHOT_RADII), n_source=n_source, n_target=n_target,
-                              k_candidates=k_candidates, n_hypotheses=n_hypotheses, ratios=(ratio,),
-                              sample_geodesics=(geo_s.rows, geo_t.rows))
+    hyps = consistent_matches(
+        source,
+        target,
+        _sample_shot(source, qs, SEED_SHOT_RADII),
+        _sample_shot(target, qt, SEED_SHOT_RADII),
+        n_source=n_source,
+        n_target=n_target,
+        k_candidates=k_candidates,
+        n_hypotheses=n_hypotheses,
+        ratios=(ratio,),
+        sample_geodesics=(geo_s.rows, geo_t.rows),
+    )
     hyps = hyps if isinstance(hyps, list) else [hyps]
 
     def first_pass(h):  # one pass from the matches themselves (sample rows, no new geodesics) ...
         T = np.full(source.n_vertices, -1, np.int64)
         T[h.src] = h.tgt
         trusted = T >= 0
-        T = geodesic_remap(source, target, fill_unmatched(source, T), trusted, scale=1.0 / ratio,
-                           min_trusted=min_matches, n_pass=1, distances=distances)
+        T = geodesic_remap(
+            source,
+            target,
+            fill_unmatched(source, T),
+            trusted,
+            scale=1.0 / ratio,
+            min_trusted=min_matches,
+            n_pass=1,
+            distances=distances,
+        )
         return orientation_score(source, target, T)[0], T
 
     scored = parallel_map(first_pass, [h for h in hyps if h.src.size >= min_matches])
     maps = sorted([m for m in scored if m[0] >= min_orientation], key=lambda m: -m[0])
     everywhere = np.ones(source.n_vertices, bool)  # ... then landmarks spread over the whole source
-    return parallel_map(lambda m: geodesic_remap(source, target, m[1], everywhere, scale=1.0 / ratio, n_pass=1),
-                        maps[:n_seeds])
+    return parallel_map(
+        lambda m: geodesic_remap(source, target, m[1], everywhere, scale=1.0 / ratio, n_pass=1), maps[:n_seeds]
+    )

@@ -57,7 +57,7 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float, dtype=np.float64)
     big = 10.0 * max(float(np.max(np.where(finA, A, 0.0))), float(np.max(np.where(np.isfinite(B), B, 0.0))), 1e-12)
     A0 = np.where(finA, A, 0.0)
     B0 = np.where(np.isfinite(B), B, big)
-    W = np.where(finA, np.exp(-(A0 / rho) ** 2), 0.0)
+    W = np.where(finA, np.exp(-((A0 / rho) ** 2)), 0.0)
     W /= np.maximum(W.sum(1, keepdims=True), 1e-300)
     left = np.hstack([W, -2.0 * W * A0]).astype(dtype)  # (n_a, 2L)
     right = np.vstack([(B0 * B0).T, B0.T]).astype(dtype)  # (2L, n_b)
@@ -65,10 +65,10 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float, dtype=np.float64)
     idx = np.empty(A.shape[0], dtype=np.int64)
     cost = np.empty(A.shape[0], dtype=np.float64)
     for s in range(0, A.shape[0], _BLOCK):
-        c = left[s:s + _BLOCK] @ right
+        c = left[s : s + _BLOCK] @ right
         j = np.argmin(c, axis=1)
-        idx[s:s + _BLOCK] = j
-        cost[s:s + _BLOCK] = np.maximum(c[np.arange(c.shape[0]), j] + const[s:s + _BLOCK], 0.0)
+        idx[s : s + _BLOCK] = j
+        cost[s : s + _BLOCK] = np.maximum(c[np.arange(c.shape[0]), j] + const[s : s + _BLOCK], 0.0)
     return idx, cost
 
 
@@ -98,11 +98,24 @@ def components_touching(shape: Shape, mask: np.ndarray, seeds: np.ndarray, min_s
     return mask & (cnt[lab] >= min_seeds)
 
 
-def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.ndarray, scale: float, *,
-                         rho: float = 0.35, cycle_tol: float = 0.06, cost_tol: float | None = 0.045,
-                         cost_rel: float = 2.0, anchors: tuple[np.ndarray, np.ndarray] | None = None,
-                         min_anchors: int = 2, reach: float | None = None, ratio: float = 1.0,
-                         edge_band: float = 0.03, edge_cycle_tol: float | None = 0.02) -> DenseP2P:
+def dense_from_landmarks(
+    source: Shape,
+    target: Shape,
+    src: np.ndarray,
+    tgt: np.ndarray,
+    scale: float,
+    *,
+    rho: float = 0.35,
+    cycle_tol: float = 0.06,
+    cost_tol: float | None = 0.045,
+    cost_rel: float = 2.0,
+    anchors: tuple[np.ndarray, np.ndarray] | None = None,
+    min_anchors: int = 2,
+    reach: float | None = None,
+    ratio: float = 1.0,
+    edge_band: float = 0.03,
+    edge_cycle_tol: float | None = 0.02,
+) -> DenseP2P:
     """Dense map and overlaps from landmark pairs ``src (L,)``/``tgt (L,)`` (internal ids).
 
     ``rho``, ``cycle_tol`` and ``cost_tol`` are fractions of ``scale`` (model units). A vertex is
@@ -147,4 +160,4 @@ def dense_from_landmarks(source: Shape, target: Shape, src: np.ndarray, tgt: np.
     src_region = components_touching(source, src_region, a_s, min_anchors)
     tgt_region = components_touching(target, tgt_region, a_t, min_anchors)
     T = np.where(src_region, fwd, -1)
-    return DenseP2P(T, fwd, back, src_region, tgt_region, cyc_s, cost / scale ** 2)
+    return DenseP2P(T, fwd, back, src_region, tgt_region, cyc_s, cost / scale**2)

@@ -54,12 +54,26 @@ def _sq_dists(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
-def consistent_matches(source: Shape, target: Shape, desc_s: np.ndarray, desc_t: np.ndarray, *,
-                       n_source: int = 300, n_target: int = 600, k_candidates: int = 4,
-                       sigma: float = 0.04, rel: float = 0.15, max_dist: float = 0.6,
-                       min_dist: float = 0.05, thresh: float = 1.0, n_seeds: int = 40,
-                       n_hypotheses: int = 1, ratios: tuple[float, ...] = (1.0,), seed: int = 0,
-                       sample_geodesics: tuple[np.ndarray, np.ndarray] | None = None) -> SparseMatches | list[SparseMatches]:
+def consistent_matches(
+    source: Shape,
+    target: Shape,
+    desc_s: np.ndarray,
+    desc_t: np.ndarray,
+    *,
+    n_source: int = 300,
+    n_target: int = 600,
+    k_candidates: int = 4,
+    sigma: float = 0.04,
+    rel: float = 0.15,
+    max_dist: float = 0.6,
+    min_dist: float = 0.05,
+    thresh: float = 1.0,
+    n_seeds: int = 40,
+    n_hypotheses: int = 1,
+    ratios: tuple[float, ...] = (1.0,),
+    seed: int = 0,
+    sample_geodesics: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SparseMatches | list[SparseMatches]:
     """The largest isometrically consistent set of SHOT matches (see the module docstring).
 
     ``desc_s (n_s, d)`` / ``desc_t (n_t, d)``: per-vertex descriptors (internal order).

@@ -66,7 +66,9 @@ def rigid_pool(rigid_maps: list[dict], tight: float = 0.01, fits_everywhere: flo
     out = []
     for k, c in enumerate(rigid_maps):
         trusted = c["dist"] < tight
-        out.append(PartCandidate(f"rigid{k}", c["T"], trusted, float(c["scale"]), bool(trusted.mean() < fits_everywhere)))
+        out.append(
+            PartCandidate(f"rigid{k}", c["T"], trusted, float(c["scale"]), bool(trusted.mean() < fits_everywhere))
+        )
     return out
 
 
@@ -80,9 +82,19 @@ def p2p_candidate(part: Shape, whole: Shape, min_matched: int = 20) -> PartCandi
     return PartCandidate("p2p", fill_unmatched(part, res.T), matched, map_scale(part, whole, res.T))
 
 
-def choose_part_map(part: Shape, whole: Shape, pool: list[PartCandidate], *, shot_radius: float = 0.0675,
-                    n_rows: int = 1500, remap: bool = True, n_landmarks: int = 60, n_finalists: int = 4,
-                    w_distortion: float = 3.0, min_orientation: float = 0.5) -> PartChoice:
+def choose_part_map(
+    part: Shape,
+    whole: Shape,
+    pool: list[PartCandidate],
+    *,
+    shot_radius: float = 0.0675,
+    n_rows: int = 1500,
+    remap: bool = True,
+    n_landmarks: int = 60,
+    n_finalists: int = 4,
+    w_distortion: float = 3.0,
+    min_orientation: float = 0.5,
+) -> PartChoice:
     """Shortlist ``pool`` by SHOT agreement, refine the finalists, keep the best refined map.
 
     The ``n_finalists`` candidates of lowest SHOT agreement (plus ``p2p``, always) are each

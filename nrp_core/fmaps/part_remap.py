@@ -50,9 +50,19 @@ def map_scale(part: Shape, whole: Shape, T: np.ndarray, mask: np.ndarray | None 
     return float(sy / max(sx, 1e-300))
 
 
-def geodesic_remap(part: Shape, whole: Shape, T: np.ndarray, trusted: np.ndarray, *, scale: float = 1.0,
-                   n_landmarks: int = 60, n_pass: int = 2, rho: float = 0.35, min_trusted: int = 20,
-                   distances=geodesic_from) -> np.ndarray:
+def geodesic_remap(
+    part: Shape,
+    whole: Shape,
+    T: np.ndarray,
+    trusted: np.ndarray,
+    *,
+    scale: float = 1.0,
+    n_landmarks: int = 60,
+    n_pass: int = 2,
+    rho: float = 0.35,
+    min_trusted: int = 20,
+    distances=geodesic_from,
+) -> np.ndarray:
     """Re-map every part vertex by geodesic distances to landmarks; see the module docstring.
 
     ``T (n_part,) int64``: a complete part -> whole map (internal ids); ``trusted (n_part,) bool``:
@@ -66,7 +76,9 @@ def geodesic_remap(part: Shape, whole: Shape, T: np.ndarray, trusted: np.ndarray
     T = np.asarray(T, dtype=np.int64)
     trusted = np.asarray(trusted, dtype=bool)
     if T.shape != (part.n_vertices,) or (T < 0).any():
-        raise NRPInputError("geodesic re-mapping needs a complete part -> whole map. Fix: complete it with fill_unmatched.")
+        raise NRPInputError(
+            "geodesic re-mapping needs a complete part -> whole map. Fix: complete it with fill_unmatched."
+        )
     idx = np.flatnonzero(trusted)
     if idx.size < min_trusted:
         return T

@@ -45,8 +45,8 @@ import scipy.sparse.linalg as sla
 
 from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.conversions import nearest_rows
 from nrp_core.fmaps.chirality import chirality_score, vertex_normals
+from nrp_core.fmaps.conversions import nearest_rows
 from nrp_core.fmaps.energies import normalised_pairs, orientation_operator, solve_fm
 from nrp_core.fmaps.part_candidates import PartCandidate, choose_part_map, p2p_candidate, rigid_pool
 from nrp_core.fmaps.part_remap import map_scale
@@ -63,8 +63,9 @@ from nrp_core.progress import reports_progress
 from nrp_core.spectral import laplacian
 
 
-def _wks_over_range(evals: np.ndarray, evecs: np.ndarray, n_energies: int = 100,
-                    log_range: tuple[float, float] | None = None) -> np.ndarray:
+def _wks_over_range(
+    evals: np.ndarray, evecs: np.ndarray, n_energies: int = 100, log_range: tuple[float, float] | None = None
+) -> np.ndarray:
     """WKS ``(n, n_energies) float64`` with the pyFM 7-sigma rule over a given log-energy range.
 
     The part and the whole use one ``log_range`` (default: [log l_min, log l_max] of the
@@ -84,8 +85,9 @@ def _rescaled(shape: Shape, k: int, scale_area: float) -> SpectralShape:
     """Spectral data with vertices/evals/mass expressed in units of ``sqrt(scale_area)``."""
     sp1 = spectral(shape, k)  # unit-area of its own; convert to the common scale
     ratio = shape.area / scale_area
-    return SpectralShape(shape, sp1.evals / ratio, sp1.evecs / np.sqrt(ratio), sp1.mass * ratio,
-                         sp1.vertices * np.sqrt(ratio))
+    return SpectralShape(
+        shape, sp1.evals / ratio, sp1.evecs / np.sqrt(ratio), sp1.mass * ratio, sp1.vertices * np.sqrt(ratio)
+    )
 
 
 def _smoother(whole: Shape, sw: SpectralShape, t: float) -> sla.SuperLU:
@@ -106,14 +108,34 @@ def _rect_zoomout(C, pn, pw, kp, kw, k_whole, r, kp_max, step=2):
 
 
 @reports_progress
-def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_whole: int = 30, n_samples: int = 1500,
-                  n_outer: int = 2, w_descr: float = 1.0, w_lap: float = 1e-2, w_orient: tuple = (0.1, 1.0),
-                  n_orient: int = 10, k_coarse: int = 50, progress=None, reject_factor: float = 4.0,
-                  check_area: bool = True, shot_radius: float | None = 0.05,
-                  shot_k_whole: tuple = (20, 40), shot_orient: tuple = (0.1,), rigid_candidates: int = 30,
-                  rigid_accept: float = 0.02, rigid_reject: float = 0.15, select_candidates: bool = True,
-                  with_p2p: bool = True, remap: bool = True, rigid_tight: float = 0.01,
-                  n_finalists: int = 8) -> PartialResult:
+def match_partial(
+    source: Shape,
+    target: Shape,
+    *,
+    k_whole: int = 80,
+    k_init_whole: int = 30,
+    n_samples: int = 1500,
+    n_outer: int = 2,
+    w_descr: float = 1.0,
+    w_lap: float = 1e-2,
+    w_orient: tuple = (0.1, 1.0),
+    n_orient: int = 10,
+    k_coarse: int = 50,
+    progress=None,
+    reject_factor: float = 4.0,
+    check_area: bool = True,
+    shot_radius: float | None = 0.05,
+    shot_k_whole: tuple = (20, 40),
+    shot_orient: tuple = (0.1,),
+    rigid_candidates: int = 30,
+    rigid_accept: float = 0.02,
+    rigid_reject: float = 0.15,
+    select_candidates: bool = True,
+    with_p2p: bool = True,
+    remap: bool = True,
+    rigid_tight: float = 0.01,
+    n_finalists: int = 8,
+) -> PartialResult:
     """Map a part (``source``) into a whole (``target``); see the module docstring.
 
     ``shot_radius``: SHOT support as a fraction of the whole's sqrt(area) (``None``: WKS
@@ -138,7 +160,8 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     if check_area and source.area > 1.15 * target.area:
         raise NRPInputError(
             f"partial mode maps a part into a whole, but the source '{source.name}' has {source.area / target.area:.2f} times "
-            "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto).")
+            "the target's area. Fix: swap SOURCE and TARGET, or use --mode partial2partial (or auto)."
+        )
     t0 = time.perf_counter()
 
     def stage(f, m):
@@ -163,10 +186,28 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
             T, dist, cands = rig[0]["T"], rig[0]["dist"], []
     if not rigid_ok:  # spectral partial functional map
         T, dist, C, kp, cands, v = _spectral_map(
-            source, target, sn, sw, r, k_part_max, solver, area_ratio, stage, k_whole=k_whole,
-            k_init_whole=k_init_whole, n_samples=n_samples, n_outer=n_outer, w_descr=w_descr, w_lap=w_lap,
-            w_orient=w_orient, n_orient=n_orient, k_coarse=k_coarse, shot_radius=shot_radius,
-            shot_k_whole=shot_k_whole, shot_orient=shot_orient)
+            source,
+            target,
+            sn,
+            sw,
+            r,
+            k_part_max,
+            solver,
+            area_ratio,
+            stage,
+            k_whole=k_whole,
+            k_init_whole=k_init_whole,
+            n_samples=n_samples,
+            n_outer=n_outer,
+            w_descr=w_descr,
+            w_lap=w_lap,
+            w_orient=w_orient,
+            n_orient=n_orient,
+            k_coarse=k_coarse,
+            shot_radius=shot_radius,
+            shot_k_whole=shot_k_whole,
+            shot_orient=shot_orient,
+        )
     chosen = "rigid" if rigid_ok else "spectral"
     euclidean = rigid_ok
     scores = None
@@ -194,21 +235,54 @@ def match_partial(source: Shape, target: Shape, *, k_whole: int = 80, k_init_who
     reject = max(reject_factor * med, rigid_reject) if euclidean else reject_factor * med
     T_out = np.where(dist > reject, -1, T)
     region = v > 0.5
-    meta = {"method": ("rigid placements, spectral and partial-to-partial candidates chosen by SHOT agreement, geodesic "
-                       "re-mapping, elastic fit" if scores is not None else
-                       "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
-                       "area-preserving region)"), "shot_radius": shot_radius,
-            "rank": int(r), "k_whole": int(k_whole), "k_part": int(kp), "area_ratio": float(area_ratio),
-            "candidates": [{k: v_ for k, v_ in c.items() if k not in ("C", "T_mid")} for c in cands],
-            "n_outer": n_outer, "timings": {"total": time.perf_counter() - t0},
-            "rigid_placements": rigid_info, "rigid_accept": rigid_accept,
-            "chosen": chosen, "candidate_scores": scores}
+    meta = {
+        "method": (
+            "rigid placements, spectral and partial-to-partial candidates chosen by SHOT agreement, geodesic "
+            "re-mapping, elastic fit"
+            if scores is not None
+            else "partial-fmap (WKS and SHOT C-step candidates, chirality test, SHOT agreement, rectangular ZoomOut, "
+            "area-preserving region)"
+        ),
+        "shot_radius": shot_radius,
+        "rank": int(r),
+        "k_whole": int(k_whole),
+        "k_part": int(kp),
+        "area_ratio": float(area_ratio),
+        "candidates": [{k: v_ for k, v_ in c.items() if k not in ("C", "T_mid")} for c in cands],
+        "n_outer": n_outer,
+        "timings": {"total": time.perf_counter() - t0},
+        "rigid_placements": rigid_info,
+        "rigid_accept": rigid_accept,
+        "chosen": chosen,
+        "candidate_scores": scores,
+    }
     return PartialResult(T_out, conf, region, C, meta)
 
 
-def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralShape, r: int, k_part_max: int,
-                  solver, area_ratio: float, stage, *, k_whole, k_init_whole, n_samples, n_outer, w_descr, w_lap,
-                  w_orient, n_orient, k_coarse, shot_radius, shot_k_whole, shot_orient):
+def _spectral_map(
+    source: Shape,
+    target: Shape,
+    sn: SpectralShape,
+    sw: SpectralShape,
+    r: int,
+    k_part_max: int,
+    solver,
+    area_ratio: float,
+    stage,
+    *,
+    k_whole,
+    k_init_whole,
+    n_samples,
+    n_outer,
+    w_descr,
+    w_lap,
+    w_orient,
+    n_orient,
+    k_coarse,
+    shot_radius,
+    shot_k_whole,
+    shot_orient,
+):
     """The spectral partial functional map (steps 1-3 of the module docstring).
 
     Returns ``(T (n_part,) int64, dist (n_part,) float64 spectral residual, C, kp, cands, v (n_whole,))``."""
@@ -231,8 +305,25 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
     O1 = orientation_operator(sn.vertices, source.faces, Phn, sn.mass, Phn @ A[:, sel])
     O2 = orientation_operator(sw.vertices, target.faces, Phw, sw.mass, Phw @ B[:, sel])
     orient = normalised_pairs(O1, O2)
-    C0s = [(wo, sg, solve_fm(A, B, sn.evals[:kp0], sw.evals[:kw0], w_descr=w_descr, w_lap=w_lap, orient=orient,
-                             w_orient=wo, orient_sign=sg)) for wo in w_orient for sg in (1.0, -1.0)]
+    C0s = [
+        (
+            wo,
+            sg,
+            solve_fm(
+                A,
+                B,
+                sn.evals[:kp0],
+                sw.evals[:kw0],
+                w_descr=w_descr,
+                w_lap=w_lap,
+                orient=orient,
+                w_orient=wo,
+                orient_sign=sg,
+            ),
+        )
+        for wo in w_orient
+        for sg in (1.0, -1.0)
+    ]
     shot_rows = None
     if shot_radius:  # SHOT C-steps (PFM's descriptor): robust to the cut, unlike the part's WKS
         stage(0.35, "SHOT descriptors")
@@ -244,9 +335,27 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
         for kws in shot_k_whole:
             kws = min(int(kws), k_whole)
             kps = min(max(int(round(kws * r / k_whole)), 3), k_part_max)
-            As, Bs = shot_coefficients(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float))
-            C0s.append(("shot", kws, shot_candidate(Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws,
-                                                    r * kws / k_whole, part_weight=inner.astype(float))))
+            As, Bs = shot_coefficients(
+                Sn, Sw, sn.evecs, sn.mass, sw.evecs, sw.mass, kps, kws, part_weight=inner.astype(float)
+            )
+            C0s.append(
+                (
+                    "shot",
+                    kws,
+                    shot_candidate(
+                        Sn,
+                        Sw,
+                        sn.evecs,
+                        sn.mass,
+                        sw.evecs,
+                        sw.mass,
+                        kps,
+                        kws,
+                        r * kws / k_whole,
+                        part_weight=inner.astype(float),
+                    ),
+                )
+            )
             if shot_orient:
                 Pn, Pw = sn.evecs[:, :kps], sw.evecs[:, :kws]
                 fs = np.linspace(0, As.shape[1] - 1, n_orient).astype(int)
@@ -255,8 +364,23 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
                 ors = normalised_pairs(O1s, O2s)
                 for wo in shot_orient:
                     for sg in (1.0, -1.0):
-                        C0s.append((f"shot{kws}", (wo, sg), solve_fm(As, Bs, sn.evals[:kps], sw.evals[:kws], w_descr=w_descr,
-                                                                    w_lap=w_lap, orient=ors, w_orient=wo, orient_sign=sg)))
+                        C0s.append(
+                            (
+                                f"shot{kws}",
+                                (wo, sg),
+                                solve_fm(
+                                    As,
+                                    Bs,
+                                    sn.evals[:kps],
+                                    sw.evals[:kws],
+                                    w_descr=w_descr,
+                                    w_lap=w_lap,
+                                    orient=ors,
+                                    w_orient=wo,
+                                    orient_sign=sg,
+                                ),
+                            )
+                        )
     stage(0.4, "partial functional maps (candidates)")
     n2 = vertex_normals(sw.vertices, target.faces)
     k_mid = min(k_coarse, k_whole)
@@ -264,13 +388,30 @@ def _spectral_map(source: Shape, target: Shape, sn: SpectralShape, sw: SpectralS
     def screen(candidate):  # one thread per candidate (nrp_core.parallel)
         wo, sg, C0 = candidate
         kpc, kwc = C0.shape
-        Cm, kp, kw, Ts, dist = _rect_zoomout(C0, sn.evecs[s_part], sw.evecs[s_whole], kpc, kwc, max(k_mid, kwc),
-                                             r * max(k_mid, kwc) / k_whole, k_part_max)
+        Cm, kp, kw, Ts, dist = _rect_zoomout(
+            C0,
+            sn.evecs[s_part],
+            sw.evecs[s_whole],
+            kpc,
+            kwc,
+            max(k_mid, kwc),
+            r * max(k_mid, kwc) / k_whole,
+            k_part_max,
+        )
         Tfull, _ = nearest_rows(sn.evecs[:, :kp], sw.evecs[s_whole, :kw] @ Cm.T)
         chir = chirality_score(s_whole[Tfull], sn, sw, source.faces, n2, k=max(3, int(20 * r / k_whole)), k2=20)
         kd_p, kd_w = min(kp0, kp), min(kw0, kw)
         dres = float(np.linalg.norm(Cm[:kd_p, :kd_w] @ B[:kd_w] - A[:kd_p]))
-        cand = {"w_orient": wo, "sign": sg, "C": Cm, "T_mid": s_whole[Tfull], "kp": kp, "kw": kw, "chirality": chir, "descr_residual": dres}
+        cand = {
+            "w_orient": wo,
+            "sign": sg,
+            "C": Cm,
+            "T_mid": s_whole[Tfull],
+            "kp": kp,
+            "kw": kw,
+            "chirality": chir,
+            "descr_residual": dres,
+        }
         if shot_rows is not None:
             cand["shot_agreement"] = shot_agreement(s_whole[Tfull], Sn, Sw, shot_rows)
         return cand

@@ -21,9 +21,17 @@ import numpy as np
 from nrp_core.fmaps.slanted import slanted_weight, solve_slanted
 
 
-def shot_coefficients(D_part: np.ndarray, D_whole: np.ndarray, evecs_part: np.ndarray, mass_part: np.ndarray,
-                      evecs_whole: np.ndarray, mass_whole: np.ndarray, k_part: int, k_whole: int,
-                      part_weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def shot_coefficients(
+    D_part: np.ndarray,
+    D_whole: np.ndarray,
+    evecs_part: np.ndarray,
+    mass_part: np.ndarray,
+    evecs_whole: np.ndarray,
+    mass_whole: np.ndarray,
+    k_part: int,
+    k_whole: int,
+    part_weight: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Column-normalised SHOT coefficients ``A (k_part, 352)``, ``B (k_whole, 352)`` (``C B ~ A``)."""
     w = mass_part if part_weight is None else mass_part * part_weight
     A = evecs_part[:, :k_part].T @ (w[:, None] * D_part)
@@ -32,9 +40,19 @@ def shot_coefficients(D_part: np.ndarray, D_whole: np.ndarray, evecs_part: np.nd
     return A / nrm, B / nrm
 
 
-def shot_candidate(D_part: np.ndarray, D_whole: np.ndarray, evecs_part: np.ndarray, mass_part: np.ndarray,
-                   evecs_whole: np.ndarray, mass_whole: np.ndarray, k_part: int, k_whole: int, rank_at_k: float,
-                   part_weight: np.ndarray | None = None, w_slant: float = 1.0) -> np.ndarray:
+def shot_candidate(
+    D_part: np.ndarray,
+    D_whole: np.ndarray,
+    evecs_part: np.ndarray,
+    mass_part: np.ndarray,
+    evecs_whole: np.ndarray,
+    mass_whole: np.ndarray,
+    k_part: int,
+    k_whole: int,
+    rank_at_k: float,
+    part_weight: np.ndarray | None = None,
+    w_slant: float = 1.0,
+) -> np.ndarray:
     """Slanted-diagonal C-step on SHOT: ``C (k_part, k_whole)``.
 
     ``evecs_* (n, >=k)`` mass-orthonormal for ``mass_* (n,)`` (both on the whole's scale);
@@ -42,7 +60,8 @@ def shot_candidate(D_part: np.ndarray, D_whole: np.ndarray, evecs_part: np.ndarr
     ``part_weight (n_part,)`` optional per-vertex weights (e.g. 0 near the cut, where SHOT
     misses half its support).
     """
-    A, B = shot_coefficients(D_part, D_whole, evecs_part, mass_part, evecs_whole, mass_whole, k_part, k_whole,
-                             part_weight)
+    A, B = shot_coefficients(
+        D_part, D_whole, evecs_part, mass_part, evecs_whole, mass_whole, k_part, k_whole, part_weight
+    )
     W = slanted_weight(k_part, k_whole, rank_at_k)
     return solve_slanted(A, B, W, 1.0, w_slant)

@@ -50,8 +50,9 @@ def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
-def _batched_kabsch(X: np.ndarray, Y: np.ndarray, w: np.ndarray,
-                    scale_range: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _batched_kabsch(
+    X: np.ndarray, Y: np.ndarray, w: np.ndarray, scale_range: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Weighted best rotations/translations ``Y ~ X R^T + t`` for ``X, Y (B, m, 3)``, ``w (B, m)``.
 
     With ``scale_range = (lo, hi)`` the returned ``R`` is ``s * rotation`` with the Umeyama
@@ -96,17 +97,25 @@ def _solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
     n = A.shape[1]
     for k in range(n):
         piv = A[:, k, k]
-        f = A[:, k + 1:, k] / piv[:, None]
-        A[:, k + 1:, k:] -= f[:, :, None] * A[:, None, k, k:]
-        b[:, k + 1:] -= f * b[:, k:k + 1]
+        f = A[:, k + 1 :, k] / piv[:, None]
+        A[:, k + 1 :, k:] -= f[:, :, None] * A[:, None, k, k:]
+        b[:, k + 1 :] -= f * b[:, k : k + 1]
     x = np.empty_like(b)
     for k in range(n - 1, -1, -1):
-        x[:, k] = (b[:, k] - np.einsum("bj,bj->b", A[:, k, k + 1:], x[:, k + 1:])) / A[:, k, k]
+        x[:, k] = (b[:, k] - np.einsum("bj,bj->b", A[:, k, k + 1 :], x[:, k + 1 :])) / A[:, k, k]
     return x
 
 
-def _icp(P: np.ndarray, tree: cKDTree, R: np.ndarray, t: np.ndarray, n_iter: int, trim: float,
-         scale_range: tuple[float, float] | None = None, normals: np.ndarray | None = None):
+def _icp(
+    P: np.ndarray,
+    tree: cKDTree,
+    R: np.ndarray,
+    t: np.ndarray,
+    n_iter: int,
+    trim: float,
+    scale_range: tuple[float, float] | None = None,
+    normals: np.ndarray | None = None,
+):
     """Trimmed ICP of ``P (m, 3)`` (one point set for all starts) or ``(B, m, 3)`` (one per start)
     from starts ``R (B, 3, 3)``, ``t (B, 3)``; returns R, t, residual (B,) (model units).
 
@@ -121,7 +130,7 @@ def _icp(P: np.ndarray, tree: cKDTree, R: np.ndarray, t: np.ndarray, n_iter: int
         d, idx = tree.query(X.reshape(-1, 3), workers=-1)
         d = d.reshape(R.shape[0], m)
         Y = tree.data[idx].reshape(R.shape[0], m, 3)
-        thr = np.partition(d, n_keep - 1, axis=1)[:, n_keep - 1:n_keep]
+        thr = np.partition(d, n_keep - 1, axis=1)[:, n_keep - 1 : n_keep]
         w = (d <= thr).astype(np.float64)
         res = (d * w).sum(1) / w.sum(1)
         if normals is None:
@@ -145,11 +154,21 @@ def _icp(P: np.ndarray, tree: cKDTree, R: np.ndarray, t: np.ndarray, n_iter: int
     return R, t, res
 
 
-def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whole_sqrt_area: float, *,
-                     n_points: int = 64, n_points_fine: int = 500, n_positions: int = 24, n_keep: int = 8,
-                     trim: float = 0.8,
-                     iters: tuple[int, int] = (6, 25), scale_range: tuple[float, float] | None = (0.8, 1.25),
-                     whole_faces: np.ndarray | None = None, seed: int = 0) -> list[Placement]:
+def rigid_placements(
+    part_vertices: np.ndarray,
+    whole_vertices: np.ndarray,
+    whole_sqrt_area: float,
+    *,
+    n_points: int = 64,
+    n_points_fine: int = 500,
+    n_positions: int = 24,
+    n_keep: int = 8,
+    trim: float = 0.8,
+    iters: tuple[int, int] = (6, 25),
+    scale_range: tuple[float, float] | None = (0.8, 1.25),
+    whole_faces: np.ndarray | None = None,
+    seed: int = 0,
+) -> list[Placement]:
     """Best rigid placements of a part on a whole, best (lowest residual) first.
 
     ``part_vertices (n_p, 3)``, ``whole_vertices (n_w, 3)`` float, same units (a scan and a
@@ -165,21 +184,45 @@ def rigid_placements(part_vertices: np.ndarray, whole_vertices: np.ndarray, whol
     P = np.asarray(part_vertices, dtype=np.float64)
     W = np.asarray(whole_vertices, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or W.ndim != 2 or W.shape[1] != 3 or len(P) < 3 or len(W) < 3:
-        raise NRPInputError("rigid placement needs (n, 3) vertex arrays with at least 3 points each. "
-                            "Fix: pass the part's and the whole's vertices.")
+        raise NRPInputError(
+            "rigid placement needs (n, 3) vertex arrays with at least 3 points each. "
+            "Fix: pass the part's and the whole's vertices."
+        )
     # work in the whole's units (centred, sqrt(area) = 1): the ICP steps stay well conditioned at any
     # scale (1e30 or 1e-30 coordinates); placements are mapped back: x -> s x' + o on both sides
     o, s = W.mean(0), float(whole_sqrt_area)
     if not (np.isfinite(s) and s > 0):
         s = float(np.ptp(W, axis=0).max()) or 1.0
-    unit = _placements_unit((P - o) / s, (W - o) / s, whole_faces=whole_faces, n_points=n_points,
-                            n_points_fine=n_points_fine, n_positions=n_positions, n_keep=n_keep, trim=trim,
-                            iters=iters, scale_range=scale_range, seed=seed)
+    unit = _placements_unit(
+        (P - o) / s,
+        (W - o) / s,
+        whole_faces=whole_faces,
+        n_points=n_points,
+        n_points_fine=n_points_fine,
+        n_positions=n_positions,
+        n_keep=n_keep,
+        trim=trim,
+        iters=iters,
+        scale_range=scale_range,
+        seed=seed,
+    )
     return [Placement(pl.R, s * pl.t + o - pl.R @ o, pl.residual) for pl in unit]
 
 
-def _placements_unit(P: np.ndarray, W: np.ndarray, *, whole_faces, n_points, n_points_fine, n_positions,
-                     n_keep, trim, iters, scale_range, seed) -> list[Placement]:
+def _placements_unit(
+    P: np.ndarray,
+    W: np.ndarray,
+    *,
+    whole_faces,
+    n_points,
+    n_points_fine,
+    n_positions,
+    n_keep,
+    trim,
+    iters,
+    scale_range,
+    seed,
+) -> list[Placement]:
     """:func:`rigid_placements` on coordinates where the whole has sqrt(area) 1 (residuals in those units)."""
     whole_sqrt_area = 1.0
     c = P.mean(0)
@@ -210,10 +253,19 @@ def _placements_unit(P: np.ndarray, W: np.ndarray, *, whole_faces, n_points, n_p
     return sorted(out, key=lambda p: p.residual)
 
 
-def patch_refine(part_vertices: np.ndarray, whole_vertices: np.ndarray, placement: Placement, *,
-                 levels: tuple[int, ...] = (4, 12, 36), n_points: int = 80, n_iter: int = 8, trim: float = 0.8,
-                 tree: cKDTree | None = None, normals: np.ndarray | None = None,
-                 seed: int = 0) -> tuple[np.ndarray, float]:
+def patch_refine(
+    part_vertices: np.ndarray,
+    whole_vertices: np.ndarray,
+    placement: Placement,
+    *,
+    levels: tuple[int, ...] = (4, 12, 36),
+    n_points: int = 80,
+    n_iter: int = 8,
+    trim: float = 0.8,
+    tree: cKDTree | None = None,
+    normals: np.ndarray | None = None,
+    seed: int = 0,
+) -> tuple[np.ndarray, float]:
     """Coarse-to-fine piecewise-rigid ICP from a global placement (articulated, non-rigid parts).
 
     Not used by :func:`~nrp_core.fmaps.partial.match_partial`: without a regulariser the
@@ -269,6 +321,12 @@ def rigid_candidate_maps(part, whole, *, n_keep: int = 8, refine: bool = False) 
     for pl in rigid_placements(Vp, Vw, whole.sqrt_area, n_keep=n_keep, whole_faces=whole.faces):
         X = patch_refine(Vp, Vw, pl, tree=tree)[0] if refine else pl.apply(Vp)
         d, T = tree.query(X, workers=-1)
-        out.append({"T": T.astype(np.int64), "dist": d / whole.sqrt_area, "residual": pl.residual,
-                    "scale": float(np.cbrt(np.linalg.det(pl.R)))})
+        out.append(
+            {
+                "T": T.astype(np.int64),
+                "dist": d / whole.sqrt_area,
+                "residual": pl.residual,
+                "scale": float(np.cbrt(np.linalg.det(pl.R))),
+            }
+        )
     return out

@@ -20,8 +20,9 @@ import numpy as np
 from nrp_core.fmaps.energies import add_descriptor_terms, normal_equations, solve_normal_equations
 
 
-def landmark_heat_coefficients(evals: np.ndarray, evecs: np.ndarray, landmarks: np.ndarray,
-                               times: tuple[float, ...]) -> np.ndarray:
+def landmark_heat_coefficients(
+    evals: np.ndarray, evecs: np.ndarray, landmarks: np.ndarray, times: tuple[float, ...]
+) -> np.ndarray:
     """Basis coefficients ``(k, len(landmarks) * len(times)) float64`` of heat kernels at landmarks.
 
     ``evals (k,)``, ``evecs (n, k)``: unit-area eigenpairs, M-orthonormal; ``landmarks``:
@@ -33,9 +34,20 @@ def landmark_heat_coefficients(evals: np.ndarray, evecs: np.ndarray, landmarks: 
     return np.concatenate([np.exp(-evals * t)[:, None] * P.T for t in times], axis=1)
 
 
-def reoriented_map(A: np.ndarray, B: np.ndarray, sp1, sp2, landmarks1: np.ndarray, landmarks2: np.ndarray,
-                   orient: list, *, times: tuple[float, ...] = (0.005, 0.02), w_orient: float = 1.0,
-                   w_lap: float = 1e-2, base: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def reoriented_map(
+    A: np.ndarray,
+    B: np.ndarray,
+    sp1,
+    sp2,
+    landmarks1: np.ndarray,
+    landmarks2: np.ndarray,
+    orient: list,
+    *,
+    times: tuple[float, ...] = (0.005, 0.02),
+    w_orient: float = 1.0,
+    w_lap: float = 1e-2,
+    base: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Orientation-preserving functional map ``C (k, k)`` that keeps the landmark pairs.
 
     ``A (k, q)``, ``B (k, q)``: normalised descriptor coefficients of source and target on
@@ -54,9 +66,11 @@ def reoriented_map(A: np.ndarray, B: np.ndarray, sp1, sp2, landmarks1: np.ndarra
     return solve_normal_equations(H, g, k, B.shape[0])
 
 
-def base_equations(A: np.ndarray, B: np.ndarray, sp1, sp2, orient: list, *, w_orient: float = 1.0,
-                   w_lap: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
+def base_equations(
+    A: np.ndarray, B: np.ndarray, sp1, sp2, orient: list, *, w_orient: float = 1.0, w_lap: float = 1e-2
+) -> tuple[np.ndarray, np.ndarray]:
     """Normal equations of :func:`reoriented_map`'s energy before the landmark terms."""
     k = A.shape[0]
-    return normal_equations(A, B, sp1.evals[:k], sp2.evals[:k], w_lap=w_lap, orient=orient, w_orient=w_orient,
-                            orient_sign=1.0)
+    return normal_equations(
+        A, B, sp1.evals[:k], sp2.evals[:k], w_lap=w_lap, orient=orient, w_orient=w_orient, orient_sign=1.0
+    )

@@ -23,8 +23,10 @@ from nrp_core.mesh.shape import Shape
 
 def shot_pair(source: Shape, target: Shape, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """SHOT ``(n_s, 352)``, ``(n_t, 352)`` float32 of both shapes with one absolute ``radius`` (model units)."""
-    return (shot(source, radius=radius, units="absolute", dtype=np.float32),
-            shot(target, radius=radius, units="absolute", dtype=np.float32))
+    return (
+        shot(source, radius=radius, units="absolute", dtype=np.float32),
+        shot(target, radius=radius, units="absolute", dtype=np.float32),
+    )
 
 
 def interior_mask(part: Shape, distance: float) -> np.ndarray:

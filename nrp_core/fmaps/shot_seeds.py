@@ -22,14 +22,20 @@ from nrp_core.mesh.shape import Shape
 #: default seeds: (SHOT radius x sqrt(area) of each shape, number of basis functions, fraction of
 #: the most distinctive matches kept (Lowe's ratio); 1.0 keeps all)
 DEFAULT_SEEDS: tuple[tuple[float, int, float], ...] = (
-    (0.06, 8, 1.0), (0.06, 20, 1.0), (0.06, 20, 0.3), (0.1, 12, 0.3), (0.1, 20, 1.0))
+    (0.06, 8, 1.0),
+    (0.06, 20, 1.0),
+    (0.06, 20, 0.3),
+    (0.1, 12, 0.3),
+    (0.1, 20, 1.0),
+)
 
 
 def shot_on_samples(shape: Shape, samples: np.ndarray, radius: float) -> np.ndarray:
     """``(len(samples), 352) float64`` SHOT of the sample vertices, support ``radius * sqrt(area)``
     (neighbours from the whole mesh); zero rows where the support is too small."""
-    return np.asarray(shot(shape, radius=float(radius), units="sqrt_area", indices=np.asarray(samples, np.int64)),
-                      dtype=np.float64)
+    return np.asarray(
+        shot(shape, radius=float(radius), units="sqrt_area", indices=np.asarray(samples, np.int64)), dtype=np.float64
+    )
 
 
 def two_nearest_ratio(query: np.ndarray, data: np.ndarray, block: int = 2048) -> tuple[np.ndarray, np.ndarray]:
@@ -44,20 +50,21 @@ def two_nearest_ratio(query: np.ndarray, data: np.ndarray, block: int = 2048) ->
         return idx, ratio
     dn = np.einsum("ij,ij->i", data, data)
     for b0 in range(0, query.shape[0], block):
-        q = query[b0:b0 + block]
+        q = query[b0 : b0 + block]
         d2 = np.maximum(dn[None, :] - 2.0 * (q @ data.T) + np.einsum("ij,ij->i", q, q)[:, None], 0.0)
         two = np.argpartition(d2, 1, axis=1)[:, :2]
         rows = np.arange(q.shape[0])[:, None]
         dd = d2[rows, two]
         order = np.argsort(dd, axis=1)
         two, dd = np.take_along_axis(two, order, 1), np.take_along_axis(dd, order, 1)
-        idx[b0:b0 + block] = two[:, 0]
-        ratio[b0:b0 + block] = np.sqrt(dd[:, 0]) / np.maximum(np.sqrt(dd[:, 1]), 1e-12)
+        idx[b0 : b0 + block] = two[:, 0]
+        ratio[b0 : b0 + block] = np.sqrt(dd[:, 0]) / np.maximum(np.sqrt(dd[:, 1]), 1e-12)
     return idx, ratio
 
 
-def sample_descriptors(source: Shape, target: Shape, samples1: np.ndarray, samples2: np.ndarray,
-                       radii) -> dict[float, tuple[np.ndarray, np.ndarray]]:
+def sample_descriptors(
+    source: Shape, target: Shape, samples1: np.ndarray, samples2: np.ndarray, radii
+) -> dict[float, tuple[np.ndarray, np.ndarray]]:
     """SHOT of both shapes' samples per support radius: ``{radius: (D1 (s1, 352), D2 (s2, 352))}``."""
     return {float(r): (shot_on_samples(source, samples1, r), shot_on_samples(target, samples2, r)) for r in radii}
 
@@ -84,9 +91,16 @@ def shot_agreement(T_samples: np.ndarray, by_radius: dict[float, tuple[np.ndarra
     return float(np.mean(sims)) if sims else 0.0
 
 
-def shot_seed_maps(source: Shape, target: Shape, evecs1: np.ndarray, evecs2: np.ndarray, samples1: np.ndarray,
-                   samples2: np.ndarray, seeds=DEFAULT_SEEDS,
-                   descriptors: dict | None = None) -> list[tuple[tuple[float, int, float], np.ndarray]]:
+def shot_seed_maps(
+    source: Shape,
+    target: Shape,
+    evecs1: np.ndarray,
+    evecs2: np.ndarray,
+    samples1: np.ndarray,
+    samples2: np.ndarray,
+    seeds=DEFAULT_SEEDS,
+    descriptors: dict | None = None,
+) -> list[tuple[tuple[float, int, float], np.ndarray]]:
     """Initial pull-back functional maps ``[(seed, C (k, k) float64), ...]`` from SHOT matches.
 
     ``evecs1 (n1, >=k)``, ``evecs2 (n2, >=k)``: the eigenbases of source and target;

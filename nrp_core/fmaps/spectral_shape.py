@@ -14,9 +14,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.mesh.shape import Shape
 from nrp_core.progress import tick
-from nrp_core.descriptors.wks import wks_from_spectrum
 from nrp_core.spectral import eigenbasis
 
 if TYPE_CHECKING:
@@ -43,8 +43,13 @@ def spectral(shape: Shape, k: int, cache: "DiskCache | str | os.PathLike | bool 
     eb = eigenbasis(shape, k, cache=cache)
     a = shape.area
     s = np.sqrt(a)
-    return SpectralShape(shape, np.asarray(eb.evals) * a, np.asarray(eb.evecs) * s, np.asarray(eb.mass) / a,
-                         (shape.vertices - shape.vertices.mean(0)) / s)
+    return SpectralShape(
+        shape,
+        np.asarray(eb.evals) * a,
+        np.asarray(eb.evecs) * s,
+        np.asarray(eb.mass) / a,
+        (shape.vertices - shape.vertices.mean(0)) / s,
+    )
 
 
 def descriptors(sp1: SpectralShape, sp2: SpectralShape, n_energies: int = 100, k_descr: int | None = None):

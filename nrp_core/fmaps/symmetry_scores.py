@@ -33,8 +33,15 @@ def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return faces if float(np.einsum("ij,ij->", centres, n)) >= 0 else faces[:, ::-1].copy()
 
 
-def smooth_image(T: np.ndarray, evecs1: np.ndarray, evecs2: np.ndarray, mass1: np.ndarray, mass2: np.ndarray,
-                 vertices2: np.ndarray, k: int = 30) -> np.ndarray:
+def smooth_image(
+    T: np.ndarray,
+    evecs1: np.ndarray,
+    evecs2: np.ndarray,
+    mass1: np.ndarray,
+    mass2: np.ndarray,
+    vertices2: np.ndarray,
+    k: int = 30,
+) -> np.ndarray:
     """``(n1, 3)`` band-limited image of the source in target coordinates through ``T``.
 
     The target coordinates ``vertices2 (n2, 3)`` are projected on ``k`` target basis
@@ -49,8 +56,9 @@ def smooth_image(T: np.ndarray, evecs1: np.ndarray, evecs2: np.ndarray, mass1: n
     return P1 @ (C @ coords)
 
 
-def local_chirality(T: np.ndarray, faces1: np.ndarray, image1: np.ndarray, normals2: np.ndarray,
-                    face_areas1: np.ndarray) -> tuple[float, float, np.ndarray]:
+def local_chirality(
+    T: np.ndarray, faces1: np.ndarray, image1: np.ndarray, normals2: np.ndarray, face_areas1: np.ndarray
+) -> tuple[float, float, np.ndarray]:
     """Orientation agreement of ``T`` per source face.
 
     ``image1 (n1, 3)``: the source embedded in the target's space (:func:`smooth_image`);

@@ -28,9 +28,19 @@ def solve_upper(R: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(R, rhs, rcond=1e-10)[0]
 
 
-def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarray, *, k_final: int | None = None,
-            step: int = 1, samples1: np.ndarray | None = None, samples2: np.ndarray | None = None,
-            return_p2p: bool = True, dtype=np.float64):
+def zoomout(
+    C0: np.ndarray,
+    phi1: np.ndarray,
+    phi2: np.ndarray,
+    mass1: np.ndarray,
+    *,
+    k_final: int | None = None,
+    step: int = 1,
+    samples1: np.ndarray | None = None,
+    samples2: np.ndarray | None = None,
+    return_p2p: bool = True,
+    dtype=np.float64,
+):
     """Refine ``C0 (k0, k0')`` to ``(k_final, k_final)``; return ``(C, T)`` with ``T (n1,) int64`` full-res.
 
     ``samples1``/``samples2``: optional sample indices on source/target (int64); when given
@@ -61,9 +71,17 @@ def zoomout(C0: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, mass1: np.ndarra
     return C, T_full
 
 
-def zoomout_bijective(C12: np.ndarray, C21: np.ndarray, phi1: np.ndarray, phi2: np.ndarray, *,
-                      k_final: int | None = None, step: int = 1, samples1: np.ndarray | None = None,
-                      samples2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def zoomout_bijective(
+    C12: np.ndarray,
+    C21: np.ndarray,
+    phi1: np.ndarray,
+    phi2: np.ndarray,
+    *,
+    k_final: int | None = None,
+    step: int = 1,
+    samples1: np.ndarray | None = None,
+    samples2: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Two-way ("bijective") ZoomOut: refine both directions with a consistency term.
 
     ``C12 (k, k)`` is the pull-back of the map source -> target (``Phi2[T12] ~ Phi1 C12``),

@@ -153,7 +153,9 @@ class GeodesicDiscs:
         v = np.atleast_1d(np.asarray(vertices, dtype=np.int64))
         c, v = np.broadcast_arrays(c, v)
         c, v = c.ravel(), v.ravel()
-        if np.any((c < 0) | (c >= self.n_vertices)) or np.any(self._pos_of_vertex[np.clip(c, 0, self.n_vertices - 1)] < 0):
+        if np.any((c < 0) | (c >= self.n_vertices)) or np.any(
+            self._pos_of_vertex[np.clip(c, 0, self.n_vertices - 1)] < 0
+        ):
             raise NRPInputError("some query centres are not disc centres. Fix: query vertices in discs.centers.")
         if np.any((v < 0) | (v >= self.n_vertices)):
             raise NRPInputError(f"query vertices must lie in [0, {self.n_vertices}). Fix: pass internal vertex ids.")

@@ -52,8 +52,9 @@ def squared_euclidean_field(points: np.ndarray) -> DistanceField:
     return field
 
 
-def farthest_point_order(field: DistanceField, n_points: int, k: int, first: int, *,
-                         keep_fields: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def farthest_point_order(
+    field: DistanceField, n_points: int, k: int, first: int, *, keep_fields: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The FPS loop: ``k`` samples among ``n_points`` points, starting at point ``first``.
 
     Sample ``j + 1`` is the point of largest distance to samples ``0..j`` (the smallest index

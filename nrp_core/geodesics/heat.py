@@ -32,9 +32,7 @@ def mean_edge_length(shape: Shape) -> float:
     """Mean length of the shape's unique edges (model units)."""
     e = shape.edges
     if e.shape[0] == 0:
-        raise NRPInputError(
-            f"'{shape.name}' has no edges. Fix: pass a triangle mesh with at least one face."
-        )
+        raise NRPInputError(f"'{shape.name}' has no edges. Fix: pass a triangle mesh with at least one face.")
     v = shape.vertices
     return float(np.mean(np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)))
 

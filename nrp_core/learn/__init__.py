@@ -14,5 +14,13 @@ from nrp_core.learn.model import LearnedModel, forward_numpy, softmax_topk
 from nrp_core.learn.patches import PatchSpec, patch_operator
 from nrp_core.learn.predict import predict_map
 
-__all__ = ["FeatureSpec", "LearnedModel", "PatchSpec", "forward_numpy", "patch_operator", "predict_map",
-           "shape_features", "softmax_topk"]
+__all__ = [
+    "FeatureSpec",
+    "LearnedModel",
+    "PatchSpec",
+    "forward_numpy",
+    "patch_operator",
+    "predict_map",
+    "shape_features",
+    "softmax_topk",
+]

@@ -33,7 +33,9 @@ class LabelledShape:
 def faust_root(data_dir: str | os.PathLike) -> Path:
     root = Path(data_dir) / "faust_r_5k"
     if not (root / "off").is_dir() or not (root / "corres").is_dir():
-        raise NRPInputError(f"'{root}' is not the FAUST_r folder (needs off/ and corres/). Fix: pass the shared data folder.")
+        raise NRPInputError(
+            f"'{root}' is not the FAUST_r folder (needs off/ and corres/). Fix: pass the shared data folder."
+        )
     return root
 
 
@@ -47,7 +49,9 @@ def n_vertices_off(path: str | os.PathLike) -> int:
         return int(line.split()[0])
 
 
-def faust_labelled(data_dir: str | os.PathLike, names=FAUST_TRAIN, reference: str = FAUST_REFERENCE) -> list[LabelledShape]:
+def faust_labelled(
+    data_dir: str | os.PathLike, names=FAUST_TRAIN, reference: str = FAUST_REFERENCE
+) -> list[LabelledShape]:
     """FAUST_r shapes ``names`` labelled with vertices of ``reference`` (through the template rows)."""
     root = faust_root(data_dir)
     out = []

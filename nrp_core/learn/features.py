@@ -59,12 +59,17 @@ def _compute(shape: Shape, spec: FeatureSpec) -> dict[str, np.ndarray]:
         blocks.append(w / np.maximum(w.mean(axis=0, keepdims=True), 1e-12))
     x = np.concatenate(blocks, axis=1) if blocks else np.zeros((shape.n_vertices, 0))
     area = basis.area
-    return {"x": x.astype(np.float32), "evals": (basis.evals * area).astype(np.float32),
-            "evecs": (basis.evecs * np.sqrt(area)).astype(np.float32), "mass": (basis.mass / area).astype(np.float32)}
+    return {
+        "x": x.astype(np.float32),
+        "evals": (basis.evals * area).astype(np.float32),
+        "evecs": (basis.evecs * np.sqrt(area)).astype(np.float32),
+        "mass": (basis.mass / area).astype(np.float32),
+    }
 
 
-def shape_features(shape: Shape, spec: FeatureSpec = FeatureSpec(), *,
-                   cache: DiskCache | str | os.PathLike | bool | None = None) -> dict[str, np.ndarray]:
+def shape_features(
+    shape: Shape, spec: FeatureSpec = FeatureSpec(), *, cache: DiskCache | str | os.PathLike | bool | None = None
+) -> dict[str, np.ndarray]:
     """Network inputs of ``shape`` (memoised on the shape, cached on disk).
 
     Returns ``x`` (n, spec.n_inputs) float32, ``evals`` (k,) float32 (unit-area
@@ -72,16 +77,23 @@ def shape_features(shape: Shape, spec: FeatureSpec = FeatureSpec(), *,
     float32 (vertex areas / total area, sums to 1). ``k = min(spec.n_eig, n)``.
     """
     if shape.is_point_cloud:
-        raise NRPInputError(f"'{shape.name}' is a point cloud (no faces); the learned matcher needs a triangle "
-                            "surface (SHOT normals, Laplacian). Fix: reconstruct a surface first (e.g. Poisson "
-                            "reconstruction in MeshLab or Blender) and pass the mesh.")
+        raise NRPInputError(
+            f"'{shape.name}' is a point cloud (no faces); the learned matcher needs a triangle "
+            "surface (SHOT normals, Laplacian). Fix: reconstruct a surface first (e.g. Poisson "
+            "reconstruction in MeshLab or Blender) and pass the mesh."
+        )
     memo_key = f"learn_features:{sorted(spec.to_dict().items())}"
     if memo_key in shape._memo:
         return shape._memo[memo_key]
     store = as_disk_cache(cache)
-    key = content_key("learn_features", {"vertices": shape.vertices, "faces": shape.faces},
-                      {**spec.to_dict(), "version": FEATURE_VERSION})
-    arrays, _ = store.get_or_compute("learn_features", key, lambda: _compute(shape, spec), ("x", "evals", "evecs", "mass"))
+    key = content_key(
+        "learn_features",
+        {"vertices": shape.vertices, "faces": shape.faces},
+        {**spec.to_dict(), "version": FEATURE_VERSION},
+    )
+    arrays, _ = store.get_or_compute(
+        "learn_features", key, lambda: _compute(shape, spec), ("x", "evals", "evecs", "mass")
+    )
     if arrays["x"].shape != (shape.n_vertices, spec.n_inputs):  # foreign entry
         arrays = _compute(shape, spec)
         store.store("learn_features", key, arrays)

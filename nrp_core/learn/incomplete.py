@@ -61,6 +61,7 @@ def make_incomplete(shape: Shape, fraction: float, kind: str = "cut", seed: int 
         raise NRPInputError(f"fraction must be in [0, 0.9), got {fraction}. Fix: e.g. 0.25.")
     shape.require_faces("making an incomplete scan")
     v, f = shape.vertices, shape.faces
+
     def attempt(q: float) -> tuple[np.ndarray, float]:
         gone = _removed_mask(v, q, kind, np.random.default_rng(seed))
         fc = _largest_piece(f[~np.any(gone[f], axis=1)], v.shape[0])
@@ -89,13 +90,16 @@ def make_incomplete(shape: Shape, fraction: float, kind: str = "cut", seed: int 
     piece = make_shape(v[kept], remap[faces], name=f"{shape.name}:{kind}{fraction:.2f}")
     # make_shape keeps the given order for a clean piece; map piece originals -> full-shape internal ids
     kept_full = shape.internal_to_original[kept] if shape.internal_to_original is not None else kept
-    return IncompleteScan(piece, np.asarray(kept_full, dtype=np.int64), kind, float(fraction),
-                          1.0 - kept.size / v.shape[0])
+    return IncompleteScan(
+        piece, np.asarray(kept_full, dtype=np.int64), kind, float(fraction), 1.0 - kept.size / v.shape[0]
+    )
 
 
 def benchmark_schedule(n_shapes: int) -> list[tuple[float, str, int]]:
     """``(fraction, kind, seed)`` per test shape: fractions spread over 0.10-0.40, cuts and holes alternating."""
-    return [(round(0.10 + 0.30 * ((7 * j) % 10) / 9.0, 3), "cut" if j % 2 == 0 else "holes", j) for j in range(n_shapes)]
+    return [
+        (round(0.10 + 0.30 * ((7 * j) % 10) / 9.0, 3), "cut" if j % 2 == 0 else "holes", j) for j in range(n_shapes)
+    ]
 
 
 def training_schedule(n_shapes: int, copies: int = 1, seed: int = 1000) -> list[tuple[int, float, str, int]]:

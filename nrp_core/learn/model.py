@@ -90,7 +90,9 @@ class LearnedModel:
         except NRPInputError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, RecursionError) as exc:
-            raise NRPInputError(f"cannot read model '{p}': the file is corrupt ({type(exc).__name__}: {exc}). {fix}") from None
+            raise NRPInputError(
+                f"cannot read model '{p}': the file is corrupt ({type(exc).__name__}: {exc}). {fix}"
+            ) from None
         m = cls(config, params)
         m.validate(str(p))
         return m
@@ -107,10 +109,14 @@ class LearnedModel:
                 a = self.params.get(f"{i}.{name}")
                 if a is None or tuple(a.shape) != tuple(shp) or not np.all(np.isfinite(a)):
                     got = None if a is None else tuple(a.shape)
-                    raise NRPInputError(f"'{where}': parameter '{i}.{name}' is missing, non-finite or of shape {got}, "
-                                        f"expected {tuple(shp)}. {fix}")
+                    raise NRPInputError(
+                        f"'{where}': parameter '{i}.{name}' is missing, non-finite or of shape {got}, "
+                        f"expected {tuple(shp)}. {fix}"
+                    )
         if layers[-1]["type"] != "classifier" or int(layers[-1]["out"]) != self.n_reference:
-            raise NRPInputError(f"'{where}': the last layer must be a classifier over {self.n_reference} reference vertices. {fix}")
+            raise NRPInputError(
+                f"'{where}': the last layer must be a classifier over {self.n_reference} reference vertices. {fix}"
+            )
 
 
 def expected_shapes(layers: list[dict]) -> list[dict[str, tuple]]:
@@ -155,8 +161,15 @@ def rotation_stack(W: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(Ws.transpose(0, 2, 3, 1, 4).reshape(R * T * cin, T * cout))
 
 
-def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass: np.ndarray, t: np.ndarray, *,
-                       evecs_mass_t: np.ndarray | None = None) -> np.ndarray:
+def spectral_diffusion(
+    x: np.ndarray,
+    evals: np.ndarray,
+    evecs: np.ndarray,
+    mass: np.ndarray,
+    t: np.ndarray,
+    *,
+    evecs_mass_t: np.ndarray | None = None,
+) -> np.ndarray:
     """Heat diffusion of each channel for its own time: ``(n, c)`` -> ``(n, c)`` (dtype of ``x``).
 
     ``evecs_mass_t``: ``(k, n)`` C-contiguous ``(mass[:, None] * evecs).T``, precomputed once
@@ -170,8 +183,9 @@ def spectral_diffusion(x: np.ndarray, evals: np.ndarray, evecs: np.ndarray, mass
     return (evecs @ coef).astype(x.dtype, copy=False)
 
 
-def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None,
-                  dtype=np.float32) -> np.ndarray:
+def forward_numpy(
+    model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None, dtype=np.float32
+) -> np.ndarray:
     """Logits ``(n, n_reference)`` of every vertex (inference mode: no dropout), in ``dtype`` (float32 default).
 
     ``feats``: :func:`~nrp_core.learn.features.shape_features` arrays (``x`` (n, in),
@@ -183,8 +197,9 @@ def forward_numpy(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.s
     return (h @ W + b).astype(dtype, copy=False)
 
 
-def forward_topk(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None, k: int = 5,
-                 *, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+def forward_topk(
+    model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.spmatrix | None = None, k: int = 5, *, block: int = 256
+) -> tuple[np.ndarray, np.ndarray]:
     """``(topk_index (n, k) int64, topk_prob (n, k) float32)`` of the float32 forward pass, best first.
 
     The same numbers as ``softmax_topk(forward_numpy(...), k)``, with the classifier, the
@@ -197,19 +212,23 @@ def forward_topk(model: LearnedModel, feats: dict[str, np.ndarray], patch: sp.sp
     idx = np.empty((n, k), dtype=np.int64)
     prob = np.empty((n, k), dtype=np.float32)
     for s0 in range(0, n, int(block)):
-        z = h[s0:s0 + block] @ W
+        z = h[s0 : s0 + block] @ W
         z += b
-        idx[s0:s0 + block], prob[s0:s0 + block] = _topk_inplace(z, k)
+        idx[s0 : s0 + block], prob[s0 : s0 + block] = _topk_inplace(z, k)
     return idx, prob
 
 
-def _trunk(model: LearnedModel, feats: dict[str, np.ndarray], patch, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _trunk(
+    model: LearnedModel, feats: dict[str, np.ndarray], patch, dtype
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All layers but the classifier: ``(hidden (n, c), W (c, n_reference), b (n_reference,))`` in ``dtype``."""
     x = np.asarray(feats["x"], dtype=dtype)
     if x.ndim != 2 or x.shape[1] != model.n_inputs:
-        raise NRPInputError(f"the features have {x.shape[-1] if x.ndim else 0} channels but the model expects "
-                            f"{model.n_inputs}. Fix: compute them with the model's feature spec "
-                            f"({model.config.get('features')}), as 'nrp predict' does.")
+        raise NRPInputError(
+            f"the features have {x.shape[-1] if x.ndim else 0} channels but the model expects "
+            f"{model.n_inputs}. Fix: compute them with the model's feature spec "
+            f"({model.config.get('features')}), as 'nrp predict' does."
+        )
     n = x.shape[0]
     prm = model.params if dtype == np.float32 else {k: v.astype(dtype) for k, v in model.params.items()}
     model = LearnedModel(model.config, prm)
@@ -225,14 +244,18 @@ def _trunk(model: LearnedModel, feats: dict[str, np.ndarray], patch, dtype) -> t
         t = L["type"]
         if t == "classifier":
             if i != last:
-                raise NRPInputError("the classifier must be the last layer. Fix: retrain the model with this version of nrp.")
+                raise NRPInputError(
+                    "the classifier must be the last layer. Fix: retrain the model with this version of nrp."
+                )
             break
         if t == "fc":
             x = x @ model.p(i, "W") + model.p(i, "b")
         elif t == "ic":
             if patch is None:
-                raise NRPInputError("the model has intrinsic-convolution layers but no patch operator was given. "
-                                    "Fix: build it with nrp_core.learn.patches.patch_operator (nrp predict does).")
+                raise NRPInputError(
+                    "the model has intrinsic-convolution layers but no patch operator was given. "
+                    "Fix: build it with nrp_core.learn.patches.patch_operator (nrp predict does)."
+                )
             W = model.p(i, "W")
             R, T = W.shape[:2]
             X = np.asarray(patch @ x, dtype=dtype).reshape(n, R * T * x.shape[1])

@@ -18,8 +18,12 @@ from nrp_core.errors import NRPInputError
 FIX = "Fix: retrain the model with this version of nrp ('nrp train'), or pass the file 'nrp train' wrote."
 
 #: Fields each layer type needs, all whole numbers >= 1.
-LAYER_FIELDS = {"fc": ("in", "out"), "classifier": ("in", "out"), "ic": ("in", "out", "n_rho", "n_theta"),
-                "diffusion": ("width",)}
+LAYER_FIELDS = {
+    "fc": ("in", "out"),
+    "classifier": ("in", "out"),
+    "ic": ("in", "out", "n_rho", "n_theta"),
+    "diffusion": ("width",),
+}
 
 
 def _bad(where: str, what: str) -> NRPInputError:
@@ -70,13 +74,19 @@ def check_config(c: Any, where: str, *, newest_version: int, model_format: str) 
         raise _bad(where, f"this is not an nrp learned model (format {c.get('format')!r})")
     version = _whole(c, "version", where, "the config")
     if version > newest_version:
-        raise NRPInputError(f"'{where}' was written by a newer nrp (model version {version}, this nrp reads up to "
-                            f"{newest_version}). Fix: update nrp.")
+        raise NRPInputError(
+            f"'{where}' was written by a newer nrp (model version {version}, this nrp reads up to "
+            f"{newest_version}). Fix: update nrp."
+        )
     n_reference = _whole(c, "n_reference", where, "the config")
     feats = c.get("features")
     if not isinstance(feats, dict):
-        raise _bad(where, "the config has no 'features' object (shot_radius, n_wks, n_eig)" if feats is None
-                   else f"'features' must be an object, found {feats!r}")
+        raise _bad(
+            where,
+            "the config has no 'features' object (shot_radius, n_wks, n_eig)"
+            if feats is None
+            else f"'features' must be an object, found {feats!r}",
+        )
     shot_radius = _number(feats, "shot_radius", where, "'features'")
     n_wks = _whole(feats, "n_wks", where, "'features'", minimum=0)
     _whole(feats, "n_eig", where, "'features'")
@@ -85,7 +95,12 @@ def check_config(c: Any, where: str, *, newest_version: int, model_format: str) 
         raise _bad(where, "'features' selects no input (shot_radius 0 and n_wks 0)")
     layers = c.get("layers")
     if not isinstance(layers, list) or not layers:
-        raise _bad(where, "the config has no 'layers' list" if not layers else f"'layers' must be a list, found {type(layers).__name__}")
+        raise _bad(
+            where,
+            "the config has no 'layers' list"
+            if not layers
+            else f"'layers' must be a list, found {type(layers).__name__}",
+        )
     width = n_inputs
     ic_bins = set()
     for i, L in enumerate(layers):
@@ -105,21 +120,29 @@ def check_config(c: Any, where: str, *, newest_version: int, model_format: str) 
             _number(L, "dropout", where, label)
         cin = vals.get("in", vals.get("width"))
         if cin != width:
-            raise _bad(where, f"{label} takes {cin} channels but " + (f"the features have {width}" if i == 0 else
-                       f"layer {i - 1} gives {width}"))
+            raise _bad(
+                where,
+                f"{label} takes {cin} channels but "
+                + (f"the features have {width}" if i == 0 else f"layer {i - 1} gives {width}"),
+            )
         width = vals.get("out", vals.get("width"))
         if t == "ic":
             ic_bins.add((vals["n_rho"], vals["n_theta"]))
         if t == "classifier" and i != len(layers) - 1:
             raise _bad(where, f"{label}: the classifier must be the last layer")
     if layers[-1].get("type") != "classifier" or width != n_reference:
-        raise _bad(where, f"the last layer must be a classifier over the {n_reference} reference vertices "
-                   f"('n_reference'), found {layers[-1].get('type')!r} with {width} outputs")
+        raise _bad(
+            where,
+            f"the last layer must be a classifier over the {n_reference} reference vertices "
+            f"('n_reference'), found {layers[-1].get('type')!r} with {width} outputs",
+        )
     if ic_bins:
         patches = c.get("patches")
         if not isinstance(patches, dict):
-            raise _bad(where, "the model has intrinsic-convolution (ic) layers but no 'patches' object "
-                       "(radius, n_rho, n_theta)")
+            raise _bad(
+                where,
+                "the model has intrinsic-convolution (ic) layers but no 'patches' object (radius, n_rho, n_theta)",
+            )
         _number(patches, "radius", where, "'patches'", positive=True)
         bins = (_whole(patches, "n_rho", where, "'patches'"), _whole(patches, "n_theta", where, "'patches'"))
         if ic_bins != {bins}:

@@ -57,8 +57,16 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(nrm, e1)
 
 
-def polar_operator(n: int, rows: np.ndarray, cols: np.ndarray, rho: np.ndarray, theta: np.ndarray,
-                   weight: np.ndarray, spec: PatchSpec, radius: float) -> sp.csr_matrix:
+def polar_operator(
+    n: int,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    rho: np.ndarray,
+    theta: np.ndarray,
+    weight: np.ndarray,
+    spec: PatchSpec,
+    radius: float,
+) -> sp.csr_matrix:
     """The patch operator from polar coordinates of ``(centre rows, neighbour cols)`` pairs.
 
     ``rho`` in model units (< ``radius``), ``theta`` in radians, ``weight`` (n,) per-vertex
@@ -108,17 +116,27 @@ def polar_coordinates(shape: Shape, radius: float, frame_angle: float = 0.0):
     return rows, cols, rho, theta
 
 
-def patch_operator(shape: Shape, spec: PatchSpec = PatchSpec(), *, frame_angle: float = 0.0,
-                   cache: DiskCache | str | os.PathLike | bool | None = None) -> sp.csr_matrix:
+def patch_operator(
+    shape: Shape,
+    spec: PatchSpec = PatchSpec(),
+    *,
+    frame_angle: float = 0.0,
+    cache: DiskCache | str | os.PathLike | bool | None = None,
+) -> sp.csr_matrix:
     """The ``(n * n_rho * n_theta, n)`` float32 CSR patch operator of ``shape`` (disk-cached), see module doc."""
     if shape.is_point_cloud:
-        raise NRPInputError(f"'{shape.name}' is a point cloud; geodesic patches need a triangle surface. "
-                            "Fix: reconstruct a surface first (e.g. Poisson reconstruction) and pass the mesh.")
+        raise NRPInputError(
+            f"'{shape.name}' is a point cloud; geodesic patches need a triangle surface. "
+            "Fix: reconstruct a surface first (e.g. Poisson reconstruction) and pass the mesh."
+        )
     if not (spec.radius > 0 and spec.n_rho >= 1 and spec.n_theta >= 1):
         raise NRPInputError(f"bad patch spec {spec}. Fix: radius > 0 (units of sqrt(area)), n_rho >= 1, n_theta >= 1.")
     store = as_disk_cache(cache)
-    key = content_key("learn_patches", {"vertices": shape.vertices, "faces": shape.faces},
-                      {**spec.to_dict(), "frame_angle": float(frame_angle), "version": PATCH_VERSION})
+    key = content_key(
+        "learn_patches",
+        {"vertices": shape.vertices, "faces": shape.faces},
+        {**spec.to_dict(), "frame_angle": float(frame_angle), "version": PATCH_VERSION},
+    )
 
     def compute():
         r_abs = spec.radius * shape.sqrt_area

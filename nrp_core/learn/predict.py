@@ -14,11 +14,11 @@ import numpy as np
 
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.detect import BOUNDARY_RATIO, boundary_ratio
-from nrp_core.limits import require_min_vertices
 from nrp_core.learn.features import FeatureSpec, shape_features
 from nrp_core.learn.model import LearnedModel, forward_numpy, forward_topk
 from nrp_core.learn.patches import PatchSpec, patch_operator
 from nrp_core.learn.refine import partial_zoomout_refine, zoomout_refine
+from nrp_core.limits import require_min_vertices
 from nrp_core.maps import Map
 from nrp_core.mesh.shape import Shape
 
@@ -26,8 +26,10 @@ from nrp_core.mesh.shape import Shape
 def _inputs(model: LearnedModel, shape: Shape, cache) -> tuple[dict, object]:
     """The features (and the patch operator, for IC layers) of ``shape``."""
     if shape.is_point_cloud:
-        raise NRPInputError(f"'{shape.name}' is a point cloud (no faces); the learned matcher needs a triangle surface. "
-                            "Fix: reconstruct a surface first (e.g. Poisson reconstruction in MeshLab or Blender).")
+        raise NRPInputError(
+            f"'{shape.name}' is a point cloud (no faces); the learned matcher needs a triangle surface. "
+            "Fix: reconstruct a surface first (e.g. Poisson reconstruction in MeshLab or Blender)."
+        )
     feats = shape_features(shape, FeatureSpec.from_dict(model.config["features"]), cache=cache)
     P = patch_operator(shape, PatchSpec.from_dict(model.config["patches"]), cache=cache) if model.uses_patches else None
     return feats, P
@@ -44,8 +46,16 @@ def predict_logits(model: LearnedModel, shape: Shape, *, cache=None) -> tuple[np
     return logits, {"time_features_s": t1 - t0, "time_network_s": t2 - t1}
 
 
-def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, source_name: str = "",
-                refine_reference: Shape | None = None, refine_mode: str = "auto") -> Map:
+def predict_map(
+    model: LearnedModel,
+    shape: Shape,
+    *,
+    k: int = 5,
+    cache=None,
+    source_name: str = "",
+    refine_reference: Shape | None = None,
+    refine_mode: str = "auto",
+) -> Map:
     """The map file of ``shape`` onto the reference (see module doc); ``meta`` has timings.
 
     ``refine_reference``: the model's reference mesh; when given, the hard ``map`` is refined
@@ -67,8 +77,10 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
     extras = {}
     if refine_reference is not None:
         if refine_reference.n_vertices != model.n_reference:
-            raise NRPInputError(f"the refinement reference has {refine_reference.n_vertices} vertices but the model maps onto "
-                                f"{model.n_reference}. Fix: pass the mesh the model was trained on ('{model.config.get('reference')}').")
+            raise NRPInputError(
+                f"the refinement reference has {refine_reference.n_vertices} vertices but the model maps onto "
+                f"{model.n_reference}. Fix: pass the mesh the model was trained on ('{model.config.get('reference')}')."
+            )
         t2 = time.perf_counter()
         spec = FeatureSpec.from_dict(model.config["features"])
         ref_i = refine_reference.original_to_internal
@@ -78,8 +90,16 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
             mode = "partial" if boundary_ratio(shape) > BOUNDARY_RATIO else "full"
         f_ref = shape_features(refine_reference, spec, cache=cache)
         if mode == "partial":
-            T_ref = partial_zoomout_refine(T_int, prob[:, 0], feats, f_ref, shape.area, refine_reference.area,
-                                           shape.vertices, refine_reference.vertices)
+            T_ref = partial_zoomout_refine(
+                T_int,
+                prob[:, 0],
+                feats,
+                f_ref,
+                shape.area,
+                refine_reference.area,
+                shape.vertices,
+                refine_reference.vertices,
+            )
         else:
             T_ref = zoomout_refine(T_int, prob[:, 0], feats, f_ref, shape.vertices, refine_reference.vertices)
         times["refine"] = mode
@@ -104,6 +124,12 @@ def predict_map(model: LearnedModel, shape: Shape, *, k: int = 5, cache=None, so
         mn[ok] = net_map[o2i[ok]]
         extras["map_network"] = mn
     times["time_total_s"] = time.perf_counter() - t0
-    meta = {"method": "learned", "arch": model.config.get("arch"), "reference": model.config.get("reference"),
-            "k": int(idx.shape[1]), "refined": refine_reference is not None, **times}
+    meta = {
+        "method": "learned",
+        "arch": model.config.get("arch"),
+        "reference": model.config.get("reference"),
+        "k": int(idx.shape[1]),
+        "refined": refine_reference is not None,
+        **times,
+    }
     return Map(tgt, conf, source_name or shape.name, str(model.config.get("reference", "")), meta, ti, tp, extras)

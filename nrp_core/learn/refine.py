@@ -19,8 +19,19 @@ from nrp_core.fmaps.zoomout import zoomout
 from nrp_core.geodesics.fps import farthest_point_samples
 
 
-def zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_src: dict, feats_ref: dict, pts_src: np.ndarray,
-                   pts_ref: np.ndarray, *, k0: int = 20, k_final: int = 80, n_samples: int = 1500, seed: int = 0) -> np.ndarray:
+def zoomout_refine(
+    T: np.ndarray,
+    confidence: np.ndarray,
+    feats_src: dict,
+    feats_ref: dict,
+    pts_src: np.ndarray,
+    pts_ref: np.ndarray,
+    *,
+    k0: int = 20,
+    k_final: int = 80,
+    n_samples: int = 1500,
+    seed: int = 0,
+) -> np.ndarray:
     """Refined map ``(n_src,) int64`` (internal indices both sides) from ``T (n_src,)`` and its ``confidence (n_src,)``.
 
     ``pts_src``/``pts_ref``: ``(n, 3)`` vertex positions, for the farthest-point samples.
@@ -33,15 +44,30 @@ def zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_src: dict, feats
     C0 = np.linalg.lstsq(phi1[sel, :k0], phi2[T[sel], :k0], rcond=None)[0]  # (k0, k0): phi1 C0 ~ phi2[T]
     s1 = farthest_point_samples(np.asarray(pts_src, dtype=np.float64), min(n_samples, phi1.shape[0]), seed)
     s2 = farthest_point_samples(np.asarray(pts_ref, dtype=np.float64), min(n_samples, phi2.shape[0]), seed)
-    _, T_full = zoomout(C0, phi1, phi2, np.asarray(feats_src["mass"], dtype=np.float64), k_final=k_final,
-                        samples1=s1, samples2=s2)
+    _, T_full = zoomout(
+        C0, phi1, phi2, np.asarray(feats_src["mass"], dtype=np.float64), k_final=k_final, samples1=s1, samples2=s2
+    )
     return np.asarray(T_full, dtype=np.int64)
 
 
-def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: dict, feats_ref: dict, area_part: float,
-                           area_ref: float, pts_part: np.ndarray, pts_ref: np.ndarray, *, k0: int = 20, k_final: int = 60,
-                           n_samples: int = 1500, region_radius: float = 0.05, step: int = 2, n_outer: int = 1,
-                           seed: int = 0) -> np.ndarray:
+def partial_zoomout_refine(
+    T: np.ndarray,
+    confidence: np.ndarray,
+    feats_part: dict,
+    feats_ref: dict,
+    area_part: float,
+    area_ref: float,
+    pts_part: np.ndarray,
+    pts_ref: np.ndarray,
+    *,
+    k0: int = 20,
+    k_final: int = 60,
+    n_samples: int = 1500,
+    region_radius: float = 0.05,
+    step: int = 2,
+    n_outer: int = 1,
+    seed: int = 0,
+) -> np.ndarray:
     """Refined map ``(n_part,) int64`` (internal indices) of an incomplete scan into the complete reference.
 
     Rectangular ZoomOut (the part-to-whole functional map is slanted, Rodola et al. 2017):
@@ -71,7 +97,9 @@ def partial_zoomout_refine(T: np.ndarray, confidence: np.ndarray, feats_part: di
     sp_ = farthest_point_samples(np.asarray(pts_part, dtype=np.float64), min(n_samples, phi_p.shape[0]), seed)
     T = np.asarray(T, dtype=np.int64)
     for _ in range(max(int(n_outer), 1)):
-        near = cKDTree(pts_ref[np.unique(T[sure])]).query(pts_ref, distance_upper_bound=region_radius * np.sqrt(area_ref))[0]
+        near = cKDTree(pts_ref[np.unique(T[sure])]).query(
+            pts_ref, distance_upper_bound=region_radius * np.sqrt(area_ref)
+        )[0]
         region = np.flatnonzero(np.isfinite(near))
         kw = int(min(k0, k_final))
         kp = kp_of(kw)

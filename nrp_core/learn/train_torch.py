@@ -21,8 +21,10 @@ def _torch():
     try:
         import torch
     except ImportError:
-        raise NRPInputError("training needs torch, which is not installed. Fix: pip install 'nrp[train]' "
-                            "(or pip install torch==2.13.0); prediction works without it.") from None
+        raise NRPInputError(
+            "training needs torch, which is not installed. Fix: pip install 'nrp[train]' "
+            "(or pip install torch==2.13.0); prediction works without it."
+        ) from None
     return torch
 
 
@@ -128,8 +130,9 @@ def sparse_tensor(P):
     P = P.tocoo()
     idx = torch.from_numpy(np.vstack([P.row, P.col]).astype(np.int64))
     # indices come from a valid scipy matrix: say so, which also silences torch's invariant-check warning
-    return torch.sparse_coo_tensor(idx, torch.from_numpy(P.data.astype(np.float32)), P.shape,
-                                   check_invariants=False).coalesce()
+    return torch.sparse_coo_tensor(
+        idx, torch.from_numpy(P.data.astype(np.float32)), P.shape, check_invariants=False
+    ).coalesce()
 
 
 def tensors(sample: Sample, dtype=np.float32):
@@ -141,10 +144,20 @@ def tensors(sample: Sample, dtype=np.float32):
     return out
 
 
-def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 1e-3, n_rows: int = 2000,
-          seed: int = 0, threads: int = 1, time_limit_s: float | None = None,
-          log: Callable[[str], None] | None = None, init: LearnedModel | None = None,
-          lr_schedule: str = "constant") -> tuple[LearnedModel, dict]:
+def train(
+    samples: list[Sample],
+    config: dict,
+    *,
+    epochs: int = 10,
+    lr: float = 1e-3,
+    n_rows: int = 2000,
+    seed: int = 0,
+    threads: int = 1,
+    time_limit_s: float | None = None,
+    log: Callable[[str], None] | None = None,
+    init: LearnedModel | None = None,
+    lr_schedule: str = "constant",
+) -> tuple[LearnedModel, dict]:
     """Train ``config['layers']`` with Adam + cross-entropy, one shape per step, ``n_rows`` labelled vertices per step.
 
     ``init``: start from this model's weights (same layers) instead of a random initialisation.
@@ -160,8 +173,20 @@ def train(samples: list[Sample], config: dict, *, epochs: int = 10, lr: float = 
         raise NRPInputError(f"unknown learning-rate schedule '{lr_schedule}'. Fix: 'constant' or 'cosine'.")
     torch.set_flush_denormal(True)
     try:
-        return _train(torch, samples, config, epochs=epochs, lr=lr, n_rows=n_rows, seed=seed, threads=threads,
-                      time_limit_s=time_limit_s, log=log, init=init, lr_schedule=lr_schedule)
+        return _train(
+            torch,
+            samples,
+            config,
+            epochs=epochs,
+            lr=lr,
+            n_rows=n_rows,
+            seed=seed,
+            threads=threads,
+            time_limit_s=time_limit_s,
+            log=log,
+            init=init,
+            lr_schedule=lr_schedule,
+        )
     finally:
         torch.set_flush_denormal(False)
 
@@ -173,11 +198,16 @@ def _train(torch, samples, config, *, epochs, lr, n_rows, seed, threads, time_li
     if not samples:
         raise NRPInputError("no training shapes. Fix: pass at least one mesh with labels.")
     if init is not None and init.layers != config["layers"]:
-        raise NRPInputError("the initial model's layers differ from the config's. Fix: fine-tune with the model's own config.")
+        raise NRPInputError(
+            "the initial model's layers differ from the config's. Fix: fine-tune with the model's own config."
+        )
     net = build_network(config["layers"]) if init is None else network_from_model(init)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs * len(samples)), eta_min=lr / 50)
-             if lr_schedule == "cosine" else None)
+    sched = (
+        torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs * len(samples)), eta_min=lr / 50)
+        if lr_schedule == "cosine"
+        else None
+    )
     data = [tensors(s) for s in samples]
     labelled = [np.flatnonzero(s.labels >= 0) for s in samples]
     labels = [torch.from_numpy(s.labels.astype(np.int64)) for s in samples]
@@ -205,14 +235,27 @@ def _train(torch, samples, config, *, epochs, lr, n_rows, seed, threads, time_li
                 break
         losses.append(tot / max(cnt, 1))
         if log:
-            log(f"epoch {ep}: loss {losses[-1]:.4f}, {time.perf_counter() - t0:.0f} s"
-                + (f" (time limit: stopped after {cnt} of {len(samples)} shapes)" if stopped else ""))
+            log(
+                f"epoch {ep}: loss {losses[-1]:.4f}, {time.perf_counter() - t0:.0f} s"
+                + (f" (time limit: stopped after {cnt} of {len(samples)} shapes)" if stopped else "")
+            )
         if stopped:
             break
     net.eval()
-    rec = {"epochs": ep, "stopped_by_time_limit": stopped, "train_time_s": time.perf_counter() - t0, "loss": losses, "threads": int(threads),
-           "lr": lr, "lr_schedule": lr_schedule,
-           "lr_final": float(opt.param_groups[0]["lr"]), "n_rows": n_rows, "seed": seed, "torch": torch.__version__, "n_shapes": len(samples)}
+    rec = {
+        "epochs": ep,
+        "stopped_by_time_limit": stopped,
+        "train_time_s": time.perf_counter() - t0,
+        "loss": losses,
+        "threads": int(threads),
+        "lr": lr,
+        "lr_schedule": lr_schedule,
+        "lr_final": float(opt.param_groups[0]["lr"]),
+        "n_rows": n_rows,
+        "seed": seed,
+        "torch": torch.__version__,
+        "n_shapes": len(samples),
+    }
     config = {**config, "format": FORMAT, "version": VERSION, "training": rec}
     return export(net, config), rec
 
@@ -237,7 +280,7 @@ def network_from_model(model: LearnedModel):
     with torch.no_grad():
         for i, (L, m) in enumerate(zip(net.cfg, net.mods)):
             t = L["type"]
-            P = lambda name: torch.from_numpy(np.ascontiguousarray(model.p(i, name)))  # noqa: E731
+            P = lambda name, i=i: torch.from_numpy(np.ascontiguousarray(model.p(i, name)))  # noqa: E731
             if t in ("fc", "classifier"):
                 m.lin.weight.copy_(P("W").T)
                 m.lin.bias.copy_(P("b"))

@@ -12,4 +12,6 @@ def vertex_areas(shape: Shape) -> np.ndarray:
 
     Each vertex sums its faces' thirds in face order, so the result does not depend on how it is
     accumulated; 0 for a vertex no face uses (and for every vertex of a point cloud)."""
-    return np.bincount(shape.faces.reshape(-1), weights=np.repeat(shape.face_areas / 3.0, 3), minlength=shape.n_vertices)
+    return np.bincount(
+        shape.faces.reshape(-1), weights=np.repeat(shape.face_areas / 3.0, 3), minlength=shape.n_vertices
+    )

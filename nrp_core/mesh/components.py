@@ -52,7 +52,14 @@ def subshape(shape: Shape, keep: np.ndarray, name: str | None = None) -> Shape:
         nm = int((np.unique(e, axis=0, return_counts=True)[1] > 2).sum())
     lab = component_labels(shape)[keep]
     _, lab = np.unique(lab, return_inverse=True)
-    return Shape(vertices=np.ascontiguousarray(shape.vertices[keep]), faces=np.ascontiguousarray(f.astype(np.int64)),
-                 internal_to_original=shape.internal_to_original[keep], original_to_internal=o2i.astype(np.int64),
-                 name=name or shape.name, face_corners=corners, warnings=[],
-                 component_labels=lab.reshape(-1).astype(np.int64), non_manifold_edges=nm)
+    return Shape(
+        vertices=np.ascontiguousarray(shape.vertices[keep]),
+        faces=np.ascontiguousarray(f.astype(np.int64)),
+        internal_to_original=shape.internal_to_original[keep],
+        original_to_internal=o2i.astype(np.int64),
+        name=name or shape.name,
+        face_corners=corners,
+        warnings=[],
+        component_labels=lab.reshape(-1).astype(np.int64),
+        non_manifold_edges=nm,
+    )

@@ -32,8 +32,24 @@ from nrp_core.errors import NRPInputError
 from nrp_core.mesh.validate import size_limits, too_many
 
 #: byte sizes of PLY scalar types
-_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
-              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+_PLY_SIZES = {
+    "char": 1,
+    "uchar": 1,
+    "int8": 1,
+    "uint8": 1,
+    "short": 2,
+    "ushort": 2,
+    "int16": 2,
+    "uint16": 2,
+    "int": 4,
+    "uint": 4,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "float32": 4,
+    "double": 8,
+    "float64": 8,
+}
 
 _FIX = "Fix: export the mesh again (the file is truncated or was written wrongly)."
 
@@ -70,8 +86,9 @@ def check_off(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
     try:
         n_v, n_f = int(counts[0]), int(counts[1])
     except (IndexError, ValueError):
-        raise NRPInputError(f"cannot read '{path}': the OFF counts line '{' '.join(counts)}' is not "
-                            f"'vertices faces edges'. {_FIX}") from None
+        raise NRPInputError(
+            f"cannot read '{path}': the OFF counts line '{' '.join(counts)}' is not 'vertices faces edges'. {_FIX}"
+        ) from None
     if n_v < 0 or n_f < 0:
         raise NRPInputError(f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces. {_FIX}")
     _limit(path, n_v, n_f, max_vertices, max_faces)
@@ -81,7 +98,8 @@ def check_off(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
         got_f = max(0, n_body - n_v)
         raise NRPInputError(
             f"cannot read '{path}': the OFF header declares {n_v} vertices and {n_f} faces, but the file holds "
-            f"{got_v} vertices and {got_f} faces. {_FIX}")
+            f"{got_v} vertices and {got_f} faces. {_FIX}"
+        )
 
 
 def _ply_header(data: bytes) -> tuple[str, list[tuple[str, int, list[list[str]]]], int] | None:
@@ -122,11 +140,12 @@ def check_ply(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
         if n_lines < need:
             raise NRPInputError(
                 f"cannot read '{path}': the PLY header declares {declared} ({need} data lines), but the file holds "
-                f"{n_lines} data lines. {_FIX}")
+                f"{n_lines} data lines. {_FIX}"
+            )
         return
     # binary: every element with only fixed-size properties, up to the first list element
     fixed = 0
-    for name, count, props in elements:
+    for _name, count, props in elements:
         if any(p and p[0] == "list" for p in props):
             break
         sizes = [_PLY_SIZES.get(p[0]) for p in props if p]
@@ -137,7 +156,8 @@ def check_ply(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
     if have < fixed:
         raise NRPInputError(
             f"cannot read '{path}': the PLY header declares {declared}, which need at least {fixed} bytes of "
-            f"data, but the file holds {have}. {_FIX}")
+            f"data, but the file holds {have}. {_FIX}"
+        )
 
 
 def check_obj(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
@@ -154,8 +174,10 @@ def check_obj(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
                     raise ValueError
                 [float(c) for c in coords]
             except ValueError:  # a cut-off last line, or text where a number belongs
-                raise NRPInputError(f"cannot read '{path}': line {number} is a vertex with the coordinates "
-                                    f"'{' '.join(coords)}', not three numbers (the file may be cut off). {_FIX}") from None
+                raise NRPInputError(
+                    f"cannot read '{path}': line {number} is a vertex with the coordinates "
+                    f"'{' '.join(coords)}', not three numbers (the file may be cut off). {_FIX}"
+                ) from None
         elif line.startswith("f ") or line.startswith("f\t"):
             n_faces += 1
             if n_faces > max_faces:
@@ -165,30 +187,37 @@ def check_obj(path: Path, data: bytes, max_vertices: int, max_faces: int) -> Non
                 try:
                     index = int(head)
                 except ValueError:
-                    raise NRPInputError(f"cannot read '{path}': line {number} has the face index '{head}', which is "
-                                        f"not a whole number. {_FIX}") from None
+                    raise NRPInputError(
+                        f"cannot read '{path}': line {number} has the face index '{head}', which is "
+                        f"not a whole number. {_FIX}"
+                    ) from None
                 if index == 0:
                     raise NRPInputError(
                         f"cannot read '{path}': line {number} has the face index 0, but OBJ counts vertices from 1, "
                         "so every face would be rewired. Fix: export the mesh again with a tool that writes "
-                        "1-based indices (or add 1 to every face index).")
+                        "1-based indices (or add 1 to every face index)."
+                    )
                 if index > n_vertices or -index > n_vertices:
                     raise NRPInputError(
                         f"cannot read '{path}': line {number} refers to vertex {index}, but only {n_vertices} "
-                        f"vertices come before it. {_FIX}")
+                        f"vertices come before it. {_FIX}"
+                    )
 
 
 def check_stl(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
     if data[:5].lower() == b"solid" and b"facet" in data[:4096]:
         return  # ASCII STL: trimesh parses it; its size is bounded by the file limit
     if len(data) < 84:
-        raise NRPInputError(f"cannot read '{path}': the binary STL file is {len(data)} bytes, shorter than its "
-                            f"84-byte header. {_FIX}")
+        raise NRPInputError(
+            f"cannot read '{path}': the binary STL file is {len(data)} bytes, shorter than its 84-byte header. {_FIX}"
+        )
     n_f = int.from_bytes(data[80:84], "little")
     _limit(path, 0, n_f, max_vertices, max_faces)
     if len(data) < 84 + 50 * n_f:
-        raise NRPInputError(f"cannot read '{path}': the STL header declares {n_f} triangles ({84 + 50 * n_f} bytes), "
-                            f"but the file holds {len(data)} bytes. {_FIX}")
+        raise NRPInputError(
+            f"cannot read '{path}': the STL header declares {n_f} triangles ({84 + 50 * n_f} bytes), "
+            f"but the file holds {len(data)} bytes. {_FIX}"
+        )
 
 
 def check_gltf(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:
@@ -198,11 +227,13 @@ def check_gltf(path: Path, data: bytes, max_vertices: int, max_faces: int) -> No
         doc = json.loads(data.decode("utf-8-sig"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         what = "nested too deeply" if isinstance(exc, RecursionError) else f"{type(exc).__name__}: {exc}"
-        raise NRPInputError(f"cannot read '{path}': the GLTF file is corrupt or malformed (not valid JSON: {what}). "
-                            f"{_FIX}") from None
+        raise NRPInputError(
+            f"cannot read '{path}': the GLTF file is corrupt or malformed (not valid JSON: {what}). {_FIX}"
+        ) from None
     if not isinstance(doc, dict):
-        raise NRPInputError(f"cannot read '{path}': the GLTF file is corrupt or malformed (its JSON is not an "
-                            f"object). {_FIX}")
+        raise NRPInputError(
+            f"cannot read '{path}': the GLTF file is corrupt or malformed (its JSON is not an object). {_FIX}"
+        )
     for group in ("buffers", "images"):
         entries = doc.get(group) or []
         for entry in entries if isinstance(entries, list) else []:
@@ -214,7 +245,8 @@ def check_gltf(path: Path, data: bytes, max_vertices: int, max_faces: int) -> No
             if not (path.parent / unquote(uri)).is_file():
                 raise NRPInputError(
                     f"cannot read '{path}': the GLTF file refers to '{uri}', which is missing beside it. Fix: put the "
-                    ".bin/texture files next to the .gltf, or export a single-file .glb.")
+                    ".bin/texture files next to the .gltf, or export a single-file .glb."
+                )
 
 
 CHECKS = {".off": check_off, ".ply": check_ply, ".obj": check_obj, ".stl": check_stl, ".gltf": check_gltf}

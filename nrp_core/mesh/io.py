@@ -26,8 +26,9 @@ from nrp_core.mesh.validate import make_shape, size_limits
 SUPPORTED_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 
 
-def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None,
-                     max_faces: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def read_mesh_arrays(
+    path: str | os.PathLike, *, max_vertices: int | None = None, max_faces: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(vertices (n, 3) float64, faces (m, 3) int64)`` in file order.
 
     Point clouds come back with ``faces`` of shape ``(0, 3)``. Several meshes in one
@@ -57,7 +58,8 @@ def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None
         raise NRPInputError(
             f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or refers to a missing file "
             f"({Path(exc.filename).name if getattr(exc, 'filename', None) else exc}). Fix: re-export it "
-            "(glTF: as a single-file .glb).") from None
+            "(glTF: as a single-file .glb)."
+        ) from None
     except Exception as exc:  # trimesh raises many types on malformed files
         raise NRPInputError(
             f"cannot read '{p}': the {suffix[1:].upper()} file is corrupt or malformed ({type(exc).__name__}: {exc}). "
@@ -87,8 +89,9 @@ def read_mesh_arrays(path: str | os.PathLike, *, max_vertices: int | None = None
     return verts, faces
 
 
-def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices: int | None = None,
-               max_faces: int | None = None) -> Shape:
+def load_shape(
+    path: str | os.PathLike, *, name: str | None = None, max_vertices: int | None = None, max_faces: int | None = None
+) -> Shape:
     """Read, validate and repair a mesh file; see :func:`nrp_core.mesh.validate.make_shape`.
 
     Each repair (``Shape.warnings``) is also emitted as a :class:`~nrp_core.errors.MeshRepairWarning`
@@ -100,7 +103,9 @@ def load_shape(path: str | os.PathLike, *, name: str | None = None, max_vertices
     return shape
 
 
-def save_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None) -> None:
+def save_mesh(
+    path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray, vertex_colors: np.ndarray | None = None
+) -> None:
     """Write a mesh atomically in the format given by the suffix, keeping vertex order."""
     import trimesh
 

@@ -55,7 +55,10 @@ def size_limits(max_vertices: int | None = None, max_faces: int | None = None) -
     """``(max_vertices, max_faces)``: the given values, else ``$NRP_MAX_VERTICES`` /
     ``$NRP_MAX_FACES``, else :data:`MAX_VERTICES` / :data:`MAX_FACES`."""
     out = []
-    for given, env, default in ((max_vertices, "NRP_MAX_VERTICES", MAX_VERTICES), (max_faces, "NRP_MAX_FACES", MAX_FACES)):
+    for given, env, default in (
+        (max_vertices, "NRP_MAX_VERTICES", MAX_VERTICES),
+        (max_faces, "NRP_MAX_FACES", MAX_FACES),
+    ):
         if given is not None:
             out.append(int(given))
             continue
@@ -68,8 +71,9 @@ def size_limits(max_vertices: int | None = None, max_faces: int | None = None) -
         except ValueError:
             value = 0
         if value < 1:
-            raise NRPInputError(f"${env}='{os.environ[env]}' is not a positive whole number. Fix: set it to e.g. "
-                                f"{default} or unset it.")
+            raise NRPInputError(
+                f"${env}='{os.environ[env]}' is not a positive whole number. Fix: set it to e.g. {default} or unset it."
+            )
         out.append(value)
     return out[0], out[1]
 
@@ -81,7 +85,8 @@ def too_many(name: str, n: int, limit: int, what: str) -> NRPInputError:
         f"'{name}' has {n:,} {what}; the limit is {limit:,} because eigenbases and their factorisation need "
         f"about 2.5 KB per vertex and minutes per step above it. Fix: decimate the mesh (Blender: Decimate "
         f"modifier) and match the decimated copies, or raise the limit (${env}, or {arg}= in Python) if "
-        "this machine can take it.")
+        "this machine can take it."
+    )
 
 
 def _count(n: int, one: str, many: str) -> str:
@@ -92,11 +97,15 @@ def _as_vertices(vertices: object, name: str) -> np.ndarray:
     try:
         v = np.asarray(vertices, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise NRPInputError(f"'{name}': vertex coordinates are not numbers ({exc}). Fix: pass an (n, 3) array of floats.") from None
+        raise NRPInputError(
+            f"'{name}': vertex coordinates are not numbers ({exc}). Fix: pass an (n, 3) array of floats."
+        ) from None
     if v.size == 0:
         raise NRPInputError(f"'{name}' is empty (no vertices). Fix: select or export a mesh that has geometry.")
     if v.ndim != 2 or v.shape[1] != 3:
-        raise NRPInputError(f"'{name}': vertices have shape {v.shape}; nrp needs (n, 3) 3-D points. Fix: pass x, y, z per vertex.")
+        raise NRPInputError(
+            f"'{name}': vertices have shape {v.shape}; nrp needs (n, 3) 3-D points. Fix: pass x, y, z per vertex."
+        )
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
@@ -110,7 +119,8 @@ def _as_vertices(vertices: object, name: str) -> np.ndarray:
         raise NRPInputError(
             f"'{name}': {_count(int(huge.sum()), 'vertex has', 'vertices have')} coordinates beyond +-{MAX_COORDINATE:g} (first: vertex {first} "
             f"at {np.abs(v[first]).max():.3g}), where areas overflow. Fix: rescale the mesh to ordinary units "
-            "(e.g. metres) and export again, or remove the stray vertices.")
+            "(e.g. metres) and export again, or remove the stray vertices."
+        )
     return v
 
 
@@ -128,8 +138,10 @@ def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
     used = v[ids]
     extent = float((used.max(axis=0) - used.min(axis=0)).max())  # no squares: they underflow
     if 0.0 < extent < MIN_EXTENT:
-        raise NRPInputError(f"'{name}' is {extent:.3g} across, below {MIN_EXTENT:g}, where areas underflow to 0. "
-                            "Fix: rescale the mesh (e.g. by 1e6) and export again.")
+        raise NRPInputError(
+            f"'{name}' is {extent:.3g} across, below {MIN_EXTENT:g}, where areas underflow to 0. "
+            "Fix: rescale the mesh (e.g. by 1e6) and export again."
+        )
     if used.shape[0] < 3:
         return
     centre = np.median(used, axis=0)
@@ -147,13 +159,19 @@ def _check_extent(v: np.ndarray, f: np.ndarray, name: str) -> None:
             f"'{name}': {_count(int(far.sum()), 'vertex lies', 'vertices lie')} more than {OUTLIER_RATIO:g} times the typical distance "
             f"({typical:.3g}) from the mesh's centre (vertex {worst} at {float(d[far].max()):.3g}): "
             f"{'a stray vertex' if far.sum() == 1 else 'stray vertices'}, not part of the surface. Fix: delete them (Blender: select the vertex in Edit Mode, X) or correct "
-            "their coordinates, and export again.")
+            "their coordinates, and export again."
+        )
 
 
 def _polygons(faces: object, name: str) -> tuple[np.ndarray, np.ndarray]:
     """Any face input as flat polygons: ``corner_verts (c,) int64`` and ``sizes (p,) int64``."""
-    if isinstance(faces, tuple) and len(faces) == 2 and not np.isscalar(faces[0]) and np.ndim(faces[1]) == 1 \
-            and np.ndim(faces[0]) == 1:
+    if (
+        isinstance(faces, tuple)
+        and len(faces) == 2
+        and not np.isscalar(faces[0])
+        and np.ndim(faces[1]) == 1
+        and np.ndim(faces[0]) == 1
+    ):
         corner_verts, sizes = (np.asarray(x) for x in faces)
     elif isinstance(faces, np.ndarray) and faces.dtype != object and faces.ndim == 2:
         corner_verts = faces.reshape(-1)
@@ -165,12 +183,18 @@ def _polygons(faces: object, name: str) -> tuple[np.ndarray, np.ndarray]:
     if corner_verts.size and not np.issubdtype(corner_verts.dtype, np.integer):
         cv = corner_verts.astype(np.float64)
         if not np.all(np.isfinite(cv)) or not np.all(cv == np.round(cv)):
-            raise NRPInputError(f"'{name}': face indices are not whole numbers. Fix: faces must list integer vertex indices.")
+            raise NRPInputError(
+                f"'{name}': face indices are not whole numbers. Fix: faces must list integer vertex indices."
+            )
     sizes = sizes.astype(np.int64)
     if sizes.sum() != corner_verts.size:
-        raise NRPInputError(f"'{name}': face sizes add up to {int(sizes.sum())} corners but {corner_verts.size} are given. Fix: pass consistent polygons.")
+        raise NRPInputError(
+            f"'{name}': face sizes add up to {int(sizes.sum())} corners but {corner_verts.size} are given. Fix: pass consistent polygons."
+        )
     if sizes.size and sizes.min() < 3:
-        raise NRPInputError(f"'{name}': a face has {int(sizes.min())} corners; nrp needs polygons of 3 or more. Fix: remove loose edges and points.")
+        raise NRPInputError(
+            f"'{name}': a face has {int(sizes.min())} corners; nrp needs polygons of 3 or more. Fix: remove loose edges and points."
+        )
     return corner_verts.astype(np.int64), sizes
 
 
@@ -259,12 +283,16 @@ def make_shape(
         repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
         e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
         area2 = np.linalg.norm(np.cross(e1, e2), axis=1)
-        longest2 = np.maximum(np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
-                              np.einsum("ij,ij->i", e2 - e1, e2 - e1))
+        longest2 = np.maximum(
+            np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
+            np.einsum("ij,ij->i", e2 - e1, e2 - e1),
+        )
         zero = ~repeated & (area2 <= ZERO_AREA_REL * longest2)
         drop = repeated | zero
         if drop.any():
-            warnings.append(f"dropped {int(drop.sum())} degenerate faces ({int(repeated.sum())} with repeated corners, {int(zero.sum())} of zero area)")
+            warnings.append(
+                f"dropped {int(drop.sum())} degenerate faces ({int(repeated.sum())} with repeated corners, {int(zero.sum())} of zero area)"
+            )
             f = f[~drop]
             corners = corners[~drop]
         if f.shape[0] == 0:

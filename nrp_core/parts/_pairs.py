@@ -52,8 +52,16 @@ def euclidean_pairs(ii, jj, start, count, perm, ct, xyz, r2):
     """``(a, b, p)`` int64 arrays; ``None`` when numba is unavailable."""
     if _count is None:
         return None
-    args = (ii.astype(np.int64), jj.astype(np.int64), start.astype(np.int64), count.astype(np.int64),
-            perm.astype(np.int64), ct.astype(np.int64), np.ascontiguousarray(xyz, dtype=np.float64), float(r2))
+    args = (
+        ii.astype(np.int64),
+        jj.astype(np.int64),
+        start.astype(np.int64),
+        count.astype(np.int64),
+        perm.astype(np.int64),
+        ct.astype(np.int64),
+        np.ascontiguousarray(xyz, dtype=np.float64),
+        float(r2),
+    )
     n = _count(*args)
     a = np.empty(n, np.int64)
     b = np.empty(n, np.int64)

@@ -12,6 +12,7 @@ from nrp_core.cache import using_cache
 from nrp_core.errors import NRPInputError
 from nrp_core.geodesics import farthest_point_sampling, mean_edge_length
 from nrp_core.limits import require_min_vertices
+from nrp_core.memory import without_hugepage_advice
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.auto import auto_psi, scene_psi
 from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
@@ -21,14 +22,13 @@ from nrp_core.parts.context import ContextSignatures, query_anchor_order
 from nrp_core.parts.discs import DiscStore, query_distances
 from nrp_core.parts.orientation import orientation_fraction, sparse_orientation
 from nrp_core.parts.params import PartsParams
-from nrp_core.parts.rank import rank_parts
-from nrp_core.parts.verify import anchor_consistent
 from nrp_core.parts.propagate import DensePart, link_pattern, null_distance, propagate, trim_by_descriptor
 from nrp_core.parts.pruning import query_disc_csr
-from nrp_core.parts.raw import descriptor_sq_dist, candidates_per_vertex, raw_correspondences, shot_features
+from nrp_core.parts.rank import rank_parts
+from nrp_core.parts.raw import candidates_per_vertex, descriptor_sq_dist, raw_correspondences, shot_features
 from nrp_core.parts.result import PartsResult
 from nrp_core.parts.scene import build_scene
-from nrp_core.memory import without_hugepage_advice
+from nrp_core.parts.verify import anchor_consistent
 from nrp_core.progress import reports_progress
 
 
@@ -38,7 +38,9 @@ def _check_k(k) -> int | None:
     try:
         ki = int(k)
     except (TypeError, ValueError):
-        raise NRPInputError(f"k must be a positive integer or None (automatic), got {k!r}. Fix: pass e.g. k=4.") from None
+        raise NRPInputError(
+            f"k must be a positive integer or None (automatic), got {k!r}. Fix: pass e.g. k=4."
+        ) from None
     if ki < 1 or ki != k:
         raise NRPInputError(f"k must be a positive integer or None (automatic), got {k!r}. Fix: pass e.g. k=4.")
     return ki
@@ -70,7 +72,9 @@ def find_parts(
     if not isinstance(query, Shape):
         raise NRPInputError("the query must be a Shape. Fix: load it with nrp_core.mesh.load_shape.")
     query.require_faces("finding parts")
-    require_min_vertices(query, "finding parts", "pass a query part of at least that many vertices (subdivide it in Blender)")
+    require_min_vertices(
+        query, "finding parts", "pass a query part of at least that many vertices (subdivide it in Blender)"
+    )
     k = _check_k(k)
     p = PartsParams.resolve(params, options)
     with using_cache(cache):
@@ -122,8 +126,17 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
     report(0.4, "clusters")
     want = k if k is not None else p.max_parts_auto
     clusters, cinfo = extract_clusters(
-        cq, ct, k_mat, qd, tgt, query.area,
-        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4, merge=p.merge_sources,
+        cq,
+        ct,
+        k_mat,
+        qd,
+        tgt,
+        query.area,
+        tau_factor=p.tau_factor,
+        min_cluster=p.min_cluster,
+        tol=p.dp_tolerance,
+        max_clusters=want + 4,
+        merge=p.merge_sources,
         check=lambda: report(0.5, "clusters"),
     )
     sizes_sparse = np.array([c.size for c in clusters], dtype=np.int64)
@@ -134,8 +147,17 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
     store.ensure(np.unique(ct_m))
     k_mir = consistency_matrix(cq_m, ct_m, dq, store, tgt.vertices, delta, p.c0)
     clusters_m, _ = extract_clusters(
-        cq_m, ct_m, k_mir, qd, tgt, query.area,
-        tau_factor=p.tau_factor, min_cluster=p.min_cluster, tol=p.dp_tolerance, max_clusters=want + 4, merge=p.merge_sources,
+        cq_m,
+        ct_m,
+        k_mir,
+        qd,
+        tgt,
+        query.area,
+        tau_factor=p.tau_factor,
+        min_cluster=p.min_cluster,
+        tol=p.dp_tolerance,
+        max_clusters=want + 4,
+        merge=p.merge_sources,
         check=lambda: report(0.5, "clusters"),
     )
     null_d2 = null_distance(desc_q)
@@ -165,15 +187,31 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         if bound is not None and float(np.median(descriptor_sq_dist(dsc[seed_q], desc_t[seed_t]))) > bound:
             bound = None
         part = propagate(
-            seed_q, seed_t, dq, pqd, store, tgt.vertices, dsc, desc_t,
-            delta=delta, c0=p.c0, h=p.h, n_anchors=p.n_anchors, tol=p.dp_tolerance, max_rounds=p.max_rounds,
-            pair_mask=pmask, max_d2=bound if p.gate_proposals else None, check=lambda: report(frac, "dense correspondences"),
+            seed_q,
+            seed_t,
+            dq,
+            pqd,
+            store,
+            tgt.vertices,
+            dsc,
+            desc_t,
+            delta=delta,
+            c0=p.c0,
+            h=p.h,
+            n_anchors=p.n_anchors,
+            tol=p.dp_tolerance,
+            max_rounds=p.max_rounds,
+            pair_mask=pmask,
+            max_d2=bound if p.gate_proposals else None,
+            check=lambda: report(frac, "dense correspondences"),
         )
         if bound is not None:
             part = trim_by_descriptor(part, dsc, desc_t, bound)
         if p.verify_anchors:
             ok = anchor_consistent(part.f, seed_q, query, tgt, delta, 1.0 - p.c0)
-            part = DensePart(np.where(ok, part.f, -1), np.where(ok, part.confidence, 0.0).astype(np.float32), part.rounds)
+            part = DensePart(
+                np.where(ok, part.f, -1), np.where(ok, part.confidence, 0.0).astype(np.float32), part.rounds
+            )
         return part
 
     ctx = ContextSignatures(scene) if interleave and p.context_scale > 0 else None
@@ -209,10 +247,32 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
         mirrored = ev_m > ev_q
         tied = min(ev_q, ev_m) > 0 and max(ev_q, ev_m) <= p.side_margin * min(ev_q, ev_m)
-        out.append({"sparse": float(members.size), "dense": int(mv.size), "mirrored": bool(orient < 0.5 or mirrored), "d2_m": None, "tied": bool(tied and orient >= 0.5), "region": region, "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()), "ev_q": ev_q, "ev_m": ev_m, "chir": chir, "f": dense.f, "conf": dense.confidence, "size": float(ev_q), "cluster": ci, "quality": -float(d2.mean()) / null_d2,
-                      "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
-                      "anchor": ctx.anchor(dense.f, anchor_order) if ctx is not None else None,
-                      "orient": orient, "orient_sparse": orient_sparse, "d2": float(d2.mean()), "rounds": dense.rounds})
+        out.append(
+            {
+                "sparse": float(members.size),
+                "dense": int(mv.size),
+                "mirrored": bool(orient < 0.5 or mirrored),
+                "d2_m": None,
+                "tied": bool(tied and orient >= 0.5),
+                "region": region,
+                "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()),
+                "ev_q": ev_q,
+                "ev_m": ev_m,
+                "chir": chir,
+                "f": dense.f,
+                "conf": dense.confidence,
+                "size": float(ev_q),
+                "cluster": ci,
+                "quality": -float(d2.mean()) / null_d2,
+                "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
+                "anchor": ctx.anchor(dense.f, anchor_order) if ctx is not None else None,
+                "orient": orient,
+                "orient_sparse": orient_sparse,
+                "d2": float(d2.mean()),
+                "rounds": dense.rounds,
+            }
+        )
+
     for step, ci in enumerate(todo):
         consider(ci, step, found)
     pair_d = ctx.pair_distance if ctx is not None and p.pair_check else None
@@ -285,12 +345,46 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
     timings["propagation"] = time.perf_counter() - t3
     timings["total"] = time.perf_counter() - t0
     report(1.0, "done")
-    return _result(query, scene, parts_f, parts_c, parts_score, sizes_sparse, k is None, timings, p, {
-        **cinfo, "n_query": n_q, "n_target": n_t, "query_samples": int(n_s), "candidates_per_vertex": int(m),
-        "k_nnz": int(k_mat.nnz), "delta": float(delta), "shot_radius": float(shot_r),
-        "target_discs_built": int(store.built), "clusters_used": parts_cluster, "part_shot_d2": part_d2, "part_orientation": part_orient, "part_orientation_sparse": part_orient_sparse,
-        "part_rounds": [d["rounds"] for d in found], "part_chirality": [d["chir"] for d in found], "part_support": [d["ev_q"] for d in found], "part_support_mirror": [d["ev_m"] for d in found], "clusters_propagated": int(n_try - skipped), "clusters_refilled": int(n_try - n_first), "clusters_skipped_inside_parts": int(skipped), "psi_chosen": int(psi), "null_shot_d2": float(null_d2), "part_dense_support": [d["dense"] for d in found], "part_mirror_shot_d2": [d["d2_m"] for d in found], "part_context_dev": [d["context_dev"] for d in found], "part_map_from_mirror": [d["from_mirror"] for d in found], "part_pair_penalty": [d.get("pair_penalty", 0.0) for d in found],
-    })
+    return _result(
+        query,
+        scene,
+        parts_f,
+        parts_c,
+        parts_score,
+        sizes_sparse,
+        k is None,
+        timings,
+        p,
+        {
+            **cinfo,
+            "n_query": n_q,
+            "n_target": n_t,
+            "query_samples": int(n_s),
+            "candidates_per_vertex": int(m),
+            "k_nnz": int(k_mat.nnz),
+            "delta": float(delta),
+            "shot_radius": float(shot_r),
+            "target_discs_built": int(store.built),
+            "clusters_used": parts_cluster,
+            "part_shot_d2": part_d2,
+            "part_orientation": part_orient,
+            "part_orientation_sparse": part_orient_sparse,
+            "part_rounds": [d["rounds"] for d in found],
+            "part_chirality": [d["chir"] for d in found],
+            "part_support": [d["ev_q"] for d in found],
+            "part_support_mirror": [d["ev_m"] for d in found],
+            "clusters_propagated": int(n_try - skipped),
+            "clusters_refilled": int(n_try - n_first),
+            "clusters_skipped_inside_parts": int(skipped),
+            "psi_chosen": int(psi),
+            "null_shot_d2": float(null_d2),
+            "part_dense_support": [d["dense"] for d in found],
+            "part_mirror_shot_d2": [d["d2_m"] for d in found],
+            "part_context_dev": [d["context_dev"] for d in found],
+            "part_map_from_mirror": [d["from_mirror"] for d in found],
+            "part_pair_penalty": [d.get("pair_penalty", 0.0) for d in found],
+        },
+    )
 
 
 def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list[int]:
@@ -366,6 +460,14 @@ def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings,
         conf[i, has] = c[o2i[has]]
         sizes[i] = int(ok.sum())
     return PartsResult(
-        maps=maps, target_index=tindex, confidence=conf, scores=np.asarray(scores, dtype=np.float64), sizes=sizes,
-        cluster_sizes=sizes_sparse, psi_auto=auto, timings=timings, params=p.as_dict(), info=info,
+        maps=maps,
+        target_index=tindex,
+        confidence=conf,
+        scores=np.asarray(scores, dtype=np.float64),
+        sizes=sizes,
+        cluster_sizes=sizes_sparse,
+        psi_auto=auto,
+        timings=timings,
+        params=p.as_dict(),
+        info=info,
     )

@@ -91,6 +91,8 @@ def consistency_matrix(
     else:
         r = c = np.zeros(0, np.int64)
         v = np.zeros(0)
-    k_mat = sp.coo_matrix((np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n_c, n_c)).tocsr()
+    k_mat = sp.coo_matrix(
+        (np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n_c, n_c)
+    ).tocsr()
     k_mat.sum_duplicates()
     return k_mat

@@ -96,7 +96,9 @@ class DiscStore:
         u = np.asarray(u, dtype=np.int64)
         v = np.asarray(v, dtype=np.int64)
         if u.shape != v.shape:
-            raise NRPInputError(f"internal: disc lookup with {u.shape} centres and {v.shape} vertices. Fix: report this as a bug.")
+            raise NRPInputError(
+                f"internal: disc lookup with {u.shape} centres and {v.shape} vertices. Fix: report this as a bug."
+            )
         out = np.full(u.shape, np.inf, dtype=np.float32)
         piece = self._piece_of[u]
         if np.any(piece < 0):

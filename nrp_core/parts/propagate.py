@@ -46,7 +46,11 @@ def propose(f: np.ndarray, dq: np.ndarray, store: DiscStore, h: int, n_anchors: 
     if free.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     na = min(n_anchors, matched.size)
-    near = np.argpartition(sub, na - 1, axis=1)[:, :na] if na < matched.size else np.tile(np.arange(matched.size), (free.size, 1))
+    near = (
+        np.argpartition(sub, na - 1, axis=1)[:, :na]
+        if na < matched.size
+        else np.tile(np.arange(matched.size), (free.size, 1))
+    )
     dnear = np.take_along_axis(sub, near, axis=1)
     vi, ai = np.nonzero(np.isfinite(dnear))
     anchor_q = matched[near[vi, ai]]
@@ -142,7 +146,7 @@ def propagate(
     rounds = 0
     best = -1
     stale = 0
-    for rounds in range(1, max_rounds + 1):
+    for rounds in range(1, max_rounds + 1):  # noqa: B007 (the count is returned after the loop)
         if check is not None:
             check()
         pv, pk = propose(f, dq, store, h, n_anchors)

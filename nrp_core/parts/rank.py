@@ -63,7 +63,9 @@ def _pair_penalty(found, tiers, meshes, pair_distance):
     return np.maximum(0.0, dev - slack)
 
 
-def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2, pair_distance=None) -> list[dict]:
+def rank_parts(
+    found: list[dict], interleave: bool, context_scale: float = 0.0, passes: int = 2, pair_distance=None
+) -> list[dict]:
     """Sorted copy of ``found``; each entry gets ``tier``, ``side_rank`` (rank within its mesh
     and side, 0 = best), ``context_dev``, ``pair_penalty`` and a descending ``score``.
 
@@ -106,5 +108,14 @@ def rank_parts(found: list[dict], interleave: bool, context_scale: float = 0.0, 
     out = []
     for i in order:
         j = uniq.index(tiers[i])
-        out.append({**found[i], "tier": j, "side_rank": int(tiers[i][0]), "context_dev": float(dev[i]), "pair_penalty": float(pen[i]), "score": float((len(uniq) - 1 - j) * top + found[i]["size"])})
+        out.append(
+            {
+                **found[i],
+                "tier": j,
+                "side_rank": int(tiers[i][0]),
+                "context_dev": float(dev[i]),
+                "pair_penalty": float(pen[i]),
+                "score": float((len(uniq) - 1 - j) * top + found[i]["size"]),
+            }
+        )
     return out

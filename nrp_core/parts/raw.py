@@ -58,7 +58,11 @@ def raw_correspondences(
             mm = min(m, int(g1 - g0))
             if mm <= 0:
                 continue
-            part = np.argpartition(seg, mm - 1, axis=1)[:, :mm] if mm < seg.shape[1] else np.tile(np.arange(seg.shape[1]), (a.shape[0], 1))
+            part = (
+                np.argpartition(seg, mm - 1, axis=1)[:, :mm]
+                if mm < seg.shape[1]
+                else np.tile(np.arange(seg.shape[1]), (a.shape[0], 1))
+            )
             pd = np.take_along_axis(seg, part, axis=1)
             o = np.argsort(pd, axis=1, kind="stable")
             bc.append(np.take_along_axis(part, o, axis=1) + g0)

@@ -51,7 +51,9 @@ def build_scene(target) -> Scene:
     """A :class:`Scene` from one Shape (used as is) or a non-empty list of Shapes."""
     meshes = [target] if isinstance(target, Shape) else list(target) if target is not None else []
     if not meshes or not all(isinstance(m, Shape) for m in meshes):
-        raise NRPInputError("the target must be a Shape or a non-empty list of Shapes. Fix: load meshes with nrp_core.mesh.load_shape.")
+        raise NRPInputError(
+            "the target must be a Shape or a non-empty list of Shapes. Fix: load meshes with nrp_core.mesh.load_shape."
+        )
     for m in meshes:
         m.require_faces("finding parts")
         require_min_vertices(m, "finding parts in it")
@@ -70,5 +72,7 @@ def build_scene(target) -> Scene:
         faces.append(m.faces + off)
     shape = make_shape(np.concatenate(verts), np.concatenate(faces), name="scene")
     if shape.n_vertices != offsets[-1] or not np.array_equal(shape.internal_to_original, np.arange(offsets[-1])):
-        raise NRPInputError("the scene meshes changed when combined (degenerate faces?). Fix: repair each mesh first (nrp info).")
+        raise NRPInputError(
+            "the scene meshes changed when combined (degenerate faces?). Fix: repair each mesh first (nrp info)."
+        )
     return Scene(shape, mesh_of, local, meshes, offsets)

@@ -37,7 +37,13 @@ def spread_anchors(points: np.ndarray, xyz: np.ndarray, n: int) -> np.ndarray:
 
 
 def anchor_consistent(
-    f: np.ndarray, core_q: np.ndarray, query: Shape, target: Shape, delta: float, max_distortion: float, n_anchors: int = 8
+    f: np.ndarray,
+    core_q: np.ndarray,
+    query: Shape,
+    target: Shape,
+    delta: float,
+    max_distortion: float,
+    n_anchors: int = 8,
 ) -> np.ndarray:
     """``(n_q,) bool``: matched query vertices whose map agrees with the anchors (see module doc).
 

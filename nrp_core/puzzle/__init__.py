@@ -32,8 +32,8 @@ surface founding new labels; the output pair maps are read off the labels, hence
 cycle-consistent. Parameters and defaults: :class:`nrp_core.puzzle.params.PuzzleParams`.
 """
 
-from nrp_core.puzzle.result import PuzzleResult
 from nrp_core.puzzle.params import PuzzleParams
+from nrp_core.puzzle.result import PuzzleResult
 from nrp_core.puzzle.solve import solve_puzzle
 
 __all__ = ["solve_puzzle", "PuzzleResult", "PuzzleParams"]

@@ -73,9 +73,13 @@ def grow_labels(pieces: list[Shape], maps: dict, weights: np.ndarray, active: li
             src = np.flatnonzero(m.T >= 0)
             lab = labels[j][m.T[src]]
             okl = lab >= 0
-            keys.append(src[okl]); vals.append(lab[okl]); ws.append(m.confidence[src[okl]] * W[k, j] + 1e-6)
+            keys.append(src[okl])
+            vals.append(lab[okl])
+            ws.append(m.confidence[src[okl]] * W[k, j] + 1e-6)
         if keys:
-            best, share = _group_max(np.concatenate(keys), np.concatenate(vals), np.concatenate(ws), pieces[k].n_vertices)
+            best, share = _group_max(
+                np.concatenate(keys), np.concatenate(vals), np.concatenate(ws), pieces[k].n_vertices
+            )
         else:
             best, share = np.full(pieces[k].n_vertices, -1, np.int64), np.zeros(pieces[k].n_vertices)
         take = (best >= 0) & (share >= min_share)
@@ -84,14 +88,25 @@ def grow_labels(pieces: list[Shape], maps: dict, weights: np.ndarray, active: li
         new = np.flatnonzero(~take)
         labels[k][new] = n_lab + np.arange(new.size)
         conf[k][new] = np.where(best[new] >= 0, 0.25, 1.0)  # founded here: own surface
-        founder.append(np.full(new.size, k)); fvert.append(new)
+        founder.append(np.full(new.size, k))
+        fvert.append(new)
         n_lab += new.size
-        done.append(k); order.append(k); todo.remove(k)
+        done.append(k)
+        order.append(k)
+        todo.remove(k)
     return labels, conf, ref, order, np.concatenate(founder), np.concatenate(fvert)
 
 
-def maps_from_labels(pieces: list[Shape], labels: list[np.ndarray], founder: np.ndarray, founder_vertex: np.ndarray,
-                     i: int, j: int, *, radius: float = 0.02) -> np.ndarray:
+def maps_from_labels(
+    pieces: list[Shape],
+    labels: list[np.ndarray],
+    founder: np.ndarray,
+    founder_vertex: np.ndarray,
+    i: int,
+    j: int,
+    *,
+    radius: float = 0.02,
+) -> np.ndarray:
     """Cycle-consistent map piece i -> piece j ``(n_i,) int64`` internal, -1 none.
 
     A vertex of i goes to the vertex of j carrying the same label; when j lacks that exact

@@ -19,11 +19,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from nrp_core.errors import NRPInputError
-from nrp_core.fmaps.partial2partial import match_partial2partial
-from nrp_core.fmaps.partial import match_partial
-from nrp_core.puzzle.params import PAIR_METHODS
-from nrp_core.mesh.shape import Shape
 from nrp_core.fmaps.map_orientation import orientation_score
+from nrp_core.fmaps.partial import match_partial
+from nrp_core.fmaps.partial2partial import match_partial2partial
+from nrp_core.mesh.shape import Shape
+from nrp_core.puzzle.params import PAIR_METHODS
 
 
 @dataclass
@@ -42,8 +42,15 @@ class PairMap:
     flipped: bool
 
 
-def partial_maps(pieces: list[Shape], pairs: list[tuple[int, int]], *, progress=None, max_area_ratio: float = 5.0,
-                 method: str = "partial2partial", **options) -> dict:
+def partial_maps(
+    pieces: list[Shape],
+    pairs: list[tuple[int, int]],
+    *,
+    progress=None,
+    max_area_ratio: float = 5.0,
+    method: str = "partial2partial",
+    **options,
+) -> dict:
     """``{(i, j): PartialResult or None}`` for every ordered pair in ``pairs`` (None: areas too
     different, more than ``max_area_ratio``, to be pieces of one object).
 
@@ -109,7 +116,11 @@ def consistent_pair(pi: Shape, pj: Shape, ab, ba, *, cycle_tol: float, close_rad
     region = _close(pi, keep, close_radius * s)
     # inside the closed region every vertex keeps its forward image (when it has one)
     Tr = np.where(region & ok, T, -1)
-    conf = np.where(Tr >= 0, np.asarray(ab.confidence) * np.exp(-0.5 * (np.where(np.isfinite(d), d, 3 * cycle_tol) / (2 * cycle_tol)) ** 2), 0.0)
+    conf = np.where(
+        Tr >= 0,
+        np.asarray(ab.confidence) * np.exp(-0.5 * (np.where(np.isfinite(d), d, 3 * cycle_tol) / (2 * cycle_tol)) ** 2),
+        0.0,
+    )
     score, weight = orientation_score(pi, pj, Tr)
     flipped = weight > 0.02 and score < 0.5
     ov = float(np.sum(_vertex_area(pi)[Tr >= 0]) / max(pi.area, 1e-300))

@@ -23,18 +23,32 @@ class PuzzleParams(Params):
     FOR = "solve_puzzle"
     BASIS_SIZE = "k_whole"
 
-    cycle_tol: float = param(0.08, "round-trip tolerance of a pair's overlap, x sqrt(area) of the piece", lo=0,
-                             lo_open=True)
+    cycle_tol: float = param(
+        0.08, "round-trip tolerance of a pair's overlap, x sqrt(area) of the piece", lo=0, lo_open=True
+    )
     close_radius: float = param(0.05, "closing radius of a pair's overlap, x sqrt(area) of the piece", lo=0)
-    min_overlap: float = param(0.05, "a pair overlaps when the geometric mean of both area fractions reaches this",
-                               lo=0, hi=1, lo_open=True, hi_open=True)
+    min_overlap: float = param(
+        0.05,
+        "a pair overlaps when the geometric mean of both area fractions reaches this",
+        lo=0,
+        hi=1,
+        lo_open=True,
+        hi_open=True,
+    )
     min_share: float = param(0.5, "a vertex takes a voted label when the label wins this share of the vote", lo=0, hi=1)
     label_radius: float = param(0.03, "nearest-label fallback radius, x sqrt(area) of the founding piece", lo=0)
-    k_whole: int = param(60, "basis functions on the whole side of the pairwise partial maps (part_to_whole)", lo=1,
-                         integer=True)
-    n_samples: int = param(800, "ZoomOut samples per piece of the pairwise partial maps (part_to_whole)", lo=1,
-                           integer=True)
+    k_whole: int = param(
+        60, "basis functions on the whole side of the pairwise partial maps (part_to_whole)", lo=1, integer=True
+    )
+    n_samples: int = param(
+        800, "ZoomOut samples per piece of the pairwise partial maps (part_to_whole)", lo=1, integer=True
+    )
     n_outer: int = param(2, "alternations of the pairwise partial maps (part_to_whole)", lo=1, integer=True)
     pair_method: str = param("partial2partial", "how the pairwise maps are computed", choices=PAIR_METHODS)
-    min_cycle: float = param(0.5, "a triangle of links whose best round trip i -> j -> k -> i returns less than this "
-                             "share of vertices loses its weakest link", lo=0, hi=1)
+    min_cycle: float = param(
+        0.5,
+        "a triangle of links whose best round trip i -> j -> k -> i returns less than this "
+        "share of vertices loses its weakest link",
+        lo=0,
+        hi=1,
+    )

@@ -36,9 +36,15 @@ class PuzzleResult:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (what ``nrp puzzle`` writes to ``summary.json``)."""
-        return {"n_pieces": len(self.labels), "reference": int(self.reference), "order": [int(i) for i in self.order],
-                "extra": [int(i) for i in self.extra], "n_labels": int(self.n_labels),
-                "pairs": [[int(i), int(j)] for (i, j) in sorted(self.pairs)],
-                "matched_fraction": {f"{i}__{j}": m.matched_fraction for (i, j), m in sorted(self.pairs.items())},
-                "labelled_fraction": [float((lab >= 0).mean()) if lab.size else 0.0 for lab in self.labels],
-                "overlap": np.round(self.overlap, 4).tolist(), "meta": self.meta}
+        return {
+            "n_pieces": len(self.labels),
+            "reference": int(self.reference),
+            "order": [int(i) for i in self.order],
+            "extra": [int(i) for i in self.extra],
+            "n_labels": int(self.n_labels),
+            "pairs": [[int(i), int(j)] for (i, j) in sorted(self.pairs)],
+            "matched_fraction": {f"{i}__{j}": m.matched_fraction for (i, j), m in sorted(self.pairs.items())},
+            "labelled_fraction": [float((lab >= 0).mean()) if lab.size else 0.0 for lab in self.labels],
+            "overlap": np.round(self.overlap, 4).tolist(),
+            "meta": self.meta,
+        }

@@ -10,17 +10,17 @@ import numpy as np
 from nrp_core.cache import using_cache
 from nrp_core.errors import NRPInputError
 from nrp_core.limits import require_min_vertices
-from nrp_core.maps import Map
+from nrp_core.maps import Map, inverse_vertex_map
+from nrp_core.memory import without_hugepage_advice
 from nrp_core.mesh.shape import Shape
+from nrp_core.progress import reports_progress
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
 from nrp_core.puzzle.params import PuzzleParams
 from nrp_core.puzzle.result import PuzzleResult
-from nrp_core.maps import inverse_vertex_map
-from nrp_core.memory import without_hugepage_advice
-from nrp_core.progress import reports_progress
 
 ProgressFn = Callable[[float, str], None]
+
 
 def _check(pieces: list[Shape]) -> None:
     if len(pieces) < 2:
@@ -46,7 +46,9 @@ def _round_trip_share(pieces: list[Shape], pm: dict, i: int, j: int, k: int, tol
     return float(np.mean(d < tol))
 
 
-def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: float) -> dict[tuple[int, int, int], float]:
+def triangle_consistency(
+    pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: float
+) -> dict[tuple[int, int, int], float]:
     """``{(i, j, k): share}`` for every triangle of linked pieces (``W > 0`` on its three
     edges, i < j < k): the best over its rotations and directions of :func:`_round_trip_share`.
     Triangles that no trip crosses are absent."""
@@ -57,8 +59,10 @@ def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: f
             for k in range(j + 1, N):
                 if W[i, j] <= 0 or W[j, k] <= 0 or W[i, k] <= 0:
                     continue
-                shares = [_round_trip_share(pieces, pm, a, b, c, tol)
-                          for a, b, c in ((i, j, k), (j, k, i), (k, i, j), (i, k, j), (k, j, i), (j, i, k))]
+                shares = [
+                    _round_trip_share(pieces, pm, a, b, c, tol)
+                    for a, b, c in ((i, j, k), (j, k, i), (k, i, j), (i, k, j), (k, j, i), (j, i, k))
+                ]
                 shares = [x for x in shares if x is not None]
                 if shares:
                     out[(i, j, k)] = max(shares)
@@ -67,8 +71,14 @@ def triangle_consistency(pieces: list[Shape], pm: dict, W: np.ndarray, *, tol: f
 
 @without_hugepage_advice
 @reports_progress
-def solve_puzzle(pieces: list[Shape], params: PuzzleParams | Mapping[str, Any] | None = None, *,
-                 progress: ProgressFn | None = None, cache: Any = None, **options: Any) -> PuzzleResult:
+def solve_puzzle(
+    pieces: list[Shape],
+    params: PuzzleParams | Mapping[str, Any] | None = None,
+    *,
+    progress: ProgressFn | None = None,
+    cache: Any = None,
+    **options: Any,
+) -> PuzzleResult:
     """Solve a template-free non-rigid puzzle; see :mod:`nrp_core.puzzle` for the contract.
 
     ``params``: None (defaults), a :class:`~nrp_core.puzzle.params.PuzzleParams` or a mapping
@@ -87,13 +97,16 @@ def solve_puzzle(pieces: list[Shape], params: PuzzleParams | Mapping[str, Any] |
     ordered = [(i, j) for i in range(N) for j in range(N) if i != j]
     opts = {"k_whole": int(par.k_whole), "n_samples": int(par.n_samples), "n_outer": int(par.n_outer)}
     with using_cache(cache):  # the pairwise partial maps read the cache through the block
-        raw = partial_maps(pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), method=par.pair_method, **opts)
+        raw = partial_maps(
+            pieces, ordered, progress=lambda f, m: report(0.02 + 0.8 * f, m), method=par.pair_method, **opts
+        )
     t_pair = time.perf_counter() - t0
     report(0.85, "overlaps")
     pm: dict[tuple[int, int], PairMap] = {}
     for i, j in ordered:
-        pm[(i, j)] = consistent_pair(pieces[i], pieces[j], raw[(i, j)], raw[(j, i)],
-                                     cycle_tol=par.cycle_tol, close_radius=par.close_radius)
+        pm[(i, j)] = consistent_pair(
+            pieces[i], pieces[j], raw[(i, j)], raw[(j, i)], cycle_tol=par.cycle_tol, close_radius=par.close_radius
+        )
     n_flip_fixed = 0
     for i, j in ordered:  # explicit left/right: a mirrored map is replaced by the inverse of the other direction
         a, b = pm[(i, j)], pm[(j, i)]
@@ -145,17 +158,32 @@ def solve_puzzle(pieces: list[Shape], params: PuzzleParams | Mapping[str, Any] |
         T_orig = pieces[i].vertex_map_to_original(T, pieces[j])
         region = np.zeros(pieces[j].n_vertices, dtype=np.uint8)
         region[T[T >= 0]] = 1
-        m = Map(T_orig, pieces[i].values_to_original(c, fill=0.0), pieces[i].name, pieces[j].name,
-                {"method": "template-free puzzle (partial fmaps + virtual template)", "pair_overlap": float(W[i, j]),
-                 "orientation": pm[(i, j)].orientation})
+        m = Map(
+            T_orig,
+            pieces[i].values_to_original(c, fill=0.0),
+            pieces[i].name,
+            pieces[j].name,
+            {
+                "method": "template-free puzzle (partial fmaps + virtual template)",
+                "pair_overlap": float(W[i, j]),
+                "orientation": pm[(i, j)].orientation,
+            },
+        )
         m.extras = {"target_region": pieces[j].values_to_original(region, fill=0).astype(np.uint8)}
         pairs[(i, j)] = m
-    lab_orig = [p.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64) for p, lab in zip(pieces, labels)]
+    lab_orig = [
+        p.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64) for p, lab in zip(pieces, labels)
+    ]
     conf_orig = [p.values_to_original(c, fill=0.0).astype(np.float32) for p, c in zip(pieces, conf)]
-    meta = {"params": par.as_dict(), "time_pairwise_s": t_pair, "time_total_s": time.perf_counter() - t0,
-            "flips_fixed": n_flip_fixed, "triangle_consistency": {"-".join(map(str, t)): round(v, 3) for t, v in first_tri.items()},
-            "links_dropped": dropped,
-            "pair_strength": np.round(W, 4).tolist(),
-            "orientation": {f"{i}__{j}": round(m.orientation, 3) for (i, j), m in pm.items()}}
+    meta = {
+        "params": par.as_dict(),
+        "time_pairwise_s": t_pair,
+        "time_total_s": time.perf_counter() - t0,
+        "flips_fixed": n_flip_fixed,
+        "triangle_consistency": {"-".join(map(str, t)): round(v, 3) for t, v in first_tri.items()},
+        "links_dropped": dropped,
+        "pair_strength": np.round(W, 4).tolist(),
+        "orientation": {f"{i}__{j}": round(m.orientation, 3) for (i, j), m in pm.items()},
+    }
     report(1.0, "done")
     return PuzzleResult(pairs, lab_orig, conf_orig, extra, ov, ref, order, int(founder.shape[0]), meta)

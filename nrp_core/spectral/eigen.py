@@ -23,9 +23,9 @@ import scipy.sparse as sp
 from nrp_core.cache import DiskCache, as_disk_cache, content_key
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
+from nrp_core.progress import tick
 from nrp_core.spectral import solvers
 from nrp_core.spectral.laplacian import stiffness_and_mass
-from nrp_core.progress import tick
 
 #: Meshes up to this many vertices are solved densely (LAPACK), exactly and quickly.
 DENSE_MAX = 1200
@@ -247,4 +247,6 @@ def as_eigenbasis(source: "Shape | Eigenbasis", k: int = 100, **kwargs) -> Eigen
         return source
     if isinstance(source, Shape):
         return eigenbasis(source, k, **kwargs)
-    raise NRPInputError(f"expected a Shape or an Eigenbasis, got {type(source).__name__}. Fix: build one with make_shape(V, F).")
+    raise NRPInputError(
+        f"expected a Shape or an Eigenbasis, got {type(source).__name__}. Fix: build one with make_shape(V, F)."
+    )

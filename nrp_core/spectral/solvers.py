@@ -43,7 +43,6 @@ import scipy.sparse.linalg as sla
 
 from nrp_core.progress import tick
 
-
 #: Largest accepted ``max |Y^T Y - I|`` of the Ritz vectors (scaled basis); good runs give ~1e-14.
 ORTH_CHECK = 1e-10
 #: Largest accepted drift (see ``_block_gram_schmidt``) before full passes on every block.
@@ -138,7 +137,11 @@ def _factorise_cholmod(A: sp.csc_matrix):
     A = A.tocsc()
     A.sort_indices()
     factor = cholespy.CholeskySolverD(
-        n, A.indptr.astype(np.int32), A.indices.astype(np.int32), np.ascontiguousarray(A.data, dtype=np.float64), cholespy.MatrixType.CSC
+        n,
+        A.indptr.astype(np.int32),
+        A.indices.astype(np.int32),
+        np.ascontiguousarray(A.data, dtype=np.float64),
+        cholespy.MatrixType.CSC,
     )
 
     def solve(b: np.ndarray) -> np.ndarray:
@@ -244,7 +247,12 @@ def _tall_qr(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _block_gram_schmidt(
-    Q: np.ndarray, W: np.ndarray, rng: np.random.Generator, lo: int = 0, full: bool = True, null: np.ndarray | None = None
+    Q: np.ndarray,
+    W: np.ndarray,
+    rng: np.random.Generator,
+    lo: int = 0,
+    full: bool = True,
+    null: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Split ``W = Q C + Qn R`` with ``Qn`` orthonormal and orthogonal to ``Q``; returns ``(C, R, Qn, drift)``.
 
@@ -308,7 +316,9 @@ def _block_gram_schmidt(
     small = ~(np.abs(np.diag(R)) > 1e-30 * max(scale, 1e-300))
     if small.any():  # an invariant subspace was found: continue with fresh directions
         fresh = rng.standard_normal((Q.shape[0], int(small.sum())))
-        against = [Q, Qn[:, ~small]] if null is None else [null, Q, Qn[:, ~small]]  # fresh ones avoid the deflated null space
+        against = (
+            [Q, Qn[:, ~small]] if null is None else [null, Q, Qn[:, ~small]]
+        )  # fresh ones avoid the deflated null space
         Qn[:, small] = _orthonormalise_against(np.concatenate(against, axis=1), fresh, rng)
     return C, R, Qn, drift
 
@@ -421,7 +431,7 @@ def block_shift_invert(
 
         converged = False
         keep = p * min(math.ceil((k + p) / p), dim // p - 2)  # restart size: whole blocks, so blocks stay aligned
-        for cycle in range(1, max_cycles + 1):
+        for cycle in range(1, max_cycles + 1):  # noqa: B007 (the count is reported after the loop)
             next_check, last_check = k + 4 * p, None  # basis size of the next early-exit check; (m, residual)
             blocks = 0
             while filled <= dim:

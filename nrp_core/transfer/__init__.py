@@ -4,4 +4,11 @@ from nrp_core.transfer.fields import internal_map, surface_points_for, transfer_
 from nrp_core.transfer.parts import transfer_to_parts
 from nrp_core.transfer.surface_points import SurfacePoints, refine_to_surface_points
 
-__all__ = ["transfer_field", "transfer_to_parts", "surface_points_for", "internal_map", "SurfacePoints", "refine_to_surface_points"]
+__all__ = [
+    "transfer_field",
+    "transfer_to_parts",
+    "surface_points_for",
+    "internal_map",
+    "SurfacePoints",
+    "refine_to_surface_points",
+]

@@ -23,8 +23,9 @@ def internal_map(vertex_map: Map | np.ndarray, source: Shape, target: Shape) -> 
 
     ``vertex_map`` maps TARGET original vertices to SOURCE original vertices.
     """
-    return map_to_internal(vertex_map, target, source,
-                           "transfer needs the map TARGET -> SOURCE, as 'nrp match TARGET SOURCE' writes it.")
+    return map_to_internal(
+        vertex_map, target, source, "transfer needs the map TARGET -> SOURCE, as 'nrp match TARGET SOURCE' writes it."
+    )
 
 
 def _field_internal(field: np.ndarray, source: Shape) -> np.ndarray:
@@ -39,8 +40,9 @@ def _field_internal(field: np.ndarray, source: Shape) -> np.ndarray:
     return field.astype(np.float64)[source.internal_to_original]
 
 
-def surface_points_for(vertex_map: Map | np.ndarray, source: Shape, target: Shape, *, k: int = 40,
-                       precision: str = "surface") -> SurfacePoints:
+def surface_points_for(
+    vertex_map: Map | np.ndarray, source: Shape, target: Shape, *, k: int = 40, precision: str = "surface"
+) -> SurfacePoints:
     """The :class:`SurfacePoints` on ``source`` of every target internal vertex.
 
     With ``precision='surface'`` a map that carries its own surface points (the full
@@ -60,9 +62,18 @@ def surface_points_for(vertex_map: Map | np.ndarray, source: Shape, target: Shap
     return refine_to_surface_points(source, target, T, k=k, embedding="vertex" if precision == "vertex" else "spectral")
 
 
-def transfer_field(vertex_map: Map | np.ndarray, source: Shape, target: Shape, field: np.ndarray, *,
-                   precision: str = "surface", offsets: bool = False, scale_by_size: bool = False,
-                   k: int = 40, points: SurfacePoints | None = None) -> np.ndarray:
+def transfer_field(
+    vertex_map: Map | np.ndarray,
+    source: Shape,
+    target: Shape,
+    field: np.ndarray,
+    *,
+    precision: str = "surface",
+    offsets: bool = False,
+    scale_by_size: bool = False,
+    k: int = 40,
+    points: SurfacePoints | None = None,
+) -> np.ndarray:
     """Per-vertex ``field`` ``(n_source_original, ...)`` carried to the target: ``(n_target_original, ...)``.
 
     ``precision``: ``surface`` (interpolated at surface points, smooth; default),
@@ -78,8 +89,10 @@ def transfer_field(vertex_map: Map | np.ndarray, source: Shape, target: Shape, f
     values = np.asarray(field)
     if precision == "soft":
         if not isinstance(vertex_map, Map) or vertex_map.topk_index is None:
-            raise NRPInputError("soft transfer needs a map with top-k candidates (topk_index/topk_prob). "
-                                "Fix: use a map from 'nrp predict', or precision 'surface'.")
+            raise NRPInputError(
+                "soft transfer needs a map with top-k candidates (topk_index/topk_prob). "
+                "Fix: use a map from 'nrp predict', or precision 'surface'."
+            )
         if offsets:
             raise NRPInputError("soft transfer of offsets is not supported. Fix: use precision 'surface' for edits.")
         internal_map(vertex_map, source, target)  # validates sizes
@@ -98,7 +111,9 @@ def transfer_field(vertex_map: Map | np.ndarray, source: Shape, target: Shape, f
         points = surface_points_for(vertex_map, source, target, k=k, precision=precision)
     if offsets:
         if f_int.ndim != 2 or f_int.shape[1] != 3:
-            raise NRPInputError(f"offsets must be (n, 3) displacements, got shape {values.shape}. Fix: pass xyz offsets per vertex.")
+            raise NRPInputError(
+                f"offsets must be (n, 3) displacements, got shape {values.shape}. Fix: pass xyz offsets per vertex."
+            )
         out_int = carry_offsets(source, target, points, f_int, scale_by_size=scale_by_size)
     else:
         out_int = points.interpolate(source.faces, f_int)

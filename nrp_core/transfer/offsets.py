@@ -17,8 +17,9 @@ from nrp_core.mesh.shape import Shape
 from nrp_core.transfer.surface_points import SurfacePoints
 
 
-def local_rotations(source: Shape, target: Shape, points: SurfacePoints, *, rings: int = 2,
-                    normal_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def local_rotations(
+    source: Shape, target: Shape, points: SurfacePoints, *, rings: int = 2, normal_weight: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Per target internal vertex: ``R`` ``(n_t, 3, 3)`` source->target rotations and
     ``scale`` ``(n_t,)`` local size ratios (target / source); identity and NaN where invalid."""
     n_t = target.n_vertices
@@ -52,8 +53,15 @@ def local_rotations(source: Shape, target: Shape, points: SurfacePoints, *, ring
     return R, scale
 
 
-def carry_offsets(source: Shape, target: Shape, points: SurfacePoints, offsets: np.ndarray, *,
-                  scale_by_size: bool = False, rings: int = 2) -> np.ndarray:
+def carry_offsets(
+    source: Shape,
+    target: Shape,
+    points: SurfacePoints,
+    offsets: np.ndarray,
+    *,
+    scale_by_size: bool = False,
+    rings: int = 2,
+) -> np.ndarray:
     """Source per-vertex offsets ``(n_s, 3)`` carried to the target: ``(n_t, 3)``, NaN where no counterpart."""
     d_src = points.interpolate(source.faces, offsets)  # (n_t, 3) in source world coordinates
     R, s = local_rotations(source, target, points, rings=rings)

@@ -19,19 +19,30 @@ def part_pull_back_maps(parts, n_targets_original: list[int]) -> list[list[tuple
     for k in range(parts.maps.shape[0]):
         ti = int(parts.target_index[k])
         if not 0 <= ti < len(n_targets_original):
-            raise NRPInputError(f"part {k} names target mesh {ti}, but {len(n_targets_original)} were given. "
-                                "Fix: pass the target meshes in the order given to find_parts.")
+            raise NRPInputError(
+                f"part {k} names target mesh {ti}, but {len(n_targets_original)} were given. "
+                "Fix: pass the target meshes in the order given to find_parts."
+            )
         match = parts.maps[k]
         if match.max(initial=-1) >= n_targets_original[ti]:
-            raise NRPInputError(f"part {k} maps to vertex {int(match.max())}, beyond target {ti}'s "
-                                f"{n_targets_original[ti]} vertices. Fix: pass the meshes find_parts searched.")
+            raise NRPInputError(
+                f"part {k} maps to vertex {int(match.max())}, beyond target {ti}'s "
+                f"{n_targets_original[ti]} vertices. Fix: pass the meshes find_parts searched."
+            )
         inv, _ = inverse_vertex_map(match, parts.confidence[k], n_targets_original[ti])
         out[ti].append((k, inv))
     return out
 
 
-def transfer_to_parts(parts, source: Shape, targets: Shape | list[Shape], field: np.ndarray, *,
-                      precision: str = "vertex", offsets: bool = False) -> list[np.ndarray]:
+def transfer_to_parts(
+    parts,
+    source: Shape,
+    targets: Shape | list[Shape],
+    field: np.ndarray,
+    *,
+    precision: str = "vertex",
+    offsets: bool = False,
+) -> list[np.ndarray]:
     """``field`` ``(n_source_original, ...)`` on the query (``source``) carried onto every part
     of ``parts`` (a :class:`nrp_core.parts.PartsResult` from ``find_parts(source, targets)``), in
     one call: one array ``(n_target_original, ...)`` per target mesh, NaN outside the parts.

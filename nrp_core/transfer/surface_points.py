@@ -52,8 +52,9 @@ class SurfacePoints:
         return self.interpolate(source.faces, source.vertices)
 
 
-def refine_to_surface_points(source: Shape, target: Shape, T: np.ndarray, *, k: int = 40,
-                             embedding: str = "spectral") -> SurfacePoints:
+def refine_to_surface_points(
+    source: Shape, target: Shape, T: np.ndarray, *, k: int = 40, embedding: str = "spectral"
+) -> SurfacePoints:
     """Surface points on ``source`` for a vertex map ``T`` TARGET -> SOURCE.
 
     ``T``: ``(n_target_internal,) int64`` source internal vertex per target internal
@@ -102,8 +103,9 @@ def refine_to_surface_points(source: Shape, target: Shape, T: np.ndarray, *, k: 
     return SurfacePoints(face, out_b)
 
 
-def surface_points_from_corners(source: Shape, target: Shape, corners: np.ndarray,
-                                bary: np.ndarray) -> tuple[SurfacePoints, np.ndarray]:
+def surface_points_from_corners(
+    source: Shape, target: Shape, corners: np.ndarray, bary: np.ndarray
+) -> tuple[SurfacePoints, np.ndarray]:
     """Surface points a matcher already found: ``(points, found)``.
 
     ``corners`` ``(n_target_original, 3) int64``: for each target user vertex the SOURCE user
@@ -123,7 +125,7 @@ def surface_points_from_corners(source: Shape, target: Shape, corners: np.ndarra
     face_of_row = np.full(rows.shape[0], -1, dtype=np.int64)
     face_of_row[inverse[: F.shape[0]]] = np.arange(F.shape[0])
     face = np.full(corners.shape[0], -1, dtype=np.int64)
-    face[ok] = face_of_row[inverse[F.shape[0]:]]
+    face[ok] = face_of_row[inverse[F.shape[0] :]]
     found = face >= 0
     out = np.zeros((corners.shape[0], 3))
     # reorder the weights to the face's own corner order

@@ -66,8 +66,13 @@ def rasterize_uv(tri_uv: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray,
     return pix[first], tri_in[first], bary[first]
 
 
-def bake_texture(target_tri_uv: np.ndarray, source_tri_uv: np.ndarray, source_image: np.ndarray,
-                 size: tuple[int, int], background: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def bake_texture(
+    target_tri_uv: np.ndarray,
+    source_tri_uv: np.ndarray,
+    source_image: np.ndarray,
+    size: tuple[int, int],
+    background: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Bake ``source_image`` ``(H_s, W_s, C)`` into the target's UV layout.
 
     ``target_tri_uv``: ``(m_t, 3, 2)`` the target's own UVs per triangle corner;
@@ -75,9 +80,13 @@ def bake_texture(target_tri_uv: np.ndarray, source_tri_uv: np.ndarray, source_im
     where no counterpart). Returns ``(image (H, W, C) float64, coverage (H, W) bool)``.
     """
     if source_image.ndim != 3:
-        raise NRPInputError(f"the texture has shape {source_image.shape}; expected (height, width, channels). Fix: pass an RGB(A) image.")
+        raise NRPInputError(
+            f"the texture has shape {source_image.shape}; expected (height, width, channels). Fix: pass an RGB(A) image."
+        )
     if target_tri_uv.shape != source_tri_uv.shape:
-        raise NRPInputError("target and transferred UVs differ in shape. Fix: pass one (m, 3, 2) array each for the target's triangles.")
+        raise NRPInputError(
+            "target and transferred UVs differ in shape. Fix: pass one (m, 3, 2) array each for the target's triangles."
+        )
     h, w = size
     out = np.full((h, w, source_image.shape[2]), background, dtype=np.float64)
     cov = np.zeros((h, w), dtype=bool)

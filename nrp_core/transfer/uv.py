@@ -62,8 +62,9 @@ def _chart_neighbourhood(adj: sp.csr_matrix, hops: int) -> sp.csr_matrix:
     return reach
 
 
-def _project_into_chart(source: Shape, positions: np.ndarray, rows: sp.csr_matrix, row_of: np.ndarray,
-                        fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _project_into_chart(
+    source: Shape, positions: np.ndarray, rows: sp.csr_matrix, row_of: np.ndarray, fallback: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Closest point (3-D) to each of ``positions`` ``(r, 3)`` among the faces listed in
     ``rows[row_of[i]]``. Returns ``(face (r,), bary (r, 3))``; ``fallback`` faces where empty."""
     sub = rows[row_of].tocoo()
@@ -83,8 +84,16 @@ def _project_into_chart(source: Shape, positions: np.ndarray, rows: sp.csr_matri
     return face, bary
 
 
-def transfer_uvs(vertex_map: Map | np.ndarray, source: Shape, target: Shape, source_uv: np.ndarray, *,
-                 points: SurfacePoints | None = None, k: int = 40, hops: int = 3) -> np.ndarray:
+def transfer_uvs(
+    vertex_map: Map | np.ndarray,
+    source: Shape,
+    target: Shape,
+    source_uv: np.ndarray,
+    *,
+    points: SurfacePoints | None = None,
+    k: int = 40,
+    hops: int = 3,
+) -> np.ndarray:
     """Target per-corner UVs ``(n_target_corners, 2) float64`` from the source's.
 
     ``source_uv``: ``(n_source_corners, 2)`` in the source's flat corner order (the order
@@ -97,8 +106,10 @@ def transfer_uvs(vertex_map: Map | np.ndarray, source: Shape, target: Shape, sou
     source_uv = np.asarray(source_uv, dtype=np.float64)
     n_sc = int(source.face_corners.max(initial=-1)) + 1
     if source_uv.ndim != 2 or source_uv.shape[1] != 2 or source_uv.shape[0] < n_sc:
-        raise NRPInputError(f"source UVs have shape {source_uv.shape}; expected ({n_sc}, 2), one per face corner. "
-                            "Fix: pass the UV layer's per-corner (loop) coordinates.")
+        raise NRPInputError(
+            f"source UVs have shape {source_uv.shape}; expected ({n_sc}, 2), one per face corner. "
+            "Fix: pass the UV layer's per-corner (loop) coordinates."
+        )
     if points is None:
         points = surface_points_for(vertex_map, source, target, k=k)
     tri_uv = source_uv[source.face_corners]  # (m_s, 3, 2)

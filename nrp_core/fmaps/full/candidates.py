@@ -40,9 +40,27 @@ def initial_maps(pr: FullProblem) -> list[tuple]:
     p, sp1, sp2, ki = pr.params, pr.sp1, pr.sp2, pr.ki
     signs = [1.0, -1.0] if p.try_flip else [1.0]
     worients = tuple(p.w_orient) if isinstance(p.w_orient, (tuple, list)) else (p.w_orient,)
-    C0s = [(wo, sg, solve_fm(pr.A, pr.B, sp1.evals[:ki], sp2.evals[:ki], w_descr=p.w_descr, w_lap=p.w_lap,
-                             orient=pr.orient, w_orient=wo, orient_sign=sg, dcomm=pr.dcomm, w_dcomm=p.w_dcomm))
-           for wo in worients for sg in signs]
+    C0s = [
+        (
+            wo,
+            sg,
+            solve_fm(
+                pr.A,
+                pr.B,
+                sp1.evals[:ki],
+                sp2.evals[:ki],
+                w_descr=p.w_descr,
+                w_lap=p.w_lap,
+                orient=pr.orient,
+                w_orient=wo,
+                orient_sign=sg,
+                dcomm=pr.dcomm,
+                w_dcomm=p.w_dcomm,
+            ),
+        )
+        for wo in worients
+        for sg in signs
+    ]
     if p.use_rigid_candidate:  # an extrinsic candidate: rigid ICP after alignment, as a pull-back
         T_r = rigid_icp_map(pr.source, pr.target, n_iter=15, n_points=1500)
         C0s.append(("rigid", 0.0, p2p_to_fm(T_r, pr.P1, pr.P2, sp1.mass)))
@@ -53,7 +71,8 @@ def initial_maps(pr: FullProblem) -> list[tuple]:
     if pr.geodesic_candidate == "always":
         C0s.extend(("geodesic", float(i), C_g) for i, C_g in enumerate(geodesic_seeds(pr)))
     if p.shot_seeds:  # extrinsic, chirality-aware seeds from SHOT matches on the samples
-        for seed, C in shot_seed_maps(pr.source, pr.target, sp1.evecs, sp2.evecs, pr.s1, pr.s2, p.shot_seeds,
-                                      descriptors=pr.shot_desc):
+        for seed, C in shot_seed_maps(
+            pr.source, pr.target, sp1.evecs, sp2.evecs, pr.s1, pr.s2, p.shot_seeds, descriptors=pr.shot_desc
+        ):
             C0s.append(("shot", seed, C))
     return C0s

@@ -61,8 +61,9 @@ def rigid_icp(P: np.ndarray, Q: np.ndarray, n_iter: int = 10) -> tuple[np.ndarra
     return X, j.astype(np.int64)
 
 
-def _landings(source: Shape, target: Shape, lab_s: np.ndarray, body_s: np.ndarray, T: np.ndarray,
-              pieces: list[int]) -> dict[int, np.ndarray]:
+def _landings(
+    source: Shape, target: Shape, lab_s: np.ndarray, body_s: np.ndarray, T: np.ndarray, pieces: list[int]
+) -> dict[int, np.ndarray]:
     """Each source piece's vertices placed on the target (``{label: (k, 3)}``) by the body map."""
     body_idx = np.flatnonzero(body_s)
     tree = cKDTree(source.vertices[body_idx])
@@ -88,7 +89,10 @@ def match_full_components(source: Shape, target: Shape, params: FullParams, *, p
     lab_s, lab_t = component_labels(source), component_labels(target)
     ms, mt = main_component(source), main_component(target)
     body_s, body_t = lab_s == ms, lab_t == mt
-    S, Tg = subshape(source, body_s, f"{source.name} (main body)"), subshape(target, body_t, f"{target.name} (main body)")
+    S, Tg = (
+        subshape(source, body_s, f"{source.name} (main body)"),
+        subshape(target, body_t, f"{target.name} (main body)"),
+    )
     res = with_second_opinion(match_full, S, Tg, params, progress=progress, cache=cache)
     idx_s, idx_t = np.flatnonzero(body_s), np.flatnonzero(body_t)
     n1 = source.n_vertices
@@ -100,8 +104,13 @@ def match_full_components(source: Shape, target: Shape, params: FullParams, *, p
     area_s, area_t = component_areas(source), component_areas(target)
     pieces_s = [c for c in range(len(area_s)) if c != ms]
     pieces_t = [d for d in range(len(area_t)) if d != mt]
-    info: dict[str, Any] = {"source": len(area_s), "target": len(area_t), "body_vertices": [int(body_s.sum()), int(body_t.sum())],
-                            "matched": [], "left_out": []}
+    info: dict[str, Any] = {
+        "source": len(area_s),
+        "target": len(area_t),
+        "body_vertices": [int(body_s.sum()), int(body_t.sum())],
+        "matched": [],
+        "left_out": [],
+    }
     if pieces_s:
         landed = _landings(source, target, lab_s, body_s, T, pieces_s)
         cost = np.full((len(pieces_s), max(len(pieces_t), 1)), np.inf)
@@ -119,7 +128,11 @@ def match_full_components(source: Shape, target: Shape, params: FullParams, *, p
         for c in pieces_s:
             src_idx = np.flatnonzero(lab_s == c)
             if c not in partner:
-                why = "no target piece of a similar size where the body map puts it" if pieces_t else "the target has no pieces"
+                why = (
+                    "no target piece of a similar size where the body map puts it"
+                    if pieces_t
+                    else "the target has no pieces"
+                )
                 info["left_out"].append({"label": c, "vertices": int(src_idx.size), "why": why})
                 continue
             d, landing = partner[c]
@@ -127,8 +140,9 @@ def match_full_components(source: Shape, target: Shape, params: FullParams, *, p
             moved, near = rigid_icp(landed[c], target.vertices[tgt_idx])
             T[src_idx] = tgt_idx[near]
             residual[src_idx] = np.linalg.norm(moved - target.vertices[tgt_idx[near]], axis=1) / scale_t
-            info["matched"].append({"source_label": c, "target_label": d, "vertices": int(src_idx.size),
-                                    "landing_distance": landing})
+            info["matched"].append(
+                {"source_label": c, "target_label": d, "vertices": int(src_idx.size), "landing_distance": landing}
+            )
     meta = dict(res.meta)
     meta["components"] = info
     surface_face = surface_bary = None

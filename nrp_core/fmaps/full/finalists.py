@@ -35,8 +35,11 @@ def add_selection_scores(cands: list[dict], pr: FullProblem) -> None:
     res_min = max(min(c["residual"] for c in cands), 1e-12)
     shot_max = max(max(c["shot_agreement"] for c in cands), 1e-12)
     for c in cands:
-        c["selection"] = (c["score"] - p.w_residual * (c["residual"] / res_min - 1.0)
-                          + p.w_shot * (c["shot_agreement"] / shot_max - 1.0))
+        c["selection"] = (
+            c["score"]
+            - p.w_residual * (c["residual"] / res_min - 1.0)
+            + p.w_shot * (c["shot_agreement"] / shot_max - 1.0)
+        )
 
 
 def choose_finalists(cands: list[dict], pr: FullProblem) -> list[dict]:
@@ -101,8 +104,13 @@ def choice_quality(pr: FullProblem, sc: Screening, best: dict, finalists: list[d
     if others:
         margin = best["final_score"] - max(f["final_score"] for f in others)
     else:
-        rivals = [c["selection"] for c in cands if c is not best and c.get("selection") is not None
-                  and np.mean(c["T_screen"] == best["T_screen"]) < pr.params.finalist_overlap]
+        rivals = [
+            c["selection"]
+            for c in cands
+            if c is not best
+            and c.get("selection") is not None
+            and np.mean(c["T_screen"] == best["T_screen"]) < pr.params.finalist_overlap
+        ]
         margin = best["selection"] - max(rivals) if rivals and best.get("selection") is not None else None
     distortion = best["elastic"].distortion if uses_elastic(pr) and "elastic" in best else None
     return map_quality(chir, margin, distortion)

@@ -12,10 +12,21 @@ import time
 from typing import Any, Mapping
 
 from nrp_core.fmaps.full.candidates import initial_maps
-from nrp_core.fmaps.full.finalists import (add_selection_scores, best_finalist, choice_quality, choose_finalists,
-                                           geodesic_finalists)
+from nrp_core.fmaps.full.finalists import (
+    add_selection_scores,
+    best_finalist,
+    choice_quality,
+    choose_finalists,
+    geodesic_finalists,
+)
 from nrp_core.fmaps.full.problem import FullProblem, set_up
-from nrp_core.fmaps.full.refinement import full_resolution_map, refine_to_final, surface_points, use_final_samples, uses_elastic
+from nrp_core.fmaps.full.refinement import (
+    full_resolution_map,
+    refine_to_final,
+    surface_points,
+    use_final_samples,
+    uses_elastic,
+)
 from nrp_core.fmaps.full.reorientation import reoriented_candidates
 from nrp_core.fmaps.full.result import FullResult
 from nrp_core.fmaps.full.screening import Screening
@@ -29,8 +40,15 @@ _BULKY = ("C", "T_screen", "C_final", "T_full", "elastic")
 
 
 @reports_progress
-def match_full(source: Shape, target: Shape, params: FullParams | Mapping[str, Any] | None = None, *, progress=None,
-               cache=None, **options: Any) -> FullResult:
+def match_full(
+    source: Shape,
+    target: Shape,
+    params: FullParams | Mapping[str, Any] | None = None,
+    *,
+    progress=None,
+    cache=None,
+    **options: Any,
+) -> FullResult:
     """Full-to-full functional map SOURCE -> TARGET, flip-disambiguated (:class:`FullResult`).
 
     ``params``: a :class:`~nrp_core.fmaps.params.FullParams`, a mapping of its field names
@@ -76,17 +94,36 @@ def match_full(source: Shape, target: Shape, params: FullParams | Mapping[str, A
     return FullResult(T, best["C_final"], dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands], *surface)
 
 
-def _meta(pr: FullProblem, initial: list, cands: list[dict], finalists: list[dict], best: dict, timings: dict,
-          quality: dict) -> dict:
+def _meta(
+    pr: FullProblem, initial: list, cands: list[dict], finalists: list[dict], best: dict, timings: dict, quality: dict
+) -> dict:
     """``FullResult.meta``: the method, the sizes and weights used, every candidate's scores,
     the finalists' round, the stage timings (seconds) and the quality score."""
     p = pr.params
-    return {"method": "wks-fmap+orientation+flip-score+zoomout", "k_init": pr.ki, "k_final": int(best["C_final"].shape[0]),
-            "n_samples": p.n_samples, "refine": p.refine, "elastic": bool(p.elastic), "w_dcomm": p.w_dcomm,
-            "w_descr": p.w_descr, "w_lap": p.w_lap, "w_orient": p.w_orient,
-            "candidates": [{k: v for k, v in c.items() if k not in _BULKY} for c in cands], "n_candidates": len(initial),
-            "chirality": [c["chirality"] for c in cands], "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
-            "finalists": [{"w_orient": f["w_orient"], "sign": f["sign"], "selection": f["selection"],
-                           **{k: f[k] for k in ("final_chirality", "final_shot", "final_distortion", "final_score") if k in f}}
-                          for f in finalists],
-            "timings": timings, "quality": quality}
+    return {
+        "method": "wks-fmap+orientation+flip-score+zoomout",
+        "k_init": pr.ki,
+        "k_final": int(best["C_final"].shape[0]),
+        "n_samples": p.n_samples,
+        "refine": p.refine,
+        "elastic": bool(p.elastic),
+        "w_dcomm": p.w_dcomm,
+        "w_descr": p.w_descr,
+        "w_lap": p.w_lap,
+        "w_orient": p.w_orient,
+        "candidates": [{k: v for k, v in c.items() if k not in _BULKY} for c in cands],
+        "n_candidates": len(initial),
+        "chirality": [c["chirality"] for c in cands],
+        "chosen": {"w_orient": best["w_orient"], "sign": best["sign"]},
+        "finalists": [
+            {
+                "w_orient": f["w_orient"],
+                "sign": f["sign"],
+                "selection": f["selection"],
+                **{k: f[k] for k in ("final_chirality", "final_shot", "final_distortion", "final_score") if k in f},
+            }
+            for f in finalists
+        ],
+        "timings": timings,
+        "quality": quality,
+    }

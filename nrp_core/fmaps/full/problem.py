@@ -57,12 +57,12 @@ class FullProblem:
     @property
     def P1(self) -> np.ndarray:
         """``(n1, ki)`` source basis functions of the initial maps."""
-        return self.sp1.evecs[:, :self.ki]
+        return self.sp1.evecs[:, : self.ki]
 
     @property
     def P2(self) -> np.ndarray:
         """``(n2, ki)`` target basis functions of the initial maps."""
-        return self.sp2.evecs[:, :self.ki]
+        return self.sp2.evecs[:, : self.ki]
 
 
 def set_up(source: Shape, target: Shape, p: FullParams, *, cache=None, progress=None) -> FullProblem:
@@ -99,5 +99,20 @@ def set_up(source: Shape, target: Shape, p: FullParams, *, cache=None, progress=
     if p.shot_seeds or p.w_shot:  # SHOT of the samples: seeds and the agreement score share them
         radii = sorted({float(r) for r, _, _ in (p.shot_seeds or DEFAULT_SEEDS)})
         shot_desc = sample_descriptors(source, target, s1, s2, radii)
-    return FullProblem(source, target, p, sp1, sp2, ki, A, B, orient, dcomm, s1, s2, shot_desc, large,
-                       "never" if large else p.geodesic_candidate)
+    return FullProblem(
+        source,
+        target,
+        p,
+        sp1,
+        sp2,
+        ki,
+        A,
+        B,
+        orient,
+        dcomm,
+        s1,
+        s2,
+        shot_desc,
+        large,
+        "never" if large else p.geodesic_candidate,
+    )

@@ -41,9 +41,15 @@ def map_quality(chirality: float, margin: float | None, distortion: float | None
     orientation = min(max((chirality - lo) / (hi - lo), 0.0), 1.0)
     decisiveness = 1.0 if margin is None else 1.0 - math.exp(-max(margin, 0.0) / MARGIN_SCALE)
     stretch = 1.0 if distortion is None else math.exp(-max(distortion, 0.0) / DISTORTION_SCALE)
-    return {"quality": orientation * decisiveness * stretch, "orientation": orientation, "decisiveness": decisiveness,
-            "stretch": stretch, "chirality": float(chirality), "margin": None if margin is None else float(margin),
-            "distortion": None if distortion is None else float(distortion)}
+    return {
+        "quality": orientation * decisiveness * stretch,
+        "orientation": orientation,
+        "decisiveness": decisiveness,
+        "stretch": stretch,
+        "chirality": float(chirality),
+        "margin": None if margin is None else float(margin),
+        "distortion": None if distortion is None else float(distortion),
+    }
 
 
 def quality_of(meta: dict) -> float | None:
@@ -58,11 +64,15 @@ def low_quality_warning(meta: dict, name: str) -> str | None:
     q = quality_of(meta)
     if q is None or q >= LOW_QUALITY:
         return None
-    parts = (meta.get("quality") or {})
+    parts = meta.get("quality") or {}
     why = min(("orientation", "decisiveness", "stretch"), key=lambda k: parts.get(k, 1.0))
-    reason = {"orientation": "it reverses orientation in places (a left/right flip)",
-              "decisiveness": "another, different map scored almost as well (a flip, half-turn or limb swap is likely)",
-              "stretch": "laying the source onto the target needs a lot of stretching"}[why]
-    return (f"the map of '{name}' is probably wrong (quality {q:.2f} < {LOW_QUALITY}): {reason}. "
-            "Fix: check it (Blender: Show Colors); if the shapes really match, make the meshes cleaner "
-            "(one body, no loose pieces), or match in the other direction.")
+    reason = {
+        "orientation": "it reverses orientation in places (a left/right flip)",
+        "decisiveness": "another, different map scored almost as well (a flip, half-turn or limb swap is likely)",
+        "stretch": "laying the source onto the target needs a lot of stretching",
+    }[why]
+    return (
+        f"the map of '{name}' is probably wrong (quality {q:.2f} < {LOW_QUALITY}): {reason}. "
+        "Fix: check it (Blender: Show Colors); if the shapes really match, make the meshes cleaner "
+        "(one body, no loose pieces), or match in the other direction."
+    )

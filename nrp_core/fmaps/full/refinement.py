@@ -37,12 +37,29 @@ def refine_to_final(pr: FullProblem, C_mid: np.ndarray) -> np.ndarray:
     """``(k_final, k_final)`` refinement of ``C_mid`` on the problem's samples (module docstring)."""
     p, sp1, sp2 = pr.params, pr.sp1, pr.sp2
     if p.refine == "bijective":  # both directions, each the other's inverse (two-way ZoomOut)
-        C12, C21 = zoomout_bijective(C_mid, C_mid.T.copy(), sp1.evecs, sp2.evecs, k_final=p.k_final,
-                                     step=p.final_step, samples1=pr.s1, samples2=pr.s2)
+        C12, C21 = zoomout_bijective(
+            C_mid,
+            C_mid.T.copy(),
+            sp1.evecs,
+            sp2.evecs,
+            k_final=p.k_final,
+            step=p.final_step,
+            samples1=pr.s1,
+            samples2=pr.s2,
+        )
         return 0.5 * (C12 + C21.T)
     if p.refine == "zoomout":
-        return zoomout(C_mid, sp1.evecs, sp2.evecs, sp1.mass, k_final=p.k_final, step=p.final_step, samples1=pr.s1,
-                       samples2=pr.s2, return_p2p=False)
+        return zoomout(
+            C_mid,
+            sp1.evecs,
+            sp2.evecs,
+            sp1.mass,
+            k_final=p.k_final,
+            step=p.final_step,
+            samples1=pr.s1,
+            samples2=pr.s2,
+            return_p2p=False,
+        )
     raise NRPInputError(f"unknown refine '{p.refine}'. Fix: use 'zoomout' or 'bijective'.")
 
 
@@ -57,8 +74,9 @@ def full_resolution_map(pr: FullProblem, f: dict, progress=None) -> tuple[np.nda
     (:class:`nrp_core.fmaps.elastic` fit). Computed once per finalist."""
     if "T_full" not in f:
         stage(progress, 0.7, 0.74, "full-resolution map")
-        f["T_full"] = fm_to_p2p(f["C_final"], pr.sp1.evecs, pr.sp2.evecs, return_dist=True,
-                                dtype=np.float32 if pr.large else np.float64)
+        f["T_full"] = fm_to_p2p(
+            f["C_final"], pr.sp1.evecs, pr.sp2.evecs, return_dist=True, dtype=np.float32 if pr.large else np.float64
+        )
         if uses_elastic(pr):
             stage(progress, 0.74, 0.97, "elastic refinement")
             f["elastic"] = elastic_refine(pr.source, pr.target, f["T_full"][0])

@@ -18,7 +18,14 @@ from nrp_core.fmaps.conversions import fm_to_p2p
 from nrp_core.fmaps.full.problem import FullProblem
 from nrp_core.fmaps.shot_seeds import shot_agreement
 from nrp_core.fmaps.spectral_shape import SpectralShape
-from nrp_core.fmaps.symmetry_scores import coverage, face_normals_areas, local_chirality, map_score, outward_faces, smooth_image
+from nrp_core.fmaps.symmetry_scores import (
+    coverage,
+    face_normals_areas,
+    local_chirality,
+    map_score,
+    outward_faces,
+    smooth_image,
+)
 from nrp_core.fmaps.zoomout import zoomout
 from nrp_core.parallel import parallel_map
 
@@ -57,13 +64,13 @@ class Screening:
     def __init__(self, pr: FullProblem) -> None:
         p = pr.params
         self.pr = pr
-        self.c1, self.c2 = pr.s1[:p.n_screen], pr.s2[:p.n_screen]  # FPS prefixes are FPS samples too
+        self.c1, self.c2 = pr.s1[: p.n_screen], pr.s2[: p.n_screen]  # FPS prefixes are FPS samples too
         self.n2 = vertex_normals(pr.sp2.vertices, pr.target.faces)
         self.f1o = outward_faces(pr.sp1.vertices, pr.source.faces)
         self.fa1 = face_normals_areas(pr.sp1.vertices, self.f1o)[1]
         self.k_mid = min(p.k_coarse, p.k_final)
         self.cov1, self.cov2, self.cov_mass = coverage_points(pr.sp1, pr.sp2, p.n_coverage)
-        self.shot_screen = {r: (D1_[:len(self.c1)], D2_[:len(self.c2)]) for r, (D1_, D2_) in pr.shot_desc.items()}
+        self.shot_screen = {r: (D1_[: len(self.c1)], D2_[: len(self.c2)]) for r, (D1_, D2_) in pr.shot_desc.items()}
         self.k_pre = min(p.k_pre, self.k_mid)
 
     def descr_residual(self, C: np.ndarray, k_max: int) -> float:
@@ -74,8 +81,18 @@ class Screening:
     def zoomout_to(self, C: np.ndarray, k: int) -> np.ndarray:
         """ZoomOut of ``C`` to ``k x k`` on the screening samples (single precision)."""
         sp1, sp2 = self.pr.sp1, self.pr.sp2
-        return zoomout(C, sp1.evecs, sp2.evecs, sp1.mass, k_final=k, step=self.pr.params.zoomout_step, samples1=self.c1,
-                       samples2=self.c2, return_p2p=False, dtype=F32)
+        return zoomout(
+            C,
+            sp1.evecs,
+            sp2.evecs,
+            sp1.mass,
+            k_final=k,
+            step=self.pr.params.zoomout_step,
+            samples1=self.c1,
+            samples2=self.c2,
+            return_p2p=False,
+            dtype=F32,
+        )
 
     def prescreen(self, candidate: tuple) -> tuple:
         """``(label, tag, C (k_pre, k_pre), descriptor residual)`` of one candidate ``(label, tag, C0)``."""
@@ -96,10 +113,21 @@ class Screening:
         lchir, lrev, _ = local_chirality(Tfull, self.f1o, img, n2, self.fa1)
         cov = coverage(fm_to_p2p(Cm, sp1.evecs[self.cov1], sp2.evecs[self.cov2], dtype=F32), self.cov_mass)
         descr_res = self.descr_residual(Cm, Cm.shape[0])
-        return {"w_orient": wo, "sign": sg, "C": Cm, "chirality": chir, "residual": float(np.mean(dm)),
-                "descr_residual": descr_res, "descr_residual_pre": res_pre, "local_chirality": lchir, "reversed": lrev,
-                "coverage": cov, "score": map_score(lchir, lrev, cov), "T_screen": Tm,
-                "shot_agreement": shot_agreement(Tm, self.shot_screen) if self.shot_screen else 0.0}
+        return {
+            "w_orient": wo,
+            "sign": sg,
+            "C": Cm,
+            "chirality": chir,
+            "residual": float(np.mean(dm)),
+            "descr_residual": descr_res,
+            "descr_residual_pre": res_pre,
+            "local_chirality": lchir,
+            "reversed": lrev,
+            "coverage": cov,
+            "score": map_score(lchir, lrev, cov),
+            "T_screen": Tm,
+            "shot_agreement": shot_agreement(Tm, self.shot_screen) if self.shot_screen else 0.0,
+        }
 
     def screen(self, initial: list[tuple]) -> list[dict]:
         """Pre-screen every candidate, drop those far above the best residual, score the rest (dicts)."""

@@ -41,8 +41,9 @@ def turned_around(source: Shape, T_reverse: np.ndarray) -> np.ndarray:
     return np.asarray(j, dtype=np.int64)
 
 
-def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target: Shape, params: FullParams, *,
-                        progress=None, cache=None) -> FullResult:
+def with_second_opinion(
+    solver: Callable[..., FullResult], source: Shape, target: Shape, params: FullParams, *, progress=None, cache=None
+) -> FullResult:
     """``solver(source, target, params)``, checked against ``solver(target, source, params)`` when doubtful.
 
     ``progress`` and ``cache`` go to both solves. ``meta['two_way']`` records the check (both
@@ -54,8 +55,10 @@ def with_second_opinion(solver: Callable[..., FullResult], source: Shape, target
         return res
     reverse_progress = None
     if progress is not None:  # the reverse match reports through the same channel (a monotone bar rebases it)
+
         def reverse_progress(f, m):
             progress(f, f"second opinion, target onto source: {m}")
+
     rev = solver(target, source, params, progress=reverse_progress, cache=cache)
     q_rev = quality_of(rev.meta)
     cycle = cycle_distance(source, res.T, rev.T)
