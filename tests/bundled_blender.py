@@ -135,9 +135,10 @@ def _child(site: str, spec_path: str) -> None:
     try:
         # nothing the zip must bring may be importable yet
         info["importable_before"] = {m: importlib.util.find_spec(m) is not None for m in BUNDLED + ("nrp_addon",)}
-        import addon_utils
         import bpy
         import numpy as np
+
+        addon_utils = importlib.import_module("addon_utils")  # on sys.path only once bpy is imported
 
         hs = importlib.util.spec_from_file_location("_nrp_blender_helpers", spec["helpers"])
         helpers = importlib.util.module_from_spec(hs)
