@@ -136,27 +136,32 @@ def all_cases() -> list[Case]:
     return _data_cases(data) + _sample_cases() if data is not None else _sample_cases()
 
 
+def _difference(old: np.ndarray, new: np.ndarray) -> str:
+    """How many entries of two same-shape arrays differ, and by how much at most."""
+    diff = old != new
+    text = f"; {int(diff.sum())} of {old.size} entries differ"
+    if np.issubdtype(old.dtype, np.number) and diff.any():
+        text += f", max |diff| {float(np.max(np.abs(old.astype(np.float64) - new.astype(np.float64)))):.3g}"
+    return text
+
+
 def _compare(name: str, arrays: dict[str, np.ndarray], now: dict, before: dict, store: Path) -> list[str]:
-    """Lines describing how ``now`` differs from ``before`` (empty when bit-identical)."""
+    """Lines describing how ``now`` differs from ``before`` (empty when bit-identical); the
+    recorded arrays in ``store`` (when there) say by how much."""
+    changed = [k for k in now if k in before and now[k] != before[k]]
+    old_file = store / f"{_slug(name)}.npz"
+    old: dict[str, np.ndarray] = {}
+    if changed and old_file.is_file():
+        with np.load(old_file, allow_pickle=False) as z:
+            old = {k: z[k] for k in changed if k in z.files}
     lines = []
     for key in sorted(set(now) | set(before)):
         if key not in before:
             lines.append(f"  {key}: new array {now[key]['dtype']}{now[key]['shape']}")
         elif key not in now:
             lines.append(f"  {key}: array gone")
-        elif now[key] != before[key]:
-            old_file = store / f"{_slug(name)}.npz"
-            detail = ""
-            if old_file.is_file():
-                with np.load(old_file, allow_pickle=False) as old:
-                    if key in old.files and old[key].shape == arrays[key].shape:
-                        a, b = old[key], arrays[key]
-                        diff = a != b
-                        detail = f"; {int(diff.sum())} of {a.size} entries differ"
-                        if np.issubdtype(a.dtype, np.number) and diff.any():
-                            detail += (
-                                f", max |diff| {float(np.max(np.abs(a.astype(np.float64) - b.astype(np.float64)))):.3g}"
-                            )
+        elif key in changed:
+            detail = _difference(old[key], arrays[key]) if key in old and old[key].shape == arrays[key].shape else ""
             lines.append(
                 f"  {key}: changed ({before[key]['dtype']}{before[key]['shape']} -> "
                 f"{now[key]['dtype']}{now[key]['shape']}{detail})"

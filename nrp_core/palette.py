@@ -52,7 +52,7 @@ def linear_to_srgb8(rgba: np.ndarray) -> np.ndarray:
     """``(n, 4)`` linear RGBA in [0, 1] -> ``(n, 4) uint8`` sRGB-encoded (alpha kept linear), for files."""
     c = np.clip(np.asarray(rgba, dtype=np.float64), 0.0, 1.0)
     rgb = np.where(c[:, :3] <= 0.0031308, 12.92 * c[:, :3], 1.055 * c[:, :3] ** (1 / 2.4) - 0.055)
-    return np.concatenate([rgb, c[:, 3:4]], axis=1).__mul__(255).round().astype(np.uint8)
+    return (np.concatenate([rgb, c[:, 3:4]], axis=1) * 255).round().astype(np.uint8)
 
 
 def coordinate_colors(vertices: np.ndarray) -> np.ndarray:

@@ -25,6 +25,8 @@ import dataclasses
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Mapping, TypeVar
 
+import numpy as np
+
 from nrp_core.errors import NRPInputError
 
 #: the option name of the final spectral basis size, the same in every matching mode
@@ -89,13 +91,8 @@ def _numbers(value: Any) -> list | None:
     items = list(value) if isinstance(value, (tuple, list)) else [value]
     if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
         return items
-    try:  # numpy scalars
-        import numpy as np
-
-        if all(isinstance(v, (np.integer, np.floating)) for v in items):
-            return [v.item() for v in items]
-    except ImportError:  # pragma: no cover
-        pass
+    if all(isinstance(v, (np.integer, np.floating)) for v in items):
+        return [v.item() for v in items]
     return None
 
 

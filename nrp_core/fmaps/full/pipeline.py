@@ -59,16 +59,21 @@ def match_full(
     """
     p = FullParams.resolve(params, options)
     t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def lap(name: str) -> None:  # seconds since the previous stage ended
+        timings[name] = time.perf_counter() - t0 - sum(timings.values())
+
     pr = set_up(source, target, p, cache=cache, progress=progress)
-    timings = {"setup": time.perf_counter() - t0}
+    lap("setup")
     initial = initial_maps(pr)
-    timings["fm_solve"] = time.perf_counter() - t0 - sum(timings.values())
+    lap("fm_solve")
     stage(progress, 0.32, 0.52, "ZoomOut: scoring candidates")
     sc = Screening(pr)
     cands = sc.screen(initial)
-    timings["screen"] = time.perf_counter() - t0 - sum(timings.values())
+    lap("screen")
     cands.extend(reoriented_candidates(pr, sc, cands))
-    timings["reorient"] = time.perf_counter() - t0 - sum(timings.values())
+    lap("reorient")
     add_selection_scores(cands, pr)
     stage(progress, 0.52, 0.7, "ZoomOut refinement")
     use_final_samples(pr)
@@ -79,7 +84,7 @@ def match_full(
         finalists.extend(extra)
     for f, C_final in zip(finalists, parallel_map(lambda f: refine_to_final(pr, f["C"]), finalists)):
         f["C_final"] = C_final
-    timings["zoomout"] = time.perf_counter() - t0 - sum(timings.values())
+    lap("zoomout")
     stage(progress, 0.7, 0.97, "elastic refinement" if uses_elastic(pr) else "full-resolution map")
     best = best_finalist(pr, sc, finalists, progress)
     T, dist = full_resolution_map(pr, best, progress)
@@ -88,7 +93,7 @@ def match_full(
     if uses_elastic(pr):
         T = best["elastic"].T
         surface = surface_points(pr, best, progress)
-    timings["final"] = time.perf_counter() - t0 - sum(timings.values())
+    lap("final")
     timings["total"] = time.perf_counter() - t0
     meta = _meta(pr, initial, cands, finalists, best, timings, quality)
     return FullResult(T, best["C_final"], dist, meta, [(c["w_orient"], c["sign"], c["C"]) for c in cands], *surface)
