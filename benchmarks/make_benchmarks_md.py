@@ -163,6 +163,14 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
         "594-vertex query, 60k-vertex scene, K = 12, against a 30 s budget.",
         "benchmarks/parts_figure8.py",
     ),
+    "parts_hires": (
+        "Multi-part search, full-resolution TOSCA cats and dogs",
+        "Six posed copies of a class in one scene (152-168k vertices), six queries (four legs, "
+        "head, tail) cut with the landmarks, K = 12, at full resolution and with every mesh "
+        "decimated to 5k: per copy the best part's TPR (share of the query within 0.05 "
+        "sqrt(area)), coverage and leakage of its whole region, seconds against the 5k scene's.",
+        "benchmarks/parts_hires.py",
+    ),
     "puzzle_faust": (
         "Template-free puzzles, FAUST_r",
         "Pieces of 3-6 poses of one person: error, overlap IoU, cycle "

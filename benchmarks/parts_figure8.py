@@ -75,22 +75,29 @@ COLLECTIONS = {
 
 
 def true_positive_rates(res, part, names, src, sel, targets, n_src, dataset):
-    """(TP same limb, TP mirrored limb) of one part, over query vertices with truth and a match."""
+    """(TP same limb, TP mirrored limb) of one part over query vertices with truth and a match,
+    then the same two as shares of all query vertices with truth (matched or not)."""
     ti = int(res.target_index[part])
     tgt = targets[ti]
-    out = []
+    out, share = [], []
     for sym in (False, True):
         gt = gt_from_source(DATA, src, names[ti], n_src, sym, dataset)[sel]
-        m = res.maps[part]
+        # maps and truth hold ORIGINAL ids; geodesics run on internal ids (a mesh loaded
+        # with duplicate or loose vertices has fewer internal vertices than original ones)
+        o2i = tgt.original_to_internal
+        m = np.where(res.maps[part] >= 0, o2i[np.maximum(res.maps[part], 0)], -1)
+        gt = np.where(gt >= 0, o2i[np.maximum(gt, 0)], -1)
         ok = (m >= 0) & (gt >= 0)
         if not ok.any():
             out.append(0.0)
+            share.append(0.0)
             continue
         u = np.unique(gt[ok])
         d = dijkstra(edge_graph(tgt), indices=u)
         e = d[np.searchsorted(u, gt[ok]), m[ok]] / tgt.sqrt_area
         out.append(float((e <= 0.05).mean()))
-    return out
+        share.append(float((e <= 0.05).sum() / max((gt >= 0).sum(), 1)))
+    return out + share
 
 
 def run_collection(name, n_crop=None, k=None, auto=True, params=None):
@@ -111,7 +118,9 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         parts = []
         for i in range(res.k):
-            same, mirrored = true_positive_rates(res, i, names, src, sel, targets, source.n_vertices, dataset)
+            same, mirrored, same_share, mirrored_share = true_positive_rates(
+                res, i, names, src, sel, targets, source.n_vertices, dataset
+            )
             parts.append(
                 {
                     "rank": i + 1,
@@ -120,6 +129,8 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
                     "coverage": round(int(res.sizes[i]) / q.n_vertices, 4),
                     "tp_same_limb": round(same, 4),
                     "tp_mirrored_limb": round(mirrored, 4),
+                    "tp_share_same_limb": round(same_share, 4),
+                    "tp_share_mirrored_limb": round(mirrored_share, 4),
                     "score": float(res.scores[i]),
                     "mean_confidence": float(res.confidence[i][res.maps[i] >= 0].mean()),
                 }
@@ -135,6 +146,11 @@ def run_collection(name, n_crop=None, k=None, auto=True, params=None):
             "parts": parts,
             "first_n_same_limb_on_distinct_meshes": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.5}),
             "first_n_min_tp": min((p["tp_same_limb"] for p in first), default=0.0),
+            # the share of the whole query mapped correctly (unmatched vertices count as misses)
+            "first_n_min_tp_share": min((p["tp_share_same_limb"] for p in first), default=0.0),
+            "first_n_mean_tp_share": round(
+                float(np.mean([p["tp_share_same_limb"] for p in first])) if first else 0.0, 4
+            ),
             "next_n_mirrored": sum(p["tp_mirrored_limb"] >= 0.5 for p in parts[n : 2 * n]),
             # the acceptance: first n parts = the query's limb on n distinct meshes, TP >= 94 % each
             "first_n_distinct_meshes_tp_ge_0.94": len({p["mesh"] for p in first if p["tp_same_limb"] >= 0.94}),
@@ -211,6 +227,9 @@ def main(argv):
             r["first_n_distinct_meshes_tp_ge_0.94"],
             "min tp",
             r["first_n_min_tp"],
+            "min/mean tp share",
+            r["first_n_min_tp_share"],
+            r["first_n_mean_tp_share"],
             "next-n mirrored",
             r["next_n_mirrored"],
             "auto k",

@@ -93,7 +93,9 @@ def find_parts_in(
     Returns ``maps`` (K, n_query) int64 target vertex per query vertex (-1 none, in target
     ``target_index[k]``'s numbering), ``target_index`` (K,) int64, ``confidence`` (K, n_query)
     float32 in [0, 1], ``scores`` (K,) float64, ``query_colors`` ((n_query, 4) float32,
-    :func:`nrp_core.palette.region_colors`) and ``seconds``.
+    :func:`nrp_core.palette.region_colors`), per target (a list, one ``(n_target,) int64`` array
+    each) ``labels`` (the part whose whole region holds the vertex, -1 none) and ``inverse``
+    (that part's query vertex, -1 none), ``notes`` (list of str) and ``seconds``.
     """
     t0 = time.perf_counter()
     progress(0.0, f"checking {query[0]}")
@@ -113,6 +115,9 @@ def find_parts_in(
         "confidence": np.asarray(res.confidence, dtype=np.float32).reshape(maps.shape),
         "query_colors": query_colors,
         "scores": np.asarray(res.scores, dtype=np.float64).reshape(-1),
+        "labels": [res.mesh_labels(i)[0] for i in range(len(scene))],
+        "inverse": [res.mesh_labels(i)[1] for i in range(len(scene))],
+        "notes": [res.info["resolution"]] if "resolution" in res.info else [],
         "seconds": time.perf_counter() - t0,
     }
 

@@ -523,7 +523,10 @@ def test_the_add_ons_cache_reaches_the_core_without_touching_the_environment(tmp
 # ------------------------------------ Find Parts / Solve Puzzle result handling
 # How the add-on's apply step turns results in the `nrp parts` / `nrp puzzle` contract
 # shapes into attributes (hand-made results, no core call).
-def test_find_parts_results_become_attributes_best_part_winning(scene):
+def test_find_parts_results_become_attributes_per_whole_part(scene):
+    """Each target vertex takes the label, query vertex, confidence and colour of the part
+    whose whole region holds it (``labels``/``inverse`` of the result), the query its map
+    onto the best part."""
     from nrp_addon.tasks.parts import FindPartsTask
 
     V, F = icosphere(1)
@@ -533,8 +536,10 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
     data = task.read(bpy.context)
     n = len(V)
     maps = np.stack([np.arange(n), np.arange(n) + n])  # part 0 = first copy, part 1 = second
-    maps[1, :5] = np.arange(5)  # part 1 also claims 5 vertices of part 0: the better part keeps them
     conf = np.stack([np.full(n, 0.9, np.float32), np.full(n, 0.6, np.float32)])
+    labels = np.r_[np.zeros(n, np.int64), np.ones(n, np.int64)]
+    labels[n : n + 5] = -1  # five vertices of the second copy lie outside every part
+    inverse = np.where(labels >= 0, np.tile(np.arange(n), 2), -1)
     task.apply(
         bpy.context,
         data,
@@ -543,13 +548,15 @@ def test_find_parts_results_become_attributes_best_part_winning(scene):
             "target_index": np.zeros(2, np.int64),
             "confidence": conf,
             "scores": np.array([40.0, 30.0]),
+            "labels": [labels],
+            "inverse": [inverse],
             "seconds": 0.1,
         },
     )
     part, match = _attr(t, "nrp_part"), _attr(t, "nrp_match")
-    assert np.all(part[:n] == 0) and np.all(part[n + 5 :] == 1) and np.all(part[n : n + 5] == -1)
-    assert np.array_equal(match[:n], np.arange(n))
+    assert np.array_equal(part, labels) and np.array_equal(match, inverse)
     assert np.allclose(_attr(t, "nrp_confidence")[:n], 0.9) and np.allclose(_attr(t, "nrp_confidence")[n + 5 :], 0.6)
+    assert np.all(_attr(t, "nrp_confidence")[n : n + 5] == 0)
     assert np.array_equal(_attr(q, "nrp_match"), np.arange(n)) and q["nrp_partner"] == "Target"
     qc, tc = _attr(q, "nrp_color"), _attr(t, "nrp_color")
     assert np.array_equal(tc[:n], qc) and np.array_equal(tc[n + 5 :], qc[5:])
@@ -573,6 +580,38 @@ def test_find_parts_operator_on_the_real_core(scene):
     m = _attr(b, "nrp_match")
     assert np.array_equal(part >= 0, m >= 0) and m.max() < len(leg.vertices)
     assert bpy.data.objects["Leg"]["nrp_partner"] == "Body"
+
+
+@pytest.mark.slow
+def test_find_parts_labels_four_whole_legs_of_the_sample_legs_scene(scene):
+    """The sample legs scene (four legs of another pose, one mesh): Find Parts labels four
+    different legs, each part covering >= 90% of its true leg and <= 10% outside it."""
+    root = Path(__file__).resolve().parents[1] / "sample_scenes" / "data"
+    if not (root / "creature" / "Creature_legs_scene.ply").is_file():
+        pytest.skip("sample scenes not generated")
+    from nrp_core.mesh import load_shape
+
+    leg = load_shape(root / "creature" / "Creature_leg_query.ply")
+    legs = load_shape(root / "creature" / "Creature_legs_scene.ply")
+    truth = np.load(root / "gt" / "parts" / "Creature_leg_query__Creature_legs_scene.npz")["maps"]  # (4, n_query)
+    add_mesh("Legs", legs.vertices, legs.faces)
+    add_mesh("Leg", leg.vertices, leg.faces, active=True)
+    assert bpy.ops.nrp.find_parts(k=4) == {"FINISHED"}
+    part = _attr(bpy.data.objects["Legs"], "nrp_part")
+    match = _attr(bpy.data.objects["Legs"], "nrp_match")
+    assert np.array_equal(part >= 0, match >= 0) and match.max() < len(leg.vertices)
+    owners = []
+    for j in range(4):
+        true = np.zeros(len(legs.vertices), bool)
+        true[np.unique(truth[j])] = True
+        labels, counts = np.unique(part[true & (part >= 0)], return_counts=True)
+        assert labels.size, f"leg {j} has no part"
+        k = int(labels[np.argmax(counts)])
+        owners.append(k)
+        coverage = (part[true] == k).mean()
+        leakage = (~true[part == k]).mean()
+        assert coverage >= 0.9 and leakage <= 0.1, (j, k, coverage, leakage)
+    assert sorted(owners) == [0, 1, 2, 3]  # four different legs
 
 
 def test_puzzle_results_become_attributes(scene):

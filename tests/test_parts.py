@@ -333,8 +333,9 @@ def test_tosca_hard_centaurs_first_parts_are_the_leg(data_dir):
     q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
     names = ["centaur1", "centaur3", "centaur5"]
     targets = [load_tosca(data_dir, n) for n in names]
-    res = find_parts(q, targets, 3)
-    _assert_one_true_part_per_mesh(data_dir, res, "centaur3", src, sel, names, targets)
+    for whole in (False, True):
+        res = find_parts(q, targets, 3, whole_parts=whole)
+        _assert_one_true_part_per_mesh(data_dir, res, "centaur3", src, sel, names, targets, whole)
 
 
 def test_context_signature_is_isometry_invariant_and_place_specific(pose1):
@@ -404,8 +405,9 @@ def test_tosca_horse7_back_leg_beats_its_front_leg(data_dir):
     q, sel = crop(src, hoof_seeds(src)["back_right"], 300)
     names = ["horse5", "horse7"]
     targets = [load_tosca(data_dir, n) for n in names]
-    res = find_parts(q, targets, 2)
-    _assert_one_true_part_per_mesh(data_dir, res, "horse0", src, sel, names, targets)
+    for whole in (False, True):
+        res = find_parts(q, targets, 2, whole_parts=whole)
+        _assert_one_true_part_per_mesh(data_dir, res, "horse0", src, sel, names, targets, whole)
 
 
 def test_pair_distance_is_isometry_invariant_and_per_mesh(pose1):
@@ -489,9 +491,12 @@ def test_refill_gives_a_mesh_without_a_same_side_part_its_next_clusters():
     assert _refill(clusters, ct, scene, todo, found[:1] + found[1:], False, 0) == []
 
 
-def _assert_one_true_part_per_mesh(data_dir, res, source_name, src, sel, names, targets):
-    """Part i lies on a distinct mesh, maps >= 50 query vertices with ground truth, and
-    >= 94% of them within 0.05 sqrt(area) (edge-graph geodesic) of the BCICP ground truth."""
+def _assert_one_true_part_per_mesh(data_dir, res, source_name, src, sel, names, targets, whole=False):
+    """Part i lies on a distinct mesh. Grown maps (``whole=False``): >= 50 query vertices with
+    ground truth mapped, >= 94% of them within 0.05 sqrt(area) (edge-graph geodesic) of the
+    BCICP truth. Whole parts: every query vertex with truth mapped, and >= 60% of them (the
+    share of the whole query, which the grown map alone reaches on the source mesh only)
+    within that distance."""
     from parts_data import gt_from_source
     from scipy.sparse.csgraph import dijkstra
 
@@ -504,8 +509,13 @@ def _assert_one_true_part_per_mesh(data_dir, res, source_name, src, sel, names, 
         gt = gt_from_source(data_dir, source_name, names[ti], src.n_vertices)[sel]
         m = res.maps[i]
         ok = (m >= 0) & (gt >= 0)
-        assert ok.sum() >= 50
         u = np.unique(gt[ok])
         d = dijkstra(edge_graph(targets[ti]), indices=u)
-        tp = float(np.mean(d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area))
+        good = d[np.searchsorted(u, gt[ok]), m[ok]] <= 0.05 * targets[ti].sqrt_area
+        if whole:
+            assert ok.sum() == (gt >= 0).sum()
+            assert good.mean() >= 0.6, (names[ti], float(good.mean()))
+            continue
+        assert ok.sum() >= 50
+        tp = float(np.mean(good))
         assert tp >= 0.94, (names[ti], tp, int(ok.sum()))

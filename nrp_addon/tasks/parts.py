@@ -40,7 +40,9 @@ class FindPartsTask(Task):
     The result (:func:`nrp_core.scene_calls.find_parts_in`) holds, best part first: ``maps``
     (K, n_query) int64 target vertex per query vertex (-1 none, in the numbering of target
     ``target_index[k]``), ``target_index`` (K,) int64, ``confidence`` (K, n_query) float32 in
-    [0, 1], ``scores`` (K,), ``query_colors`` (n_query, 4) float32 and ``seconds``.
+    [0, 1], ``scores`` (K,), ``query_colors`` (n_query, 4) float32, per target ``labels`` and
+    ``inverse`` ((n_target,) int64: part and query vertex of each target vertex, -1 none) and
+    ``seconds``.
     """
 
     label = "Find Parts"
@@ -71,8 +73,9 @@ class FindPartsTask(Task):
         return [data.query.n_vertices] + [t.n_vertices for t in data.targets]
 
     def apply(self, context, data: PartsData, result: dict[str, Any]) -> Summary:
-        """Each target vertex claimed by a part gets that part's label, match and confidence (the
-        better part wins where two claim a vertex); the query gets its map onto the best part."""
+        """Every target vertex in a found part's whole region gets that part's label, its query
+        vertex as match and that vertex's confidence and colour (the better part wins where two
+        regions meet); the query gets its map onto the best part."""
         query, targets = data.query, data.targets
         qc = result.get("query_colors")  # computed with the search, off the main thread
         if qc is None:
@@ -80,16 +83,13 @@ class FindPartsTask(Task):
         maps, tidx, pconf = result["maps"], result["target_index"], result["confidence"]
         per_object: dict[str, dict[str, Any]] = {}
         for ti, tgt in enumerate(targets):
-            n = tgt.n_vertices
-            match = np.full(n, -1, np.int64)
-            part = np.full(n, -1, np.int64)
-            conf = np.zeros(n, np.float32)
-            col = np.tile(colors.UNMATCHED, (n, 1))
-            # Worse parts first, so the better part wins where two claim a vertex.
-            for k in np.flatnonzero(tidx == ti)[::-1]:
-                ok = np.flatnonzero(maps[k] >= 0)
-                tv = maps[k][ok]
-                match[tv], part[tv], conf[tv], col[tv] = ok, k, pconf[k][ok], qc[ok]
+            part = np.asarray(result["labels"][ti], np.int64)
+            match = np.asarray(result["inverse"][ti], np.int64)
+            inside = np.flatnonzero(part >= 0)
+            conf = np.zeros(tgt.n_vertices, np.float32)
+            conf[inside] = pconf[part[inside], match[inside]]
+            col = np.tile(colors.UNMATCHED, (tgt.n_vertices, 1))
+            col[inside] = qc[match[inside]]
             per_object[tgt.name] = dict(color=col, match=match, confidence=conf, part=part, partner=query.name)
         if maps.shape[0]:
             qm, qconf = maps[0], pconf[0]
@@ -111,6 +111,6 @@ class FindPartsTask(Task):
             mean_confidence=float(qconf[ok].mean()) if ok.any() else 0.0,
             objects=len(per_object),
             message=f"found {maps.shape[0]} part(s) like '{query.name}'",
-            notes=list(data.notes),
+            notes=list(data.notes) + list(result.get("notes", [])),
             written=written,
         )

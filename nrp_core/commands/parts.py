@@ -3,7 +3,10 @@
 Output (docs/contracts.md): ``maps`` int64 (K, n_query) target ORIGINAL vertex per
 query vertex or -1 (on target mesh ``target_index[k]`` when several targets are given),
 ``scores`` float64 (K,) best first, ``sizes`` int64 (K,), ``confidence`` float32
-(K, n_query), ``target_index`` int64 (K,), ``cluster_sizes`` int64, ``meta`` JSON.
+(K, n_query), ``target_index`` int64 (K,), ``cluster_sizes`` int64, ``labels`` and
+``inverse`` int64 (N,) over every target vertex (the part whose whole region holds it and
+its query vertex, -1 none; target m at ``target_offsets[m]:target_offsets[m+1]``),
+``meta`` JSON.
 """
 
 from __future__ import annotations
@@ -95,6 +98,8 @@ def run(args, ctx) -> dict:
         "sizes": res.sizes.tolist(),
         "scores": res.scores.tolist(),
         "target_index": res.target_index.tolist(),
+        "region_sizes": [int((res.labels == i).sum()) for i in range(res.k)],
+        "resolution": res.info.get("resolution", "searched at full resolution"),
         "timings_s": {k: round(v, 3) for k, v in res.timings.items()},
         "warnings": empty_part_warnings(res.maps),
     }

@@ -16,13 +16,17 @@ API (stable; the Blender "Find Parts" operator calls it)::
 - ``cache``: the per-shape disk cache (:mod:`nrp_core.cache`).
 - Returns :class:`PartsResult`: ``maps (K, n_query_original) int64`` (target ORIGINAL
   vertex id on mesh ``target_index[k]``, -1 none), ``confidence (K, n) float32``,
-  ``scores (K,)`` best first, ``sizes (K,)``, ``cluster_sizes``, ``timings``.
+  ``scores (K,)`` best first, ``sizes (K,)``, ``cluster_sizes``, ``timings``, and per
+  target vertex ``labels``/``inverse`` (the part whose whole region holds it and its query
+  vertex; :meth:`PartsResult.mesh_labels` splits them per target mesh).
 
 Pipeline (modules): :mod:`.raw` SHOT candidates C -> :mod:`.consistency` sparse K over
 local geodesic discs (:mod:`.discs`) -> :mod:`.clusters` connected components, diffusion
 pruning with source tracing (:mod:`.pruning`), tau conflict regions, sorting ->
 :mod:`.auto` psi -> :mod:`.propagate` dense growth (Propose / SHOT-diagonal K / prune)
--> overlapping parts reported once.
+-> :mod:`.completion` each part made whole (every query vertex mapped, its target region)
+-> overlapping parts reported once. Meshes above the size caps are searched as decimated
+proxies at one spacing and the result lifted to every vertex (:mod:`.resolution`).
 
 Ranking: orientation-preserving parts (:mod:`.orientation`) before mirrored ones, then
 by sparse cluster size |C'_i| (Tam et al. 2014's order). ``psi + max(extra_clusters, psi/2)``

@@ -17,15 +17,18 @@ from nrp_core.mesh.shape import Shape
 from nrp_core.parts.auto import auto_psi, scene_psi
 from nrp_core.parts.chirality import chirality, mirrored_shape, region_support
 from nrp_core.parts.clusters import extract_clusters, ring_ball, vertex_adjacency
+from nrp_core.parts.completion import complete_part, whole_or_partial
 from nrp_core.parts.consistency import consistency_matrix
 from nrp_core.parts.context import ContextSignatures, query_anchor_order
 from nrp_core.parts.discs import DiscStore, query_distances
+from nrp_core.parts.labels import target_labels
 from nrp_core.parts.orientation import orientation_fraction, sparse_orientation
 from nrp_core.parts.params import PartsParams
 from nrp_core.parts.propagate import DensePart, link_pattern, null_distance, propagate, trim_by_descriptor
 from nrp_core.parts.pruning import query_disc_csr
 from nrp_core.parts.rank import rank_parts
 from nrp_core.parts.raw import candidates_per_vertex, descriptor_sq_dist, raw_correspondences, shot_features
+from nrp_core.parts.resolution import lift_result, plan_proxies
 from nrp_core.parts.result import PartsResult
 from nrp_core.parts.scene import build_scene
 from nrp_core.parts.verify import anchor_consistent
@@ -77,8 +80,17 @@ def find_parts(
     )
     k = _check_k(k)
     p = PartsParams.resolve(params, options)
+    meshes = build_scene(target).meshes  # validates the target
     with using_cache(cache):
-        return _find_parts(query, target, k, p, progress)
+        plan = plan_proxies(
+            query,
+            meshes,
+            query_vertices=p.proxy_query_vertices,
+            scene_vertices=p.proxy_scene_vertices,
+            mode=p.resolution,
+        )
+        res = _find_parts(plan.query, plan.targets, k, p, progress)
+        return lift_result(res, plan, query, meshes)
 
 
 def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -> PartsResult:
@@ -175,7 +187,7 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
     t3 = time.perf_counter()
     pmask, pqd = link_pattern(dq, p.link_samples, fps)
     found: list[dict] = []
-    covered: list[np.ndarray] = []
+    covered: list[dict] = []  # per reported region: its quality, whole area and grown image
     covered_mask = np.zeros(n_t, dtype=bool)
     skipped = 0
     n_try = min(len(clusters), psi + max(p.extra_clusters, psi // 2))
@@ -214,6 +226,12 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
             )
         return part
 
+    def make_whole(dense, desc=desc_q):
+        # the part made whole (every query vertex mapped, its target region); None: off or too few matches
+        if not p.whole_parts:
+            return None
+        return complete_part(query, tgt, dense.f, n_anchors=p.whole_anchors, descriptors=(desc, desc_t))
+
     ctx = ContextSignatures(scene) if interleave and p.context_scale > 0 else None
     anchor_order = query_anchor_order(np.minimum(border_d, 1e300))
     todo = _clusters_to_grow(clusters, ct, scene, n_try, p.scene_interleave)
@@ -232,46 +250,62 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         tv = np.unique(dense.f[dense.f >= 0])
         if tv.size < p.min_cluster:
             return
-        if any(np.intersect1d(tv, c, assume_unique=True).size > p.overlap * min(tv.size, c.size) for c in covered):
-            return  # the same region again (seed Figure 6): report it once
-        covered.append(tv)
-        covered_mask[tv] = True
+        whole = make_whole(dense)
+        area = whole.region if whole is not None else tv
         mv = np.flatnonzero(dense.f >= 0)
         d2 = descriptor_sq_dist(desc_q[mv], desc_t[dense.f[mv]]).astype(np.float64)
+        quality = -float(d2.mean()) / null_d2
+        # the same region again (seed Figure 6) is reported once: the better-fitting of the two
+        rivals = [e for e in covered if _overlaps(area, e["area"], p.overlap)]
+        if any(e["quality"] >= quality for e in rivals):
+            return
+        for e in rivals:
+            covered.remove(e)
+            for lst in (found, out):
+                if any(x is e for x in lst):
+                    lst[:] = [x for x in lst if x is not e]
+        covered_mask[:] = False
+        for e in covered:
+            covered_mask[e["tv"]] = True
+        covered_mask[tv] = True
         orient = orientation_fraction(query, tgt, dense.f)
         orient_sparse = sparse_orientation(query, tgt, cq[members], ct[members])
         if orient < 0.5 and not p.allow_mirrored:
+            covered.append({"quality": quality, "area": area, "tv": tv})  # blocks its region, not reported
             return
         chir = chirality(dense.f, desc_q, desc_qm, desc_t)
         region = ring_ball(vertex_adjacency(tgt), tv, 1)
         ev_q, ev_m = region_support(support_q, region), region_support(support_m, region)
         mirrored = ev_m > ev_q
         tied = min(ev_q, ev_m) > 0 and max(ev_q, ev_m) <= p.side_margin * min(ev_q, ev_m)
-        out.append(
-            {
-                "sparse": float(members.size),
-                "dense": int(mv.size),
-                "mirrored": bool(orient < 0.5 or mirrored),
-                "d2_m": None,
-                "tied": bool(tied and orient >= 0.5),
-                "region": region,
-                "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()),
-                "ev_q": ev_q,
-                "ev_m": ev_m,
-                "chir": chir,
-                "f": dense.f,
-                "conf": dense.confidence,
-                "size": float(ev_q),
-                "cluster": ci,
-                "quality": -float(d2.mean()) / null_d2,
-                "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
-                "anchor": ctx.anchor(dense.f, anchor_order) if ctx is not None else None,
-                "orient": orient,
-                "orient_sparse": orient_sparse,
-                "d2": float(d2.mean()),
-                "rounds": dense.rounds,
-            }
-        )
+        entry = {
+            "sparse": float(members.size),
+            "dense": int(mv.size),
+            "mirrored": bool(orient < 0.5 or mirrored),
+            "d2_m": None,
+            "tied": bool(tied and orient >= 0.5),
+            "region": region,
+            "mesh": int(np.bincount(scene.mesh_of[tv]).argmax()),
+            "ev_q": ev_q,
+            "ev_m": ev_m,
+            "chir": chir,
+            "f": dense.f,
+            "conf": dense.confidence,
+            "whole": whole,
+            "size": float(ev_q),
+            "cluster": ci,
+            "quality": quality,
+            "area": area,
+            "tv": tv,
+            "signature": ctx.signature(dense.f, anchor_order) if ctx is not None else None,
+            "anchor": ctx.anchor(dense.f, anchor_order) if ctx is not None else None,
+            "orient": orient,
+            "orient_sparse": orient_sparse,
+            "d2": float(d2.mean()),
+            "rounds": dense.rounds,
+        }
+        out.append(entry)
+        covered.append(entry)
 
     for step, ci in enumerate(todo):
         consider(ci, step, found)
@@ -313,6 +347,7 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         return rank_parts(parts, interleave, p.context_scale, pair_distance=pair_d) if retie else parts
 
     found = settle(found)
+    covered[:] = [e for e in covered if "cluster" not in e] + found  # ranking copied the entries
     if interleave and p.refill_clusters > 0:
         # a mesh left without a part of a side: its next clusters get a turn (a copy whose
         # true limb is only its 5th-largest cluster; seen on a 594-vertex crop)
@@ -334,9 +369,11 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
             continue
         dm = grow_mirror(d)
         if dm is not None and d["d2_m"] < d["d2"]:
-            d.update(f=dm.f, conf=dm.confidence, d2=d["d2_m"], from_mirror=True)
-    parts_f = [d["f"] for d in found]
-    parts_c = [d["conf"] for d in found]
+            d.update(f=dm.f, conf=dm.confidence, d2=d["d2_m"], from_mirror=True, whole=make_whole(dm, desc_qm))
+    parts_whole = [whole_or_partial(d["whole"], d["f"], d["conf"], n_t) for d in found]
+    parts_f = [w.f for w in parts_whole]
+    parts_c = [w.confidence for w in parts_whole]
+    parts_inverse = [w.inverse for w in parts_whole]
     parts_score = [d["score"] for d in found]
     parts_cluster = [d["cluster"] for d in found]
     part_d2 = [d["d2"] for d in found]
@@ -350,6 +387,7 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         scene,
         parts_f,
         parts_c,
+        parts_inverse,
         parts_score,
         sizes_sparse,
         k is None,
@@ -383,8 +421,15 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
             "part_context_dev": [d["context_dev"] for d in found],
             "part_map_from_mirror": [d["from_mirror"] for d in found],
             "part_pair_penalty": [d.get("pair_penalty", 0.0) for d in found],
+            "part_filled": [w.filled for w in parts_whole],
+            "part_region_size": [int((w.inverse >= 0).sum()) for w in parts_whole],
         },
     )
+
+
+def _overlaps(a: np.ndarray, b: np.ndarray, fraction: float) -> bool:
+    """Whether sorted unique vertex sets ``a`` and ``b`` share more than ``fraction`` of the smaller."""
+    return np.intersect1d(a, b, assume_unique=True).size > fraction * min(a.size, b.size)
 
 
 def _clusters_to_grow(clusters, ct, scene, n_try: int, interleave: bool) -> list[int]:
@@ -443,7 +488,7 @@ def _border_distance(shape: Shape) -> np.ndarray:
     return d
 
 
-def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings, p, info) -> PartsResult:
+def _result(query, scene, parts_f, parts_c, parts_inverse, scores, sizes_sparse, auto, timings, p, info) -> PartsResult:
     n_orig = query.n_original
     kk = len(parts_f)
     maps = np.full((kk, n_orig), -1, dtype=np.int64)
@@ -459,6 +504,7 @@ def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings,
         maps[i, has] = orig[o2i[has]]
         conf[i, has] = c[o2i[has]]
         sizes[i] = int(ok.sum())
+    offsets, labels, inverse = target_labels(scene, parts_inverse, query.internal_to_original)
     return PartsResult(
         maps=maps,
         target_index=tindex,
@@ -467,6 +513,9 @@ def _result(query, scene, parts_f, parts_c, scores, sizes_sparse, auto, timings,
         sizes=sizes,
         cluster_sizes=sizes_sparse,
         psi_auto=auto,
+        labels=labels,
+        inverse=inverse,
+        target_offsets=offsets,
         timings=timings,
         params=p.as_dict(),
         info=info,

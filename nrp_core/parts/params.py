@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from nrp_core.params import Params, documented, param
 
 DESCRIPTORS = ("shot",)
+RESOLUTION_MODES = ("auto", "proxy", "full")
 _FLAG = (True, False)
 
 
@@ -171,4 +172,24 @@ class PartsParams(Params):
         "to this many of its next sparse clusters (0: off)",
         lo=0,
         integer=True,
+    )
+    whole_parts: bool = param(
+        True,
+        "make every found part whole: map every query vertex and label every target vertex of the "
+        "part's region, from geodesic coordinates to anchors of its grown map (nrp_core.parts.completion)",
+        choices=_FLAG,
+    )
+    whole_anchors: int = param(32, "anchors (geodesic coordinates per vertex) of a whole part", lo=3, integer=True)
+    resolution: str = param(
+        "auto",
+        "auto: meshes finer than the common sample spacing are searched as decimated proxies and the "
+        "result lifted to every vertex (nrp_core.parts.resolution); proxy: the same, named; full: "
+        "search the meshes as they are",
+        choices=RESOLUTION_MODES,
+    )
+    proxy_query_vertices: int = param(
+        500, "the common spacing makes the query at most about this many vertices", lo=20, integer=True
+    )
+    proxy_scene_vertices: int = param(
+        64000, "the common spacing makes the scene at most about this many vertices", lo=100, integer=True
     )

@@ -20,6 +20,10 @@ class PartsResult:
     - ``scores (K,) float64``: sparse cluster size |C'_i| (Tam et al. 2014's ranking), descending;
     - ``sizes (K,) int64``: matched query vertices of each dense part;
     - ``cluster_sizes (c,) int64``: every sparse cluster size, descending (Tam et al. 2014, Figure 9);
+    - ``labels (N,) int64``: per target vertex (ORIGINAL ids of the target meshes laid end to end,
+      mesh ``m`` at ``target_offsets[m]:target_offsets[m + 1]``), the best part whose whole region
+      holds it, -1 none; ``inverse (N,) int64``: that part's query vertex (original id), -1 none;
+      ``target_offsets (M+1,) int64``;
     - ``psi_auto``: whether K was chosen automatically; ``timings``: seconds per stage
       (the rows of Tam et al. 2014's Table 1); ``params``: the parameters used; ``info``: counts.
     """
@@ -31,6 +35,9 @@ class PartsResult:
     sizes: np.ndarray
     cluster_sizes: np.ndarray
     psi_auto: bool
+    labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    inverse: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    target_offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
     timings: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
@@ -58,5 +65,13 @@ class PartsResult:
             "confidence": self.confidence.astype(np.float32),
             "target_index": self.target_index.astype(np.int64),
             "cluster_sizes": self.cluster_sizes.astype(np.int64),
+            "labels": self.labels.astype(np.int64),
+            "inverse": self.inverse.astype(np.int64),
+            "target_offsets": self.target_offsets.astype(np.int64),
             "meta": np.array(json.dumps(self.meta(), default=float)),
         }
+
+    def mesh_labels(self, mesh: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(labels, inverse)`` of target mesh ``mesh``, each ``(n_original,) int64`` (see above)."""
+        a, b = int(self.target_offsets[mesh]), int(self.target_offsets[mesh + 1])
+        return self.labels[a:b], self.inverse[a:b]

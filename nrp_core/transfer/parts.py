@@ -12,10 +12,13 @@ from nrp_core.transfer.fields import transfer_field
 
 def part_pull_back_maps(parts, n_targets_original: list[int]) -> list[list[tuple[int, np.ndarray]]]:
     """Per target mesh, ``[(part k, map (n_target_original,) int64), ...]``: each part's
-    pull-back map (query ORIGINAL vertex per target vertex, -1 outside the part), built by
-    inverting ``parts.maps[k]`` (where two query vertices hit one target vertex, the more
-    confident one wins). ``parts``: a :class:`nrp_core.parts.PartsResult`."""
+    pull-back map (query ORIGINAL vertex per target vertex, -1 outside the part). When the
+    result labels whole parts (``parts.labels``/``parts.inverse`` over all target vertices)
+    the map covers the part's whole region; else it inverts ``parts.maps[k]`` (where two
+    query vertices hit one target vertex, the more confident one wins).
+    ``parts``: a :class:`nrp_core.parts.PartsResult`."""
     out: list[list[tuple[int, np.ndarray]]] = [[] for _ in n_targets_original]
+    whole = getattr(parts, "labels", np.zeros(0)).size == sum(n_targets_original) > 0
     for k in range(parts.maps.shape[0]):
         ti = int(parts.target_index[k])
         if not 0 <= ti < len(n_targets_original):
@@ -29,7 +32,11 @@ def part_pull_back_maps(parts, n_targets_original: list[int]) -> list[list[tuple
                 f"part {k} maps to vertex {int(match.max())}, beyond target {ti}'s "
                 f"{n_targets_original[ti]} vertices. Fix: pass the meshes find_parts searched."
             )
-        inv, _ = inverse_vertex_map(match, parts.confidence[k], n_targets_original[ti])
+        if whole:
+            labels, inverse = parts.mesh_labels(ti)
+            inv = np.where(labels == k, inverse, -1)
+        else:
+            inv, _ = inverse_vertex_map(match, parts.confidence[k], n_targets_original[ti])
         out[ti].append((k, inv))
     return out
 
