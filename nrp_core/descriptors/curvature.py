@@ -37,16 +37,6 @@ def _voronoi_mass(shape: Shape) -> np.ndarray:
     return shape._memo[key]
 
 
-def _boundary_vertices(shape: Shape) -> np.ndarray:
-    f = shape.faces
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e.sort(axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    on = np.zeros(shape.n_vertices, dtype=bool)
-    on[uniq[counts == 1].ravel()] = True
-    return on
-
-
 def gaussian_curvature(shape: Shape, *, scale_free: bool = True) -> np.ndarray:
     """``(n,) float64`` Gaussian curvature (``K A`` when ``scale_free``)."""
     import igl
@@ -67,7 +57,7 @@ def mean_curvature(shape: Shape, *, scale_free: bool = True) -> np.ndarray:
     normals = np.asarray(igl.per_vertex_normals(v, f), dtype=np.float64)
     normals = np.nan_to_num(normals)
     H = np.sign(np.sum(hn * normals, axis=1)) * np.linalg.norm(hn, axis=1)
-    boundary = _boundary_vertices(shape)
+    boundary = shape.boundary_mask
     if boundary.any() and not boundary.all():
         e = shape.edges
         w = (~boundary[e[:, 1]]).astype(float), (~boundary[e[:, 0]]).astype(float)

@@ -18,11 +18,7 @@ BOUNDARY_RATIO = 0.5
 
 def boundary_ratio(shape: Shape) -> float:
     """Total boundary-edge length divided by ``sqrt(area)`` (0 for a closed surface)."""
-    f = shape.faces
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e.sort(axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    b = uniq[counts == 1]
+    b = shape.boundary_edges
     if b.size == 0:
         return 0.0
     length = np.linalg.norm(shape.vertices[b[:, 0]] - shape.vertices[b[:, 1]], axis=1).sum()

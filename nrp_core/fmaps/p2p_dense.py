@@ -75,10 +75,7 @@ def weighted_nearest(A: np.ndarray, B: np.ndarray, rho: float, dtype=np.float64)
 def boundary_distance(shape: Shape) -> np.ndarray:
     """``(n,) float64`` graph geodesic distance (model units) of every vertex to the mesh
     boundary (``inf`` on a closed mesh)."""
-    f = shape.faces
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    bd = np.unique(uniq[counts == 1].ravel())
+    bd = np.flatnonzero(shape.boundary_mask)
     if bd.size == 0:
         return np.full(shape.n_vertices, np.inf)
     return csgraph.dijkstra(edge_graph(shape), directed=False, indices=bd, min_only=True)

@@ -33,10 +33,7 @@ def interior_mask(part: Shape, distance: float) -> np.ndarray:
     """``(n_part,) bool``: vertices farther than ``distance`` (model units, Euclidean) from the
     part's boundary vertices (all True on a closed part); when fewer than a tenth of the part
     is that far, the half of the part farthest from the boundary."""
-    f = part.faces
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    bverts = np.unique(uniq[counts == 1])
+    bverts = np.flatnonzero(part.boundary_mask)
     if bverts.size == 0:
         return np.ones(part.n_vertices, dtype=bool)
     d, _ = cKDTree(part.vertices[bverts]).query(part.vertices, workers=-1)

@@ -124,6 +124,25 @@ class Shape:
             self._memo["edges"] = np.unique(e, axis=0)
         return self._memo["edges"]
 
+    @property
+    def boundary_edges(self) -> np.ndarray:
+        """``(b, 2) int64`` the edges of only one face (the open border), ``[:, 0] < [:, 1]``,
+        rows sorted; empty on a closed surface."""
+        if "boundary_edges" not in self._memo:
+            f = self.faces
+            e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+            e.sort(axis=1)
+            uniq, counts = np.unique(e, axis=0, return_counts=True)
+            self._memo["boundary_edges"] = uniq[counts == 1]
+        return self._memo["boundary_edges"]
+
+    @property
+    def boundary_mask(self) -> np.ndarray:
+        """``(n,) bool``: the vertices on an open border (all False on a closed surface)."""
+        on = np.zeros(self.n_vertices, dtype=bool)
+        on[self.boundary_edges.ravel()] = True
+        return on
+
     def require_faces(self, method: str) -> None:
         """Raise a clear error when ``method`` needs a surface and this is a point cloud."""
         if self.is_point_cloud:

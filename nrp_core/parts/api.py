@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from nrp_core.cache import using_cache
 from nrp_core.errors import NRPInputError
@@ -30,7 +31,7 @@ from nrp_core.parts.rank import rank_parts
 from nrp_core.parts.raw import candidates_per_vertex, descriptor_sq_dist, raw_correspondences, shot_features
 from nrp_core.parts.resolution import lift_result, plan_proxies
 from nrp_core.parts.result import PartsResult
-from nrp_core.parts.scene import build_scene
+from nrp_core.parts.scene import build_scene, scene_meshes
 from nrp_core.parts.verify import anchor_consistent
 from nrp_core.progress import reports_progress
 
@@ -80,7 +81,7 @@ def find_parts(
     )
     k = _check_k(k)
     p = PartsParams.resolve(params, options)
-    meshes = build_scene(target).meshes  # validates the target
+    meshes = scene_meshes(target)
     with using_cache(cache):
         plan = plan_proxies(
             query,
@@ -259,14 +260,13 @@ def _find_parts(query: Shape, target, k: int | None, p: PartsParams, progress) -
         rivals = [e for e in covered if _overlaps(area, e["area"], p.overlap)]
         if any(e["quality"] >= quality for e in rivals):
             return
-        for e in rivals:
-            covered.remove(e)
+        if rivals:  # the new region replaces them
+            covered[:] = [e for e in covered if not any(e is r for r in rivals)]
             for lst in (found, out):
-                if any(x is e for x in lst):
-                    lst[:] = [x for x in lst if x is not e]
-        covered_mask[:] = False
-        for e in covered:
-            covered_mask[e["tv"]] = True
+                lst[:] = [x for x in lst if not any(x is r for r in rivals)]
+            covered_mask[:] = False
+            for e in covered:
+                covered_mask[e["tv"]] = True
         covered_mask[tv] = True
         orient = orientation_fraction(query, tgt, dense.f)
         orient_sparse = sparse_orientation(query, tgt, cq[members], ct[members])
@@ -477,11 +477,7 @@ def _border_distance(shape: Shape) -> np.ndarray:
     """``(n,) float64`` Euclidean distance of each vertex to the mesh boundary (model units;
     inf for a closed mesh). Vertices farther than the SHOT radius have a complete SHOT
     support (a cropped part's border descriptors are not)."""
-    from scipy.spatial import cKDTree
-
-    e = np.sort(shape.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    uniq, cnt = np.unique(e, axis=0, return_counts=True)
-    border = np.unique(uniq[cnt == 1])
+    border = np.flatnonzero(shape.boundary_mask)
     if border.size == 0:
         return np.full(shape.n_vertices, np.inf)
     d, _ = cKDTree(shape.vertices[border]).query(shape.vertices)

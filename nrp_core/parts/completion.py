@@ -54,14 +54,10 @@ class WholePart:
 
 def border_band(shape: Shape, rings: int = 1) -> np.ndarray:
     """``(n,) bool``: vertices on an open border of ``shape`` or within ``rings`` edges of one."""
-    e = np.sort(shape.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    uniq, cnt = np.unique(e, axis=0, return_counts=True)
-    band = np.zeros(shape.n_vertices, dtype=bool)
-    band[uniq[cnt == 1].ravel()] = True
-    all_e = uniq
+    band = shape.boundary_mask
+    e = shape.edges
     for _ in range(max(0, rings)):
-        grow = band[all_e[:, 0]] | band[all_e[:, 1]]
-        band[all_e[grow].ravel()] = True
+        band[e[band[e[:, 0]] | band[e[:, 1]]].ravel()] = True
     return band
 
 
@@ -118,6 +114,7 @@ def complete_part(
     main = comp == np.bincount(comp[matched]).argmax()
     if main[matched].sum() < 4:
         return None
+    edge_q, edge_t = mean_edge_length(query), mean_edge_length(target)
     current, src = f, matched[main[matched]]
     for _ in range(max(1, rounds)):
         anchors = spread_anchors(src, query.vertices, n_anchors)
@@ -135,12 +132,12 @@ def complete_part(
         dk, jk = cKDTree(t).query(q, k=min(candidates, len(t)))
         cand = reach[jk]  # (n_q, c) target vertices
         d2 = np.einsum("qcd,qcd->qc", dt_desc[cand] - dq_desc[:, None, :], dt_desc[cand] - dq_desc[:, None, :])
-        d2 = np.where(dk <= dk[:, :1] + mean_edge_length(target), d2, np.inf)
+        d2 = np.where(dk <= dk[:, :1] + edge_t, d2, np.inf)
         pick = np.argmin(d2, axis=1)
         current = np.where(main, cand[np.arange(len(cand)), pick], -1)
         dist = dk[np.arange(len(cand)), pick]
     scale = np.sqrt(q.shape[1])
-    allowed = slack * np.maximum(q.mean(axis=1), mean_edge_length(query))  # (n_q,) per query vertex
+    allowed = slack * np.maximum(q.mean(axis=1), edge_q)  # (n_q,) per query vertex
     agreement = np.where(main, np.clip(1.0 - dist / scale / allowed, 0.0, 1.0), 0.0).astype(np.float32)
     out = current.copy()
     if keep_matched:
@@ -148,12 +145,13 @@ def complete_part(
     back, qi = cKDTree(q[main]).query(t)
     qi = np.flatnonzero(main)[qi]
     back /= scale
-    edge = max(mean_edge_length(query), mean_edge_length(target))
     # a target vertex is in the part when the query vertex nearest its coordinates maps back
     # close to it (cycle consistency) and is not on the query's cut border (beyond the cut,
     # the nearest coordinates are the border's) unless it is within a target edge of them
-    returns = np.linalg.norm(target.vertices[reach] - target.vertices[out[qi]], axis=1) <= cycle_edges * edge
-    inside = returns & ((~border_band(query)[qi]) | (back <= border_edges * mean_edge_length(target)))
+    returns = np.linalg.norm(target.vertices[reach] - target.vertices[out[qi]], axis=1) <= cycle_edges * max(
+        edge_q, edge_t
+    )
+    inside = returns & ((~border_band(query)[qi]) | (back <= border_edges * edge_t))
     inverse = np.full(target.n_vertices, -1, dtype=np.int64)
     inverse[reach[inside]] = qi[inside]
     return WholePart(out, inverse, agreement, int((out >= 0).sum() - matched.size))

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from nrp_core.mesh.shape import Shape
 from nrp_core.parts.scene import Scene
+
+
+def vertex_offsets(meshes: list[Shape]) -> np.ndarray:
+    """``(M+1,) int64``: where each mesh's ORIGINAL vertices start when the meshes are laid end to end."""
+    return np.concatenate([[0], np.cumsum([m.n_original for m in meshes])]).astype(np.int64)
 
 
 def target_labels(
@@ -18,8 +24,7 @@ def target_labels(
     query's original id of each internal vertex. ``labels`` is the index of the best part whose
     region holds the vertex (-1 none), ``inverse`` that part's query vertex (original id, -1).
     """
-    sizes = np.array([m.n_original for m in scene.meshes], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    offsets = vertex_offsets(scene.meshes)
     labels = np.full(int(offsets[-1]), -1, dtype=np.int64)
     inverse = np.full(int(offsets[-1]), -1, dtype=np.int64)
     for i in range(len(parts_inverse) - 1, -1, -1):  # worse parts first: the better part wins

@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 from nrp_core.fmaps.elastic import surface_points_near
 from nrp_core.mesh.decimate import decimated
 from nrp_core.mesh.shape import Shape
+from nrp_core.parts.labels import vertex_offsets
 from nrp_core.parts.result import PartsResult
 
 
@@ -120,6 +121,7 @@ def lift_result(res: PartsResult, plan: ProxyPlan, query: Shape, targets: list[S
     conf = np.zeros((kk, n_orig), dtype=np.float32)
     q_int = query.original_to_internal
     has = q_int >= 0
+    ok_p = o2i_proxy >= 0  # proxy query ids with a vertex
     trees = [cKDTree(t.vertices) for t in targets]
     full_images: list[np.ndarray] = []
     for i in range(kk):
@@ -129,7 +131,6 @@ def lift_result(res: PartsResult, plan: ProxyPlan, query: Shape, targets: list[S
             continue
         pt = plan.targets[ti]
         proxy_f = np.full(pq.n_vertices, -1, dtype=np.int64)  # proxy query internal -> proxy target internal
-        ok_p = o2i_proxy >= 0
         orig_t = res.maps[i][ok_p]
         proxy_f[o2i_proxy[ok_p]] = np.where(orig_t >= 0, pt.original_to_internal[np.maximum(orig_t, 0)], -1)
         pts, ok = _lift_query(proxy_f, face, bary, pq, pt.vertices, 2.0 * plan.spacing)
@@ -168,16 +169,13 @@ def _lift_labels(res: PartsResult, plan: ProxyPlan, query: Shape, targets: list[
     """``(offsets, labels, inverse)`` over the inputs' ORIGINAL target vertices (as in
     :class:`PartsResult`) from the proxies' labels; ``full_images``: per part, the full target
     internal vertex of each full query internal vertex (-1 none)."""
-    sizes = np.array([t.n_original for t in targets], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    offsets = vertex_offsets(targets)
     labels = np.full(int(offsets[-1]), -1, dtype=np.int64)
     inverse = np.full(int(offsets[-1]), -1, dtype=np.int64)
     for m, (full, proxy) in enumerate(zip(targets, plan.targets)):
         p_lab, _ = res.mesh_labels(m)
         # proxy label per proxy internal vertex, then per full internal vertex (nearest proxy vertex)
-        lab_int = np.full(proxy.n_vertices, -1, dtype=np.int64)
-        ok = proxy.internal_to_original < p_lab.size
-        lab_int[ok] = p_lab[proxy.internal_to_original[ok]]
+        lab_int = p_lab[proxy.internal_to_original]
         near = cKDTree(proxy.vertices).query(full.vertices)[1] if proxy is not full else np.arange(full.n_vertices)
         full_lab = lab_int[near]
         full_inv = np.full(full.n_vertices, -1, dtype=np.int64)

@@ -47,8 +47,9 @@ class Scene:
         return mesh, orig
 
 
-def build_scene(target) -> Scene:
-    """A :class:`Scene` from one Shape (used as is) or a non-empty list of Shapes."""
+def scene_meshes(target) -> list[Shape]:
+    """The meshes of a target (one Shape or a non-empty list of Shapes), each checked to be
+    a triangle mesh large enough to search; an :class:`NRPInputError` naming the fix otherwise."""
     meshes = [target] if isinstance(target, Shape) else list(target) if target is not None else []
     if not meshes or not all(isinstance(m, Shape) for m in meshes):
         raise NRPInputError(
@@ -57,6 +58,12 @@ def build_scene(target) -> Scene:
     for m in meshes:
         m.require_faces("finding parts")
         require_min_vertices(m, "finding parts in it")
+    return meshes
+
+
+def build_scene(target) -> Scene:
+    """A :class:`Scene` from one Shape (used as is) or a non-empty list of Shapes."""
+    meshes = scene_meshes(target)
     sizes = np.array([m.n_vertices for m in meshes], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     mesh_of = np.repeat(np.arange(len(meshes), dtype=np.int64), sizes)
