@@ -18,6 +18,8 @@ with ``igl.upsample``):
   at a time and records how late it wakes (the worker holding the GIL, or CPU starvation),
   plus the main-thread steps themselves (reading the meshes, applying the result);
   target below 0.2 s;
+- ``ratio_over_cli``: the whole Match (reading, the job, writing the attributes) against
+  one ``nrp match`` child process on the same pair written as PLY files (target at most 1.2);
 - ``esc_latency_s``: for each ``--cancel-at`` time (seconds after the start; a fresh cache
   each run, so the cancel lands in the stage a cold run is in then), the time from
   ``job.cancel()`` to the job having stopped, and whether the scene is unchanged after it
@@ -74,6 +76,34 @@ def pair_meshes(size: str):
             V, F = igl.upsample(V, F, 2)
         out.append((name, np.asarray(V), np.asarray(F)))
     return out
+
+
+def cli_seconds(meshes, work: Path) -> float:
+    """Seconds of one ``nrp match SOURCE TARGET --mode full`` child process on the same pair
+    (binary PLY files, cold cache): the same-run baseline of the add-on's whole Match."""
+    import subprocess
+
+    import trimesh
+
+    paths = []
+    for name, V, F in meshes:
+        paths.append(work / f"{name}.ply")
+        trimesh.Trimesh(V, F, process=False).export(paths[-1])
+    exe = Path(sys.executable).parent / "nrp"
+    cmd = (
+        [str(exe)]
+        if exe.is_file()
+        else [sys.executable, "-c", "from nrp_core.cli import main; raise SystemExit(main())"]
+    )
+    env = dict(os.environ, NRP_CACHE_DIR=str(work / "cache"))
+    t0 = time.perf_counter()
+    subprocess.run(
+        [*cmd, "match", str(paths[0]), str(paths[1]), "-o", str(work / "m.npz"), "--mode", "full"],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
+    return time.perf_counter() - t0
 
 
 def build_scene(meshes):
@@ -196,7 +226,14 @@ def main(argv=None) -> int:
                 "max_esc_latency_s": max((c["esc_latency_s"] or 0.0) for c in cancels),
                 "all_unchanged_after_cancel": all(c["scene_unchanged"] for c in cancels),
             }
-        result["sizes"][size] = {"vertices": [len(V) for _, V, _ in meshes], **per_mode}
+        with tempfile.TemporaryDirectory() as work:
+            cli = cli_seconds(meshes, Path(work))
+        for run in per_mode.values():  # the whole Match: reading, the job, writing the attributes
+            whole = run["match"]["seconds"] + sum(run["match"]["steps_s"].values())
+            run["whole_match_s"] = whole
+            run["ratio_over_cli"] = whole / cli
+        print(f"{size} nrp match (same pair, CLI): {cli:.1f} s", flush=True)
+        result["sizes"][size] = {"vertices": [len(V) for _, V, _ in meshes], "cli_match_s": cli, **per_mode}
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(result, indent=1))
     print("wrote", args.output)

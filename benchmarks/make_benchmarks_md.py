@@ -110,6 +110,13 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
         "error against the same 5k pair.",
         "benchmarks/pairwise_large.py",
     ),
+    "pairwise_scale": (
+        "Full matching at 100k and 1M vertices",
+        "A FAUST_r pair subdivided and decimated to 100k and 1M vertices per mesh, matched on proxies by "
+        "`nrp match`: seconds against one eigsh(k=100) at 100k, peak memory, error at the original "
+        "vertices against the 5k pair; TOSCA hi-res cat and dog pairs against TOSCA_r.",
+        "benchmarks/pairwise_scale.py",
+    ),
     "pairwise_shrec19_fixed_subset2": (
         "Full matching, SHREC'19 (five pairs)",
         "Differently meshed humans with loose pieces: dense error over sampled "

@@ -12,7 +12,9 @@ from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.detect import detect_mode
 from nrp_core.fmaps.full import match_full
 from nrp_core.fmaps.full.components import match_full_components
-from nrp_core.fmaps.full.two_way import with_second_opinion
+from nrp_core.fmaps.full.quality import quality_of
+from nrp_core.fmaps.full.two_way import RECHECK_BELOW, with_second_opinion
+from nrp_core.fmaps.multires import lift_map, plan_pair, second_plan
 from nrp_core.fmaps.params import MATCH_PARAMS
 from nrp_core.fmaps.partial import match_partial
 from nrp_core.fmaps.partial2partial import match_partial2partial
@@ -61,6 +63,7 @@ def match_shapes(
     *,
     progress: ProgressFn | None = None,
     cache: Any = None,
+    resolution: str = "auto",
     **options: Any,
 ) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
@@ -76,6 +79,10 @@ def match_shapes(
     :class:`~nrp_core.errors.NRPInputError` naming it, the mode and the valid names.
     ``cache``: the per-shape disk cache (eigenbases): a :class:`~nrp_core.cache.DiskCache`,
     a folder, False for none, or None for ``$NRP_CACHE_DIR`` or the per-user cache.
+    ``resolution``: ``"auto"`` matches a pair with a mesh above
+    :data:`~nrp_core.fmaps.multires.PROXY_ABOVE_VERTICES` vertices on decimated proxies and
+    lifts the map to every vertex (:mod:`nrp_core.fmaps.multires`; ``meta['resolution']``
+    says what was done), ``"proxy"`` forces that, ``"full"`` matches the meshes as they are.
 
     The map covers the SOURCE's original vertices; ``target`` holds target original vertex
     ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)`` is called at each
@@ -100,6 +107,9 @@ def match_shapes(
     if mode == "auto":
         detected, detect_info = detect_mode(source, target)
     p = match_params(detected, params, options)
+    plan = plan_pair(source, target, detected, resolution=resolution)
+    if plan.proxied:
+        return _match_on_proxies(plan, source, target, mode, detected, detect_info, params, options, report, cache, t0)
     store = as_disk_cache(cache)
     inner = lambda f, m: report(0.05 + 0.9 * f, m)  # noqa: E731
     extras: dict[str, np.ndarray] = {}
@@ -133,6 +143,7 @@ def match_shapes(
             "time_total_s": time.perf_counter() - t0,
             "n_source": source.n_original,
             "n_target": target.n_original,
+            "resolution": "matched at full resolution",
         }
     )
     report(1.0, "done")
@@ -140,3 +151,47 @@ def match_shapes(
     if extras:
         m.extras = extras
     return m
+
+
+def _match_on_proxies(plan, source, target, mode, detected, detect_info, params, options, report, cache, t0) -> Map:
+    """:func:`match_shapes` of ``plan``'s proxies in the resolved mode ``detected``, lifted to
+    ``source`` and ``target`` (:func:`nrp_core.fmaps.multires.lift_map`). A full map whose
+    quality is below :data:`~nrp_core.fmaps.full.two_way.RECHECK_BELOW` is matched again on
+    a second pair of proxies (:func:`~nrp_core.fmaps.multires.second_plan`); the map of the
+    higher quality is kept and ``meta['proxy_trials']`` records both."""
+    t_proxy = time.perf_counter() - t0
+
+    def on(pl, lo, hi):
+        inner = lambda f, m: report(lo + (hi - lo) * f, m)  # noqa: E731
+        return match_shapes(
+            pl.source, pl.target, detected, params, progress=inner, cache=cache, resolution="full", **options
+        )
+
+    m = on(plan, 0.05, 0.9)
+    q = quality_of(m.meta)
+    if q is not None and q < RECHECK_BELOW:
+        report(0.9, "doubtful map: matching a second pair of proxies")
+        plan2 = second_plan(plan)
+        m2 = on(plan2, 0.9, 0.95)
+        q2 = quality_of(m2.meta)
+        trials = [
+            {"proxy_vertices": [p.source.n_vertices, p.target.n_vertices], "quality": v}
+            for p, v in ((plan, q), (plan2, q2))
+        ]
+        if q2 is not None and q2 > q:
+            m, plan = m2, plan2
+        m.meta["proxy_trials"] = trials
+    report(0.96, "lifting the map to every vertex")
+    t1 = time.perf_counter()
+    out = lift_map(m, plan, source, target)
+    out.meta.update(
+        {
+            "mode_requested": mode,
+            "detect": detect_info,
+            "time_proxies_s": t_proxy,
+            "time_lift_s": time.perf_counter() - t1,
+            "time_total_s": time.perf_counter() - t0,
+        }
+    )
+    report(1.0, "done")
+    return out

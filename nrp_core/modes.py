@@ -9,3 +9,7 @@ MATCH_MODES: tuple[str, ...] = ("auto", "full", "partial", "partial2partial")
 
 #: Modes a batch job may name: the matching modes plus ``learned`` (a trained model's prediction).
 BATCH_MODES: tuple[str, ...] = MATCH_MODES + ("learned",)
+
+#: How a pair's meshes are sampled for matching (``match_shapes(resolution=...)``, ``nrp match
+#: --resolution``): auto (proxies above a vertex count), proxy (always), full (never).
+MATCH_RESOLUTIONS = ("auto", "proxy", "full")

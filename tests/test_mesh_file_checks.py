@@ -97,11 +97,11 @@ def _binary_ply_header(n_v: int, n_f: int) -> bytes:
     ).encode()
 
 
-def test_a_two_million_face_file_is_refused_before_parsing(tmp_path):
-    """A real 2M-face binary PLY (1M vertices, 38 MB, written by numpy in well under a second)."""
+def test_a_five_million_face_file_is_refused_before_parsing(tmp_path):
+    """A real 5M-face binary PLY (1M vertices, 77 MB, written by numpy in about a second)."""
     import time
 
-    n_f, n_v = 2_000_000, 1_000_000
+    n_f, n_v = 5_000_000, 1_000_000
     rng = np.random.default_rng(0)
     faces = np.zeros(n_f, dtype=[("n", "u1"), ("i", "<i4", (3,))])
     faces["n"] = 3
@@ -116,7 +116,7 @@ def test_a_two_million_face_file_is_refused_before_parsing(tmp_path):
         read_mesh_arrays(path)
     assert time.perf_counter() - t0 < 5.0
     msg = str(err.value)
-    assert "2,000,000 faces" in msg and "limit is 1,000,000" in msg and "decimate" in msg and "NRP_MAX_FACES" in msg
+    assert "5,000,000 faces" in msg and "limit is 4,000,000" in msg and "decimate" in msg and "NRP_MAX_FACES" in msg
 
 
 @pytest.mark.parametrize("fmt", ["ply", "off", "obj", "stl"])

@@ -106,6 +106,8 @@ class MatchTask(Task):
             low = low_quality_warning(m.meta, name)
             if low:
                 notes.append(low)
+            if (m.meta or {}).get("proxy_vertices"):  # a large pair was matched on decimated proxies
+                notes.append(f"'{name}': {m.meta['resolution']}")
             first = first or name
         side = result.get("reference_side") or reference_side(result["maps"][first], ref.n_vertices, ref.triangles)
         inv = side["inverse"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
-from nrp_core.modes import MATCH_MODES
+from nrp_core.modes import MATCH_MODES, MATCH_RESOLUTIONS
 from nrp_core.params import BASIS_SIZE_OPTION
 
 NAME = "match"
@@ -29,6 +29,13 @@ def add_arguments(parser) -> None:
         metavar="K",
         help="final spectral basis size, 10-1000 (default per mode)",
     )
+    parser.add_argument(
+        "--resolution",
+        default="auto",
+        choices=list(MATCH_RESOLUTIONS),
+        help="auto (default): a pair with a mesh above 64000 vertices is matched on decimated proxies "
+        "and the map lifted to every vertex; proxy: always so; full: the meshes as they are",
+    )
 
 
 def run(args, ctx) -> dict:
@@ -48,7 +55,14 @@ def run(args, ctx) -> dict:
                 f"({smallest.n_vertices}). Fix: pass --k below {smallest.n_vertices}, or drop --k."
             )
         opts[BASIS_SIZE_OPTION] = args.k  # every mode's parameters name the final basis size alike (nrp_core.params)
-    m = match_shapes(src, tgt, args.mode, opts, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"))
+    m = match_shapes(
+        src,
+        tgt,
+        args.mode,
+        opts,
+        resolution=args.resolution,
+        progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"),
+    )
     m.save(args.output)
     quality = quality_of(m.meta)
     if not ctx.json_output:
@@ -57,6 +71,8 @@ def run(args, ctx) -> dict:
             f"{args.output}: {m.n_source} source vertices, mode {m.meta['mode']}, matched {100 * m.matched_fraction:.1f}%, "
             f"mean confidence {m.mean_confidence:.2f}{q}, {m.meta['time_total_s']:.1f} s"
         )
+        if m.meta.get("proxy_vertices"):
+            print(f"  {m.meta['resolution']}")
     warnings = (
         []
         if m.matched_fraction > 0
@@ -82,5 +98,6 @@ def run(args, ctx) -> dict:
         "quality": quality,
         "low_quality": bool(low),
         "time_s": m.meta["time_total_s"],
+        "resolution": m.meta.get("resolution", "matched at full resolution"),
         "warnings": warnings,
     }

@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.closest_point import closest_point_barycentric
+from nrp_core.mesh.frame import canonical_frame, on_grid
 from nrp_core.mesh.shape import Shape, area_weighted_vertex_normals
 from nrp_core.progress import tick
 from nrp_core.spectral.laplacian import stiffness_and_mass
@@ -86,36 +87,6 @@ def surface_points_near(points: np.ndarray, target: Shape) -> tuple[np.ndarray, 
     return face, bary
 
 
-def canonical_frame(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(centre (3,), axes (3, 3), scale)`` of a surface: its area-weighted centroid, its
-    principal axes as columns (largest variance first, each signed so that the third moment
-    along it is positive, right-handed) and ``sqrt(area)``.
-
-    ``(V - centre) @ axes / scale`` is the same (up to rounding) for any rotation,
-    translation and uniform scaling of ``V``, so a computation run in that frame, such as the
-    elastic step's iterative solve (its Jacobi preconditioner and stopping rule see the
-    coordinates), gives the same answer whatever the input's placement and units.
-    """
-    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
-    a = 0.5 * np.linalg.norm(np.cross(v1 - v0, v2 - v0), axis=1)
-    centroids = (v0 + v1 + v2) / 3.0
-    total = float(a.sum())
-    centre = (a[:, None] * centroids).sum(0) / total
-    X = centroids - centre
-    _, axes = np.linalg.eigh((a[:, None] * X).T @ X / total)
-    axes = axes[:, ::-1]
-    skew = (a[:, None] * (X @ axes) ** 3).sum(0)
-    axes = axes * np.where(skew < 0, -1.0, 1.0)
-    if np.linalg.det(axes) < 0:
-        axes[:, 2] *= -1.0
-    return centre, axes, float(np.sqrt(total))
-
-
-def _on_grid(X: np.ndarray, bits: int = 30) -> np.ndarray:
-    """``X`` rounded to multiples of ``2**-bits`` (same shape, float64)."""
-    return np.round(X * 2.0**bits) / 2.0**bits
-
-
 def elastic_refine(
     source: Shape,
     target: Shape,
@@ -152,10 +123,10 @@ def elastic_refine(
     # a moved or rescaled input then gives bit-identical coordinates (the alternations below,
     # with their nearest-vertex and normal tests, would amplify even rounding differences)
     centre, axes, unit = canonical_frame(np.asarray(target.vertices, dtype=np.float64), target.faces)
-    VT = _on_grid((np.asarray(target.vertices, dtype=np.float64) - centre) @ axes / unit)
+    VT = on_grid((np.asarray(target.vertices, dtype=np.float64) - centre) @ axes / unit)
     scale = np.sqrt(target.area / source.area) if scale is None else float(scale)
     c_s, axes_s, _ = canonical_frame(np.asarray(source.vertices, dtype=np.float64), source.faces)
-    VS = _on_grid((np.asarray(source.vertices, dtype=np.float64) - c_s) @ axes_s * (scale / unit))
+    VS = on_grid((np.asarray(source.vertices, dtype=np.float64) - c_s) @ axes_s * (scale / unit))
     # the weights from the canonical coordinates too (the user's would differ by rounding)
     S, mass, _ = stiffness_and_mass(dataclasses.replace(source, vertices=VS, _memo={}))
     i, j, w = _edges(S)

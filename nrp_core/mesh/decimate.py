@@ -6,6 +6,7 @@ import igl
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.frame import canonical_frame, on_grid
 from nrp_core.mesh.shape import Shape
 from nrp_core.mesh.validate import make_shape
 
@@ -21,7 +22,10 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     original faces' planes are least), every component kept; the shape itself when it has no
     more than ``n_vertices``.
 
-    The result is a new :class:`Shape` whose vertex ids are its own (0..m-1). Collapsing
+    The collapses run in the surface's canonical frame
+    (:func:`nrp_core.mesh.frame.canonical_frame`), so a rotated, moved or rescaled copy of
+    ``shape`` decimates to the same vertices, rotated, moved and rescaled alike (up to
+    rounding). The result is a new :class:`Shape` whose vertex ids are its own (0..m-1). Collapsing
     never moves a vertex off the surface by more than about one coarse edge, so a point of
     ``shape`` and its closest point on the result are that close.
     """
@@ -32,13 +36,45 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
         raise NRPInputError(f"cannot decimate '{shape.name}' to {n_vertices} vertices. Fix: ask for at least 4.")
     # a closed triangle mesh has about twice as many faces as vertices
     goal = max(4, int(round(shape.n_faces * n_vertices / shape.n_vertices)))
-    out = igl.qslim(np.asarray(shape.vertices, np.float64), np.asarray(shape.faces, np.int64), goal)
-    if isinstance(out[0], (bool, np.bool_)):  # older bindings return (success, U, G, J, I)
-        out = out[1:]
-    v, f = np.asarray(out[0], np.float64), np.asarray(out[1], np.int64)
+    # collapse in the surface's own frame: the greedy order then does not depend on placement or units
+    centre, axes, unit = canonical_frame(np.asarray(shape.vertices, np.float64), shape.faces)
+    V = on_grid((np.asarray(shape.vertices, np.float64) - centre) @ axes / unit)
+    v, f = _qslim(V, np.asarray(shape.faces, np.int64), goal)
+    if f.shape[0] == 0:  # libigl refuses non-manifold meshes: collapse without the faces at fault
+        v, f = _qslim(V, manifold_faces(shape.faces), goal)
+    v = v @ axes.T * unit + centre
     if f.shape[0] == 0:
         raise NRPInputError(
-            f"decimating '{shape.name}' to {n_vertices} vertices left no faces. "
-            "Fix: ask for more vertices or pass the mesh at full resolution."
+            f"decimating '{shape.name}' to {n_vertices} vertices left no faces (the mesh has "
+            f"{shape.n_faces} faces; its edges or vertices are not manifold). Fix: clean the mesh "
+            "(Blender: Mesh > Clean Up > Merge by Distance, then Select > Select All by Trait > Non Manifold "
+            "and delete those faces), or match at full resolution (resolution='full', --resolution full)."
         )
     return make_shape(v, f, name=name or f"{shape.name}@{v.shape[0]}")
+
+
+def _qslim(V: np.ndarray, F: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray]:
+    """libigl ``qslim`` of ``(V (n, 3), F (m, 3))`` to ``goal`` faces: ``(v, f)``, no faces on failure."""
+    out = igl.qslim(V, F, goal)
+    if isinstance(out[0], (bool, np.bool_)):  # older bindings return (success, U, G, J, I)
+        out = out[1:]
+    return np.asarray(out[0], np.float64), np.asarray(out[1], np.int64).reshape(-1, 3)
+
+
+def manifold_faces(faces: np.ndarray, passes: int = 3) -> np.ndarray:
+    """``faces (m, 3)`` without those on an edge shared by three or more faces or at a vertex
+    whose faces do not form one fan (removing faces can make new ones, so up to ``passes``
+    rounds): ``(m', 3) int64``. The holes left are a few triangles wide, which a coarse copy
+    does not see."""
+    F = np.asarray(faces, np.int64)
+    for _ in range(passes):
+        n = int(F.max()) + 1
+        e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+        _, inverse, counts = np.unique(e[:, 0] * n + e[:, 1], return_inverse=True, return_counts=True)
+        bad = (counts[inverse] > 2).reshape(3, -1).any(axis=0)
+        bad_vertex = ~np.asarray(igl.is_vertex_manifold(F[~bad]), dtype=bool).reshape(-1)
+        bad |= bad_vertex[F].any(axis=1) if bad_vertex.size == n else False
+        if not bad.any():
+            break
+        F = F[~bad]
+    return F

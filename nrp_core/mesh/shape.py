@@ -121,7 +121,9 @@ class Shape:
             f = self.faces
             e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
             e.sort(axis=1)
-            self._memo["edges"] = np.unique(e, axis=0)
+            n = self.n_vertices  # one int64 key per edge sorts far faster than rows
+            key = np.unique(e[:, 0].astype(np.int64) * n + e[:, 1])
+            self._memo["edges"] = np.stack([key // n, key % n], axis=1)
         return self._memo["edges"]
 
     @property

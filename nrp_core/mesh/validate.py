@@ -19,16 +19,17 @@ from scipy.sparse.csgraph import connected_components
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.shape import Shape
 
-#: Largest accepted mesh. An eigenbasis of k=100 float64 functions costs 800 bytes per
-#: vertex, plus the sparse factorisation of the Laplacian; above two million vertices a
-#: workstation's memory no longer holds both shapes. Decimate first.
+#: Largest accepted mesh, in vertices: large pairs are matched on proxies, and above two
+#: million vertices the meshes, their decimation and the lift no longer fit a workstation's
+#: memory and an interactive wait. Decimate first.
 MAX_VERTICES = 2_000_000
 
 #: Largest accepted number of triangles (after fan triangulation; a file's own face count
-#: is checked against it before parsing). One million faces (about 500k vertices) keeps a
-#: match within a workstation's memory and an interactive wait; matching cost grows faster
-#: than the mesh. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
-MAX_FACES = 1_000_000
+#: is checked against it before parsing). Four million faces (about two million vertices):
+#: large meshes are matched on bounded-size proxies (:mod:`nrp_core.fmaps.multires`), so
+#: what grows with the mesh is its own arrays, the decimation and the lift, a few hundred
+#: bytes per vertex. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
+MAX_FACES = 4_000_000
 
 #: A triangle whose doubled area ``|e1 x e2|`` is below this fraction of its own longest
 #: edge squared is degenerate (zero area, or collinear corners to float precision). The
@@ -82,11 +83,38 @@ def too_many(name: str, n: int, limit: int, what: str) -> NRPInputError:
     """The error for a mesh with ``n`` ``what`` (``"vertices"`` / ``"faces"``) above ``limit``."""
     env, arg = ("NRP_MAX_VERTICES", "max_vertices") if what == "vertices" else ("NRP_MAX_FACES", "max_faces")
     return NRPInputError(
-        f"'{name}' has {n:,} {what}; the limit is {limit:,} because eigenbases and their factorisation need "
-        f"about 2.5 KB per vertex and minutes per step above it. Fix: decimate the mesh (Blender: Decimate "
+        f"'{name}' has {n:,} {what}; the limit is {limit:,} because reading, decimating and lifting a mesh "
+        f"take about 1 KB and several microseconds per vertex. Fix: decimate the mesh (Blender: Decimate "
         f"modifier) and match the decimated copies, or raise the limit (${env}, or {arg}= in Python) if "
         "this machine can take it."
     )
+
+
+def _unique_rows_bitwise(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(first_index (u,), inverse (n,))`` of the distinct rows of ``v (n, 3) float64``, rows
+    equal bit for bit (as ``np.unique(v, axis=0)``, but by a lexicographic sort of the bits):
+    ``first_index[g]`` is the first row of group ``g``, ``inverse[i]`` the group of row ``i``."""
+    bits = np.ascontiguousarray(v, dtype=np.float64).view(np.int64).reshape(v.shape)
+    order = np.lexsort(bits.T[::-1])  # stable: equal rows keep their order
+    srt = bits[order]
+    new = np.ones(len(order), dtype=bool)
+    new[1:] = (srt[1:] != srt[:-1]).any(axis=1)
+    group = np.cumsum(new) - 1
+    inverse = np.empty(len(order), dtype=np.int64)
+    inverse[order] = group
+    return order[new].astype(np.int64), inverse
+
+
+def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
+    """Rows of ``k <= 3`` vertex ids below ``n`` as one int64 key each ``(m,)`` (equal rows, equal
+    keys), or the rows themselves ``(m, k)`` where ``n`` is too large for one 63-bit key."""
+    bits = max(int(n - 1).bit_length(), 1)
+    if bits * rows.shape[1] > 63:
+        return rows
+    key = np.zeros(rows.shape[0], dtype=np.int64)
+    for j in range(rows.shape[1]):
+        key = (key << bits) | rows[:, j].astype(np.int64)
+    return key
 
 
 def _count(n: int, one: str, many: str) -> str:
@@ -266,8 +294,7 @@ def make_shape(
     _check_extent(v, f, name)
 
     # Merge exact duplicates, keeping first-occurrence order (no repairs: identity map).
-    _, first_idx, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    first_idx, inverse = _unique_rows_bitwise(v)
     order = np.argsort(first_idx, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
@@ -300,8 +327,8 @@ def make_shape(
                 f"'{name}': every face is degenerate (zero area or repeated corners). "
                 "Fix: the mesh has no usable surface; check the export, or pass it as a point cloud without faces."
             )
-        key = np.sort(f, axis=1)
-        _, uniq = np.unique(key, axis=0, return_index=True)
+        key = _row_keys(np.sort(f, axis=1), v.shape[0])
+        _, uniq = np.unique(key, axis=0 if key.ndim == 2 else None, return_index=True)
         if uniq.size < f.shape[0]:
             warnings.append(f"dropped {f.shape[0] - uniq.size} duplicate faces")
             keep_faces = np.sort(uniq)
@@ -322,7 +349,8 @@ def make_shape(
     if f.shape[0]:
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        _, counts = np.unique(e, axis=0, return_counts=True)
+        key = _row_keys(e, v.shape[0])
+        _, counts = np.unique(key, axis=0 if key.ndim == 2 else None, return_counts=True)
         nm = int((counts > 2).sum())
         if nm:
             warnings.append(f"{nm} non-manifold edges (shared by more than two faces): using a robust Laplacian")

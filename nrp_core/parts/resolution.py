@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from nrp_core.fmaps.elastic import surface_points_near
-from nrp_core.mesh.decimate import decimated
+from nrp_core.mesh.proxy import blend_corner_points, proxy_of
 from nrp_core.mesh.shape import Shape
 from nrp_core.parts.labels import vertex_offsets
 from nrp_core.parts.result import PartsResult
@@ -81,12 +81,8 @@ def plan_proxies(
     if h == 0.0:
         return ProxyPlan(0.0, query, list(targets), False)
 
-    def at_spacing(shape: Shape) -> Shape:
-        want = int(np.ceil(shape.area / h**2))
-        return decimated(shape, want) if want < keep_ratio * shape.n_vertices else shape
-
-    q = at_spacing(query)
-    t = [at_spacing(m) for m in targets]
+    q = proxy_of(query, query.area / h**2, keep_ratio)
+    t = [proxy_of(m, m.area / h**2, keep_ratio) for m in targets]
     proxied = q is not query or any(a is not b for a, b in zip(t, targets))
     return ProxyPlan(float(h), q, t, proxied)
 
@@ -94,18 +90,8 @@ def plan_proxies(
 def _lift_query(proxy_f: np.ndarray, face: np.ndarray, bary: np.ndarray, proxy_q: Shape, xyz: np.ndarray, far: float):
     """``(points (n, 3), ok (n,))``: each full query vertex's target point (proxy target
     coordinates ``xyz``), blended from its proxy triangle's corner images (see module doc)."""
-    corners = proxy_q.faces[face]  # (n, 3) proxy query vertices
-    img = proxy_f[corners]  # (n, 3) proxy target vertex or -1
-    ok_c = img >= 0
-    w = np.where(ok_c, bary, 0.0)
-    total = w.sum(axis=1)
-    ok = total > 0
-    w[ok] /= total[ok, None]
-    pts = xyz[np.maximum(img, 0)]  # (n, 3, 3)
-    blend = np.einsum("nc,ncd->nd", w, pts)
-    spread = np.max(np.where(ok_c[..., None], np.abs(pts - blend[:, None, :]), 0.0), axis=(1, 2))
-    heavy = pts[np.arange(len(w)), np.argmax(w, axis=1)]
-    return np.where((spread > far)[:, None], heavy, blend), ok
+    img = proxy_f[proxy_q.faces[face]]  # (n, 3) proxy target vertex or -1
+    return blend_corner_points(xyz[np.maximum(img, 0)], bary, img >= 0, far)
 
 
 def lift_result(res: PartsResult, plan: ProxyPlan, query: Shape, targets: list[Shape]) -> PartsResult:
