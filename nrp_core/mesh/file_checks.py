@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Iterator
 
 from nrp_core.errors import NRPInputError
-from nrp_core.mesh.validate import size_limits, too_many
+from nrp_core.mesh.validate import check_faces_per_vertex, size_limits, too_many
 
 #: byte sizes of PLY scalar types
 _PLY_SIZES = {
@@ -67,6 +67,7 @@ def _limit(path: Path, n_v: int, n_f: int, max_vertices: int, max_faces: int) ->
         raise too_many(path.name, n_v, max_vertices, "vertices")
     if n_f > max_faces:
         raise too_many(path.name, n_f, max_faces, "faces")
+    check_faces_per_vertex(path.name, n_v, n_f)
 
 
 def check_off(path: Path, data: bytes, max_vertices: int, max_faces: int) -> None:

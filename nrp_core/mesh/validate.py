@@ -31,6 +31,13 @@ MAX_VERTICES = 2_000_000
 #: bytes per vertex. Decimate first, or pass ``max_faces`` (``$NRP_MAX_FACES`` for the CLI).
 MAX_FACES = 4_000_000
 
+#: Most triangles per vertex a mesh may have (counted when it has more than
+#: :data:`FACES_PER_VERTEX_FROM` triangles). A surface has about two per vertex (Euler's formula),
+#: a non-manifold one a few more; far more means overlapping, repeated or random faces, a
+#: corrupt file, whose adjacency would fill the memory long before matching meant anything.
+MAX_FACES_PER_VERTEX = 8
+FACES_PER_VERTEX_FROM = 10_000
+
 #: A triangle whose doubled area ``|e1 x e2|`` is below this fraction of its own longest
 #: edge squared is degenerate (zero area, or collinear corners to float precision). The
 #: test is per face, so it does not depend on the mesh's scale or on other faces: one far
@@ -115,6 +122,18 @@ def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
     for j in range(rows.shape[1]):
         key = (key << bits) | rows[:, j].astype(np.int64)
     return key
+
+
+def check_faces_per_vertex(name: str, n_vertices: int, n_faces: int) -> None:
+    """Refuse ``n_faces`` triangles on ``n_vertices`` vertices when there are more than
+    :data:`MAX_FACES_PER_VERTEX` per vertex (and more than :data:`FACES_PER_VERTEX_FROM` in all)."""
+    if n_faces > FACES_PER_VERTEX_FROM and n_faces > MAX_FACES_PER_VERTEX * max(n_vertices, 1):
+        raise NRPInputError(
+            f"'{name}' has {n_faces:,} faces on {n_vertices:,} vertices; a surface has about two faces per "
+            f"vertex, and more than {MAX_FACES_PER_VERTEX} means overlapping, repeated or random faces (a "
+            "corrupt or mis-exported file). Fix: re-export the mesh (Blender: Mesh > Clean Up > Merge by "
+            "Distance, then Delete Loose), or check that the file is not damaged."
+        )
 
 
 def _count(n: int, one: str, many: str) -> str:
@@ -282,6 +301,7 @@ def make_shape(
         f, corners, n_poly = _triangulate(faces, name)
         if f.shape[0] > max_faces:
             raise too_many(name, f.shape[0], max_faces, "faces")
+        check_faces_per_vertex(name, n_orig, f.shape[0])
         if n_poly:
             warnings.append(f"triangulated {n_poly} polygon faces")
         if f.size and (f.min() < 0 or f.max() >= n_orig):
