@@ -39,9 +39,9 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     # collapse in the surface's own frame: the greedy order then does not depend on placement or units
     centre, axes, unit = canonical_frame(np.asarray(shape.vertices, np.float64), shape.faces)
     V = on_grid((np.asarray(shape.vertices, np.float64) - centre) @ axes / unit)
-    v, f = _qslim(V, np.asarray(shape.faces, np.int64), goal)
-    if f.shape[0] == 0:  # libigl refuses non-manifold meshes: collapse without the faces at fault
-        v, f = _qslim(V, manifold_faces(shape.faces), goal)
+    # libigl's collapses need a manifold mesh: they run without the faces at fault, and are never
+    # handed a mesh they would refuse part-way
+    v, f = _qslim(V, manifold_faces(shape.faces), goal)
     v = v @ axes.T * unit + centre
     if f.shape[0] == 0:
         raise NRPInputError(
