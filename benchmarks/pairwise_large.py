@@ -48,11 +48,11 @@ def write_off(path: Path, V: np.ndarray, F: np.ndarray) -> None:
         np.savetxt(fh, np.hstack([np.full((len(F), 1), 3), F]), fmt="%d")
 
 
-def remesh(V: np.ndarray, F: np.ndarray, n_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    """Two midpoint subdivisions (``(V, F)`` float64/int64), then edge-collapse decimation to ``n_faces`` faces."""
+def remesh(V: np.ndarray, F: np.ndarray, n_faces: int, levels: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """``levels`` midpoint subdivisions (``(V, F)`` float64/int64), then edge-collapse decimation to ``n_faces`` faces."""
     import igl
 
-    U, G = igl.upsample(V, F.astype(np.int64), 2)
+    U, G = igl.upsample(V, F.astype(np.int64), levels)
     W, H = igl.decimate(np.asfortranarray(U), np.asfortranarray(G, dtype=np.int32), int(n_faces))[:2]
     if len(H) > 1.01 * n_faces:
         raise SystemExit(f"igl.decimate stopped at {len(H)} faces (asked {n_faces})")

@@ -46,6 +46,7 @@ from scipy.spatial import cKDTree
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.pairwise_large import remesh  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
 from nrp_core.maps import Map  # noqa: E402
@@ -53,15 +54,6 @@ from nrp_core.mesh import load_shape  # noqa: E402
 
 LEVELS = {"100k": (3, 200_000), "1M": (4, 2_000_000)}
 HIRES_PAIRS = ("cat0__cat1", "cat0__cat4", "dog0__dog1", "dog0__dog2")
-
-
-def remesh(V: np.ndarray, F: np.ndarray, levels: int, n_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    """``levels`` midpoint subdivisions, then edge-collapse decimation to ``n_faces`` faces."""
-    import igl
-
-    U, G = igl.upsample(V, F.astype(np.int64), levels)
-    W, H = igl.decimate(np.asfortranarray(U), np.asfortranarray(G, dtype=np.int32), int(n_faces))[:2]
-    return np.asarray(W, dtype=np.float64), np.asarray(H, dtype=np.int64)
 
 
 def write_ply(path: Path, V: np.ndarray, F: np.ndarray) -> None:
@@ -106,8 +98,7 @@ def timed_eigsh(path: Path) -> float:
 
 def error_at_original(m: Map, src_large, tgt_large, Va0, Vb0, gt0, target5k) -> float:
     """Mean error x100 of a large map read at the original 5k vertices (module doc)."""
-    j = src_large.original_to_internal[cKDTree(src_large.vertices).query(Va0)[1]]
-    j = src_large.internal_to_original[j]
+    j = src_large.internal_to_original[cKDTree(src_large.vertices).query(Va0)[1]]
     img = m.target[j]
     t_int = tgt_large.original_to_internal[np.maximum(img, 0)]
     pred = np.where(img >= 0, cKDTree(Vb0).query(tgt_large.vertices[t_int])[1], -1)
@@ -166,8 +157,8 @@ def build_pair(pair, work: Path, tags) -> tuple[dict, dict, tuple]:
         levels, n_faces = LEVELS[tag]
         t0 = time.perf_counter()
         A, B = work / f"{pair.name}_A_{tag}.ply", work / f"{pair.name}_B_{tag}.ply"
-        write_ply(A, *remesh(Va0, np.asarray(ma.faces), levels, n_faces))
-        write_ply(B, *remesh(Vb0, np.asarray(mb.faces), levels, int(n_faces * 1.02)))
+        write_ply(A, *remesh(Va0, np.asarray(ma.faces), n_faces, levels))
+        write_ply(B, *remesh(Vb0, np.asarray(mb.faces), int(n_faces * 1.02), levels))
         files[tag] = (A, B)
         build_s[tag] = time.perf_counter() - t0
     return files, build_s, (Va0, Vb0, s5, t5, pair.ground_truth(s5.n_original))

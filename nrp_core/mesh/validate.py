@@ -112,16 +112,17 @@ def _unique_rows_bitwise(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order[new].astype(np.int64), inverse
 
 
-def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
-    """Rows of ``k <= 3`` vertex ids below ``n`` as one int64 key each ``(m,)`` (equal rows, equal
-    keys), or the rows themselves ``(m, k)`` where ``n`` is too large for one 63-bit key."""
+def _unique_id_rows(rows: np.ndarray, n: int, **kwargs):
+    """``np.unique`` of the rows of ``rows (m, k <= 3)``, vertex ids below ``n``, with ``kwargs``
+    (``return_index``, ``return_counts``): by one int64 key per row (a 1-D sort, far faster than
+    ``axis=0``) when ``k`` keys of ``bits(n)`` bits fit in 63 bits, else by rows."""
     bits = max(int(n - 1).bit_length(), 1)
     if bits * rows.shape[1] > 63:
-        return rows
+        return np.unique(rows, axis=0, **kwargs)
     key = np.zeros(rows.shape[0], dtype=np.int64)
     for j in range(rows.shape[1]):
         key = (key << bits) | rows[:, j].astype(np.int64)
-    return key
+    return np.unique(key, **kwargs)
 
 
 def check_faces_per_vertex(name: str, n_vertices: int, n_faces: int) -> None:
@@ -347,8 +348,7 @@ def make_shape(
                 f"'{name}': every face is degenerate (zero area or repeated corners). "
                 "Fix: the mesh has no usable surface; check the export, or pass it as a point cloud without faces."
             )
-        key = _row_keys(np.sort(f, axis=1), v.shape[0])
-        _, uniq = np.unique(key, axis=0 if key.ndim == 2 else None, return_index=True)
+        _, uniq = _unique_id_rows(np.sort(f, axis=1), v.shape[0], return_index=True)
         if uniq.size < f.shape[0]:
             warnings.append(f"dropped {f.shape[0] - uniq.size} duplicate faces")
             keep_faces = np.sort(uniq)
@@ -369,8 +369,7 @@ def make_shape(
     if f.shape[0]:
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        key = _row_keys(e, v.shape[0])
-        _, counts = np.unique(key, axis=0 if key.ndim == 2 else None, return_counts=True)
+        _, counts = _unique_id_rows(e, v.shape[0], return_counts=True)
         nm = int((counts > 2).sum())
         if nm:
             warnings.append(f"{nm} non-manifold edges (shared by more than two faces): using a robust Laplacian")
