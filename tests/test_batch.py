@@ -750,3 +750,27 @@ def test_sigterm_writes_the_summary_of_what_finished(tmp_path):
     while any(alive(p) for p in kids) and time.monotonic() < stop:
         time.sleep(0.1)
     assert not any(alive(p) for p in kids)
+
+
+def test_a_stop_between_saving_a_map_and_recording_it_still_lists_the_map(tmp_path, monkeypatch):
+    """Regression (CI): SIGTERM landed after a map file was saved but before the runner recorded
+    it, and the summary called that job 'not_run' while its map was on disk."""
+    from nrp_core.batch.store import OutputDir
+
+    paths = _meshes(tmp_path / "in", 3)
+    rows = [{"source": str(paths[i]), "target": str(paths[i + 1]), "mode": "full", "options": OPTS} for i in range(2)]
+    jobs = read_manifest(_jsonl(tmp_path / "m.jsonl", rows))
+    save = OutputDir.write_result
+
+    def save_then_stop(self, job, m, info):
+        save(self, job, m, info)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(OutputDir, "write_result", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(jobs, tmp_path / "out", workers=1, progress=False)
+    summary = read_summary(tmp_path / "out" / "summary.csv")
+    finished = {p.name for p in _finished_maps(tmp_path / "out")}
+    assert len(finished) == 1
+    assert {r["map_file"].split("/")[-1] for r in summary if r["status"] == "ok"} == finished
+    assert [r["status"] for r in summary].count("not_run") == 1

@@ -160,6 +160,7 @@ def run_batch(
                     last_summary = time.perf_counter()
     finally:
         try:
+            _add_rows_saved_unrecorded(jobs, rows, out)
             summary = out.write_summary(_ordered_rows(jobs, rows, out))
         finally:
             if own_executor and hasattr(executor, "close"):
@@ -184,6 +185,16 @@ def run_batch(
         "output": str(out.root),
         "error_rows": errs[:20],
     }
+
+
+def _add_rows_saved_unrecorded(jobs: list[Job], rows: dict[str, dict[str, Any]], out: OutputDir) -> None:
+    """Add a row for each job whose map was saved but not yet recorded when the run stopped
+    (a signal between the save and the bookkeeping), so the summary agrees with the files."""
+    for job in jobs:
+        if job.job_id not in rows and not job.problem:
+            done = out.finished(job)
+            if done is not None:
+                rows[job.job_id] = out.row(job, done, reused=False)
 
 
 def _ordered_rows(jobs: list[Job], rows: dict[str, dict[str, Any]], out: OutputDir) -> list[dict[str, Any]]:
