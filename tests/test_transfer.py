@@ -68,6 +68,64 @@ def test_surface_points_beat_vertex_snapping_across_triangulations():
     del rng
 
 
+@pytest.mark.parametrize("embedding", ["spectral", "positions"])
+def test_both_refinements_put_points_nearer_the_true_surface_point_than_the_matched_vertex(embedding):
+    """Same sphere, two triangulations, nearest-vertex map: the refined surface points lie
+    nearer each target vertex's true counterpart (itself, on the sphere) than the vertices."""
+    from scipy.spatial import cKDTree
+
+    from nrp_core.transfer.surface_points import refine_to_surface_points
+
+    vs, fs = icosphere(3)
+    vt, ft = icosphere(4)
+    vt = vt @ _rotation(5).T
+    src, tgt = make_shape(vs, fs), make_shape(vt, ft)
+    T = cKDTree(src.vertices).query(tgt.vertices)[1]
+    points = refine_to_surface_points(src, tgt, T, embedding=embedding).positions(src)
+    on_sphere = points / np.linalg.norm(points, axis=1, keepdims=True)
+    refined = np.linalg.norm(on_sphere - tgt.vertices, axis=1).mean()
+    snapped = np.linalg.norm(src.vertices[T] - tgt.vertices, axis=1).mean()
+    assert refined < 0.6 * snapped, (refined, snapped)
+
+
+def test_candidate_search_in_chunks_gives_the_same_points(monkeypatch):
+    from scipy.spatial import cKDTree
+
+    import nrp_core.transfer.surface_points as surface_points
+
+    vs, fs = _bumpy_sphere(3)
+    vt, ft = _bumpy_sphere(4)
+    src, tgt = make_shape(vs, fs), make_shape(vt @ _rotation(2).T @ _rotation(2), ft)
+    T = cKDTree(src.vertices).query(tgt.vertices)[1]
+    T[::7] = -1  # unmatched rows stay unmatched in every chunk
+    whole = surface_points.refine_to_surface_points(src, tgt, T, embedding="positions")
+    monkeypatch.setattr(surface_points, "CANDIDATE_CHUNK", 97)
+    chunked = surface_points.refine_to_surface_points(src, tgt, T, embedding="positions")
+    assert np.array_equal(whole.face, chunked.face) and np.array_equal(whole.bary, chunked.bary)
+    assert np.array_equal(whole.face >= 0, T >= 0)
+
+
+def test_large_meshes_are_refined_without_eigenbases(monkeypatch):
+    """Above the size limit the automatic refinement uses positions, never an eigenbasis."""
+    from scipy.spatial import cKDTree
+
+    import nrp_core.transfer.surface_points as surface_points
+
+    vs, fs = icosphere(3)
+    vt, ft = icosphere(4)
+    src, tgt = make_shape(vs, fs), make_shape(vt @ _rotation(5).T, ft)
+    T = cKDTree(src.vertices).query(tgt.vertices)[1]
+
+    def no_eigenbasis(*a, **k):
+        raise AssertionError("an eigenbasis was computed for a large mesh")
+
+    monkeypatch.setattr(surface_points, "SPECTRAL_UP_TO_VERTICES", tgt.n_vertices - 1)
+    monkeypatch.setattr(surface_points, "eigenbasis", no_eigenbasis)
+    auto = surface_points.refine_to_surface_points(src, tgt, T, embedding="auto")
+    positions = surface_points.refine_to_surface_points(src, tgt, T, embedding="positions")
+    assert np.array_equal(auto.face, positions.face)
+
+
 def _bumpy_sphere(subdiv: int) -> tuple[np.ndarray, np.ndarray]:
     """An icosphere with smooth bumps: no symmetry, so no repeated eigenvalues."""
     v, f = icosphere(subdiv)

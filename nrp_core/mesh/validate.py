@@ -17,6 +17,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.rows import unique_id_rows, unique_rows_bitwise
 from nrp_core.mesh.shape import Shape
 
 #: Largest accepted mesh, in vertices: large pairs are matched on proxies, and above two
@@ -95,34 +96,6 @@ def too_many(name: str, n: int, limit: int, what: str) -> NRPInputError:
         f"modifier) and match the decimated copies, or raise the limit (${env}, or {arg}= in Python) if "
         "this machine can take it."
     )
-
-
-def _unique_rows_bitwise(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(first_index (u,), inverse (n,))`` of the distinct rows of ``v (n, 3) float64``, rows
-    equal bit for bit (as ``np.unique(v, axis=0)``, but by a lexicographic sort of the bits):
-    ``first_index[g]`` is the first row of group ``g``, ``inverse[i]`` the group of row ``i``."""
-    bits = np.ascontiguousarray(v, dtype=np.float64).view(np.int64).reshape(v.shape)
-    order = np.lexsort(bits.T[::-1])  # stable: equal rows keep their order
-    srt = bits[order]
-    new = np.ones(len(order), dtype=bool)
-    new[1:] = (srt[1:] != srt[:-1]).any(axis=1)
-    group = np.cumsum(new) - 1
-    inverse = np.empty(len(order), dtype=np.int64)
-    inverse[order] = group
-    return order[new].astype(np.int64), inverse
-
-
-def _unique_id_rows(rows: np.ndarray, n: int, **kwargs):
-    """``np.unique`` of the rows of ``rows (m, k <= 3)``, vertex ids below ``n``, with ``kwargs``
-    (``return_index``, ``return_counts``): by one int64 key per row (a 1-D sort, far faster than
-    ``axis=0``) when ``k`` keys of ``bits(n)`` bits fit in 63 bits, else by rows."""
-    bits = max(int(n - 1).bit_length(), 1)
-    if bits * rows.shape[1] > 63:
-        return np.unique(rows, axis=0, **kwargs)
-    key = np.zeros(rows.shape[0], dtype=np.int64)
-    for j in range(rows.shape[1]):
-        key = (key << bits) | rows[:, j].astype(np.int64)
-    return np.unique(key, **kwargs)
 
 
 def check_faces_per_vertex(name: str, n_vertices: int, n_faces: int) -> None:
@@ -315,7 +288,7 @@ def make_shape(
     _check_extent(v, f, name)
 
     # Merge exact duplicates, keeping first-occurrence order (no repairs: identity map).
-    first_idx, inverse = _unique_rows_bitwise(v)
+    first_idx, inverse = unique_rows_bitwise(v)
     order = np.argsort(first_idx, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
@@ -348,7 +321,7 @@ def make_shape(
                 f"'{name}': every face is degenerate (zero area or repeated corners). "
                 "Fix: the mesh has no usable surface; check the export, or pass it as a point cloud without faces."
             )
-        _, uniq = _unique_id_rows(np.sort(f, axis=1), v.shape[0], return_index=True)
+        _, uniq = unique_id_rows(np.sort(f, axis=1), v.shape[0], return_index=True)
         if uniq.size < f.shape[0]:
             warnings.append(f"dropped {f.shape[0] - uniq.size} duplicate faces")
             keep_faces = np.sort(uniq)
@@ -369,7 +342,7 @@ def make_shape(
     if f.shape[0]:
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        _, counts = _unique_id_rows(e, v.shape[0], return_counts=True)
+        _, counts = unique_id_rows(e, v.shape[0], return_counts=True)
         nm = int((counts > 2).sum())
         if nm:
             warnings.append(f"{nm} non-manifold edges (shared by more than two faces): using a robust Laplacian")

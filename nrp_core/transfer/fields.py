@@ -56,10 +56,10 @@ def surface_points_for(
         found &= T >= 0
         if found.all():
             return own
-        refined = refine_to_surface_points(source, target, T, k=k, embedding="spectral")
+        refined = refine_to_surface_points(source, target, T, k=k, embedding="auto")
         face = np.where(found, own.face, refined.face)
         return SurfacePoints(face, np.where(found[:, None], own.bary, refined.bary))
-    return refine_to_surface_points(source, target, T, k=k, embedding="vertex" if precision == "vertex" else "spectral")
+    return refine_to_surface_points(source, target, T, k=k, embedding="vertex" if precision == "vertex" else "auto")
 
 
 def transfer_field(

@@ -7,6 +7,13 @@ spectral position ``Phi_T[i] C`` in the source's eigenbasis, and that position i
 projected onto the source triangles around its matched vertex (faces of the 1-ring
 of T[i]) in the k-dimensional embedding. Fields interpolated at those surface points
 are smooth wherever the map is, instead of piecewise constant.
+
+Above :data:`SPECTRAL_UP_TO_VERTICES` vertices (either mesh) the eigenbases would cost more
+than the whole proxied match and memory in proportion to the mesh, so the ``auto``
+embedding is ``positions``: each target vertex's smooth position is the mean of the 3-D
+source positions its target 1-ring is matched to, projected the same way onto the source
+triangles around T[i] in 3-D. Candidates are searched in chunks of target vertices, so the
+memory is a few vectors per vertex.
 """
 
 from __future__ import annotations
@@ -18,8 +25,12 @@ import scipy.sparse as sp
 
 from nrp_core.mesh.closest_point import closest_point_barycentric
 from nrp_core.mesh.neighbourhoods import adjacency, vertex_faces
+from nrp_core.mesh.rows import unique_id_rows
 from nrp_core.mesh.shape import Shape
 from nrp_core.spectral import eigenbasis
+
+SPECTRAL_UP_TO_VERTICES = 64_000  # the proxied match's threshold (nrp_core.fmaps.multires)
+CANDIDATE_CHUNK = 50_000  # target vertices whose candidate faces are compared at once
 
 
 @dataclass(frozen=True)
@@ -58,8 +69,10 @@ def refine_to_surface_points(
     """Surface points on ``source`` for a vertex map ``T`` TARGET -> SOURCE.
 
     ``T``: ``(n_target_internal,) int64`` source internal vertex per target internal
-    vertex, -1 none. ``embedding``: ``spectral`` (smoothed functional-map embedding,
-    the default) or ``vertex`` (no refinement: the matched vertex itself).
+    vertex, -1 none. ``embedding``: ``spectral`` (smoothed functional-map embedding of ``k``
+    eigenfunctions), ``positions`` (smoothed 3-D positions, for large meshes), ``auto``
+    (``spectral`` up to :data:`SPECTRAL_UP_TO_VERTICES` vertices, else ``positions``) or
+    ``vertex`` (no refinement: the matched vertex itself).
     Returns :class:`SurfacePoints` with one point per target internal vertex.
     """
     source.require_faces("surface-point transfer")
@@ -67,6 +80,9 @@ def refine_to_surface_points(
     ok = T >= 0
     n_t = target.n_vertices
     VF = vertex_faces(source.faces, source.n_vertices)
+    if embedding == "auto":
+        large = max(source.n_vertices, target.n_vertices) > SPECTRAL_UP_TO_VERTICES
+        embedding = "positions" if large else "spectral"
     if embedding == "vertex" or not ok.any():
         face = np.full(n_t, -1, dtype=np.int64)
         bary = np.zeros((n_t, 3))
@@ -75,18 +91,47 @@ def refine_to_surface_points(
         corner = np.argmax(source.faces[face[ok]] == T[ok][:, None], axis=1)
         bary[np.flatnonzero(ok), corner] = 1.0
         return SurfacePoints(face, bary)
-    k_eff = int(min(k, source.n_vertices - 2, target.n_vertices - 2))
-    es, et = eigenbasis(source, k_eff), eigenbasis(target, k_eff)
-    phi_s, phi_t = es.evecs[:, :k_eff], et.evecs[:, :k_eff]
-    C = phi_t[ok].T @ (et.mass[ok, None] * phi_s[T[ok]])  # (k, k): source coefficients -> target
-    emb = phi_t @ C  # (n_t, k) smooth image of each target vertex in source spectral coordinates
-    # candidate faces: faces of the 1-ring of T[i]
+    if embedding == "spectral":
+        k_eff = int(min(k, source.n_vertices - 2, target.n_vertices - 2))
+        es, et = eigenbasis(source, k_eff), eigenbasis(target, k_eff)
+        phi_s, phi_t = es.evecs[:, :k_eff], et.evecs[:, :k_eff]
+        C = phi_t[ok].T @ (et.mass[ok, None] * phi_s[T[ok]])  # (k, k): source coefficients -> target
+        emb = phi_t @ C  # (n_t, k) smooth image of each target vertex in source spectral coordinates
+    elif embedding == "positions":
+        phi_s = np.asarray(source.vertices, dtype=np.float64)
+        emb = _smoothed_images(target, T, phi_s)
+    else:
+        raise ValueError(f"unknown embedding {embedding!r}")
     ring = adjacency(source.edges, source.n_vertices) + sp.identity(source.n_vertices, format="csr")
-    cand = (ring @ VF).tocsr()
-    cand.data[:] = 1.0
-    rows_t = np.flatnonzero(ok)
-    sub = cand[T[rows_t]].tocoo()
-    pt = rows_t[sub.row]
+    face = np.full(n_t, -1, dtype=np.int64)
+    out_b = np.zeros((n_t, 3))
+    rows_ok = np.flatnonzero(ok)
+    for start in range(0, len(rows_ok), CANDIDATE_CHUNK):
+        rows_t = rows_ok[start : start + CANDIDATE_CHUNK]
+        f, b = _closest_candidates(source, ring, VF, phi_s, T[rows_t], emb[rows_t])
+        face[rows_t], out_b[rows_t] = f, b
+    return SurfacePoints(face, out_b)
+
+
+def _smoothed_images(target: Shape, T: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """``(n_t, d)``: per target vertex the mean of ``coords[T[j]]`` over its 1-ring and itself
+    (matched vertices only; unmatched rows keep 0)."""
+    ok = T >= 0
+    A = adjacency(target.edges, target.n_vertices) + sp.identity(target.n_vertices, format="csr")
+    A = (A @ sp.diags(ok.astype(np.float64))).tocsr()
+    images = np.where(ok[:, None], coords[np.maximum(T, 0)], 0.0)
+    count = np.asarray(A.sum(axis=1)).ravel()
+    return (A @ images) / np.maximum(count, 1.0)[:, None]
+
+
+def _closest_candidates(
+    source: Shape, ring: sp.csr_matrix, VF: sp.csr_matrix, phi_s: np.ndarray, matched: np.ndarray, emb: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """For rows matched to source vertices ``matched (m,)`` with embedded positions ``emb (m, d)``:
+    the source face of the 1-ring of each matched vertex whose triangle (in ``phi_s (n_s, d)``
+    coordinates) is closest, ``(face (m,) int64, bary (m, 3))``."""
+    sub = (ring[matched] @ VF).tocoo()  # faces touching the 1-ring of each matched vertex
+    pt = sub.row.astype(np.int64)
     fc = sub.col.astype(np.int64)
     corners = source.faces[fc]
     bary = closest_point_barycentric(emb[pt], phi_s[corners[:, 0]], phi_s[corners[:, 1]], phi_s[corners[:, 2]])
@@ -96,11 +141,11 @@ def refine_to_surface_points(
     first = np.ones(order.size, dtype=bool)
     first[1:] = pt[order][1:] != pt[order][:-1]
     best = order[first]
-    face = np.full(n_t, -1, dtype=np.int64)
-    out_b = np.zeros((n_t, 3))
+    face = np.full(len(matched), -1, dtype=np.int64)
+    out = np.zeros((len(matched), 3))
     face[pt[best]] = fc[best]
-    out_b[pt[best]] = bary[best]
-    return SurfacePoints(face, out_b)
+    out[pt[best]] = bary[best]
+    return face, out
 
 
 def surface_points_from_corners(
@@ -120,7 +165,7 @@ def surface_points_from_corners(
     ok = np.all(inner >= 0, axis=1)
     F = np.sort(source.faces, axis=1)
     Q = np.sort(inner[ok], axis=1)
-    rows, inverse = np.unique(np.vstack([F, Q]), axis=0, return_inverse=True)
+    rows, inverse = unique_id_rows(np.vstack([F, Q]), source.n_vertices, return_inverse=True)
     inverse = inverse.ravel()
     face_of_row = np.full(rows.shape[0], -1, dtype=np.int64)
     face_of_row[inverse[: F.shape[0]]] = np.arange(F.shape[0])
