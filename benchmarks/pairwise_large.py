@@ -1,7 +1,7 @@
 """A ~50k-vertex full pair end to end (issue #11's large-mesh speed figure), with its accuracy.
 
 The shared data holds no full pair that large, so one is made from a FAUST_r test pair:
-each mesh is subdivided twice (igl.upsample, 4x faces each time, ~80k vertices) and
+each mesh is subdivided twice (midpoint subdivision, 4x faces each time, ~80k vertices) and
 decimated back to ``--faces`` faces (igl.decimate, default 100k faces, ~50k vertices).
 The two meshes are then differently tessellated, as real scans are. Ground truth: each
 new source vertex takes its nearest original source vertex, that vertex's ground truth
@@ -39,6 +39,8 @@ sys.path.insert(0, str(REPO))
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
+from nrp_core.mesh.decimate import manifold_faces  # noqa: E402
+from nrp_core.mesh.subdivide import subdivided  # noqa: E402
 
 
 def write_off(path: Path, V: np.ndarray, F: np.ndarray) -> None:
@@ -52,7 +54,10 @@ def remesh(V: np.ndarray, F: np.ndarray, n_faces: int, levels: int = 2) -> tuple
     """``levels`` midpoint subdivisions (``(V, F)`` float64/int64), then edge-collapse decimation to ``n_faces`` faces."""
     import igl
 
-    U, G = igl.upsample(V, F.astype(np.int64), levels)
+    # not igl.upsample, and igl.decimate without the non-manifold faces: on such edges (some FAUST
+    # meshes have them) libigl writes out of bounds
+    U, G = subdivided(V, F, levels)
+    G = manifold_faces(G)
     W, H = igl.decimate(np.asfortranarray(U), np.asfortranarray(G, dtype=np.int32), int(n_faces))[:2]
     if len(H) > 1.01 * n_faces:
         raise SystemExit(f"igl.decimate stopped at {len(H)} faces (asked {n_faces})")

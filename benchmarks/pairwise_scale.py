@@ -2,7 +2,7 @@
 mesh against one plain ``eigsh(k=100)`` and the same pair at 5k, plus TOSCA hi-res pairs
 against their TOSCA_r 5k counterparts.
 
-Pairs: FAUST_r test pairs (``--pairs``, default 0 5 11; the 1M pair from the first only), each mesh subdivided (``igl.upsample``, 3 levels for 100k,
+Pairs: FAUST_r test pairs (``--pairs``, default 0 5 11; the 1M pair from the first only), each mesh subdivided (midpoint subdivision, 3 levels for 100k,
 4 for 1M) and decimated back (``igl.decimate``) independently, so the two meshes are
 tessellated differently, as in ``pairwise_large.py``. Both are written as binary PLY.
 

@@ -1,7 +1,6 @@
 """Large pairs matched on decimated proxies and lifted to every vertex (nrp_core.fmaps.multires,
 nrp_core.mesh.proxy)."""
 
-import igl
 import numpy as np
 import pytest
 from conftest import icosphere
@@ -17,6 +16,7 @@ from nrp_core.mesh import load_shape, make_shape
 from nrp_core.mesh.components import subshape
 from nrp_core.mesh.decimate import mean_spacing
 from nrp_core.mesh.proxy import blend_corner_points, blend_corner_values
+from nrp_core.mesh.subdivide import subdivided
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +107,7 @@ def test_a_proxied_faust_pair_is_as_accurate_as_the_5k_pair(data_dir):
     s5, t5 = load_shape(pair.source), load_shape(pair.target)
     gt = pair.ground_truth(s5.n_original)
     base = 100 * evaluate_map(match_shapes(s5, t5, "full").target, gt, t5)["mean_error"]
-    big = [make_shape(*igl.upsample(s.vertices, s.faces, 1), name=f"{s.name}_x4") for s in (s5, t5)]
+    big = [make_shape(*subdivided(s.vertices, s.faces, 1), name=f"{s.name}_x4") for s in (s5, t5)]
     m = match_shapes(big[0], big[1], "full", resolution="proxy")
     assert "proxies" in m.meta["resolution"] and m.meta["proxy_vertices"]["source"] < big[0].n_vertices
     assert m.n_source == big[0].n_original and (m.target >= 0).all()
