@@ -107,7 +107,7 @@ def match_shapes(
     if mode == "auto":
         detected, detect_info = detect_mode(source, target)
     p = match_params(detected, params, options)
-    plan = plan_pair(source, target, detected, resolution=resolution)
+    plan = plan_pair(source, target, detected, resolution=resolution, progress=lambda f, m: report(0.05 * f, m))
     if plan.proxied:
         return _match_on_proxies(plan, source, target, mode, detected, detect_info, params, options, report, cache, t0)
     store = as_disk_cache(cache)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from nrp_core.errors import NRPInputError
+from nrp_core.progress import reports_progress
 from nrp_core.scene_calls import sub_progress
 
 from .. import mesh_io
@@ -317,6 +318,7 @@ class TransferTask(Task):
     def compute(self, data: TransferData, progress: ProgressFn) -> dict[str, Any]:
         return core_call(self.transfer_pieces, {"data": data}, data.cache, takes_cache=False).run(progress=progress)
 
+    @reports_progress  # ticks from deep inside (surface points of large meshes) reach the bar
     def transfer_pieces(self, data: TransferData, progress: ProgressFn) -> dict[str, Any]:
         """Worker thread, no bpy: ``{"pieces": {target name: [(Piece, values)]}, "seconds": float}``."""
         from nrp_core.transfer import surface_points_for

@@ -75,12 +75,28 @@ def _rotations(
     return R
 
 
+#: Points queried at once by :func:`surface_points_near` (more are queried in chunks, with
+#: progress ticks between them).
+CLOSEST_POINT_CHUNK = 100_000
+
+
 def surface_points_near(points: np.ndarray, target: Shape) -> tuple[np.ndarray, np.ndarray]:
     """Closest points on the target surface to ``points (n, 3)``: ``(face (n,) int64, bary (n, 3))``,
     target internal faces and barycentric weights of their corners (rows sum to 1)."""
     V = np.asarray(target.vertices, dtype=np.float64)
     F = np.asarray(target.faces, dtype=np.int64)
-    _, face, closest = igl.point_mesh_squared_distance(np.asarray(points, dtype=np.float64), V, F)
+    P = np.asarray(points, dtype=np.float64)
+    if len(P) <= CLOSEST_POINT_CHUNK:
+        _, face, closest = igl.point_mesh_squared_distance(P, V, F)
+    else:  # one tree, queried in chunks: progress moves and Esc is heard on large meshes
+        tree = igl.AABB()
+        tree.init(V, F)
+        face = np.empty(len(P), dtype=np.int64)
+        closest = np.empty((len(P), 3))
+        for start in range(0, len(P), CLOSEST_POINT_CHUNK):
+            part = slice(start, start + CLOSEST_POINT_CHUNK)
+            _, face[part], closest[part] = tree.squared_distance(V, F, np.ascontiguousarray(P[part]))
+            tick(start / len(P), "closest points")
     face = np.asarray(face, dtype=np.int64).ravel()
     corners = F[face]
     bary = closest_point_barycentric(closest, V[corners[:, 0]], V[corners[:, 1]], V[corners[:, 2]])

@@ -34,6 +34,7 @@ from nrp_core.mesh.decimate import mean_spacing
 from nrp_core.mesh.proxy import blend_corner_points, blend_corner_values, proxy_of
 from nrp_core.mesh.shape import Shape
 from nrp_core.modes import MATCH_RESOLUTIONS as RESOLUTIONS
+from nrp_core.progress import ProgressFn, tick
 
 #: A pair is matched on proxies when either mesh has more vertices than this.
 PROXY_ABOVE_VERTICES = 64_000
@@ -69,10 +70,12 @@ def plan_pair(
     above: int = PROXY_ABOVE_VERTICES,
     proxy_vertices: int = PROXY_VERTICES,
     keep_ratio: float = 0.8,
+    progress: ProgressFn | None = None,
 ) -> PairProxies:
     """The shapes to match for the resolved ``mode`` (see the module doc). ``resolution``:
     ``"auto"`` proxies a pair with a mesh above ``above`` vertices, ``"proxy"`` any pair
-    with a mesh above ``proxy_vertices / keep_ratio``, ``"full"`` none."""
+    with a mesh above ``proxy_vertices / keep_ratio``, ``"full"`` none. ``progress(fraction,
+    message)`` hears of each decimation as it starts (fractions 0 and 0.5)."""
     if resolution not in RESOLUTIONS:
         raise NRPInputError(f"unknown resolution '{resolution}'. Fix: use one of {', '.join(RESOLUTIONS)}.")
     big = max(source.n_vertices, target.n_vertices)
@@ -83,7 +86,12 @@ def plan_pair(
     else:
         h2 = max(source.area, target.area) / proxy_vertices
         sizes = (source.area / h2, target.area / h2)
-    ps, pt = (proxy_of(s, n, keep_ratio) for s, n in zip((source, target), sizes))
+    proxies = []
+    for i, (shape, n) in enumerate(zip((source, target), sizes)):
+        if progress is not None:
+            progress(i / 2, f"making a proxy of '{shape.name}' ({shape.n_vertices:,} vertices)")
+        proxies.append(proxy_of(shape, n, keep_ratio))
+    ps, pt = proxies
     return PairProxies(ps, pt, ps is not source or pt is not target)
 
 
@@ -133,8 +141,10 @@ def lift_map(m: Map, plan: PairProxies, source: Shape, target: Shape) -> Map:
         corner_ok = ok[corners]
         conf = blend_corner_values(conf[corners], bary, corner_ok)
         pts, ok = blend_corner_points(pts[corners], bary, corner_ok, 2.0 * mean_spacing(pt))
+    tick(detail="nearest vertices")
     t_int = np.full(source.n_vertices, -1, dtype=np.int64)
     t_int[ok] = cKDTree(target.vertices).query(pts[ok])[1]
+    tick(detail="surface points")
     extras: dict[str, np.ndarray] = {}
     if "surface_corners" in m.extras:
         s_corners = np.full((source.n_vertices, 3), -1, dtype=np.int64)

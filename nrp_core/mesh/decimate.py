@@ -9,6 +9,7 @@ from nrp_core.errors import NRPInputError
 from nrp_core.mesh.frame import canonical_frame, on_grid
 from nrp_core.mesh.shape import Shape
 from nrp_core.mesh.validate import make_shape
+from nrp_core.progress import tick
 
 
 def mean_spacing(shape: Shape) -> float:
@@ -39,9 +40,12 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     # collapse in the surface's own frame: the greedy order then does not depend on placement or units
     centre, axes, unit = canonical_frame(np.asarray(shape.vertices, np.float64), shape.faces)
     V = on_grid((np.asarray(shape.vertices, np.float64) - centre) @ axes / unit)
+    tick(detail="checking faces")
     # libigl's collapses need a manifold mesh: they run without the faces at fault, and are never
     # handed a mesh they would refuse part-way
-    v, f = _qslim(V, manifold_faces(shape.faces), goal)
+    F = manifold_faces(shape.faces)
+    tick(detail="collapsing edges")
+    v, f = _qslim(V, F, goal)
     v = v @ axes.T * unit + centre
     if f.shape[0] == 0:
         raise NRPInputError(

@@ -27,6 +27,7 @@ from nrp_core.mesh.closest_point import closest_point_barycentric
 from nrp_core.mesh.neighbourhoods import adjacency, vertex_faces
 from nrp_core.mesh.rows import unique_id_rows
 from nrp_core.mesh.shape import Shape
+from nrp_core.progress import tick
 from nrp_core.spectral import eigenbasis
 
 SPECTRAL_UP_TO_VERTICES = 64_000  # the proxied match's threshold (nrp_core.fmaps.multires)
@@ -110,6 +111,7 @@ def refine_to_surface_points(
         rows_t = rows_ok[start : start + CANDIDATE_CHUNK]
         f, b = _closest_candidates(source, ring, VF, phi_s, T[rows_t], emb[rows_t])
         face[rows_t], out_b[rows_t] = f, b
+        tick(start / len(rows_ok), "surface points")
     return SurfacePoints(face, out_b)
 
 
