@@ -10,7 +10,7 @@ the same-run baseline, a worker thread, and the main thread polls ``job.status``
 modal timer would, then runs ``task.apply``.
 
 Measured per size (FAUST_r ``tr_reg_010 -> tr_reg_000``; "80k" is that pair subdivided twice
-with ``igl.upsample``):
+with midpoint subdivision, ``nrp_core.mesh.subdivide``):
 
 - ``max_progress_gap_s``: the longest time between two changes of the job's (fraction,
   message) during a whole match (target: at most 2 s);
@@ -63,7 +63,7 @@ TIMER = 0.1  # the modal operator's timer interval, s
 
 def pair_meshes(size: str):
     """``[(name, V, F), (name, V, F)]`` of the FAUST_r pair, subdivided for ``80k``."""
-    import igl
+    from nrp_core.mesh.subdivide import subdivided
 
     root = datasets.find_shared_data()
     if root is None:
@@ -73,7 +73,7 @@ def pair_meshes(size: str):
         s = load_shape(Path(root) / "faust_r_5k" / "off" / f"{name}.off")
         V, F = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
         if size == "80k":
-            V, F = igl.upsample(V, F, 2)
+            V, F = subdivided(V, F, 2)
         out.append((name, np.asarray(V), np.asarray(F)))
     return out
 
@@ -115,11 +115,16 @@ def build_scene(meshes):
 
 def drive(cache_dir: str, use_process: bool, cancel_at: float | None = None) -> dict:
     """One interactive Match as the modal operator runs it; see the module docstring."""
+    return drive_task(MatchTask(mode="full", cache=CacheChoice(cache_dir)), use_process, cancel_at)
+
+
+def drive_task(task, use_process: bool, cancel_at: float | None = None) -> dict:
+    """One add-on task (Match, a transfer, ...) run as the modal operator runs it: read on the
+    main thread, computed in a worker process or thread, polled, applied (module docstring)."""
     ctx = bpy.context
     before = scene_fingerprint()
     steps: dict[str, float] = {}
     t = time.perf_counter()
-    task = MatchTask(mode="full", cache=CacheChoice(cache_dir))
     data = task.read(ctx)
     steps["read"] = time.perf_counter() - t
     job = start_job(task, data, use_process)

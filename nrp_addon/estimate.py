@@ -22,9 +22,15 @@ SHOW_ABOVE = 20_000
 
 #: Measured seconds of ``match_shapes(mode="full")`` for a pair of meshes of about the
 #: given vertex count each: FAUST_r tr_reg_002 -> 007, remeshed by benchmarks/pairwise_large.py's
-#: ``remesh`` (subdivided, decimated), cold cache, on a 2-core machine. 5k and 50k:
-#: benchmarks/results/pairwise_large.json; 20k and 80k: one run each.
-MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8, 80_000: 177.0}}
+#: ``remesh`` (subdivided, decimated), cold cache, on a 2-core machine. "match": matched at
+#: full resolution (5k and 50k: benchmarks/results/pairwise_large.json; 20k: one run);
+#: "match_proxied": above :data:`PROXIED_ABOVE` vertices, matched on proxies
+#: (benchmarks/results/pairwise_scale.json: the median of three 100k pairs, the 1M pair).
+MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8}, "match_proxied": {100_000: 18.1, 1_000_000: 97.5}}
+
+#: Pairs with a mesh above this many vertices are matched on proxies
+#: (``nrp_core.fmaps.multires.PROXY_ABOVE_VERTICES``).
+PROXIED_ABOVE = 64_000
 
 #: Steepest growth (log-log slope) assumed beyond the largest measured mesh.
 _MAX_SLOPE = 2.0
@@ -36,9 +42,11 @@ _PARTS = (23.0, 55_000)
 _PUZZLE_PAIR = (7.0, 3_000)
 
 
-def _match_curve(n: float) -> float:
-    """Seconds of one full match of two meshes of ``n`` vertices each (log-log interpolation)."""
-    pts = sorted(MEASURED["match"].items())
+def _match_curve(n: float, proxied: bool = True) -> float:
+    """Seconds of one full match of two meshes of ``n`` vertices each (log-log interpolation of
+    the full-resolution figures, or above :data:`PROXIED_ABOVE` of the proxied ones when
+    ``proxied``)."""
+    pts = sorted(MEASURED["match_proxied" if proxied and n > PROXIED_ABOVE else "match"].items())
     x = np.log([k for k, _ in pts])
     y = np.log([v for _, v in pts])
     ln = math.log(max(n, 1.0))
@@ -69,7 +77,7 @@ def estimate_seconds(method: str, vertex_counts: Sequence[int]) -> float | None:
         p = len(counts)
         return float(
             sum(
-                sec * _match_curve((counts[i] + counts[j]) / 2) / _match_curve(size)
+                sec * _match_curve((counts[i] + counts[j]) / 2, proxied=False) / _match_curve(size)
                 for i in range(p)
                 for j in range(i + 1, p)
             )

@@ -336,10 +336,13 @@ def test_unapplied_transform_is_said(scene):
     assert b.name == data.reference.name
 
 
-def test_mesh_too_large_for_the_method(scene):
-    from nrp_addon.tasks.common import vertex_limit
+def test_mesh_too_large_for_the_method(scene, monkeypatch):
+    from nrp_addon.tasks import common
+    from nrp_core.mesh import MAX_VERTICES
 
-    n = int(np.ceil(np.sqrt(vertex_limit("match") + 1)))
+    assert common.vertex_limit("match") == MAX_VERTICES  # large pairs are matched on proxies
+    monkeypatch.setitem(common.VERTEX_LIMITS, "match", 10_000)  # the refusal, on a small mesh
+    n = int(np.ceil(np.sqrt(common.vertex_limit("match") + 1)))
     x, y = np.meshgrid(np.arange(n, dtype=np.float64), np.arange(n, dtype=np.float64))
     V = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], axis=1)
     i = (np.arange(n - 1)[None, :] + n * np.arange(n - 1)[:, None]).ravel()

@@ -100,13 +100,18 @@ def test_pull_colors_keeps_partner_colour_and_grey():
 
 # --------------------------------------------------------------------- estimate
 def test_estimate_reproduces_the_measurements_and_grows():
-    for n, sec in estimate.MEASURED["match"].items():
-        assert estimate.estimate_seconds("match", [n, n]) == pytest.approx(sec, rel=1e-6)
-    sizes = [2_000, 5_000, 10_000, 20_000, 35_000, 50_000, 80_000, 120_000]
-    t = [estimate.estimate_seconds("match", [n, n]) for n in sizes]
-    assert all(b > a for a, b in zip(t, t[1:]))
+    from nrp_core.fmaps.multires import PROXY_ABOVE_VERTICES
+
+    assert estimate.PROXIED_ABOVE == PROXY_ABOVE_VERTICES
+    for curve in ("match", "match_proxied"):
+        for n, sec in estimate.MEASURED[curve].items():
+            assert estimate.estimate_seconds("match", [n, n]) == pytest.approx(sec, rel=1e-6)
+    for sizes in ([2_000, 5_000, 10_000, 20_000, 35_000, 50_000, 64_000], [70_000, 120_000, 500_000, 2_000_000]):
+        t = [estimate.estimate_seconds("match", [n, n]) for n in sizes]
+        assert all(b > a for a, b in zip(t, t[1:]))  # grows within each regime
     # two meshes matched onto one reference: two pairs
-    assert estimate.estimate_seconds("match", [50_000, 50_000, 50_000]) == pytest.approx(2 * t[5])
+    t50 = estimate.estimate_seconds("match", [50_000, 50_000])
+    assert estimate.estimate_seconds("match", [50_000, 50_000, 50_000]) == pytest.approx(2 * t50)
     assert estimate.estimate_seconds("parts", [500, 30_000, 30_000]) > estimate.estimate_seconds("parts", [500, 30_000])
     assert estimate.estimate_seconds("puzzle", [5_000] * 4) > estimate.estimate_seconds("puzzle", [5_000] * 3)
     assert estimate.estimate_seconds("transfer", [50_000, 50_000]) is None

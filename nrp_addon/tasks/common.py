@@ -9,13 +9,15 @@ from __future__ import annotations
 from typing import Any
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh import MAX_VERTICES
 
 from .. import mesh_io
 from ..mesh_io import MeshArrays, type_phrase
 
-#: Largest mesh (vertices) each method accepts from the add-on. Above this a run takes many
-#: minutes in the UI; the message tells the user to decimate or use the command line.
-VERTEX_LIMITS = {"match": 150_000, "parts": 100_000, "puzzle": 100_000}
+#: Largest mesh (vertices) each method accepts from the add-on. Match takes the core's limit
+#: (large pairs are matched on proxies); above the others' a run takes many minutes in the
+#: UI. The message tells the user to decimate or use the command line.
+VERTEX_LIMITS = {"match": MAX_VERTICES, "parts": 100_000, "puzzle": 100_000}
 
 
 def vertex_limit(method: str) -> int:
