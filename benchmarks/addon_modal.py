@@ -49,6 +49,7 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from blender_helpers import add_mesh, fresh_scene, scene_fingerprint, select  # noqa: E402
 
+from benchmarks.child_memory import high_water_gb  # noqa: E402
 from nrp_addon.tasks.base import start_job  # noqa: E402
 from nrp_addon.tasks.core_call import CacheChoice  # noqa: E402
 from nrp_addon.tasks.match import MatchTask  # noqa: E402
@@ -133,10 +134,14 @@ def drive_task(task, use_process: bool, cancel_at: float | None = None) -> dict:
     next_timer = t0 + TIMER
     timeline = []
     cancelled_at = None
+    worker = getattr(job, "_process", None)  # the worker process, when the job runs in one
+    worker_peak = 0.0
     while not job.done:
         t_sleep = time.perf_counter()
         time.sleep(POLL)
         now = time.perf_counter()
+        if worker is not None:  # its own high-water mark, sampled every poll
+            worker_peak = max(worker_peak, high_water_gb(worker.pid) or 0.0)
         max_late = max(max_late, now - t_sleep - POLL)
         if now >= next_timer:  # the modal timer: read the status for the bar and the status line
             next_timer = now + TIMER
@@ -150,6 +155,8 @@ def drive_task(task, use_process: bool, cancel_at: float | None = None) -> dict:
             cancelled_at = now
     t_done = time.perf_counter()
     out = {"seconds": t_done - t0, "max_wake_lateness_s": max_late, "steps_s": steps}
+    if worker is not None:
+        out["worker_peak_GB"] = worker_peak
     if cancel_at is not None:
         out.update(
             cancel_at_s=cancel_at,

@@ -105,10 +105,12 @@ def read_key(ob, key: str) -> np.ndarray:
     return buf.reshape(-1, 3).astype(np.float64)
 
 
-def peak_rss_gb() -> dict:
+def peak_rss_gb(run: dict) -> dict:
+    """The Blender process's peak so far and the worker process's own (``VmHWM`` sampled every
+    poll; ``getrusage(RUSAGE_CHILDREN)`` would report the Blender process's peak at the spawn)."""
     return {
         "blender_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
-        "largest_worker": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1e6,
+        "worker": run.get("worker_peak_GB"),
     }
 
 
@@ -120,7 +122,7 @@ def step_row(run: dict) -> dict:
         "apply_s": run["steps_s"]["apply"],
         "max_progress_gap_s": run["max_progress_gap_s"],
         "max_hitch_s": run["max_hitch_s"],
-        "peak_rss_GB": peak_rss_gb(),
+        "peak_rss_GB": peak_rss_gb(run),
         "timeline": run["timeline"],
     }
 

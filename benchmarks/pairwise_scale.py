@@ -9,7 +9,8 @@ tessellated differently, as in ``pairwise_large.py``. Both are written as binary
 Timed: the ``nrp match SOURCE TARGET -o OUT.npz --mode full`` command in a child process
 (interpreter start, reading, proxies, matching, lifting, writing), cold cache (after one
 untimed warm-up run that fills numba's compiled-kernel cache), once per
-pair, with its peak resident memory (``wait4``). Beside it, in the same run, per pair: one
+pair, with its peak resident memory (the child's own ``VmHWM``, written at its exit:
+``benchmarks/child_memory.py``). Beside it, in the same run, per pair: one
 ``scipy.sparse.linalg.eigsh(L, k=100, M, sigma=-1e-8)`` of the 100k source (cotangent
 Laplacian and Voronoi mass built beforehand, untimed), and the original 5k pair the same way.
 
@@ -46,6 +47,7 @@ from scipy.spatial import cKDTree
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.child_memory import NRP_WITH_PEAK  # noqa: E402
 from benchmarks.pairwise_large import remesh  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
@@ -62,26 +64,30 @@ def write_ply(path: Path, V: np.ndarray, F: np.ndarray) -> None:
     trimesh.Trimesh(V, F, process=False).export(path)
 
 
-def nrp_command() -> list[str]:
-    exe = Path(sys.executable).parent / "nrp"
-    return (
-        [str(exe)]
-        if exe.is_file()
-        else [sys.executable, "-c", "from nrp_core.cli import main; raise SystemExit(main())"]
-    )
-
-
 def timed_cli(src: Path, tgt: Path, out: Path, cache: Path) -> tuple[float, float, Map]:
-    """``(seconds, peak_rss_GB, map)`` of one ``nrp match`` child process with a cold cache."""
+    """``(seconds, peak_rss_GB, map)`` of one ``nrp match`` child process with a cold cache
+    (the ``nrp`` command's code run by ``python -c``, reporting its own peak)."""
     env = dict(os.environ, NRP_CACHE_DIR=str(cache))
+    peak = out.with_suffix(".peak_kb")
+    cmd = [
+        sys.executable,
+        "-c",
+        NRP_WITH_PEAK,
+        str(peak),
+        "match",
+        str(src),
+        str(tgt),
+        "-o",
+        str(out),
+        "--mode",
+        "full",
+    ]
     t0 = time.perf_counter()
-    proc = subprocess.Popen([*nrp_command(), "match", str(src), str(tgt), "-o", str(out), "--mode", "full"], env=env)
-    _, status, usage = os.wait4(proc.pid, 0)
+    code = subprocess.call(cmd, env=env)
     sec = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise SystemExit(f"nrp match failed ({proc.returncode}) on {src.name}")
-    return sec, usage.ru_maxrss / 1e6, Map.load(out)
+    if code != 0:
+        raise SystemExit(f"nrp match failed ({code}) on {src.name}")
+    return sec, int(peak.read_text()) * 1e3 / 1e9, Map.load(out)
 
 
 def timed_eigsh(path: Path) -> float:

@@ -13,7 +13,7 @@ from nrp_core.fmaps.detect import detect_mode
 from nrp_core.fmaps.full import match_full
 from nrp_core.fmaps.full.components import match_full_components
 from nrp_core.fmaps.full.quality import quality_of
-from nrp_core.fmaps.full.two_way import RECHECK_BELOW, with_second_opinion
+from nrp_core.fmaps.full.two_way import RECHECK_BELOW, agreed_both_ways, with_second_opinion
 from nrp_core.fmaps.multires import lift_map, plan_pair, second_plan
 from nrp_core.fmaps.params import MATCH_PARAMS
 from nrp_core.fmaps.partial import match_partial
@@ -157,8 +157,9 @@ def _match_on_proxies(plan, source, target, mode, detected, detect_info, params,
     """:func:`match_shapes` of ``plan``'s proxies in the resolved mode ``detected``, lifted to
     ``source`` and ``target`` (:func:`nrp_core.fmaps.multires.lift_map`). A full map whose
     quality is below :data:`~nrp_core.fmaps.full.two_way.RECHECK_BELOW` is matched again on
-    a second pair of proxies (:func:`~nrp_core.fmaps.multires.second_plan`); the map of the
-    higher quality is kept and ``meta['proxy_trials']`` records both."""
+    a second pair of proxies (:func:`~nrp_core.fmaps.multires.second_plan`), unless its
+    second opinion (the reverse match) already agreed with it; the map of the higher quality
+    is kept and ``meta['proxy_trials']`` records both."""
     t_proxy = time.perf_counter() - t0
 
     def on(pl, lo, hi):
@@ -169,7 +170,7 @@ def _match_on_proxies(plan, source, target, mode, detected, detect_info, params,
 
     m = on(plan, 0.05, 0.9)
     q = quality_of(m.meta)
-    if q is not None and q < RECHECK_BELOW:
+    if q is not None and q < RECHECK_BELOW and not agreed_both_ways(m.meta):
         report(0.9, "doubtful map: matching a second pair of proxies")
         plan2 = second_plan(plan)
         m2 = on(plan2, 0.9, 0.95)

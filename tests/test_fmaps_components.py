@@ -167,3 +167,14 @@ def test_a_doubtful_map_is_overruled_by_the_reverse_match(data_dir):
     assert two["kept"] == "reverse" and two["cycle"] > 0.1 and two["quality_reverse"] > two["quality_forward"]
     assert err < 0.05, err
     assert m.meta["quality"]["quality"] == pytest.approx(two["quality_reverse"])
+
+
+def test_agreement_both_ways_needs_a_second_opinion_that_closed_the_cycle():
+    """Only a recorded reverse match whose cycle came back within MAX_CYCLE counts as agreement
+    (the proxied path then spares itself a second pair of proxies)."""
+    from nrp_core.fmaps.full.two_way import MAX_CYCLE, agreed_both_ways
+
+    assert not agreed_both_ways({})
+    assert not agreed_both_ways({"two_way": None})
+    assert agreed_both_ways({"two_way": {"cycle": 0.5 * MAX_CYCLE, "kept": "forward"}})
+    assert not agreed_both_ways({"two_way": {"cycle": 2.0 * MAX_CYCLE, "kept": "reverse"}})

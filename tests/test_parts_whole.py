@@ -58,6 +58,31 @@ def test_decimated_keeps_area_and_components_and_returns_small_meshes_as_they_ar
         decimated(pose1, 3)
 
 
+def test_a_large_reduction_stays_on_the_surface_and_ignores_placement_and_units(pose1, monkeypatch):
+    """2436 -> 200 vertices with the shortest-edge stage before qslim (PRE_COLLAPSE_FACTOR; the
+    size floor lowered so that this small mesh takes it): every original vertex lies within a
+    coarse spacing of the result, and a rotated, moved, x1000 copy decimates to the same
+    vertices moved alike."""
+    import nrp_core.mesh.decimate as decimate
+
+    monkeypatch.setattr(decimate, "PRE_COLLAPSE_ABOVE_FACES", 0)
+    assert pose1.n_faces > decimate.PRE_COLLAPSE_FACTOR * 2 * 200
+    d = decimated(pose1, 200)
+    assert abs(d.n_vertices - 200) <= 20 and d.n_components == pose1.n_components
+    dist = np.sqrt(igl.point_mesh_squared_distance(pose1.vertices, d.vertices, d.faces)[0])
+    assert dist.max() < mean_spacing(d)
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    shift = rng.normal(size=3) * 50
+    moved = make_shape(1000.0 * pose1.vertices @ q.T + shift, pose1.faces, name="moved")
+    dm = decimated(moved, 200)
+    assert dm.n_vertices == d.n_vertices
+    back = (dm.vertices - shift) @ q / 1000.0
+    gap = cKDTree(d.vertices).query(back)[0]
+    assert gap.max() < 1e-6 * np.sqrt(pose1.area)
+
+
 def test_border_band_is_the_open_border_and_its_ring(pose1):
     leg = subshape(pose1, _top_of(pose1), name="leg")
     b0, b1 = border_band(leg, 0), border_band(leg, 1)

@@ -11,6 +11,13 @@ from nrp_core.mesh.shape import Shape
 from nrp_core.mesh.validate import make_shape
 from nrp_core.progress import tick
 
+#: Above this many times the goal's faces, shortest-edge collapses (libigl ``decimate``, about
+#: 2.5x faster than ``qslim`` per collapse) first bring a mesh down to that many; ``qslim``
+#: places the last, shape-defining collapses.
+PRE_COLLAPSE_FACTOR = 4
+#: ... on meshes above this many faces only (smaller ones take qslim alone, in about a second).
+PRE_COLLAPSE_ABOVE_FACES = 150_000
+
 
 def mean_spacing(shape: Shape) -> float:
     """``sqrt(area / n_vertices)`` in model units: the side of the square each vertex covers."""
@@ -20,8 +27,10 @@ def mean_spacing(shape: Shape) -> float:
 def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     """``shape`` reduced to about ``n_vertices`` vertices by quadric-error edge collapses
     (libigl's ``qslim``: each collapse places its vertex where the squared distances to the
-    original faces' planes are least), every component kept; the shape itself when it has no
-    more than ``n_vertices``.
+    original faces' planes are least), after shortest-edge collapses down to
+    :data:`PRE_COLLAPSE_FACTOR` times the goal on large reductions of large meshes
+    (:data:`PRE_COLLAPSE_ABOVE_FACES`); every component kept; the
+    shape itself when it has no more than ``n_vertices``.
 
     The collapses run in the surface's canonical frame
     (:func:`nrp_core.mesh.frame.canonical_frame`), so a rotated, moved or rescaled copy of
@@ -44,8 +53,11 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     # libigl's collapses need a manifold mesh: they run without the faces at fault, and are never
     # handed a mesh they would refuse part-way
     F = manifold_faces(shape.faces)
+    if F.shape[0] > max(PRE_COLLAPSE_FACTOR * goal, PRE_COLLAPSE_ABOVE_FACES):  # cheap collapses do the bulk
+        tick(detail="collapsing short edges")
+        V, F = _collapsed(igl.decimate, V, F, PRE_COLLAPSE_FACTOR * goal)
     tick(detail="collapsing edges")
-    v, f = _qslim(V, F, goal)
+    v, f = _collapsed(igl.qslim, V, F, goal) if F.shape[0] else (V, F)
     v = v @ axes.T * unit + centre
     if f.shape[0] == 0:
         raise NRPInputError(
@@ -57,9 +69,10 @@ def decimated(shape: Shape, n_vertices: int, name: str | None = None) -> Shape:
     return make_shape(v, f, name=name or f"{shape.name}@{v.shape[0]}")
 
 
-def _qslim(V: np.ndarray, F: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray]:
-    """libigl ``qslim`` of ``(V (n, 3), F (m, 3))`` to ``goal`` faces: ``(v, f)``, no faces on failure."""
-    out = igl.qslim(V, F, goal)
+def _collapsed(collapse, V: np.ndarray, F: np.ndarray, goal: int) -> tuple[np.ndarray, np.ndarray]:
+    """libigl's ``collapse`` (``igl.qslim`` or ``igl.decimate``) of ``(V (n, 3), F (m, 3))`` to
+    ``goal`` faces: ``(v, f)``, no faces on failure."""
+    out = collapse(V, F, goal)
     if isinstance(out[0], (bool, np.bool_)):  # older bindings return (success, U, G, J, I)
         out = out[1:]
     return np.asarray(out[0], np.float64), np.asarray(out[1], np.int64).reshape(-1, 3)

@@ -34,6 +34,13 @@ def cycle_distance(source: Shape, T_forward: np.ndarray, T_reverse: np.ndarray) 
     return float(np.mean(np.linalg.norm(X[T_reverse[T_forward]] - X, axis=1)) / source.sqrt_area)
 
 
+def agreed_both_ways(meta: dict) -> bool:
+    """Whether a map's ``meta`` records a second opinion (``meta['two_way']``) whose reverse
+    match came back within :data:`MAX_CYCLE`: two independent solves found the same map."""
+    info = meta.get("two_way")
+    return bool(info) and float(info.get("cycle", np.inf)) <= MAX_CYCLE
+
+
 def turned_around(source: Shape, T_reverse: np.ndarray) -> np.ndarray:
     """``(n_source,) int64``: for each source vertex the target vertex whose image under
     ``T_reverse (n_target,)`` (target -> source, internal ids) lies nearest to it."""
