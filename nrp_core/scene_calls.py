@@ -124,7 +124,8 @@ def find_parts_in(
 
 def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn, *, cache: Any = None) -> dict[str, Any]:
     """A puzzle of the pieces: ``labels`` (one (n_i,) int64 array per piece, -1 none),
-    ``pairs`` ({(i, j): Map piece i -> piece j}) and ``seconds``."""
+    ``pairs`` ({(i, j): Map piece i -> piece j}), ``resolution`` (what was solved at which
+    size, one line) and ``seconds``."""
     t0 = time.perf_counter()
     shapes = []
     for p in pieces:
@@ -135,5 +136,6 @@ def solve_puzzle_of(pieces: Sequence[MeshTuple], progress: ProgressFn, *, cache:
     return {
         "labels": [np.asarray(x, np.int64) for x in res.labels],
         "pairs": dict(res.pairs),
+        "resolution": res.meta.get("resolution", "solved at full resolution"),
         "seconds": time.perf_counter() - t0,
     }

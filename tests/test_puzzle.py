@@ -201,3 +201,64 @@ def test_triangle_consistency_exposes_a_wrong_link():
     assert triangle_consistency(shapes, maps, W, tol=0.05)[(0, 1, 2)] < 0.2
     W[0, 1] = W[1, 0] = 0.0  # without that link there is no triangle left to test
     assert triangle_consistency(shapes, maps, W, tol=0.05) == {}
+
+
+@pytest.mark.slow
+def test_a_result_on_proxies_lifts_exactly_to_pieces_that_contain_them(sample_result):
+    """The sample puzzle's result lifted to its pieces subdivided twice (the originals are their
+    proxies, and the first vertices of each subdivided piece): at the original vertices the
+    lifted labels, confidences and pair maps are exactly the originals', the new vertices take
+    labels of their triangle's corners, and every array covers every vertex."""
+    from nrp_core.mesh.subdivide import subdivided
+    from nrp_core.puzzle.resolution import PieceProxies, lift_puzzle
+
+    shapes, res = sample_result
+    fine = [make_shape(*subdivided(s.vertices, s.faces, 2), name=f"{s.name}_x16") for s in shapes]
+    out = lift_puzzle(res, PieceProxies(0.05, shapes, True), fine)
+    assert "proxies" in out.meta["resolution"] and out.extra == res.extra and sorted(out.pairs) == sorted(res.pairs)
+    for s, f, lab0, lab, c0, c in zip(shapes, fine, res.labels, out.labels, res.confidence, out.confidence):
+        n = s.n_original
+        assert lab.shape == c.shape == (f.n_original,)
+        assert np.array_equal(lab[:n], lab0) and np.allclose(c[:n], c0, atol=1e-6)
+        new = lab[n:]
+        assert set(np.unique(new[new >= 0])) <= set(np.unique(lab0[lab0 >= 0]))
+        assert (new >= 0).mean() >= 0.9 * (lab0 >= 0).mean()
+    for (i, j), m0 in res.pairs.items():
+        m = out.pairs[(i, j)]
+        n_i = shapes[i].n_original
+        assert m.target.shape == (fine[i].n_original,)
+        assert np.array_equal(m.target[:n_i], m0.target)
+        region = m.extras["target_region"]
+        assert region.shape == (fine[j].n_original,)
+        assert np.array_equal(region[: shapes[j].n_original], m0.extras["target_region"])
+
+
+@pytest.mark.slow
+def test_fine_pieces_are_solved_on_proxies_automatically():
+    """Pieces above the threshold make the puzzle proxied on its own: the notes say so and every
+    array covers every vertex of the fine pieces. (Which pieces get linked is the pairwise
+    step's business: on these pieces it changes with any re-tessellation, a qslim copy of the
+    originals at 79% of their vertices included.)"""
+    from nrp_core.mesh.subdivide import subdivided
+
+    shapes = [load_shape(p) for p in PIECES[:2]]
+    fine = [make_shape(*subdivided(s.vertices, s.faces, 2), name=f"{s.name}_x16") for s in shapes]
+    out = solve_puzzle(fine, proxy_above=10_000, proxy_vertices=1300)
+    assert "proxies" in out.meta["resolution"] and max(out.meta["proxy_vertices"]) <= 1400
+    for f, lab, c in zip(fine, out.labels, out.confidence):
+        assert lab.shape == c.shape == (f.n_original,)
+    assert all(m.target.shape == (fine[i].n_original,) for (i, _), m in out.pairs.items())
+    assert out.overlap.shape == (2, 2) and out.meta["time_total_s"] > 0
+
+
+def test_pieces_below_the_threshold_are_solved_as_they_are():
+    from nrp_core.puzzle.resolution import plan_pieces
+
+    shapes = [load_shape(p) for p in PIECES[:2]]
+    plan = plan_pieces(shapes, resolution="auto", above=20_000, proxy_vertices=4000)
+    assert not plan.proxied and all(a is b for a, b in zip(plan.pieces, shapes))
+    assert plan.note(shapes) == "solved at full resolution"
+    forced = plan_pieces(shapes, resolution="proxy", above=20_000, proxy_vertices=300)
+    assert forced.proxied and max(p.n_vertices for p in forced.pieces) < 400
+    with pytest.raises(NRPInputError, match="unknown resolution"):
+        plan_pieces(shapes, resolution="coarse", above=20_000, proxy_vertices=4000)

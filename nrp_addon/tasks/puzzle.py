@@ -88,6 +88,6 @@ class SolvePuzzleTask(Task):
             mean_confidence=float(np.mean([np.mean(r["confidence"]) for r in per_object.values()])),
             objects=len(per_object),
             message=f"solved a puzzle of {len(pieces)} pieces",
-            notes=list(data.notes),
+            notes=list(data.notes) + ([result["resolution"]] if "proxies" in result.get("resolution", "") else []),
             written=written,
         )

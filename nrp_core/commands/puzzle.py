@@ -14,6 +14,7 @@ import numpy as np
 
 from nrp_core.cli_checks import check_output_path, finite_float, json_safe
 from nrp_core.errors import NRPInputError
+from nrp_core.modes import MATCH_RESOLUTIONS
 
 NAME = "puzzle"
 HELP = "template-free puzzle: overlaps, maps and a common labelling of N partial pieces"
@@ -29,6 +30,14 @@ def add_arguments(parser) -> None:
         metavar="F",
         help="smallest overlap (area fraction, in (0, 1)) that counts as overlapping (default 0.05)",
     )
+    parser.add_argument(
+        "--resolution",
+        default="auto",
+        choices=list(MATCH_RESOLUTIONS),
+        help="auto (default): when a piece has more than 20000 vertices, every piece is solved as a "
+        "decimated proxy at one spacing and the result lifted to every vertex; proxy: always so; "
+        "full: the pieces as they are",
+    )
 
 
 def run(args, ctx) -> dict:
@@ -42,7 +51,9 @@ def run(args, ctx) -> dict:
         )
     out = check_output_path(args.output, folder=True, example="puzzle_out")
     shapes = [load_shape(p) for p in args.pieces]
-    params = {} if args.min_overlap is None else {"min_overlap": args.min_overlap}
+    params = {"resolution": args.resolution}
+    if args.min_overlap is not None:
+        params["min_overlap"] = args.min_overlap
     res = solve_puzzle(shapes, params, progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"))
     for sub in ("pairs", "labels", "confidence"):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -69,11 +80,13 @@ def run(args, ctx) -> dict:
             f"{out}: {len(shapes)} pieces, {len(res.pairs)} overlapping ordered pairs, extra pieces {res.extra}, "
             f"{res.n_labels} template labels, {res.meta['time_total_s']:.1f} s"
         )
+        print(f"  {res.meta['resolution']}")
     return {
         "output": str(out),
         "pairs": len(res.pairs),
         "extra": res.extra,
         "n_labels": res.n_labels,
         "time_s": res.meta["time_total_s"],
+        "resolution": res.meta["resolution"],
         "warnings": warnings,
     }

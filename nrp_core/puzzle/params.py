@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from nrp_core.modes import MATCH_RESOLUTIONS
 from nrp_core.params import Params, documented, param
 
 #: how the pairwise maps are computed
@@ -51,4 +52,15 @@ class PuzzleParams(Params):
         "share of vertices loses its weakest link",
         lo=0,
         hi=1,
+    )
+    resolution: str = param(
+        "auto",
+        "auto: when a piece has more than proxy_above vertices, every piece is solved as a decimated "
+        "proxy at one spacing and the result lifted to every vertex (nrp_core.puzzle.resolution); "
+        "proxy: always so; full: the pieces as they are",
+        choices=MATCH_RESOLUTIONS,
+    )
+    proxy_above: int = param(20000, "a piece above this many vertices makes the puzzle proxied", lo=50, integer=True)
+    proxy_vertices: int = param(
+        4000, "the common spacing makes the largest piece about this many vertices", lo=50, integer=True
     )

@@ -17,6 +17,7 @@ from nrp_core.progress import reports_progress
 from nrp_core.puzzle.labels import grow_labels, maps_from_labels
 from nrp_core.puzzle.pairwise import PairMap, consistent_pair, partial_maps
 from nrp_core.puzzle.params import PuzzleParams
+from nrp_core.puzzle.resolution import lift_puzzle, plan_pieces
 from nrp_core.puzzle.result import PuzzleResult
 
 ProgressFn = Callable[[float, str], None]
@@ -94,6 +95,9 @@ def solve_puzzle(
     t0 = time.perf_counter()
     N = len(pieces)
     report(0.0, f"{N} pieces")
+    inputs = pieces
+    plan = plan_pieces(pieces, resolution=par.resolution, above=par.proxy_above, proxy_vertices=par.proxy_vertices)
+    pieces = plan.pieces
     ordered = [(i, j) for i in range(N) for j in range(N) if i != j]
     opts = {"k_whole": int(par.k_whole), "n_samples": int(par.n_samples), "n_outer": int(par.n_outer)}
     with using_cache(cache):  # the pairwise partial maps read the cache through the block
@@ -185,5 +189,10 @@ def solve_puzzle(
         "pair_strength": np.round(W, 4).tolist(),
         "orientation": {f"{i}__{j}": round(m.orientation, 3) for (i, j), m in pm.items()},
     }
+    res = PuzzleResult(pairs, lab_orig, conf_orig, extra, ov, ref, order, int(founder.shape[0]), meta)
+    if plan.proxied:
+        report(0.95, "lifting the result to every vertex")
+    res = lift_puzzle(res, plan, inputs)
+    res.meta["time_total_s"] = time.perf_counter() - t0
     report(1.0, "done")
-    return PuzzleResult(pairs, lab_orig, conf_orig, extra, ov, ref, order, int(founder.shape[0]), meta)
+    return res
