@@ -184,6 +184,12 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
         "consistency, extra-piece verdicts, against the pairwise partial-to-partial mode.",
         "benchmarks/puzzle_faust.py",
     ),
+    "puzzle_faust_subdivide2": (
+        "Template-free puzzles, FAUST_r pieces at 16x the vertices",
+        "The same puzzles with every piece subdivided twice (11k-50k vertices), solved on proxies "
+        "at one spacing and lifted; maps read at the original vertices.",
+        "benchmarks/puzzle_faust.py --n 4 --no-baseline --subdivide 2",
+    ),
     "puzzle_smal": (
         "Template-free puzzles, partial SMAL",
         "Pairs solved as 2-piece puzzles against the pairwise mode.",

@@ -7,8 +7,12 @@ TOSCA animal cut in the same way). Dense ground truth between pieces: every vert
 nearest ``.vts``-listed vertex on its own shape, then through the template row to the other
 shape; a vertex whose image is not on the other piece has no counterpart (-1).
 
-Usage: ``.venv/bin/python benchmarks/puzzle_faust.py [--n 6] [--seed 0] [--write DIR]``;
-writes ``benchmarks/results/puzzle_faust.json``. Metrics per ordered pair with a true overlap
+Usage: ``.venv/bin/python benchmarks/puzzle_faust.py [--n 6] [--seed 0] [--write DIR]
+[--subdivide L]``; writes ``benchmarks/results/puzzle_faust.json``. ``--subdivide L``: every
+piece subdivided L times (midpoint, 4^L times the vertices on the same surface, the original
+vertices first), so the puzzle is solved on proxies (``solve_puzzle``'s automatic resolution);
+maps are read at the original vertices, images snapped to the target piece's original
+vertices, against the same truth; writes ``puzzle_faust_subdivide<L>.json``. Metrics per ordered pair with a true overlap
 of at least 5% of the source piece: mean geodesic error on the target piece x100 / sqrt(area
 of the target piece) (and / sqrt(area of the full body)), overlap IoU on the source piece;
 per puzzle: extra pieces flagged, cycle consistency (share of i -> j -> k -> i round trips
@@ -132,6 +136,19 @@ def truth(trows, i, j):
     return g
 
 
+def _at_original(m, source, fine_target, target):
+    """A map between subdivided pieces read at the original vertices of both (a subdivided
+    piece's first rows are the original's internal vertices): ``m`` with ``target``
+    (n_source original,) snapped to ``target``'s vertices."""
+    rows = source.original_to_internal  # a fine piece's row k is the original piece's internal vertex k
+    ok = rows >= 0
+    img = np.where(ok, m.target[np.maximum(rows, 0)], -1)
+    near = cKDTree(target.vertices).query(fine_target.vertices[fine_target.original_to_internal[np.maximum(img, 0)]])[1]
+    m.target = np.where(img >= 0, target.internal_to_original[near], -1)
+    m.confidence = np.where(ok, m.confidence[np.maximum(rows, 0)], 0.0)
+    return m
+
+
 def _original_vertices(shape):
     """``(n_original, 3)`` positions in original indices (NaN for vertices the mesh repair dropped)."""
     Vo = np.full((shape.n_original, 3), np.nan)
@@ -176,8 +193,17 @@ def main() -> None:
     ap.add_argument(
         "--baseline-pairs", type=int, default=3, help="baseline on the first B evaluated pairs of each puzzle"
     )
+    ap.add_argument("--subdivide", type=int, default=0, help="subdivide every piece L times (module doc)")
     a = ap.parse_args()
     puzzles = build(a.n, a.seed)
+    if a.subdivide:
+        from nrp_core.mesh.subdivide import subdivided
+
+        for pz in puzzles:
+            pz["fine"] = [
+                make_shape(*subdivided(s.vertices, s.faces, a.subdivide), name=f"{s.name}_x{4**a.subdivide}")
+                for s in pz["shapes"]
+            ]
     results = []
     pair_rows, base_rows = [], []
     for pz in puzzles:
@@ -188,8 +214,12 @@ def main() -> None:
             for n, s in enumerate(shapes):
                 trimesh.Trimesh(s.vertices, s.faces, process=False).export(d / f"{n}_{s.name}.ply")
         t0 = time.perf_counter()
-        res = solve_puzzle(shapes)
+        res = solve_puzzle(pz.get("fine", shapes))
         t_puz = time.perf_counter() - t0
+        if a.subdivide:  # the fine maps read at the original vertices (the first of each fine piece)
+            res.pairs = {
+                key: _at_original(m, shapes[key[0]], pz["fine"][key[1]], shapes[key[1]]) for key, m in res.pairs.items()
+            }
         rows_cache = {}
         prs = []
         t_base = 0.0
@@ -222,6 +252,7 @@ def main() -> None:
             "extra_ok": sorted(res.extra) == sorted(pz["extra"]),
             "cycle_consistency": cycle_rate(shapes, res.pairs),
             "time_s": t_puz,
+            "resolution": res.meta.get("resolution"),
             "baseline_pairs_time_s": t_base,
             "pairs": prs,
         }
@@ -237,6 +268,8 @@ def main() -> None:
         "extra_flag_accuracy": float(np.mean([r["extra_ok"] for r in results])),
         "cycle_consistency_mean": float(np.mean(cyc)) if cyc else None,
         "time_s_median": float(np.median([r["time_s"] for r in results])),
+        "subdivide": a.subdivide,
+        "resolution": [r["resolution"] for r in results],
         "targets": {"mean_error_x100": "<= 6", "iou": ">= 0.8", "cycle": ">= 0.95", "extra": "all flagged"},
         "puzzles": results,
     }
@@ -252,7 +285,8 @@ def main() -> None:
             np.median([r["baseline_pairs_time_s"] / max(1, sum("baseline" in p for p in r["pairs"])) for r in results])
         )
     OUT.mkdir(exist_ok=True)
-    (OUT / "puzzle_faust.json").write_text(json.dumps(out, indent=1))
+    name = f"puzzle_faust_subdivide{a.subdivide}.json" if a.subdivide else "puzzle_faust.json"
+    (OUT / name).write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k != "puzzles"}, indent=1))
 
 
