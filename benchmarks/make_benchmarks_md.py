@@ -259,6 +259,13 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
         "Progress gaps, main-thread hitches and Esc latency of the add-on's worker-process jobs.",
         "benchmarks/addon_modal.py",
     ),
+    "addon_scale": (
+        "Blender add-on at 1M vertices",
+        "Match, Transfer Colours and Transfer Edit as the modal operators run them, at 5k and 1M "
+        "vertices per mesh (FAUST_r pair 0): seconds, longest progress gaps, peak memory of Blender "
+        "and of the worker process, errors read at the original 5k vertices.",
+        "benchmarks/addon_scale.py",
+    ),
     "addon_mesh_io": (
         "Blender add-on: mesh reading and writing",
         "bpy <-> numpy transfer of a 160k-vertex mesh against a plain loop.",
