@@ -178,3 +178,30 @@ def test_agreement_both_ways_needs_a_second_opinion_that_closed_the_cycle():
     assert not agreed_both_ways({"two_way": None})
     assert agreed_both_ways({"two_way": {"cycle": 0.5 * MAX_CYCLE, "kept": "forward"}})
     assert not agreed_both_ways({"two_way": {"cycle": 2.0 * MAX_CYCLE, "kept": "reverse"}})
+
+
+@pytest.mark.parametrize("quality", [0.1, 0.9])
+def test_the_second_opinion_moves_its_own_share_of_the_progress_bar(quality):
+    """The forward match reports over the first FORWARD_SHARE of the bar and the reverse one
+    (run for a doubtful map only) over the rest, so the bar never stands still while it runs."""
+    from nrp_core.fmaps.full.result import FullResult
+    from nrp_core.fmaps.full.two_way import FORWARD_SHARE, with_second_opinion
+
+    V, F = icosphere(2)
+    shape = make_shape(V, F, name="ball")
+
+    def solver(source, target, params, progress=None, cache=None):
+        for f in (0.0, 0.5, 1.0):
+            progress(f, "step")
+        n = source.n_vertices
+        return FullResult(np.arange(n), np.eye(3), np.zeros(n), {"quality": {"quality": quality}})
+
+    seen = []
+    res = with_second_opinion(solver, shape, shape, None, progress=lambda f, m: seen.append((round(f, 6), m)))
+    forward = [(0.0, "step"), (round(0.5 * FORWARD_SHARE, 6), "step"), (FORWARD_SHARE, "step")]
+    if quality >= 0.5:
+        assert seen == forward and "two_way" not in res.meta
+    else:
+        rev = "second opinion, target onto source: step"
+        back = [(FORWARD_SHARE, rev), (round(FORWARD_SHARE + 0.5 * (1 - FORWARD_SHARE), 6), rev), (1.0, rev)]
+        assert seen == forward + back and res.meta["two_way"]["kept"] == "forward"

@@ -105,6 +105,28 @@ def test_candidate_search_in_chunks_gives_the_same_points(monkeypatch):
     assert np.array_equal(whole.face >= 0, T >= 0)
 
 
+def test_local_frames_in_chunks_are_the_same_rotations(monkeypatch):
+    """Edit transfer's per-vertex rotations fitted a chunk of target vertices at a time (large
+    meshes) equal the whole fit bit for bit, unmatched vertices included."""
+    from scipy.spatial import cKDTree
+
+    import nrp_core.transfer.offsets as offsets
+    from nrp_core.transfer.surface_points import refine_to_surface_points
+
+    vs, fs = _bumpy_sphere(3)
+    vt, ft = _bumpy_sphere(4)
+    src, tgt = make_shape(vs, fs), make_shape(vt @ _rotation(1).T, ft)
+    T = cKDTree(src.vertices @ _rotation(1).T).query(tgt.vertices)[1]
+    T[::5] = -1
+    pts = refine_to_surface_points(src, tgt, T, embedding="positions")
+    R0, s0 = offsets.local_rotations(src, tgt, pts)
+    monkeypatch.setattr(offsets, "ROTATION_CHUNK", 101)
+    R1, s1 = offsets.local_rotations(src, tgt, pts)
+    assert np.array_equal(R0, R1) and np.array_equal(np.isnan(s0), np.isnan(s1))
+    assert np.array_equal(s0[~np.isnan(s0)], s1[~np.isnan(s1)])
+    assert np.allclose(np.linalg.det(R0), 1.0) and np.isnan(s0).any()
+
+
 def test_large_meshes_are_refined_without_eigenbases(monkeypatch):
     """Above the size limit the automatic refinement uses positions, never an eigenbasis."""
     from scipy.spatial import cKDTree

@@ -24,6 +24,8 @@ from nrp_core.mesh.shape import Shape
 
 #: maps of a lower quality get the reverse match
 RECHECK_BELOW = 0.5
+#: share of the progress bar the forward match moves (the reverse match, when it runs, the rest)
+FORWARD_SHARE = 0.6
 #: a mean cycle distance above this (x the source's sqrt area) means the two directions disagree
 MAX_CYCLE = 0.1
 
@@ -53,18 +55,23 @@ def with_second_opinion(
 ) -> FullResult:
     """``solver(source, target, params)``, checked against ``solver(target, source, params)`` when doubtful.
 
-    ``progress`` and ``cache`` go to both solves. ``meta['two_way']`` records the check (both
+    ``progress`` and ``cache`` go to both solves; the forward one reports over the first
+    :data:`FORWARD_SHARE` of the bar, the reverse one over the rest. ``meta['two_way']`` records the check (both
     qualities, the cycle distance, which map was kept) whenever it ran.
     """
-    res = solver(source, target, params, progress=progress, cache=cache)
+    forward_progress = reverse_progress = None
+    if progress is not None:  # each match moves its own share of the bar (a skipped reverse: a jump to the end)
+
+        def forward_progress(f, m):
+            progress(FORWARD_SHARE * f, m)
+
+        def reverse_progress(f, m):
+            progress(FORWARD_SHARE + (1.0 - FORWARD_SHARE) * f, f"second opinion, target onto source: {m}")
+
+    res = solver(source, target, params, progress=forward_progress, cache=cache)
     q = quality_of(res.meta)
     if q is None or q >= RECHECK_BELOW:
         return res
-    reverse_progress = None
-    if progress is not None:  # the reverse match reports through the same channel (a monotone bar rebases it)
-
-        def reverse_progress(f, m):
-            progress(f, f"second opinion, target onto source: {m}")
 
     rev = solver(target, source, params, progress=reverse_progress, cache=cache)
     q_rev = quality_of(rev.meta)
