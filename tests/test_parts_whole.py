@@ -194,3 +194,22 @@ def test_nrp_parts_writes_whole_part_labels_and_reports_the_resolution(pose1, tm
     region = data["labels"] == 0
     assert region[keep].mean() >= 0.9 and (~keep[region]).mean() <= 0.1
     assert report["resolution"] == "searched at full resolution" and report["region_sizes"] == [int(region.sum())]
+
+
+def test_pinched_vertices_are_libigls_non_manifold_vertices(pose1):
+    """Faces removed at random leave vertices whose faces form several fans: the vectorised
+    check finds exactly the vertices libigl's is_vertex_manifold rejects, and two cones
+    touching at their apex are pinched there."""
+    from nrp_core.mesh.decimate import pinched_vertices
+
+    rng = np.random.default_rng(5)
+    F = pose1.faces[rng.random(pose1.n_faces) > 0.15]
+    theirs = ~np.asarray(igl.is_vertex_manifold(F), dtype=bool).reshape(-1)
+    ours = pinched_vertices(F, pose1.n_vertices)
+    assert theirs.sum() > 20 and np.array_equal(ours[: theirs.size], theirs) and not ours[theirs.size :].any()
+    ring = np.arange(6)
+    cones = np.concatenate(
+        [np.stack([np.zeros(6, int), 1 + ring, 1 + (ring + 1) % 6], 1) + [0, 6 * s, 6 * s] for s in (0, 1)]
+    )
+    pinched = pinched_vertices(cones, 13)
+    assert pinched[0] and pinched.sum() == 1

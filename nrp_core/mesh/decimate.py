@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import igl
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.frame import canonical_frame, on_grid
@@ -89,9 +91,35 @@ def manifold_faces(faces: np.ndarray, passes: int = 3) -> np.ndarray:
         e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
         _, inverse, counts = np.unique(e[:, 0] * n + e[:, 1], return_inverse=True, return_counts=True)
         bad = (counts[inverse] > 2).reshape(3, -1).any(axis=0)
-        bad_vertex = ~np.asarray(igl.is_vertex_manifold(F[~bad]), dtype=bool).reshape(-1)
-        bad |= bad_vertex[F].any(axis=1) if bad_vertex.size == n else False
+        bad |= pinched_vertices(F[~bad], n)[F].any(axis=1)
         if not bad.any():
             break
         F = F[~bad]
     return F
+
+
+def pinched_vertices(faces: np.ndarray, n: int) -> np.ndarray:
+    """``(n,) bool``: the vertices whose faces do not form one fan (face corners at a vertex
+    joined across the edges at that vertex that exactly two faces share, more than one group).
+    ``faces (m, 3) int64`` with no edge of three or more faces; unused vertices are False."""
+    F = np.asarray(faces, np.int64)
+    m = len(F)
+    if m == 0:
+        return np.zeros(n, dtype=bool)
+    slot_lo = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])  # slot k*m + f: edge (corner k, corner k+1) of face f
+    slot_hi = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    key = np.minimum(slot_lo, slot_hi) * n + np.maximum(slot_lo, slot_hi)
+    order = np.argsort(key, kind="stable")
+    same = key[order[1:]] == key[order[:-1]]
+    s1, s2 = order[:-1][same], order[1:][same]  # the two slots of each shared edge
+    f1, k1, f2, k2 = s1 % m, s1 // m, s2 % m, s2 // m
+    c1a, c1b = 3 * f1 + k1, 3 * f1 + (k1 + 1) % 3  # corners of the edge's ends in each face
+    c2a, c2b = 3 * f2 + k2, 3 * f2 + (k2 + 1) % 3
+    aligned = F[f1, k1] == F[f2, k2]
+    rows = np.concatenate([c1a, c1b])
+    cols = np.concatenate([np.where(aligned, c2a, c2b), np.where(aligned, c2b, c2a)])
+    graph = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
+    _, group = connected_components(graph, directed=False)
+    vertex = F.reshape(-1)
+    pairs = np.unique(vertex * (3 * m) + group)  # distinct (vertex, group)
+    return np.bincount(pairs // (3 * m), minlength=n)[:n] > 1
