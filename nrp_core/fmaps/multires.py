@@ -127,16 +127,17 @@ def _proxy_images(m: Map, ps: Shape, pt: Shape) -> tuple[np.ndarray, np.ndarray,
     return points, ok, np.where(ok, m.confidence[po], 0.0)
 
 
-def lift_map(m: Map, plan: PairProxies, source: Shape, target: Shape) -> Map:
+def lift_map(m: Map, plan: PairProxies, source: Shape, target: Shape, source_on_proxy: tuple | None = None) -> Map:
     """The proxy map ``m`` (``plan.source`` -> ``plan.target``) as a map ``source`` ->
     ``target`` over their original vertices (see the module doc); ``m`` itself when nothing
-    was proxied."""
+    was proxied. ``source_on_proxy``: ``surface_points_near(source.vertices, plan.source)``
+    when the caller already has it (several maps from one source)."""
     if not plan.proxied:
         return m
     ps, pt = plan.source, plan.target
     pts, ok, conf = _proxy_images(m, ps, pt)
     if ps is not source:
-        face, bary = surface_points_near(source.vertices, ps)
+        face, bary = source_on_proxy or surface_points_near(source.vertices, ps)
         corners = ps.faces[face]
         corner_ok = ok[corners]
         conf = blend_corner_values(conf[corners], bary, corner_ok)

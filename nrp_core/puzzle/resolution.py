@@ -29,7 +29,7 @@ import numpy as np
 from nrp_core.errors import NRPInputError
 from nrp_core.fmaps.elastic import surface_points_near
 from nrp_core.fmaps.multires import PairProxies, lift_map
-from nrp_core.mesh.proxy import proxy_of
+from nrp_core.mesh.proxy import blend_corner_values, proxy_of
 from nrp_core.mesh.shape import Shape
 from nrp_core.modes import MATCH_RESOLUTIONS as RESOLUTIONS
 from nrp_core.progress import tick
@@ -74,21 +74,20 @@ def plan_pieces(
 
 
 def _lift_labels(
-    labels: np.ndarray, confidence: np.ndarray, proxy: Shape, piece: Shape
+    labels: np.ndarray, confidence: np.ndarray, proxy: Shape, piece: Shape, on_proxy: tuple
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(labels (n_original,) int64, confidence (n_original,) float32)`` of ``piece`` from its
-    proxy's (``labels``, ``confidence``: per proxy original vertex; module doc)."""
+    proxy's (``labels``, ``confidence``: per proxy original vertex; module doc); ``on_proxy``:
+    ``(face, bary)``, each piece vertex's closest point on the proxy."""
     lab_p = np.asarray(labels, dtype=np.int64)[proxy.internal_to_original]
     conf_p = np.asarray(confidence, dtype=np.float64)[proxy.internal_to_original]
-    face, bary = surface_points_near(piece.vertices, proxy)
+    face, bary = on_proxy
     corners = proxy.faces[face]
     has = lab_p[corners] >= 0
     w = np.where(has, bary, 0.0)
     heaviest = np.argmax(w, axis=1)
-    rows = np.arange(len(face))
-    total = w.sum(axis=1)
-    lab = np.where(total > 0, lab_p[corners[rows, heaviest]], -1)
-    conf = np.where(total > 0, (w * conf_p[corners]).sum(axis=1) / np.maximum(total, 1e-300), 0.0)
+    lab = np.where(w.sum(axis=1) > 0, lab_p[corners[np.arange(len(face)), heaviest]], -1)
+    conf = blend_corner_values(conf_p[corners], bary, has)
     return (
         piece.values_to_original(lab.astype(np.float64), fill=-1).astype(np.int64),
         piece.values_to_original(conf, fill=0.0).astype(np.float32),
@@ -101,17 +100,18 @@ def lift_puzzle(res: PuzzleResult, plan: PieceProxies, pieces: list[Shape]) -> P
     if not plan.proxied:
         res.meta["resolution"] = plan.note(pieces)
         return res
-    labels, confidence = [], []
+    labels, confidence, on_proxy = [], [], []
     for i, (proxy, piece) in enumerate(zip(plan.pieces, pieces)):
         tick(i / len(pieces), "lifting the labels")
-        lab, conf = _lift_labels(res.labels[i], res.confidence[i], proxy, piece)
+        on_proxy.append(surface_points_near(piece.vertices, proxy))  # shared by its labels and its pair maps
+        lab, conf = _lift_labels(res.labels[i], res.confidence[i], proxy, piece, on_proxy[i])
         labels.append(lab)
         confidence.append(conf)
     pairs = {}
     for n, ((i, j), m) in enumerate(sorted(res.pairs.items())):
         tick(n / max(len(res.pairs), 1), "lifting the pair maps")
         pair_plan = PairProxies(plan.pieces[i], plan.pieces[j], True)
-        lifted = lift_map(m, pair_plan, pieces[i], pieces[j])
+        lifted = lift_map(m, pair_plan, pieces[i], pieces[j], source_on_proxy=on_proxy[i])
         lifted.meta.pop("resolution", None)
         pairs[(i, j)] = lifted
     meta = dict(res.meta)
