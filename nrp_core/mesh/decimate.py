@@ -9,6 +9,7 @@ from scipy.sparse.csgraph import connected_components
 
 from nrp_core.errors import NRPInputError
 from nrp_core.mesh.frame import canonical_frame, on_grid
+from nrp_core.mesh.orientation import same_direction_edges
 from nrp_core.mesh.shape import Shape
 from nrp_core.mesh.validate import make_shape
 from nrp_core.progress import tick
@@ -81,7 +82,8 @@ def _collapsed(collapse, V: np.ndarray, F: np.ndarray, goal: int) -> tuple[np.nd
 
 
 def manifold_faces(faces: np.ndarray, passes: int = 3) -> np.ndarray:
-    """``faces (m, 3)`` without those on an edge shared by three or more faces or at a vertex
+    """``faces (m, 3)`` without those on an edge shared by three or more faces, on an edge two
+    faces run along in the same direction (a patch that cannot be oriented), or at a vertex
     whose faces do not form one fan (removing faces can make new ones, so up to ``passes``
     rounds): ``(m', 3) int64``. The holes left are a few triangles wide, which a coarse copy
     does not see."""
@@ -91,6 +93,7 @@ def manifold_faces(faces: np.ndarray, passes: int = 3) -> np.ndarray:
         e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
         _, inverse, counts = np.unique(e[:, 0] * n + e[:, 1], return_inverse=True, return_counts=True)
         bad = (counts[inverse] > 2).reshape(3, -1).any(axis=0)
+        bad |= same_direction_edges(F, n)  # unoriented patches: collapses assume an oriented surface
         bad |= pinched_vertices(F[~bad], n)[F].any(axis=1)
         if not bad.any():
             break

@@ -3,7 +3,7 @@
 Repairs (each recorded in ``Shape.warnings``, and each keeping the index map back to
 the user's vertices): polygon faces are fan-triangulated, exact duplicate vertices
 merged, faces with repeated corners or zero area dropped, duplicate faces dropped,
-unreferenced vertices dropped. Non-manifold edges and several connected components
+unreferenced vertices dropped, triangles that wind against their neighbours flipped. Non-manifold edges and several connected components
 are reported, not fatal: the Laplacian falls back to a robust (tufted, intrinsic
 Delaunay) operator, and each method decides how to treat components.
 """
@@ -17,6 +17,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.orientation import orientation_flips, same_direction_edges
 from nrp_core.mesh.rows import unique_id_rows, unique_rows_bitwise
 from nrp_core.mesh.shape import Shape
 
@@ -236,6 +237,23 @@ def _triangulate(faces: object, name: str) -> tuple[np.ndarray, np.ndarray, int]
     return corner_verts[corners], corners, int((sizes > 3).sum())
 
 
+def _oriented(v: np.ndarray, f: np.ndarray, corners: np.ndarray, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``f (m, 3)`` and its ``corners (m, 3)`` with the triangles that wind against their
+    neighbours flipped (the orientation of the larger area kept in each patch), the repair
+    noted in ``warnings``."""
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    flip, non_orientable = orientation_flips(f, v.shape[0], area)
+    if flip.any():
+        warnings.append(f"flipped {int(flip.sum())} faces that wound against their neighbours")
+        f, corners = f.copy(), corners.copy()
+        f[flip] = f[flip][:, [0, 2, 1]]
+        corners[flip] = corners[flip][:, [0, 2, 1]]
+    if non_orientable.any():
+        seam = int(same_direction_edges(f, v.shape[0]).sum())
+        warnings.append(f"{seam} faces on the seam of a non-orientable patch (no consistent outside there)")
+    return f, corners
+
+
 def make_shape(
     vertices: object,
     faces: object | None = None,
@@ -336,6 +354,9 @@ def make_shape(
             orig_to_int = np.where(used[orig_to_int], new_index[orig_to_int], -1)
             int_to_orig = int_to_orig[used]
             v = v[used]
+
+    if f.shape[0]:
+        f, corners = _oriented(v, f, corners, warnings)
 
     nm = 0
     labels = None
