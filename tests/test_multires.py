@@ -101,7 +101,7 @@ def test_a_target_region_lifts_to_the_full_target(bumpy_sphere):
 @pytest.mark.slow
 def test_a_proxied_faust_pair_is_as_accurate_as_the_5k_pair(data_dir):
     """FAUST_r test pair 0, each mesh subdivided once (20k vertices, the original vertices first),
-    matched through 8k proxies (forced): error at the original vertices within 15% of the
+    matched through 12k proxies (forced): error at the original vertices within 15% of the
     original 5k pair's, and the notes say what was done."""
     pair = datasets.dataset_pairs(data_dir, "faust")[0]
     s5, t5 = load_shape(pair.source), load_shape(pair.target)

@@ -38,8 +38,10 @@ from nrp_core.progress import ProgressFn, tick
 
 #: A pair is matched on proxies when either mesh has more vertices than this.
 PROXY_ABOVE_VERTICES = 64_000
-#: Vertices of each proxy (full mode; the larger mesh's in the partial modes).
-PROXY_VERTICES = 8_000
+#: Vertices of each proxy in full mode.
+PROXY_VERTICES = 12_000
+#: Vertices of the larger mesh's proxy in the partial modes.
+PARTIAL_PROXY_VERTICES = 8_000
 
 
 @dataclass
@@ -68,17 +70,20 @@ def plan_pair(
     *,
     resolution: str = "auto",
     above: int = PROXY_ABOVE_VERTICES,
-    proxy_vertices: int = PROXY_VERTICES,
+    proxy_vertices: int | None = None,
     keep_ratio: float = 0.8,
     progress: ProgressFn | None = None,
 ) -> PairProxies:
     """The shapes to match for the resolved ``mode`` (see the module doc). ``resolution``:
     ``"auto"`` proxies a pair with a mesh above ``above`` vertices, ``"proxy"`` any pair
-    with a mesh above ``proxy_vertices / keep_ratio``, ``"full"`` none. ``progress(fraction,
+    with a mesh above ``proxy_vertices / keep_ratio`` (default :data:`PROXY_VERTICES` in
+    full mode, :data:`PARTIAL_PROXY_VERTICES` in the partial ones), ``"full"`` none. ``progress(fraction,
     message)`` hears of each decimation as it starts (fractions 0 and 0.5)."""
     if resolution not in RESOLUTIONS:
         raise NRPInputError(f"unknown resolution '{resolution}'. Fix: use one of {', '.join(RESOLUTIONS)}.")
     big = max(source.n_vertices, target.n_vertices)
+    if proxy_vertices is None:
+        proxy_vertices = PROXY_VERTICES if mode == "full" else PARTIAL_PROXY_VERTICES
     if resolution == "full" or (resolution == "auto" and big <= above):
         return PairProxies(source, target, False)
     if mode == "full":
