@@ -26,7 +26,7 @@ SHOW_ABOVE = 20_000
 #: full resolution (5k and 50k: benchmarks/results/pairwise_large.json; 20k: one run);
 #: "match_proxied": above :data:`PROXIED_ABOVE` vertices, matched on proxies
 #: (benchmarks/results/pairwise_scale.json: the median of three 100k pairs, the 1M pair).
-MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8}, "match_proxied": {100_000: 18.1, 1_000_000: 97.5}}
+MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8}, "match_proxied": {100_000: 18.4, 1_000_000: 82.5}}
 
 #: Pairs with a mesh above this many vertices are matched on proxies
 #: (``nrp_core.fmaps.multires.PROXY_ABOVE_VERTICES``).
