@@ -189,7 +189,7 @@ def main(argv=None) -> int:
         nargs="+",
         type=float,
         default=None,
-        help="seconds after the start to press Esc (default 5k: 1 3 6; 80k: 5 25 60 90)",
+        help="seconds after the start to press Esc (default 5k: 1 3 6; 80k: 3 8 15)",
     )
     ap.add_argument(
         "--modes",
@@ -223,12 +223,13 @@ def main(argv=None) -> int:
             )
             build_scene(meshes)
             cancels = []
-            for at in args.cancel_at or ([1, 3, 6] if size == "5k" else [5, 25, 60]):
+            for at in args.cancel_at or ([1, 3, 6] if size == "5k" else [3, 8, 15]):
                 with tempfile.TemporaryDirectory() as cache:
                     c = drive(cache, proc, cancel_at=at)
                 cancels.append(c)
+                latency = "-" if c["esc_latency_s"] is None else f"{c['esc_latency_s']:.2f} s"  # done before Esc
                 print(
-                    f"  Esc at {at:g} s ({c['stage_at_cancel']}): stopped after {c['esc_latency_s']:.2f} s, "
+                    f"  Esc at {at:g} s ({c['stage_at_cancel']}): stopped after {latency}, "
                     f"by the cancel: {c['stopped_by_cancel']}, scene unchanged: {c['scene_unchanged']}",
                     flush=True,
                 )
