@@ -8,6 +8,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from nrp_core.errors import NRPInputError
+from nrp_core.mesh.edge_slots import paired_slots
 from nrp_core.mesh.frame import canonical_frame, on_grid
 from nrp_core.mesh.orientation import same_direction_edges
 from nrp_core.mesh.shape import Shape
@@ -109,12 +110,7 @@ def pinched_vertices(faces: np.ndarray, n: int) -> np.ndarray:
     m = len(F)
     if m == 0:
         return np.zeros(n, dtype=bool)
-    slot_lo = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])  # slot k*m + f: edge (corner k, corner k+1) of face f
-    slot_hi = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    key = np.minimum(slot_lo, slot_hi) * n + np.maximum(slot_lo, slot_hi)
-    order = np.argsort(key, kind="stable")
-    same = key[order[1:]] == key[order[:-1]]
-    s1, s2 = order[:-1][same], order[1:][same]  # the two slots of each shared edge
+    s1, s2 = paired_slots(F, n)  # the two slots of each shared edge
     f1, k1, f2, k2 = s1 % m, s1 // m, s2 % m, s2 // m
     c1a, c1b = 3 * f1 + k1, 3 * f1 + (k1 + 1) % 3  # corners of the edge's ends in each face
     c2a, c2b = 3 * f2 + k2, 3 * f2 + (k2 + 1) % 3

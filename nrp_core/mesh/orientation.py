@@ -12,6 +12,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from nrp_core.mesh.edge_slots import paired_slots, slot_ends
+
 
 def orientation_flips(
     faces: np.ndarray, n_vertices: int, face_areas: np.ndarray | None = None
@@ -41,14 +43,8 @@ def orientation_flips(
     if m == 0:
         return none, none.copy()
     n = int(max(n_vertices, int(F.max()) + 1))
-    start = F.reshape(-1, order="F")  # slot k*m + f runs from corner k to corner k+1 of face f
-    end = F[:, [1, 2, 0]].reshape(-1, order="F")
-    key = np.minimum(start, end) * n + np.maximum(start, end)
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    _, first, counts = np.unique(sorted_key, return_index=True, return_counts=True)
-    shared = first[counts == 2]  # manifold edges: their two slots are adjacent in the order
-    s1, s2 = order[shared], order[shared + 1]
+    start, _ = slot_ends(F)
+    s1, s2 = paired_slots(F, n)  # manifold edges
     f1, f2 = s1 % m, s2 % m
     agree = start[s1] != start[s2]  # opposite directions along the edge
     # two copies of every face, one per winding; an edge joins equal windings where the faces
@@ -69,7 +65,7 @@ def orientation_flips(
     # a tie keeps the class holding the patch's lowest-keyed face, which does not depend on face order
     tie = first_weight[patch] == other_weight[patch]
     if tie.any():
-        face_key = np.sort(F, axis=1) @ np.array([n * n, n, 1], dtype=np.int64)  # n <= 2M: fits int64
+        face_key = _face_keys(F, n)
         lowest = np.full(size, np.iinfo(np.int64).max)
         np.minimum.at(lowest, patch, face_key)
         holder_first = np.zeros(size, dtype=bool)
@@ -80,6 +76,12 @@ def orientation_flips(
     if non_orientable.any():
         flip |= _tree_flips(F, n, f1, f2, agree, non_orientable, w)
     return flip, non_orientable
+
+
+def _face_keys(F: np.ndarray, n: int) -> np.ndarray:
+    """``(m,) int64``: one key per face from its sorted corners (``n <= 2M`` vertices: fits
+    int64), independent of the face order and of its winding."""
+    return np.sort(F, axis=1) @ np.array([n * n, n, 1], dtype=np.int64)
 
 
 def _tree_flips(
@@ -96,7 +98,7 @@ def _tree_flips(
     relation = relation.maximum(relation.T).tocsr()
     graph = (relation > 0).astype(np.int8)
     _, patch = connected_components(graph, directed=False)
-    face_key = np.sort(F, axis=1) @ np.array([n * n, n, 1], dtype=np.int64)
+    face_key = _face_keys(F, n)
     flip = np.zeros(m, dtype=bool)
     for p in np.unique(patch[patch_faces]):
         members = np.flatnonzero(patch == p)
@@ -124,6 +126,7 @@ def same_direction_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     if m == 0:
         return np.zeros(0, dtype=bool)
     n = int(max(n_vertices, int(F.max()) + 1))
-    directed = F.reshape(-1, order="F") * n + F[:, [1, 2, 0]].reshape(-1, order="F")
+    start, end = slot_ends(F)
+    directed = start * n + end
     _, inverse, counts = np.unique(directed, return_inverse=True, return_counts=True)
     return (counts[inverse] > 1).reshape(3, m).any(axis=0)
