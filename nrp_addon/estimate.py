@@ -29,7 +29,7 @@ SHOW_ABOVE = 20_000
 MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8}, "match_proxied": {100_000: 18.4, 1_000_000: 82.5}}
 
 #: Pairs with a mesh above this many vertices are matched on proxies
-#: (``nrp_core.fmaps.multires.PROXY_ABOVE_VERTICES``).
+#: (``nrp_core.modes.PROXY_ABOVE_VERTICES``).
 PROXIED_ABOVE = 64_000
 
 #: Steepest growth (log-log slope) assumed beyond the largest measured mesh.

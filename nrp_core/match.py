@@ -14,7 +14,7 @@ from nrp_core.fmaps.full import match_full
 from nrp_core.fmaps.full.components import match_full_components
 from nrp_core.fmaps.full.quality import quality_of
 from nrp_core.fmaps.full.two_way import RECHECK_BELOW, agreed_both_ways, with_second_opinion
-from nrp_core.fmaps.multires import lift_map, plan_pair, second_plan
+from nrp_core.fmaps.multires import checked_proxy_vertices, lift_map, plan_pair, second_plan
 from nrp_core.fmaps.params import MATCH_PARAMS
 from nrp_core.fmaps.partial import match_partial
 from nrp_core.fmaps.partial2partial import match_partial2partial
@@ -64,6 +64,7 @@ def match_shapes(
     progress: ProgressFn | None = None,
     cache: Any = None,
     resolution: str = "auto",
+    proxy_vertices: int | None = None,
     **options: Any,
 ) -> Map:
     """Dense correspondence SOURCE -> TARGET as a :class:`~nrp_core.maps.Map`.
@@ -80,9 +81,12 @@ def match_shapes(
     ``cache``: the per-shape disk cache (eigenbases): a :class:`~nrp_core.cache.DiskCache`,
     a folder, False for none, or None for ``$NRP_CACHE_DIR`` or the per-user cache.
     ``resolution``: ``"auto"`` matches a pair with a mesh above
-    :data:`~nrp_core.fmaps.multires.PROXY_ABOVE_VERTICES` vertices on decimated proxies and
+    :data:`~nrp_core.modes.PROXY_ABOVE_VERTICES` vertices on decimated proxies and
     lifts the map to every vertex (:mod:`nrp_core.fmaps.multires`; ``meta['resolution']``
     says what was done), ``"proxy"`` forces that, ``"full"`` matches the meshes as they are.
+    ``proxy_vertices``: the proxies' size when proxies are made (None: the mode's default,
+    :data:`~nrp_core.modes.PROXY_VERTICES` in full mode,
+    :data:`~nrp_core.modes.PARTIAL_PROXY_VERTICES` in the partial ones).
 
     The map covers the SOURCE's original vertices; ``target`` holds target original vertex
     ids or -1; ``confidence`` in [0, 1]. ``progress(fraction, message)`` is called at each
@@ -107,7 +111,14 @@ def match_shapes(
     if mode == "auto":
         detected, detect_info = detect_mode(source, target)
     p = match_params(detected, params, options)
-    plan = plan_pair(source, target, detected, resolution=resolution, progress=lambda f, m: report(0.05 * f, m))
+    plan = plan_pair(
+        source,
+        target,
+        detected,
+        resolution=resolution,
+        proxy_vertices=checked_proxy_vertices(proxy_vertices),
+        progress=lambda f, m: report(0.05 * f, m),
+    )
     if plan.proxied:
         return _match_on_proxies(plan, source, target, mode, detected, detect_info, params, options, report, cache, t0)
     store = as_disk_cache(cache)

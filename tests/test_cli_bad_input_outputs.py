@@ -233,6 +233,8 @@ def test_output_files_follow_the_umask(mask, tmp_path):
 NUMERIC = [
     (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--k", "1"], "--k"),
     (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--k", "nan"], "--k"),
+    (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--proxy-vertices", "100"], "--proxy-vertices"),
+    (lambda f: ["match", f["a"], f["b"], "-o", f["dir"] / "m.npz", "--proxy-vertices", "5e3"], "--proxy-vertices"),
     (
         lambda f: ["deform", f["map"], f["a"], f["b"], "-o", f["dir"] / "r.json", "--stretch-radius", "nan"],
         "--stretch-radius",

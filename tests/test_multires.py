@@ -118,3 +118,23 @@ def test_a_proxied_faust_pair_is_as_accurate_as_the_5k_pair(data_dir):
     src_orig = s5.values_to_original(pred_orig, fill=-1).astype(np.int64)
     err = 100 * evaluate_map(src_orig, gt, t5)["mean_error"]
     assert err <= 1.15 * base, (err, base)
+
+
+@pytest.mark.parametrize("bad", [10, 1999, 2500.5, "5000", True, -3])
+def test_a_bad_proxy_size_is_refused_before_any_work(bumpy_sphere, bad):
+    with pytest.raises(NRPInputError, match="proxy_vertices.*Fix"):
+        match_shapes(bumpy_sphere, bumpy_sphere, "full", resolution="proxy", proxy_vertices=bad)
+
+
+@pytest.mark.slow
+def test_the_proxy_size_asked_for_is_the_one_matched_on(bumpy_sphere):
+    """A forced match through 3000-vertex proxies: the notes name proxies of about that size
+    and the map covers every full vertex, mostly itself (a rotated copy of one mesh)."""
+    rot = np.linalg.qr(np.random.default_rng(2).normal(size=(3, 3)))[0]
+    moved = make_shape(bumpy_sphere.vertices @ rot.T, bumpy_sphere.faces, name="moved")
+    m = match_shapes(bumpy_sphere, moved, "full", resolution="proxy", proxy_vertices=3000, k=60)
+    sizes = m.meta["proxy_vertices"]
+    assert abs(sizes["source"] - 3000) < 150 and abs(sizes["target"] - 3000) < 150, sizes
+    assert m.n_source == bumpy_sphere.n_original and (m.target >= 0).all()
+    miss = np.linalg.norm(moved.vertices[m.target] - moved.vertices, axis=1)
+    assert np.median(miss) <= 2.0 * mean_spacing(bumpy_sphere)

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from nrp_core.cli_checks import check_output_path, positive_int
 from nrp_core.errors import NRPInputError
-from nrp_core.modes import MATCH_MODES, MATCH_RESOLUTIONS
+from nrp_core.modes import (
+    MATCH_MODES,
+    MATCH_RESOLUTIONS,
+    MIN_PROXY_VERTICES,
+    PARTIAL_PROXY_VERTICES,
+    PROXY_ABOVE_VERTICES,
+    PROXY_VERTICES,
+)
 from nrp_core.params import BASIS_SIZE_OPTION
 
 NAME = "match"
@@ -33,8 +40,16 @@ def add_arguments(parser) -> None:
         "--resolution",
         default="auto",
         choices=list(MATCH_RESOLUTIONS),
-        help="auto (default): a pair with a mesh above 64000 vertices is matched on decimated proxies "
+        help=f"auto (default): a pair with a mesh above {PROXY_ABOVE_VERTICES} vertices is matched on decimated proxies "
         "and the map lifted to every vertex; proxy: always so; full: the meshes as they are",
+    )
+    parser.add_argument(
+        "--proxy-vertices",
+        type=positive_int(MIN_PROXY_VERTICES, example=PROXY_VERTICES),
+        default=None,
+        metavar="N",
+        help=f"vertices of each proxy when proxies are made (default {PROXY_VERTICES} in full mode, "
+        f"{PARTIAL_PROXY_VERTICES} in the partial ones)",
     )
 
 
@@ -61,6 +76,7 @@ def run(args, ctx) -> dict:
         args.mode,
         opts,
         resolution=args.resolution,
+        proxy_vertices=args.proxy_vertices,
         progress=lambda f, msg: ctx.progress(f"{100 * f:3.0f}% {msg}"),
     )
     m.save(args.output)

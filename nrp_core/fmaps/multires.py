@@ -34,14 +34,8 @@ from nrp_core.mesh.decimate import mean_spacing
 from nrp_core.mesh.proxy import blend_corner_points, blend_corner_values, proxy_of
 from nrp_core.mesh.shape import Shape
 from nrp_core.modes import MATCH_RESOLUTIONS as RESOLUTIONS
+from nrp_core.modes import MIN_PROXY_VERTICES, PARTIAL_PROXY_VERTICES, PROXY_ABOVE_VERTICES, PROXY_VERTICES
 from nrp_core.progress import ProgressFn, tick
-
-#: A pair is matched on proxies when either mesh has more vertices than this.
-PROXY_ABOVE_VERTICES = 64_000
-#: Vertices of each proxy in full mode.
-PROXY_VERTICES = 12_000
-#: Vertices of the larger mesh's proxy in the partial modes.
-PARTIAL_PROXY_VERTICES = 8_000
 
 
 @dataclass
@@ -61,6 +55,21 @@ class PairProxies:
             f"matched on proxies of {self.source.n_vertices} and {self.target.n_vertices} vertices "
             f"(of {source.n_vertices} and {target.n_vertices}), then lifted to every vertex"
         )
+
+
+def checked_proxy_vertices(proxy_vertices: int | None) -> int | None:
+    """``proxy_vertices`` as an ``int`` (None stays None, the mode's default), or an
+    :class:`~nrp_core.errors.NRPInputError` naming the fix when it is not a whole number of at
+    least :data:`MIN_PROXY_VERTICES`."""
+    if proxy_vertices is None:
+        return None
+    whole = isinstance(proxy_vertices, (int, float, np.integer, np.floating)) and not isinstance(proxy_vertices, bool)
+    if not whole or not float(proxy_vertices).is_integer() or proxy_vertices < MIN_PROXY_VERTICES:
+        raise NRPInputError(
+            f"proxy_vertices={proxy_vertices!r} is not a whole number of at least {MIN_PROXY_VERTICES}. "
+            f"Fix: pass e.g. {PROXY_VERTICES}, or None for the mode's default."
+        )
+    return int(proxy_vertices)
 
 
 def plan_pair(
