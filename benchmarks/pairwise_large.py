@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -36,6 +34,7 @@ from scipy.spatial import cKDTree
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.result_file import run_context, write_result  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
 from nrp_core.mesh import load_shape  # noqa: E402
@@ -141,12 +140,9 @@ def main(argv=None) -> int:
         "target_s": 60.0,
         "accept": bool(med["large"] <= 60.0),
         "gt_note": "large-pair ground truth through the nearest original vertices (floor ~0.5 x100)",
-        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_average_end": os.getloadavg()},
-        "versions": {m_: getattr(__import__(m_), "__version__", "?") for m_ in ("numpy", "scipy", "igl")},
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        **run_context(("numpy", "scipy", "igl")),
     }
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(doc, indent=1))
+    write_result(args.output, doc)
     print(json.dumps({k: doc[k] for k in ("median_s", "ratio_large_over_5k", "accuracy", "accept")}), flush=True)
     return 0
 

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -49,6 +48,7 @@ sys.path.insert(0, str(REPO))
 
 from benchmarks.child_memory import NRP_WITH_PEAK  # noqa: E402
 from benchmarks.pairwise_large import remesh  # noqa: E402
+from benchmarks.result_file import run_context, write_result  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
 from nrp_core.maps import Map  # noqa: E402
@@ -235,12 +235,9 @@ def main(argv=None) -> int:
         },
         "hires": hires,
         "checks": checks,
-        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_average_end": os.getloadavg()},
-        "versions": {m_: getattr(__import__(m_), "__version__", "?") for m_ in ("numpy", "scipy", "igl", "trimesh")},
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        **run_context(),
     }
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(doc, indent=1))
+    write_result(args.output, doc)
     print(json.dumps({k: doc[k] for k in ("summary", "checks")}, indent=1))
     return 0
 

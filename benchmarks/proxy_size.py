@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -32,6 +30,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.result_file import run_context, write_result  # noqa: E402
 from nrp_core import datasets  # noqa: E402
 from nrp_core.evaluate import evaluate_map  # noqa: E402
 from nrp_core.match import match_shapes  # noqa: E402
@@ -106,12 +105,9 @@ def main(argv=None) -> int:
         "benchmark": "proxy_size",
         "pairs": rows,
         "summary": summary,
-        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "load_average_end": os.getloadavg()},
-        "versions": {m_: getattr(__import__(m_), "__version__", "?") for m_ in ("numpy", "scipy", "igl", "trimesh")},
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        **run_context(),
     }
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(doc, indent=1))
+    write_result(args.output, doc)
     print(json.dumps(summary, indent=1))
     return 0
 
