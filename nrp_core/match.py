@@ -102,6 +102,7 @@ def match_shapes(
         raise NRPInputError(f"unknown mode '{mode}'. Fix: use one of {', '.join(MODES)}.")
     if mode != "auto":  # bad options are refused before any work
         match_params(mode, params, options)
+    proxy_vertices = checked_proxy_vertices(proxy_vertices)
     _check_inputs(source, target)
     t0 = time.perf_counter()
     report = progress or (lambda f, m: None)
@@ -116,7 +117,7 @@ def match_shapes(
         target,
         detected,
         resolution=resolution,
-        proxy_vertices=checked_proxy_vertices(proxy_vertices),
+        proxy_vertices=proxy_vertices,
         progress=lambda f, m: report(0.05 * f, m),
     )
     if plan.proxied:

@@ -121,9 +121,10 @@ def test_a_proxied_faust_pair_is_as_accurate_as_the_5k_pair(data_dir):
 
 
 @pytest.mark.parametrize("bad", [10, 1999, 2500.5, "5000", True, -3])
-def test_a_bad_proxy_size_is_refused_before_any_work(bumpy_sphere, bad):
+@pytest.mark.parametrize("mode", ["full", "auto"])
+def test_a_bad_proxy_size_is_refused_before_any_work(bumpy_sphere, bad, mode):
     with pytest.raises(NRPInputError, match="proxy_vertices.*Fix"):
-        match_shapes(bumpy_sphere, bumpy_sphere, "full", resolution="proxy", proxy_vertices=bad)
+        match_shapes(bumpy_sphere, bumpy_sphere, mode, resolution="proxy", proxy_vertices=bad)
 
 
 @pytest.mark.slow
