@@ -12,6 +12,8 @@ wall time of ``match_shapes`` in this process, warm eigenbasis cache off (a fres
 folder per run).
 
     .venv/bin/python benchmarks/proxy_size.py            # ~10 min, one heavy job
+    .venv/bin/python benchmarks/proxy_size.py --sizes --elastic-weight-vertices 5000 \
+        -o benchmarks/results/proxy_size_elastic5000.json   # full resolution only, ~4 min
 
 Writes ``benchmarks/results/proxy_size.json``.
 """
@@ -46,8 +48,9 @@ def timed_match(src, tgt, cache: Path, **kw):
     return time.perf_counter() - t0, m
 
 
-def pair_row(d: Path, name: str, sizes: list[int], work: Path, seed: int) -> dict:
-    """Every way of matching one hi-res pair, with the TOSCA_r 5k reference."""
+def pair_row(d: Path, name: str, sizes: list[int], work: Path, seed: int, **options) -> dict:
+    """Every way of matching one hi-res pair, with the TOSCA_r 5k reference; ``options``:
+    full-mode parameters for every match (``FullParams`` fields)."""
     a, b = name.split("__")
     src = load_shape(d / "tosca_hires_dev" / "meshes" / f"{a}.ply")
     tgt = load_shape(d / "tosca_hires_dev" / "meshes" / f"{b}.ply")
@@ -56,7 +59,7 @@ def pair_row(d: Path, name: str, sizes: list[int], work: Path, seed: int) -> dic
     gt[keep] = keep
     p5 = {p.name: p for p in datasets.dataset_pairs(d, "tosca")}[name]
     s5, t5 = load_shape(p5.source), load_shape(p5.target)
-    sec5, m5 = timed_match(s5, t5, work / f"r5k_{name}")
+    sec5, m5 = timed_match(s5, t5, work / f"r5k_{name}", **options)
     err5 = 100 * evaluate_map(m5.target, p5.ground_truth(s5.n_original), t5)["mean_error"]
     row = {
         "pair": name,
@@ -67,7 +70,7 @@ def pair_row(d: Path, name: str, sizes: list[int], work: Path, seed: int) -> dic
         (f"proxy_{n}", {"resolution": "proxy", "proxy_vertices": n}) for n in sizes
     ]
     for tag, kw in ways:
-        sec, m = timed_match(src, tgt, work / f"{tag}_{name}", **kw)
+        sec, m = timed_match(src, tgt, work / f"{tag}_{name}", **kw, **options)
         err = 100 * evaluate_map(m.target, gt, tgt)["mean_error"]
         row[tag] = {
             "seconds": sec,
@@ -83,15 +86,22 @@ def pair_row(d: Path, name: str, sizes: list[int], work: Path, seed: int) -> dic
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[5000, 8000, 12000])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[5000, 8000, 12000])
     ap.add_argument("--pairs", nargs="+", default=list(HIRES_PAIRS), choices=HIRES_PAIRS)
+    ap.add_argument(
+        "--elastic-weight-vertices",
+        type=int,
+        default=None,
+        help="FullParams.elastic_weight_vertices for every match (default: None, per-vertex weights)",
+    )
     ap.add_argument("-o", "--output", default=str(REPO / "benchmarks" / "results" / "proxy_size.json"))
     args = ap.parse_args(argv)
     d = datasets.find_shared_data()
     if d is None:
         raise SystemExit("shared data not found: set NRP_DATA_DIR")
     work = Path(tempfile.mkdtemp(prefix="nrp_proxy_size_"))
-    rows = [pair_row(d, name, args.sizes, work, seed=i) for i, name in enumerate(args.pairs)]
+    options = {} if args.elastic_weight_vertices is None else {"elastic_weight_vertices": args.elastic_weight_vertices}
+    rows = [pair_row(d, name, args.sizes, work, seed=i, **options) for i, name in enumerate(args.pairs)]
     tags = ["full"] + [f"proxy_{n}" for n in args.sizes]
     summary = {
         tag: {
@@ -103,6 +113,7 @@ def main(argv=None) -> int:
     }
     doc = {
         "benchmark": "proxy_size",
+        "options": options,
         "pairs": rows,
         "summary": summary,
         **run_context(),

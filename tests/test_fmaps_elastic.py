@@ -140,3 +140,21 @@ def test_faust_pairs_that_ended_partly_flipped(data_dir, a, b):
     m = match_shapes(s, t, "full")
     gt = bcicp_ground_truth(root / "corres" / f"{a}.vts", root / "corres" / f"{b}.vts", s.n_original)
     assert evaluate_map(m.target, gt, t)["mean_error"] < 0.05
+
+
+def test_weight_vertices_scales_the_data_as_if_the_source_had_that_many_vertices():
+    """``weight_vertices=N`` on an n-vertex source is the data-weight schedule times N / n
+    (anchors and point-to-plane alike), and changes nothing at or above n."""
+    V, F = _bumpy(3)
+    V2, F2, truth = _bent_permuted(V, F)
+    a, b = make_shape(V, F, "a"), make_shape(V2, F2, "b")
+    T0 = _jittered(truth, F2, b.n_vertices, rings=2, seed=1)
+    n = a.n_vertices
+    plain = elastic_refine(a, b, T0)
+    same = elastic_refine(a, b, T0, weight_vertices=n)
+    assert np.array_equal(plain.deformed, same.deformed) and np.array_equal(plain.T, same.T)
+    fifth = elastic_refine(a, b, T0, weight_vertices=n // 5)
+    f = (n // 5) / n
+    scaled = elastic_refine(a, b, T0, data_weights=(0.2 * f, 1.0 * f, 5.0 * f))
+    assert np.allclose(fifth.deformed, scaled.deformed, atol=1e-9 * b.sqrt_area)
+    assert not np.allclose(fifth.deformed, plain.deformed, atol=1e-6 * b.sqrt_area)

@@ -115,6 +115,7 @@ def elastic_refine(
     cg_tol: float = 1e-5,
     cg_maxiter: int = 200,
     scale: float | None = None,
+    weight_vertices: int | None = None,
 ) -> ElasticResult:
     """Refine ``T`` ``(n_source_internal,) int64`` (target internal vertex per source vertex,
     all matched) by deforming the source onto the target; see the module docstring.
@@ -125,6 +126,10 @@ def elastic_refine(
     dimensionless cotangent weights); ``inner``: alternations per weight; ``w_anchor``: the
     anchor term's share of the data weight; ``min_normal_cos``: point-to-plane pairs whose
     normals disagree more are ignored (an arm lying on the hip must not snap to the hip).
+    ``weight_vertices``: None weighs the data per vertex (normalised to a mean of 1), so on a
+    finer mesh the data pull harder against the ARAP energy, which does not depend on the
+    resolution; a count N scales the data weights by ``min(1, N / n)``, as if the source had
+    N vertices.
     """
     source.require_faces("elastic refinement")
     target.require_faces("elastic refinement")
@@ -151,6 +156,8 @@ def elastic_refine(
     Lp = (Lp - sp.diags(np.asarray(Lp.sum(axis=1)).ravel())).tocsr()  # positive semidefinite graph Laplacian
     area = np.asarray(mass).ravel()
     area = area / area.mean()
+    if weight_vertices is not None:
+        area = area * min(1.0, float(weight_vertices) / n)
     rest = VS[i] - VS[j]
     inc_i = sp.csr_matrix((np.ones(m), (i, np.arange(m))), shape=(n, m))
     inc_j = sp.csr_matrix((np.ones(m), (j, np.arange(m))), shape=(n, m))

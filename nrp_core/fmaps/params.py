@@ -123,6 +123,15 @@ class FullParams(Params):
     elastic: bool = param(
         True, "bend the source onto the target after the spectral map (surfaces only)", choices=(True, False)
     )
+    elastic_weight_vertices: int | None = param(
+        None,
+        "the elastic step's data and anchor weights are those of a mesh with this many vertices "
+        "(scaled by this / n above it, so their pull against the ARAP energy does not grow with "
+        "the vertex count); None: per vertex",
+        lo=50,
+        integer=True,
+        optional=True,
+    )
     w_final_distortion: float = param(
         5.0, "weight of the elastic (ARAP) distortion subtracted from a finalist's score", lo=0
     )

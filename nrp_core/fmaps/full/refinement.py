@@ -79,7 +79,9 @@ def full_resolution_map(pr: FullProblem, f: dict, progress=None) -> tuple[np.nda
         )
         if uses_elastic(pr):
             stage(progress, 0.74, 0.97, "elastic refinement")
-            f["elastic"] = elastic_refine(pr.source, pr.target, f["T_full"][0])
+            f["elastic"] = elastic_refine(
+                pr.source, pr.target, f["T_full"][0], weight_vertices=pr.params.elastic_weight_vertices
+            )
     return f["T_full"]
 
 

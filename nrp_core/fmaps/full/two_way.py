@@ -86,7 +86,7 @@ def with_second_opinion(
     meta["quality"] = dict(rev.meta["quality"])
     T0 = turned_around(source, rev.T)
     if params.elastic and not (source.is_point_cloud or target.is_point_cloud):
-        fit = elastic_refine(source, target, T0)
+        fit = elastic_refine(source, target, T0, weight_vertices=params.elastic_weight_vertices)
         face, bary = surface_points_near(fit.deformed, target)
         residual = np.linalg.norm(fit.deformed - target.vertices[fit.T], axis=1) / target.sqrt_area
         return FullResult(fit.T, rev.C.T.copy(), residual, meta, [], face, bary)
