@@ -17,6 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
+from nrp_core.modes import PROXY_ABOVE_VERTICES
+
 #: Below this many vertices (the largest mesh of the run) no estimate is shown.
 SHOW_ABOVE = 20_000
 
@@ -28,9 +30,8 @@ SHOW_ABOVE = 20_000
 #: (benchmarks/results/pairwise_scale.json: the median of three 100k pairs, the 1M pair).
 MEASURED = {"match": {5_000: 4.1, 20_000: 15.9, 50_000: 29.8}, "match_proxied": {100_000: 18.4, 1_000_000: 82.5}}
 
-#: Pairs with a mesh above this many vertices are matched on proxies
-#: (``nrp_core.modes.PROXY_ABOVE_VERTICES``).
-PROXIED_ABOVE = 64_000
+#: Pairs with a mesh above this many vertices are matched on proxies.
+PROXIED_ABOVE = PROXY_ABOVE_VERTICES
 
 #: Steepest growth (log-log slope) assumed beyond the largest measured mesh.
 _MAX_SLOPE = 2.0
